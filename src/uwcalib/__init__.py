@@ -1,0 +1,24 @@
+"""uwcalib — underwater camera calibration from checkerboard pictures.
+
+Detect the corners (:func:`detect`), calibrate with Zhang's method, and refine the intrinsics and
+distortion with a metaheuristic (:func:`calibrate`) — the method of Du, Zhu, Wang, Yu and Guo,
+"Underwater Camera Calibration Method Based on Improved Slime Mold Algorithm", Sustainability
+2022, 14, 5752.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from .calibrate import OPTIMIZERS, CalibrationResult, calibrate
+from .camera import PARAM_NAMES, project, theta_from_opencv, theta_to_opencv
+from .detection import detect
+from .errors import InputError
+from .objective import METRICS, ReprojectionObjective
+from .observations import ImageRecord, Observations
+
+__all__ = [
+    "METRICS", "OPTIMIZERS", "PARAM_NAMES", "CalibrationResult", "ImageRecord", "InputError",
+    "Observations", "ReprojectionObjective", "calibrate", "detect", "project", "theta_from_opencv",
+    "theta_to_opencv", "__version__",
+]

@@ -1,0 +1,171 @@
+"""Calibration files: OpenCV FileStorage YAML (read back by ``cv2.FileStorage``) and JSON.
+
+Nodes (both formats): ``image_width``, ``image_height``, ``camera_matrix`` (3×3),
+``distortion_coefficients`` (1×5, OpenCV order k1, k2, p1, p2, k3), ``rms`` (OpenCV's metric), the
+provenance ``optimizer``, ``metric`` (the fitness the optimiser minimised), ``iterations``,
+``seed``, ``uwcalib_version``, and more: ``theta`` (paper order), the error under every metric
+(``error_sum``, ``error_mean``, ``error_rms``, ``error_tutorial``), Zhang's, the evaluations used,
+the search box and coordinates, per-view RMS with the view names, and the detection report.
+
+Files are written whole or not at all: to a temporary file in the same folder, then renamed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .camera import PARAM_NAMES
+from .errors import InputError
+from .objective import METRICS
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def check_output_path(path) -> Path:
+    """An output file whose folder exists (else :class:`InputError`)."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, expected a file name")
+    if not path.parent.exists() or not path.parent.is_dir():
+        raise InputError(f"{path}: folder {path.parent} does not exist")
+    return path
+
+
+def atomic_write(path, data: str | bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
+    path = check_output_path(path)
+    mode = "wb" if isinstance(data, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode) as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def result_record(result) -> dict:
+    """Plain-Python description of a :class:`~uwcalib.calibrate.CalibrationResult`."""
+    record = {
+        "image_width": int(result.image_size[0]),
+        "image_height": int(result.image_size[1]),
+        "camera_matrix": result.camera_matrix.tolist(),
+        "distortion_coefficients": result.dist_coeffs.tolist(),
+        "rms": float(result.rms),
+        "optimizer": result.optimizer,
+        "metric": result.metric,
+        "iterations": -1 if result.iterations is None else int(result.iterations),
+        "seed": -1 if result.seed is None else int(result.seed),
+        "uwcalib_version": _version(),
+        "theta_names": list(PARAM_NAMES),
+        "theta": result.theta.tolist(),
+    }
+    for m in METRICS:
+        record[f"error_{m}"] = float(result.metrics[m])
+    for m in METRICS:
+        record[f"zhang_error_{m}"] = float(result.zhang_metrics[m])
+    record["zhang_theta"] = result.zhang.theta.tolist()
+    record.update(
+        nfev=int(result.nfev),
+        nit=int(result.nit),
+        max_evaluations=-1 if result.max_evaluations is None else int(result.max_evaluations),
+        population=-1 if result.population is None else int(result.population),
+        coordinates=result.coordinates or "",
+        bounds=result.bounds_name or "",
+        stop_reason=result.stop_reason,
+    )
+    if result.bounds is not None:
+        record["lower_bounds"] = np.asarray(result.bounds[0]).tolist()
+        record["upper_bounds"] = np.asarray(result.bounds[1]).tolist()
+    record["view_names"] = list(result.view_names)
+    record["per_view_rms"] = np.asarray(result.per_view_rms).tolist()
+    record["detection"] = [r.as_dict() for r in result.detection]
+    return record
+
+
+def to_yaml(record: dict) -> str:
+    """OpenCV FileStorage YAML text of a :func:`result_record`."""
+    import cv2
+
+    fs = cv2.FileStorage("calib.yaml", cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY | cv2.FILE_STORAGE_FORMAT_YAML)
+    for key, value in record.items():
+        if key == "camera_matrix":
+            fs.write(key, np.asarray(value, dtype=np.float64).reshape(3, 3))
+        elif key == "distortion_coefficients":
+            fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
+        elif key in ("theta", "zhang_theta", "lower_bounds", "upper_bounds", "per_view_rms"):
+            fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
+        elif key == "theta_names" or key == "view_names":
+            fs.startWriteStruct(key, cv2.FileNode_SEQ)
+            for name in value:
+                fs.write("", str(name))
+            fs.endWriteStruct()
+        elif key == "detection":
+            fs.startWriteStruct(key, cv2.FileNode_SEQ)
+            for entry in value:
+                fs.startWriteStruct("", cv2.FileNode_MAP)
+                for k, v in entry.items():
+                    fs.write(k, str(v))
+                fs.endWriteStruct()
+            fs.endWriteStruct()
+        elif isinstance(value, (bool, np.bool_)):
+            fs.write(key, int(value))
+        elif isinstance(value, int):
+            fs.write(key, int(value))
+        elif isinstance(value, float):
+            fs.write(key, float(value))
+        else:
+            fs.write(key, str(value))
+    return fs.releaseAndGetString()
+
+
+def save(result, path) -> None:
+    """Write ``result`` to ``path``: JSON if it ends in ``.json``, else OpenCV YAML."""
+    path = check_output_path(path)
+    record = result_record(result)
+    if path.suffix.lower() == ".json":
+        atomic_write(path, json.dumps(record, indent=2) + "\n")
+    else:
+        atomic_write(path, to_yaml(record))
+
+
+def load(path) -> dict:
+    """Read a calibration file (YAML or JSON) → dict with at least ``camera_matrix`` (3, 3),
+    ``distortion_coefficients`` (5,), ``image_width``, ``image_height``, ``rms``."""
+    import cv2
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such calibration file")
+    if path.suffix.lower() == ".json":
+        try:
+            record = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise InputError(f"{path}: not a JSON calibration file ({exc.msg if hasattr(exc, 'msg') else exc})") from None
+    else:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        if not fs.isOpened():
+            raise InputError(f"{path}: not an OpenCV FileStorage file")
+        record = {}
+        for key in ("camera_matrix", "distortion_coefficients"):
+            node = fs.getNode(key)
+            record[key] = None if node.empty() else node.mat()
+        for key in ("image_width", "image_height", "rms"):
+            node = fs.getNode(key)
+            record[key] = None if node.empty() else node.real()
+        fs.release()
+    if record.get("camera_matrix") is None or record.get("distortion_coefficients") is None:
+        raise InputError(f"{path}: missing camera_matrix or distortion_coefficients")
+    record["camera_matrix"] = np.asarray(record["camera_matrix"], dtype=float).reshape(3, 3)
+    record["distortion_coefficients"] = np.asarray(record["distortion_coefficients"], dtype=float).ravel()
+    return record

@@ -1,0 +1,176 @@
+"""``calibrate``: detected corners → Zhang → (optionally) a metaheuristic over the 9 intrinsics.
+
+The pipeline of Du et al. (2022), Section 5 / Figure 1: Zhang's calibration (:mod:`.zhang`) gives
+the starting intrinsics and every view's pose; the optimiser then searches the box around the
+start (:mod:`.search_space`) for the intrinsics minimising the reprojection error with the poses
+held at Zhang's (:mod:`.objective`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from . import optim
+from .camera import PARAM_NAMES, theta_to_opencv
+from .errors import InputError
+from .objective import METRICS, ReprojectionObjective, check_metric
+from .observations import Observations
+from .search_space import COORDINATES, SearchSpace, check_bounds, preset_bounds
+from .zhang import ZhangSolution, zhang_calibrate
+
+#: names accepted by ``calibrate(optimizer=...)``
+OPTIMIZERS: tuple[str, ...] = ("zhang", *optim.ALGORITHMS)
+#: the coordinates ``calibrate`` searches in unless told: see the README's measurements
+DEFAULT_COORDINATES = "centred"
+
+
+@dataclass
+class CalibrationResult:
+    """A calibration and how it was obtained. Errors are in pixels; ``metrics`` names each one.
+
+    theta (9,) paper order; camera_matrix (3, 3); dist_coeffs (5,) OpenCV order.
+    rms: OpenCV's RMS over all corners with the result's poses; per_view_rms (n_views,).
+    metrics: every metric (``sum``, ``mean``, ``rms``, ``tutorial``) of the result.
+    history: (nit,) best-so-far fitness (under ``metric``) per iteration; empty for ``zhang``.
+    history_nfev: (nit,) cumulative evaluations. nfev: candidates scored (0 for ``zhang``).
+    rvecs, tvecs: (n_views, 3) poses (Zhang's: the objective holds them fixed).
+    zhang: the starting calibration; zhang_metrics its errors under every metric.
+    """
+
+    theta: np.ndarray
+    camera_matrix: np.ndarray
+    dist_coeffs: np.ndarray
+    rms: float
+    per_view_rms: np.ndarray
+    metrics: dict[str, float]
+    history: np.ndarray
+    history_nfev: np.ndarray
+    nfev: int
+    nit: int
+    rvecs: np.ndarray
+    tvecs: np.ndarray
+    image_size: tuple[int, int]
+    optimizer: str
+    metric: str
+    iterations: int | None
+    max_evaluations: int | None
+    population: int | None
+    seed: int | None
+    coordinates: str | None
+    bounds: tuple[np.ndarray, np.ndarray] | None
+    bounds_name: str | None
+    stop_reason: str
+    zhang: ZhangSolution
+    zhang_metrics: dict[str, float]
+    view_names: list[str] = field(default_factory=list)
+    detection: list = field(default_factory=list)
+
+    def save(self, path) -> None:
+        """Write the calibration: OpenCV FileStorage YAML, or JSON for a ``.json`` path."""
+        from .calibfile import save
+
+        save(self, path)
+
+    def summary(self) -> str:
+        """Human-readable lines: parameters, errors under every metric, evaluations."""
+        lines = [f"optimizer {self.optimizer}" + (f" (seed {self.seed}, coordinates {self.coordinates}, "
+                 f"bounds {self.bounds_name}, fitness metric {self.metric})" if self.optimizer != "zhang" else "")]
+        lines.append("  " + "  ".join(f"{n}={v:.6g}" for n, v in zip(PARAM_NAMES, self.theta)))
+        lines.append("  error px: " + "  ".join(f"{m}={self.metrics[m]:.6g}" for m in METRICS))
+        if self.optimizer != "zhang":
+            lines.append("  zhang px: " + "  ".join(f"{m}={self.zhang_metrics[m]:.6g}" for m in METRICS))
+            lines.append(f"  evaluations {self.nfev}, iterations {self.nit} (stopped: {self.stop_reason})")
+        return "\n".join(lines)
+
+
+def calibrate(
+    obs: Observations | None = None,
+    object_points=None,
+    image_points=None,
+    image_size=None,
+    *,
+    optimizer: str = "orsma",
+    iterations: int | None = 500,
+    population: int = 30,
+    seed: int = 0,
+    metric: str = "mean",
+    bounds="tight",
+    max_evaluations: int | None = None,
+    coordinates: str = DEFAULT_COORDINATES,
+    include_start: bool = True,
+    optimizer_options: dict | None = None,
+    callback: Callable | None = None,
+) -> CalibrationResult:
+    """Calibrate a camera from chessboard observations.
+
+    obs: :class:`Observations` (or ``object_points``, ``image_points``, ``image_size`` given
+    directly). optimizer: one of :data:`OPTIMIZERS`; ``"zhang"`` is OpenCV's calibrateCamera alone.
+    iterations / max_evaluations: the budget, whichever comes first. metric: the fitness
+    (``sum``, ``mean``, ``rms``, ``tutorial``). bounds: ``"tight"``, ``"paper"`` or ``(lb, ub)`` in
+    paper order. coordinates: ``"raw"``, ``"unit"`` or ``"centred"`` (where the optimiser searches;
+    see :mod:`.search_space`). include_start: put Zhang's solution in the initial population, so
+    the result is never worse than Zhang's under ``metric`` (the paper draws its population at
+    random: ``False``). optimizer_options: hyper-parameters of the optimiser (its class docstring).
+    """
+    if obs is None:
+        if object_points is None or image_points is None or image_size is None:
+            raise InputError("give Observations, or object_points, image_points and image_size")
+        obs = Observations(list(object_points), list(image_points), tuple(image_size))
+    elif not isinstance(obs, Observations):
+        raise InputError(f"expected uwcalib.Observations, got {type(obs).__name__}")
+    if optimizer not in OPTIMIZERS:
+        raise InputError(f"optimizer {optimizer!r}: choose one of {', '.join(OPTIMIZERS)}")
+    check_metric(metric)
+    if coordinates not in COORDINATES:
+        raise InputError(f"coordinates {coordinates!r}: choose one of {', '.join(COORDINATES)}")
+    obs.require_views(3)
+
+    zhang = zhang_calibrate(obs)
+    objective = ReprojectionObjective(obs, zhang.rvecs, zhang.tvecs, metric)
+    common = dict(
+        rvecs=zhang.rvecs, tvecs=zhang.tvecs, image_size=obs.image_size, metric=metric,
+        zhang=zhang, zhang_metrics=objective.metrics(zhang.theta),
+        view_names=list(obs.names), detection=list(obs.report),
+    )
+    if optimizer == "zhang":
+        return _result(objective, zhang.theta, optimizer="zhang", history=np.zeros(0), history_nfev=np.zeros(0, int),
+                       nfev=0, nit=0, iterations=None, max_evaluations=None, population=None, seed=None,
+                       coordinates=None, bounds=None, bounds_name=None, stop_reason="closed form + LM",
+                       per_view_rms=zhang.per_view_rms, rms=zhang.rms, **common)
+
+    if isinstance(bounds, str):
+        lb, ub = preset_bounds(bounds, zhang.theta, obs.image_size)
+        bounds_name = bounds
+    else:
+        try:
+            lb, ub = bounds
+        except (TypeError, ValueError):
+            raise InputError("bounds: give a preset name or a pair (lb, ub)") from None
+        lb, ub = check_bounds(lb, ub)
+        bounds_name = "custom"
+    space = SearchSpace(lb, ub, zhang.theta, coordinates)
+    solver = optim.make(optimizer, **(optimizer_options or {}))
+    run = solver.minimize(
+        space.wrap(objective), space.search_lb, space.search_ub,
+        iterations=iterations, max_evaluations=max_evaluations, population=population, seed=seed,
+        callback=callback, x0=space.to_search(space.start) if include_start else None,
+    )
+    theta = space.to_physical(run.x)
+    return _result(objective, theta, optimizer=optimizer, history=run.history, history_nfev=run.history_nfev,
+                   nfev=run.nfev, nit=run.nit, iterations=iterations, max_evaluations=max_evaluations,
+                   population=population, seed=run.seed, coordinates=coordinates, bounds=(lb, ub),
+                   bounds_name=bounds_name, stop_reason=run.stop_reason, **common)
+
+
+def _result(objective: ReprojectionObjective, theta, *, per_view_rms=None, rms=None, **fields) -> CalibrationResult:
+    camera_matrix, dist_coeffs = theta_to_opencv(theta)
+    metrics = objective.metrics(theta)
+    return CalibrationResult(
+        theta=np.asarray(theta, dtype=float), camera_matrix=camera_matrix, dist_coeffs=dist_coeffs,
+        rms=float(metrics["rms"] if rms is None else rms),
+        per_view_rms=objective.per_view_rms(theta) if per_view_rms is None else np.asarray(per_view_rms),
+        metrics=metrics, **fields,
+    )

@@ -1,0 +1,148 @@
+"""Command line: a thin layer over the Python API.
+
+Exit status: 0 success; 2 bad input or usage (one line on stderr naming the culprit, no
+traceback); 1 an internal error. Set ``UWCALIB_DEBUG=1`` to see the traceback of an internal error.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from . import __version__
+from .calibrate import DEFAULT_COORDINATES, OPTIMIZERS, calibrate as run_calibration
+from .calibfile import check_output_path
+from .detection import DETECTORS, check_square, detect, parse_pattern
+from .errors import InputError
+from .objective import METRICS
+from .search_space import BOUNDS_PRESETS, COORDINATES
+
+
+def _progress_callback(total: int | None, quiet: bool):
+    """A callback printing ``iteration k/T, best f`` on a terminal; ``None`` when quiet."""
+    if quiet or not sys.stderr.isatty():
+        return None
+    step = max(1, (total or 100) // 50)
+
+    def show(state) -> bool:
+        if state.nit % step == 0 or state.nit == total:
+            of = f"/{total}" if total else ""
+            sys.stderr.write(f"\r  iteration {state.nit}{of}  best fitness {state.best_f:.6g}  ")
+            if state.nit == total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+        return False
+
+    return show
+
+
+def _read_bounds(text: str):
+    if text in BOUNDS_PRESETS:
+        return text
+    path = Path(text)
+    if not path.is_file():
+        raise InputError(f"--bounds {text!r}: not a preset ({', '.join(BOUNDS_PRESETS)}) nor a JSON file")
+    try:
+        data = json.loads(path.read_text())
+        return data["lb"], data["ub"]
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError):
+        raise InputError(f"--bounds {text}: expected a JSON object {{\"lb\": [9 numbers], \"ub\": [9 numbers]}}") from None
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="uwcalib")
+def cli() -> None:
+    """Underwater camera calibration: Zhang's method refined by metaheuristics (Du et al. 2022)."""
+
+
+@cli.command()
+@click.argument("images", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--pattern", required=True, help="Inner corners COLSxROWS, e.g. 9x6.")
+@click.option("--square", required=True, type=float, help="Square side (the unit of translations).")
+@click.option("--optimizer", default="orsma", show_default=True, type=click.Choice(OPTIMIZERS))
+@click.option("--iterations", default=500, show_default=True, type=click.IntRange(min=1))
+@click.option("--max-evaluations", type=click.IntRange(min=1), help="Evaluation budget (whichever comes first).")
+@click.option("--population", default=30, show_default=True, type=click.IntRange(min=2))
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+@click.option("--metric", default="mean", show_default=True, type=click.Choice(METRICS), help="Fitness to minimise.")
+@click.option("--bounds", default="tight", show_default=True, help="tight, paper, or a JSON file {lb: [9], ub: [9]}.")
+@click.option("--coordinates", default=DEFAULT_COORDINATES, show_default=True, type=click.Choice(COORDINATES))
+@click.option("--random-start", is_flag=True, help="Do not put Zhang's solution in the initial population (the paper's way).")
+@click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
+@click.option("--output", default="calib.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
+@click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the calibration as JSON.")
+@click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
+@click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
+def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, population, seed, metric,
+              bounds, coordinates, random_start, detector, output, json_path, no_cache, quiet) -> None:
+    """Calibrate from pictures of a chessboard (IMAGES: a folder or image files)."""
+    pattern = parse_pattern(pattern)
+    square = check_square(square, "--square")
+    output = check_output_path(output)
+    if json_path is not None:
+        json_path = check_output_path(json_path)
+    bounds = _read_bounds(bounds)
+    source = images[0] if len(images) == 1 else list(images)
+    cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
+    obs = detect(source, pattern, square, detector=detector, cache_dir=cache_dir, quiet=quiet)
+    result = run_calibration(
+        obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
+        bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
+        include_start=not random_start, callback=_progress_callback(iterations, quiet),
+    )
+    found = sum(r.status == "found" for r in obs.report)
+    click.echo(f"{found}/{len(obs.report)} images used, {obs.n_points} corners")
+    click.echo(result.summary())
+    result.save(output)
+    click.echo(f"wrote {output}")
+    if json_path is not None:
+        result.save(json_path)
+        click.echo(f"wrote {json_path}")
+
+
+_NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: runs the CLI and maps errors to exit statuses (2 bad input, 1 internal)."""
+    try:
+        cli.main(args=argv, prog_name="uwcalib", standalone_mode=False)
+    except _NO_ARGS_IS_HELP as exc:  # `uwcalib` alone: the help, as a successful run
+        click.echo(exc.ctx.get_help() if exc.ctx is not None else exc.format_message())
+        return 0
+    except click.UsageError as exc:
+        hint = f" (see: uwcalib {exc.ctx.info_name} --help)" if exc.ctx is not None and exc.ctx.parent else ""
+        click.echo(f"uwcalib: error: {exc.format_message()}{hint}", err=True)
+        return 2
+    except click.ClickException as exc:
+        click.echo(f"uwcalib: error: {exc.format_message()}", err=True)
+        return 2
+    except InputError as exc:
+        click.echo(f"uwcalib: error: {exc}", err=True)
+        return 2
+    except click.exceptions.Abort:
+        click.echo("uwcalib: interrupted", err=True)
+        return 130
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except KeyboardInterrupt:
+        click.echo("uwcalib: interrupted", err=True)
+        return 130
+    except Exception as exc:  # an internal error: say so on one line, traceback on request
+        if os.environ.get("UWCALIB_DEBUG"):
+            raise
+        click.echo(f"uwcalib: internal error: {type(exc).__name__}: {exc} (set UWCALIB_DEBUG=1 for the traceback)", err=True)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
+
+
+def _entry() -> None:  # console script
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""What a calibration is fitted to: board points and their detected pixels, per view."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+
+
+@dataclass(frozen=True)
+class ImageRecord:
+    """One input image and what detection made of it.
+
+    status: ``"found"``, ``"not found"``, ``"unreadable"`` or ``"wrong size"``.
+    method: how the corners were found (``"classic"``, ``"classic+clahe"``, ``"sb"``, …), or ``""``.
+    """
+
+    name: str
+    status: str
+    method: str = ""
+    detail: str = ""
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "status": self.status, "method": self.method, "detail": self.detail}
+
+
+@dataclass
+class Observations:
+    """Board corners seen in several views.
+
+    object_points: list of (N_v, 3) arrays — corner positions in the board frame (Z = 0), in the
+                   unit of the square size.
+    image_points:  list of (N_v, 2) arrays — the same corners detected in the image, pixels
+                   (OpenCV convention: origin at the centre of the top-left pixel).
+    image_size:    (width, height) in pixels.
+    names:         one label per view (the image file name when detected from files).
+    report:        one :class:`ImageRecord` per input image, including those not used.
+    """
+
+    object_points: list[np.ndarray]
+    image_points: list[np.ndarray]
+    image_size: tuple[int, int]
+    names: list[str] = field(default_factory=list)
+    report: list[ImageRecord] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.object_points = [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 3) for p in self.object_points]
+        self.image_points = [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 2) for p in self.image_points]
+        if len(self.object_points) != len(self.image_points):
+            raise InputError(
+                f"object_points has {len(self.object_points)} views but image_points has {len(self.image_points)}"
+            )
+        for i, (obj, img) in enumerate(zip(self.object_points, self.image_points)):
+            if obj.shape[0] != img.shape[0]:
+                raise InputError(f"view {i}: {obj.shape[0]} object points but {img.shape[0]} image points")
+        width, height = (int(v) for v in self.image_size)
+        if width <= 0 or height <= 0:
+            raise InputError(f"image_size must be positive (width, height), got {self.image_size}")
+        self.image_size = (width, height)
+        if not self.names:
+            self.names = [f"view{i:03d}" for i in range(len(self.object_points))]
+        if len(self.names) != len(self.object_points):
+            raise InputError(f"{len(self.names)} names for {len(self.object_points)} views")
+
+    @property
+    def n_views(self) -> int:
+        return len(self.object_points)
+
+    @property
+    def n_points(self) -> int:
+        return int(sum(p.shape[0] for p in self.image_points))
+
+    def subset(self, views) -> "Observations":
+        """The observations of the given view indices only (report kept as is)."""
+        views = list(views)
+        return Observations(
+            [self.object_points[i] for i in views],
+            [self.image_points[i] for i in views],
+            self.image_size,
+            [self.names[i] for i in views],
+            list(self.report),
+        )
+
+    def require_views(self, minimum: int = 3) -> None:
+        if self.n_views < minimum:
+            raise InputError(
+                f"only {self.n_views} usable view(s); calibration needs at least {minimum}"
+            )

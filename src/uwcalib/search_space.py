@@ -1,0 +1,125 @@
+"""The box the optimisers search, and the coordinates they search it in.
+
+Bounds are in the paper's parameter order ``(fx, fy, u0, v0, k1, k2, k3, p1, p2)`` around a
+starting solution (Zhang's). Presets (``bounds=``):
+
+- ``tight`` (default) — fx, fy ± 10 %; u0, v0 ± 5 % of the image width / height; k1..k3 ± 1;
+  p1, p2 ± 0.05. Wide enough to hold any plausible correction of a converged Zhang solution.
+- ``paper`` — fx, fy ± 500 px; u0, v0 ± 100 px; k1..k3 ± 50; p1, p2 ± 10. The focal and
+  principal-point half-widths are read off the paper's Table 2 (SOA's fx and fy sit exactly
+  500 px below Zhang's, on the edge of its box); the distortion half-widths are *our assumption*
+  — the paper does not state them.
+
+Or any ``(lb, ub)`` pair of length-9 arrays.
+
+Coordinates (``coordinates=``) decide where the optimiser works, which matters because SMA's
+``vc·x``, ORSMA's ``0.5·rand·X*`` and OBL's ``k(A+B) − X`` are biased toward the origin of the
+space they run in:
+
+- ``raw`` — physical units (px and dimensionless coefficients), as the paper does;
+- ``unit`` — the box mapped affinely to [0, 1]^9;
+- ``centred`` — the box mapped to [−1, 1]^9 piecewise-linearly per axis, with the starting
+  solution at 0 (``x = s + z (ub − s)`` for ``z ≥ 0``, ``x = s + z (s − lb)`` for ``z < 0``), so
+  the origin bias becomes a pull toward the start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import N_PARAMS, PARAM_NAMES
+from .errors import InputError
+
+BOUNDS_PRESETS = ("tight", "paper")
+COORDINATES = ("raw", "unit", "centred")
+
+
+def preset_bounds(name: str, start: np.ndarray, image_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """``(lb, ub)`` of a preset around ``start`` (9,), for an image of ``(width, height)``."""
+    start = np.asarray(start, dtype=float)
+    width, height = image_size
+    if name == "tight":
+        half = np.array(
+            [0.1 * abs(start[0]), 0.1 * abs(start[1]), 0.05 * width, 0.05 * height, 1, 1, 1, 0.05, 0.05]
+        )
+    elif name == "paper":
+        half = np.array([500, 500, 100, 100, 50, 50, 50, 10, 10], dtype=float)
+    else:
+        raise InputError(f"bounds {name!r}: choose one of {', '.join(BOUNDS_PRESETS)} or give (lb, ub)")
+    return start - half, start + half
+
+
+def check_bounds(lb, ub) -> tuple[np.ndarray, np.ndarray]:
+    """Validate user bounds: two finite length-9 vectors with lb < ub everywhere."""
+    try:
+        lb = np.asarray(lb, dtype=float).ravel()
+        ub = np.asarray(ub, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError("bounds: lb and ub must be numbers") from None
+    if lb.shape != (N_PARAMS,) or ub.shape != (N_PARAMS,):
+        raise InputError(
+            f"bounds: lb and ub need {N_PARAMS} values each ({', '.join(PARAM_NAMES)}), "
+            f"got {lb.size} and {ub.size}"
+        )
+    if not (np.all(np.isfinite(lb)) and np.all(np.isfinite(ub))):
+        raise InputError("bounds: lb and ub must be finite")
+    bad = np.flatnonzero(lb >= ub)
+    if bad.size:
+        i = bad[0]
+        raise InputError(f"bounds: lb >= ub for {PARAM_NAMES[i]} ({lb[i]:g} >= {ub[i]:g})")
+    return lb, ub
+
+
+@dataclass(frozen=True)
+class SearchSpace:
+    """A box ``[lb, ub]`` (physical units) with a start inside it, and the map to search coordinates.
+
+    ``to_physical(Z (P, D)) -> X (P, D)`` and ``to_search(X) -> Z`` convert populations;
+    ``search_lb`` / ``search_ub`` are the box in search coordinates.
+    """
+
+    lb: np.ndarray
+    ub: np.ndarray
+    start: np.ndarray
+    coordinates: str = "raw"
+
+    def __post_init__(self) -> None:
+        if self.coordinates not in COORDINATES:
+            raise InputError(f"coordinates {self.coordinates!r}: choose one of {', '.join(COORDINATES)}")
+        lb, ub = check_bounds(self.lb, self.ub)
+        start = np.clip(np.asarray(self.start, dtype=float).ravel(), lb, ub)
+        object.__setattr__(self, "lb", lb)
+        object.__setattr__(self, "ub", ub)
+        object.__setattr__(self, "start", start)
+
+    @property
+    def search_lb(self) -> np.ndarray:
+        return {"raw": self.lb, "unit": np.zeros_like(self.lb), "centred": -np.ones_like(self.lb)}[self.coordinates]
+
+    @property
+    def search_ub(self) -> np.ndarray:
+        return self.ub if self.coordinates == "raw" else np.ones_like(self.ub)
+
+    def to_physical(self, z: np.ndarray) -> np.ndarray:
+        z = np.asarray(z, dtype=float)
+        if self.coordinates == "raw":
+            return z
+        if self.coordinates == "unit":
+            return self.lb + z * (self.ub - self.lb)
+        return self.start + np.where(z >= 0, z * (self.ub - self.start), z * (self.start - self.lb))
+
+    def to_search(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if self.coordinates == "raw":
+            return x
+        if self.coordinates == "unit":
+            return (x - self.lb) / (self.ub - self.lb)
+        above = (x - self.start) / np.where(self.ub > self.start, self.ub - self.start, 1.0)
+        below = (x - self.start) / np.where(self.start > self.lb, self.start - self.lb, 1.0)
+        return np.where(x >= self.start, above, below)
+
+    def wrap(self, f):
+        """``f`` over physical candidates → the same function over search coordinates."""
+        return lambda z: f(self.to_physical(z))
