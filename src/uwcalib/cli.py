@@ -140,9 +140,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":  # pragma: no cover
+def _entry() -> None:  # console script
     sys.exit(main())
 
 
-def _entry() -> None:  # console script
+if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

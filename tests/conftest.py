@@ -1,0 +1,74 @@
+"""Shared fixtures: the real image sets in ``$UWCALIB_DATA`` (default ``../shared/data``).
+
+A missing set skips the test with a reason, or fails it when ``UWCALIB_REQUIRE_DATA=1`` (CI).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = Path(os.environ.get("UWCALIB_DATA", REPO.parent / "shared" / "data"))
+
+LEFT = "opencv-samples-chessboard-9x6/left"
+UNDERWATER = "sixer51-underwater-dome-8x6/underwater"
+
+
+def data_set(relative: str) -> Path:
+    path = DATA / relative
+    if not path.is_dir():
+        message = f"data set {path} not found (set UWCALIB_DATA)"
+        if os.environ.get("UWCALIB_REQUIRE_DATA") == "1":
+            pytest.fail(message)
+        pytest.skip(message)
+    return path
+
+
+@pytest.fixture(scope="session")
+def left_dir() -> Path:
+    return data_set(LEFT)
+
+
+@pytest.fixture(scope="session")
+def underwater_dir() -> Path:
+    return data_set(UNDERWATER)
+
+
+@pytest.fixture(scope="session")
+def left_obs(left_dir):
+    import uwcalib
+
+    return uwcalib.detect(left_dir, (9, 6), 1.0, detector="classic", quiet=True)
+
+
+@pytest.fixture(scope="session")
+def synthetic_obs():
+    """14 views of a 9x6 board (30 mm squares) through a known 1280x720 camera, corners with
+    0.3 px Gaussian noise; seeded. Returns (observations, true theta)."""
+    import cv2
+    import numpy as np
+
+    import uwcalib
+    from uwcalib.detection import board_points
+
+    rng = np.random.default_rng(7)
+    theta = np.array([1000.0, 1005.0, 645.0, 355.0, -0.28, 0.09, -0.01, 0.0012, -0.0008])
+    K, dist = uwcalib.theta_to_opencv(theta)
+    board = board_points((9, 6), 30.0)
+    centre = board.mean(axis=0)
+    obj, img = [], []
+    while len(img) < 14:
+        rvec = rng.uniform(-0.6, 0.6, 3)
+        tvec = np.array([rng.uniform(-150, 150), rng.uniform(-80, 80), rng.uniform(450, 900)])
+        R, _ = cv2.Rodrigues(rvec)
+        tvec = tvec - R @ centre
+        pix, _ = cv2.projectPoints(board, rvec, tvec, K, dist)
+        pix = pix.reshape(-1, 2)
+        if pix.min() < 10 or pix[:, 0].max() > 1270 or pix[:, 1].max() > 710:
+            continue
+        obj.append(board)
+        img.append(pix + rng.normal(0, 0.3, pix.shape))
+    return uwcalib.Observations(obj, img, (1280, 720)), theta

@@ -1,0 +1,131 @@
+import json
+import shutil
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from uwcalib.cli import main
+
+
+def run(args, capsys):
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_calibrate_zhang_end_to_end(left_dir, left_obs, tmp_path, capsys):
+    out_path = tmp_path / "calib.yaml"
+    code, out, err = run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1", "--optimizer", "zhang",
+                          "--output", out_path, "--json", tmp_path / "calib.json"], capsys)
+    assert code == 0, err
+    assert "left01.jpg: found" in err  # the per-image report
+    assert "rms=" in out and "tutorial=" in out
+    rms, K, dist, _, _ = cv2.calibrateCamera(
+        [p.astype(np.float32) for p in left_obs.object_points],
+        [p.astype(np.float32) for p in left_obs.image_points], (640, 480), None, None)
+    fs = cv2.FileStorage(str(out_path), cv2.FILE_STORAGE_READ)
+    np.testing.assert_allclose(fs.getNode("camera_matrix").mat(), K, rtol=1e-6)
+    np.testing.assert_allclose(fs.getNode("distortion_coefficients").mat().ravel(), dist.ravel()[:5], rtol=1e-6)
+    assert fs.getNode("rms").real() == pytest.approx(rms, rel=1e-9)
+    assert fs.getNode("optimizer").string() == "zhang"
+    fs.release()
+    assert json.loads((tmp_path / "calib.json").read_text())["optimizer"] == "zhang"
+    assert (tmp_path / ".uwcalib-cache").is_dir()  # corners cached beside the output
+
+
+def test_calibrate_orsma_same_seed_same_file(left_dir, tmp_path, capsys):
+    paths = []
+    for i in range(2):
+        (tmp_path / str(i)).mkdir()
+        path = tmp_path / str(i) / "calib.yaml"
+        code, out, err = run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1", "--optimizer", "orsma",
+                              "--iterations", "60", "--seed", "0", "--output", path, "-q"], capsys)
+        assert code == 0, err
+        assert "evaluations" in out and "mean=" in out and err == ""
+        paths.append(path)
+    assert paths[0].read_bytes() == paths[1].read_bytes()
+
+
+BAD = [
+    (["--pattern", "9by6"], "--pattern"),
+    (["--pattern", "0x6"], "--pattern"),
+    (["--pattern", "1x1"], "--pattern"),
+    (["--square", "0"], "--square"),
+    (["--square", "-2"], "--square"),
+    (["--optimizer", "gwo"], "--optimizer"),
+    (["--metric", "max"], "--metric"),
+    (["--iterations", "0"], "--iterations"),
+    (["--bounds", "wide"], "--bounds"),
+]
+
+
+@pytest.mark.parametrize("extra, culprit", BAD)
+def test_bad_options_exit_2_with_one_line(left_dir, tmp_path, capsys, extra, culprit):
+    args = ["calibrate", left_dir, "--pattern", "9x6", "--square", "1", "--optimizer", "zhang",
+            "--output", tmp_path / "c.yaml", *extra]
+    code, out, err = run(args, capsys)
+    assert code == 2
+    assert culprit in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "c.yaml").exists()
+
+
+def test_bounds_file_wrong_length_and_inverted(left_dir, tmp_path, capsys):
+    for lb, ub, message in [([0] * 8, [1] * 8, "9 values"), ([1] * 9, [0] * 9, "lb >= ub")]:
+        bounds = tmp_path / "bounds.json"
+        bounds.write_text(json.dumps({"lb": lb, "ub": ub}))
+        code, _, err = run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1", "--bounds", bounds,
+                            "--iterations", "5", "--output", tmp_path / "c.yaml", "-q"], capsys)
+        assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+        assert not (tmp_path / "c.yaml").exists()
+
+
+def test_output_in_missing_folder(left_dir, tmp_path, capsys):
+    code, _, err = run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1", "--optimizer", "zhang",
+                        "--output", tmp_path / "nope" / "c.yaml"], capsys)
+    assert code == 2 and "nope" in err and len(err.strip().splitlines()) == 1
+
+
+def test_folder_with_no_images(tmp_path, capsys):
+    code, _, err = run(["calibrate", tmp_path, "--pattern", "9x6", "--square", "1",
+                        "--output", tmp_path / "c.yaml"], capsys)
+    assert code == 2 and str(tmp_path) in err and "no images" in err
+
+
+def test_no_board_found(tmp_path, capsys):
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"grey{i}.png"), np.full((60, 80), 128, np.uint8))
+    code, _, err = run(["calibrate", tmp_path, "--pattern", "9x6", "--square", "1", "-q",
+                        "--output", tmp_path / "c.yaml"], capsys)
+    assert code == 2 and "no 9x6 chessboard found" in err.strip().splitlines()[-1]
+    assert not (tmp_path / "c.yaml").exists()
+
+
+def test_fewer_than_three_usable_views(left_dir, tmp_path, capsys):
+    for p in sorted(left_dir.glob("*.jpg"))[:2]:
+        shutil.copy(p, tmp_path / p.name)
+    code, _, err = run(["calibrate", tmp_path, "--pattern", "9x6", "--square", "1", "-q",
+                        "--output", tmp_path / "c.yaml"], capsys)
+    assert code == 2 and "at least 3" in err
+    assert not (tmp_path / "c.yaml").exists()
+
+
+def test_corrupt_image_warns_and_uses_the_rest(left_dir, tmp_path, capsys):
+    for p in sorted(left_dir.glob("*.jpg"))[:5]:
+        shutil.copy(p, tmp_path / p.name)
+    (tmp_path / "zz_corrupt.png").write_bytes(b"\x89PNG\r\n\x1a\n truncated")
+    code, out, err = run(["calibrate", tmp_path, "--pattern", "9x6", "--square", "1", "--optimizer", "zhang",
+                          "--output", tmp_path / "c.yaml"], capsys)
+    assert code == 0 and "zz_corrupt.png" in err and "unreadable" in err
+    assert "5/6 images used" in out
+
+
+def test_console_script_exit_status_without_traceback(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "uwcalib.cli", "calibrate", str(tmp_path), "--pattern", "9by6", "--square", "1"],
+        capture_output=True, text=True,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("uwcalib: error: --pattern") and "Traceback" not in proc.stderr
