@@ -19,6 +19,7 @@ test: $(STAMP)
 
 demo: $(STAMP)
 	@if [ -d "$(DEMO_SET)" ]; then \
+	  mkdir -p results/demo && \
 	  $(VENV)/bin/uwcalib calibrate "$(DEMO_SET)" --pattern 9x6 --square 1 --optimizer orsma \
 	    --iterations 500 --seed 0 --output results/demo/calib.yaml --json results/demo/calib.json; \
 	else \
@@ -27,9 +28,12 @@ demo: $(STAMP)
 	  exit 2; \
 	fi
 
+# mealpy/opfunu are GPL peers, benchmark-only; --no-deps keeps numpy>=2 for OpenCV
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[test,bench]'
+	$(PY) -m pip install --quiet --no-deps 'mealpy==3.0.3' 'opfunu==1.0.4'
 	$(PY) benchmarks/bench_speed.py
+	$(PY) benchmarks/bench_functions.py
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

@@ -82,6 +82,7 @@ class Run:
         self.iterations = iterations
         self.seed = seed
         self.rng = np.random.default_rng(seed)
+        self._width = ub - lb
         self.x0 = None if x0 is None else np.clip(np.asarray(x0, dtype=float).ravel(), lb, ub)
         self.nfev = 0
         self.best_x = np.full(self.dim, np.nan)
@@ -96,9 +97,11 @@ class Run:
         fitness = np.asarray(self._f(X), dtype=float).reshape(-1)
         if fitness.shape != (X.shape[0],):
             raise ValueError(f"objective returned shape {fitness.shape} for {X.shape[0]} candidates")
-        fitness = np.where(np.isfinite(fitness), fitness, np.inf)
         self.nfev += X.shape[0]
-        i = int(np.argmin(fitness))
+        i = int(fitness.argmin())
+        if not np.isfinite(fitness[i]):  # NaN is what argmin finds first; inf is harmless
+            fitness = np.where(np.isfinite(fitness), fitness, np.inf)
+            i = int(fitness.argmin())
         if fitness[i] < self.best_f:
             self.best_f = float(fitness[i])
             self.best_x = X[i].copy()
@@ -106,7 +109,7 @@ class Run:
 
     def uniform(self, n: int) -> np.ndarray:
         """(n, D) points drawn uniformly in the box."""
-        return self.lb + self.rng.random((n, self.dim)) * (self.ub - self.lb)
+        return self.lb + self.rng.random((n, self.dim)) * self._width
 
     def initial_population(self) -> np.ndarray:
         """(N, D) uniform in the box; the start ``x0``, when given, replaces row 0."""
@@ -116,7 +119,7 @@ class Run:
         return X
 
     def clip(self, X: np.ndarray) -> np.ndarray:
-        return np.clip(X, self.lb, self.ub)
+        return np.minimum(np.maximum(X, self.lb), self.ub)
 
 
 class Optimizer(ABC):

@@ -100,16 +100,16 @@ def opposition_step(run: Run, X: np.ndarray, fitness: np.ndarray, obl_k: str = "
     """
     rng = run.rng
     N, D = X.shape
-    low, high = X.min(axis=0), X.max(axis=0)  # A_j, B_j
+    low, high = X.min(axis=0), X.max(axis=0)  # A_j, B_j: the population's current extent
     k = rng.random((N, 1)) if obl_k == "individual" else rng.random((N, D))
     opposite = k * (low + high) - X
     outside = (opposite < run.lb) | (opposite > run.ub)
-    opposite = np.where(outside, run.uniform(N), opposite)
+    if outside.any():  # re-drawn uniformly in the static box
+        opposite = np.where(outside, run.uniform(N), opposite)
     opposite_fitness = run.evaluate(opposite)
-    pool = np.concatenate([X, opposite])
-    pool_fitness = np.concatenate([fitness, opposite_fitness])
+    pool_fitness = np.concatenate((fitness, opposite_fitness))
     keep = np.argsort(pool_fitness, kind="stable")[:N]
-    return pool[keep], pool_fitness[keep]
+    return np.concatenate((X, opposite))[keep], pool_fitness[keep]
 
 
 class SMAWithONP(ORSMA):

@@ -27,8 +27,9 @@ Decisions (``docs/algorithms.md``):
   (vectorised). ``SMA.m`` updates rows in place, so a later row may read an earlier row's new
   position; that sequential form is available as ``update="sequential"`` (a Python loop over
   individuals, for checking only).
-- The degenerate population (``bF == wF``, or infinite fitness) would give ``0/0`` → NaN in the
-  weights; there the log term is taken as 0 (``W = 1``).
+- The degenerate population: ``bF == wF`` gives a log term of 0 (``W = 1``) thanks to ``eps``; a
+  population with infinite fitness (a candidate that overflows) would give ``inf/inf`` → NaN,
+  so infinite members get a log term of 0 and the finite ones are weighed among themselves.
 - The restart draws each coordinate independently, uniformly in the box.
 
 Known property: ``vc · x`` shrinks coordinates toward 0, so SMA is biased toward the origin of the
@@ -37,6 +38,8 @@ space it runs in (see :mod:`uwcalib.search_space`).
 
 from __future__ import annotations
 
+import functools
+import math
 from typing import Iterator
 
 import numpy as np
@@ -75,41 +78,42 @@ class SMA(Optimizer):
             X, fitness = self._after_scoring(run, X, fitness, t)
             order = np.argsort(fitness, kind="stable")
             bF, wF = fitness[order[0]], fitness[order[-1]]
-            W = sma_weights(fitness, order, bF, wF, rng.random((N, D)))
+            # this iteration's random numbers, in one fixed order:
+            # the weights' r, vb, vc, the branch r (each (N, D)); A, B; the restart draw (N,)
+            u = rng.random((4, N, D))
+            A, B = rng.integers(0, N, (2, N, D))  # with replacement, per individual and dimension
+            restart = rng.random(N) < self.z
+            W = sma_weights(fitness, order, bF, wF, u[0])
             if bF < best_f:
                 best_f, best_x = float(bF), X[order[0]].copy()
             best_f, best_x = self._after_best(run, best_f, best_x, t)
-            a = np.arctanh(1.0 - t / run.iterations)
+            a = math.atanh(1.0 - t / run.iterations)
             b = 1.0 - t / run.iterations
-            X = self._move(run, X, fitness, W, best_x, best_f, a, b)
+            X = self._move(run, X, fitness, W, best_x, best_f, a, b, u[1:], A, B, restart)
             yield
 
     def _after_best(self, run: Run, best_f: float, best_x: np.ndarray, t: int):
         return best_f, best_x
 
-    def _move(self, run: Run, X, fitness, W, best_x, best_f, a, b) -> np.ndarray:
-        """Eq. 6; the random draws are made in one fixed order for both update modes."""
-        rng = run.rng
+    def _move(self, run: Run, X, fitness, W, best_x, best_f, a, b, u, A, B, restart) -> np.ndarray:
+        """Eq. 6. u: (3, N, D) uniforms for vb, vc and the branch; A, B (N, D) indices; restart (N,)."""
         N, D = X.shape
-        restart = rng.random(N) < self.z
-        p = np.tanh(np.abs(fitness - best_f))  # (N,)
-        vb = rng.uniform(-a, a, (N, D))
-        vc = rng.uniform(-b, b, (N, D))
-        r = rng.random((N, D))
-        A = rng.integers(0, N, (N, D))
-        B = rng.integers(0, N, (N, D))
-        fresh = run.uniform(N)
+        p = np.tanh(np.abs(fitness - best_f))[:, None]  # (N, 1)
+        vb = (2.0 * a) * u[0] - a  # U(-a, a)
+        vc = (2.0 * b) * u[1] - b  # U(-b, b)
+        r = u[2]
+        n_fresh = int(np.count_nonzero(restart))
+        fresh = run.uniform(n_fresh) if n_fresh else None
         cols = np.arange(D)
         if self.update == "synchronous":
-            explore = best_x + vb * (W * X[A, cols] - X[B, cols])
-            new = np.where(r < p[:, None], explore, vc * X)
-            new[restart] = fresh[restart]
+            new = np.where(r < p, best_x + vb * (W * X[A, cols] - X[B, cols]), vc * X)
+            if n_fresh:
+                new[restart] = fresh
             return new
         new = X.copy()
-        for i in range(N):
-            if restart[i]:
-                new[i] = fresh[i]
-                continue
+        for i, k in zip(np.flatnonzero(restart), range(n_fresh)):
+            new[i] = fresh[k]
+        for i in np.flatnonzero(~restart):
             explore = best_x + vb[i] * (W[i] * new[A[i], cols] - new[B[i], cols])
             new[i] = np.where(r[i] < p[i], explore, vc[i] * new[i])
         return new
@@ -118,11 +122,23 @@ class SMA(Optimizer):
 def sma_weights(fitness: np.ndarray, order: np.ndarray, bF: float, wF: float, r: np.ndarray) -> np.ndarray:
     """SMA's weights W (N, D) (Eq. 2 of Du et al.; ``SMA.m``), with the NaN of a degenerate
     population guarded (log term 0). fitness (N,), order: argsort of fitness, r (N, D) ~ U(0, 1)."""
-    S = bF - wF - _EPS
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        ratio = (bF - fitness) / S
-    ratio = np.where(np.isfinite(ratio) & (ratio >= 0), ratio, 0.0)
-    log_term = np.log10(ratio + 1.0)[:, None]  # (N, 1)
-    sign = np.full(fitness.shape[0], -1.0)
-    sign[order[: fitness.shape[0] // 2]] = 1.0
-    return 1.0 + sign[:, None] * r * log_term
+    if np.isfinite(wF):
+        ratio = (bF - fitness) / (bF - wF - _EPS)  # in [0, 1): the denominator is ≤ −eps
+    else:  # infinite fitness in the population: finite members by their rank among the finite
+        finite = np.isfinite(fitness)
+        worst_finite = fitness[finite].max() if finite.any() else bF
+        with np.errstate(invalid="ignore"):
+            ratio = np.where(finite, (bF - fitness) / (bF - worst_finite - _EPS), 0.0)
+        ratio = np.where(np.isfinite(ratio), ratio, 0.0)
+    n = fitness.shape[0]
+    signed_log = np.empty(n)
+    signed_log[order] = np.log10(ratio[order] + 1.0) * _half_signs(n)  # + better half, − the rest
+    return 1.0 + r * signed_log[:, None]
+
+
+@functools.lru_cache(maxsize=64)
+def _half_signs(n: int) -> np.ndarray:
+    """(n,) +1 for ranks 1..⌊n/2⌋, −1 for the rest (read-only)."""
+    signs = np.where(np.arange(n) < n // 2, 1.0, -1.0)
+    signs.flags.writeable = False
+    return signs
