@@ -74,3 +74,20 @@ def test_unknown_metric_is_input_error():
     obs, rvecs, tvecs, _ = tiny_case()
     with pytest.raises(InputError, match="metric"):
         ReprojectionObjective(obs, rvecs, tvecs, "median")
+
+
+def test_scores_do_not_depend_on_the_number_of_threads(left_obs):
+    import numba
+
+    zhang = zhang_calibrate(left_obs)
+    thetas = zhang.theta * (1 + np.random.default_rng(4).normal(0, 1e-3, (31, 9)))
+    f = ReprojectionObjective(left_obs, zhang.rvecs, zhang.tvecs, "tutorial")
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = f(thetas)
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        many = f(thetas)
+    finally:
+        numba.set_num_threads(before)
+    np.testing.assert_array_equal(one, many)

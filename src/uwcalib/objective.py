@@ -16,7 +16,9 @@ Metrics (``metric=``), with ``e_ij = p_ij − p̂_ij`` in pixels and ``N`` corne
 
 The kernel is compiled with numba: one pass over the corners per candidate, candidates spread
 over the cores, no temporaries. Each candidate's figure is computed independently, so the result
-does not depend on the number of threads.
+does not depend on the number of threads. It uses fast-math reassociation (the sums may differ
+from the plain-numpy reference, :func:`report_metrics`, in the last bits — tested to 1e-12) but
+not the no-NaN/no-inf assumptions, so a diverging candidate scores ``inf``.
 """
 
 from __future__ import annotations
@@ -31,50 +33,49 @@ METRICS = ("sum", "mean", "rms", "tutorial")
 _METRIC_CODE = {name: i for i, name in enumerate(METRICS)}
 
 
-@numba.njit(parallel=True, cache=True, fastmath=False)
-def _score(thetas, xy, observed, view_of_point, n_views, points_per_view, metric):  # pragma: no cover - compiled
-    """thetas (P, 9), xy (M, 2) normalised, observed (M, 2) px, view_of_point (M,) → (P,)."""
+# Fast-math without the no-NaN / no-inf assumptions, so a diverging candidate still scores inf.
+_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+@numba.njit(inline="always", fastmath=_FASTMATH)
+def _squared_error(theta, x, y, u_obs, v_obs):  # pragma: no cover - compiled
+    """‖p̂ − p‖² of one corner: OpenCV's model (see :mod:`uwcalib.camera`) at normalised (x, y)."""
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (theta[4] + r2 * (theta[5] + r2 * theta[6]))
+    xy2 = 2.0 * x * y
+    du = theta[0] * (x * radial + theta[7] * xy2 + theta[8] * (r2 + 2.0 * x * x)) + theta[2] - u_obs
+    dv = theta[1] * (y * radial + theta[7] * (r2 + 2.0 * y * y) + theta[8] * xy2) + theta[3] - v_obs
+    return du * du + dv * dv
+
+
+@numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
+def _score(thetas, xy, observed, view_start, metric):  # pragma: no cover - compiled
+    """thetas (P, 9), xy (M, 2) normalised, observed (M, 2) px, view_start (V + 1,) → (P,)."""
     n_candidates = thetas.shape[0]
     n_points = xy.shape[0]
+    n_views = view_start.shape[0] - 1
     out = np.empty(n_candidates)
     for p in numba.prange(n_candidates):
-        fx, fy, u0, v0, k1, k2, k3, p1, p2 = (
-            thetas[p, 0], thetas[p, 1], thetas[p, 2], thetas[p, 3], thetas[p, 4],
-            thetas[p, 5], thetas[p, 6], thetas[p, 7], thetas[p, 8],
-        )
-        total_dist = 0.0
-        total_sq = 0.0
-        view_sq = np.zeros(n_views)
-        for m in range(n_points):
-            x = xy[m, 0]
-            y = xy[m, 1]
-            r2 = x * x + y * y
-            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            xy2 = 2.0 * x * y
-            xd = x * radial + p1 * xy2 + p2 * (r2 + 2.0 * x * x)
-            yd = y * radial + p1 * (r2 + 2.0 * y * y) + p2 * xy2
-            du = fx * xd + u0 - observed[m, 0]
-            dv = fy * yd + v0 - observed[m, 1]
-            sq = du * du + dv * dv
-            if metric == 0 or metric == 1:
-                total_dist += np.sqrt(sq)
-            elif metric == 2:
-                total_sq += sq
-            else:
-                view_sq[view_of_point[m]] += sq
-        if metric == 0:
-            out[p] = total_dist
-        elif metric == 1:
-            out[p] = total_dist / n_points
-        elif metric == 2:
-            out[p] = np.sqrt(total_sq / n_points)
-        else:
+        theta = thetas[p]
+        if metric == 3:  # tutorial
             acc = 0.0
             for v in range(n_views):
-                acc += np.sqrt(view_sq[v]) / points_per_view[v]
-            out[p] = acc / n_views
-        if not np.isfinite(out[p]):
-            out[p] = np.inf
+                sq = 0.0
+                for m in range(view_start[v], view_start[v + 1]):
+                    sq += _squared_error(theta, xy[m, 0], xy[m, 1], observed[m, 0], observed[m, 1])
+                acc += np.sqrt(sq) / (view_start[v + 1] - view_start[v])
+            value = acc / n_views
+        elif metric == 2:  # rms
+            sq = 0.0
+            for m in range(n_points):
+                sq += _squared_error(theta, xy[m, 0], xy[m, 1], observed[m, 0], observed[m, 1])
+            value = np.sqrt(sq / n_points)
+        else:  # sum, mean
+            dist = 0.0
+            for m in range(n_points):
+                dist += np.sqrt(_squared_error(theta, xy[m, 0], xy[m, 1], observed[m, 0], observed[m, 1]))
+            value = dist if metric == 0 else dist / n_points
+        out[p] = value if np.isfinite(value) else np.inf
     return out
 
 
@@ -111,6 +112,8 @@ class ReprojectionObjective:
         #: (M, 2) detected pixels
         self.observed = np.ascontiguousarray(np.concatenate(obs.image_points))
         self.points_per_view = np.array([len(p) for p in obs.image_points], dtype=np.int64)
+        #: (V + 1,) offset of each view's first corner in ``xy`` / ``observed``
+        self.view_start = np.concatenate([[0], np.cumsum(self.points_per_view)]).astype(np.int64)
         self.view_of_point = np.repeat(np.arange(obs.n_views, dtype=np.int64), self.points_per_view)
         self.n_views = obs.n_views
         self.n_points = int(self.points_per_view.sum())
@@ -127,10 +130,7 @@ class ReprojectionObjective:
         if batch.shape[1] != N_PARAMS:
             raise ValueError(f"candidates must have shape (P, {N_PARAMS}), got {batch.shape}")
         self.nfev += batch.shape[0]
-        out = _score(
-            batch, self.xy, self.observed, self.view_of_point, self.n_views,
-            self.points_per_view, _METRIC_CODE[check_metric(metric)],
-        )
+        out = _score(batch, self.xy, self.observed, self.view_start, _METRIC_CODE[check_metric(metric)])
         return float(out[0]) if single else out
 
     def residuals(self, theta: np.ndarray) -> np.ndarray:
