@@ -71,20 +71,19 @@ class ORSMA(SMA):
         return population + (population if self.obl else 0) + (1 if self.onp else 0)
 
     def _after_scoring(self, run: Run, X, fitness, t):
+        N, D = X.shape
+        k_size = N if self.obl_k == "individual" else N * D
+        # this iteration's ONP and OBL random numbers, one block in a fixed order:
+        # rand2, rand1 (D), the jumping draw, k (N or N·D), the re-draws of out-of-box opposites (N·D)
+        u = run.rng.random(D + 2 + k_size + N * D)
         if self.onp:
-            self._perturb_best(run)
-        if self.obl and (t == 1 or run.rng.random() < self.jumping_rate):
-            X, fitness = opposition_step(run, X, fitness, self.obl_k)
+            rand1 = u[1 : D + 1] if self.onp_rand == "vector" else np.full(D, u[1])
+            perturb_best(run, u[0], rand1)
+        if self.obl and (t == 1 or u[D + 1] < self.jumping_rate):
+            k = u[D + 2 : D + 2 + k_size].reshape(N, -1)
+            fresh = run.lb + u[D + 2 + k_size :].reshape(N, D) * (run.ub - run.lb)
+            X, fitness = opposition_step(run, X, fitness, k, fresh)
         return X, fitness
-
-    def _perturb_best(self, run: Run) -> None:
-        """Eq. 7–8 on the best point scored so far (greedy: ``run.evaluate`` keeps it if better)."""
-        rng = run.rng
-        rand2 = rng.random()
-        rand1 = rng.random(run.dim) if self.onp_rand == "vector" else np.full(run.dim, rng.random())
-        if rand2 < 0.5:
-            candidate = run.clip(run.best_x + 0.5 * rand1 * run.best_x)
-            run.evaluate(candidate[None, :])
 
     def _after_best(self, run: Run, best_f, best_x, t):
         # X* for the move is the best point ever scored, ONP's accepted perturbations included
@@ -93,22 +92,30 @@ class ORSMA(SMA):
         return best_f, best_x
 
 
-def opposition_step(run: Run, X: np.ndarray, fitness: np.ndarray, obl_k: str = "individual"):
+def perturb_best(run: Run, rand2: float, rand1: np.ndarray) -> None:
+    """ONP, Eq. 7–8, on the best point scored so far: if ``rand2 < 0.5``, score
+    ``X* + 0.5 · rand1 · X*`` (clipped to the box); ``run.evaluate`` keeps it only if better
+    (Eq. 8's greedy choice). rand1: (D,)."""
+    if rand2 < 0.5:
+        candidate = run.clip(run.best_x + 0.5 * rand1 * run.best_x)
+        run.evaluate(candidate[None, :])
+
+
+def opposition_step(run: Run, X: np.ndarray, fitness: np.ndarray, k: np.ndarray, fresh: np.ndarray):
     """Generalised opposition with dynamic bounds (Eq. 11) and best-N-of-2N selection.
 
-    X (N, D) scored population with ``fitness`` (N,) → the selected (N, D) and its fitness.
+    X (N, D) scored population with ``fitness`` (N,); k (N, 1) or (N, D) ~ U(0, 1); fresh (N, D)
+    uniform points of the box, used where an opposite falls outside it.
+    Returns the selected (N, D) population and its fitness, best first.
     """
-    rng = run.rng
-    N, D = X.shape
     low, high = X.min(axis=0), X.max(axis=0)  # A_j, B_j: the population's current extent
-    k = rng.random((N, 1)) if obl_k == "individual" else rng.random((N, D))
     opposite = k * (low + high) - X
     outside = (opposite < run.lb) | (opposite > run.ub)
     if outside.any():  # re-drawn uniformly in the static box
-        opposite = np.where(outside, run.uniform(N), opposite)
+        opposite = np.where(outside, fresh, opposite)
     opposite_fitness = run.evaluate(opposite)
     pool_fitness = np.concatenate((fitness, opposite_fitness))
-    keep = np.argsort(pool_fitness, kind="stable")[:N]
+    keep = np.argsort(pool_fitness, kind="stable")[: X.shape[0]]
     return np.concatenate((X, opposite))[keep], pool_fitness[keep]
 
 
