@@ -19,6 +19,8 @@ from .calibfile import check_output_path
 from .detection import DETECTORS, check_square, detect, parse_pattern
 from .errors import InputError
 from .objective import METRICS
+from .experiment.grid import BUDGETS
+from .optim import ALGORITHMS
 from .search_space import BOUNDS_PRESETS, COORDINATES
 
 
@@ -104,13 +106,80 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
         click.echo(f"wrote {json_path}")
 
 
+@cli.command()
+@click.argument("images", required=False, type=click.Path(path_type=Path))
+@click.option("--pattern", help="Inner corners COLSxROWS, e.g. 9x6 (with IMAGES).")
+@click.option("--square", type=float, help="Square side (with IMAGES).")
+@click.option("--runs", default=10, show_default=True, type=click.IntRange(min=1))
+@click.option("--iterations", multiple=True, type=click.IntRange(min=1), help="Budgets, e.g. --iterations 500 1000 (default).")
+@click.option("--optimizers", multiple=True, type=click.Choice(ALGORITHMS), help="Default: pso soa sma orsma.")
+@click.option("--population", default=30, show_default=True, type=click.IntRange(min=2))
+@click.option("--metric", default="mean", show_default=True, type=click.Choice(METRICS), help="Fitness and reported error.")
+@click.option("--bounds", default="paper", show_default=True, type=click.Choice(BOUNDS_PRESETS))
+@click.option("--budget", default="both", show_default=True, type=click.Choice(BUDGETS),
+              help="Equal iterations (the paper's), equal evaluations, or both.")
+@click.option("--coordinates", default="raw", show_default=True, type=click.Choice((*COORDINATES, "all")))
+@click.option("--start", default="random", show_default=True, type=click.Choice(("random", "zhang")),
+              help="Initial population: random in the box, or with Zhang's solution in it.")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Master seed of the grid.")
+@click.option("--jobs", type=click.IntRange(min=1), help="Local worker processes (default: the cores).")
+@click.option("--executor", default="local", show_default=True, type=click.Choice(("local", "dask")))
+@click.option("--scheduler", help="Dask scheduler address tcp://HOST:PORT (with --executor dask).")
+@click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
+@click.option("--out", default="results", show_default=True, type=click.Path(path_type=Path))
+@click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
+def reproduce(images, pattern, square, runs, iterations, optimizers, population, metric, bounds, budget,
+              coordinates, start, seed, jobs, executor, scheduler, detector, out, quiet) -> None:
+    """The paper's experiment: Zhang, then each optimiser per budget, repeated; tables, figures, claims."""
+    from .reproduce import reproduce as run_experiment
+    from .experiment.runner import stderr_progress
+
+    if images is not None and (pattern is None or square is None):
+        raise InputError("IMAGES needs --pattern and --square")
+    results = run_experiment(
+        images, pattern=parse_pattern(pattern) if pattern else None,
+        square=check_square(square, "--square") if square is not None else None,
+        out=out, optimizers=optimizers or ("pso", "soa", "sma", "orsma"), iterations=iterations or (500, 1000),
+        runs=runs, population=population, metric=metric, bounds=bounds, budget=budget, coordinates=coordinates,
+        start=start, seed=seed, jobs=jobs, executor=executor, scheduler=scheduler, detector=detector, quiet=quiet,
+        progress=stderr_progress(quiet), command="uwcalib " + " ".join(sys.argv[1:]),
+    )
+    click.echo(f"{len(results.rows)} runs; Zhang `{metric}` {results.zhang_errors[metric]:.6g} px, "
+               f"least-squares optimum {results.reference_errors[metric]:.6g} px")
+    click.echo(f"wrote {out}/: table1_zhang, table2/3_params, table4_reprojection (.md/.csv), stats.md, "
+               f"claims.md, fig3-6, results.csv, manifest.json")
+
+
 _NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
+_MULTI_VALUE = {"--iterations": str.isdigit, "--optimizers": lambda t: t in ALGORITHMS}
+
+
+def _expand_multi_value(argv: list[str]) -> list[str]:
+    """``reproduce --iterations 500 1000`` → ``--iterations 500 --iterations 1000`` (click options
+    take one value each); a following token that is not a value of the option ends the list."""
+    if not argv or argv[0] != "reproduce":
+        return argv
+    out, i = [], 0
+    while i < len(argv):
+        token = argv[i]
+        out.append(token)
+        i += 1
+        if token in _MULTI_VALUE and i < len(argv):
+            out.append(argv[i])  # the first value, checked by click
+            i += 1
+            while i < len(argv) and _MULTI_VALUE[token](argv[i]):
+                out += [token, argv[i]]
+                i += 1
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: runs the CLI and maps errors to exit statuses (2 bad input, 1 internal)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        cli.main(args=argv, prog_name="uwcalib", standalone_mode=False)
+        cli.main(args=_expand_multi_value(argv), prog_name="uwcalib", standalone_mode=False)
     except _NO_ARGS_IS_HELP as exc:  # `uwcalib` alone: the help, as a successful run
         click.echo(exc.ctx.get_help() if exc.ctx is not None else exc.format_message())
         return 0
@@ -130,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Exit as exc:
         return int(exc.exit_code)
     except KeyboardInterrupt:
-        click.echo("uwcalib: interrupted", err=True)
+        click.echo("uwcalib: interrupted (reproduce: finished runs are kept; re-run the same command to resume)", err=True)
         return 130
     except Exception as exc:  # an internal error: say so on one line, traceback on request
         if os.environ.get("UWCALIB_DEBUG"):

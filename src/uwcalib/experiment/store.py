@@ -1,0 +1,118 @@
+"""An experiment's results on disk: ``results.csv`` (one row per run), ``histories.jsonl`` (the
+per-iteration best fitness and cumulative evaluations of each run) and ``manifest.json``.
+
+Each finished run is appended — history first, then its CSV row, each line flushed and synced —
+so a run counts as done once its row is in ``results.csv``. A line cut short by an interruption is
+ignored on reading. When the grid is complete, both files are rewritten (atomically) in the grid's
+canonical order, so the final files do not depend on the order runs finished in.
+Floats are written with ``repr`` (round-trip exact), so anything recomputed from the CSV equals
+what the run computed.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from pathlib import Path
+
+from ..calibfile import atomic_write
+from ..camera import PARAM_NAMES
+from ..objective import METRICS
+
+COLUMNS = (
+    ["key", "optimizer", "arm", "budget", "run", "coordinates", "seed", "nit", "nfev", "stop_reason", "fitness"]
+    + [f"error_{m}" for m in METRICS]
+    + list(PARAM_NAMES)
+    + ["wall_time_s"]
+)
+_INT_COLUMNS = {"budget", "run", "seed", "nit", "nfev"}
+_STR_COLUMNS = {"key", "optimizer", "arm", "coordinates", "stop_reason"}
+
+
+def _line(row: dict) -> str:
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerow([_cell(row[c]) for c in COLUMNS])
+    return buffer.getvalue()
+
+
+def _cell(value) -> str:
+    return repr(float(value)) if isinstance(value, float) else str(value)
+
+
+def _parse(record: dict) -> dict:
+    out = {}
+    for c in COLUMNS:
+        v = record[c]
+        out[c] = v if c in _STR_COLUMNS else int(v) if c in _INT_COLUMNS else float(v)
+    return out
+
+
+class ResultStore:
+    """The files of one experiment folder."""
+
+    def __init__(self, results_csv: Path, histories_jsonl: Path):
+        self.results_csv = Path(results_csv)
+        self.histories_jsonl = Path(histories_jsonl)
+
+    def rows(self) -> dict[str, dict]:
+        """Completed runs by key (complete, well-formed lines only)."""
+        if not self.results_csv.is_file():
+            return {}
+        rows = {}
+        with self.results_csv.open(newline="") as fh:
+            reader = csv.DictReader(fh)
+            if reader.fieldnames != COLUMNS:
+                return {}
+            for record in reader:
+                try:
+                    row = _parse(record)
+                except (TypeError, ValueError, KeyError):
+                    continue  # a line cut short by an interruption
+                rows[row["key"]] = row
+        return rows
+
+    def histories(self) -> dict[str, dict]:
+        if not self.histories_jsonl.is_file():
+            return {}
+        out = {}
+        for line in self.histories_jsonl.read_text().splitlines():
+            try:
+                record = json.loads(line)
+                out[record["key"]] = record
+            except (json.JSONDecodeError, KeyError, TypeError):
+                continue
+        return out
+
+    def append(self, row: dict, history: dict) -> None:
+        """Record one finished run (history, then the row that marks it done)."""
+        _append_line(self.histories_jsonl, json.dumps(history) + "\n")
+        if not self.results_csv.is_file() or self.results_csv.stat().st_size == 0:
+            header = io.StringIO()
+            csv.writer(header, lineterminator="\n").writerow(COLUMNS)
+            _append_line(self.results_csv, header.getvalue())
+        _append_line(self.results_csv, _line(row))
+
+    def finalise(self, order: list[str]) -> None:
+        """Rewrite both files with exactly the runs of ``order``, in that order."""
+        rows, histories = self.rows(), self.histories()
+        header = io.StringIO()
+        csv.writer(header, lineterminator="\n").writerow(COLUMNS)
+        atomic_write(self.results_csv, header.getvalue() + "".join(_line(rows[k]) for k in order))
+        atomic_write(self.histories_jsonl, "".join(json.dumps(histories[k]) + "\n" for k in order))
+
+
+def _append_line(path: Path, text: str) -> None:
+    # a line cut short earlier (no newline at the end) would merge with this one: end it first
+    needs_newline = path.is_file() and path.stat().st_size > 0 and _last_byte(path) != b"\n"
+    with path.open("a") as fh:
+        fh.write(("\n" if needs_newline else "") + text)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _last_byte(path: Path) -> bytes:
+    with path.open("rb") as fh:
+        fh.seek(-1, os.SEEK_END)
+        return fh.read(1)

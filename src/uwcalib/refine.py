@@ -1,0 +1,70 @@
+"""Local least-squares solutions of the fixed-pose objective: the reference line of experiments.
+
+With every view's pose held fixed, the reprojection error is a smooth function of the 9
+intrinsics (away from zero residuals), minimised by a local solver started at Zhang's solution:
+
+- ``rms`` — Σ‖e‖²: Zhang's own solution is already the optimum (OpenCV's LM minimises it jointly
+  over intrinsics and poses, so the gradient in the intrinsics vanishes at fixed poses too); a
+  Levenberg–Marquardt pass (scipy ``least_squares``) confirms it;
+- ``sum`` / ``mean`` — Σ‖e_ij‖, by iteratively re-weighted least squares (IRLS): each step solves
+  Σ w_ij ‖e_ij‖² with ``w_ij = 1/‖e_ij‖`` from the previous step (a majorise–minimise scheme that
+  decreases Σ‖e‖ monotonically, Weiszfeld's idea);
+- ``tutorial`` — Σ_i √(S_i)/N_i with S_i the view's Σ‖e‖², by IRLS with per-view weights
+  ``1/(N_i √S_i)``.
+
+This is "the best achievable value" an optimiser's result is compared with; the figure is local
+(Zhang's basin), which on converged Zhang output is where every optimiser here ends.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .camera import distort_normalised
+from .objective import ReprojectionObjective
+
+_IRLS_STEPS = 60
+_TINY = 1e-12  # px: floor of a residual norm in the weights
+
+
+def fixed_pose_optimum(objective: ReprojectionObjective, theta0: np.ndarray, metric: str,
+                       lb: np.ndarray | None = None, ub: np.ndarray | None = None) -> np.ndarray:
+    """The local minimiser (9,) of ``metric`` with the poses of ``objective``, from ``theta0``.
+
+    lb, ub: optional box; the solution stays inside it. Never returns a point scoring worse
+    than ``theta0``.
+    """
+    theta0 = np.asarray(theta0, dtype=float)
+    x = theta0.copy() if lb is None else np.clip(theta0, lb, ub)
+    bounds = (-np.inf, np.inf) if lb is None else (np.asarray(lb, float), np.asarray(ub, float))
+    scale = np.maximum(np.abs(x), 1e-3)
+
+    def errors(theta):  # (M, 2) px
+        return distort_normalised(theta, objective.xy) - objective.observed
+
+    def weighted_solve(x, sqrt_w):  # min Σ w ‖e‖² from x; sqrt_w (M, 1)
+        return least_squares(lambda t: (errors(t) * sqrt_w).ravel(), x, bounds=bounds, x_scale=scale,
+                             method="trf", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200).x
+
+    score = lambda t: objective.evaluate(t[None], metric)[0]  # noqa: E731
+    if metric == "rms":
+        x = weighted_solve(x, np.ones((objective.n_points, 1)))
+    else:
+        previous = score(x)
+        for _ in range(_IRLS_STEPS):
+            sq = (errors(x) ** 2).sum(axis=1)
+            if metric in ("sum", "mean"):
+                w = 1.0 / np.maximum(np.sqrt(sq), _TINY)
+            else:  # tutorial: per-view weight 1 / (N_i √S_i)
+                per_view = np.bincount(objective.view_of_point, sq, objective.n_views)
+                w = (1.0 / (objective.points_per_view * np.maximum(np.sqrt(per_view), _TINY)))[objective.view_of_point]
+            candidate = weighted_solve(x, np.sqrt(w)[:, None])
+            value = score(candidate)
+            if not value < previous:
+                break
+            converged = previous - value <= 1e-15 * previous
+            x, previous = candidate, value
+            if converged:
+                break
+    return x if score(x) <= score(theta0 if lb is None else np.clip(theta0, lb, ub)) else theta0.copy()

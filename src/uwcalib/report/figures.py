@@ -1,0 +1,142 @@
+"""Figures 3–6 of the paper: convergence curves and per-run errors (matplotlib, Agg backend).
+
+Colours follow the paper: PSO yellow, SOA blue, SMA green, ORSMA red. Each function writes one
+PNG (whole or not at all) and returns the matplotlib figure.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .data import ExperimentResults
+from .paths import OutputPaths
+
+COLOURS = {
+    "pso": "#e6b400", "soa": "#1f77b4", "sma": "#2ca02c", "orsma": "#d62728",
+    "sma+onp": "#9467bd", "sma+obl": "#8c564b", "soa-code": "#17becf", "pso-ldw": "#bcbd22",
+}
+LABELS = {"pso": "PSO", "soa": "SOA", "sma": "SMA", "orsma": "ORSMA"}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120, format="png")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _wants_log(values) -> bool:
+    values = np.asarray([v for v in np.ravel(values) if np.isfinite(v)])
+    return values.size > 0 and values.min() > 0 and values.max() / values.min() > 20
+
+
+def _reference_lines(ax, results: ExperimentResults) -> None:
+    m = results.metric
+    ax.axhline(results.zhang_errors[m], color="black", lw=1, ls="--", label=f"Zhang ({results.zhang_errors[m]:.4g})")
+    ax.axhline(results.reference_errors[m], color="grey", lw=1, ls=":",
+               label=f"least-squares optimum ({results.reference_errors[m]:.4g})")
+
+
+def convergence_figure(results: ExperimentResults, coordinates: str, budget: int, path: Path):
+    """Best-so-far fitness against iterations and against evaluations: median run, IQR band."""
+    plt = _pyplot()
+    fig, (by_iter, by_eval) = plt.subplots(1, 2, figsize=(12, 4.6), sharey=True)
+    everything = []
+    for optimizer in results.config.optimizers:
+        rows = results.group(coordinates, results.primary_arm, budget, optimizer)
+        if not rows:
+            continue
+        h = np.array([results.histories[r["key"]]["history"] for r in rows])  # (runs, T)
+        n = np.array([results.histories[r["key"]]["history_nfev"] for r in rows])
+        q1, med, q3 = np.percentile(h, [25, 50, 75], axis=0)
+        it = np.arange(1, h.shape[1] + 1)
+        evals = np.median(n, axis=0)
+        colour = COLOURS.get(optimizer, None)
+        label = LABELS.get(optimizer, optimizer)
+        for ax, x in ((by_iter, it), (by_eval, evals)):
+            ax.plot(x, med, color=colour, lw=1.6, label=label)
+            ax.fill_between(x, q1, q3, color=colour, alpha=0.2, lw=0)
+        everything.append(h)
+    for ax in (by_iter, by_eval):
+        _reference_lines(ax, results)
+        ax.grid(alpha=0.3)
+    if everything and _wants_log(np.concatenate([e.ravel() for e in everything])):
+        by_iter.set_yscale("log")
+    by_iter.set_xlabel("iteration")
+    by_eval.set_xlabel("function evaluations")
+    by_iter.set_ylabel(f"best-so-far fitness, `{results.metric}` (px)")
+    by_iter.legend(fontsize=8)
+    fig.suptitle(f"Convergence, {budget} iterations — median of {results.config.runs} runs, IQR shaded "
+                 f"({results.dataset}, {coordinates} coordinates)", fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+    return fig
+
+
+def runs_figure(results: ExperimentResults, coordinates: str, budget: int, path: Path):
+    """The final error of each run per optimiser (paper Figures 5–6), and a box plot."""
+    plt = _pyplot()
+    fig, (lines, boxes) = plt.subplots(1, 2, figsize=(12, 4.6), sharey=True,
+                                       gridspec_kw={"width_ratios": [3, 2]})
+    data, names = [], []
+    for optimizer in results.config.optimizers:
+        values = results.values(coordinates, results.primary_arm, budget, optimizer)
+        if values.size == 0:
+            continue
+        colour = COLOURS.get(optimizer, None)
+        lines.plot(np.arange(1, values.size + 1), values, marker="o", ms=4, color=colour,
+                   label=LABELS.get(optimizer, optimizer))
+        data.append(values)
+        names.append(LABELS.get(optimizer, optimizer))
+    _reference_lines(lines, results)
+    if data:
+        parts = boxes.boxplot(data, tick_labels=names, patch_artist=True)
+        for patch, optimizer in zip(parts["boxes"], [o for o in results.config.optimizers
+                                                      if results.values(coordinates, results.primary_arm, budget, o).size]):
+            patch.set_facecolor(COLOURS.get(optimizer, "white"))
+            patch.set_alpha(0.5)
+        boxes.axhline(results.zhang_errors[results.metric], color="black", lw=1, ls="--")
+        if _wants_log(np.concatenate(data)):
+            lines.set_yscale("log")
+    lines.set_xlabel("run")
+    lines.set_ylabel(f"final error, `{results.metric}` (px)")
+    lines.set_xticks(np.arange(1, results.config.runs + 1))
+    lines.legend(fontsize=8, loc="best")
+    for ax in (lines, boxes):
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"Reprojection error of each run, {budget} iterations ({results.dataset}, {coordinates} coordinates)",
+                 fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+    return fig
+
+
+def write_figures(results: ExperimentResults, paths: OutputPaths) -> list[Path]:
+    written = []
+    for coordinates, suffix in results.coordinate_suffixes.items():
+        for index, budget in enumerate(results.config.iterations):
+            p = paths.convergence_figure(index, budget, suffix)
+            convergence_figure(results, coordinates, budget, p)
+            q = paths.runs_figure(index, budget, suffix)
+            runs_figure(results, coordinates, budget, q)
+            written += [p, q]
+    return written

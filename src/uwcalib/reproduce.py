@@ -1,0 +1,191 @@
+"""``reproduce``: the paper's experiment (Du et al. 2022, Section 6) from one call.
+
+Zhang's calibration (Table 1), then every optimiser for each iteration budget, repeated; the
+tables, statistics, figures and the paper's claims checked, written to one folder. The grid is
+resumable: re-running with the same ``out`` skips the runs already in ``results.csv``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .calibfile import atomic_write
+from .detection import detect
+from .errors import InputError
+from .experiment.grid import ExperimentConfig, run_specs
+from .experiment.runner import CalibrationProblem, default_jobs, run_grid
+from .experiment.store import ResultStore
+from .objective import METRICS, ReprojectionObjective
+from .observations import Observations
+from .refine import fixed_pose_optimum
+from .report import ExperimentResults, OutputPaths
+from .report.claims import write_claims
+from .report.figures import write_figures
+from .report.stats import write_stats
+from .report.tables import write_params_tables, write_table1, write_table4
+from .search_space import COORDINATES, preset_bounds
+from .zhang import zhang_calibrate
+
+
+def corners_fingerprint(obs: Observations) -> str:
+    """sha256 of what the experiment depends on: image size, view names, board and image points."""
+    h = hashlib.sha256(f"{obs.image_size}".encode())
+    for name, obj, img in zip(obs.names, obs.object_points, obs.image_points):
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(obj, dtype=np.float64).tobytes())
+        h.update(np.ascontiguousarray(img, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def _versions() -> dict:
+    import cv2
+    import matplotlib
+    import numba
+    import scipy
+
+    return {"uwcalib": __version__, "python": platform.python_version(), "numpy": np.__version__,
+            "scipy": scipy.__version__, "opencv": cv2.__version__, "numba": numba.__version__,
+            "matplotlib": matplotlib.__version__}
+
+
+def _check_out(out: Path) -> Path:
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    if not out.exists():
+        if not out.parent.is_dir():
+            raise InputError(f"--out {out}: folder {out.parent} does not exist")
+        out.mkdir()
+    return out
+
+
+def reproduce(
+    images=None,
+    *,
+    pattern=None,
+    square=None,
+    obs: Observations | None = None,
+    out="results",
+    optimizers=("pso", "soa", "sma", "orsma"),
+    iterations=(500, 1000),
+    runs: int = 10,
+    population: int = 30,
+    metric: str = "mean",
+    bounds: str = "paper",
+    budget: str = "both",
+    coordinates="raw",
+    seed: int = 0,
+    start: str = "random",
+    jobs: int | None = None,
+    executor: str = "local",
+    scheduler=None,
+    detector: str = "auto",
+    quiet: bool = True,
+    progress=None,
+    command: str | None = None,
+    dataset_label: str | None = None,
+) -> ExperimentResults:
+    """Run (or resume) the experiment and write every output into ``out``.
+
+    images + pattern + square, or obs: the data. coordinates: ``"raw"`` (the paper's), ``"unit"``,
+    ``"centred"``, ``"all"`` or a sequence of them. budget: ``"iterations"`` (the paper's equal
+    iterations), ``"evaluations"`` (equal evaluations: ORSMA's (2N + 1)·T for everyone) or
+    ``"both"``. jobs: local worker processes (default: the cores). executor: ``"local"`` or
+    ``"dask"`` (``scheduler``: an address or a ``dask.distributed.Client``). start: ``"random"``
+    (the initial population drawn in the box, as the paper's SOA results imply) or ``"zhang"``
+    (Zhang's solution is one of the initial individuals).
+    """
+    if start not in ("random", "zhang"):
+        raise InputError(f"--start {start!r}: choose random or zhang")
+    coords = COORDINATES if coordinates == "all" else (coordinates,) if isinstance(coordinates, str) else tuple(coordinates)
+    config = ExperimentConfig(
+        optimizers=tuple(optimizers), iterations=tuple(int(t) for t in iterations), runs=int(runs),
+        population=int(population), metric=metric, bounds=bounds, budget=budget, coordinates=tuple(coords),
+        seed=int(seed), include_start=(start == "zhang"),
+    )
+    if executor not in ("local", "dask"):
+        raise InputError(f"--executor {executor!r}: choose local or dask")
+    if executor == "dask" and scheduler is None:
+        raise InputError("--executor dask needs --scheduler tcp://HOST:PORT")
+    jobs = default_jobs() if jobs is None else int(jobs)
+    if jobs < 1:
+        raise InputError(f"--jobs {jobs}: must be at least 1")
+    out = _check_out(out)
+    paths = OutputPaths(out)
+
+    if obs is None:
+        if images is None:
+            raise InputError("reproduce needs IMAGES_DIR with --pattern and --square "
+                             "(no embedded default data set yet)")
+        if pattern is None or square is None:
+            raise InputError("IMAGES_DIR needs --pattern and --square")
+        obs = detect(images, pattern, square, detector=detector, cache_dir=out / ".uwcalib-cache", quiet=quiet)
+        label = dataset_label or Path(images).name if isinstance(images, (str, os.PathLike)) else "images"
+    else:
+        label = dataset_label or "observations"
+    obs.require_views(3)
+
+    zhang = zhang_calibrate(obs)
+    lb, ub = preset_bounds(bounds, zhang.theta, obs.image_size)
+    reference_objective = ReprojectionObjective(obs, zhang.rvecs, zhang.tvecs, metric)
+    reference_theta = fixed_pose_optimum(reference_objective, zhang.theta, metric, lb, ub)
+    fingerprint = corners_fingerprint(obs)
+
+    manifest = {
+        "command": command or " ".join(sys.argv),
+        "config": config.as_dict(),
+        "dataset": {"label": label, "images": None if images is None else str(images), "n_views": obs.n_views,
+                    "n_points": obs.n_points, "image_size": list(obs.image_size), "views": list(obs.names),
+                    "corners_sha256": fingerprint,
+                    "detection": [r.as_dict() for r in obs.report]},
+        "seeds": {"master": config.seed, "per_run": "column `seed` of results.csv; "
+                  "uwcalib.experiment.grid.run_seed(master, optimizer, arm, budget, run)"},
+        "zhang": {"theta": zhang.theta.tolist(), "rms_opencv": zhang.rms},
+        "versions": _versions(),
+        "machine": {"platform": platform.platform(), "machine": platform.machine(), "cpus": os.cpu_count()},
+    }
+    if paths.manifest.is_file():
+        previous = json.loads(paths.manifest.read_text())
+        if previous.get("config") != manifest["config"] or previous.get("dataset", {}).get("corners_sha256") != fingerprint:
+            raise InputError(f"--out {out}: holds results of a different experiment (other settings or data); "
+                             "choose another --out or delete it")
+    manifest["status"] = "running"
+    atomic_write(paths.manifest, json.dumps(manifest, indent=2) + "\n")
+
+    problem = CalibrationProblem(obs, zhang.theta, zhang.rvecs, zhang.tvecs, lb, ub, metric, config.population,
+                                 include_start=config.include_start)
+    specs = run_specs(config)
+    store = ResultStore(paths.results_csv, paths.histories)
+    t0 = time.perf_counter()
+    rows = run_grid(config, problem, specs, store, jobs=jobs, executor=executor, scheduler=scheduler,
+                    progress=progress)
+    store.finalise([s.key for s in specs])
+
+    results = ExperimentResults(
+        config=config, rows=[rows[s.key] for s in specs], histories=store.histories(),
+        zhang_theta=zhang.theta, zhang_errors=reference_objective.metrics(zhang.theta),
+        reference_theta=reference_theta, reference_errors=reference_objective.metrics(reference_theta),
+        dataset=label,
+    )
+    write_table1(results, paths)
+    write_params_tables(results, paths)
+    write_table4(results, paths)
+    write_stats(results, paths)
+    write_claims(results, paths)
+    write_figures(results, paths)
+    manifest["status"] = "complete"
+    manifest["runs"] = len(specs)
+    manifest["grid_seconds_this_session"] = round(time.perf_counter() - t0, 3)
+    manifest["reference"] = {"metric": metric, "theta": reference_theta.tolist(),
+                             "errors": {m: results.reference_errors[m] for m in METRICS}}
+    atomic_write(paths.manifest, json.dumps(manifest, indent=2) + "\n")
+    return results
