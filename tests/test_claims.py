@@ -52,3 +52,11 @@ def test_claims_fail_when_the_numbers_say_otherwise():
     reductions = [v for c, v in verdicts.items() if "reduces the error relative to Zhang" in c]
     assert reductions and all(v == "does not hold" for v in reductions)
     assert verdicts["500 iterations: PSO, SMA and ORSMA each reduce the error below Zhang's"] == "does not hold"
+
+
+def test_percentage_verdicts():
+    from uwcalib.report.claims import _pct_verdict
+
+    assert _pct_verdict(46.13, 40.0) == "holds"          # within 9.2 pp
+    assert _pct_verdict(5.34, 0.043) == "direction only"  # right sign, a hundredth of the size
+    assert _pct_verdict(91.89, -185.5) == "does not hold"

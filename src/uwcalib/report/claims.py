@@ -10,7 +10,8 @@ PSO and SOA and ORSMA to SMA; and that ORSMA fluctuates least, followed by SMA.
 Ours come from the equal-iterations arm, the paper's protocol, using the *median* run of each cell
 (the paper's Table 4 gives one run per optimiser; Figures 5–6 ten). Verdicts:
 
-- a percentage claim **holds** when ours is within ±10 percentage points of the paper's figure;
+- a percentage claim **holds** when ours is within ±max(1, 20 % of the paper's figure) percentage
+  points of it (±9.2 pp for 46.13 %, ±1.07 pp for 5.34 pp);
   **direction only** when it has the paper's sign but not its size; **does not hold** otherwise;
 - a comparative claim **holds** or **does not hold** as the medians (or standard deviations)
   order; "superior" claims also report the Mann–Whitney p-value.
@@ -27,7 +28,9 @@ from .paths import OutputPaths
 from .stats import reduction
 from .tables import markdown_table
 
-TOLERANCE_PP = 10.0
+def tolerance_pp(paper: float) -> float:
+    """How far (percentage points) ours may be from the paper's figure for the claim to hold."""
+    return max(1.0, 0.2 * abs(paper))
 
 #: (budget, optimiser) → the paper's reduction relative to Zhang, %
 PAPER_REDUCTIONS = {
@@ -39,7 +42,7 @@ PAPER_IMPROVEMENTS = {(500, "pso"): 35.76, (500, "sma"): 5.34, (1000, "pso"): 32
 
 
 def _pct_verdict(paper: float, ours: float) -> str:
-    if abs(ours - paper) <= TOLERANCE_PP:
+    if abs(ours - paper) <= tolerance_pp(paper):
         return "holds"
     if np.sign(ours) == np.sign(paper) and ours != 0:
         return "direction only"
@@ -154,8 +157,8 @@ def write_claims(results: ExperimentResults, paths: OutputPaths) -> None:
           f"Du et al. 2022, Section 6 and Conclusions, against this experiment: fitness and error `{metric}`, "
           f"bounds `{cfg.bounds}`, population {cfg.population}, {cfg.runs} runs, equal-iterations arm, "
           f"median run per cell. Zhang's error here: {results.zhang_errors[metric]:.8g} px "
-          f"(the paper's: 0.10989962, metric not stated). A percentage claim holds within ±{TOLERANCE_PP:g} "
-          f"percentage points; \"direction only\": right sign, wrong size. The least-squares optimum of "
+          f"(the paper's: 0.10989962, metric not stated). A percentage claim holds within ±max(1, 20 % of "
+          f"the paper's figure) percentage points; \"direction only\": right sign, wrong size. The least-squares optimum of "
           f"the fitness is {reduction(results.zhang_errors[metric], results.reference_errors[metric]):.3f} % "
           f"below Zhang's: no optimiser can reduce the error by more on this objective near Zhang's "
           f"solution.\n"]

@@ -54,10 +54,22 @@ def _reference_lines(ax, results: ExperimentResults) -> None:
                label=f"least-squares optimum ({results.reference_errors[m]:.4g})")
 
 
+EXCESS_FLOOR = 1e-12  # relative excess plotted at least this (values at the optimum, to rounding)
+
+
+def _excess(values, results: ExperimentResults):
+    """Relative excess over the least-squares optimum of the fitness, floored for a log axis."""
+    reference = results.reference_errors[results.metric]
+    return np.maximum(np.asarray(values, dtype=float) / reference - 1.0, EXCESS_FLOOR)
+
+
 def convergence_figure(results: ExperimentResults, coordinates: str, budget: int, path: Path):
-    """Best-so-far fitness against iterations and against evaluations: median run, IQR band."""
+    """Best-so-far fitness against iterations and against evaluations (median run, IQR band), and
+    the median's relative excess over the least-squares optimum (log), where small differences show."""
     plt = _pyplot()
-    fig, (by_iter, by_eval) = plt.subplots(1, 2, figsize=(12, 4.6), sharey=True)
+    fig, (by_iter, by_eval, excess) = plt.subplots(1, 3, figsize=(16, 4.6),
+                                                   gridspec_kw={"width_ratios": [5, 5, 4]})
+    by_eval.sharey(by_iter)
     everything = []
     for optimizer in results.config.optimizers:
         rows = results.group(coordinates, results.primary_arm, budget, optimizer)
@@ -73,6 +85,7 @@ def convergence_figure(results: ExperimentResults, coordinates: str, budget: int
         for ax, x in ((by_iter, it), (by_eval, evals)):
             ax.plot(x, med, color=colour, lw=1.6, label=label)
             ax.fill_between(x, q1, q3, color=colour, alpha=0.2, lw=0)
+        excess.plot(it, _excess(med, results), color=colour, lw=1.6, label=label)
         everything.append(h)
     for ax in (by_iter, by_eval):
         _reference_lines(ax, results)
@@ -83,6 +96,13 @@ def convergence_figure(results: ExperimentResults, coordinates: str, budget: int
     by_eval.set_xlabel("function evaluations")
     by_iter.set_ylabel(f"best-so-far fitness, `{results.metric}` (px)")
     by_iter.legend(fontsize=8)
+    excess.set_yscale("log")
+    excess.set_xlabel("iteration")
+    excess.set_ylabel("median above the least-squares optimum (relative)")
+    excess.axhline(max(results.zhang_errors[results.metric] / results.reference_errors[results.metric] - 1,
+                       EXCESS_FLOOR), color="black", lw=1, ls="--", label="Zhang")
+    excess.legend(fontsize=8)
+    excess.grid(alpha=0.3)
     fig.suptitle(f"Convergence, {budget} iterations — median of {results.config.runs} runs, IQR shaded "
                  f"({results.dataset}, {coordinates} coordinates)", fontsize=10)
     fig.tight_layout()
@@ -94,8 +114,9 @@ def convergence_figure(results: ExperimentResults, coordinates: str, budget: int
 def runs_figure(results: ExperimentResults, coordinates: str, budget: int, path: Path):
     """The final error of each run per optimiser (paper Figures 5–6), and a box plot."""
     plt = _pyplot()
-    fig, (lines, boxes) = plt.subplots(1, 2, figsize=(12, 4.6), sharey=True,
-                                       gridspec_kw={"width_ratios": [3, 2]})
+    fig, (lines, boxes, excess) = plt.subplots(1, 3, figsize=(16, 4.6),
+                                               gridspec_kw={"width_ratios": [5, 3, 4]})
+    boxes.sharey(lines)
     data, names = [], []
     for optimizer in results.config.optimizers:
         values = results.values(coordinates, results.primary_arm, budget, optimizer)
@@ -104,6 +125,7 @@ def runs_figure(results: ExperimentResults, coordinates: str, budget: int, path:
         colour = COLOURS.get(optimizer, None)
         lines.plot(np.arange(1, values.size + 1), values, marker="o", ms=4, color=colour,
                    label=LABELS.get(optimizer, optimizer))
+        excess.plot(np.arange(1, values.size + 1), _excess(values, results), marker="o", ms=4, color=colour)
         data.append(values)
         names.append(LABELS.get(optimizer, optimizer))
     _reference_lines(lines, results)
@@ -120,7 +142,14 @@ def runs_figure(results: ExperimentResults, coordinates: str, budget: int, path:
     lines.set_ylabel(f"final error, `{results.metric}` (px)")
     lines.set_xticks(np.arange(1, results.config.runs + 1))
     lines.legend(fontsize=8, loc="best")
-    for ax in (lines, boxes):
+    excess.set_yscale("log")
+    excess.set_xlabel("run")
+    excess.set_xticks(np.arange(1, results.config.runs + 1))
+    excess.set_ylabel("above the least-squares optimum (relative)")
+    excess.axhline(max(results.zhang_errors[results.metric] / results.reference_errors[results.metric] - 1,
+                       EXCESS_FLOOR), color="black", lw=1, ls="--", label="Zhang")
+    excess.legend(fontsize=8)
+    for ax in (lines, boxes, excess):
         ax.grid(alpha=0.3)
     fig.suptitle(f"Reprojection error of each run, {budget} iterations ({results.dataset}, {coordinates} coordinates)",
                  fontsize=10)
