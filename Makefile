@@ -3,8 +3,6 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.uwcalib-installed.stamp
-DATA ?= $(or $(UWCALIB_DATA),../shared/data)
-DEMO_SET := $(DATA)/opencv-samples-chessboard-9x6/left
 
 .PHONY: demo test bench clean
 
@@ -17,16 +15,10 @@ $(STAMP): pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest -n 2 -q
 
+# the embedded synthetic underwater set (rendered once into the user cache), every optimiser,
+# errors against ground truth
 demo: $(STAMP)
-	@if [ -d "$(DEMO_SET)" ]; then \
-	  mkdir -p results/demo && \
-	  $(VENV)/bin/uwcalib calibrate "$(DEMO_SET)" --pattern 9x6 --square 1 --optimizer orsma \
-	    --iterations 500 --seed 0 --output results/demo/calib.yaml --json results/demo/calib.json; \
-	else \
-	  echo "make demo: no demo images at $(DEMO_SET); set UWCALIB_DATA to the folder holding" \
-	       "opencv-samples-chessboard-9x6, or run: $(VENV)/bin/uwcalib calibrate IMAGES_DIR --pattern COLSxROWS --square SIZE" >&2; \
-	  exit 2; \
-	fi
+	$(VENV)/bin/uwcalib demo
 
 # mealpy/opfunu are GPL peers, benchmark-only; --no-deps keeps numpy>=2 for OpenCV
 bench: $(STAMP)

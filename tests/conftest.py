@@ -12,6 +12,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = Path(os.environ.get("UWCALIB_DATA", REPO.parent / "shared" / "data"))
+# the embedded default data set is rendered once per checkout for the tests (shared by workers)
+os.environ.setdefault("UWCALIB_CACHE", str(REPO / ".pytest_cache" / "uwcalib-cache"))
 
 LEFT = "opencv-samples-chessboard-9x6/left"
 UNDERWATER = "sixer51-underwater-dome-8x6/underwater"

@@ -87,6 +87,9 @@ def result_record(result) -> dict:
     if result.bounds is not None:
         record["lower_bounds"] = np.asarray(result.bounds[0]).tolist()
         record["upper_bounds"] = np.asarray(result.bounds[1]).tolist()
+    if result.ground_truth is not None:
+        for key, value in result.ground_truth.items():
+            record[f"ground_truth_{key}"] = float("nan") if value is None else float(value)
     record["view_names"] = list(result.view_names)
     record["per_view_rms"] = np.asarray(result.per_view_rms).tolist()
     record["detection"] = [r.as_dict() for r in result.detection]

@@ -67,6 +67,8 @@ class CalibrationResult:
     zhang_metrics: dict[str, float]
     view_names: list[str] = field(default_factory=list)
     detection: list = field(default_factory=list)
+    #: errors against ground truth (synthetic data sets: :mod:`uwcalib.scoring`), else None
+    ground_truth: dict | None = None
 
     def save(self, path) -> None:
         """Write the calibration: OpenCV FileStorage YAML, or JSON for a ``.json`` path."""
@@ -83,6 +85,11 @@ class CalibrationResult:
         if self.optimizer != "zhang":
             lines.append("  zhang px: " + "  ".join(f"{m}={self.zhang_metrics[m]:.6g}" for m in METRICS))
             lines.append(f"  evaluations {self.nfev}, iterations {self.nit} (stopped: {self.stop_reason})")
+        if self.ground_truth is not None:
+            from .scoring import GROUND_TRUTH_LABELS
+
+            lines.append("  ground truth: " + "  ".join(
+                f"{GROUND_TRUTH_LABELS[k]}={'n/a' if v is None else f'{v:.4g}'}" for k, v in self.ground_truth.items()))
         return "\n".join(lines)
 
 
@@ -103,6 +110,7 @@ def calibrate(
     include_start: bool = True,
     optimizer_options: dict | None = None,
     callback: Callable | None = None,
+    ground_truth=None,
 ) -> CalibrationResult:
     """Calibrate a camera from chessboard observations.
 
@@ -114,6 +122,8 @@ def calibrate(
     see :mod:`.search_space`). include_start: put Zhang's solution in the initial population, so
     the result is never worse than Zhang's under ``metric`` (the paper draws its population at
     random: ``False``). optimizer_options: hyper-parameters of the optimiser (its class docstring).
+    ground_truth: a :class:`uwcalib.scoring.GroundTruth` (synthetic data): the result is also
+    scored against it (``result.ground_truth``).
     """
     if obs is None:
         if object_points is None or image_points is None or image_size is None:
@@ -133,7 +143,7 @@ def calibrate(
     common = dict(
         rvecs=zhang.rvecs, tvecs=zhang.tvecs, image_size=obs.image_size, metric=metric,
         zhang=zhang, zhang_metrics=objective.metrics(zhang.theta),
-        view_names=list(obs.names), detection=list(obs.report),
+        view_names=list(obs.names), detection=list(obs.report), truth=ground_truth,
     )
     if optimizer == "zhang":
         return _result(objective, zhang.theta, optimizer="zhang", history=np.zeros(0), history_nfev=np.zeros(0, int),
@@ -165,10 +175,12 @@ def calibrate(
                    bounds_name=bounds_name, stop_reason=run.stop_reason, **common)
 
 
-def _result(objective: ReprojectionObjective, theta, *, per_view_rms=None, rms=None, **fields) -> CalibrationResult:
+def _result(objective: ReprojectionObjective, theta, *, per_view_rms=None, rms=None, truth=None,
+            **fields) -> CalibrationResult:
     camera_matrix, dist_coeffs = theta_to_opencv(theta)
     metrics = objective.metrics(theta)
     return CalibrationResult(
+        ground_truth=None if truth is None else truth.score(theta),
         theta=np.asarray(theta, dtype=float), camera_matrix=camera_matrix, dist_coeffs=dist_coeffs,
         rms=float(metrics["rms"] if rms is None else rms),
         per_view_rms=objective.per_view_rms(theta) if per_view_rms is None else np.asarray(per_view_rms),

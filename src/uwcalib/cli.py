@@ -21,6 +21,7 @@ from .errors import InputError
 from .objective import METRICS
 from .experiment.grid import BUDGETS
 from .optim import ALGORITHMS
+from .scoring import GroundTruth
 from .search_space import BOUNDS_PRESETS, COORDINATES
 
 
@@ -91,10 +92,11 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
     source = images[0] if len(images) == 1 else list(images)
     cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
     obs = detect(source, pattern, square, detector=detector, cache_dir=cache_dir, quiet=quiet)
+    truth = GroundTruth.of_folder(source if len(images) == 1 else None, pattern, square, detector, cache_dir)
     result = run_calibration(
         obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
         bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
-        include_start=not random_start, callback=_progress_callback(iterations, quiet),
+        include_start=not random_start, callback=_progress_callback(iterations, quiet), ground_truth=truth,
     )
     found = sum(r.status == "found" for r in obs.report)
     click.echo(f"{found}/{len(obs.report)} images used, {obs.n_points} corners")
@@ -148,6 +150,80 @@ def reproduce(images, pattern, square, runs, iterations, optimizers, population,
                f"least-squares optimum {results.reference_errors[metric]:.6g} px")
     click.echo(f"wrote {out}/: table1_zhang, table2/3_params, table4_reprojection (.md/.csv), stats.md, "
                f"claims.md, fig3-6, results.csv, manifest.json")
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(p) for p in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
+    if width < 64 or height < 64:
+        raise InputError(f"--size {text!r}: at least 64x64")
+    return width, height
+
+
+@cli.command()
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="Folder to write (created).")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+@click.option("--views", default=14, show_default=True, type=click.IntRange(min=3))
+@click.option("--holdout-views", default=6, show_default=True, type=click.IntRange(min=0),
+              help="Extra views in OUT/holdout/ for held-out scoring.")
+@click.option("--size", default="1280x720", show_default=True, help="WIDTHxHEIGHT.")
+@click.option("--pattern", default="9x6", show_default=True, help="Inner corners COLSxROWS.")
+@click.option("--square", default=30.0, show_default=True, type=float, help="Square side, mm.")
+@click.option("--camera", "camera_file", type=click.Path(path_type=Path), help="Calibration file (YAML/JSON) to use as the camera.")
+@click.option("--water", default="clear", show_default=True, type=click.Choice(("none", "clear", "coastal", "turbid")))
+@click.option("--port", default="none", show_default=True, type=click.Choice(("none", "flat")))
+@click.option("--port-distance", default=10.0, show_default=True, type=float, help="Lens to glass, mm.")
+@click.option("--glass-thickness", default=10.0, show_default=True, type=float, help="mm.")
+@click.option("--n-glass", default=1.49, show_default=True, type=float, help="Acrylic 1.49, glass 1.52.")
+@click.option("--n-water", default=1.34, show_default=True, type=float, help="Sea water 1.34, fresh 1.33.")
+@click.option("--quiet", "-q", is_flag=True)
+def synth(out, seed, views, holdout_views, size, pattern, square, camera_file, water, port, port_distance,
+          glass_thickness, n_glass, n_water, quiet) -> None:
+    """Render calibration images of a known camera, with ground_truth.json."""
+    from .calibfile import load
+    from .synth import FlatPort, SynthSpec, synthesize
+
+    image_size = _parse_size(size)
+    camera_matrix = dist = None
+    if camera_file is not None:
+        record = load(camera_file)
+        camera_matrix, dist = record["camera_matrix"], record["distortion_coefficients"]
+        if record.get("image_width") and record.get("image_height"):
+            image_size = (int(record["image_width"]), int(record["image_height"]))
+    flat = None
+    if port == "flat":
+        for name, value in (("--port-distance", port_distance), ("--glass-thickness", glass_thickness)):
+            if not value > 0:
+                raise InputError(f"{name} {value:g}: must be positive")
+        for name, value in (("--n-glass", n_glass), ("--n-water", n_water)):
+            if not value >= 1.0:
+                raise InputError(f"{name} {value:g}: a refractive index is at least 1")
+        flat = FlatPort(port_distance, glass_thickness, 1.0, n_glass, n_water)
+    spec = SynthSpec(seed=seed, views=views, holdout_views=holdout_views, image_size=image_size,
+                     pattern=parse_pattern(pattern), square=check_square(square, "--square"), water=water, port=flat,
+                     camera_matrix=camera_matrix, dist_coeffs=dist)
+    synthesize(out, spec, quiet=quiet)
+    click.echo(f"wrote {views} views, {holdout_views} held-out views and ground_truth.json to {out}")
+
+
+@cli.command()
+@click.option("--iterations", default=500, show_default=True, type=click.IntRange(min=1))
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+@click.option("--quiet", "-q", is_flag=True)
+def demo(iterations, seed, quiet) -> None:
+    """Calibrate the embedded synthetic data set with every optimiser; compare with ground truth."""
+    from .compare import compare, format_table
+    from .synth import default_dataset
+
+    folder = default_dataset(quiet=quiet)
+    truth = GroundTruth.of_folder(folder, (9, 6), 30.0, cache_dir=folder / ".uwcalib-cache")
+    obs = detect(folder, (9, 6), 30.0, cache_dir=folder / ".uwcalib-cache", quiet=True)
+    found = sum(r.status == "found" for r in obs.report)
+    click.echo(f"default synthetic set {folder}: {found}/{len(obs.report)} views, {obs.n_points} corners; "
+               f"{iterations} iterations, seed {seed}, fitness mean, centred coordinates, tight box")
+    click.echo(format_table(compare(obs, iterations=iterations, seed=seed, ground_truth=truth)))
 
 
 _NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())

@@ -32,6 +32,7 @@ from .report.claims import write_claims
 from .report.figures import write_figures
 from .report.stats import write_stats
 from .report.tables import write_params_tables, write_table1, write_table4
+from .scoring import GroundTruth
 from .search_space import COORDINATES, preset_bounds
 from .zhang import zhang_calibrate
 
@@ -122,13 +123,17 @@ def reproduce(
     out = _check_out(out)
     paths = OutputPaths(out)
 
+    truth = None
     if obs is None:
-        if images is None:
-            raise InputError("reproduce needs IMAGES_DIR with --pattern and --square "
-                             "(no embedded default data set yet)")
+        if images is None:  # the embedded default: rendered once, cached
+            from .synth import default_dataset
+
+            images, pattern, square = default_dataset(quiet=quiet), (9, 6), 30.0
+            dataset_label = dataset_label or "default synthetic set"
         if pattern is None or square is None:
             raise InputError("IMAGES_DIR needs --pattern and --square")
         obs = detect(images, pattern, square, detector=detector, cache_dir=out / ".uwcalib-cache", quiet=quiet)
+        truth = GroundTruth.of_folder(images, pattern, square, detector, out / ".uwcalib-cache")
         label = dataset_label or Path(images).name if isinstance(images, (str, os.PathLike)) else "images"
     else:
         label = dataset_label or "observations"
@@ -176,6 +181,9 @@ def reproduce(
         reference_theta=reference_theta, reference_errors=reference_objective.metrics(reference_theta),
         dataset=label,
     )
+    if truth is not None:
+        results.truth = {row["key"]: truth.score(results.theta(row)) for row in results.rows}
+        results.truth_zhang = truth.score(zhang.theta)
     write_table1(results, paths)
     write_params_tables(results, paths)
     write_table4(results, paths)

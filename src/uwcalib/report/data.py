@@ -26,6 +26,9 @@ class ExperimentResults:
     reference_theta: np.ndarray
     reference_errors: dict[str, float]
     dataset: str
+    #: ground-truth errors (:mod:`uwcalib.scoring`) by run key, and Zhang's; None without truth
+    truth: dict[str, dict] | None = None
+    truth_zhang: dict | None = None
 
     @property
     def metric(self) -> str:

@@ -159,6 +159,41 @@ def runs_figure(results: ExperimentResults, coordinates: str, budget: int, path:
     return fig
 
 
+def truth_figure(results: ExperimentResults, coordinates: str, path: Path):
+    """Ground-truth errors per optimiser and budget: projection difference and held-out rms."""
+    from ..scoring import GROUND_TRUTH_LABELS
+
+    plt = _pyplot()
+    fields = [f for f in ("projection_diff_px", "holdout_rms_px", "fx_error_pct")
+              if results.truth_zhang.get(f) is not None]
+    fig, axes = plt.subplots(1, len(fields), figsize=(5.5 * len(fields), 4.6), squeeze=False)
+    for ax, field in zip(axes[0], fields):
+        data, labels, colours = [], [], []
+        for budget in results.config.iterations:
+            for optimizer in results.config.optimizers:
+                rows = results.group(coordinates, results.primary_arm, budget, optimizer)
+                if rows:
+                    data.append([results.truth[r["key"]][field] for r in rows])
+                    labels.append(f"{LABELS.get(optimizer, optimizer)}\n{budget}")
+                    colours.append(COLOURS.get(optimizer, "white"))
+        parts = ax.boxplot(data, tick_labels=labels, patch_artist=True)
+        for patch, colour in zip(parts["boxes"], colours):
+            patch.set_facecolor(colour)
+            patch.set_alpha(0.5)
+        ax.axhline(results.truth_zhang[field], color="black", lw=1, ls="--", label="Zhang")
+        if _wants_log(np.concatenate([np.asarray(d, float) for d in data])):
+            ax.set_yscale("log")
+        ax.set_title(GROUND_TRUTH_LABELS[field], fontsize=10)
+        ax.tick_params(axis="x", labelsize=7)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Against ground truth ({results.dataset}, {coordinates} coordinates)", fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+    return fig
+
+
 def write_figures(results: ExperimentResults, paths: OutputPaths) -> list[Path]:
     written = []
     for coordinates, suffix in results.coordinate_suffixes.items():
@@ -168,4 +203,8 @@ def write_figures(results: ExperimentResults, paths: OutputPaths) -> list[Path]:
             q = paths.runs_figure(index, budget, suffix)
             runs_figure(results, coordinates, budget, q)
             written += [p, q]
+        if results.truth is not None:
+            r = paths.truth_figure(suffix)
+            truth_figure(results, coordinates, r)
+            written.append(r)
     return written

@@ -52,6 +52,9 @@ class OutputPaths:
         number = 3 if index == 0 else 4
         return self.out / f"fig{number}_convergence_{budget}{suffix}.png"
 
+    def truth_figure(self, suffix: str = "") -> Path:
+        return self.out / f"fig7_ground_truth{suffix}.png"
+
     def runs_figure(self, index: int, budget: int, suffix: str = "") -> Path:
         number = 5 if index == 0 else 6
         return self.out / f"fig{number}_runs_{budget}{suffix}.png"

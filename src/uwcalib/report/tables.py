@@ -101,11 +101,33 @@ def table4_rows(results: ExperimentResults) -> list[list]:
     return out
 
 
+def truth_rows(results: ExperimentResults) -> list[list]:
+    """Like :func:`table4_rows`, for the ground-truth errors (``metric`` = the error's name)."""
+    from ..scoring import GROUND_TRUTH_FIELDS
+
+    out = []
+    if results.truth is None:
+        return out
+    for coordinates in results.config.coordinates:
+        for arm in results.config.arms:
+            for budget in results.config.iterations:
+                for optimizer in results.config.optimizers:
+                    rows = results.group(coordinates, arm, budget, optimizer)
+                    for field in GROUND_TRUTH_FIELDS:
+                        values = [results.truth[r["key"]][field] for r in rows]
+                        if not rows or any(v is None for v in values):
+                            continue
+                        s = summary_statistics(values)
+                        out.append([coordinates, arm, budget, optimizer, field, *(s[k] for k in STATISTICS), len(rows)])
+    return out
+
+
 def write_table4(results: ExperimentResults, paths: OutputPaths) -> None:
     """Reprojection error per optimiser × budget: best, median, mean, std, worst (Table 4)."""
     rows = table4_rows(results)
+    truth = truth_rows(results)
     header = ["coordinates", "arm", "budget", "optimizer", "metric", *STATISTICS, "runs"]
-    atomic_write(paths.table4("csv"), csv_text(header, rows))
+    atomic_write(paths.table4("csv"), csv_text(header, rows + truth))
     md = [f"# Table 4 — reprojection error ({results.dataset})\n\n",
           f"Over {results.config.runs} runs per cell; std is the sample standard deviation. Arm `iterations`: "
           f"the budget is the iteration count (the paper's protocol); arm `evaluations`: every optimiser gets "
@@ -119,4 +141,14 @@ def write_table4(results: ExperimentResults, paths: OutputPaths) -> None:
         md.append(f"\n## metric `{metric}`{label}, px\n\n")
         table = [[r[0], r[1], r[2], r[3], *r[5:10]] for r in rows if r[4] == metric]
         md.append(markdown_table(["coordinates", "arm", "budget", "optimizer", *STATISTICS], table))
+    if truth:
+        from ..scoring import GROUND_TRUTH_FIELDS, GROUND_TRUTH_LABELS
+
+        md.append("\n## against ground truth (synthetic data; uwcalib.scoring)\n\nZhang: " + ", ".join(
+            f"{GROUND_TRUTH_LABELS[k]} {v:.4g}" for k, v in results.truth_zhang.items() if v is not None) + ".\n")
+        for field in GROUND_TRUTH_FIELDS:
+            table = [[r[0], r[1], r[2], r[3], *r[5:10]] for r in truth if r[4] == field]
+            if table:
+                md.append(f"\n### {GROUND_TRUTH_LABELS[field]}\n\n")
+                md.append(markdown_table(["coordinates", "arm", "budget", "optimizer", *STATISTICS], table))
     atomic_write(paths.table4("md"), "".join(md))

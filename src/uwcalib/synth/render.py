@@ -1,0 +1,108 @@
+"""Rendering a planar checkerboard by inverse mapping, with underwater light transport.
+
+For every sub-pixel sample, its ray (:mod:`.rays`) is intersected with the board plane and the
+board's reflectance looked up: black and white squares, inside a white margin (the quiet zone a
+printed board has), on a background beyond the board. The radiance reaching the camera along a
+ray of length z in water is, per colour channel c (a single-scattering Beer–Lambert model)::
+
+    L_c = rho · E(u, v) · exp(−beta_c z) + B_c · (1 − exp(−beta_c z))
+
+— the board's reflectance rho lit by E (uneven lighting, a smooth field), attenuated, plus the
+veiling light B_c scattered back into the ray. A ray that misses the board sees B_c (water to
+infinity). Samples are averaged per pixel (anti-aliasing). The compiled kernel runs over rows in
+parallel; each pixel is computed independently, so the image does not depend on the thread count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(parallel=True, cache=True, fastmath=False)
+def _render(origins, has_origins, directions, valid, height, width, s,
+            rotation, translation, square, cols, rows, margin,
+            rho_black, rho_white, rho_background, illumination, beta, veil, metres_per_unit):  # pragma: no cover
+    """→ (height, width, 3) radiance. directions (H·s·W·s, 3) row-major samples."""
+    out = np.zeros((height, width, 3))
+    normal0, normal1, normal2 = rotation[0, 2], rotation[1, 2], rotation[2, 2]
+    n_dot_t = normal0 * translation[0] + normal1 * translation[1] + normal2 * translation[2]
+    x_lo, x_hi = -square, cols * square          # the checker area, board frame
+    y_lo, y_hi = -square, rows * square
+    inv = 1.0 / (s * s)
+    row_stride = width * s
+    for v in numba.prange(height):
+        for u in range(width):
+            acc0 = 0.0
+            acc1 = 0.0
+            acc2 = 0.0
+            for a in range(s):
+                base = (v * s + a) * row_stride + u * s
+                for b in range(s):
+                    i = base + b
+                    hit = False
+                    rho = 0.0
+                    path = 0.0
+                    if valid[i]:
+                        dx, dy, dz = directions[i, 0], directions[i, 1], directions[i, 2]
+                        ox = oy = oz = 0.0
+                        if has_origins:
+                            ox, oy, oz = origins[i, 0], origins[i, 1], origins[i, 2]
+                        denom = normal0 * dx + normal1 * dy + normal2 * dz
+                        if denom != 0.0:
+                            lam = (n_dot_t - (normal0 * ox + normal1 * oy + normal2 * oz)) / denom
+                            if lam > 0.0:
+                                px = ox + lam * dx - translation[0]
+                                py = oy + lam * dy - translation[1]
+                                pz = oz + lam * dz - translation[2]
+                                bx = rotation[0, 0] * px + rotation[1, 0] * py + rotation[2, 0] * pz
+                                by = rotation[0, 1] * px + rotation[1, 1] * py + rotation[2, 1] * pz
+                                if x_lo - margin <= bx <= x_hi + margin and y_lo - margin <= by <= y_hi + margin:
+                                    hit = True
+                                    path = lam * math.sqrt(dx * dx + dy * dy + dz * dz)
+                                    if x_lo <= bx < x_hi and y_lo <= by < y_hi:
+                                        parity = (int(math.floor(bx / square)) + int(math.floor(by / square))) & 1
+                                        rho = rho_black if parity == 0 else rho_white
+                                    else:
+                                        rho = rho_white
+                    light = illumination[v, u]
+                    for c in range(3):
+                        if hit:
+                            transmit = math.exp(-beta[c] * path * metres_per_unit)
+                            value = rho * light * transmit + veil[c] * (1.0 - transmit)
+                        elif beta[c] > 0.0:
+                            value = veil[c]
+                        else:
+                            value = rho_background * light
+                        if c == 0:
+                            acc0 += value
+                        elif c == 1:
+                            acc1 += value
+                        else:
+                            acc2 += value
+            out[v, u, 0] = acc0 * inv
+            out[v, u, 1] = acc1 * inv
+            out[v, u, 2] = acc2 * inv
+    return out
+
+
+def render_radiance(rays, image_size, supersample, rotation, translation, pattern, square, margin,
+                    illumination, beta, veil, metres_per_unit,
+                    rho_black=0.04, rho_white=0.85, rho_background=0.25) -> np.ndarray:
+    """Radiance image (H, W, 3), RGB, for one board pose.
+
+    rays: (origins or None, directions, valid) from :func:`.rays.camera_rays`; rotation (3, 3),
+    translation (3,): board → camera; pattern (cols, rows) inner corners; square, margin: board
+    units; illumination (H, W); beta (3,) attenuation per metre, veil (3,) veiling light.
+    """
+    origins, directions, valid = rays
+    width, height = image_size
+    has_origins = origins is not None
+    return _render(origins if has_origins else np.zeros((1, 3), np.float32), has_origins, directions, valid,
+                   height, width, supersample, np.ascontiguousarray(rotation, dtype=np.float64),
+                   np.ascontiguousarray(translation, dtype=np.float64).ravel(), float(square),
+                   int(pattern[0]), int(pattern[1]), float(margin), rho_black, rho_white, rho_background,
+                   np.ascontiguousarray(illumination, dtype=np.float64), np.asarray(beta, dtype=np.float64),
+                   np.asarray(veil, dtype=np.float64), float(metres_per_unit))

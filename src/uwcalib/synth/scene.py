@@ -1,0 +1,122 @@
+"""Where the board is: poses sampled like a careful person taking calibration pictures, and the
+exact forward projection (through a flat port when there is one) that ground truth records."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..camera import theta_from_opencv, project
+from .rays import FlatPort
+
+
+def board_outline(pattern, square: float, margin: float, per_edge: int = 12) -> np.ndarray:
+    """Points (4·per_edge, 3) along the board's outer edge (margin included), board frame."""
+    cols, rows = pattern
+    x0, x1 = -square - margin, cols * square + margin
+    y0, y1 = -square - margin, rows * square + margin
+    t = np.linspace(0.0, 1.0, per_edge, endpoint=False)
+    edges = [np.column_stack([x0 + (x1 - x0) * t, np.full_like(t, y0)]),
+             np.column_stack([np.full_like(t, x1), y0 + (y1 - y0) * t]),
+             np.column_stack([x1 - (x1 - x0) * t, np.full_like(t, y1)]),
+             np.column_stack([np.full_like(t, x0), y1 - (y1 - y0) * t])]
+    pts = np.concatenate(edges)
+    return np.column_stack([pts, np.zeros(len(pts))])
+
+
+def project_points(points_cam: np.ndarray, camera_matrix, dist, port: FlatPort | None = None) -> np.ndarray:
+    """Pixels (M, 2) of camera-frame points (M, 3): the lens model, through the port if any.
+
+    Through a flat port the ray from the centre to a point stays in the plane of the point and the
+    optical axis; its slope in air ``s`` is the root of the (monotone) radial offset equation
+    d·s + t·tan θ_glass + (Z − d − t)·tan θ_water = ρ, solved per point (Brent's method).
+    """
+    points_cam = np.asarray(points_cam, dtype=float)
+    theta = theta_from_opencv(camera_matrix, dist)
+    if port is None:
+        return project(theta, points_cam)
+    normalised = np.empty((len(points_cam), 2))
+    for i, (X, Y, Z) in enumerate(points_cam):
+        rho = float(np.hypot(X, Y))
+        if rho == 0.0:
+            normalised[i] = 0.0
+            continue
+        water_depth = Z - port.distance - port.thickness
+
+        def offset(s):
+            sin_a = s / np.sqrt(1.0 + s * s)
+            sin_g = port.n_air / port.n_glass * sin_a
+            sin_w = port.n_air / port.n_water * sin_a
+            return (port.distance * s + port.thickness * sin_g / np.sqrt(1.0 - sin_g**2)
+                    + water_depth * sin_w / np.sqrt(1.0 - sin_w**2) - rho)
+
+        s_max = 1.0
+        while offset(s_max) < 0:
+            s_max *= 2.0
+        s = brentq(offset, 0.0, s_max, xtol=1e-15, rtol=1e-15, maxiter=200)
+        normalised[i] = s * X / rho, s * Y / rho
+    return project(theta, np.column_stack([normalised, np.ones(len(normalised))]))
+
+
+def effective_focal(camera_matrix, port: FlatPort | None) -> float:
+    """Roughly how many pixels one unit of lateral offset at unit depth spans (n_water × f with a
+    flat port, the paraxial magnification), for choosing distances."""
+    f = float(np.mean([camera_matrix[0, 0], camera_matrix[1, 1]]))
+    return f * (port.n_water if port is not None else 1.0)
+
+
+def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
+    import cv2
+
+    axis = np.asarray(axis, dtype=float)
+    return cv2.Rodrigues((axis / np.linalg.norm(axis) * angle).reshape(3, 1))[0]
+
+
+def sample_poses(n_views: int, camera_matrix, dist, image_size, pattern, square: float, margin: float,
+                 rng: np.random.Generator, port: FlatPort | None = None, max_tilt_deg: float = 45.0,
+                 border_px: float = 4.0, max_attempts: int = 20000) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``n_views`` poses (R (3, 3), t (3,)) board → camera with the whole board in the image.
+
+    The board centre aims at a cell of a 3×3 grid over the image (cycling, jittered), so views
+    cover the whole frame; the board spans 35–75 % of the image width; it is tilted up to
+    ``max_tilt_deg`` about a random in-plane axis and turned up to ±25° in its plane. A pose is
+    rejected unless every point of the board's outer edge projects at least ``border_px`` inside.
+    """
+    width, height = image_size
+    cols, rows = pattern
+    outline = board_outline(pattern, square, margin)
+    centre = np.array([(cols - 1) / 2 * square, (rows - 1) / 2 * square, 0.0])
+    board_width = (cols + 1) * square + 2 * margin
+    f_eff = effective_focal(camera_matrix, port)
+    fx, fy, cx, cy = camera_matrix[0, 0], camera_matrix[1, 1], camera_matrix[0, 2], camera_matrix[1, 2]
+    poses = []
+    attempts = 0
+    while len(poses) < n_views:
+        attempts += 1
+        if attempts > max_attempts:
+            raise RuntimeError("could not place the board: the camera's field of view is too small for it")
+        cell = len(poses) % 9
+        gx, gy = cell % 3, cell // 3
+        u = (0.2 + 0.3 * gx + rng.uniform(-0.12, 0.12)) * width
+        v = (0.2 + 0.3 * gy + rng.uniform(-0.12, 0.12)) * height
+        z = f_eff * board_width / (rng.uniform(0.35, 0.75) * width)
+        tilt_axis_angle = rng.uniform(0.0, 2 * np.pi)
+        tilt = np.deg2rad(rng.uniform(0.0, max_tilt_deg))
+        spin = np.deg2rad(rng.uniform(-25.0, 25.0))
+        R = rotation_matrix([np.cos(tilt_axis_angle), np.sin(tilt_axis_angle), 0.0], tilt) @ rotation_matrix([0, 0, 1], spin)
+        # aim (approximately: paraxial, undistorted) the board centre at pixel (u, v)
+        direction = np.array([(u - cx) / f_eff * (f_eff / fx), (v - cy) / f_eff * (f_eff / fy), 1.0])
+        if port is not None:
+            direction[:2] = [(u - cx) / (fx * port.n_water), (v - cy) / (fy * port.n_water)]
+        t = z * direction - R @ centre
+        points = outline @ R.T + t
+        if np.any(points[:, 2] <= (port.distance + port.thickness if port else 0.0) + 1e-6):
+            continue
+        pixels = project_points(points, camera_matrix, dist, port)
+        inside = ((pixels[:, 0] >= border_px) & (pixels[:, 0] <= width - 1 - border_px)
+                  & (pixels[:, 1] >= border_px) & (pixels[:, 1] <= height - 1 - border_px))
+        if not np.all(inside):
+            continue
+        # the lens model must be single-valued over the board (no fold of strong distortion)
+        poses.append((R, t))
+    return poses
