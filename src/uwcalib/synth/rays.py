@@ -17,33 +17,38 @@ import numpy as np
 _NEWTON_STEPS = 60
 
 
+@numba.njit(inline="always", cache=True)
+def _invert(xd, yd, k1, k2, k3, p1, p2):  # pragma: no cover - compiled
+    """Newton's method for the undistorted (x, y) of a distorted normalised point → (x, y, ok).
+
+    ok: converged (step < 1e-15) where the model is locally invertible (Jacobian > 0)."""
+    x, y = xd, yd
+    det = 0.0
+    for _ in range(_NEWTON_STEPS):
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        d_radial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+        fx_ = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
+        fy_ = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+        a = radial + 2.0 * x * x * d_radial + 2.0 * p1 * y + 6.0 * p2 * x
+        b = 2.0 * x * y * d_radial + 2.0 * p1 * x + 2.0 * p2 * y
+        d = radial + 2.0 * y * y * d_radial + 6.0 * p1 * y + 2.0 * p2 * x
+        det = a * d - b * b
+        if det == 0.0 or not np.isfinite(det):
+            return x, y, False
+        dx = (d * fx_ - b * fy_) / det
+        dy = (a * fy_ - b * fx_) / det
+        x -= dx
+        y -= dy
+        if abs(dx) < 1e-15 and abs(dy) < 1e-15:
+            return x, y, det > 0.0 and np.isfinite(x) and np.isfinite(y)
+    return x, y, False
+
+
 @numba.njit(parallel=True, cache=True)
 def _newton_undistort(xd, yd, k1, k2, k3, p1, p2, out_x, out_y, ok):  # pragma: no cover - compiled
     for i in numba.prange(xd.size):
-        x, y = xd[i], yd[i]
-        converged = False
-        for _ in range(_NEWTON_STEPS):
-            r2 = x * x + y * y
-            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            d_radial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
-            fx_ = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd[i]
-            fy_ = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd[i]
-            a = radial + 2.0 * x * x * d_radial + 2.0 * p1 * y + 6.0 * p2 * x
-            b = 2.0 * x * y * d_radial + 2.0 * p1 * x + 2.0 * p2 * y
-            d = radial + 2.0 * y * y * d_radial + 6.0 * p1 * y + 2.0 * p2 * x
-            det = a * d - b * b
-            if det == 0.0 or not np.isfinite(det):
-                break
-            dx = (d * fx_ - b * fy_) / det
-            dy = (a * fy_ - b * fx_) / det
-            x -= dx
-            y -= dy
-            if abs(dx) < 1e-15 and abs(dy) < 1e-15:
-                converged = True
-                break
-        # accept only a root of a locally invertible (monotone) part of the lens model
-        out_x[i], out_y[i] = x, y
-        ok[i] = converged and det > 0.0 and np.isfinite(x) and np.isfinite(y)
+        out_x[i], out_y[i], ok[i] = _invert(xd[i], yd[i], k1, k2, k3, p1, p2)
 
 
 @numba.njit(parallel=True, cache=True)
@@ -54,32 +59,8 @@ def _pixel_rays(fx, fy, cx, cy, k1, k2, k3, p1, p2, width, height, s, directions
         v = (sv // s) + ((sv % s) + 0.5) / s - 0.5
         for su in range(row):
             u = (su // s) + ((su % s) + 0.5) / s - 0.5
-            xd = (u - cx) / fx
-            yd = (v - cy) / fy
-            x, y = xd, yd
-            converged = False
-            det = 0.0
-            for _ in range(_NEWTON_STEPS):
-                r2 = x * x + y * y
-                radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-                d_radial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
-                fx_ = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
-                fy_ = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
-                a = radial + 2.0 * x * x * d_radial + 2.0 * p1 * y + 6.0 * p2 * x
-                b = 2.0 * x * y * d_radial + 2.0 * p1 * x + 2.0 * p2 * y
-                d = radial + 2.0 * y * y * d_radial + 6.0 * p1 * y + 2.0 * p2 * x
-                det = a * d - b * b
-                if det == 0.0 or not np.isfinite(det):
-                    break
-                dx = (d * fx_ - b * fy_) / det
-                dy = (a * fy_ - b * fx_) / det
-                x -= dx
-                y -= dy
-                if abs(dx) < 1e-15 and abs(dy) < 1e-15:
-                    converged = True
-                    break
+            x, y, ok = _invert((u - cx) / fx, (v - cy) / fy, k1, k2, k3, p1, p2)
             i = sv * row + su
-            ok = converged and det > 0.0 and np.isfinite(x) and np.isfinite(y)
             valid[i] = ok
             directions[i, 0] = x if ok else 0.0
             directions[i, 1] = y if ok else 0.0
