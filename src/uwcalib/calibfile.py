@@ -83,6 +83,9 @@ def result_record(result) -> dict:
         coordinates=result.coordinates or "",
         bounds=result.bounds_name or "",
         stop_reason=result.stop_reason,
+        objective=result.objective,
+        init=result.init,
+        refined=int(result.refined),
     )
     if result.bounds is not None:
         record["lower_bounds"] = np.asarray(result.bounds[0]).tolist()

@@ -18,7 +18,9 @@ from .camera import PARAM_NAMES, theta_to_opencv
 from .errors import InputError
 from .objective import METRICS, ReprojectionObjective, check_metric
 from .observations import Observations
-from .search_space import COORDINATES, SearchSpace, check_bounds, preset_bounds
+from .pose_refit import RefitObjective
+from .refine import joint_refine
+from .search_space import COORDINATES, SearchSpace, check_bounds, fov_bounds, preset_bounds
 from .zhang import ZhangSolution, zhang_calibrate
 
 #: names accepted by ``calibrate(optimizer=...)``
@@ -69,6 +71,10 @@ class CalibrationResult:
     detection: list = field(default_factory=list)
     #: errors against ground truth (synthetic data sets: :mod:`uwcalib.scoring`), else None
     ground_truth: dict | None = None
+    objective: str = "fixed"
+    init: str = "zhang"
+    refined: bool = False
+    refine_note: str = ""
 
     def save(self, path) -> None:
         """Write the calibration: OpenCV FileStorage YAML, or JSON for a ``.json`` path."""
@@ -79,7 +85,10 @@ class CalibrationResult:
     def summary(self) -> str:
         """Human-readable lines: parameters, errors under every metric, evaluations."""
         lines = [f"optimizer {self.optimizer}" + (f" (seed {self.seed}, coordinates {self.coordinates}, "
-                 f"bounds {self.bounds_name}, fitness metric {self.metric})" if self.optimizer != "zhang" else "")]
+                 f"bounds {self.bounds_name}, fitness metric {self.metric}, objective {self.objective}, "
+                 f"init {self.init})" if self.optimizer != "zhang" else "")]
+        if self.refined:
+            lines.append(f"  refined: {self.refine_note}")
         lines.append("  " + "  ".join(f"{n}={v:.6g}" for n, v in zip(PARAM_NAMES, self.theta)))
         lines.append("  error px: " + "  ".join(f"{m}={self.metrics[m]:.6g}" for m in METRICS))
         if self.optimizer != "zhang":
@@ -111,6 +120,10 @@ def calibrate(
     optimizer_options: dict | None = None,
     callback: Callable | None = None,
     ground_truth=None,
+    objective: str = "fixed",
+    init: str = "zhang",
+    refine: bool = False,
+    never_worse: bool = True,
 ) -> CalibrationResult:
     """Calibrate a camera from chessboard observations.
 
@@ -124,7 +137,21 @@ def calibrate(
     random: ``False``). optimizer_options: hyper-parameters of the optimiser (its class docstring).
     ground_truth: a :class:`uwcalib.scoring.GroundTruth` (synthetic data): the result is also
     scored against it (``result.ground_truth``).
+    objective: ``"fixed"`` — poses held at Zhang's (the paper's implementation); ``"refit"`` —
+    every view's pose re-solved per candidate (:mod:`.pose_refit`; Eq. 12 as written).
+    init: ``"zhang"`` — search around Zhang's solution; ``"none"`` — no calibration needed: the box
+    from the image size and a 30–150° field of view, poses from homographies (needs ``refit``).
+    refine: finish with a joint LM of intrinsics and poses (:func:`.refine.joint_refine`); with
+    ``never_worse`` (default) the result is OpenCV's own calibration whenever that has the lower
+    RMS, so the refined RMS never exceeds OpenCV's.
     """
+    objective_name = objective
+    if objective_name not in ("fixed", "refit"):
+        raise InputError(f"objective {objective_name!r}: choose fixed or refit")
+    if init not in ("zhang", "none"):
+        raise InputError(f"init {init!r}: choose zhang or none")
+    if init == "none" and objective_name != "refit":
+        raise InputError("init='none' needs objective='refit' (there are no Zhang poses to hold fixed)")
     if obs is None:
         if object_points is None or image_points is None or image_size is None:
             raise InputError("give Observations, or object_points, image_points and image_size")
@@ -151,9 +178,17 @@ def calibrate(
                        coordinates=None, bounds=None, bounds_name=None, stop_reason="closed form + LM",
                        per_view_rms=zhang.per_view_rms, rms=zhang.rms, **common)
 
+    if init == "zhang":
+        start, start_poses = zhang.theta, (zhang.rvecs, zhang.tvecs)
+    else:  # no calibration at all: a box from the image size, poses from the views' homographies
+        fov_lb, fov_ub, start = fov_bounds(obs.image_size)
+        start_poses = (None, None)
     if isinstance(bounds, str):
-        lb, ub = preset_bounds(bounds, zhang.theta, obs.image_size)
-        bounds_name = bounds
+        if init == "none":
+            lb, ub, bounds_name = fov_lb, fov_ub, "fov"
+        else:
+            lb, ub = preset_bounds(bounds, start, obs.image_size)
+            bounds_name = bounds
     else:
         try:
             lb, ub = bounds
@@ -161,28 +196,46 @@ def calibrate(
             raise InputError("bounds: give a preset name or a pair (lb, ub)") from None
         lb, ub = check_bounds(lb, ub)
         bounds_name = "custom"
-    space = SearchSpace(lb, ub, zhang.theta, coordinates)
+    fitness = objective if objective_name == "fixed" else RefitObjective(obs, *start_poses, metric=metric)
+    space = SearchSpace(lb, ub, start, coordinates)
     solver = optim.make(optimizer, **(optimizer_options or {}))
     run = solver.minimize(
-        space.wrap(objective), space.search_lb, space.search_ub,
+        space.wrap(fitness), space.search_lb, space.search_ub,
         iterations=iterations, max_evaluations=max_evaluations, population=population, seed=seed,
         callback=callback, x0=space.to_search(space.start) if include_start else None,
     )
     theta = space.to_physical(run.x)
-    return _result(objective, theta, optimizer=optimizer, history=run.history, history_nfev=run.history_nfev,
+    rvecs, tvecs = (zhang.rvecs, zhang.tvecs) if objective_name == "fixed" else fitness.poses(theta)
+    rms = per_view = None
+    refine_note = ""
+    if refine:
+        theta, rvecs, tvecs, rms, per_view = joint_refine(obs, theta)
+        refine_note = "joint LM (cv2.calibrateCamera, CALIB_USE_INTRINSIC_GUESS) from the metaheuristic"
+        if abs(rms - zhang.rms) <= 1e-12 * zhang.rms:
+            refine_note += ": the same optimum as OpenCV's own calibration"
+        elif rms < zhang.rms:
+            refine_note += f": a better basin than OpenCV's own calibration (rms {zhang.rms:.9g})"
+        if never_worse and rms > zhang.rms * (1 + 1e-12):
+            theta, rvecs, tvecs, rms, per_view = zhang.theta, zhang.rvecs, zhang.tvecs, zhang.rms, zhang.per_view_rms
+            refine_note = "OpenCV's own calibration: the refined metaheuristic result was not better"
+    final = ReprojectionObjective(obs, rvecs, tvecs, metric)
+    common.update(rvecs=rvecs, tvecs=tvecs)
+    return _result(final, theta, optimizer=optimizer, history=run.history, history_nfev=run.history_nfev,
                    nfev=run.nfev, nit=run.nit, iterations=iterations, max_evaluations=max_evaluations,
                    population=population, seed=run.seed, coordinates=coordinates, bounds=(lb, ub),
-                   bounds_name=bounds_name, stop_reason=run.stop_reason, **common)
+                   bounds_name=bounds_name, stop_reason=run.stop_reason, rms=rms, per_view_rms=per_view,
+                   objective=objective_name, init=init, refined=bool(refine), refine_note=refine_note, **common)
 
 
-def _result(objective: ReprojectionObjective, theta, *, per_view_rms=None, rms=None, truth=None,
+def _result(errors: ReprojectionObjective, theta, *, per_view_rms=None, rms=None, truth=None,
             **fields) -> CalibrationResult:
+    """The result for ``theta``, its errors under every metric by ``errors`` (the final poses)."""
     camera_matrix, dist_coeffs = theta_to_opencv(theta)
-    metrics = objective.metrics(theta)
+    metrics = errors.metrics(theta)
     return CalibrationResult(
         ground_truth=None if truth is None else truth.score(theta),
         theta=np.asarray(theta, dtype=float), camera_matrix=camera_matrix, dist_coeffs=dist_coeffs,
         rms=float(metrics["rms"] if rms is None else rms),
-        per_view_rms=objective.per_view_rms(theta) if per_view_rms is None else np.asarray(per_view_rms),
+        per_view_rms=errors.per_view_rms(theta) if per_view_rms is None else np.asarray(per_view_rms),
         metrics=metrics, **fields,
     )

@@ -75,13 +75,19 @@ def cli() -> None:
 @click.option("--bounds", default="tight", show_default=True, help="tight, paper, or a JSON file {lb: [9], ub: [9]}.")
 @click.option("--coordinates", default=DEFAULT_COORDINATES, show_default=True, type=click.Choice(COORDINATES))
 @click.option("--random-start", is_flag=True, help="Do not put Zhang's solution in the initial population (the paper's way).")
+@click.option("--objective", "objective_name", default="fixed", show_default=True, type=click.Choice(("fixed", "refit")),
+              help="fixed: poses held at Zhang's (the paper); refit: poses re-solved per candidate.")
+@click.option("--init", default="zhang", show_default=True, type=click.Choice(("zhang", "none")),
+              help="none: no Zhang start; box from the image size, poses from homographies (needs --objective refit).")
+@click.option("--refine", is_flag=True, help="Finish with a joint LM of intrinsics and poses; never worse than OpenCV.")
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
 @click.option("--output", default="calib.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
 @click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the calibration as JSON.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
 def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, population, seed, metric,
-              bounds, coordinates, random_start, detector, output, json_path, no_cache, quiet) -> None:
+              bounds, coordinates, random_start, objective_name, init, refine, detector, output, json_path,
+              no_cache, quiet) -> None:
     """Calibrate from pictures of a chessboard (IMAGES: a folder or image files)."""
     pattern = parse_pattern(pattern)
     square = check_square(square, "--square")
@@ -97,6 +103,7 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
         obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
         bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
         include_start=not random_start, callback=_progress_callback(iterations, quiet), ground_truth=truth,
+        objective=objective_name, init=init, refine=refine,
     )
     found = sum(r.status == "found" for r in obs.report)
     click.echo(f"{found}/{len(obs.report)} images used, {obs.n_points} corners")

@@ -68,3 +68,24 @@ def fixed_pose_optimum(objective: ReprojectionObjective, theta0: np.ndarray, met
             if converged:
                 break
     return x if score(x) <= score(theta0 if lb is None else np.clip(theta0, lb, ub)) else theta0.copy()
+
+
+def joint_refine(obs, theta: np.ndarray):
+    """Joint Levenberg–Marquardt of the 9 intrinsics and every pose, from ``theta`` (9,).
+
+    OpenCV's ``calibrateCamera`` with ``CALIB_USE_INTRINSIC_GUESS`` (its poses are initialised by
+    PnP with these intrinsics): the same objective and solver as Zhang's calibration, started from
+    the metaheuristic's basin. Returns (theta (9,), rvecs (V, 3), tvecs (V, 3), rms, per-view rms).
+    """
+    import cv2
+
+    from .camera import theta_from_opencv, theta_to_opencv
+
+    K, dist = theta_to_opencv(np.asarray(theta, dtype=float))
+    rms, K, dist, rvecs, tvecs, _, _, per_view = cv2.calibrateCameraExtended(
+        [np.ascontiguousarray(p, dtype=np.float64) for p in obs.object_points],
+        [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 1, 2) for p in obs.image_points],
+        obs.image_size, K.copy(), dist.reshape(1, 5).copy(), flags=cv2.CALIB_USE_INTRINSIC_GUESS,
+    )
+    return (theta_from_opencv(K, np.asarray(dist).ravel()[:5]), np.asarray(rvecs, float).reshape(-1, 3),
+            np.asarray(tvecs, float).reshape(-1, 3), float(rms), np.asarray(per_view, float).ravel())

@@ -51,6 +51,27 @@ def preset_bounds(name: str, start: np.ndarray, image_size: tuple[int, int]) -> 
     return start - half, start + half
 
 
+#: the field-of-view range of :func:`fov_bounds` (degrees, horizontal)
+FOV_RANGE_DEG = (30.0, 150.0)
+
+
+def fov_bounds(image_size: tuple[int, int], fov_deg=FOV_RANGE_DEG):
+    """A box that needs no calibration to set: ``(lb, ub, start)`` from the image size alone.
+
+    fx, fy: the focal lengths of a horizontal field of view between ``fov_deg`` (30–150°:
+    0.134–1.87 × the width); u0, v0: the image centre ± 5 %; k1 ∈ [−0.6, 0.2], k2, k3 ∈ [−0.5, 0.5],
+    p1, p2 ∈ ±0.01. ``start``: a 90° lens centred on the image, no distortion (the origin of the
+    ``centred`` coordinates).
+    """
+    width, height = image_size
+    f_lo = width / (2.0 * np.tan(np.deg2rad(fov_deg[1]) / 2.0))
+    f_hi = width / (2.0 * np.tan(np.deg2rad(fov_deg[0]) / 2.0))
+    lb = np.array([f_lo, f_lo, 0.45 * width, 0.45 * height, -0.6, -0.5, -0.5, -0.01, -0.01])
+    ub = np.array([f_hi, f_hi, 0.55 * width, 0.55 * height, 0.2, 0.5, 0.5, 0.01, 0.01])
+    start = np.array([width / 2.0, width / 2.0, width / 2.0, height / 2.0, 0, 0, 0, 0, 0])
+    return lb, ub, start
+
+
 def check_bounds(lb, ub) -> tuple[np.ndarray, np.ndarray]:
     """Validate user bounds: two finite length-9 vectors with lb < ub everywhere."""
     try:

@@ -41,8 +41,9 @@ def zhang_calibrate(obs: Observations, flags: int = 0) -> ZhangSolution:
     import cv2
 
     obs.require_views(3)
-    object_points = [p.astype(np.float32) for p in obs.object_points]
-    image_points = [p.astype(np.float32).reshape(-1, 1, 2) for p in obs.image_points]
+    # float64 points: OpenCV takes them as they are (float32 would round sub-pixel input)
+    object_points = [np.ascontiguousarray(p, dtype=np.float64) for p in obs.object_points]
+    image_points = [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 1, 2) for p in obs.image_points]
     (rms, camera_matrix, dist, rvecs, tvecs, std_int, _std_ext, per_view) = cv2.calibrateCameraExtended(
         object_points, image_points, obs.image_size, None, None, flags=flags
     )
