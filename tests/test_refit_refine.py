@@ -72,3 +72,44 @@ def test_init_none_recovers_the_synthetic_truth(synthetic_obs):
 def test_init_none_needs_refit(left_obs):
     with pytest.raises(InputError, match="refit"):
         uwcalib.calibrate(left_obs, optimizer="sma", iterations=5, init="none")
+
+
+def planted_outliers(obs, fraction=0.05, seed=0):
+    """A copy of ``obs`` with ``fraction`` of its corners moved 4–15 px in a random direction."""
+    rng = np.random.default_rng(seed)
+    image_points, truth = [], []
+    for img in obs.image_points:
+        moved = img.copy()
+        mask = rng.random(len(img)) < fraction
+        angle = rng.uniform(0, 2 * np.pi, mask.sum())
+        moved[mask] += rng.uniform(4, 15, mask.sum())[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
+        image_points.append(moved)
+        truth.append(mask)
+    return uwcalib.Observations(obs.object_points, image_points, obs.image_size), np.concatenate(truth)
+
+
+def test_outlier_flagging_finds_planted_outliers(synthetic_obs):
+    """5 % of the corners moved 4–15 px: flagged after a robust fit with ≥ 90 % recall and ≤ 1 %
+    false flags; reject_outliers removes exactly the flagged corners and refits."""
+    obs, planted = planted_outliers(synthetic_obs[0])
+    starts = np.concatenate([[0], np.cumsum([len(p) for p in obs.image_points])])
+    robust = uwcalib.calibrate(obs, optimizer="orsma", iterations=20, refine=True, loss="soft_l1")
+    flagged = np.zeros(len(planted), dtype=bool)
+    for view, index, _ in robust.outliers:
+        flagged[starts[obs.names.index(view)] + index] = True
+    recall = (flagged & planted).sum() / planted.sum()
+    false_rate = (flagged & ~planted).sum() / (~planted).sum()
+    assert recall >= 0.9 and false_rate <= 0.01, (recall, false_rate)
+    rejected = uwcalib.calibrate(obs, optimizer="orsma", iterations=20, refine=True, loss="soft_l1", reject_outliers=True)
+    assert len(rejected.rejected) == flagged.sum()
+    assert rejected.rms < 0.6  # what is left carries 0.3 px noise per axis
+
+
+def test_robust_loss_resists_outliers(synthetic_obs):
+    obs, truth = synthetic_obs[0], synthetic_obs[1]
+    dirty, _ = planted_outliers(obs, seed=3)
+    plain = uwcalib.calibrate(dirty, optimizer="zhang")
+    robust = uwcalib.calibrate(dirty, optimizer="orsma", iterations=20, refine=True, loss="soft_l1")
+    plain_error = abs(plain.theta[0] - truth[0]) + np.hypot(*(plain.theta[2:4] - truth[2:4]))
+    robust_error = abs(robust.theta[0] - truth[0]) + np.hypot(*(robust.theta[2:4] - truth[2:4]))
+    assert robust_error < plain_error

@@ -86,6 +86,9 @@ def result_record(result) -> dict:
         objective=result.objective,
         init=result.init,
         refined=int(result.refined),
+        robust_sigma=float(result.robust_sigma),
+        n_outliers=len(result.outliers),
+        n_rejected=len(result.rejected),
     )
     if result.bounds is not None:
         record["lower_bounds"] = np.asarray(result.bounds[0]).tolist()

@@ -19,7 +19,7 @@ from .errors import InputError
 from .objective import METRICS, ReprojectionObjective, check_metric
 from .observations import Observations
 from .pose_refit import RefitObjective
-from .refine import joint_refine
+from .refine import LOSSES, flag_outliers, joint_refine, robust_refine
 from .search_space import COORDINATES, SearchSpace, check_bounds, fov_bounds, preset_bounds
 from .zhang import ZhangSolution, zhang_calibrate
 
@@ -75,6 +75,11 @@ class CalibrationResult:
     init: str = "zhang"
     refined: bool = False
     refine_note: str = ""
+    #: corners whose residual is an outlier: (view name, corner index, |e| px); and the robust σ
+    outliers: list = field(default_factory=list)
+    robust_sigma: float = float("nan")
+    #: with reject_outliers: the corners removed before this (second) calibration
+    rejected: list = field(default_factory=list)
 
     def save(self, path) -> None:
         """Write the calibration: OpenCV FileStorage YAML, or JSON for a ``.json`` path."""
@@ -94,6 +99,8 @@ class CalibrationResult:
         if self.optimizer != "zhang":
             lines.append("  zhang px: " + "  ".join(f"{m}={self.zhang_metrics[m]:.6g}" for m in METRICS))
             lines.append(f"  evaluations {self.nfev}, iterations {self.nit} (stopped: {self.stop_reason})")
+        lines.append(f"  outlier corners: {len(self.outliers)} beyond the threshold (robust sigma {self.robust_sigma:.3g} px)"
+                     + (f"; {len(self.rejected)} rejected before this fit" if self.rejected else ""))
         if self.ground_truth is not None:
             from .scoring import GROUND_TRUTH_LABELS
 
@@ -124,6 +131,10 @@ def calibrate(
     init: str = "zhang",
     refine: bool = False,
     never_worse: bool = True,
+    loss: str = "linear",
+    loss_scale: float = 1.0,
+    reject_outliers: bool = False,
+    outlier_threshold: float = 3.0,
 ) -> CalibrationResult:
     """Calibrate a camera from chessboard observations.
 
@@ -144,7 +155,26 @@ def calibrate(
     refine: finish with a joint LM of intrinsics and poses (:func:`.refine.joint_refine`); with
     ``never_worse`` (default) the result is OpenCV's own calibration whenever that has the lower
     RMS, so the refined RMS never exceeds OpenCV's.
+    loss, loss_scale: the refinement's loss (``"linear"``: least squares by OpenCV's LM;
+    ``"soft_l1"``, ``"huber"``, ``"cauchy"``: scipy's robust least squares, turning robust at
+    ``loss_scale`` px, after the LM; a robust fit is not compared with OpenCV's RMS, which it is
+    not meant to minimise). The ``mean`` and ``sum`` fitnesses are already L1-type, robust metrics.
+    reject_outliers: drop the corners :func:`.refine.flag_outliers` flags (residual component
+    beyond ``outlier_threshold`` robust sigmas) and calibrate once more; every result lists its
+    flagged corners in ``outliers``.
     """
+    if reject_outliers:
+        options = dict(locals())
+        for name in ("obs", "object_points", "image_points", "image_size", "reject_outliers"):
+            options.pop(name)
+        first = calibrate(obs, object_points, image_points, image_size, reject_outliers=False, **options)
+        cleaned = _without_outliers(first, obs if obs is not None else
+                                    Observations(list(object_points), list(image_points), tuple(image_size)))
+        second = calibrate(cleaned, reject_outliers=False, **options)
+        second.rejected = list(first.outliers)
+        return second
+    if loss not in LOSSES:
+        raise InputError(f"loss {loss!r}: choose one of {', '.join(LOSSES)}")
     objective_name = objective
     if objective_name not in ("fixed", "refit"):
         raise InputError(f"objective {objective_name!r}: choose fixed or refit")
@@ -176,7 +206,7 @@ def calibrate(
         return _result(objective, zhang.theta, optimizer="zhang", history=np.zeros(0), history_nfev=np.zeros(0, int),
                        nfev=0, nit=0, iterations=None, max_evaluations=None, population=None, seed=None,
                        coordinates=None, bounds=None, bounds_name=None, stop_reason="closed form + LM",
-                       per_view_rms=zhang.per_view_rms, rms=zhang.rms, **common)
+                       per_view_rms=zhang.per_view_rms, rms=zhang.rms, outlier_threshold=outlier_threshold, **common)
 
     if init == "zhang":
         start, start_poses = zhang.theta, (zhang.rvecs, zhang.tvecs)
@@ -218,21 +248,50 @@ def calibrate(
         if never_worse and rms > zhang.rms * (1 + 1e-12):
             theta, rvecs, tvecs, rms, per_view = zhang.theta, zhang.rvecs, zhang.tvecs, zhang.rms, zhang.per_view_rms
             refine_note = "OpenCV's own calibration: the refined metaheuristic result was not better"
+        if loss != "linear":
+            theta, rvecs, tvecs = robust_refine(obs, theta, rvecs, tvecs, loss, loss_scale)
+            rms = per_view = None
+            refine_note += f"; then robust least squares ({loss}, scale {loss_scale:g} px)"
     final = ReprojectionObjective(obs, rvecs, tvecs, metric)
     common.update(rvecs=rvecs, tvecs=tvecs)
     return _result(final, theta, optimizer=optimizer, history=run.history, history_nfev=run.history_nfev,
                    nfev=run.nfev, nit=run.nit, iterations=iterations, max_evaluations=max_evaluations,
                    population=population, seed=run.seed, coordinates=coordinates, bounds=(lb, ub),
                    bounds_name=bounds_name, stop_reason=run.stop_reason, rms=rms, per_view_rms=per_view,
-                   objective=objective_name, init=init, refined=bool(refine), refine_note=refine_note, **common)
+                   objective=objective_name, init=init, refined=bool(refine), refine_note=refine_note,
+                   outlier_threshold=outlier_threshold, **common)
+
+
+def _without_outliers(result: CalibrationResult, obs: Observations) -> Observations:
+    """``obs`` without the corners ``result`` flagged (views left with fewer than 6 corners go)."""
+    drop: dict[int, set] = {}
+    for view, index, _ in result.outliers:
+        v = obs.names.index(view) if isinstance(view, str) else int(view)
+        drop.setdefault(v, set()).add(index)
+    keep_obj, keep_img, keep_names = [], [], []
+    for v, (obj, img) in enumerate(zip(obs.object_points, obs.image_points)):
+        mask = np.ones(len(img), dtype=bool)
+        mask[list(drop.get(v, ()))] = False
+        if mask.sum() >= 6:
+            keep_obj.append(obj[mask])
+            keep_img.append(img[mask])
+            keep_names.append(obs.names[v])
+    return Observations(keep_obj, keep_img, obs.image_size, keep_names, list(obs.report))
 
 
 def _result(errors: ReprojectionObjective, theta, *, per_view_rms=None, rms=None, truth=None,
-            **fields) -> CalibrationResult:
+            outlier_threshold: float = 3.0, **fields) -> CalibrationResult:
     """The result for ``theta``, its errors under every metric by ``errors`` (the final poses)."""
     camera_matrix, dist_coeffs = theta_to_opencv(theta)
     metrics = errors.metrics(theta)
+    flagged, sigma = flag_outliers(errors.residuals(theta), outlier_threshold)
+    names = fields.get("view_names", [])
+    view_of = np.repeat(np.arange(errors.n_views), errors.points_per_view)
+    local = np.arange(errors.n_points) - errors.view_start[view_of]
+    norms = np.linalg.norm(errors.residuals(theta), axis=1)
+    outliers = [(names[view_of[i]] if names else int(view_of[i]), int(local[i]), float(norms[i])) for i in np.flatnonzero(flagged)]
     return CalibrationResult(
+        outliers=outliers, robust_sigma=sigma,
         ground_truth=None if truth is None else truth.score(theta),
         theta=np.asarray(theta, dtype=float), camera_matrix=camera_matrix, dist_coeffs=dist_coeffs,
         rms=float(metrics["rms"] if rms is None else rms),

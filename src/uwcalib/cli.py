@@ -80,14 +80,18 @@ def cli() -> None:
 @click.option("--init", default="zhang", show_default=True, type=click.Choice(("zhang", "none")),
               help="none: no Zhang start; box from the image size, poses from homographies (needs --objective refit).")
 @click.option("--refine", is_flag=True, help="Finish with a joint LM of intrinsics and poses; never worse than OpenCV.")
+@click.option("--loss", default="linear", show_default=True, type=click.Choice(("linear", "soft_l1", "huber", "cauchy")),
+              help="Loss of the refinement (robust ones after the LM).")
+@click.option("--loss-scale", default=1.0, show_default=True, type=click.FloatRange(min=0, min_open=True), help="px.")
+@click.option("--reject-outliers", is_flag=True, help="Drop corners beyond 3 robust sigmas and calibrate once more.")
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
 @click.option("--output", default="calib.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
 @click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the calibration as JSON.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
 def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, population, seed, metric,
-              bounds, coordinates, random_start, objective_name, init, refine, detector, output, json_path,
-              no_cache, quiet) -> None:
+              bounds, coordinates, random_start, objective_name, init, refine, loss, loss_scale, reject_outliers,
+              detector, output, json_path, no_cache, quiet) -> None:
     """Calibrate from pictures of a chessboard (IMAGES: a folder or image files)."""
     pattern = parse_pattern(pattern)
     square = check_square(square, "--square")
@@ -103,7 +107,8 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
         obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
         bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
         include_start=not random_start, callback=_progress_callback(iterations, quiet), ground_truth=truth,
-        objective=objective_name, init=init, refine=refine,
+        objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale,
+        reject_outliers=reject_outliers,
     )
     found = sum(r.status == "found" for r in obs.report)
     click.echo(f"{found}/{len(obs.report)} images used, {obs.n_points} corners")

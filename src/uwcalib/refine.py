@@ -89,3 +89,71 @@ def joint_refine(obs, theta: np.ndarray):
     )
     return (theta_from_opencv(K, np.asarray(dist).ravel()[:5]), np.asarray(rvecs, float).reshape(-1, 3),
             np.asarray(tvecs, float).reshape(-1, 3), float(rms), np.asarray(per_view, float).ravel())
+
+
+LOSSES = ("linear", "soft_l1", "huber", "cauchy")
+
+
+def _rotations(rvecs: np.ndarray) -> np.ndarray:
+    """Rodrigues vectors (V, 3) → rotation matrices (V, 3, 3), vectorised."""
+    angle = np.linalg.norm(rvecs, axis=1)
+    safe = np.where(angle > 1e-300, angle, 1.0)
+    k = rvecs / safe[:, None]
+    K = np.zeros((len(rvecs), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3)[None] + s * K + (1 - c) * (K @ K)
+
+
+def robust_refine(obs, theta, rvecs, tvecs, loss: str = "soft_l1", scale_px: float = 1.0):
+    """Joint refinement of intrinsics and poses under a robust loss (scipy ``least_squares``, TRF,
+    sparse Jacobian: each view's residuals depend on θ and that view's 6 pose parameters).
+
+    loss: ``"linear"`` (plain least squares), ``"soft_l1"``, ``"huber"``, ``"cauchy"``;
+    scale_px: where the loss turns robust (residuals in px). Returns (theta, rvecs, tvecs).
+    """
+    from scipy.sparse import lil_matrix
+
+    if loss not in LOSSES:
+        from .errors import InputError
+
+        raise InputError(f"loss {loss!r}: choose one of {', '.join(LOSSES)}")
+    board = np.concatenate(obs.object_points)  # (M, 3)
+    observed = np.concatenate(obs.image_points)  # (M, 2)
+    counts = np.array([len(p) for p in obs.image_points])
+    view = np.repeat(np.arange(obs.n_views), counts)
+    V = obs.n_views
+
+    def residuals(x):
+        th = x[:9]
+        R = _rotations(x[9:9 + 3 * V].reshape(V, 3))
+        t = x[9 + 3 * V:].reshape(V, 3)
+        cam = np.einsum("mij,mj->mi", R[view], board) + t[view]
+        xy = cam[:, :2] / cam[:, 2:3]
+        return (distort_normalised(th, xy) - observed).ravel()
+
+    sparsity = lil_matrix((2 * len(board), 9 + 6 * V), dtype=int)
+    sparsity[:, :9] = 1
+    for v in range(V):
+        rows = np.flatnonzero(np.repeat(view == v, 2))
+        for c in (*range(9 + 3 * v, 12 + 3 * v), *range(9 + 3 * V + 3 * v, 12 + 3 * V + 3 * v)):
+            sparsity[rows, c] = 1
+    x0 = np.concatenate([np.asarray(theta, float), np.asarray(rvecs, float).ravel(), np.asarray(tvecs, float).ravel()])
+    solution = least_squares(residuals, x0, jac_sparsity=sparsity, loss=loss, f_scale=float(scale_px),
+                             method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    x = solution.x
+    return x[:9], x[9:9 + 3 * V].reshape(V, 3), x[9 + 3 * V:].reshape(V, 3)
+
+
+def flag_outliers(residuals: np.ndarray, threshold: float = 3.0) -> tuple[np.ndarray, float]:
+    """Corners whose residual is an outlier: mask (M,) and the robust sigma (px).
+
+    residuals: (M, 2) px. σ = 1.4826 · MAD of all residual components (a Gaussian's σ, unmoved
+    by outliers); a corner is flagged when either component exceeds ``threshold`` · σ (for pure
+    Gaussian noise, 0.5 % of corners at the default 3).
+    """
+    residuals = np.asarray(residuals, dtype=float).reshape(-1, 2)
+    components = residuals.ravel()
+    sigma = 1.4826 * float(np.median(np.abs(components - np.median(components))))
+    return np.abs(residuals).max(axis=1) > threshold * max(sigma, 1e-12), sigma
