@@ -161,3 +161,16 @@ def test_holm_correction():
     # worked example: p = (0.01, 0.04, 0.03) → sorted 0.01·3, 0.03·2, 0.04·1 → (0.03, 0.06, 0.06)
     assert holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
     assert holm([0.5, 0.9]) == pytest.approx([1.0, 1.0])  # step-down stays monotone
+
+
+def test_both_objectives_in_their_own_folders(left_obs, tmp_path):
+    results = reproduce(obs=left_obs, out=tmp_path / "both", jobs=1, objective="both",
+                        **{**SMALL, "budget": "iterations", "runs": 1, "iterations": (10,)})
+    assert set(results) == {"fixed", "refit"}
+    for name in ("fixed", "refit"):
+        manifest = json.loads((tmp_path / "both" / name / "manifest.json").read_text())
+        assert manifest["config"]["objective"] == name
+    fixed = read_rows(tmp_path / "both" / "fixed" / "results.csv")
+    refit = read_rows(tmp_path / "both" / "refit" / "results.csv")
+    assert [r["seed"] for r in fixed] == [r["seed"] for r in refit] and len(fixed) == 2  # same seeds
+    assert fixed != refit  # a different objective: different runs

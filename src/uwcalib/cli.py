@@ -135,6 +135,9 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
 @click.option("--coordinates", default="raw", show_default=True, type=click.Choice((*COORDINATES, "all")))
 @click.option("--start", default="random", show_default=True, type=click.Choice(("random", "zhang")),
               help="Initial population: random in the box, or with Zhang's solution in it.")
+@click.option("--objective", "objective_name", default="fixed", show_default=True,
+              type=click.Choice(("fixed", "refit", "both")),
+              help="fixed: poses at Zhang's (the paper); refit: re-solved per candidate; both: OUT/fixed and OUT/refit.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Master seed of the grid.")
 @click.option("--jobs", type=click.IntRange(min=1), help="Local worker processes (default: the cores).")
 @click.option("--executor", default="local", show_default=True, type=click.Choice(("local", "dask")))
@@ -143,7 +146,7 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
 @click.option("--out", default="results", show_default=True, type=click.Path(path_type=Path))
 @click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
 def reproduce(images, pattern, square, runs, iterations, optimizers, population, metric, bounds, budget,
-              coordinates, start, seed, jobs, executor, scheduler, detector, out, quiet) -> None:
+              coordinates, start, objective_name, seed, jobs, executor, scheduler, detector, out, quiet) -> None:
     """The paper's experiment: Zhang, then each optimiser per budget, repeated; tables, figures, claims."""
     from .reproduce import reproduce as run_experiment
     from .experiment.runner import stderr_progress
@@ -155,13 +158,16 @@ def reproduce(images, pattern, square, runs, iterations, optimizers, population,
         square=check_square(square, "--square") if square is not None else None,
         out=out, optimizers=optimizers or ("pso", "soa", "sma", "orsma"), iterations=iterations or (500, 1000),
         runs=runs, population=population, metric=metric, bounds=bounds, budget=budget, coordinates=coordinates,
-        start=start, seed=seed, jobs=jobs, executor=executor, scheduler=scheduler, detector=detector, quiet=quiet,
-        progress=stderr_progress(quiet), command="uwcalib " + " ".join(sys.argv[1:]),
+        start=start, objective=objective_name, seed=seed, jobs=jobs, executor=executor, scheduler=scheduler,
+        detector=detector, quiet=quiet, progress=stderr_progress(quiet), command="uwcalib " + " ".join(sys.argv[1:]),
     )
-    click.echo(f"{len(results.rows)} runs; Zhang `{metric}` {results.zhang_errors[metric]:.6g} px, "
-               f"least-squares optimum {results.reference_errors[metric]:.6g} px")
-    click.echo(f"wrote {out}/: table1_zhang, table2/3_params, table4_reprojection (.md/.csv), stats.md, "
-               f"claims.md, fig3-6, results.csv, manifest.json")
+    for name, res in (results.items() if isinstance(results, dict) else [(None, results)]):
+        folder = out / name if name else out
+        click.echo(f"{len(res.rows)} runs ({res.config.objective} objective); Zhang `{metric}` "
+                   f"{res.zhang_errors[metric]:.6g} px, least-squares optimum with fixed poses "
+                   f"{res.reference_errors[metric]:.6g} px")
+        click.echo(f"wrote {folder}/: table1_zhang, table2/3_params, table4_reprojection (.md/.csv), stats.md, "
+                   f"claims.md, fig3-7, results.csv, manifest.json")
 
 
 def _parse_size(text: str) -> tuple[int, int]:

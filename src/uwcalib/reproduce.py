@@ -86,6 +86,7 @@ def reproduce(
     coordinates="raw",
     seed: int = 0,
     start: str = "random",
+    objective: str = "fixed",
     jobs: int | None = None,
     executor: str = "local",
     scheduler=None,
@@ -101,17 +102,26 @@ def reproduce(
     ``"centred"``, ``"all"`` or a sequence of them. budget: ``"iterations"`` (the paper's equal
     iterations), ``"evaluations"`` (equal evaluations: ORSMA's (2N + 1)·T for everyone) or
     ``"both"``. jobs: local worker processes (default: the cores). executor: ``"local"`` or
-    ``"dask"`` (``scheduler``: an address or a ``dask.distributed.Client``). start: ``"random"``
+    ``"dask"`` (``scheduler``: an address or a ``dask.distributed.Client``). objective: ``"fixed"``
+    (poses at Zhang's, the paper's implementation), ``"refit"`` (poses re-solved per candidate) or
+    ``"both"`` (``out/fixed`` and ``out/refit``; returns a dict of the two). start: ``"random"``
     (the initial population drawn in the box, as the paper's SOA results imply) or ``"zhang"``
     (Zhang's solution is one of the initial individuals).
     """
     if start not in ("random", "zhang"):
         raise InputError(f"--start {start!r}: choose random or zhang")
+    if objective == "both":  # each objective in its own folder: out/fixed, out/refit
+        arguments = dict(locals())
+        for name in ("objective", "out"):
+            arguments.pop(name)
+        images_arg = arguments.pop("images")
+        return {name: reproduce(images_arg, out=Path(out) / name, objective=name, **arguments)
+                for name in ("fixed", "refit")}
     coords = COORDINATES if coordinates == "all" else (coordinates,) if isinstance(coordinates, str) else tuple(coordinates)
     config = ExperimentConfig(
         optimizers=tuple(optimizers), iterations=tuple(int(t) for t in iterations), runs=int(runs),
         population=int(population), metric=metric, bounds=bounds, budget=budget, coordinates=tuple(coords),
-        seed=int(seed), include_start=(start == "zhang"),
+        seed=int(seed), include_start=(start == "zhang"), objective=objective,
     )
     if executor not in ("local", "dask"):
         raise InputError(f"--executor {executor!r}: choose local or dask")
@@ -167,7 +177,7 @@ def reproduce(
     atomic_write(paths.manifest, json.dumps(manifest, indent=2) + "\n")
 
     problem = CalibrationProblem(obs, zhang.theta, zhang.rvecs, zhang.tvecs, lb, ub, metric, config.population,
-                                 include_start=config.include_start)
+                                 include_start=config.include_start, objective_name=config.objective)
     specs = run_specs(config)
     store = ResultStore(paths.results_csv, paths.histories)
     t0 = time.perf_counter()

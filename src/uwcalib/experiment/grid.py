@@ -63,6 +63,7 @@ class ExperimentConfig:
     seed: int = 0
     include_start: bool = False
     optimizer_options: dict = field(default_factory=dict)
+    objective: str = "fixed"
 
     def __post_init__(self) -> None:
         for name in self.optimizers:
@@ -85,6 +86,8 @@ class ExperimentConfig:
         for c in self.coordinates:
             if c not in COORDINATES:
                 raise InputError(f"--coordinates {c!r}: choose one of {', '.join(COORDINATES)} or all")
+        if self.objective not in ("fixed", "refit"):
+            raise InputError(f"--objective {self.objective!r}: choose fixed, refit or both")
         if int(self.seed) < 0:
             raise InputError(f"--seed {self.seed}: must be a non-negative integer")
 

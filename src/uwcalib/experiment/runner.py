@@ -44,11 +44,18 @@ class CalibrationProblem:
     population: int
     include_start: bool = False
     optimizer_options: dict | None = None
+    objective_name: str = "fixed"
 
-    def objective(self) -> ReprojectionObjective:
+    def objective(self):
+        """The fitness: poses fixed at Zhang's, or re-solved per candidate (``refit``)."""
         cached = getattr(self, "_objective", None)
         if cached is None:
-            cached = ReprojectionObjective(self.obs, self.rvecs, self.tvecs, self.metric)
+            if self.objective_name == "refit":
+                from ..pose_refit import RefitObjective
+
+                cached = RefitObjective(self.obs, self.rvecs, self.tvecs, self.metric)
+            else:
+                cached = ReprojectionObjective(self.obs, self.rvecs, self.tvecs, self.metric)
             self._objective = cached
         return cached
 

@@ -155,7 +155,8 @@ def write_claims(results: ExperimentResults, paths: OutputPaths) -> None:
     cfg, metric = results.config, results.metric
     md = [f"# The paper's claims, checked ({results.dataset})\n\n",
           f"Du et al. 2022, Section 6 and Conclusions, against this experiment: fitness and error `{metric}`, "
-          f"bounds `{cfg.bounds}`, population {cfg.population}, {cfg.runs} runs, equal-iterations arm, "
+          f"bounds `{cfg.bounds}`, objective `{cfg.objective}`, population {cfg.population}, {cfg.runs} runs, "
+          f"equal-iterations arm, "
           f"median run per cell. Zhang's error here: {results.zhang_errors[metric]:.8g} px "
           f"(the paper's: 0.10989962, metric not stated). A percentage claim holds within ±max(1, 20 % of "
           f"the paper's figure) percentage points; \"direction only\": right sign, wrong size. The least-squares optimum of "

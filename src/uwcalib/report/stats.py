@@ -72,7 +72,8 @@ def write_stats(results: ExperimentResults, paths: OutputPaths) -> None:
           f"fitness with Zhang's poses (reference line): {reference:.8g} px "
           f"({reduction(zhang, reference):.3f} % below Zhang — the most any optimiser can gain from this "
           f"objective near Zhang's solution). {cfg.runs} runs per cell; population {cfg.population}; "
-          f"bounds `{cfg.bounds}`.\n"]
+          f"bounds `{cfg.bounds}`; objective `{cfg.objective}` (the reference line always holds the poses at "
+          f"Zhang's: with `refit` the true optimum can be lower).\n"]
     for coordinates in cfg.coordinates:
         md.append(f"\n## coordinates `{coordinates}`\n")
         for arm in cfg.arms:
