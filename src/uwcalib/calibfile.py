@@ -96,6 +96,18 @@ def result_record(result) -> dict:
     if result.ground_truth is not None:
         for key, value in result.ground_truth.items():
             record[f"ground_truth_{key}"] = float("nan") if value is None else float(value)
+    if result.std_theta is not None:
+        record["std_theta"] = np.asarray(result.std_theta).tolist()
+    record["view_flags"] = [" / ".join(v["flags"]) for v in result.views]
+    record["view_sharpness_px"] = [float(v["sharpness_px"]) for v in result.views]
+    record["coverage_empty_cells"] = len(result.coverage.get("empty_cells", []))
+    record["coverage_fraction"] = float(result.coverage.get("covered_fraction", float("nan")))
+    if result.validation is not None:
+        record["validation_folds"] = int(result.validation["folds"])
+        record["validation_held_out_rms"] = float(result.validation["held_out_rms"])
+    if result.dropped_views:
+        record["dropped_views"] = [v["name"] for v in result.dropped_views]
+        record["rms_before_drop"] = float(result.before_drop["rms"])
     record["view_names"] = list(result.view_names)
     record["per_view_rms"] = np.asarray(result.per_view_rms).tolist()
     record["detection"] = [r.as_dict() for r in result.detection]
@@ -112,9 +124,10 @@ def to_yaml(record: dict) -> str:
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(3, 3))
         elif key == "distortion_coefficients":
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
-        elif key in ("theta", "zhang_theta", "lower_bounds", "upper_bounds", "per_view_rms"):
+        elif key in ("theta", "zhang_theta", "lower_bounds", "upper_bounds", "per_view_rms", "std_theta",
+                     "view_sharpness_px"):
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
-        elif key == "theta_names" or key == "view_names":
+        elif key in ("theta_names", "view_names", "view_flags", "dropped_views"):
             fs.startWriteStruct(key, cv2.FileNode_SEQ)
             for name in value:
                 fs.write("", str(name))
@@ -148,6 +161,49 @@ def save(result, path) -> None:
         atomic_write(path, to_yaml(record))
 
 
+def ros_camera_info(result, camera_name: str = "camera") -> str:
+    """ROS ``camera_info`` YAML (the ``ost.yaml`` layout of camera_calibration): plumb_bob model,
+    identity rectification, projection matrix = [K | 0] (a monocular camera)."""
+    K = np.asarray(result.camera_matrix, float)
+    P = np.hstack([K, np.zeros((3, 1))])
+
+    def matrix(name, rows, cols, values):
+        data = ", ".join(repr(float(v)) for v in np.asarray(values, float).ravel())
+        return f"{name}:\n  rows: {rows}\n  cols: {cols}\n  data: [{data}]\n"
+
+    return (f"image_width: {int(result.image_size[0])}\nimage_height: {int(result.image_size[1])}\n"
+            f"camera_name: {camera_name}\n" + matrix("camera_matrix", 3, 3, K)
+            + "distortion_model: plumb_bob\n" + matrix("distortion_coefficients", 1, 5, result.dist_coeffs)
+            + matrix("rectification_matrix", 3, 3, np.eye(3)) + matrix("projection_matrix", 3, 4, P))
+
+
+def save_ros(result, path, camera_name: str = "camera") -> None:
+    atomic_write(check_output_path(path), ros_camera_info(result, camera_name))
+
+
+def _load_ros(text: str, path: Path) -> dict | None:
+    """A ROS camera_info YAML → the :func:`load` record, or None when it is not one."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return None
+    if not isinstance(data, dict) or "camera_matrix" not in data or not isinstance(data["camera_matrix"], dict):
+        return None
+    try:
+        K = np.asarray(data["camera_matrix"]["data"], float).reshape(3, 3)
+        dist = np.asarray(data["distortion_coefficients"]["data"], float).ravel()
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{path}: a camera_info file without a valid camera_matrix / distortion_coefficients") from None
+    model = data.get("distortion_model", "plumb_bob")
+    if model not in ("plumb_bob", "rational_polynomial"):
+        raise InputError(f"{path}: distortion_model {model!r} is not the pinhole plumb_bob model uwcalib uses")
+    return {"camera_matrix": K, "distortion_coefficients": dist, "image_width": data.get("image_width"),
+            "image_height": data.get("image_height"), "rms": None, "camera_name": data.get("camera_name"),
+            "format": "ros"}
+
+
 def load(path) -> dict:
     """Read a calibration file (YAML or JSON) → dict with at least ``camera_matrix`` (3, 3),
     ``distortion_coefficients`` (5,), ``image_width``, ``image_height``, ``rms``."""
@@ -162,7 +218,15 @@ def load(path) -> dict:
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise InputError(f"{path}: not a JSON calibration file ({exc.msg if hasattr(exc, 'msg') else exc})") from None
     else:
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        text = path.read_text(errors="replace")
+        if not text.lstrip().startswith("%YAML"):
+            ros = _load_ros(text, path)
+            if ros is not None:
+                return ros
+        try:
+            fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        except cv2.error:
+            raise InputError(f"{path}: neither an OpenCV FileStorage nor a ROS camera_info file") from None
         if not fs.isOpened():
             raise InputError(f"{path}: not an OpenCV FileStorage file")
         record = {}

@@ -19,6 +19,7 @@ from .errors import InputError
 from .objective import METRICS, ReprojectionObjective, check_metric
 from .observations import Observations
 from .pose_refit import RefitObjective
+from .diagnostics import coverage, cross_validate, intrinsic_uncertainty, parse_validation, view_diagnostics
 from .refine import LOSSES, flag_outliers, joint_refine, robust_refine
 from .search_space import COORDINATES, SearchSpace, check_bounds, fov_bounds, preset_bounds
 from .zhang import ZhangSolution, zhang_calibrate
@@ -80,6 +81,17 @@ class CalibrationResult:
     robust_sigma: float = float("nan")
     #: with reject_outliers: the corners removed before this (second) calibration
     rejected: list = field(default_factory=list)
+    #: per view: every metric, sharpness, robust z-score, flags (:func:`.diagnostics.view_diagnostics`)
+    views: list = field(default_factory=list)
+    #: corner coverage of the image (:func:`.diagnostics.coverage`)
+    coverage: dict = field(default_factory=dict)
+    #: (9,) standard deviations of theta from the Jacobian at the solution (OpenCV's formula)
+    std_theta: np.ndarray | None = None
+    #: held-out validation (:func:`.diagnostics.cross_validate`), when asked for
+    validation: dict | None = None
+    #: with drop_flagged: the views dropped and the calibration before dropping them
+    dropped_views: list = field(default_factory=list)
+    before_drop: dict | None = None
 
     def save(self, path) -> None:
         """Write the calibration: OpenCV FileStorage YAML, or JSON for a ``.json`` path."""
@@ -99,6 +111,21 @@ class CalibrationResult:
         if self.optimizer != "zhang":
             lines.append("  zhang px: " + "  ".join(f"{m}={self.zhang_metrics[m]:.6g}" for m in METRICS))
             lines.append(f"  evaluations {self.nfev}, iterations {self.nit} (stopped: {self.stop_reason})")
+        if self.std_theta is not None:
+            lines.append("  std dev: " + "  ".join(f"{n}={v:.3g}" for n, v in zip(PARAM_NAMES, self.std_theta)))
+        for view in self.views:
+            for flag in view["flags"]:
+                lines.append(f"  flagged view {view['name']}: {flag}")
+        if self.dropped_views:
+            lines.append(f"  dropped {len(self.dropped_views)} flagged view(s): rms {self.before_drop['rms']:.6g} → "
+                         f"{self.rms:.6g} px")
+        if self.coverage.get("empty_cells"):
+            lines.append(f"  coverage: {len(self.coverage['empty_cells'])} of "
+                         f"{self.coverage['cells'][0] * self.coverage['cells'][1]} image cells have no corner "
+                         f"(cells as (col, row) of a {self.coverage['cells'][0]}x{self.coverage['cells'][1]} grid: "
+                         f"{self.coverage['empty_cells']})")
+        if self.validation is not None:
+            lines.append(f"  held-out ({self.validation['folds']} folds): rms {self.validation['held_out_rms']:.6g} px")
         lines.append(f"  outlier corners: {len(self.outliers)} beyond the threshold (robust sigma {self.robust_sigma:.3g} px)"
                      + (f"; {len(self.rejected)} rejected before this fit" if self.rejected else ""))
         if self.ground_truth is not None:
@@ -135,6 +162,8 @@ def calibrate(
     loss_scale: float = 1.0,
     reject_outliers: bool = False,
     outlier_threshold: float = 3.0,
+    drop_flagged: bool = False,
+    validate: str | None = None,
 ) -> CalibrationResult:
     """Calibrate a camera from chessboard observations.
 
@@ -162,7 +191,26 @@ def calibrate(
     reject_outliers: drop the corners :func:`.refine.flag_outliers` flags (residual component
     beyond ``outlier_threshold`` robust sigmas) and calibrate once more; every result lists its
     flagged corners in ``outliers``.
+    drop_flagged: calibrate again without the views :mod:`.diagnostics` flags (outlier error or
+    blurred), reporting the change (``before_drop``, ``dropped_views``).
+    validate: ``"kfold:K"`` or ``"loo"``: held-out error by cross-validation (``validation``).
     """
+    if drop_flagged:
+        options = dict(locals())
+        for name in ("obs", "object_points", "image_points", "image_size", "drop_flagged"):
+            options.pop(name)
+        source = obs if obs is not None else Observations(list(object_points), list(image_points), tuple(image_size))
+        first = calibrate(source, drop_flagged=False, **options)
+        flagged = [v["name"] for v in first.views if v["flags"]]
+        keep = [i for i, name in enumerate(source.names) if name not in flagged]
+        if not flagged or len(keep) < 3:
+            return first
+        second = calibrate(source.subset(keep), drop_flagged=False, **options)
+        second.dropped_views = [{"name": v["name"], "flags": v["flags"]} for v in first.views if v["flags"]]
+        second.before_drop = {"rms": first.rms, **{f"error_{m}": first.metrics[m] for m in first.metrics},
+                              "theta": first.theta.tolist(),
+                              **({"validation_rms": first.validation["held_out_rms"]} if first.validation else {})}
+        return second
     if reject_outliers:
         options = dict(locals())
         for name in ("obs", "object_points", "image_points", "image_size", "reject_outliers"):
@@ -200,7 +248,13 @@ def calibrate(
     common = dict(
         rvecs=zhang.rvecs, tvecs=zhang.tvecs, image_size=obs.image_size, metric=metric,
         zhang=zhang, zhang_metrics=objective.metrics(zhang.theta),
-        view_names=list(obs.names), detection=list(obs.report), truth=ground_truth,
+        view_names=list(obs.names), detection=list(obs.report), truth=ground_truth, obs=obs,
+        validate=validate,
+        calibrate_fold=lambda fold_obs: calibrate(
+            fold_obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
+            bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates, include_start=include_start,
+            optimizer_options=optimizer_options, objective=objective_name, init=init, refine=refine,
+            never_worse=never_worse, loss=loss, loss_scale=loss_scale),
     )
     if optimizer == "zhang":
         return _result(objective, zhang.theta, optimizer="zhang", history=np.zeros(0), history_nfev=np.zeros(0, int),
@@ -284,13 +338,26 @@ def _result(errors: ReprojectionObjective, theta, *, per_view_rms=None, rms=None
     """The result for ``theta``, its errors under every metric by ``errors`` (the final poses)."""
     camera_matrix, dist_coeffs = theta_to_opencv(theta)
     metrics = errors.metrics(theta)
-    flagged, sigma = flag_outliers(errors.residuals(theta), outlier_threshold)
+    obs = fields.pop("obs")
+    validate = fields.pop("validate", None)
+    calibrate_fold = fields.pop("calibrate_fold", None)
+    residuals = errors.residuals(theta)
+    views = view_diagnostics(obs, residuals)
+    try:
+        std_theta = intrinsic_uncertainty(obs, theta, fields["rvecs"], fields["tvecs"])["theta"]
+    except InputError:
+        std_theta = None
+    validation = None
+    if validate:
+        validation = cross_validate(obs, parse_validation(validate, obs.n_views), calibrate_fold)
+    flagged, sigma = flag_outliers(residuals, outlier_threshold)
     names = fields.get("view_names", [])
     view_of = np.repeat(np.arange(errors.n_views), errors.points_per_view)
     local = np.arange(errors.n_points) - errors.view_start[view_of]
     norms = np.linalg.norm(errors.residuals(theta), axis=1)
     outliers = [(names[view_of[i]] if names else int(view_of[i]), int(local[i]), float(norms[i])) for i in np.flatnonzero(flagged)]
     return CalibrationResult(
+        views=views, coverage=coverage(obs), std_theta=std_theta, validation=validation,
         outliers=outliers, robust_sigma=sigma,
         ground_truth=None if truth is None else truth.score(theta),
         theta=np.asarray(theta, dtype=float), camera_matrix=camera_matrix, dist_coeffs=dist_coeffs,

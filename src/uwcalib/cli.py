@@ -87,17 +87,24 @@ def cli() -> None:
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
 @click.option("--output", default="calib.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
 @click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the calibration as JSON.")
+@click.option("--ros", "ros_path", type=click.Path(path_type=Path), help="Also write a ROS camera_info YAML (ost.yaml layout).")
+@click.option("--validate", help="Held-out error by cross-validation: kfold:K or loo.")
+@click.option("--drop-flagged", is_flag=True, help="Calibrate again without the flagged views and report the change.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
 def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, population, seed, metric,
               bounds, coordinates, random_start, objective_name, init, refine, loss, loss_scale, reject_outliers,
-              detector, output, json_path, no_cache, quiet) -> None:
+              detector, output, json_path, ros_path, validate, drop_flagged, no_cache, quiet) -> None:
     """Calibrate from pictures of a chessboard (IMAGES: a folder or image files)."""
     pattern = parse_pattern(pattern)
     square = check_square(square, "--square")
     output = check_output_path(output)
     if json_path is not None:
         json_path = check_output_path(json_path)
+    if ros_path is not None:
+        ros_path = check_output_path(ros_path)
+    if validate is not None and validate != "loo" and not validate.startswith("kfold:"):
+        raise InputError(f"--validate {validate!r}: give loo or kfold:K")
     bounds = _read_bounds(bounds)
     source = images[0] if len(images) == 1 else list(images)
     cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
@@ -108,7 +115,7 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
         bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
         include_start=not random_start, callback=_progress_callback(iterations, quiet), ground_truth=truth,
         objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale,
-        reject_outliers=reject_outliers,
+        reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged,
     )
     found = sum(r.status == "found" for r in obs.report)
     click.echo(f"{found}/{len(obs.report)} images used, {obs.n_points} corners")
@@ -118,6 +125,11 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
     if json_path is not None:
         result.save(json_path)
         click.echo(f"wrote {json_path}")
+    if ros_path is not None:
+        from .calibfile import save_ros
+
+        save_ros(result, ros_path)
+        click.echo(f"wrote {ros_path}")
 
 
 @cli.command()
@@ -242,6 +254,21 @@ def demo(iterations, seed, quiet) -> None:
     click.echo(f"default synthetic set {folder}: {found}/{len(obs.report)} views, {obs.n_points} corners; "
                f"{iterations} iterations, seed {seed}, fitness mean, centred coordinates, tight box")
     click.echo(format_table(compare(obs, iterations=iterations, seed=seed, ground_truth=truth)))
+
+
+@cli.command()
+@click.argument("calibration", type=click.Path(path_type=Path))
+@click.argument("images", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="Folder for the undistorted images.")
+@click.option("--alpha", default=0.0, show_default=True, type=float,
+              help="0: crop to valid pixels; 1: keep every source pixel (cv2.getOptimalNewCameraMatrix).")
+@click.option("--quiet", "-q", is_flag=True)
+def undistort(calibration, images, out, alpha, quiet) -> None:
+    """Undistort images with a calibration file (OpenCV YAML, JSON or ROS camera_info)."""
+    from .undistort import undistort_images
+
+    written = undistort_images(calibration, images[0] if len(images) == 1 else list(images), out, alpha, quiet)
+    click.echo(f"wrote {len(written)} undistorted image(s) to {out}")
 
 
 _NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())

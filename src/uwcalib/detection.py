@@ -38,7 +38,7 @@ IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".
 DETECTORS = ("auto", "classic", "sb")
 #: a corner whose patch correlates with its 180° rotation below this is not an X-junction
 XCORNER_MIN_SCORE = 0.5
-_CACHE_VERSION = "1"
+_CACHE_VERSION = "2"
 
 
 def parse_pattern(text: str) -> tuple[int, int]:
@@ -217,6 +217,17 @@ def detect_corners(gray: np.ndarray, pattern: tuple[int, int], detector: str = "
     return None, "", "; ".join(rejected)
 
 
+def board_sharpness(gray: np.ndarray, pattern: tuple[int, int], corners: np.ndarray) -> float:
+    """Average edge width (px) of the board's squares, ``cv2.estimateChessboardSharpness``."""
+    import cv2
+
+    try:
+        values, _ = cv2.estimateChessboardSharpness(gray, pattern, corners.reshape(-1, 1, 2).astype(np.float32))
+    except cv2.error:
+        return float("nan")
+    return float(values[0])
+
+
 def _cache_key(data: bytes, pattern, detector: str) -> str:
     import cv2
 
@@ -279,7 +290,8 @@ def detect(
         if corners is None:
             records.append(ImageRecord(path.name, "not found", detail=detail))
             continue
-        records.append(ImageRecord(path.name, "found", method=method, detail=detail))
+        records.append(ImageRecord(path.name, "found", method=method, detail=detail,
+                                   sharpness=board_sharpness(gray, pattern, corners)))
         object_points.append(template.copy())
         image_points.append(corners)
         names.append(path.name)

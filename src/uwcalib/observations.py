@@ -21,9 +21,13 @@ class ImageRecord:
     status: str
     method: str = ""
     detail: str = ""
+    #: cv2.estimateChessboardSharpness: the average edge width in px (lower is sharper; OpenCV
+    #: suggests < 3 px for calibration); NaN where the board was not found
+    sharpness: float = float("nan")
 
     def as_dict(self) -> dict:
-        return {"name": self.name, "status": self.status, "method": self.method, "detail": self.detail}
+        return {"name": self.name, "status": self.status, "method": self.method, "detail": self.detail,
+                "sharpness": self.sharpness}
 
 
 @dataclass

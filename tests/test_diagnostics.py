@@ -1,0 +1,115 @@
+"""Diagnostics: uncertainties, flagged views, sharpness, cross-validation, ROS files, undistortion."""
+
+import shutil
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+
+import uwcalib
+from uwcalib import calibfile
+from uwcalib.cli import main
+from uwcalib.diagnostics import intrinsic_uncertainty
+from uwcalib.zhang import zhang_calibrate
+
+from conftest import data_set
+
+
+def test_uncertainties_agree_with_opencv(left_obs, synthetic_obs):
+    for obs in (left_obs, synthetic_obs[0]):
+        zhang = zhang_calibrate(obs)
+        ours = intrinsic_uncertainty(obs, zhang.theta, zhang.rvecs, zhang.tvecs)["theta"]
+        np.testing.assert_allclose(ours, zhang.std_intrinsics, rtol=0.01)
+        assert uwcalib.calibrate(obs, optimizer="zhang").std_theta == pytest.approx(ours)
+
+
+def test_a_planted_bad_view_is_flagged_by_name_and_a_clean_set_has_none(synthetic_obs):
+    obs, _ = synthetic_obs
+    clean = uwcalib.calibrate(obs, optimizer="zhang")
+    assert not any(v["flags"] for v in clean.views)
+    shifted = [p.copy() for p in obs.image_points]
+    shifted[4][: len(shifted[4]) // 2] += 3.0  # half of view004's corners shifted 3 px
+    bad = uwcalib.Observations(obs.object_points, shifted, obs.image_size, list(obs.names))
+    res = uwcalib.calibrate(bad, optimizer="zhang")
+    flagged = [v["name"] for v in res.views if v["flags"]]
+    assert flagged == [obs.names[4]]
+    assert obs.names[4] in res.summary()
+    dropped = uwcalib.calibrate(bad, optimizer="zhang", drop_flagged=True)
+    assert [v["name"] for v in dropped.dropped_views] == [obs.names[4]]
+    assert dropped.rms < dropped.before_drop["rms"]
+
+
+def test_a_blurred_image_has_the_worst_sharpness(left_dir, tmp_path):
+    files = sorted(left_dir.glob("*.jpg"))[:5]
+    for p in files:
+        shutil.copy(p, tmp_path / p.name)
+    target = tmp_path / files[2].name
+    cv2.imwrite(str(target), cv2.GaussianBlur(cv2.imread(str(target)), (0, 0), 2.5))
+    obs = uwcalib.detect(tmp_path, (9, 6), 1.0, quiet=True)
+    sharpness = {r.name: r.sharpness for r in obs.report}
+    assert max(sharpness, key=sharpness.get) == files[2].name
+
+
+def test_kfold_held_out_error_is_near_the_noise_level(synthetic_obs):
+    obs, _ = synthetic_obs  # 0.3 px noise per axis: rms of a 2-D residual ≈ 0.42 px
+    res = uwcalib.calibrate(obs, optimizer="zhang", validate="kfold:7")
+    assert res.validation["folds"] == 7
+    assert 0.35 < res.validation["held_out_rms"] < 0.5
+    assert res.validation["held_out_rms"] >= res.rms * 0.95  # held out is not better than training
+    with pytest.raises(uwcalib.InputError, match="--validate"):
+        uwcalib.calibrate(obs, optimizer="zhang", validate="kfold:1")
+
+
+def test_ros_camera_info_round_trip_and_references(left_obs, tmp_path):
+    res = uwcalib.calibrate(left_obs, optimizer="zhang")
+    path = tmp_path / "ost.yaml"
+    calibfile.save_ros(res, path, camera_name="left")
+    back = calibfile.load(path)
+    np.testing.assert_allclose(back["camera_matrix"], res.camera_matrix, rtol=1e-9)
+    np.testing.assert_allclose(back["distortion_coefficients"], res.dist_coeffs, rtol=1e-8, atol=1e-15)
+    assert back["image_width"] == 640 and back["camera_name"] == "left"
+    reference = calibfile.load(data_set("bluerov-playground-wideangle-7x5") / "ost.yaml")
+    assert reference["format"] == "ros" and reference["image_width"] == 1024
+    assert reference["camera_matrix"][0, 0] == pytest.approx(514.327639)
+    np.testing.assert_allclose(reference["distortion_coefficients"], [-0.287221, 0.068394, -0.001606, -0.000110, 0.0])
+
+
+def _line_residual(corners, pattern):
+    """RMS distance of each board row's corners from their best-fit line, px."""
+    cols, rows = pattern
+    out = []
+    for row in corners.reshape(rows, cols, 2):
+        centred = row - row.mean(axis=0)
+        _, s, _ = np.linalg.svd(centred, full_matrices=False)
+        out.append(s[-1] ** 2 / cols)
+    return float(np.sqrt(np.mean(out)))
+
+
+def test_undistort_straightens_lines(tmp_path, capsys):
+    from uwcalib.synth import SynthSpec, synthesize
+
+    theta = np.array([560.0, 561.0, 641.0, 362.0, -0.42, 0.22, -0.06, 0.0008, -0.0005])  # wide angle
+    K, dist = uwcalib.theta_to_opencv(theta)
+    truth = synthesize(tmp_path / "wide", SynthSpec(seed=3, views=3, holdout_views=0, water="none",
+                                                   camera_matrix=K, dist_coeffs=dist))
+    calib = tmp_path / "true.yaml"  # the true camera, as a ROS camera_info file
+    calibfile.save_ros(SimpleNamespace(camera_matrix=K, dist_coeffs=dist, image_size=(1280, 720)), calib)
+    code = main(["undistort", str(calib), str(tmp_path / "wide"), "--out", str(tmp_path / "flat"), "--alpha", "1", "-q"])
+    assert code == 0
+    checked = 0
+    for view in truth["views"]:
+        before = cv2.imread(str(tmp_path / "wide" / view["name"]), cv2.IMREAD_GRAYSCALE)
+        after = cv2.imread(str(tmp_path / "flat" / view["name"]), cv2.IMREAD_GRAYSCALE)
+        c0 = np.array(view["corners"])  # exact projections: the curved rows
+        c1 = uwcalib.detection.detect_corners(after, (9, 6), "auto")[0]
+        if c1 is None:
+            continue
+        assert _line_residual(c1, (9, 6)) * 10 <= _line_residual(c0, (9, 6)), view["name"]
+        checked += 1
+    assert checked >= 2
+
+
+def test_undistort_bad_inputs(tmp_path, capsys):
+    code = main(["undistort", str(tmp_path / "missing.yaml"), str(tmp_path), "--out", str(tmp_path / "o")])
+    assert code == 2 and "missing.yaml" in capsys.readouterr().err
