@@ -113,3 +113,32 @@ def test_undistort_straightens_lines(tmp_path, capsys):
 def test_undistort_bad_inputs(tmp_path, capsys):
     code = main(["undistort", str(tmp_path / "missing.yaml"), str(tmp_path), "--out", str(tmp_path / "o")])
     assert code == 2 and "missing.yaml" in capsys.readouterr().err
+
+
+def test_html_report_renders_in_headless_chromium(left_dir, tmp_path, capsys):
+    import os
+    import subprocess
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    report = tmp_path / "report.html"
+    code = main(["calibrate", str(left_dir), "--pattern", "9x6", "--square", "1", "--optimizer", "orsma",
+                 "--iterations", "30", "--validate", "kfold:3", "--output", str(tmp_path / "c.yaml"),
+                 "--report", str(report), "-q"])
+    assert code == 0
+    text = report.read_text()
+    assert text.count("data:image/png;base64,") == 5 and "<script" not in text and "left02.jpg" in text
+    assert oct(report.stat().st_mode & 0o777) != oct(0o600)  # written with the usual permissions
+    if chromium is None:
+        pytest.skip("Chromium not installed (.ci/run installs Debian's chromium); the page was checked as text")
+    screenshot = tmp_path / "report.png"
+    proc = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={screenshot}",
+                           "--window-size=1000,2400", "--enable-logging=stderr", "--v=0", report.as_uri()],
+                          capture_output=True, text=True, timeout=120)
+    console = [line for line in proc.stderr.splitlines() if ":CONSOLE(" in line]
+    assert proc.returncode == 0 and not console, console
+    image = cv2.imread(str(screenshot))
+    assert image is not None and image.shape[0] > 1000 and image.std() > 10  # rendered, not blank
+    keep = os.environ.get("UWCALIB_TEST_OUTPUT")
+    if keep:  # the screenshot as part of the test output
+        shutil.copy(screenshot, keep)
+    print(f"screenshot: {screenshot}")

@@ -90,11 +90,12 @@ def cli() -> None:
 @click.option("--ros", "ros_path", type=click.Path(path_type=Path), help="Also write a ROS camera_info YAML (ost.yaml layout).")
 @click.option("--validate", help="Held-out error by cross-validation: kfold:K or loo.")
 @click.option("--drop-flagged", is_flag=True, help="Calibrate again without the flagged views and report the change.")
+@click.option("--report", "report_path", type=click.Path(path_type=Path), help="Also write a self-contained HTML report.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
 def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, population, seed, metric,
               bounds, coordinates, random_start, objective_name, init, refine, loss, loss_scale, reject_outliers,
-              detector, output, json_path, ros_path, validate, drop_flagged, no_cache, quiet) -> None:
+              detector, output, json_path, ros_path, validate, drop_flagged, report_path, no_cache, quiet) -> None:
     """Calibrate from pictures of a chessboard (IMAGES: a folder or image files)."""
     pattern = parse_pattern(pattern)
     square = check_square(square, "--square")
@@ -103,6 +104,8 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
         json_path = check_output_path(json_path)
     if ros_path is not None:
         ros_path = check_output_path(ros_path)
+    if report_path is not None:
+        report_path = check_output_path(report_path)
     if validate is not None and validate != "loo" and not validate.startswith("kfold:"):
         raise InputError(f"--validate {validate!r}: give loo or kfold:K")
     bounds = _read_bounds(bounds)
@@ -130,6 +133,12 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
 
         save_ros(result, ros_path)
         click.echo(f"wrote {ros_path}")
+    if report_path is not None:
+        from .report.calibration import write_calibration_report
+
+        used = obs.subset([obs.names.index(n) for n in result.view_names]) if result.dropped_views else obs
+        write_calibration_report(result, used, report_path)
+        click.echo(f"wrote {report_path}")
 
 
 @cli.command()

@@ -1,0 +1,146 @@
+"""One self-contained HTML page describing a calibration (``calibrate --report``).
+
+The parameters with their standard deviations; the per-view error bar chart with the flagged
+views marked; the residual vectors over the image; the corner coverage; the distortion field; the
+convergence curve. Figures are PNGs embedded as data URIs and the page has no script, so the single
+file can be mailed and opened anywhere.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+
+import numpy as np
+
+from ..calibfile import atomic_write
+from ..camera import PARAM_NAMES, distort_normalised
+from ..objective import METRICS
+from .figures import _pyplot
+
+
+def _png(fig) -> str:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    _pyplot().close(fig)
+    return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode()
+
+
+def _per_view_figure(result):
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    names = [v["name"] for v in result.views]
+    values = [v["error_rms"] for v in result.views]
+    colours = ["#d62728" if v["flags"] else "#1f77b4" for v in result.views]
+    ax.bar(range(len(names)), values, color=colours)
+    ax.axhline(result.rms, color="black", ls="--", lw=1, label=f"all views: {result.rms:.4g} px")
+    ax.set_xticks(range(len(names)), names, rotation=60, ha="right", fontsize=7)
+    ax.set_ylabel("per-view `rms` (px)")
+    ax.set_title("Per-view error (red: flagged)", fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _residual_figure(result, obs, residuals):
+    plt = _pyplot()
+    width, height = obs.image_size
+    points = np.concatenate(obs.image_points)
+    fig, ax = plt.subplots(figsize=(7, 7 * height / width + 0.6))
+    scale = 0.05 * width / max(float(np.percentile(np.linalg.norm(residuals, axis=1), 95)), 1e-9)
+    ax.quiver(points[:, 0], points[:, 1], residuals[:, 0] * scale, residuals[:, 1] * scale, angles="xy",
+              scale_units="xy", scale=1, width=0.002, color="#d62728")
+    ax.set_xlim(0, width)
+    ax.set_ylim(height, 0)
+    ax.set_aspect("equal")
+    ax.set_title(f"Residuals (projected − detected), magnified {scale:.0f}x", fontsize=10)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _coverage_figure(result):
+    plt = _pyplot()
+    counts = np.array(result.coverage["counts"])
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    im = ax.imshow(counts, cmap="viridis")
+    for (r, c), n in np.ndenumerate(counts):
+        ax.text(c, r, str(n), ha="center", va="center", color="white" if n < counts.max() / 2 else "black", fontsize=8)
+    fig.colorbar(im, ax=ax, label="corners")
+    ax.set_title(f"Coverage: {len(result.coverage['empty_cells'])} empty cells", fontsize=10)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _distortion_figure(result):
+    plt = _pyplot()
+    width, height = result.image_size
+    fx, fy, u0, v0 = result.theta[:4]
+    u, v = np.meshgrid(np.linspace(0, width, 24), np.linspace(0, height, 14))
+    xy = np.column_stack([(u.ravel() - u0) / fx, (v.ravel() - v0) / fy])
+    distorted = distort_normalised(result.theta, xy)
+    shift = distorted - np.column_stack([u.ravel(), v.ravel()])
+    fig, ax = plt.subplots(figsize=(7, 7 * height / width + 0.6))
+    ax.quiver(u.ravel(), v.ravel(), shift[:, 0], shift[:, 1], np.linalg.norm(shift, axis=1), angles="xy",
+              scale_units="xy", scale=1, cmap="magma")
+    ax.set_xlim(0, width)
+    ax.set_ylim(height, 0)
+    ax.set_aspect("equal")
+    ax.set_title(f"Distortion: where an ideal pixel lands (max {np.abs(shift).max():.1f} px)", fontsize=10)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _convergence_figure(result):
+    if result.history.size == 0:
+        return None
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    ax.plot(np.arange(1, result.history.size + 1), result.history, color="#d62728")
+    ax.axhline(result.zhang_metrics[result.metric], color="black", ls="--", lw=1, label="Zhang")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel(f"best fitness, `{result.metric}` (px)")
+    ax.set_title(f"Convergence of {result.optimizer}", fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def write_calibration_report(result, obs, path) -> None:
+    """Write the HTML page for ``result`` (calibrated from ``obs``) to ``path``."""
+    from ..objective import ReprojectionObjective
+
+    residuals = ReprojectionObjective(obs, result.rvecs, result.tvecs).residuals(result.theta)
+    std = result.std_theta if result.std_theta is not None else np.full(9, np.nan)
+    rows = "".join(f"<tr><td>{n}</td><td>{v:.8g}</td><td>{s:.3g}</td></tr>" for n, v, s in zip(PARAM_NAMES, result.theta, std))
+    errors = "".join(f"<tr><td><code>{m}</code></td><td>{result.metrics[m]:.6g}</td></tr>" for m in METRICS)
+    flags = "".join(f"<li><b>{html.escape(v['name'])}</b>: {html.escape('; '.join(v['flags']))}</li>"
+                    for v in result.views if v["flags"]) or "<li>none</li>"
+    validation = ("" if result.validation is None else
+                  f"<p>Held-out error ({result.validation['folds']} folds, poses by PnP): "
+                  f"<b>{result.validation['held_out_rms']:.6g} px</b> (<code>rms</code>).</p>")
+    figures = [_per_view_figure(result), _residual_figure(result, obs, residuals), _coverage_figure(result),
+               _distortion_figure(result), _convergence_figure(result)]
+    images = "".join(f'<figure><img alt="figure" src="{src}"></figure>' for src in figures if src)
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>uwcalib calibration report</title>
+<style>body{{font-family:sans-serif;max-width:980px;margin:2em auto;color:#222}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}figure{{margin:1em 0}}img{{max-width:100%}}</style>
+</head><body>
+<h1>Calibration report</h1>
+<p>Optimizer <b>{html.escape(result.optimizer)}</b>, fitness <code>{html.escape(result.metric)}</code>,
+{obs.n_views} views, {obs.n_points} corners, image {result.image_size[0]}×{result.image_size[1]} px.
+{html.escape(result.refine_note)}</p>
+<h2>Parameters</h2>
+<table><tr><th>parameter</th><th>value</th><th>std dev (from the Jacobian)</th></tr>{rows}</table>
+<h2>Reprojection error (px)</h2>
+<table><tr><th>metric</th><th>value</th></tr>{errors}</table>
+{validation}
+<h2>Flagged views</h2><ul>{flags}</ul>
+<p>{len(result.outliers)} outlier corners (robust σ {result.robust_sigma:.3g} px).</p>
+<h2>Figures</h2>{images}
+</body></html>
+"""
+    atomic_write(path, page)
