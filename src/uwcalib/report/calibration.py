@@ -44,17 +44,25 @@ def _per_view_figure(result):
 
 
 def _residual_figure(result, obs, residuals):
-    plt = _pyplot()
-    width, height = obs.image_size
+    width = obs.image_size[0]
     points = np.concatenate(obs.image_points)
-    fig, ax = plt.subplots(figsize=(7, 7 * height / width + 0.6))
     scale = 0.05 * width / max(float(np.percentile(np.linalg.norm(residuals, axis=1), 95)), 1e-9)
-    ax.quiver(points[:, 0], points[:, 1], residuals[:, 0] * scale, residuals[:, 1] * scale, angles="xy",
-              scale_units="xy", scale=1, width=0.002, color="#d62728")
+    return _vector_field(obs.image_size, points, residuals * scale,
+                         f"Residuals (projected − detected), magnified {scale:.0f}x", width=0.002, color="#d62728")
+
+
+def _vector_field(image_size, origins, vectors, title, colour_by=None, **style):
+    """Arrows (in px) over an image-shaped axis, as a PNG data URI."""
+    plt = _pyplot()
+    width, height = image_size
+    fig, ax = plt.subplots(figsize=(7, 7 * height / width + 0.6))
+    extra = () if colour_by is None else (colour_by,)
+    ax.quiver(origins[:, 0], origins[:, 1], vectors[:, 0], vectors[:, 1], *extra, angles="xy",
+              scale_units="xy", scale=1, **style)
     ax.set_xlim(0, width)
     ax.set_ylim(height, 0)
     ax.set_aspect("equal")
-    ax.set_title(f"Residuals (projected − detected), magnified {scale:.0f}x", fontsize=10)
+    ax.set_title(title, fontsize=10)
     fig.tight_layout()
     return _png(fig)
 
@@ -75,22 +83,16 @@ def _coverage_figure(result):
 
 
 def _distortion_figure(result):
-    plt = _pyplot()
     width, height = result.image_size
     fx, fy, u0, v0 = result.theta[:4]
     u, v = np.meshgrid(np.linspace(0, width, 24), np.linspace(0, height, 14))
     xy = np.column_stack([(u.ravel() - u0) / fx, (v.ravel() - v0) / fy])
     distorted = distort_normalised(result.theta, xy)
-    shift = distorted - np.column_stack([u.ravel(), v.ravel()])
-    fig, ax = plt.subplots(figsize=(7, 7 * height / width + 0.6))
-    ax.quiver(u.ravel(), v.ravel(), shift[:, 0], shift[:, 1], np.linalg.norm(shift, axis=1), angles="xy",
-              scale_units="xy", scale=1, cmap="magma")
-    ax.set_xlim(0, width)
-    ax.set_ylim(height, 0)
-    ax.set_aspect("equal")
-    ax.set_title(f"Distortion: where an ideal pixel lands (max {np.abs(shift).max():.1f} px)", fontsize=10)
-    fig.tight_layout()
-    return _png(fig)
+    grid = np.column_stack([u.ravel(), v.ravel()])
+    shift = distorted - grid
+    return _vector_field(result.image_size, grid, shift,
+                         f"Distortion: where an ideal pixel lands (max {np.abs(shift).max():.1f} px)",
+                         colour_by=np.linalg.norm(shift, axis=1), cmap="magma")
 
 
 def _convergence_figure(result):
