@@ -142,3 +142,17 @@ def test_html_report_renders_in_headless_chromium(left_dir, tmp_path, capsys):
     if keep:  # the screenshot as part of the test output
         shutil.copy(screenshot, keep)
     print(f"screenshot: {screenshot}")
+
+
+def test_report_from_a_saved_calibration(left_dir, tmp_path, capsys):
+    yaml_path, json_path = tmp_path / "c.yaml", tmp_path / "c.json"
+    assert main(["calibrate", str(left_dir), "--pattern", "9x6", "--square", "1", "--optimizer", "sma",
+                 "--iterations", "20", "--output", str(yaml_path), "--json", str(json_path), "-q"]) == 0
+    pages = []
+    for source in (yaml_path, json_path):
+        out = tmp_path / f"{source.suffix[1:]}.html"
+        assert main(["report", str(source), "--out", str(out)]) == 0
+        pages.append(out.read_text())
+        assert pages[-1].count("data:image/png;base64,") == 5 and "left02.jpg" in pages[-1]
+    assert pages[0] == pages[1]  # the YAML and the JSON hold the same calibration
+    assert main(["report", str(tmp_path / "absent.yaml"), "--out", str(tmp_path / "x.html")]) == 2

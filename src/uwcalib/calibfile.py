@@ -115,9 +115,17 @@ def result_record(result) -> dict:
     if result.dropped_views:
         record["dropped_views"] = [v["name"] for v in result.dropped_views]
         record["rms_before_drop"] = float(result.before_drop["rms"])
+    record["refine_note"] = result.refine_note
     record["view_names"] = list(result.view_names)
     record["per_view_rms"] = np.asarray(result.per_view_rms).tolist()
     record["detection"] = [r.as_dict() for r in result.detection]
+    # enough to redraw the report later (uwcalib report): the history, poses and corners
+    record["history"] = np.asarray(result.history, dtype=float).tolist()
+    record["rvecs"] = np.asarray(result.rvecs, dtype=float).tolist()
+    record["tvecs"] = np.asarray(result.tvecs, dtype=float).tolist()
+    if getattr(result, "object_points", None) is not None:
+        record["object_points"] = [np.asarray(p, float).tolist() for p in result.object_points]
+        record["image_points"] = [np.asarray(p, float).tolist() for p in result.image_points]
     return record
 
 
@@ -134,6 +142,15 @@ def to_yaml(record: dict) -> str:
         elif key in ("theta", "zhang_theta", "lower_bounds", "upper_bounds", "per_view_rms", "std_theta",
                      "view_sharpness_px"):
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
+        elif key in ("rvecs", "tvecs"):
+            fs.write(key, np.asarray(value, dtype=np.float64).reshape(-1, 3))
+        elif key == "history":
+            fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1) if len(value) else np.zeros((1, 0)))
+        elif key in ("object_points", "image_points"):
+            fs.startWriteStruct(key, cv2.FileNode_SEQ)
+            for points in value:
+                fs.write("", np.asarray(points, dtype=np.float64))
+            fs.endWriteStruct()
         elif key in ("theta_names", "view_names", "view_flags", "dropped_views"):
             fs.startWriteStruct(key, cv2.FileNode_SEQ)
             for name in value:
@@ -166,6 +183,49 @@ def save(result, path) -> None:
         atomic_write(path, json.dumps(record, indent=2) + "\n")
     else:
         atomic_write(path, to_yaml(record))
+
+
+def load_full(path) -> dict:
+    """Every node of a uwcalib calibration file (YAML or JSON) as Python values / arrays."""
+    import cv2
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such calibration file")
+    if path.suffix.lower() == ".json":
+        try:
+            return json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise InputError(f"{path}: not a JSON calibration file") from None
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    if not fs.isOpened():
+        raise InputError(f"{path}: not an OpenCV FileStorage file")
+    out = {}
+    root = fs.root()
+    for key in root.keys():
+        node = fs.getNode(key)
+        if node.isMap():  # an !!opencv-matrix is a map
+            mat = node.mat()
+            if mat is not None:
+                out[key] = mat
+            continue
+        if node.isSeq():
+            items = [node.at(i) for i in range(node.size())]
+            if key == "detection":
+                out[key] = [{k: item.getNode(k).string() for k in item.keys()} for item in items]
+            elif items and items[0].isString():
+                out[key] = [item.string() for item in items]
+            else:
+                out[key] = [item.mat() for item in items]
+        elif node.isString():
+            out[key] = node.string()
+        elif node.isInt() or node.isReal():
+            out[key] = node.real()
+        else:
+            mat = node.mat()
+            out[key] = None if mat is None else mat
+    fs.release()
+    return out
 
 
 def ros_camera_info(result, camera_name: str = "camera") -> str:

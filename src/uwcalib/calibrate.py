@@ -89,6 +89,9 @@ class CalibrationResult:
     std_theta: np.ndarray | None = None
     #: held-out validation (:func:`.diagnostics.cross_validate`), when asked for
     validation: dict | None = None
+    #: the corners calibrated on (saved in the files so ``uwcalib report`` can redraw them)
+    object_points: list | None = None
+    image_points: list | None = None
     #: with drop_flagged: the views dropped and the calibration before dropping them
     dropped_views: list = field(default_factory=list)
     before_drop: dict | None = None
@@ -357,6 +360,7 @@ def _result(errors: ReprojectionObjective, theta, *, per_view_rms=None, rms=None
     norms = np.linalg.norm(errors.residuals(theta), axis=1)
     outliers = [(names[view_of[i]] if names else int(view_of[i]), int(local[i]), float(norms[i])) for i in np.flatnonzero(flagged)]
     return CalibrationResult(
+        object_points=list(obs.object_points), image_points=list(obs.image_points),
         views=views, coverage=coverage(obs), std_theta=std_theta, validation=validation,
         outliers=outliers, robust_sigma=sigma,
         ground_truth=None if truth is None else truth.score(theta),

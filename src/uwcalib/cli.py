@@ -265,6 +265,17 @@ def demo(iterations, seed, quiet) -> None:
     click.echo(format_table(compare(obs, iterations=iterations, seed=seed, ground_truth=truth)))
 
 
+@cli.command("report")
+@click.argument("calibration", type=click.Path(path_type=Path))
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="The HTML file to write.")
+def report_command(calibration, out) -> None:
+    """Write the self-contained HTML report of a saved calibration (YAML or JSON from calibrate)."""
+    from .report.calibration import report_from_file
+
+    report_from_file(calibration, check_output_path(out))
+    click.echo(f"wrote {out}")
+
+
 @cli.command()
 @click.argument("calibration", type=click.Path(path_type=Path))
 @click.argument("images", nargs=-1, required=True, type=click.Path(path_type=Path))
