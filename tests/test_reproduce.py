@@ -174,3 +174,15 @@ def test_both_objectives_in_their_own_folders(left_obs, tmp_path):
     refit = read_rows(tmp_path / "both" / "refit" / "results.csv")
     assert [r["seed"] for r in fixed] == [r["seed"] for r in refit] and len(fixed) == 2  # same seeds
     assert fixed != refit  # a different objective: different runs
+
+
+def test_cross_validated_held_out_column(left_obs, tmp_path):
+    reproduce(obs=left_obs, out=tmp_path / "cv", jobs=1, validate="kfold:3", coordinates="centred",
+              **{**SMALL, "budget": "iterations", "runs": 1, "iterations": (20,)})
+    rows = read_rows(tmp_path / "cv" / "results.csv")
+    held = [float(r["held_out_rms"]) for r in rows]
+    assert all(np.isfinite(held)) and min(held) >= 0.5 * min(float(r["error_rms"]) for r in rows)
+    cells = [c for c in read_rows(tmp_path / "cv" / "table4_reprojection.csv") if c["metric"] == "held_out_rms"]
+    assert len(cells) == 2 and {float(c["best"]) for c in cells} == set(held)
+    with pytest.raises(InputError, match="--validate"):
+        reproduce(obs=left_obs, out=tmp_path / "bad", jobs=1, validate="kfold:1", **SMALL)

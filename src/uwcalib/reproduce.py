@@ -7,6 +7,7 @@ resumable: re-running with the same ``out`` skips the runs already in ``results.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -87,6 +88,7 @@ def reproduce(
     seed: int = 0,
     start: str = "random",
     objective: str = "fixed",
+    validate: str | None = None,
     jobs: int | None = None,
     executor: str = "local",
     scheduler=None,
@@ -104,7 +106,9 @@ def reproduce(
     ``"both"``. jobs: local worker processes (default: the cores). executor: ``"local"`` or
     ``"dask"`` (``scheduler``: an address or a ``dask.distributed.Client``). objective: ``"fixed"``
     (poses at Zhang's, the paper's implementation), ``"refit"`` (poses re-solved per candidate) or
-    ``"both"`` (``out/fixed`` and ``out/refit``; returns a dict of the two). start: ``"random"``
+    ``"both"`` (``out/fixed`` and ``out/refit``; returns a dict of the two). validate:
+    ``"kfold:K"`` or ``"loo"`` — every run is also repeated without each fold and scored on it by
+    PnP (the ``held_out_rms`` column; K times the work). start: ``"random"``
     (the initial population drawn in the box, as the paper's SOA results imply) or ``"zhang"``
     (Zhang's solution is one of the initial individuals).
     """
@@ -148,6 +152,13 @@ def reproduce(
     else:
         label = dataset_label or "observations"
     obs.require_views(3)
+    if validate:
+        from .diagnostics import parse_validation
+
+        folds = parse_validation(validate, obs.n_views)
+        if obs.n_views - int(np.ceil(obs.n_views / folds)) < 3:
+            raise InputError(f"--validate {validate}: leaves fewer than 3 training views")
+        config = dataclasses.replace(config, validate_folds=folds)
 
     zhang = zhang_calibrate(obs)
     lb, ub = preset_bounds(bounds, zhang.theta, obs.image_size)
@@ -177,7 +188,8 @@ def reproduce(
     atomic_write(paths.manifest, json.dumps(manifest, indent=2) + "\n")
 
     problem = CalibrationProblem(obs, zhang.theta, zhang.rvecs, zhang.tvecs, lb, ub, metric, config.population,
-                                 include_start=config.include_start, objective_name=config.objective)
+                                 include_start=config.include_start, objective_name=config.objective,
+                                 validate_folds=config.validate_folds)
     specs = run_specs(config)
     store = ResultStore(paths.results_csv, paths.histories)
     t0 = time.perf_counter()

@@ -64,6 +64,9 @@ class ExperimentConfig:
     include_start: bool = False
     optimizer_options: dict = field(default_factory=dict)
     objective: str = "fixed"
+    #: cross-validation folds per run (0: none): each run is repeated without each fold and scored
+    #: on it, the ``held_out_rms`` column
+    validate_folds: int = 0
 
     def __post_init__(self) -> None:
         for name in self.optimizers:

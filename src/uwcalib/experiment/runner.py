@@ -45,6 +45,7 @@ class CalibrationProblem:
     include_start: bool = False
     optimizer_options: dict | None = None
     objective_name: str = "fixed"
+    validate_folds: int = 0
 
     def objective(self):
         """The fitness: poses fixed at Zhang's, or re-solved per candidate (``refit``)."""
@@ -65,26 +66,55 @@ class CalibrationProblem:
         return state
 
 
-def execute(problem: CalibrationProblem, spec: RunSpec) -> tuple[dict, dict]:
-    """Run one spec → (results row, history record)."""
-    objective = problem.objective()
-    space = SearchSpace(problem.lb, problem.ub, problem.start, spec.coordinates)
+def _search(problem: CalibrationProblem, spec: RunSpec, objective, start):
+    space = SearchSpace(problem.lb, problem.ub, start, spec.coordinates)
     solver = optim.make(spec.optimizer, **((problem.optimizer_options or {}).get(spec.optimizer, {})))
-    t0 = time.perf_counter()
     result = solver.minimize(
         space.wrap(objective), space.search_lb, space.search_ub,
         iterations=spec.iterations, max_evaluations=spec.max_evaluations,
         population=problem.population, seed=spec.seed,
         x0=space.to_search(space.start) if problem.include_start else None,
     )
+    return result, space.to_physical(result.x)
+
+
+def held_out_rms(problem: CalibrationProblem, spec: RunSpec) -> float:
+    """The run repeated without each of ``validate_folds`` folds of views (dealt round-robin; the
+    fold's own Zhang poses and start, the experiment's box and the run's seed), scored on the views
+    left out with PnP poses: OpenCV-style RMS over all held-out corners."""
+    from ..pose_refit import RefitObjective
+    from ..scoring import holdout_rms
+    from ..zhang import zhang_calibrate
+
+    obs, folds = problem.obs, problem.validate_folds
+    assignment = np.arange(obs.n_views) % folds
+    squares, count = 0.0, 0
+    for k in range(folds):
+        train = obs.subset(np.flatnonzero(assignment != k))
+        held = obs.subset(np.flatnonzero(assignment == k))
+        zhang = zhang_calibrate(train)
+        cls = RefitObjective if problem.objective_name == "refit" else ReprojectionObjective
+        objective = cls(train, zhang.rvecs, zhang.tvecs, problem.metric)
+        _, theta = _search(problem, spec, objective, zhang.theta)
+        rms = holdout_rms(theta, held)
+        squares += rms * rms * held.n_points
+        count += held.n_points
+    return float(np.sqrt(squares / count))
+
+
+def execute(problem: CalibrationProblem, spec: RunSpec) -> tuple[dict, dict]:
+    """Run one spec → (results row, history record)."""
+    objective = problem.objective()
+    t0 = time.perf_counter()
+    result, theta = _search(problem, spec, objective, problem.start)
     wall = time.perf_counter() - t0
-    theta = space.to_physical(result.x)
     errors = objective.metrics(theta)
     row = {
         "key": spec.key, "optimizer": spec.optimizer, "arm": spec.arm, "budget": spec.budget, "run": spec.run,
         "coordinates": spec.coordinates, "seed": spec.seed, "nit": result.nit, "nfev": result.nfev,
         "stop_reason": result.stop_reason, "fitness": float(result.fun),
         **{f"error_{m}": float(errors[m]) for m in METRICS},
+        "held_out_rms": held_out_rms(problem, spec) if problem.validate_folds else float("nan"),
         **{name: float(v) for name, v in zip(PARAM_NAMES, theta)},
         "wall_time_s": float(wall),
     }

@@ -24,6 +24,7 @@ from ..objective import METRICS
 COLUMNS = (
     ["key", "optimizer", "arm", "budget", "run", "coordinates", "seed", "nit", "nfev", "stop_reason", "fitness"]
     + [f"error_{m}" for m in METRICS]
+    + ["held_out_rms"]
     + list(PARAM_NAMES)
     + ["wall_time_s"]
 )

@@ -98,6 +98,10 @@ def table4_rows(results: ExperimentResults) -> list[list]:
                     for metric in METRICS:
                         s = summary_statistics([r[f"error_{metric}"] for r in rows])
                         out.append([coordinates, arm, budget, optimizer, metric, *(s[k] for k in STATISTICS), len(rows)])
+                    if results.config.validate_folds:
+                        s = summary_statistics([r["held_out_rms"] for r in rows])
+                        out.append([coordinates, arm, budget, optimizer, "held_out_rms",
+                                    *(s[k] for k in STATISTICS), len(rows)])
     return out
 
 
@@ -136,8 +140,13 @@ def write_table4(results: ExperimentResults, paths: OutputPaths) -> None:
           f"Zhang: " + ", ".join(f"`{m}` {results.zhang_errors[m]:.8g}" for m in METRICS) + " px.  "
           f"Least-squares optimum of `{results.metric}` (reference line): "
           + ", ".join(f"`{m}` {results.reference_errors[m]:.8g}" for m in METRICS) + " px.\n"]
-    for metric in (results.metric, *[m for m in METRICS if m != results.metric]):
-        label = " (the fitness)" if metric == results.metric else ""
+    shown = (results.metric, *[m for m in METRICS if m != results.metric])
+    if results.config.validate_folds:
+        shown = (*shown, "held_out_rms")
+    for metric in shown:
+        label = (" (the fitness)" if metric == results.metric else
+                 f" — {results.config.validate_folds}-fold cross-validation, poses by PnP (OpenCV `rms`)"
+                 if metric == "held_out_rms" else "")
         md.append(f"\n## metric `{metric}`{label}, px\n\n")
         table = [[r[0], r[1], r[2], r[3], *r[5:10]] for r in rows if r[4] == metric]
         md.append(markdown_table(["coordinates", "arm", "budget", "optimizer", *STATISTICS], table))
