@@ -156,3 +156,14 @@ def test_report_from_a_saved_calibration(left_dir, tmp_path, capsys):
         assert pages[-1].count("data:image/png;base64,") == 5 and "left02.jpg" in pages[-1]
     assert pages[0] == pages[1]  # the YAML and the JSON hold the same calibration
     assert main(["report", str(tmp_path / "absent.yaml"), "--out", str(tmp_path / "x.html")]) == 2
+
+
+def test_pose_uncertainties_agree_with_opencv(left_obs):
+    import cv2 as _cv2
+
+    res = uwcalib.calibrate(left_obs, optimizer="zhang")
+    *_, std_ext, _ = _cv2.calibrateCameraExtended(left_obs.object_points, left_obs.image_points,
+                                                  left_obs.image_size, None, None)
+    opencv = np.asarray(std_ext).reshape(-1, 6)  # per view: rvec (3), tvec (3)
+    np.testing.assert_allclose(res.std_rvecs, opencv[:, :3], rtol=0.01)
+    np.testing.assert_allclose(res.std_tvecs, opencv[:, 3:], rtol=0.01)

@@ -85,8 +85,11 @@ class CalibrationResult:
     views: list = field(default_factory=list)
     #: corner coverage of the image (:func:`.diagnostics.coverage`)
     coverage: dict = field(default_factory=dict)
-    #: (9,) standard deviations of theta from the Jacobian at the solution (OpenCV's formula)
+    #: (9,) standard deviations of theta from the Jacobian at the solution (OpenCV's formula),
+    #: and (n_views, 3) of each view's rvec and tvec
     std_theta: np.ndarray | None = None
+    std_rvecs: np.ndarray | None = None
+    std_tvecs: np.ndarray | None = None
     #: held-out validation (:func:`.diagnostics.cross_validate`), when asked for
     validation: dict | None = None
     #: the corners calibrated on (saved in the files so ``uwcalib report`` can redraw them)
@@ -347,9 +350,9 @@ def _result(errors: ReprojectionObjective, theta, *, per_view_rms=None, rms=None
     residuals = errors.residuals(theta)
     views = view_diagnostics(obs, residuals)
     try:
-        std_theta = intrinsic_uncertainty(obs, theta, fields["rvecs"], fields["tvecs"])["theta"]
+        uncertainty = intrinsic_uncertainty(obs, theta, fields["rvecs"], fields["tvecs"])
     except InputError:
-        std_theta = None
+        uncertainty = {"theta": None, "rvecs": None, "tvecs": None}
     validation = None
     if validate:
         validation = cross_validate(obs, parse_validation(validate, obs.n_views), calibrate_fold)
@@ -361,7 +364,8 @@ def _result(errors: ReprojectionObjective, theta, *, per_view_rms=None, rms=None
     outliers = [(names[view_of[i]] if names else int(view_of[i]), int(local[i]), float(norms[i])) for i in np.flatnonzero(flagged)]
     return CalibrationResult(
         object_points=list(obs.object_points), image_points=list(obs.image_points),
-        views=views, coverage=coverage(obs), std_theta=std_theta, validation=validation,
+        views=views, coverage=coverage(obs), std_theta=uncertainty["theta"], std_rvecs=uncertainty["rvecs"],
+        std_tvecs=uncertainty["tvecs"], validation=validation,
         outliers=outliers, robust_sigma=sigma,
         ground_truth=None if truth is None else truth.score(theta),
         theta=np.asarray(theta, dtype=float), camera_matrix=camera_matrix, dist_coeffs=dist_coeffs,
