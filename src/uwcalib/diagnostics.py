@@ -82,7 +82,7 @@ def jacobian(obs: Observations, theta, rvecs, tvecs) -> tuple[np.ndarray, np.nda
 
     K, dist = theta_to_opencv(np.asarray(theta, float))
     V = obs.n_views
-    blocks, residuals = [], []
+    residuals = []
     total = sum(len(p) for p in obs.image_points)
     J = np.zeros((2 * total, 9 + 6 * V))
     row = 0
@@ -92,12 +92,10 @@ def jacobian(obs: Observations, theta, rvecs, tvecs) -> tuple[np.ndarray, np.nda
         projected, jac = cv2.projectPoints(obj, np.asarray(rvecs[v], float), np.asarray(tvecs[v], float), K, dist)
         n = len(obj)
         residuals.append((projected.reshape(-1, 2) - img).ravel())
-        intr = jac[:, 6:15]
-        J[row:row + 2 * n, [to_paper[i] for i in range(9)]] = intr
+        J[row:row + 2 * n, to_paper] = jac[:, 6:15]
         J[row:row + 2 * n, 9 + 3 * v:12 + 3 * v] = jac[:, 0:3]
         J[row:row + 2 * n, 9 + 3 * V + 3 * v:12 + 3 * V + 3 * v] = jac[:, 3:6]
         row += 2 * n
-    del blocks
     return np.concatenate(residuals), J
 
 
