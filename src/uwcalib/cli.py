@@ -245,7 +245,7 @@ def synth(out, seed, views, holdout_views, size, pattern, square, camera_file, w
     spec = SynthSpec(seed=seed, views=views, holdout_views=holdout_views, image_size=image_size,
                      pattern=parse_pattern(pattern), square=check_square(square, "--square"), water=water, port=flat,
                      camera_matrix=camera_matrix, dist_coeffs=dist)
-    synthesize(out, spec, quiet=quiet)
+    synthesize(out, spec, quiet=quiet or not sys.stderr.isatty())  # per-view progress on a terminal only
     click.echo(f"wrote {views} views, {holdout_views} held-out views and ground_truth.json to {out}")
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -125,7 +126,7 @@ def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
         records.append({"name": relative, "holdout": holdout, "rvec": rvec.tolist(), "tvec": t.tolist(),
                         "corners": corners.tolist()})
         if not quiet:
-            print(f"  rendered {relative}", flush=True)
+            print(f"  rendered {relative}", file=sys.stderr, flush=True)
     theta = theta_from_opencv(K, dist)
     truth = {
         "uwcalib_version": __version__,
@@ -192,7 +193,7 @@ def default_dataset(quiet: bool = True) -> Path:
     tmp = Path(tempfile.mkdtemp(prefix=".default-synth.", dir=folder.parent))
     try:
         if not quiet:
-            print(f"uwcalib: rendering the default synthetic data set into {folder} (once)", flush=True)
+            print(f"uwcalib: rendering the default synthetic data set into {folder} (once)", file=sys.stderr, flush=True)
         synthesize(tmp, DEFAULT_SPEC)
         try:
             os.replace(tmp, folder)
