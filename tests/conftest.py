@@ -11,7 +11,29 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-DATA = Path(os.environ.get("UWCALIB_DATA", REPO.parent / "shared" / "data"))
+
+
+def _default_data() -> Path:
+    """``../shared/data`` beside this checkout — or beside the repository it was cloned from
+    (a CI clone in a temporary folder)."""
+    here = REPO.parent / "shared" / "data"
+    if here.is_dir():
+        return here
+    import subprocess
+
+    try:
+        origin = subprocess.run(["git", "-C", str(REPO), "config", "--get", "remote.origin.url"],
+                                capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        origin = ""
+    if origin and "://" not in origin and Path(origin).is_dir():
+        beside_origin = Path(origin).resolve().parent / "shared" / "data"
+        if beside_origin.is_dir():
+            return beside_origin
+    return here
+
+
+DATA = Path(os.environ.get("UWCALIB_DATA") or _default_data())
 # the embedded default data set is rendered once per checkout for the tests (shared by workers)
 os.environ.setdefault("UWCALIB_CACHE", str(REPO / ".pytest_cache" / "uwcalib-cache"))
 
