@@ -35,3 +35,24 @@ def best_time(fn, repeat: int = 3) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return min(times)
+
+
+def lm_from_random_start(obs, rng):
+    """OpenCV's LM (calibrateCamera, CALIB_USE_INTRINSIC_GUESS) from a random start: fx = fy ~
+    U(0.3, 2) × width, principal point within 5 % of the centre, k1 ~ U(−0.6, 0.2), other
+    coefficients 0. Returns (theta (9,), rms); (NaN, inf) when OpenCV gives up."""
+    import cv2
+    import numpy as np
+
+    from uwcalib import theta_from_opencv
+
+    w, h = obs.image_size
+    f = rng.uniform(0.3, 2.0) * w
+    K = np.array([[f, 0, w / 2 + rng.uniform(-0.05, 0.05) * w], [0, f, h / 2 + rng.uniform(-0.05, 0.05) * h], [0, 0, 1]])
+    dist = np.array([[rng.uniform(-0.6, 0.2), 0, 0, 0, 0]], dtype=float)
+    try:
+        rms, K, dist, *_ = cv2.calibrateCamera(obs.object_points, obs.image_points, obs.image_size, K, dist,
+                                              flags=cv2.CALIB_USE_INTRINSIC_GUESS)
+    except cv2.error:
+        return np.full(9, np.nan), float("inf")
+    return theta_from_opencv(K, dist.ravel()), float(rms)

@@ -24,6 +24,7 @@ import time
 
 import numpy as np
 
+from _common import lm_from_random_start
 
 SCENARIOS = {
     "mild": dict(theta=[1000.0, 1002.0, 646.5, 356.0, -0.28, 0.09, -0.01, 0.0012, -0.0008], views=14, outliers=0.0),
@@ -50,23 +51,6 @@ def make_views(theta, n_views, rng, noise=0.3, outliers=0.0):
             pix[mask] += rng.uniform(4, 15, mask.sum())[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
         image_points.append(pix)
     return uwcalib.Observations([board] * n_views, image_points, (1280, 720))
-
-
-def lm_random(obs, rng):
-    import cv2
-
-    from uwcalib import theta_from_opencv
-
-    w, h = obs.image_size
-    f = rng.uniform(0.3, 2.0) * w
-    K = np.array([[f, 0, w / 2 + rng.uniform(-0.05, 0.05) * w], [0, f, h / 2 + rng.uniform(-0.05, 0.05) * h], [0, 0, 1]])
-    dist = np.array([[rng.uniform(-0.6, 0.2), 0, 0, 0, 0]])
-    try:
-        rms, K, dist, *_ = cv2.calibrateCamera(obs.object_points, obs.image_points, obs.image_size, K, dist,
-                                              flags=cv2.CALIB_USE_INTRINSIC_GUESS)
-    except cv2.error:
-        return np.full(9, np.nan), float("inf")
-    return theta_from_opencv(K, dist.ravel()), float(rms)
 
 
 def main() -> int:
@@ -108,7 +92,7 @@ def main() -> int:
                 if name == "OpenCV calibrateCamera":
                     theta, rms, seconds = zhang.theta, zhang.rms, zhang_s
                 elif name == "LM from a random start":
-                    theta, rms = lm_random(obs, rng)
+                    theta, rms = lm_from_random_start(obs, rng)
                     seconds = time.perf_counter() - t0
                 else:
                     res = uwcalib.calibrate(obs, optimizer="orsma", iterations=it, seed=seed, **kwargs)

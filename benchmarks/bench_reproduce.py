@@ -35,7 +35,7 @@ def main() -> int:
         reproduce(LEFT, pattern=(9, 6), square=1.0, out=Path(tmp) / "warm", runs=1, iterations=(5,),
                   optimizers=("sma",), jobs=1, budget="iterations")  # detection cache, numba cache
         t0 = time.perf_counter()
-        results = reproduce(LEFT, pattern=(9, 6), square=1.0, out=out, jobs=args.jobs, budget="iterations")
+        reproduce(LEFT, pattern=(9, 6), square=1.0, out=out, jobs=args.jobs, budget="iterations")
         grid = time.perf_counter() - t0
         with open(out / "results.csv", newline="") as fh:
             rows = list(csv.DictReader(fh))

@@ -23,29 +23,13 @@ import time
 
 import numpy as np
 
-from _common import DATA
+from _common import DATA, lm_from_random_start
 
 SETS = {
     "OpenCV left": ("opencv-samples-chessboard-9x6/left", (9, 6)),
     "underwater dome": ("sixer51-underwater-dome-8x6/underwater", (8, 6)),
     "ROV wide-angle": ("bluerov-playground-wideangle-7x5", (7, 5)),
 }
-
-
-def lm_from_random_start(obs, rng):
-    import cv2
-
-    w, h = obs.image_size
-    f = rng.uniform(0.3, 2.0) * w
-    K = np.array([[f, 0, w / 2 + rng.uniform(-0.05, 0.05) * w], [0, f, h / 2 + rng.uniform(-0.05, 0.05) * h], [0, 0, 1]])
-    dist = np.array([[rng.uniform(-0.6, 0.2), 0, 0, 0, 0]], dtype=float)
-    try:
-        rms, *_ = cv2.calibrateCamera([p.astype(np.float32) for p in obs.object_points],
-                                      [p.astype(np.float32) for p in obs.image_points], obs.image_size, K, dist,
-                                      flags=cv2.CALIB_USE_INTRINSIC_GUESS)
-    except cv2.error:
-        return float("inf")
-    return float(rms)
 
 
 def main() -> int:
@@ -67,7 +51,7 @@ def main() -> int:
         reference = zhang_calibrate(obs).rms
         tolerance = reference * (1 + 1e-6)
         rng = np.random.default_rng(0)
-        lm = [lm_from_random_start(obs, rng) for _ in range(args.seeds)]
+        lm = [lm_from_random_start(obs, rng)[1] for _ in range(args.seeds)]
         ours, seconds = [], []
         for seed in range(args.seeds):
             t0 = time.perf_counter()

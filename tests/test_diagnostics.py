@@ -99,7 +99,6 @@ def test_undistort_straightens_lines(tmp_path, capsys):
     assert code == 0
     checked = 0
     for view in truth["views"]:
-        before = cv2.imread(str(tmp_path / "wide" / view["name"]), cv2.IMREAD_GRAYSCALE)
         after = cv2.imread(str(tmp_path / "flat" / view["name"]), cv2.IMREAD_GRAYSCALE)
         c0 = np.array(view["corners"])  # exact projections: the curved rows
         c1 = uwcalib.detection.detect_corners(after, (9, 6), "auto")[0]

@@ -57,7 +57,7 @@ def test_ground_truth_round_trips(clean):
         R = cv2.Rodrigues(np.array(view["rvec"]))[0]
         projected, _ = cv2.projectPoints(board, np.array(view["rvec"]), np.array(view["tvec"]), K, dist)
         np.testing.assert_allclose(projected.reshape(-1, 2), view["corners"], atol=1e-9)
-        assert np.all(board @ R.T + view["tvec"])  # in front, finite
+        assert np.all((board @ R.T + np.array(view["tvec"]))[:, 2] > 0)  # every corner in front of the camera
     assert loaded["pinhole_model_exact"] is True
 
 

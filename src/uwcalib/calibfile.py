@@ -40,6 +40,18 @@ def check_output_path(path) -> Path:
     return path
 
 
+def ensure_folder(path, option: str = "--out") -> Path:
+    """Create folder ``path`` (and its parents) or raise :class:`InputError` naming ``option``."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{option} {path}: exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{option} {path}: cannot create the folder ({exc.strerror})") from None
+    return path
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -197,7 +209,10 @@ def load_full(path) -> dict:
             return json.loads(path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError):
             raise InputError(f"{path}: not a JSON calibration file") from None
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except cv2.error:
+        raise InputError(f"{path}: neither an OpenCV FileStorage nor a ROS camera_info file") from None
     if not fs.isOpened():
         raise InputError(f"{path}: not an OpenCV FileStorage file")
     out = {}
@@ -272,40 +287,23 @@ def _load_ros(text: str, path: Path) -> dict | None:
 
 
 def load(path) -> dict:
-    """Read a calibration file (YAML or JSON) → dict with at least ``camera_matrix`` (3, 3),
-    ``distortion_coefficients`` (5,), ``image_width``, ``image_height``, ``rms``."""
-    import cv2
-
+    """Read a calibration file (OpenCV YAML, JSON or ROS camera_info) → dict with at least
+    ``camera_matrix`` (3, 3), ``distortion_coefficients`` (5,), ``image_width``, ``image_height``,
+    ``rms``."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such calibration file")
-    if path.suffix.lower() == ".json":
-        try:
-            record = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputError(f"{path}: not a JSON calibration file ({exc.msg if hasattr(exc, 'msg') else exc})") from None
-    else:
+    record = None
+    if path.suffix.lower() != ".json":
         text = path.read_text(errors="replace")
         if not text.lstrip().startswith("%YAML"):
-            ros = _load_ros(text, path)
-            if ros is not None:
-                return ros
-        try:
-            fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-        except cv2.error:
-            raise InputError(f"{path}: neither an OpenCV FileStorage nor a ROS camera_info file") from None
-        if not fs.isOpened():
-            raise InputError(f"{path}: not an OpenCV FileStorage file")
-        record = {}
-        for key in ("camera_matrix", "distortion_coefficients"):
-            node = fs.getNode(key)
-            record[key] = None if node.empty() else node.mat()
-        for key in ("image_width", "image_height", "rms"):
-            node = fs.getNode(key)
-            record[key] = None if node.empty() else node.real()
-        fs.release()
+            record = _load_ros(text, path)
+    if record is None:
+        record = load_full(path)
     if record.get("camera_matrix") is None or record.get("distortion_coefficients") is None:
         raise InputError(f"{path}: missing camera_matrix or distortion_coefficients")
+    for key in ("image_width", "image_height", "rms"):
+        record.setdefault(key, None)
     record["camera_matrix"] = np.asarray(record["camera_matrix"], dtype=float).reshape(3, 3)
     record["distortion_coefficients"] = np.asarray(record["distortion_coefficients"], dtype=float).ravel()
     return record

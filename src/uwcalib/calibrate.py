@@ -16,7 +16,7 @@ import numpy as np
 from . import optim
 from .camera import PARAM_NAMES, theta_to_opencv
 from .errors import InputError
-from .objective import METRICS, ReprojectionObjective, check_metric
+from .objective import METRICS, ReprojectionObjective, check_metric, report_metrics
 from .observations import Observations
 from .pose_refit import RefitObjective
 from .diagnostics import coverage, cross_validate, intrinsic_uncertainty, parse_validation, view_diagnostics
@@ -343,11 +343,11 @@ def _result(errors: ReprojectionObjective, theta, *, per_view_rms=None, rms=None
             outlier_threshold: float = 3.0, **fields) -> CalibrationResult:
     """The result for ``theta``, its errors under every metric by ``errors`` (the final poses)."""
     camera_matrix, dist_coeffs = theta_to_opencv(theta)
-    metrics = errors.metrics(theta)
     obs = fields.pop("obs")
     validate = fields.pop("validate", None)
     calibrate_fold = fields.pop("calibrate_fold", None)
-    residuals = errors.residuals(theta)
+    residuals = errors.residuals(theta)  # (M, 2), once for every figure below
+    metrics = report_metrics(residuals, errors.points_per_view)
     views = view_diagnostics(obs, residuals)
     try:
         uncertainty = intrinsic_uncertainty(obs, theta, fields["rvecs"], fields["tvecs"])
@@ -358,9 +358,9 @@ def _result(errors: ReprojectionObjective, theta, *, per_view_rms=None, rms=None
         validation = cross_validate(obs, parse_validation(validate, obs.n_views), calibrate_fold)
     flagged, sigma = flag_outliers(residuals, outlier_threshold)
     names = fields.get("view_names", [])
-    view_of = np.repeat(np.arange(errors.n_views), errors.points_per_view)
+    view_of = errors.view_of_point
     local = np.arange(errors.n_points) - errors.view_start[view_of]
-    norms = np.linalg.norm(errors.residuals(theta), axis=1)
+    norms = np.linalg.norm(residuals, axis=1)
     outliers = [(names[view_of[i]] if names else int(view_of[i]), int(local[i]), float(norms[i])) for i in np.flatnonzero(flagged)]
     return CalibrationResult(
         object_points=list(obs.object_points), image_points=list(obs.image_points),
@@ -370,6 +370,6 @@ def _result(errors: ReprojectionObjective, theta, *, per_view_rms=None, rms=None
         ground_truth=None if truth is None else truth.score(theta),
         theta=np.asarray(theta, dtype=float), camera_matrix=camera_matrix, dist_coeffs=dist_coeffs,
         rms=float(metrics["rms"] if rms is None else rms),
-        per_view_rms=errors.per_view_rms(theta) if per_view_rms is None else np.asarray(per_view_rms),
+        per_view_rms=np.array([v["error_rms"] for v in views]) if per_view_rms is None else np.asarray(per_view_rms),
         metrics=metrics, **fields,
     )

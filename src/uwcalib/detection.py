@@ -38,7 +38,7 @@ IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".
 DETECTORS = ("auto", "classic", "sb")
 #: a corner whose patch correlates with its 180° rotation below this is not an X-junction
 XCORNER_MIN_SCORE = 0.5
-_CACHE_VERSION = "2"
+_CACHE_VERSION = "3"
 
 
 def parse_pattern(text: str) -> tuple[int, int]:
@@ -286,12 +286,11 @@ def detect(
             records.append(ImageRecord(path.name, "wrong size", detail=f"{size[0]}x{size[1]}"))
             _warn(f"{path}: {size[0]}x{size[1]} differs from {image_size[0]}x{image_size[1]}, skipped", quiet)
             continue
-        corners, method, detail = _cached_detection(cache, data, gray, pattern, detector)
+        corners, method, detail, sharpness = _cached_detection(cache, data, gray, pattern, detector)
         if corners is None:
             records.append(ImageRecord(path.name, "not found", detail=detail))
             continue
-        records.append(ImageRecord(path.name, "found", method=method, detail=detail,
-                                   sharpness=board_sharpness(gray, pattern, corners)))
+        records.append(ImageRecord(path.name, "found", method=method, detail=detail, sharpness=sharpness))
         object_points.append(template.copy())
         image_points.append(corners)
         names.append(path.name)
@@ -311,18 +310,25 @@ def detect(
     return Observations(object_points, image_points, image_size, names, records)
 
 
+def _detect_and_measure(gray, pattern, detector):
+    corners, method, detail = detect_corners(gray, pattern, detector)
+    sharpness = board_sharpness(gray, pattern, corners) if corners is not None else float("nan")
+    return corners, method, detail, sharpness
+
+
 def _cached_detection(cache: Path | None, data: bytes, gray, pattern, detector):
+    """(corners or None, method, detail, sharpness), from the cache when it has this image."""
     if cache is None:
-        return detect_corners(gray, pattern, detector)
+        return _detect_and_measure(gray, pattern, detector)
     entry = cache / f"{_cache_key(data, pattern, detector)}.npz"
     if entry.is_file():
         try:
             with np.load(entry, allow_pickle=False) as z:
                 corners = z["corners"] if bool(z["found"]) else None
-                return corners, str(z["method"]), str(z["detail"])
+                return corners, str(z["method"]), str(z["detail"]), float(z["sharpness"])
         except (OSError, KeyError, ValueError):
             pass  # a damaged cache entry is recomputed
-    corners, method, detail = detect_corners(gray, pattern, detector)
+    corners, method, detail, sharpness = _detect_and_measure(gray, pattern, detector)
     cache.mkdir(parents=True, exist_ok=True)
     tmp = entry.with_suffix(f".tmp{os.getpid()}.npz")
     np.savez(
@@ -331,6 +337,7 @@ def _cached_detection(cache: Path | None, data: bytes, gray, pattern, detector):
         corners=corners if corners is not None else np.zeros((0, 2)),
         method=method,
         detail=detail,
+        sharpness=sharpness,
     )
     os.replace(tmp, entry)
-    return corners, method, detail
+    return corners, method, detail, sharpness

@@ -22,7 +22,7 @@ import numba
 import numpy as np
 
 from .camera import N_PARAMS
-from .objective import METRICS, _METRIC_CODE, check_metric, report_metrics
+from .objective import METRICS, _METRIC_CODE, check_metric
 from .observations import Observations
 
 GAUSS_NEWTON_STEPS = 3

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .calibfile import atomic_write
+from .calibfile import atomic_write, ensure_folder
 from .detection import detect
 from .errors import InputError
 from .experiment.grid import ExperimentConfig, run_specs
@@ -57,17 +57,6 @@ def _versions() -> dict:
     return {"uwcalib": __version__, "python": platform.python_version(), "numpy": np.__version__,
             "scipy": scipy.__version__, "opencv": cv2.__version__, "numba": numba.__version__,
             "matplotlib": matplotlib.__version__}
-
-
-def _check_out(out: Path) -> Path:
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
-    return out
 
 
 def reproduce(
@@ -134,7 +123,7 @@ def reproduce(
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"--jobs {jobs}: must be at least 1")
-    out = _check_out(out)
+    out = ensure_folder(out)
     paths = OutputPaths(out)
 
     truth = None

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .calibfile import atomic_write, load
+from .calibfile import atomic_write, ensure_folder, load
 from .detection import list_images
 from .errors import InputError
 
@@ -35,11 +35,7 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
     record = load(calibration)
     K, dist = record["camera_matrix"], record["distortion_coefficients"]
     files = list_images(images if isinstance(images, (str, Path)) else [Path(p) for p in images])
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+    out = ensure_folder(out)
     maps: dict[tuple[int, int], tuple] = {}
     written = []
     for path in files:

@@ -82,24 +82,19 @@ def held_out_rms(problem: CalibrationProblem, spec: RunSpec) -> float:
     """The run repeated without each of ``validate_folds`` folds of views (dealt round-robin; the
     fold's own Zhang poses and start, the experiment's box and the run's seed), scored on the views
     left out with PnP poses: OpenCV-style RMS over all held-out corners."""
+    from types import SimpleNamespace
+
+    from ..diagnostics import cross_validate
     from ..pose_refit import RefitObjective
-    from ..scoring import holdout_rms
     from ..zhang import zhang_calibrate
 
-    obs, folds = problem.obs, problem.validate_folds
-    assignment = np.arange(obs.n_views) % folds
-    squares, count = 0.0, 0
-    for k in range(folds):
-        train = obs.subset(np.flatnonzero(assignment != k))
-        held = obs.subset(np.flatnonzero(assignment == k))
+    def calibrate_fold(train):
         zhang = zhang_calibrate(train)
         cls = RefitObjective if problem.objective_name == "refit" else ReprojectionObjective
-        objective = cls(train, zhang.rvecs, zhang.tvecs, problem.metric)
-        _, theta = _search(problem, spec, objective, zhang.theta)
-        rms = holdout_rms(theta, held)
-        squares += rms * rms * held.n_points
-        count += held.n_points
-    return float(np.sqrt(squares / count))
+        _, theta = _search(problem, spec, cls(train, zhang.rvecs, zhang.tvecs, problem.metric), zhang.theta)
+        return SimpleNamespace(theta=theta)
+
+    return cross_validate(problem.obs, problem.validate_folds, calibrate_fold)["held_out_rms"]
 
 
 def execute(problem: CalibrationProblem, spec: RunSpec) -> tuple[dict, dict]:

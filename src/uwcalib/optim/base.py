@@ -109,7 +109,11 @@ class Run:
 
     def uniform(self, n: int) -> np.ndarray:
         """(n, D) points drawn uniformly in the box."""
-        return self.lb + self.rng.random((n, self.dim)) * self._width
+        return self.to_box(self.rng.random((n, self.dim)))
+
+    def to_box(self, u: np.ndarray) -> np.ndarray:
+        """Draws u ~ U(0, 1), shape (..., D), mapped uniformly into the box."""
+        return self.lb + u * self._width
 
     def initial_population(self) -> np.ndarray:
         """(N, D) uniform in the box; the start ``x0``, when given, replaces row 0."""

@@ -81,7 +81,7 @@ class ORSMA(SMA):
             perturb_best(run, u[0], rand1)
         if self.obl and (t == 1 or u[D + 1] < self.jumping_rate):
             k = u[D + 2 : D + 2 + k_size].reshape(N, -1)
-            fresh = run.lb + u[D + 2 + k_size :].reshape(N, D) * (run.ub - run.lb)
+            fresh = run.to_box(u[D + 2 + k_size :].reshape(N, D))
             X, fitness = opposition_step(run, X, fitness, k, fresh)
         return X, fitness
 

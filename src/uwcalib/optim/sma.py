@@ -97,7 +97,7 @@ class SMA(Optimizer):
 
     def _move(self, run: Run, X, fitness, W, best_x, best_f, a, b, u, A, B, restart) -> np.ndarray:
         """Eq. 6. u: (3, N, D) uniforms for vb, vc and the branch; A, B (N, D) indices; restart (N,)."""
-        N, D = X.shape
+        D = X.shape[1]
         p = np.tanh(np.abs(fitness - best_f))[:, None]  # (N, 1)
         vb = (2.0 * a) * u[0] - a  # U(-a, a)
         vc = (2.0 * b) * u[1] - b  # U(-b, b)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..calibfile import atomic_write
+from ..calibfile import atomic_write, ensure_folder
 from ..camera import PARAM_NAMES, theta_from_opencv, theta_to_opencv
 from ..detection import board_points
 from ..errors import InputError
@@ -53,6 +53,11 @@ class SynthSpec:
     camera_matrix: np.ndarray | None = None
     dist_coeffs: np.ndarray | None = None
 
+    @property
+    def board_margin(self) -> float:
+        """The white margin around the squares: ``margin``, or one square."""
+        return self.square if self.margin is None else self.margin
+
 
 def _camera(spec: SynthSpec):
     if spec.camera_matrix is not None:
@@ -73,10 +78,10 @@ def _encode_png(rgb: np.ndarray) -> bytes:
     return data.tobytes()
 
 
-def render_views(poses, rays, spec: SynthSpec, water: Water, rngs, K, dist) -> list[np.ndarray]:
+def render_views(poses, rays, spec: SynthSpec, water: Water, rngs) -> list[np.ndarray]:
     """uint8 RGB images, one per pose; rngs: one generator per view (lighting, noise)."""
     images = []
-    margin = spec.square if spec.margin is None else spec.margin
+    margin = spec.board_margin
     for (R, t), rng in zip(poses, rngs):
         illumination = illumination_field(spec.image_size, water, rng)
         radiance = render_radiance(rays, spec.image_size, SUPERSAMPLE, R, t, spec.pattern, spec.square, margin,
@@ -98,21 +103,18 @@ def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
         raise InputError(f"--holdout-views {spec.holdout_views}: must be ≥ 0")
     if min(spec.image_size) < 64:
         raise InputError(f"--size {spec.image_size[0]}x{spec.image_size[1]}: at least 64x64")
-    out = Path(out)
-    try:
-        (out / HOLDOUT_DIR).mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+    out = ensure_folder(out)
+    ensure_folder(out / HOLDOUT_DIR)
     water = WATER[spec.water]
     K, dist = _camera(spec)
-    margin = spec.square if spec.margin is None else spec.margin
+    margin = spec.board_margin
     root = np.random.SeedSequence(int(spec.seed))
     pose_seq, view_seq = root.spawn(2)
     poses = sample_poses(spec.views + spec.holdout_views, K, dist, spec.image_size, spec.pattern, spec.square,
                          margin, np.random.default_rng(pose_seq), port=spec.port)
     rngs = [np.random.default_rng(s) for s in view_seq.spawn(len(poses))]
     rays = camera_rays(K, dist, spec.image_size, SUPERSAMPLE, spec.port)
-    images = render_views(poses, rays, spec, water, rngs, K, dist)
+    images = render_views(poses, rays, spec, water, rngs)
 
     board = board_points(spec.pattern, spec.square)
     records = []
