@@ -39,12 +39,12 @@ def make_views(theta, n_views, rng, noise=0.3, outliers=0.0):
     from uwcalib.detection import board_points
     from uwcalib.synth.scene import project_points, sample_poses
 
-    K, dist = uwcalib.theta_to_opencv(np.asarray(theta))
+    camera = uwcalib.Camera(uwcalib.get_model("opencv5"), np.asarray(theta, float), (1280, 720))
     board = board_points((9, 6), 30.0)
-    poses = sample_poses(n_views, K, dist, (1280, 720), (9, 6), 30.0, 30.0, rng)
+    poses = sample_poses(n_views, camera, (1280, 720), (9, 6), 30.0, 30.0, rng)
     image_points = []
     for R, t in poses:
-        pix = project_points(board @ R.T + t, K, dist) + rng.normal(0, noise, (len(board), 2))
+        pix = project_points(board @ R.T + t, camera) + rng.normal(0, noise, (len(board), 2))
         if outliers:
             mask = rng.random(len(board)) < outliers
             angle = rng.uniform(0, 2 * np.pi, mask.sum())

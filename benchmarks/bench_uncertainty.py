@@ -29,10 +29,10 @@ def main() -> int:
     parser.add_argument("--realisations", type=int, default=200)
     args = parser.parse_args()
     rng = np.random.default_rng(0)
-    K, dist = uwcalib.theta_to_opencv(DEFAULT_THETA)
+    camera = uwcalib.Camera(uwcalib.get_model("opencv5"), DEFAULT_THETA, (1280, 720))
     board = board_points((9, 6), 30.0)
-    poses = sample_poses(14, K, dist, (1280, 720), (9, 6), 30.0, 30.0, rng)
-    exact = [project_points(board @ R.T + t, K, dist) for R, t in poses]
+    poses = sample_poses(14, camera, (1280, 720), (9, 6), 30.0, 30.0, rng)
+    exact = [project_points(board @ R.T + t, camera) for R, t in poses]
     estimates, predicted = [], []
     for _ in range(args.realisations):
         obs = uwcalib.Observations([board] * 14, [p + rng.normal(0, 0.3, p.shape) for p in exact], (1280, 720))

@@ -69,9 +69,11 @@ def test_init_none_recovers_the_synthetic_truth(synthetic_obs):
     assert abs(res.theta[0] / truth[0] - 1) < 0.01 and np.all(np.abs(res.theta[2:4] - truth[2:4]) < 5)
 
 
-def test_init_none_needs_refit(left_obs):
-    with pytest.raises(InputError, match="refit"):
-        uwcalib.calibrate(left_obs, optimizer="sma", iterations=5, init="none")
+def test_init_none_implies_refit(left_obs):
+    res = uwcalib.calibrate(left_obs, optimizer="sma", iterations=5, init="none", refine=False)
+    assert res.objective == "refit" and res.bounds_name == "fov"
+    with pytest.raises(InputError, match="refit"):  # fixed poses need a start to hold them at
+        uwcalib.calibrate(left_obs, optimizer="sma", iterations=5, init="none", objective="fixed")
 
 
 def planted_outliers(obs, fraction=0.05, seed=0):

@@ -104,10 +104,12 @@ def test_turbid_water_needs_contrast_preprocessing(tmp_path):
 
 def test_flat_port_keeps_the_axis_and_magnifies_by_n_water(tmp_path):
     port = FlatPort()
-    K, dist = uwcalib.theta_to_opencv(np.array([500.0, 501.0, 323.0, 178.0, -0.28, 0.09, -0.01, 0.0012, -0.0008]))
-    on_axis = project_points(np.array([[0.0, 0.0, 700.0]]), K, dist, port)
+    camera = uwcalib.Camera(uwcalib.get_model("opencv5"),
+                            np.array([500.0, 501.0, 323.0, 178.0, -0.28, 0.09, -0.01, 0.0012, -0.0008]), (640, 360))
+    K = camera.camera_matrix
+    on_axis = project_points(np.array([[0.0, 0.0, 700.0]]), camera, port)
     np.testing.assert_allclose(on_axis, [[K[0, 2], K[1, 2]]], atol=1e-12)
-    origins, directions, valid = camera_rays(K, dist, (640, 360), 1, port)
+    origins, directions, valid = camera_rays(camera, (640, 360), 1, port)
     centre_ray = directions[178 * 640 + 323]
     np.testing.assert_allclose(centre_ray[:2] / centre_ray[2], 0.0, atol=1e-6)  # the ray at (u0, v0) stays on axis
 

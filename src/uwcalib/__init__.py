@@ -10,15 +10,21 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from .calibrate import OPTIMIZERS, CalibrationResult, calibrate
+from .safety import ensure_numba_cache
+
+ensure_numba_cache()  # before any numba kernel is compiled (a read-only install)
 from .camera import PARAM_NAMES, project, theta_from_opencv, theta_to_opencv
+from .config import CalibrationConfig
+from .models import MODEL_NAMES, MODELS, Camera, CameraModel, get_model
+from .pipeline import OPTIMIZERS, CalibrationResult, calibrate
 from .detection import detect
 from .errors import InputError
 from .objective import METRICS, ReprojectionObjective
 from .observations import ImageRecord, Observations
 
 __all__ = [
-    "METRICS", "OPTIMIZERS", "PARAM_NAMES", "CalibrationResult", "ImageRecord", "InputError",
+    "METRICS", "MODELS", "MODEL_NAMES", "OPTIMIZERS", "PARAM_NAMES", "CalibrationConfig", "CalibrationResult",
+    "Camera", "CameraModel", "get_model", "ImageRecord", "InputError",
     "Observations", "ReprojectionObjective", "calibrate", "detect", "project", "theta_from_opencv",
     "theta_to_opencv", "__version__",
 ]

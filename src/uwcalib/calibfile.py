@@ -1,7 +1,10 @@
 """Calibration files: OpenCV FileStorage YAML (read back by ``cv2.FileStorage``) and JSON.
 
-Nodes (both formats): ``image_width``, ``image_height``, ``camera_matrix`` (3×3),
-``distortion_coefficients`` (1×5, OpenCV order k1, k2, p1, p2, k3), ``rms`` (OpenCV's metric), the
+Nodes (both formats): ``camera_model`` (``opencv5``, ``opencv8``, ``kb4``, ``ds``) and
+``parameters`` (the model's named parameters, a map), ``image_width``, ``image_height``,
+``camera_matrix`` (3×3), ``distortion_coefficients`` where the model is OpenCV's (1×5, OpenCV order
+k1, k2, p1, p2, k3 for opencv5; 1×8 for opencv8; ``cv2.fisheye``'s 1×4 for kb4), ``rms`` (OpenCV's
+metric), the
 provenance ``optimizer``, ``metric`` (the fitness the optimiser minimised), ``iterations``,
 ``seed``, ``uwcalib_version``, and more: ``theta`` (paper order), the error under every metric
 (``error_sum``, ``error_mean``, ``error_rms``, ``error_tutorial``), Zhang's, the evaluations used,
@@ -19,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import PARAM_NAMES
 from .errors import InputError
 from .objective import METRICS
 
@@ -35,6 +37,9 @@ def check_output_path(path) -> Path:
     path = Path(path)
     if path.is_dir():
         raise InputError(f"{path}: is a folder, expected a file name")
+    if os.path.lexists(path) and not path.is_file():
+        raise InputError(f"{path}: exists and is not a regular file (a device, FIFO or broken link); "
+                         "refusing to replace it")
     if not path.parent.exists() or not path.parent.is_dir():
         raise InputError(f"{path}: folder {path.parent} does not exist")
     return path
@@ -60,14 +65,22 @@ def _umask() -> int:
 
 def atomic_write(path, data: str | bytes) -> None:
     """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
-    path = check_output_path(path)
+    path = check_output_path(path)  # refuses a device, FIFO or folder: os.replace would replace it
     mode = "wb" if isinstance(data, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write in {path.parent} ({exc.strerror or exc})") from None
     try:
         with os.fdopen(fd, mode) as fh:
             fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())  # a full disk fails here, before the rename
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a written file gets the usual mode
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise InputError(f"{path}: cannot write ({exc.strerror or exc}); nothing written") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -76,24 +89,37 @@ def atomic_write(path, data: str | bytes) -> None:
 def result_record(result) -> dict:
     """Plain-Python description of a :class:`~uwcalib.calibrate.CalibrationResult`."""
     record = {
+        "camera_model": result.model,
+        "parameters": {name: float(v) for name, v in zip(result.param_names, result.theta)},
         "image_width": int(result.image_size[0]),
         "image_height": int(result.image_size[1]),
         "camera_matrix": result.camera_matrix.tolist(),
-        "distortion_coefficients": result.dist_coeffs.tolist(),
+    }
+    if result.dist_coeffs is not None:
+        record["distortion_coefficients"] = result.dist_coeffs.tolist()
+    record.update({
         "rms": float(result.rms),
         "optimizer": result.optimizer,
         "metric": result.metric,
         "iterations": -1 if result.iterations is None else int(result.iterations),
         "seed": -1 if result.seed is None else int(result.seed),
         "uwcalib_version": _version(),
-        "theta_names": list(PARAM_NAMES),
+        "theta_names": list(result.param_names),
         "theta": result.theta.tolist(),
-    }
+        "free_parameters": [n for n, f in zip(result.param_names, result.camera.free) if f],
+    })
     for m in METRICS:
         record[f"error_{m}"] = float(result.metrics[m])
-    for m in METRICS:
-        record[f"zhang_error_{m}"] = float(result.zhang_metrics[m])
-    record["zhang_theta"] = result.zhang.theta.tolist()
+    if result.zhang is not None:
+        for m in METRICS:
+            record[f"zhang_error_{m}"] = float(result.zhang_metrics[m])
+        record["zhang_theta"] = result.zhang.theta.tolist()
+        record["zhang_method"] = result.zhang.method
+    if result.model_warnings:
+        record["model_warnings"] = list(result.model_warnings)
+    if result.model_selection:
+        record["model_selection"] = [f"{r['model']}: held-out rms {r['held_out_rms']:.6g} px, rms {r['rms']:.6g} px"
+                                     for r in result.model_selection]
     record.update(
         nfev=int(result.nfev),
         nit=int(result.nit),
@@ -149,6 +175,11 @@ def to_yaml(record: dict) -> str:
     for key, value in record.items():
         if key == "camera_matrix":
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(3, 3))
+        elif key == "parameters":
+            fs.startWriteStruct(key, cv2.FileNode_MAP)
+            for name, v in value.items():
+                fs.write(name, float(v))
+            fs.endWriteStruct()
         elif key == "distortion_coefficients":
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
         elif key in ("theta", "zhang_theta", "lower_bounds", "upper_bounds", "per_view_rms", "std_theta",
@@ -163,7 +194,8 @@ def to_yaml(record: dict) -> str:
             for points in value:
                 fs.write("", np.asarray(points, dtype=np.float64))
             fs.endWriteStruct()
-        elif key in ("theta_names", "view_names", "view_flags", "dropped_views"):
+        elif key in ("theta_names", "view_names", "view_flags", "dropped_views", "free_parameters", "model_warnings",
+                     "model_selection"):
             fs.startWriteStruct(key, cv2.FileNode_SEQ)
             for name in value:
                 fs.write("", str(name))
@@ -178,8 +210,14 @@ def to_yaml(record: dict) -> str:
             fs.endWriteStruct()
         elif isinstance(value, (bool, np.bool_)):
             fs.write(key, int(value))
-        elif isinstance(value, int):
-            fs.write(key, int(value))
+        elif isinstance(value, (int, np.integer)):
+            value = int(value)
+            if -2**31 <= value < 2**31:  # FileStorage integers are 32-bit
+                fs.write(key, value)
+            elif abs(value) <= 2**53:  # exact as a double (a bigger int would be written as `true`)
+                fs.write(key, float(value))
+            else:
+                fs.write(key, str(value))
         elif isinstance(value, float):
             fs.write(key, float(value))
         else:
@@ -199,26 +237,54 @@ def save(result, path) -> None:
 
 def load_full(path) -> dict:
     """Every node of a uwcalib calibration file (YAML or JSON) as Python values / arrays."""
-    import cv2
-
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such calibration file")
+    path = _check_calibration_file(path)
     if path.suffix.lower() == ".json":
         try:
-            return json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError):
+            data = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
             raise InputError(f"{path}: not a JSON calibration file") from None
+        if not isinstance(data, dict):
+            raise InputError(f"{path}: a JSON calibration file is an object, got {type(data).__name__}")
+        return data
     try:
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error:
-        raise InputError(f"{path}: neither an OpenCV FileStorage nor a ROS camera_info file") from None
+        return _read_filestorage(path)
+    except InputError:
+        raise
+    except Exception:  # cv2 raises cv2.error, SystemError or worse on truncated / garbage files
+        raise InputError(f"{path}: a corrupt or truncated OpenCV FileStorage file") from None
+
+
+#: calibration files larger than this are refused unread (a uwcalib file with every corner of
+#: 100 views is ~2 MB)
+MAX_CALIBRATION_BYTES = 64 * 1024 * 1024
+
+
+def _check_calibration_file(path) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such calibration file" if not path.exists() else
+                         f"{path}: not a regular file")
+    size = path.stat().st_size
+    if size == 0:
+        raise InputError(f"{path}: an empty file, not a calibration")
+    if size > MAX_CALIBRATION_BYTES:
+        raise InputError(f"{path}: {size} bytes, above the {MAX_CALIBRATION_BYTES} byte limit of a calibration file")
+    return path
+
+
+def _read_filestorage(path: Path) -> dict:
+    import cv2
+
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     if not fs.isOpened():
         raise InputError(f"{path}: not an OpenCV FileStorage file")
     out = {}
     root = fs.root()
     for key in root.keys():
         node = fs.getNode(key)
+        if key == "parameters" and node.isMap():  # the model's named parameters
+            out[key] = {name: node.getNode(name).real() for name in node.keys()}
+            continue
         if node.isMap():  # an !!opencv-matrix is a map
             mat = node.mat()
             if mat is not None:
@@ -244,8 +310,15 @@ def load_full(path) -> dict:
 
 
 def ros_camera_info(result, camera_name: str = "camera") -> str:
-    """ROS ``camera_info`` YAML (the ``ost.yaml`` layout of camera_calibration): plumb_bob model,
-    identity rectification, projection matrix = [K | 0] (a monocular camera)."""
+    """ROS ``camera_info`` YAML (the ``ost.yaml`` layout of camera_calibration): the model's
+    ``distortion_model`` (opencv5 ``plumb_bob``, opencv8 ``rational_polynomial``, kb4
+    ``equidistant``), identity rectification, projection matrix = [K | 0] (a monocular camera)."""
+    from .models import get_model
+
+    model = get_model(getattr(result, "model", "opencv5"))
+    if model.ros is None:
+        raise InputError(f"--ros: ROS camera_info has no {model.name} distortion model "
+                         "(use opencv5, opencv8 or kb4)")
     K = np.asarray(result.camera_matrix, float)
     P = np.hstack([K, np.zeros((3, 1))])
 
@@ -255,7 +328,8 @@ def ros_camera_info(result, camera_name: str = "camera") -> str:
 
     return (f"image_width: {int(result.image_size[0])}\nimage_height: {int(result.image_size[1])}\n"
             f"camera_name: {camera_name}\n" + matrix("camera_matrix", 3, 3, K)
-            + "distortion_model: plumb_bob\n" + matrix("distortion_coefficients", 1, 5, result.dist_coeffs)
+            + f"distortion_model: {model.ros}\n"
+            + matrix("distortion_coefficients", 1, len(result.dist_coeffs), result.dist_coeffs)
             + matrix("rectification_matrix", 3, 3, np.eye(3)) + matrix("projection_matrix", 3, 4, P))
 
 
@@ -268,8 +342,12 @@ def _load_ros(text: str, path: Path) -> dict | None:
     import yaml
 
     try:
+        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
+                # an alias bomb of a few hundred bytes expands to gigabytes: camera_info files have none
+                raise InputError(f"{path}: YAML anchors / aliases are not accepted in a calibration file")
         data = yaml.safe_load(text)
-    except yaml.YAMLError:
+    except (yaml.YAMLError, RecursionError):
         return None
     if not isinstance(data, dict) or "camera_matrix" not in data or not isinstance(data["camera_matrix"], dict):
         return None
@@ -278,21 +356,26 @@ def _load_ros(text: str, path: Path) -> dict | None:
         dist = np.asarray(data["distortion_coefficients"]["data"], float).ravel()
     except (KeyError, TypeError, ValueError):
         raise InputError(f"{path}: a camera_info file without a valid camera_matrix / distortion_coefficients") from None
-    model = data.get("distortion_model", "plumb_bob")
-    if model not in ("plumb_bob", "rational_polynomial"):
-        raise InputError(f"{path}: distortion_model {model!r} is not the pinhole plumb_bob model uwcalib uses")
+    ros_model = data.get("distortion_model", "plumb_bob")
+    if ros_model not in ("plumb_bob", "rational_polynomial", "equidistant"):
+        raise InputError(f"{path}: distortion_model {ros_model!r}: uwcalib reads plumb_bob, rational_polynomial "
+                         "and equidistant")
+    if ros_model == "equidistant":
+        model = "kb4"
+    else:
+        model = "opencv8" if dist.size > 5 and np.any(dist[5:] != 0) else "opencv5"
     return {"camera_matrix": K, "distortion_coefficients": dist, "image_width": data.get("image_width"),
             "image_height": data.get("image_height"), "rms": None, "camera_name": data.get("camera_name"),
-            "format": "ros"}
+            "format": "ros", "camera_model": model}
 
 
 def load(path) -> dict:
     """Read a calibration file (OpenCV YAML, JSON or ROS camera_info) → dict with at least
-    ``camera_matrix`` (3, 3), ``distortion_coefficients`` (5,), ``image_width``, ``image_height``,
-    ``rms``."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such calibration file")
+    ``camera_model``, ``params`` (the model's vector), ``camera_matrix`` (3, 3),
+    ``distortion_coefficients`` (OpenCV's, or None for a model OpenCV lacks), ``image_width``,
+    ``image_height``, ``rms``. Files without a ``camera_model`` node (uwcalib before the
+    model-generic core, other tools) are opencv5 (opencv8 with 8 non-zero coefficients)."""
+    path = _check_calibration_file(path)
     record = None
     if path.suffix.lower() != ".json":
         text = path.read_text(errors="replace")
@@ -300,10 +383,71 @@ def load(path) -> dict:
             record = _load_ros(text, path)
     if record is None:
         record = load_full(path)
-    if record.get("camera_matrix") is None or record.get("distortion_coefficients") is None:
-        raise InputError(f"{path}: missing camera_matrix or distortion_coefficients")
+    from .models import get_model
+
     for key in ("image_width", "image_height", "rms"):
         record.setdefault(key, None)
-    record["camera_matrix"] = np.asarray(record["camera_matrix"], dtype=float).reshape(3, 3)
-    record["distortion_coefficients"] = np.asarray(record["distortion_coefficients"], dtype=float).ravel()
+    name = record.get("camera_model")
+    if name is None:
+        dist = record.get("distortion_coefficients")
+        try:
+            flat = np.asarray(dist, float).ravel() if dist is not None else np.zeros(0)
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: distortion_coefficients must be a list of numbers") from None
+        name = "opencv8" if flat.size > 5 and np.any(flat[5:] != 0) else "opencv5"
+    try:
+        model = get_model(name)
+    except InputError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise InputError(f"{path}: camera_model {name!r} is not a model uwcalib knows") from None
+    parameters = record.get("parameters")
+    if isinstance(parameters, dict) and parameters:
+        try:
+            params = np.array([float(parameters[n]) for n in model.param_names])
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"{path}: parameters of {model.name} must be {', '.join(model.param_names)}") from None
+    else:
+        if record.get("camera_matrix") is None or record.get("distortion_coefficients") is None:
+            raise InputError(f"{path}: missing camera_matrix or distortion_coefficients")
+        try:
+            params = model.from_opencv(np.asarray(record["camera_matrix"], float).reshape(3, 3),
+                                       np.asarray(record["distortion_coefficients"], float).ravel())
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: camera_matrix must be 3x3 numbers") from None
+    record["camera_model"] = model.name
+    record["params"] = params
+    record["camera_matrix"] = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1.0]])
+    record["distortion_coefficients"] = model.to_opencv(params)[1] if model.opencv else None
+    _check_loaded(record, path)
     return record
+
+
+def _check_loaded(record: dict, path) -> None:
+    """A calibration that can be used: finite parameters, positive focal lengths, a sane size."""
+    params = np.asarray(record.get("params", []), dtype=float)
+    if not np.isfinite(params).all() or not np.isfinite(record["camera_matrix"]).all():
+        raise InputError(f"{path}: the calibration holds NaN or infinite parameters")
+    if record["camera_matrix"][0, 0] <= 0 or record["camera_matrix"][1, 1] <= 0:
+        raise InputError(f"{path}: focal lengths must be positive")
+    for key in ("image_width", "image_height"):
+        value = record.get(key)
+        if value is None:
+            continue
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: {key} {value!r} is not a number") from None
+        if not (np.isfinite(number) and number == int(number) and 0 < number <= 1_000_000):
+            raise InputError(f"{path}: {key} {value!r} must be a positive whole number of pixels")
+        record[key] = int(number)
+
+
+def camera_from_record(record: dict, path=None):
+    """The :class:`~uwcalib.models.Camera` of a :func:`load` record (its image size required)."""
+    from .models import Camera, get_model
+
+    if not (record.get("image_width") and record.get("image_height")):
+        raise InputError(f"{path or 'calibration'}: no image_width / image_height")
+    return Camera(get_model(record["camera_model"]), record["params"],
+                  (int(record["image_width"]), int(record["image_height"])))

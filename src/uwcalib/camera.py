@@ -1,18 +1,14 @@
-"""Pinhole camera with OpenCV's 5-coefficient Brown–Conrady distortion.
+"""The paper's camera, ``opencv5``: pinhole + OpenCV's 5-coefficient Brown–Conrady distortion.
 
 Parameter vector, in the paper's order (Du et al. 2022, Tables 1–3)::
 
     theta = (fx, fy, u0, v0, k1, k2, k3, p1, p2)
 
-OpenCV's objects use ``K`` (3×3) and ``dist = (k1, k2, p1, p2, k3)``; :func:`theta_to_opencv` and
-:func:`theta_from_opencv` convert at that one boundary.
-
-The lens model is OpenCV's (``cv2.projectPoints``), for normalised camera-frame coordinates
-``x = X/Z, y = Y/Z`` and ``r² = x² + y²``::
-
-    x'' = x (1 + k1 r² + k2 r⁴ + k3 r⁶) + 2 p1 x y + p2 (r² + 2 x²)
-    y'' = y (1 + k1 r² + k2 r⁴ + k3 r⁶) + p1 (r² + 2 y²) + 2 p2 x y
-    u = fx x'' + u0,   v = fy y'' + v0
+The model itself (its map, Jacobians and inverse) lives in :mod:`uwcalib.models.opencv` with the
+other lens models; this module keeps the names the paper's pipeline uses: OpenCV's objects use
+``K`` (3×3) and ``dist = (k1, k2, p1, p2, k3)``, and :func:`theta_to_opencv` /
+:func:`theta_from_opencv` convert at that one boundary. :func:`distort_normalised` is the plain
+numpy formulation of the model — the reference the compiled kernels are tested and timed against.
 
 The paper's Eq. 16/18 print the tangential terms with the roles of p1 and p2 exchanged
 (``x_d = x_u + 2 p1 y_u + p2 (r² + 2 x_u²)``). uwcalib implements OpenCV's model so that its
@@ -24,13 +20,13 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Names of the entries of ``theta``, in the paper's order.
-PARAM_NAMES: tuple[str, ...] = ("fx", "fy", "u0", "v0", "k1", "k2", "k3", "p1", "p2")
-N_PARAMS = len(PARAM_NAMES)
+from .geometry import to_camera_frame  # noqa: F401  (re-exported: the pose convention)
+from .models import OPENCV5
+from .models.opencv import OPENCV5_NAMES, from_opencv, to_opencv
 
-# index of each paper-order entry inside OpenCV's dist vector (k1, k2, p1, p2, k3)
-_PAPER_DIST_FROM_OPENCV = np.array([0, 1, 4, 2, 3])  # (k1, k2, k3, p1, p2) <- dist[...]
-_OPENCV_DIST_FROM_PAPER = np.array([0, 1, 3, 4, 2])  # (k1, k2, p1, p2, k3) <- theta[4:][...]
+#: Names of the entries of ``theta``, in the paper's order.
+PARAM_NAMES: tuple[str, ...] = OPENCV5_NAMES
+N_PARAMS = len(PARAM_NAMES)
 
 
 def theta_to_opencv(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -38,29 +34,18 @@ def theta_to_opencv(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     theta = np.asarray(theta, dtype=float)
     if theta.shape != (N_PARAMS,):
         raise ValueError(f"theta must have shape ({N_PARAMS},), got {theta.shape}")
-    fx, fy, u0, v0 = theta[:4]
-    camera_matrix = np.array([[fx, 0.0, u0], [0.0, fy, v0], [0.0, 0.0, 1.0]])
-    dist_coeffs = theta[4:][_OPENCV_DIST_FROM_PAPER].copy()
-    return camera_matrix, dist_coeffs
+    return to_opencv(theta, 5)
 
 
 def theta_from_opencv(camera_matrix: np.ndarray, dist_coeffs: np.ndarray) -> np.ndarray:
-    """Build ``theta`` (9,) from OpenCV's ``K`` (3, 3) and ``dist`` (≥ 5 coefficients, the first
-    five being ``k1, k2, p1, p2, k3``; zero-padded when shorter). The skew ``K[0, 1]`` must be 0."""
-    camera_matrix = np.asarray(camera_matrix, dtype=float)
-    dist = np.zeros(5)
+    """Build ``theta`` (9,) from OpenCV's ``K`` (3, 3) and ``dist`` (the first five coefficients
+    ``k1, k2, p1, p2, k3``; zero-padded when shorter). The skew ``K[0, 1]`` must be 0."""
     flat = np.asarray(dist_coeffs, dtype=float).ravel()[:5]
-    dist[: flat.size] = flat
-    if abs(camera_matrix[0, 1]) > 0:
-        raise ValueError("camera matrices with skew are not supported")
-    return np.concatenate(
-        [[camera_matrix[0, 0], camera_matrix[1, 1], camera_matrix[0, 2], camera_matrix[1, 2]],
-         dist[_PAPER_DIST_FROM_OPENCV]]
-    )
+    return from_opencv(camera_matrix, flat, 5)
 
 
 def distort_normalised(theta: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Apply lens distortion and the camera matrix to normalised coordinates.
+    """Apply lens distortion and the camera matrix to normalised coordinates (plain numpy).
 
     theta: (P, 9) or (9,) — parameter vectors, paper order.
     xy:    (M, 2) — undistorted normalised coordinates ``(X/Z, Y/Z)``, shared by all candidates.
@@ -82,7 +67,7 @@ def distort_normalised(theta: np.ndarray, xy: np.ndarray) -> np.ndarray:
 
 
 def project(theta: np.ndarray, points_cam: np.ndarray) -> np.ndarray:
-    """Project camera-frame points through one or many cameras.
+    """Project camera-frame points through one or many opencv5 cameras.
 
     theta:      (P, 9) or (9,) — parameter vectors, paper order.
     points_cam: (M, 3) — points in the camera frame (Z > 0).
@@ -92,16 +77,4 @@ def project(theta: np.ndarray, points_cam: np.ndarray) -> np.ndarray:
     points_cam = np.asarray(points_cam, dtype=float)
     if points_cam.ndim != 2 or points_cam.shape[1] != 3:
         raise ValueError(f"points_cam must have shape (M, 3), got {points_cam.shape}")
-    xy = points_cam[:, :2] / points_cam[:, 2:3]  # (M, 2)
-    return distort_normalised(theta, xy)
-
-
-def to_camera_frame(points_board: np.ndarray, rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
-    """Board-frame points (M, 3) → camera frame (M, 3) with OpenCV's ``rvec`` (Rodrigues) and
-    ``tvec``: ``p_cam = R_cam_board @ p_board + t_cam_board``."""
-    import cv2
-
-    rotation_cam_board, _ = cv2.Rodrigues(np.asarray(rvec, dtype=float).reshape(3, 1))
-    return np.asarray(points_board, dtype=float) @ rotation_cam_board.T + np.asarray(
-        tvec, dtype=float
-    ).reshape(1, 3)
+    return OPENCV5.project(theta, points_cam)

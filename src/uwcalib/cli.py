@@ -14,10 +14,13 @@ from pathlib import Path
 import click
 
 from . import __version__
-from .calibrate import DEFAULT_COORDINATES, OPTIMIZERS, calibrate as run_calibration
-from .calibfile import check_output_path
+from .pipeline import DEFAULT_COORDINATES, OPTIMIZERS, calibrate as run_calibration
+from .calibfile import atomic_write, check_output_path
+from .safety import check_outputs
+from .verdict import verdict_of
 from .detection import DETECTORS, check_square, detect, parse_pattern
 from .errors import InputError
+from .models import MODEL_NAMES
 from .objective import METRICS
 from .experiment.grid import BUDGETS
 from .optim import ALGORITHMS
@@ -51,9 +54,17 @@ def _read_bounds(text: str):
         raise InputError(f"--bounds {text!r}: not a preset ({', '.join(BOUNDS_PRESETS)}) nor a JSON file")
     try:
         data = json.loads(path.read_text())
-        return data["lb"], data["ub"]
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError):
+        lb, ub = data["lb"], data["ub"]
+        values = [float(v) for v in (*lb, *ub)]
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError, OSError):
         raise InputError(f"--bounds {text}: expected a JSON object {{\"lb\": [9 numbers], \"ub\": [9 numbers]}}") from None
+    import math
+
+    if not all(math.isfinite(v) and abs(v) <= MAX_BOUND for v in values):
+        raise InputError(f"--bounds {text}: every bound must be finite and within ±{MAX_BOUND:g}")
+    if len(lb) == len(ub) == 9 and (float(lb[0]) <= 0 or float(lb[1]) <= 0):  # other lengths: calibrate says
+        raise InputError(f"--bounds {text}: the focal lengths' lower bounds (fx, fy: the first two) must be positive")
+    return lb, ub
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -75,11 +86,19 @@ def cli() -> None:
 @click.option("--bounds", default="tight", show_default=True, help="tight, paper, or a JSON file {lb: [9], ub: [9]}.")
 @click.option("--coordinates", default=DEFAULT_COORDINATES, show_default=True, type=click.Choice(COORDINATES))
 @click.option("--random-start", is_flag=True, help="Do not put Zhang's solution in the initial population (the paper's way).")
-@click.option("--objective", "objective_name", default="fixed", show_default=True, type=click.Choice(("fixed", "refit")),
-              help="fixed: poses held at Zhang's (the paper); refit: poses re-solved per candidate.")
-@click.option("--init", default="zhang", show_default=True, type=click.Choice(("zhang", "none")),
-              help="none: no Zhang start; box from the image size, poses from homographies (needs --objective refit).")
-@click.option("--refine", is_flag=True, help="Finish with a joint LM of intrinsics and poses; never worse than OpenCV.")
+@click.option("--model", default="opencv5", show_default=True, type=click.Choice(MODEL_NAMES),
+              help="Lens model: opencv5 (the paper's), opencv8 (rational), kb4 (fisheye), ds (double sphere, >180 deg), "
+                   "auto (pick by held-out error).")
+@click.option("--fix", "fix", help="Parameters held at the start, comma-separated (e.g. k3 or p1,p2).")
+@click.option("--objective", "objective_name", default=None, type=click.Choice(("fixed", "refit")),
+              help="fixed: poses held at Zhang's (the paper; default with --init zhang); refit: poses re-solved per "
+                   "candidate (default with --init none).")
+@click.option("--init", default=None, type=click.Choice(("zhang", "none")),
+              help="zhang: OpenCV's calibration as the start (pinhole default); none: a box from the image size, poses from "
+                   "homographies, the refit objective (kb4/ds default).")
+@click.option("--refine/--no-refine", default=True, show_default=True,
+              help="Finish with a joint LM of intrinsics and poses (never worse than OpenCV); --no-refine: the "
+                   "metaheuristic's own answer with fixed poses (the paper's method).")
 @click.option("--loss", default="linear", show_default=True, type=click.Choice(("linear", "soft_l1", "huber", "cauchy")),
               help="Loss of the refinement (robust ones after the LM).")
 @click.option("--loss-scale", default=1.0, show_default=True, type=click.FloatRange(min=0, min_open=True), help="px.")
@@ -92,53 +111,93 @@ def cli() -> None:
 @click.option("--drop-flagged", is_flag=True, help="Calibrate again without the flagged views and report the change.")
 @click.option("--report", "report_path", type=click.Path(path_type=Path), help="Also write a self-contained HTML report.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
+@click.option("--force", is_flag=True, help="Write the calibration even when its verdict is not ok (recorded in the file).")
 @click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
 def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, population, seed, metric,
-              bounds, coordinates, random_start, objective_name, init, refine, loss, loss_scale, reject_outliers,
-              detector, output, json_path, ros_path, validate, drop_flagged, report_path, no_cache, quiet) -> None:
+              bounds, coordinates, random_start, model, fix, objective_name, init, refine, loss, loss_scale,
+              reject_outliers, detector, output, json_path, ros_path, validate, drop_flagged, report_path, no_cache, force,
+              quiet) -> None:
     """Calibrate from pictures of a chessboard (IMAGES: a folder or image files)."""
+    from .detection import list_images
+
     pattern = parse_pattern(pattern)
-    square = check_square(square, "--square")
-    output = check_output_path(output)
-    if json_path is not None:
-        json_path = check_output_path(json_path)
-    if ros_path is not None:
-        ros_path = check_output_path(ros_path)
-    if report_path is not None:
-        report_path = check_output_path(report_path)
+    square = _check_square_limit(check_square(square, "--square"))
     if validate is not None and validate != "loo" and not validate.startswith("kfold:"):
         raise InputError(f"--validate {validate!r}: give loo or kfold:K")
-    bounds = _read_bounds(bounds)
+    bounds_text, bounds = bounds, _read_bounds(bounds)
     source = images[0] if len(images) == 1 else list(images)
+    inputs = list_images(source)  # every output is checked against these before computing
+    if not isinstance(bounds, str):
+        inputs.append(Path(bounds_text))
+    check_outputs([("--output", output), ("--json", json_path), ("--ros", ros_path), ("--report", report_path)],
+                  inputs)
     cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
-    obs = detect(source, pattern, square, detector=detector, cache_dir=cache_dir, quiet=quiet)
-    truth = GroundTruth.of_folder(source if len(images) == 1 else None, pattern, square, detector, cache_dir)
+    obs = detect(source, pattern, square, detector=detector, cache_dir=cache_dir, quiet=quiet,
+                 board_check="record" if force else "raise")
+    truth = _ground_truth(source if len(images) == 1 else None, pattern, square, detector, cache_dir)
     result = run_calibration(
         obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
         bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
         include_start=not random_start, callback=_progress_callback(iterations, quiet), ground_truth=truth,
+        model=model, fix=tuple(n.strip() for n in fix.split(",") if n.strip()) if fix else (),
         objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale,
         reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged,
     )
     found = sum(r.status == "found" for r in obs.report)
+    verdict = verdict_of(result)
+    if not verdict.ok and not force:
+        raise InputError(f"calibration not trusted, nothing written: {verdict} (--force writes it anyway)")
     click.echo(f"{found}/{len(obs.report)} images used, {obs.n_points} corners")
     click.echo(result.summary())
-    result.save(output)
-    click.echo(f"wrote {output}")
-    if json_path is not None:
-        result.save(json_path)
-        click.echo(f"wrote {json_path}")
-    if ros_path is not None:
-        from .calibfile import save_ros
+    click.echo(f"verdict: {verdict}")
+    # every output rendered first, then written: a failure while rendering writes nothing
+    from .calibfile import result_record, ros_camera_info, to_yaml
 
-        save_ros(result, ros_path)
-        click.echo(f"wrote {ros_path}")
+    record = result_record(result)
+    record["verdict"] = str(verdict)
+    record["verdict_ok"] = int(verdict.ok)
+    contents = [(output, _render(record, output))]
+    if json_path is not None:
+        contents.append((json_path, _render(record, json_path)))
+    if ros_path is not None:
+        contents.append((ros_path, ros_camera_info(result)))
     if report_path is not None:
-        from .report.calibration import write_calibration_report
+        from .report.calibration import calibration_report_html
 
         used = obs.subset([obs.names.index(n) for n in result.view_names]) if result.dropped_views else obs
-        write_calibration_report(result, used, report_path)
-        click.echo(f"wrote {report_path}")
+        contents.append((report_path, calibration_report_html(result, used)))
+    for path, text in contents:
+        atomic_write(path, text)
+        click.echo(f"wrote {path}")
+
+
+def _render(record: dict, path: Path) -> str:
+    from .calibfile import to_yaml
+
+    return json.dumps(record, indent=2) + "\n" if path.suffix.lower() == ".json" else to_yaml(record)
+
+
+#: --square above this is refused (its square overflows the objective's arithmetic long before)
+MAX_SQUARE = 1e6
+#: a --bounds value beyond this magnitude is refused (a ±1e300 box scores every candidate inf)
+MAX_BOUND = 1e9
+
+
+def _check_square_limit(square: float) -> float:
+    if square > MAX_SQUARE:
+        raise InputError(f"--square {square:g}: at most {MAX_SQUARE:g} (the unit of translations; use mm or m)")
+    return square
+
+
+def _ground_truth(folder, pattern, square, detector, cache_dir):
+    """GroundTruth.of_folder, a broken ground_truth.json an input error naming it."""
+    try:
+        return GroundTruth.of_folder(folder, pattern, square, detector, cache_dir)
+    except InputError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise InputError(f"{Path(folder) / 'ground_truth.json'}: not a valid ground truth file "
+                         f"({type(exc).__name__}: {exc})") from None
 
 
 @cli.command()
@@ -213,6 +272,10 @@ def _parse_size(text: str) -> tuple[int, int]:
 @click.option("--pattern", default="9x6", show_default=True, help="Inner corners COLSxROWS.")
 @click.option("--square", default=30.0, show_default=True, type=float, help="Square side, mm.")
 @click.option("--camera", "camera_file", type=click.Path(path_type=Path), help="Calibration file (YAML/JSON) to use as the camera.")
+@click.option("--model", default="opencv5", show_default=True, type=click.Choice(tuple(m for m in MODEL_NAMES if m != "auto")),
+              help="Lens model of the rendered camera (ignored with --camera, whose model is used).")
+@click.option("--fov", type=click.FloatRange(min=10, max=240), help="Horizontal field of view, degrees (default: 65 "
+              "for the pinhole models, 170 for kb4 and ds).")
 @click.option("--water", default="clear", show_default=True, type=click.Choice(("none", "clear", "coastal", "turbid")))
 @click.option("--port", default="none", show_default=True, type=click.Choice(("none", "flat")))
 @click.option("--port-distance", default=10.0, show_default=True, type=float, help="Lens to glass, mm.")
@@ -220,19 +283,21 @@ def _parse_size(text: str) -> tuple[int, int]:
 @click.option("--n-glass", default=1.49, show_default=True, type=float, help="Acrylic 1.49, glass 1.52.")
 @click.option("--n-water", default=1.34, show_default=True, type=float, help="Sea water 1.34, fresh 1.33.")
 @click.option("--quiet", "-q", is_flag=True)
-def synth(out, seed, views, holdout_views, size, pattern, square, camera_file, water, port, port_distance,
-          glass_thickness, n_glass, n_water, quiet) -> None:
+def synth(out, seed, views, holdout_views, size, pattern, square, camera_file, model, fov, water, port,
+          port_distance, glass_thickness, n_glass, n_water, quiet) -> None:
     """Render calibration images of a known camera, with ground_truth.json."""
     from .calibfile import load
     from .synth import FlatPort, SynthSpec, synthesize
 
     image_size = _parse_size(size)
-    camera_matrix = dist = None
+    params = None
     if camera_file is not None:
         record = load(camera_file)
-        camera_matrix, dist = record["camera_matrix"], record["distortion_coefficients"]
+        model, params = record["camera_model"], tuple(record["params"])
         if record.get("image_width") and record.get("image_height"):
             image_size = (int(record["image_width"]), int(record["image_height"]))
+    elif fov is not None and model in ("opencv5", "opencv8") and fov >= 170:
+        raise InputError(f"--fov {fov:g}: a pinhole model cannot see 170 degrees or more; use --model kb4 or ds")
     flat = None
     if port == "flat":
         for name, value in (("--port-distance", port_distance), ("--glass-thickness", glass_thickness)):
@@ -244,7 +309,7 @@ def synth(out, seed, views, holdout_views, size, pattern, square, camera_file, w
         flat = FlatPort(port_distance, glass_thickness, 1.0, n_glass, n_water)
     spec = SynthSpec(seed=seed, views=views, holdout_views=holdout_views, image_size=image_size,
                      pattern=parse_pattern(pattern), square=check_square(square, "--square"), water=water, port=flat,
-                     camera_matrix=camera_matrix, dist_coeffs=dist)
+                     model=model, fov=fov, params=params)
     synthesize(out, spec, quiet=quiet or not sys.stderr.isatty())  # per-view progress on a terminal only
     click.echo(f"wrote {views} views, {holdout_views} held-out views and ground_truth.json to {out}")
 
@@ -274,7 +339,8 @@ def report_command(calibration, out) -> None:
     """Write the self-contained HTML report of a saved calibration (YAML or JSON from calibrate)."""
     from .report.calibration import report_from_file
 
-    report_from_file(calibration, check_output_path(out))
+    check_outputs([("--out", out)], [calibration])  # never onto the calibration it reads
+    report_from_file(calibration, out)
     click.echo(f"wrote {out}")
 
 

@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import time
 
-from .calibrate import OPTIMIZERS, calibrate
+from .pipeline import OPTIMIZERS, calibrate
 from .scoring import GROUND_TRUTH_FIELDS, GROUND_TRUTH_LABELS
 
 
 def compare(obs, optimizers=OPTIMIZERS, *, iterations: int = 500, seed: int = 0, ground_truth=None,
             **options) -> list[dict]:
-    """Calibrate ``obs`` with each optimiser; one row per optimiser: errors under every metric,
-    ground-truth errors (when ``ground_truth`` is given), evaluations and seconds."""
+    """Calibrate ``obs`` with each optimiser (its own answer, without the joint refinement unless
+    ``refine=True``); one row per optimiser: errors under every metric, ground-truth errors (when
+    ``ground_truth`` is given), evaluations and seconds."""
+    options.setdefault("refine", False)  # each optimiser's own answer: the paper's comparison
     rows = []
     for name in optimizers:
         t0 = time.perf_counter()

@@ -33,12 +33,17 @@ import numpy as np
 
 from .errors import InputError
 from .observations import ImageRecord, Observations
+from .verdict import LARGER_BOARD_MARKER
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp")
 DETECTORS = ("auto", "classic", "sb")
 #: a corner whose patch correlates with its 180° rotation below this is not an X-junction
 XCORNER_MIN_SCORE = 0.5
 _CACHE_VERSION = "3"
+
+
+#: inner corners per side: OpenCV's detectors need more than 2; more than 200 is no real board
+MIN_PATTERN_SIDE, MAX_PATTERN_SIDE = 3, 200
 
 
 def parse_pattern(text: str) -> tuple[int, int]:
@@ -48,8 +53,10 @@ def parse_pattern(text: str) -> tuple[int, int]:
         cols, rows = (int(p) for p in parts)
     except ValueError:
         raise InputError(f"--pattern {text!r}: expected COLSxROWS inner corners, e.g. 9x6") from None
-    if cols < 2 or rows < 2:
-        raise InputError(f"--pattern {text!r}: a board needs at least 2x2 inner corners")
+    if cols < MIN_PATTERN_SIDE or rows < MIN_PATTERN_SIDE:
+        raise InputError(f"--pattern {text!r}: OpenCV needs at least {MIN_PATTERN_SIDE}x{MIN_PATTERN_SIDE} inner corners")
+    if cols > MAX_PATTERN_SIDE or rows > MAX_PATTERN_SIDE:
+        raise InputError(f"--pattern {text!r}: at most {MAX_PATTERN_SIDE} inner corners per side")
     return cols, rows
 
 
@@ -58,8 +65,8 @@ def check_pattern(pattern: Sequence[int]) -> tuple[int, int]:
         cols, rows = (int(v) for v in pattern)
     except (TypeError, ValueError):
         raise InputError(f"pattern {pattern!r}: expected (cols, rows) inner corners") from None
-    if cols < 2 or rows < 2:
-        raise InputError(f"pattern {cols}x{rows}: a board needs at least 2x2 inner corners")
+    if not (MIN_PATTERN_SIDE <= cols <= MAX_PATTERN_SIDE and MIN_PATTERN_SIDE <= rows <= MAX_PATTERN_SIDE):
+        raise InputError(f"pattern {cols}x{rows}: between {MIN_PATTERN_SIDE} and {MAX_PATTERN_SIDE} inner corners per side")
     return cols, rows
 
 
@@ -89,6 +96,8 @@ def list_images(images: str | os.PathLike | Iterable[str | os.PathLike]) -> list
             raise InputError(f"{folder}: no such file or folder")
         if folder.is_file():
             return [folder]
+        if not folder.is_dir():
+            raise InputError(f"{folder}: not a regular file or folder (a FIFO or device?)")
         files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_EXTENSIONS and p.is_file())
         if not files:
             raise InputError(f"{folder}: no images ({', '.join(IMAGE_EXTENSIONS)}) in this folder")
@@ -98,8 +107,106 @@ def list_images(images: str | os.PathLike | Iterable[str | os.PathLike]) -> list
         raise InputError("no image files given")
     for p in files:
         if not p.is_file():
-            raise InputError(f"{p}: no such file")
+            raise InputError(f"{p}: no such file" if not p.exists() else f"{p}: not a regular file")
     return files
+
+
+#: images with more pixels than this are skipped before decoding (their header is read first);
+#: ``UWCALIB_MAX_IMAGE_PIXELS`` overrides it
+MAX_IMAGE_PIXELS = 64_000_000
+#: image files larger than this are skipped unread; ``UWCALIB_MAX_IMAGE_BYTES`` overrides it
+MAX_IMAGE_BYTES = 256 * 1024 * 1024
+
+
+def _limit(name: str, default: int) -> int:
+    try:
+        return max(1, int(os.environ.get(name, default)))
+    except ValueError:
+        return default
+
+
+def image_header_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from an image file's header, without decoding its pixels (EXIF rotations
+    applied, as ``cv2.imdecode`` applies them); ``None`` when the header is not understood."""
+    import io
+    import warnings
+
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24 and data[12:16] == b"IHDR":
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    try:
+        from PIL import Image
+    except ImportError:  # pragma: no cover - matplotlib requires Pillow
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            saved, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None  # we apply our own limit
+            try:
+                with Image.open(io.BytesIO(data)) as im:
+                    width, height = im.size
+                    try:
+                        orientation = int(im.getexif().get(0x0112, 1) or 1)
+                    except Exception:
+                        orientation = 1
+            finally:
+                Image.MAX_IMAGE_PIXELS = saved
+    except Exception:  # any unidentifiable or broken header
+        return None
+    return (height, width) if orientation in (5, 6, 7, 8) else (width, height)
+
+
+def read_image(path: Path, flags: int | None = None):
+    """``(image or None, bytes, why)``: decode ``path`` unless it is unreadable, larger than
+    :data:`MAX_IMAGE_BYTES` or declares more than :data:`MAX_IMAGE_PIXELS` pixels (``why`` says
+    which). Never raises for a bad image file."""
+    import cv2
+
+    flags = cv2.IMREAD_GRAYSCALE if flags is None else flags
+    max_bytes, max_pixels = _limit("UWCALIB_MAX_IMAGE_BYTES", MAX_IMAGE_BYTES), _limit("UWCALIB_MAX_IMAGE_PIXELS", MAX_IMAGE_PIXELS)
+    try:
+        size = path.stat().st_size
+        if size > max_bytes:
+            return None, b"", f"file of {size} bytes is above the limit of {max_bytes} (UWCALIB_MAX_IMAGE_BYTES)"
+        data = path.read_bytes()
+    except OSError as exc:
+        return None, b"", f"cannot read ({exc.strerror or exc})"
+    if not data:
+        return None, data, "empty file"
+    header = image_header_size(data)
+    if header is not None and header[0] * header[1] > max_pixels:
+        return None, data, (f"{header[0]}x{header[1]} is above the limit of {max_pixels} pixels "
+                            "(UWCALIB_MAX_IMAGE_PIXELS)")
+    try:
+        image = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+    except (cv2.error, MemoryError):
+        image = None
+    if image is None or image.size == 0:
+        return None, data, "not a readable image"
+    if image.shape[0] * image.shape[1] > max_pixels:
+        return None, data, f"{image.shape[1]}x{image.shape[0]} is above the limit of {max_pixels} pixels"
+    return image, data, ""
+
+
+def view_names(files: Sequence[Path]) -> list[str]:
+    """One unique label per file: its name, or where two share a name, the path relative to the
+    files' common folder (``a/left01.jpg``, ``b/left01.jpg``)."""
+    base = [p.name for p in files]
+    if len(set(base)) == len(base):
+        return base
+    resolved = [p.resolve() for p in files]
+    try:
+        root = Path(os.path.commonpath([str(p.parent) for p in resolved]))
+    except ValueError:
+        root = None
+    names = []
+    for p, r in zip(files, resolved):
+        names.append(p.name if base.count(p.name) == 1 else (str(r.relative_to(root)) if root else str(r)))
+    seen: dict[str, int] = {}
+    unique = []
+    for name in names:  # the same file given twice
+        seen[name] = seen.get(name, 0) + 1
+        unique.append(name if seen[name] == 1 else f"{name}#{seen[name]}")
+    return unique
 
 
 def _clahe(gray: np.ndarray) -> np.ndarray:
@@ -249,6 +356,7 @@ def detect(
     detector: str = "auto",
     cache_dir: str | os.PathLike | None = None,
     quiet: bool = False,
+    board_check: str = "raise",
 ) -> Observations:
     """Detect a ``cols x rows`` inner-corner chessboard in a folder or list of images.
 
@@ -258,6 +366,13 @@ def detect(
     (unless ``quiet``) and kept in ``Observations.report``.
 
     Raises :class:`InputError` when no image exists, or when the board is found in none.
+
+    board_check: on a few views where the board is found, look for a grid one corner larger
+    (:func:`larger_pattern`): the board is then larger than ``pattern`` and a sub-grid was found.
+    ``"raise"`` (default) raises :class:`InputError` naming the larger pattern; ``"record"``
+    notes it in that view's report detail (``larger board: 9x6 found``; the verdict then fails);
+    ``"off"`` skips the check. Images are skipped, with the reason, when unreadable, above
+    :data:`MAX_IMAGE_PIXELS` (read from the header, before decoding) or not of the most common size.
     """
     import cv2
 
@@ -265,35 +380,67 @@ def detect(
     square = check_square(square)
     if detector not in DETECTORS:
         raise InputError(f"--detector {detector!r}: choose one of {', '.join(DETECTORS)}")
+    if board_check not in ("raise", "record", "off"):
+        raise InputError(f"board_check {board_check!r}: choose raise, record or off")
     files = list_images(images)
     cache = Path(cache_dir) if cache_dir is not None else None
     template = board_points(pattern, square)
 
     records: list[ImageRecord] = []
     object_points, image_points, names = [], [], []
-    image_size: tuple[int, int] | None = None
-    for path in files:
-        data = path.read_bytes()
-        gray = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE) if data else None
-        if gray is None or gray.size == 0:
-            records.append(ImageRecord(path.name, "unreadable", detail="not a readable image"))
-            _warn(f"{path}: unreadable or corrupt image, skipped", quiet)
+    labels = view_names(files)
+    image_size = _majority_size(files)  # of the headers: the first file's size must not win
+    checked: list[tuple[int, str, np.ndarray, np.ndarray]] = []  # (record index, label, gray, corners)
+    for path, label in zip(files, labels):
+        gray, data, why = read_image(path)
+        if gray is None:
+            records.append(ImageRecord(label, "unreadable", detail=why))
+            _warn(f"{path}: unreadable or corrupt image, skipped ({why})" if why != "not a readable image"
+                  else f"{path}: unreadable or corrupt image, skipped", quiet)
             continue
         size = (gray.shape[1], gray.shape[0])
         if image_size is None:
             image_size = size
         elif size != image_size:
-            records.append(ImageRecord(path.name, "wrong size", detail=f"{size[0]}x{size[1]}"))
-            _warn(f"{path}: {size[0]}x{size[1]} differs from {image_size[0]}x{image_size[1]}, skipped", quiet)
+            records.append(ImageRecord(label, "wrong size", detail=f"{size[0]}x{size[1]}"))
+            _warn(f"{path}: {size[0]}x{size[1]} differs from {image_size[0]}x{image_size[1]}"
+                  " (the most common size), skipped", quiet)
             continue
         corners, method, detail, sharpness = _cached_detection(cache, data, gray, pattern, detector)
         if corners is None:
-            records.append(ImageRecord(path.name, "not found", detail=detail))
+            records.append(ImageRecord(label, "not found", detail=detail))
             continue
-        records.append(ImageRecord(path.name, "found", method=method, detail=detail, sharpness=sharpness))
+        records.append(ImageRecord(label, "found", method=method, detail=detail, sharpness=sharpness))
         object_points.append(template.copy())
         image_points.append(corners)
-        names.append(path.name)
+        names.append(label)
+        if board_check != "off" and len(checked) < BOARD_CHECK_VIEWS:
+            checked.append((len(records) - 1, label, gray, corners))
+    larger = {}
+    for index, label, gray, corners in checked:
+        size = larger_pattern(gray, corners, pattern)
+        if size is not None:
+            larger[index] = (label, size)
+    if checked and 2 * len(larger) >= len(checked):  # most checked views: a sub-grid of a larger board
+        # each view shows the board continuing at least this far (SB's sub-grids can be bent, so
+        # one view alone may stop short): the union, confirmed by the classic detector if it can
+        best = (max(size[0] for _, size in larger.values()), max(size[1] for _, size in larger.values()))
+        grays = {i: g for i, _, g, _ in checked}
+        index, label = next(iter(larger)), next(iter(larger.values()))[0]
+        for i, (name, _) in larger.items():
+            if _classic_finds(grays[i], best):
+                index, label = i, name
+                break
+        found = f"{best[0]}x{best[1]}"
+        if board_check == "raise":
+            raise InputError(
+                f"--pattern {pattern[0]}x{pattern[1]}: the board in {label} has more inner corners "
+                f"({found} found); --pattern {found}? (--force calibrates the {pattern[0]}x{pattern[1]} sub-grid)")
+        rec = records[index]
+        note = f"{LARGER_BOARD_MARKER}{found} found"
+        records[index] = ImageRecord(rec.name, rec.status, rec.method, f"{rec.detail}; {note}" if rec.detail else note,
+                                     rec.sharpness)
+        _warn(f"{label}: the board has more inner corners than --pattern ({found} found)", quiet)
 
     if not quiet:
         for rec in records:
@@ -308,6 +455,156 @@ def detect(
             " (check --pattern: inner corners, cols x rows)"
         )
     return Observations(object_points, image_points, image_size, names, records)
+
+
+#: how many found views :func:`detect` checks for a board larger than the pattern
+BOARD_CHECK_VIEWS = 5
+#: the most inner corners the check grows a pattern by, per side
+_BOARD_CHECK_STEPS = 40
+
+
+def _side_scores(gray: np.ndarray, grid: np.ndarray, side: str):
+    """Extrapolate ``grid`` (rows, cols, 2) one step beyond ``side``; (points (n, 2), their
+    X-junction scores) after snapping them with cornerSubPix, or None when they leave the image."""
+    import cv2
+
+    if side == "right":
+        edge, inner = grid[:, -1], grid[:, -2]
+    elif side == "left":
+        edge, inner = grid[:, 0], grid[:, 1]
+    elif side == "bottom":
+        edge, inner = grid[-1], grid[-2]
+    else:
+        edge, inner = grid[0], grid[1]
+    step = edge - inner
+    predicted = edge + step
+    spacing = float(np.median(np.linalg.norm(step, axis=1)))
+    height, width = gray.shape[:2]
+    margin = max(4.0, 0.5 * spacing)
+    if spacing < 4 or (predicted < margin).any() or (predicted[:, 0] > width - 1 - margin).any() \
+            or (predicted[:, 1] > height - 1 - margin).any():
+        return None
+    snapped = _snap(gray, predicted, spacing)
+    moved = np.linalg.norm(snapped - predicted, axis=1)
+    scores = xcorner_scores(gray, np.vstack([snapped, grid.reshape(-1, 2)]))[: len(snapped)]
+    scores[moved > 0.35 * spacing] = -1.0  # nothing there to snap to
+    return snapped, scores
+
+
+def _snap(gray: np.ndarray, points: np.ndarray, spacing: float) -> np.ndarray:
+    import cv2
+
+    half = int(np.clip(round(0.3 * spacing), 2, 11))
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.01)
+    return cv2.cornerSubPix(gray, np.asarray(points, np.float32).reshape(-1, 1, 2), (half, half), (-1, -1),
+                            criteria).reshape(-1, 2).astype(np.float64)
+
+
+def _repair_grid(gray: np.ndarray, grid: np.ndarray):
+    """(grid, X-junction mask): corners that are not X-junctions re-placed on the lattice of the
+    good ones (a homography of the grid indices) and snapped, kept where that makes them X-junctions."""
+    import cv2
+
+    rows, cols = grid.shape[:2]
+    flat = grid.reshape(-1, 2).copy()
+    good = xcorner_scores(gray, flat) >= XCORNER_MIN_SCORE
+    if good.all() or good.sum() < max(6, good.size // 2):
+        return grid, good.reshape(rows, cols)
+    index = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2).astype(np.float64)  # (col, row), row-major
+    H, _ = cv2.findHomography(index[good], flat[good], 0)
+    if H is None:
+        return grid, good.reshape(rows, cols)
+    predicted = cv2.perspectiveTransform(index[~good].reshape(-1, 1, 2), H).reshape(-1, 2)
+    step = np.diff(grid, axis=1).reshape(-1, 2)
+    spacing = float(np.median(np.linalg.norm(step, axis=1)))
+    height, width = gray.shape[:2]
+    inside = (predicted > 2).all(axis=1) & (predicted[:, 0] < width - 3) & (predicted[:, 1] < height - 3)
+    if inside.any() and spacing >= 4:
+        bad = np.flatnonzero(~good)[inside]
+        snapped = _snap(gray, predicted[inside], spacing)
+        trial = flat.copy()
+        trial[bad] = snapped
+        now = xcorner_scores(gray, trial)[bad] >= XCORNER_MIN_SCORE
+        flat[bad[now]] = snapped[now]
+        good[bad[now]] = True
+    return flat.reshape(rows, cols, 2), good.reshape(rows, cols)
+
+
+def larger_pattern(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, int]) -> tuple[int, int] | None:
+    """The board's size in inner corners when it is larger than ``pattern``, else ``None``.
+
+    Outer rows and columns of the found grid that are mostly not X-junctions are trimmed first
+    (SB can run a sub-grid onto the board's border). Then each side is extrapolated one corner at a time while the new row or
+    column is made of X-junctions (:func:`xcorner_scores`, at least 75 % of it above
+    ``XCORNER_MIN_SCORE``): past the last inner corner of a board there are only L- and
+    T-junctions (the board's edge), so a grid that continues is a sub-grid of a larger board.
+    (Asking ``cv2.findChessboardCorners`` / SB for a grid one larger was tried and rejected: both
+    return grids larger than the real board on the OpenCV and underwater sets.)
+    """
+    cols, rows = pattern
+    grid = np.asarray(corners, float).reshape(rows, cols, 2)
+    gray = np.ascontiguousarray(gray)
+    # a sub-grid found by SB may be bent off the lattice or run onto the board's border: move
+    # its non-X-junction corners to the lattice of the good ones, then trim outer rows / columns
+    # that are still mostly not X-junctions, before extrapolating
+    grid, good = _repair_grid(gray, grid)
+    while min(good.shape) > 2:
+        fractions = {"top": good[0].mean(), "bottom": good[-1].mean(), "left": good[:, 0].mean(),
+                     "right": good[:, -1].mean()}
+        side = min(fractions, key=fractions.get)
+        if fractions[side] >= 0.5:
+            break
+        cut = {"top": (slice(1, None), slice(None)), "bottom": (slice(None, -1), slice(None)),
+               "left": (slice(None), slice(1, None)), "right": (slice(None), slice(None, -1))}[side]
+        grid, good = grid[cut], good[cut]
+    trimmed = grid.shape[:2]
+    for side in ("right", "left", "bottom", "top"):
+        for _ in range(_BOARD_CHECK_STEPS):
+            found = _side_scores(gray, grid, side)
+            if found is None or (found[1] >= XCORNER_MIN_SCORE).mean() < 0.75:
+                break
+            new = found[0]
+            if side == "right":
+                grid = np.concatenate([grid, new[:, None]], axis=1)
+            elif side == "left":
+                grid = np.concatenate([new[:, None], grid], axis=1)
+            elif side == "bottom":
+                grid = np.concatenate([grid, new[None]], axis=0)
+            else:
+                grid = np.concatenate([new[None], grid], axis=0)
+    if grid.shape[:2] == trimmed:  # nothing beyond the grid that was found (or kept)
+        return None
+    size = (grid.shape[1], grid.shape[0])
+    if size[0] <= cols and size[1] <= rows:
+        return None
+    if (size[0] > size[1]) != (cols > rows) and size[0] != size[1] and cols != rows:
+        size = (size[1], size[0])  # name it in the orientation the pattern was given in
+    return size
+
+
+def _classic_finds(gray: np.ndarray, pattern: tuple[int, int]) -> bool:
+    import cv2
+
+    try:
+        return bool(cv2.findChessboardCorners(gray, pattern, cv2.CALIB_CB_ADAPTIVE_THRESH
+                                              | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK)[0])
+    except cv2.error:
+        return False
+
+
+def _majority_size(files: Sequence[Path]) -> tuple[int, int] | None:
+    """The most common (width, height) among the files' headers (ties: the first seen)."""
+    counts: dict[tuple[int, int], int] = {}
+    for path in files:
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(1 << 20)
+        except OSError:
+            continue
+        size = image_header_size(head) if head else None
+        if size is not None:
+            counts[size] = counts.get(size, 0) + 1
+    return max(counts, key=counts.get) if counts else None
 
 
 def _detect_and_measure(gray, pattern, detector):
@@ -329,15 +626,21 @@ def _cached_detection(cache: Path | None, data: bytes, gray, pattern, detector):
         except (OSError, KeyError, ValueError):
             pass  # a damaged cache entry is recomputed
     corners, method, detail, sharpness = _detect_and_measure(gray, pattern, detector)
-    cache.mkdir(parents=True, exist_ok=True)
     tmp = entry.with_suffix(f".tmp{os.getpid()}.npz")
-    np.savez(
-        tmp,
-        found=corners is not None,
-        corners=corners if corners is not None else np.zeros((0, 2)),
-        method=method,
-        detail=detail,
-        sharpness=sharpness,
-    )
-    os.replace(tmp, entry)
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        np.savez(
+            tmp,
+            found=corners is not None,
+            corners=corners if corners is not None else np.zeros((0, 2)),
+            method=method,
+            detail=detail,
+            sharpness=sharpness,
+        )
+        os.replace(tmp, entry)
+    except OSError:  # a full or read-only disk: no cache entry (and no empty temporary file left)
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
     return corners, method, detail, sharpness

@@ -3,9 +3,9 @@
 - :func:`view_diagnostics` — per view: every metric, the board's sharpness, flags with reasons
   (an error that is an outlier among the views by robust z-score; a blurred board);
 - :func:`coverage` — which cells of the image hold no corner;
-- :func:`intrinsic_uncertainty` — standard deviations of the 9 intrinsics (and of each pose) from
-  the Jacobian at the solution, as OpenCV's ``calibrateCameraExtended`` computes them:
-  σ² = ‖r‖² / (2M − n), cov = σ² (JᵀJ)⁻¹ over all intrinsics and poses;
+- :func:`intrinsic_uncertainty` — standard deviations of the lens parameters (and of each pose)
+  from the model's analytic Jacobian at the solution, as OpenCV's ``calibrateCameraExtended``
+  computes them: σ² = ‖r‖² / (2M − n), cov = σ² (JᵀJ)⁻¹ over all parameters and poses;
 - :func:`cross_validate` — k-fold or leave-one-out: calibrate without each fold, re-solve the
   held-out views' poses by PnP with the fold's intrinsics, report their error and the spread of
   the parameters across folds.
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .camera import PARAM_NAMES, theta_to_opencv
+from .models import OPENCV5, get_model
 from .errors import InputError
 from .objective import report_metrics
 from .observations import Observations
@@ -28,12 +28,13 @@ BLUR_PX = 3.0
 
 def robust_z(values: np.ndarray) -> np.ndarray:
     """Modified z-scores (Iglewicz & Hoaglin): 0.6745 (x − median) / MAD; 0 when MAD is 0."""
+    from scipy.stats import median_abs_deviation
+
     values = np.asarray(values, dtype=float)
     if not np.isfinite(values).any():
         return np.zeros_like(values)
-    median = np.nanmedian(values)
-    mad = np.nanmedian(np.abs(values - median))
-    return np.zeros_like(values) if not mad > 0 else 0.6745 * (values - median) / mad
+    mad = median_abs_deviation(values, nan_policy="omit")
+    return np.zeros_like(values) if not mad > 0 else 0.6745 * (values - np.nanmedian(values)) / mad
 
 
 def view_diagnostics(obs: Observations, residuals: np.ndarray) -> list[dict]:
@@ -75,33 +76,23 @@ def coverage(obs: Observations, cells: tuple[int, int] = (6, 4)) -> dict:
             "covered_fraction": float((counts > 0).mean())}
 
 
-def jacobian(obs: Observations, theta, rvecs, tvecs) -> tuple[np.ndarray, np.ndarray]:
-    """Residuals (2M,) and their Jacobian (2M, 9 + 6V): columns θ (paper order), then each view's
-    rvec and tvec — from ``cv2.projectPoints``."""
-    import cv2
+def jacobian(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals (2M,) and their dense Jacobian (2M, D_free + 6V): columns the free lens
+    parameters (the model's order), then every view's rvec, then every tvec — the model's analytic
+    derivatives (:class:`uwcalib.refine.JointProblem`)."""
+    from .refine import JointProblem
 
-    K, dist = theta_to_opencv(np.asarray(theta, float))
-    V = obs.n_views
-    residuals = []
-    total = sum(len(p) for p in obs.image_points)
-    J = np.zeros((2 * total, 9 + 6 * V))
-    row = 0
-    # projectPoints' jacobian columns: rvec 3, tvec 3, fx fy 2, cx cy 2, dist (k1 k2 p1 p2 k3) 5
-    to_paper = [0, 1, 2, 3, 4, 5, 7, 8, 6]  # paper θ index of each OpenCV intrinsic column
-    for v, (obj, img) in enumerate(zip(obs.object_points, obs.image_points)):
-        projected, jac = cv2.projectPoints(obj, np.asarray(rvecs[v], float), np.asarray(tvecs[v], float), K, dist)
-        n = len(obj)
-        residuals.append((projected.reshape(-1, 2) - img).ravel())
-        J[row:row + 2 * n, to_paper] = jac[:, 6:15]
-        J[row:row + 2 * n, 9 + 3 * v:12 + 3 * v] = jac[:, 0:3]
-        J[row:row + 2 * n, 9 + 3 * V + 3 * v:12 + 3 * V + 3 * v] = jac[:, 3:6]
-        row += 2 * n
-    return np.concatenate(residuals), J
+    problem = JointProblem(obs, model, theta, free)
+    x = problem.pack(theta, rvecs, tvecs)
+    return problem.residuals(x), problem.jacobian(x).toarray()
 
 
-def intrinsic_uncertainty(obs: Observations, theta, rvecs, tvecs) -> dict:
-    """Standard deviations: ``{"theta": (9,) paper order, "rvecs": (V, 3), "tvecs": (V, 3)}``."""
-    r, J = jacobian(obs, theta, rvecs, tvecs)
+def intrinsic_uncertainty(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None) -> dict:
+    """Standard deviations: ``{"theta": (D,) model order (0 for a fixed parameter), "rvecs":
+    (V, 3), "tvecs": (V, 3), "sigma_px", "names", "covariance" (D_free + 6V square)}``."""
+    model = get_model(model)
+    free = np.ones(model.n_params, bool) if free is None else np.asarray(free, bool)
+    r, J = jacobian(obs, theta, rvecs, tvecs, model, free)
     dof = r.size - J.shape[1]
     if dof <= 0:
         raise InputError("too few corners to estimate uncertainties")
@@ -109,8 +100,11 @@ def intrinsic_uncertainty(obs: Observations, theta, rvecs, tvecs) -> dict:
     cov = sigma2 * np.linalg.pinv(J.T @ J)
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
     V = obs.n_views
-    return {"theta": std[:9], "rvecs": std[9:9 + 3 * V].reshape(V, 3), "tvecs": std[9 + 3 * V:].reshape(V, 3),
-            "sigma_px": float(np.sqrt(sigma2)), "names": list(PARAM_NAMES)}
+    n = int(free.sum())
+    std_theta = np.zeros(model.n_params)
+    std_theta[free] = std[:n]
+    return {"theta": std_theta, "rvecs": std[n:n + 3 * V].reshape(V, 3), "tvecs": std[n + 3 * V:].reshape(V, 3),
+            "sigma_px": float(np.sqrt(sigma2)), "names": list(model.param_names), "covariance": cov}
 
 
 def parse_validation(text: str, n_views: int) -> int:
@@ -130,8 +124,9 @@ def parse_validation(text: str, n_views: int) -> int:
 def cross_validate(obs: Observations, folds: int, calibrate_fn) -> dict:
     """Calibrate without each fold (views dealt round-robin), score the held-out views by PnP.
 
-    calibrate_fn(observations) → a result with ``theta``. Returns the held-out RMS over all
-    held-out corners (OpenCV's definition), per fold, and the spread (std) of θ across folds.
+    calibrate_fn(observations) → a result with ``camera`` (and ``theta``). Returns the held-out
+    RMS over all held-out corners (OpenCV's definition), per fold, and the spread (std) of θ across
+    folds.
     """
     from .scoring import holdout_rms
 
@@ -143,7 +138,7 @@ def cross_validate(obs: Observations, folds: int, calibrate_fn) -> dict:
         held = [i for i in range(obs.n_views) if assignment[i] == k]
         train = [i for i in range(obs.n_views) if assignment[i] != k]
         res = calibrate_fn(obs.subset(train))
-        rms = holdout_rms(res.theta, obs.subset(held))
+        rms = holdout_rms(getattr(res, "camera", None) or res.theta, obs.subset(held))
         n = sum(len(obs.image_points[i]) for i in held)
         squares += rms * rms * n
         count += n

@@ -11,7 +11,13 @@ view's homography with θ's camera matrix), ``gauss_newton_steps`` Gauss–Newto
 Σ_j ‖p̂_vj(θ, R_v, t_v) − p_vj‖² over the 6 pose parameters (left-multiplied rotation update
 ``R ← exp([ω]×) R``, ``t ← t + δt``), with the analytic Jacobian of OpenCV's model; then the
 metric (any of :data:`~uwcalib.objective.METRICS`) is computed with the re-solved poses. Whole
-populations are scored in one compiled call, candidates in parallel.
+populations are scored in one compiled call. Any lens model of :mod:`uwcalib.models`: the pose
+Jacobian is the model's own d(pixel)/d(point) (:func:`uwcalib.models.kernels.point`).
+
+Starting poses without a calibration (``rvecs=None``): for the pinhole models, from each view's
+board → pixel homography and the candidate's camera matrix (distortion ignored); for the fisheye
+models, from a homography fitted per candidate to the board → *unprojected* corner directions
+(the candidate's own inverse map; directions within 80° of the axis; Hartley-normalised DLT).
 """
 
 from __future__ import annotations
@@ -21,42 +27,34 @@ import math
 import numba
 import numpy as np
 
-from .camera import N_PARAMS
-from .objective import METRICS, _METRIC_CODE, check_metric
+from .geometry import rotations, rvecs_from_rotations
+from .models import OPENCV5, get_model
+from .models._common import compile_pair, pick
+from .models.kernels import point, unproject_point
+from .objective import METRICS, check_metric, metric_code
 from .observations import Observations
 
 GAUSS_NEWTON_STEPS = 3
+#: starting-pose modes of the kernel
+_GIVEN, _PIXEL_HOMOGRAPHY, _RAY_HOMOGRAPHY = 0, 1, 2
+_MIN_RAY_Z = 0.17  # cos 80°: directions used for a ray homography
+_RAY_HOMOGRAPHY_POINTS = 16  # about this many corners per view fit it
 
 
-@numba.njit(inline="always", cache=True)
-def _point(theta, X, Y, Z, R, t, u_obs, v_obs, J, r):  # pragma: no cover - compiled
+@numba.njit(inline="always")
+def _point(code, k, X, Y, Z, R, t, u_obs, v_obs, J, r, Jm):  # pragma: no cover - compiled
     """Residual r (2,) = projected − observed of board point (X, Y, Z) and its Jacobian J (2, 6)
-    with respect to (ω, δt). Returns False when the point is behind the camera."""
+    with respect to (ω, δt). Returns False when the point leaves the model's domain."""
     ax = R[0, 0] * X + R[0, 1] * Y + R[0, 2] * Z  # a = R X
     ay = R[1, 0] * X + R[1, 1] * Y + R[1, 2] * Z
     az = R[2, 0] * X + R[2, 1] * Y + R[2, 2] * Z
-    cx, cy, cz = ax + t[0], ay + t[1], az + t[2]
-    if cz <= 0.0:
+    u, v, ok = point(code, k, ax + t[0], ay + t[1], az + t[2], Jm, 1)
+    if not ok:
         return False
-    iz = 1.0 / cz
-    x, y = cx * iz, cy * iz
-    k1, k2, k3, p1, p2 = theta[4], theta[5], theta[6], theta[7], theta[8]
-    r2 = x * x + y * y
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    d_radial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
-    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-    r[0] = theta[0] * xd + theta[2] - u_obs
-    r[1] = theta[1] * yd + theta[3] - v_obs
-    # d(u, v)/d(x, y)
-    a11 = theta[0] * (radial + 2.0 * x * x * d_radial + 2.0 * p1 * y + 6.0 * p2 * x)
-    off = 2.0 * x * y * d_radial + 2.0 * p1 * x + 2.0 * p2 * y
-    a12 = theta[0] * off
-    a21 = theta[1] * off
-    a22 = theta[1] * (radial + 2.0 * y * y * d_radial + 6.0 * p1 * y + 2.0 * p2 * x)
-    # d(u, v)/d(camera point) = A · [[1/Z, 0, −x/Z], [0, 1/Z, −y/Z]]
-    g0 = (a11 * iz, a12 * iz, -(a11 * x + a12 * y) * iz)
-    g1 = (a21 * iz, a22 * iz, -(a21 * x + a22 * y) * iz)
+    r[0] = u - u_obs
+    r[1] = v - v_obs
+    g0 = (Jm[0, 0], Jm[0, 1], Jm[0, 2])  # d(u, v)/d(camera point)
+    g1 = (Jm[1, 0], Jm[1, 1], Jm[1, 2])
     # d(camera point)/dω = −[a]×  (ω × a),  d(camera point)/dδt = I
     J[0, 0] = g0[1] * (-az) + g0[2] * ay
     J[0, 1] = g0[0] * az + g0[2] * (-ax)
@@ -88,15 +86,11 @@ def _rotate(R, w):  # pragma: no cover - compiled
             R[i, j] = out[i, j]
 
 
-@numba.njit(cache=True)
-def _homography_pose(theta, H, R, t):  # pragma: no cover - compiled
-    """Pose from a board→pixel homography H (3, 3) and θ's camera matrix (distortion ignored)."""
-    fx, fy, u0, v0 = theta[0], theta[1], theta[2], theta[3]
-    M = np.empty((3, 3))
-    for j in range(3):
-        M[0, j] = (H[0, j] - u0 * H[2, j]) / fx
-        M[1, j] = (H[1, j] - v0 * H[2, j]) / fy
-        M[2, j] = H[2, j]
+@numba.njit(inline="always")
+def _pose_from_normalised_homography(M, R, t):  # pragma: no cover - compiled
+    """Pose (R, t) from a board-plane → normalised-image homography M (3, 3) (K = I): the first
+    two columns scaled to unit length, the third their cross product, then the nearest rotation
+    (polar decomposition by Newton's iteration R ← (R + R⁻ᵀ)/2, no LAPACK call)."""
     scale = 1.0 / math.sqrt(M[0, 0] ** 2 + M[1, 0] ** 2 + M[2, 0] ** 2)
     if M[2, 2] * scale < 0:  # the board in front of the camera
         scale = -scale
@@ -107,23 +101,132 @@ def _homography_pose(theta, H, R, t):  # pragma: no cover - compiled
     Q[0, 2] = Q[1, 0] * Q[2, 1] - Q[2, 0] * Q[1, 1]
     Q[1, 2] = Q[2, 0] * Q[0, 1] - Q[0, 0] * Q[2, 1]
     Q[2, 2] = Q[0, 0] * Q[1, 1] - Q[1, 0] * Q[0, 1]
-    U, _, Vt = np.linalg.svd(Q)
-    out = U @ Vt
+    for _ in range(30):
+        # inverse transpose of Q by cofactors
+        c00 = Q[1, 1] * Q[2, 2] - Q[1, 2] * Q[2, 1]
+        c01 = Q[1, 2] * Q[2, 0] - Q[1, 0] * Q[2, 2]
+        c02 = Q[1, 0] * Q[2, 1] - Q[1, 1] * Q[2, 0]
+        c10 = Q[0, 2] * Q[2, 1] - Q[0, 1] * Q[2, 2]
+        c11 = Q[0, 0] * Q[2, 2] - Q[0, 2] * Q[2, 0]
+        c12 = Q[0, 1] * Q[2, 0] - Q[0, 0] * Q[2, 1]
+        c20 = Q[0, 1] * Q[1, 2] - Q[0, 2] * Q[1, 1]
+        c21 = Q[0, 2] * Q[1, 0] - Q[0, 0] * Q[1, 2]
+        c22 = Q[0, 0] * Q[1, 1] - Q[0, 1] * Q[1, 0]
+        det = Q[0, 0] * c00 + Q[0, 1] * c01 + Q[0, 2] * c02
+        if det == 0.0 or not math.isfinite(det):
+            break
+        inv = 1.0 / det
+        change = 0.0
+        for i, row in enumerate(((c00, c01, c02), (c10, c11, c12), (c20, c21, c22))):
+            for j in range(3):
+                new = 0.5 * (Q[i, j] + row[j] * inv)
+                change = max(change, abs(new - Q[i, j]))
+                Q[i, j] = new
+        if change < 1e-15:
+            break
     for i in range(3):
         for j in range(3):
-            R[i, j] = out[i, j]
+            R[i, j] = Q[i, j]
 
 
-@numba.njit(parallel=True, cache=True)
-def _score_refit(thetas, board, observed, view_start, R0, t0, homographies, use_homography,
+@numba.njit(inline="always")
+def _solve8(A, b, x):  # pragma: no cover - compiled
+    """x = A⁻¹ b for an 8×8 system by Gaussian elimination with partial pivoting (in place on
+    A, b). Returns False when A is singular."""
+    n = 8
+    for c in range(n):
+        pivot = c
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > abs(A[pivot, c]):
+                pivot = r
+        if A[pivot, c] == 0.0 or not math.isfinite(A[pivot, c]):
+            return False
+        if pivot != c:
+            for j in range(n):
+                A[c, j], A[pivot, j] = A[pivot, j], A[c, j]
+            b[c], b[pivot] = b[pivot], b[c]
+        for r in range(c + 1, n):
+            f = A[r, c] / A[c, c]
+            for j in range(c, n):
+                A[r, j] -= f * A[c, j]
+            b[r] -= f * b[c]
+    for c in range(n - 1, -1, -1):
+        acc = b[c]
+        for j in range(c + 1, n):
+            acc -= A[c, j] * x[j]
+        x[c] = acc / A[c, c]
+    return True
+
+
+@numba.njit(cache=True)
+def _homography_pose(k, H, R, t):  # pragma: no cover - compiled
+    """Pose from a board→pixel homography H (3, 3) and k's camera matrix (distortion ignored)."""
+    fx, fy, u0, v0 = k[0], k[1], k[2], k[3]
+    M = np.empty((3, 3))
+    for j in range(3):
+        M[0, j] = (H[0, j] - u0 * H[2, j]) / fx
+        M[1, j] = (H[1, j] - v0 * H[2, j]) / fy
+        M[2, j] = H[2, j]
+    _pose_from_normalised_homography(M, R, t)
+
+
+@numba.njit(cache=True)
+def _ray_homography_pose(code, k, board, observed, lo, hi, T, R, t):  # pragma: no cover - compiled
+    """Pose from the homography of board points → the candidate's unprojected directions of the
+    observed corners ``lo:hi`` (linear least squares with h₃₃ = 1 on Hartley-normalised board
+    coordinates T (3, 3), about 16 corners spread over the view). Returns False when fewer than 4
+    corners have a usable direction or the system is singular."""
+    A = np.zeros((8, 8))
+    b = np.zeros(8)
+    row = np.empty(8)
+    used = 0
+    stride = max(1, (hi - lo) // _RAY_HOMOGRAPHY_POINTS)  # a start needs a spread, not every corner
+    for m in range(lo, hi, stride):
+        X, Y, Z, ok = unproject_point(code, k, observed[m, 0], observed[m, 1])
+        n = math.sqrt(X * X + Y * Y + Z * Z)
+        if not ok or not Z > _MIN_RAY_Z * n:
+            continue
+        x, y = X / Z, Y / Z
+        bx = T[0, 0] * board[m, 0] + T[0, 2]
+        by = T[1, 1] * board[m, 1] + T[1, 2]
+        for rep in range(2):
+            if rep == 0:  # [b, 1, 0, 0, 0, −x b] h = x
+                row[0], row[1], row[2], row[3], row[4], row[5] = bx, by, 1.0, 0.0, 0.0, 0.0
+                row[6], row[7] = -x * bx, -x * by
+                rhs = x
+            else:  # [0, 0, 0, b, 1, −y b] h = y
+                row[0], row[1], row[2], row[3], row[4], row[5] = 0.0, 0.0, 0.0, bx, by, 1.0
+                row[6], row[7] = -y * bx, -y * by
+                rhs = y
+            for i in range(8):
+                b[i] += row[i] * rhs
+                for j in range(8):
+                    A[i, j] += row[i] * row[j]
+        used += 1
+    if used < 4:
+        return False
+    h = np.empty(8)
+    if not _solve8(A, b, h):
+        return False
+    Hn = np.empty((3, 3))
+    Hn[0, 0], Hn[0, 1], Hn[0, 2] = h[0], h[1], h[2]
+    Hn[1, 0], Hn[1, 1], Hn[1, 2] = h[3], h[4], h[5]
+    Hn[2, 0], Hn[2, 1], Hn[2, 2] = h[6], h[7], 1.0
+    M = Hn @ T  # undo the board normalisation
+    _pose_from_normalised_homography(M, R, t)
+    return True
+
+
+def _score_refit(code, params, board, observed, view_start, R0, t0, homographies, board_norm, start_mode,
                  steps, metric, out_R, out_t, keep_poses):  # pragma: no cover - compiled
-    n_candidates = thetas.shape[0]
+    n_candidates = params.shape[0]
     n_views = view_start.shape[0] - 1
     n_points = board.shape[0]
     out = np.empty(n_candidates)
     for p in numba.prange(n_candidates):
-        theta = thetas[p]
+        k = params[p]
         J = np.empty((2, 6))
+        Jm = np.empty((2, 3))
         r = np.empty(2)
         total_dist = 0.0
         total_sq = 0.0
@@ -132,8 +235,13 @@ def _score_refit(thetas, board, observed, view_start, R0, t0, homographies, use_
         for v in range(n_views):
             R = np.empty((3, 3))
             t = np.empty(3)
-            if use_homography:
-                _homography_pose(theta, homographies[v], R, t)
+            if start_mode == _PIXEL_HOMOGRAPHY:
+                _homography_pose(k, homographies[v], R, t)
+            elif start_mode == _RAY_HOMOGRAPHY:
+                if not _ray_homography_pose(code, k, board, observed, view_start[v], view_start[v + 1],
+                                            board_norm[v], R, t):
+                    bad = True
+                    break
             else:
                 R[:, :] = R0[v]
                 t[:] = t0[v]
@@ -141,15 +249,16 @@ def _score_refit(thetas, board, observed, view_start, R0, t0, homographies, use_
                 JtJ = np.zeros((6, 6))
                 Jtr = np.zeros(6)
                 for m in range(view_start[v], view_start[v + 1]):
-                    if not _point(theta, board[m, 0], board[m, 1], board[m, 2], R, t, observed[m, 0], observed[m, 1], J, r):
+                    if not _point(code, k, board[m, 0], board[m, 1], board[m, 2], R, t, observed[m, 0],
+                                  observed[m, 1], J, r, Jm):
                         continue
                     for i in range(6):
                         Jtr[i] += J[0, i] * r[0] + J[1, i] * r[1]
-                        for k in range(i, 6):
-                            JtJ[i, k] += J[0, i] * J[0, k] + J[1, i] * J[1, k]
+                        for c in range(i, 6):
+                            JtJ[i, c] += J[0, i] * J[0, c] + J[1, i] * J[1, c]
                 for i in range(6):
-                    for k in range(i):
-                        JtJ[i, k] = JtJ[k, i]
+                    for c in range(i):
+                        JtJ[i, c] = JtJ[c, i]
                     JtJ[i, i] += 1e-12 * (1.0 + JtJ[i, i])
                 if not np.all(np.isfinite(JtJ)) or not np.all(np.isfinite(Jtr)):
                     bad = True
@@ -159,9 +268,12 @@ def _score_refit(thetas, board, observed, view_start, R0, t0, homographies, use_
                 t[0] += delta[3]
                 t[1] += delta[4]
                 t[2] += delta[5]
+            if bad:
+                break
             view_sq = 0.0
             for m in range(view_start[v], view_start[v + 1]):
-                if not _point(theta, board[m, 0], board[m, 1], board[m, 2], R, t, observed[m, 0], observed[m, 1], J, r):
+                if not _point(code, k, board[m, 0], board[m, 1], board[m, 2], R, t, observed[m, 0], observed[m, 1],
+                              J, r, Jm):
                     bad = True
                     break
                 sq = r[0] * r[0] + r[1] * r[1]
@@ -184,36 +296,47 @@ def _score_refit(thetas, board, observed, view_start, R0, t0, homographies, use_
     return out
 
 
-def _rodrigues_many(rvecs) -> np.ndarray:
-    import cv2
-
-    return np.stack([cv2.Rodrigues(np.asarray(r, float).reshape(3, 1))[0] for r in rvecs])
+_SCORE_REFIT = compile_pair(_score_refit)
 
 
 def view_homographies(obs: Observations) -> np.ndarray:
     """(V, 3, 3) board-plane → pixel homographies (distortion ignored), one per view."""
     import cv2
 
+    from .errors import InputError
+
     out = []
-    for obj, img in zip(obs.object_points, obs.image_points):
+    for name, obj, img in zip(obs.names, obs.object_points, obs.image_points):
         H, _ = cv2.findHomography(obj[:, :2], img, 0)
-        if H is None:
-            raise ValueError("degenerate view: no homography")
+        if H is None or not np.all(np.isfinite(H)):
+            raise InputError(f"view {name}: degenerate corners (no board-to-image homography)")
         out.append(H)
     return np.stack(out)
 
 
+def _board_normalisations(obs: Observations) -> np.ndarray:
+    """(V, 3, 3) Hartley normalisations of each view's board points (centroid 0, mean distance √2)."""
+    out = np.zeros((obs.n_views, 3, 3))
+    for v, obj in enumerate(obs.object_points):
+        centre = obj[:, :2].mean(axis=0)
+        spread = np.sqrt(((obj[:, :2] - centre) ** 2).sum(axis=1)).mean()
+        s = np.sqrt(2.0) / max(spread, 1e-12)
+        out[v] = [[s, 0.0, -s * centre[0]], [0.0, s, -s * centre[1]], [0.0, 0.0, 1.0]]
+    return out
+
+
 class RefitObjective:
-    """``f(thetas (P, 9)) -> (P,)`` with every view's pose re-solved per candidate.
+    """``f(params (P, D)) -> (P,)`` with every view's pose re-solved per candidate.
 
     obs: the corners; rvecs, tvecs: (V, 3) starting poses (Zhang's), or ``None`` to start each
-    candidate's poses from the views' homographies (no Zhang needed). steps: Gauss–Newton steps per
-    view. Counts candidates in :attr:`nfev`.
+    candidate's poses from homographies (no calibration needed; see the module docstring).
+    steps: Gauss–Newton steps per view. model: the lens model. Counts candidates in :attr:`nfev`.
     """
 
     def __init__(self, obs: Observations, rvecs=None, tvecs=None, metric: str = "mean",
-                 steps: int | None = None):
+                 steps: int | None = None, model=OPENCV5):
         self.metric = check_metric(metric)
+        self.model = get_model(model)
         self.board = np.ascontiguousarray(np.concatenate(obs.object_points))
         self.observed = np.ascontiguousarray(np.concatenate(obs.image_points))
         self.points_per_view = np.array([len(p) for p in obs.image_points], dtype=np.int64)
@@ -221,56 +344,63 @@ class RefitObjective:
         self.n_views = obs.n_views
         self.n_points = int(self.points_per_view.sum())
         self.from_homographies = rvecs is None
-        if self.from_homographies:
-            self.homographies = view_homographies(obs)
-            self.R0 = np.zeros((self.n_views, 3, 3))
-            self.t0 = np.zeros((self.n_views, 3))
-        else:
-            self.homographies = np.zeros((self.n_views, 3, 3))
-            self.R0 = _rodrigues_many(np.asarray(rvecs, float).reshape(-1, 3))
+        self.homographies = np.zeros((self.n_views, 3, 3))
+        self.board_norm = np.zeros((self.n_views, 3, 3))
+        self.R0 = np.zeros((self.n_views, 3, 3))
+        self.t0 = np.zeros((self.n_views, 3))
+        if not self.from_homographies:
+            self.start_mode = _GIVEN
+            self.R0 = rotations(np.asarray(rvecs, float).reshape(-1, 3))
             self.t0 = np.asarray(tvecs, float).reshape(-1, 3).copy()
+        elif self.model.opencv == "pinhole":
+            self.start_mode = _PIXEL_HOMOGRAPHY
+            self.homographies = view_homographies(obs)
+        else:
+            self.start_mode = _RAY_HOMOGRAPHY
+            self.board_norm = _board_normalisations(obs)
         self.steps = int(steps if steps is not None else (GAUSS_NEWTON_STEPS + (3 if self.from_homographies else 0)))
         self.nfev = 0
 
-    def _run(self, thetas, metric, keep_poses=False):
-        batch = np.ascontiguousarray(np.atleast_2d(np.asarray(thetas, dtype=np.float64)))
-        if batch.shape[1] != N_PARAMS:
-            raise ValueError(f"candidates must have shape (P, {N_PARAMS}), got {batch.shape}")
+    def _run(self, params, metric, keep_poses=False):
+        batch = np.ascontiguousarray(np.atleast_2d(np.asarray(params, dtype=np.float64)))
+        if batch.shape[1] != self.model.n_params:
+            raise ValueError(f"candidates must have shape (P, {self.model.n_params}), got {batch.shape}")
         shape = (batch.shape[0], self.n_views) if keep_poses else (1, 1)
         out_R, out_t = np.zeros(shape + (3, 3)), np.zeros(shape + (3,))
-        values = _score_refit(batch, self.board, self.observed, self.view_start, self.R0, self.t0,
-                              self.homographies, self.from_homographies, self.steps,
-                              _METRIC_CODE[check_metric(metric)], out_R, out_t, keep_poses)
+        # a Gauss–Newton step costs about 18 point projections per corner (measured, opencv5)
+        work = batch.shape[0] * self.n_points * (self.steps + 1) * 18
+        values = pick(_SCORE_REFIT, work)(
+            self.model.code, batch, self.board, self.observed, self.view_start, self.R0, self.t0,
+            self.homographies, self.board_norm, self.start_mode, self.steps, metric_code(metric), out_R, out_t,
+            keep_poses)
         return values, out_R, out_t
 
-    def __call__(self, thetas: np.ndarray) -> np.ndarray:
-        return self.evaluate(thetas, self.metric)
+    def __call__(self, params: np.ndarray) -> np.ndarray:
+        return self.evaluate(params, self.metric)
 
-    def evaluate(self, thetas: np.ndarray, metric: str) -> np.ndarray:
-        single = np.asarray(thetas).ndim == 1
-        values, _, _ = self._run(thetas, metric)
+    def evaluate(self, params: np.ndarray, metric: str) -> np.ndarray:
+        single = np.asarray(params).ndim == 1
+        values, _, _ = self._run(params, metric)
         self.nfev += 1 if single else len(values)
         return float(values[0]) if single else values
 
-    def poses(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def poses(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The re-solved poses of one candidate: rvecs (V, 3), tvecs (V, 3)."""
-        import cv2
+        _, R, t = self._run(params, "rms", keep_poses=True)
+        return rvecs_from_rotations(R[0]), t[0].copy()
 
-        _, R, t = self._run(theta, "rms", keep_poses=True)
-        rvecs = np.stack([cv2.Rodrigues(Rv)[0].ravel() for Rv in R[0]])
-        return rvecs, t[0].copy()
-
-    def metrics(self, theta: np.ndarray) -> dict[str, float]:
+    def metrics(self, params: np.ndarray) -> dict[str, float]:
         """Every metric of one candidate with its re-solved poses (not counted)."""
-        return {m: float(self._run(theta, m)[0][0]) for m in METRICS}
+        return {m: float(self._run(params, m)[0][0]) for m in METRICS}
 
 
 _point_py = numba.njit(cache=True)(_point.py_func)  # callable from Python (the inline one is not)
 
 
-def point_residual_jacobian(theta, board_point, R, t, observed):
+def point_residual_jacobian(params, board_point, R, t, observed, model=OPENCV5):
     """Residual (2,) and pose Jacobian (2, 6) of one point — for tests against finite differences."""
-    J, r = np.zeros((2, 6)), np.zeros(2)
-    ok = _point_py(np.asarray(theta, float), float(board_point[0]), float(board_point[1]), float(board_point[2]),
-                np.ascontiguousarray(R, dtype=float), np.asarray(t, float), float(observed[0]), float(observed[1]), J, r)
+    J, r, Jm = np.zeros((2, 6)), np.zeros(2), np.zeros((2, 3))
+    ok = _point_py(get_model(model).code, np.asarray(params, float), float(board_point[0]), float(board_point[1]),
+                   float(board_point[2]), np.ascontiguousarray(R, dtype=float), np.asarray(t, float),
+                   float(observed[0]), float(observed[1]), J, r, Jm)
     return r, J, ok

@@ -21,7 +21,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
-from .camera import distort_normalised
+from .geometry import rotations_and_jacobians
+from .models import OPENCV5, get_model
 from .objective import ReprojectionObjective
 
 _IRLS_STEPS = 60
@@ -30,7 +31,7 @@ _TINY = 1e-12  # px: floor of a residual norm in the weights
 
 def fixed_pose_optimum(objective: ReprojectionObjective, theta0: np.ndarray, metric: str,
                        lb: np.ndarray | None = None, ub: np.ndarray | None = None) -> np.ndarray:
-    """The local minimiser (9,) of ``metric`` with the poses of ``objective``, from ``theta0``.
+    """The local minimiser (D,) of ``metric`` with the poses of ``objective``, from ``theta0``.
 
     lb, ub: optional box; the solution stays inside it. Never returns a point scoring worse
     than ``theta0``.
@@ -41,7 +42,7 @@ def fixed_pose_optimum(objective: ReprojectionObjective, theta0: np.ndarray, met
     scale = np.maximum(np.abs(x), 1e-3)
 
     def errors(theta):  # (M, 2) px
-        return distort_normalised(theta, objective.xy) - objective.observed
+        return objective.residuals(theta)
 
     def weighted_solve(x, sqrt_w):  # min Σ w ‖e‖² from x; sqrt_w (M, 1)
         return least_squares(lambda t: (errors(t) * sqrt_w).ravel(), x, bounds=bounds, x_scale=scale,
@@ -70,90 +71,149 @@ def fixed_pose_optimum(objective: ReprojectionObjective, theta0: np.ndarray, met
     return x if score(x) <= score(theta0 if lb is None else np.clip(theta0, lb, ub)) else theta0.copy()
 
 
-def joint_refine(obs, theta: np.ndarray):
-    """Joint Levenberg–Marquardt of the 9 intrinsics and every pose, from ``theta`` (9,).
+def opencv_refine(obs, model, params: np.ndarray):
+    """Joint Levenberg–Marquardt of the intrinsics and every pose by OpenCV, from ``params``.
 
-    OpenCV's ``calibrateCamera`` with ``CALIB_USE_INTRINSIC_GUESS`` (its poses are initialised by
-    PnP with these intrinsics): the same objective and solver as Zhang's calibration, started from
-    the metaheuristic's basin. Returns (theta (9,), rvecs (V, 3), tvecs (V, 3), rms, per-view rms).
+    ``cv2.calibrateCamera`` with ``CALIB_USE_INTRINSIC_GUESS`` (``CALIB_RATIONAL_MODEL`` for
+    opencv8; its poses are initialised by PnP with these intrinsics): the same objective and
+    solver as Zhang's calibration, started from the metaheuristic's basin. Pinhole models only.
+    Returns (params (D,), rvecs (V, 3), tvecs (V, 3), rms, per-view rms).
     """
     import cv2
 
-    from .camera import theta_from_opencv, theta_to_opencv
+    model = get_model(model)
+    from .errors import InputError
 
-    K, dist = theta_to_opencv(np.asarray(theta, dtype=float))
-    rms, K, dist, rvecs, tvecs, _, _, per_view = cv2.calibrateCameraExtended(
-        [np.ascontiguousarray(p, dtype=np.float64) for p in obs.object_points],
-        [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 1, 2) for p in obs.image_points],
-        obs.image_size, K.copy(), dist.reshape(1, 5).copy(), flags=cv2.CALIB_USE_INTRINSIC_GUESS,
-    )
-    return (theta_from_opencv(K, np.asarray(dist).ravel()[:5]), np.asarray(rvecs, float).reshape(-1, 3),
+    K, dist = model.to_opencv(np.asarray(params, dtype=float))
+    flags = cv2.CALIB_USE_INTRINSIC_GUESS | (cv2.CALIB_RATIONAL_MODEL if model.n_dist == 8 else 0)
+    try:
+        rms, K, dist, rvecs, tvecs, _, _, per_view = cv2.calibrateCameraExtended(
+            [np.ascontiguousarray(p, dtype=np.float64) for p in obs.object_points],
+            [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 1, 2) for p in obs.image_points],
+            obs.image_size, K.copy(), dist.reshape(1, -1).copy(), flags=flags,
+        )
+    except cv2.error as exc:  # e.g. "Principal point must be within the image" from a bad basin
+        raise InputError(f"the joint refinement failed from this start: {str(exc).strip().splitlines()[-1]}") from None
+    return (model.from_opencv(K, np.asarray(dist).ravel()[:model.n_dist]), np.asarray(rvecs, float).reshape(-1, 3),
             np.asarray(tvecs, float).reshape(-1, 3), float(rms), np.asarray(per_view, float).ravel())
 
 
+def joint_refine(obs, theta: np.ndarray):
+    """``opencv5``'s :func:`opencv_refine` (kept for callers of the paper's model)."""
+    return opencv_refine(obs, OPENCV5, theta)
+
+
 LOSSES = ("linear", "soft_l1", "huber", "cauchy")
+#: px: the residual a corner outside the model's domain gets in the least-squares refinement
+_OUT_OF_DOMAIN_PX = 1e4
 
 
-def _rotations(rvecs: np.ndarray) -> np.ndarray:
-    """Rodrigues vectors (V, 3) → rotation matrices (V, 3, 3), vectorised."""
-    angle = np.linalg.norm(rvecs, axis=1)
-    safe = np.where(angle > 1e-300, angle, 1.0)
-    k = rvecs / safe[:, None]
-    K = np.zeros((len(rvecs), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3)[None] + s * K + (1 - c) * (K @ K)
+class JointProblem:
+    """Residuals and the analytic, sparse Jacobian of every corner over the free lens
+    parameters and every view's pose (rvec, tvec): the problem the joint refinement, the standard
+    deviations and the cross-checks all use.
 
-
-def robust_refine(obs, theta, rvecs, tvecs, loss: str = "soft_l1", scale_px: float = 1.0):
-    """Joint refinement of intrinsics and poses under a robust loss (scipy ``least_squares``, TRF,
-    sparse Jacobian: each view's residuals depend on θ and that view's 6 pose parameters).
-
-    loss: ``"linear"`` (plain least squares), ``"soft_l1"``, ``"huber"``, ``"cauchy"``;
-    scale_px: where the loss turns robust (residuals in px). Returns (theta, rvecs, tvecs).
+    x = (params[free], rvecs (V, 3) ravelled, tvecs (V, 3) ravelled). Residual rows: 2 per corner
+    (u then v), views concatenated.
     """
-    from scipy.sparse import lil_matrix
 
+    def __init__(self, obs, model, params, free=None):
+        self.model = get_model(model)
+        self.params = np.asarray(params, dtype=float).copy()
+        self.free = np.ones(self.model.n_params, bool) if free is None else np.asarray(free, bool)
+        self.board = np.concatenate(obs.object_points)  # (M, 3)
+        self.observed = np.concatenate(obs.image_points)  # (M, 2)
+        counts = np.array([len(p) for p in obs.image_points])
+        self.view = np.repeat(np.arange(obs.n_views), counts)
+        self.n_views = obs.n_views
+        self.n_free = int(self.free.sum())
+        self.n_unknowns = self.n_free + 6 * self.n_views
+        M = len(self.board)
+        rows = np.arange(2 * M)
+        # sparsity: every row depends on the free intrinsics and on its view's 6 pose parameters
+        view_of_row = np.repeat(self.view, 2)
+        pose_cols = np.concatenate([self.n_free + 3 * view_of_row[:, None] + np.arange(3)[None, :],
+                                    self.n_free + 3 * self.n_views + 3 * view_of_row[:, None] + np.arange(3)[None, :]],
+                                   axis=1)  # (2M, 6)
+        self._rows = np.concatenate([np.repeat(rows, self.n_free), np.repeat(rows, 6)])
+        self._cols = np.concatenate([np.tile(np.arange(self.n_free), 2 * M), pose_cols.ravel()])
+
+    def pack(self, params, rvecs, tvecs) -> np.ndarray:
+        return np.concatenate([np.asarray(params, float)[self.free], np.asarray(rvecs, float).ravel(),
+                               np.asarray(tvecs, float).ravel()])
+
+    def unpack(self, x):
+        params = self.params.copy()
+        params[self.free] = x[:self.n_free]
+        V = self.n_views
+        return params, x[self.n_free:self.n_free + 3 * V].reshape(V, 3), x[self.n_free + 3 * V:].reshape(V, 3)
+
+    def _camera_points(self, x):
+        params, rvecs, tvecs = self.unpack(x)
+        R, dR = rotations_and_jacobians(rvecs)
+        cam = np.einsum("mij,mj->mi", R[self.view], self.board) + tvecs[self.view]
+        return params, cam, dR
+
+    def residuals(self, x) -> np.ndarray:
+        """(2M,) projected − detected, px (a corner outside the model's domain: 1e4 px)."""
+        params, cam, _ = self._camera_points(x)
+        uv = self.model.project(params, cam)
+        r = uv - self.observed
+        r[~np.isfinite(r)] = _OUT_OF_DOMAIN_PX
+        return r.ravel()
+
+    def jacobian(self, x):
+        """Sparse (2M, n_free + 6V) CSR Jacobian of :meth:`residuals`."""
+        from scipy.sparse import csr_matrix
+
+        params, cam, dR = self._camera_points(x)
+        _, J_point, J_params, ok = self.model.jacobians(params, cam)
+        J_point[~ok] = 0.0
+        J_params[~ok] = 0.0
+        # d cam / d rvec_k = dR_k · board  → (M, 3, 3) [point, xyz, k]
+        d_cam_d_rvec = np.einsum("mkij,mj->mik", dR[self.view], self.board)
+        J_rvec = np.einsum("mai,mik->mak", J_point, d_cam_d_rvec)  # (M, 2, 3)
+        intr = J_params[:, :, self.free].reshape(-1, self.n_free)
+        pose = np.concatenate([J_rvec, J_point], axis=2).reshape(-1, 6)
+        data = np.concatenate([intr.ravel(), pose.ravel()])
+        return csr_matrix((data, (self._rows, self._cols)), shape=(2 * len(self.board), self.n_unknowns))
+
+
+def least_squares_refine(obs, model, params, rvecs, tvecs, loss: str = "linear", scale_px: float = 1.0,
+                         free=None, max_nfev: int = 200):
+    """Joint refinement of the lens parameters and every pose by scipy ``least_squares`` (TRF)
+    with the model's analytic Jacobian in its sparse structure (:class:`JointProblem`); any model.
+
+    loss: ``"linear"`` (least squares), ``"soft_l1"``, ``"huber"``, ``"cauchy"``; scale_px: where
+    the loss turns robust (px). free: (D,) mask of the parameters to refine (all by default).
+    Returns (params (D,), rvecs (V, 3), tvecs (V, 3)).
+    """
     if loss not in LOSSES:
         from .errors import InputError
 
         raise InputError(f"loss {loss!r}: choose one of {', '.join(LOSSES)}")
-    board = np.concatenate(obs.object_points)  # (M, 3)
-    observed = np.concatenate(obs.image_points)  # (M, 2)
-    counts = np.array([len(p) for p in obs.image_points])
-    view = np.repeat(np.arange(obs.n_views), counts)
-    V = obs.n_views
+    problem = JointProblem(obs, model, params, free)
+    x0 = problem.pack(params, rvecs, tvecs)
+    solution = least_squares(problem.residuals, x0, jac=problem.jacobian, loss=loss, f_scale=float(scale_px),
+                             method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev)
+    return problem.unpack(solution.x)
 
-    def residuals(x):
-        th = x[:9]
-        R = _rotations(x[9:9 + 3 * V].reshape(V, 3))
-        t = x[9 + 3 * V:].reshape(V, 3)
-        cam = np.einsum("mij,mj->mi", R[view], board) + t[view]
-        xy = cam[:, :2] / cam[:, 2:3]
-        return (distort_normalised(th, xy) - observed).ravel()
 
-    sparsity = lil_matrix((2 * len(board), 9 + 6 * V), dtype=int)
-    sparsity[:, :9] = 1
-    for v in range(V):
-        rows = np.flatnonzero(np.repeat(view == v, 2))
-        for c in (*range(9 + 3 * v, 12 + 3 * v), *range(9 + 3 * V + 3 * v, 12 + 3 * V + 3 * v)):
-            sparsity[rows, c] = 1
-    x0 = np.concatenate([np.asarray(theta, float), np.asarray(rvecs, float).ravel(), np.asarray(tvecs, float).ravel()])
-    solution = least_squares(residuals, x0, jac_sparsity=sparsity, loss=loss, f_scale=float(scale_px),
-                             method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
-    x = solution.x
-    return x[:9], x[9:9 + 3 * V].reshape(V, 3), x[9 + 3 * V:].reshape(V, 3)
+def robust_refine(obs, theta, rvecs, tvecs, loss: str = "soft_l1", scale_px: float = 1.0, model=OPENCV5):
+    """Joint refinement under a robust loss (:func:`least_squares_refine`)."""
+    return least_squares_refine(obs, model, theta, rvecs, tvecs, loss, scale_px)
 
 
 def flag_outliers(residuals: np.ndarray, threshold: float = 3.0) -> tuple[np.ndarray, float]:
     """Corners whose residual is an outlier: mask (M,) and the robust sigma (px).
 
     residuals: (M, 2) px. σ = 1.4826 · MAD of all residual components (a Gaussian's σ, unmoved
-    by outliers); a corner is flagged when either component exceeds ``threshold`` · σ (for pure
-    Gaussian noise, 0.5 % of corners at the default 3).
+    by outliers; ``scipy.stats.median_abs_deviation(scale="normal")``); a corner is flagged when
+    either component exceeds ``threshold`` · σ (for pure Gaussian noise, 0.5 % of corners at the
+    default 3).
     """
+    from scipy.stats import median_abs_deviation
+
     residuals = np.asarray(residuals, dtype=float).reshape(-1, 2)
-    components = residuals.ravel()
-    sigma = 1.4826 * float(np.median(np.abs(components - np.median(components))))
+    sigma = float(median_abs_deviation(residuals.ravel(), scale="normal"))
     return np.abs(residuals).max(axis=1) > threshold * max(sigma, 1e-12), sigma

@@ -169,7 +169,13 @@ def reproduce(
         "machine": {"platform": platform.platform(), "machine": platform.machine(), "cpus": os.cpu_count()},
     }
     if paths.manifest.is_file():
-        previous = json.loads(paths.manifest.read_text())
+        try:
+            previous = json.loads(paths.manifest.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError):
+            previous = None
+        if not isinstance(previous, dict):
+            raise InputError(f"{paths.manifest}: a corrupt manifest (not a JSON object); delete it or choose "
+                             "another --out")
         if previous.get("config") != manifest["config"] or previous.get("dataset", {}).get("corners_sha256") != fingerprint:
             raise InputError(f"--out {out}: holds results of a different experiment (other settings or data); "
                              "choose another --out or delete it")

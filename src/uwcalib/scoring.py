@@ -18,42 +18,74 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import theta_to_opencv
+from .models import Camera, OPENCV5, get_model
 from .observations import Observations
 
 GRID_STEP_PX = 16
 
 
-def projection_difference(theta_true: np.ndarray, theta_est: np.ndarray, image_size) -> float:
-    """RMS px distance between the true and estimated projections of a grid of directions."""
-    from .camera import distort_normalised
-    from .synth.rays import undistort_exact
-
-    width, height = image_size
+def projection_difference(truth: Camera, estimate: Camera) -> float:
+    """RMS px distance between the true and estimated projections of a grid of directions (the
+    rays of the true camera's pixels, every 16 px); any two models."""
+    width, height = truth.image_size
     u, v = np.meshgrid(np.arange(0, width, GRID_STEP_PX, dtype=float), np.arange(0, height, GRID_STEP_PX, dtype=float))
     pixels = np.column_stack([u.ravel(), v.ravel()])
-    K, dist = theta_to_opencv(theta_true)
-    distorted = np.column_stack([(pixels[:, 0] - K[0, 2]) / K[0, 0], (pixels[:, 1] - K[1, 2]) / K[1, 1]])
-    directions, ok = undistort_exact(distorted, dist)
-    estimated = distort_normalised(np.asarray(theta_est, float), directions[ok])
-    return float(np.sqrt(((estimated - pixels[ok]) ** 2).sum(axis=1).mean()))
+    _, directions = truth.unproject(pixels)
+    ok = np.all(np.isfinite(directions), axis=1)
+    estimated = estimate.project(directions[ok])
+    err = ((estimated - pixels[ok]) ** 2).sum(axis=1)
+    return float(np.sqrt(np.nanmean(err))) if np.isfinite(err).any() else float("nan")
 
 
-def holdout_rms(theta_est: np.ndarray, holdout: Observations) -> float:
-    """OpenCV-style RMS over all held-out corners, each view's pose by PnP with ``theta_est``."""
+def pnp_poses(camera: Camera, obs: Observations) -> tuple[np.ndarray, np.ndarray] | None:
+    """Every view's pose with ``camera``'s intrinsics held: rvecs (V, 3), tvecs (V, 3), or None.
+
+    Pinhole models: ``cv2.solvePnP`` + ``solvePnPRefineLM`` with OpenCV's own model. Others: PnP on
+    the unprojected directions (within 80° of the axis), then Gauss–Newton on the model's own
+    reprojection error (:class:`uwcalib.pose_refit.RefitObjective`, 20 steps)."""
     import cv2
 
-    K, dist = theta_to_opencv(theta_est)
-    total, count = 0.0, 0
-    for obj, img in zip(holdout.object_points, holdout.image_points):
-        ok, rvec, tvec = cv2.solvePnP(obj, img, K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
-        if not ok:
-            return float("nan")
-        rvec, tvec = cv2.solvePnPRefineLM(obj, img, K, dist, rvec, tvec)
-        projected, _ = cv2.projectPoints(obj, rvec, tvec, K, dist)
-        total += float(((projected.reshape(-1, 2) - img) ** 2).sum())
-        count += len(img)
-    return float(np.sqrt(total / count))
+    model = camera.model
+    rvecs, tvecs = [], []
+    if model.opencv == "pinhole":
+        K, dist = camera.to_opencv()
+        for obj, img in zip(obs.object_points, obs.image_points):
+            ok, rvec, tvec = cv2.solvePnP(obj, img, K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
+            if not ok:
+                return None
+            rvec, tvec = cv2.solvePnPRefineLM(obj, img, K, dist, rvec, tvec)
+            rvecs.append(rvec.ravel())
+            tvecs.append(tvec.ravel())
+        return np.array(rvecs), np.array(tvecs)
+    from .pose_refit import RefitObjective
+
+    for obj, img in zip(obs.object_points, obs.image_points):
+        directions, ok = model.unproject(camera.params, img)
+        ok &= directions[:, 2] > 0.17
+        if ok.sum() < 4:
+            return None
+        normalised = directions[ok, :2] / directions[ok, 2:3]
+        good, rvec, tvec = cv2.solvePnP(obj[ok], normalised, np.eye(3), None, flags=cv2.SOLVEPNP_ITERATIVE)
+        if not good:
+            return None
+        rvecs.append(rvec.ravel())
+        tvecs.append(tvec.ravel())
+    refit = RefitObjective(obs, np.array(rvecs), np.array(tvecs), "rms", steps=20, model=model)
+    return refit.poses(camera.params)
+
+
+def holdout_rms(camera, holdout: Observations) -> float:
+    """OpenCV-style RMS over all held-out corners, each view's pose by :func:`pnp_poses` with
+    ``camera``'s intrinsics (a :class:`~uwcalib.models.Camera`, or an opencv5 theta (9,))."""
+    if not isinstance(camera, Camera):
+        camera = Camera(OPENCV5, np.asarray(camera, float), holdout.image_size)
+    poses = pnp_poses(camera, holdout)
+    if poses is None:
+        return float("nan")
+    from .objective import ReprojectionObjective
+
+    errors = ReprojectionObjective(holdout, *poses, metric="rms", model=camera.model)
+    return errors.metrics(camera.params)["rms"]
 
 
 class GroundTruth:
@@ -64,6 +96,7 @@ class GroundTruth:
         self.record = record
         self.theta = np.asarray(record["camera"]["theta"], dtype=float)
         self.image_size = (int(record["camera"]["image_width"]), int(record["camera"]["image_height"]))
+        self.camera = Camera(get_model(record["camera"].get("model", "opencv5")), self.theta, self.image_size)
         self.pinhole_exact = bool(record.get("pinhole_model_exact", True))
         self._pattern, self._square, self._detector, self._cache = pattern, square, detector, cache_dir
         self._holdout: Observations | None = None
@@ -87,19 +120,24 @@ class GroundTruth:
                                    cache_dir=self._cache, quiet=True)
         return self._holdout
 
-    def score(self, theta_est: np.ndarray) -> dict[str, float | None]:
-        """Every ground-truth error of an estimated theta (9,) (None where undefined)."""
-        theta_est = np.asarray(theta_est, dtype=float)
+    def score(self, estimate) -> dict[str, float | None]:
+        """Every ground-truth error of an estimated camera (a :class:`~uwcalib.models.Camera`, or
+        an opencv5 theta (9,)); None where undefined. The focal and principal-point errors need
+        the same model as the truth; the projection difference and held-out error do not."""
+        if not isinstance(estimate, Camera):
+            estimate = Camera(OPENCV5, np.asarray(estimate, float), self.image_size)
+        est = estimate.params
         out: dict[str, float | None] = {"fx_error_pct": None, "fy_error_pct": None, "pp_error_px": None,
                                         "projection_diff_px": None, "holdout_rms_px": None}
         if self.pinhole_exact:
-            out["fx_error_pct"] = float(100 * abs(theta_est[0] - self.theta[0]) / self.theta[0])
-            out["fy_error_pct"] = float(100 * abs(theta_est[1] - self.theta[1]) / self.theta[1])
-            out["pp_error_px"] = float(np.hypot(*(theta_est[2:4] - self.theta[2:4])))
-            out["projection_diff_px"] = projection_difference(self.theta, theta_est, self.image_size)
+            if estimate.model.name == self.camera.model.name:
+                out["fx_error_pct"] = float(100 * abs(est[0] - self.theta[0]) / self.theta[0])
+                out["fy_error_pct"] = float(100 * abs(est[1] - self.theta[1]) / self.theta[1])
+                out["pp_error_px"] = float(np.hypot(*(est[2:4] - self.theta[2:4])))
+            out["projection_diff_px"] = projection_difference(self.camera, estimate)
         holdout = self.holdout()
         if holdout is not None and holdout.n_views:
-            out["holdout_rms_px"] = holdout_rms(theta_est, holdout)
+            out["holdout_rms_px"] = holdout_rms(estimate, holdout)
         return out
 
 

@@ -1,7 +1,8 @@
 """The box the optimisers search, and the coordinates they search it in.
 
-Bounds are in the paper's parameter order ``(fx, fy, u0, v0, k1, k2, k3, p1, p2)`` around a
-starting solution (Zhang's). Presets (``bounds=``):
+Bounds are in the model's parameter order — for opencv5 the paper's ``(fx, fy, u0, v0, k1, k2,
+k3, p1, p2)`` — around a starting solution (Zhang's). Every model has ``tight`` and ``fov``
+(:meth:`uwcalib.models.CameraModel.tight_box`, ``fov_box``); for opencv5 (``bounds=``):
 
 - ``tight`` (default) — fx, fy ± 10 %; u0, v0 ± 5 % of the image width / height; k1..k3 ± 1;
   p1, p2 ± 0.05. Wide enough to hold any plausible correction of a converged Zhang solution.
@@ -29,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import N_PARAMS, PARAM_NAMES
+from .camera import PARAM_NAMES
 from .errors import InputError
 
 BOUNDS_PRESETS = ("tight", "paper")
@@ -72,24 +73,29 @@ def fov_bounds(image_size: tuple[int, int], fov_deg=FOV_RANGE_DEG):
     return lb, ub, start
 
 
-def check_bounds(lb, ub) -> tuple[np.ndarray, np.ndarray]:
-    """Validate user bounds: two finite length-9 vectors with lb < ub everywhere."""
+def check_bounds(lb, ub, names=PARAM_NAMES) -> tuple[np.ndarray, np.ndarray]:
+    """Validate bounds: two finite vectors of ``len(names)`` values (opencv5's 9 by default; any
+    equal length for ``names=None``) with lb < ub everywhere."""
     try:
         lb = np.asarray(lb, dtype=float).ravel()
         ub = np.asarray(ub, dtype=float).ravel()
     except (TypeError, ValueError):
         raise InputError("bounds: lb and ub must be numbers") from None
-    if lb.shape != (N_PARAMS,) or ub.shape != (N_PARAMS,):
+    if names is None:
+        names = tuple(f"x{i}" for i in range(lb.size))
+    if lb.shape != (len(names),) or ub.shape != (len(names),):
         raise InputError(
-            f"bounds: lb and ub need {N_PARAMS} values each ({', '.join(PARAM_NAMES)}), "
+            f"bounds: lb and ub need {len(names)} values each ({', '.join(names)}), "
             f"got {lb.size} and {ub.size}"
         )
+    if np.isnan(lb).any() or np.isnan(ub).any():
+        raise InputError("bounds: lb and ub must be numbers (got NaN)")
     if not (np.all(np.isfinite(lb)) and np.all(np.isfinite(ub))):
         raise InputError("bounds: lb and ub must be finite")
     bad = np.flatnonzero(lb >= ub)
     if bad.size:
         i = bad[0]
-        raise InputError(f"bounds: lb >= ub for {PARAM_NAMES[i]} ({lb[i]:g} >= {ub[i]:g})")
+        raise InputError(f"bounds: lb >= ub for {names[i]} ({lb[i]:g} >= {ub[i]:g})")
     return lb, ub
 
 
@@ -109,7 +115,7 @@ class SearchSpace:
     def __post_init__(self) -> None:
         if self.coordinates not in COORDINATES:
             raise InputError(f"coordinates {self.coordinates!r}: choose one of {', '.join(COORDINATES)}")
-        lb, ub = check_bounds(self.lb, self.ub)
+        lb, ub = check_bounds(self.lb, self.ub, names=None)
         start = np.clip(np.asarray(self.start, dtype=float).ravel(), lb, ub)
         object.__setattr__(self, "lb", lb)
         object.__setattr__(self, "ub", ub)

@@ -8,8 +8,22 @@ from pathlib import Path
 import numpy as np
 
 from .calibfile import atomic_write, ensure_folder, load
-from .detection import list_images
+from .detection import list_images, read_image, view_names
 from .errors import InputError
+from .safety import check_output_folder, check_writable_folder
+
+
+def _output_names(files: list[Path]) -> list[str]:
+    """One distinct output file name per input: its name, or where two inputs share a name, the
+    path relative to their common folder with ``/`` turned into ``__`` (``a__left01.jpg``)."""
+    names = []
+    for name in view_names(files):
+        name, _, copy = name.partition("#")  # the same file given twice: left01_2.jpg
+        name = name.replace("/", "__").replace("\\", "__")
+        if copy:
+            name = f"{Path(name).stem}_{copy}{Path(name).suffix}"
+        names.append(name)
+    return names
 
 
 def undistortion_maps(camera_matrix, dist, image_size, alpha: float = 0.0):
@@ -32,17 +46,21 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
 
     if not 0.0 <= float(alpha) <= 1.0:
         raise InputError(f"--alpha {alpha}: must be between 0 and 1")
-    record = load(calibration)
+    record = load(calibration)  # refuses NaN / infinite parameters (all-black images otherwise)
     K, dist = record["camera_matrix"], record["distortion_coefficients"]
     files = list_images(images if isinstance(images, (str, Path)) else [Path(p) for p in images])
+    folders = [Path(images)] if isinstance(images, (str, Path)) else [Path(p) for p in images if Path(p).is_dir()]
+    check_output_folder(out, inputs=[*files, Path(calibration)], input_folders=folders)
+    targets = _output_names(files)
     out = ensure_folder(out)
+    check_writable_folder(out, "--out")
     maps: dict[tuple[int, int], tuple] = {}
     written = []
-    for path in files:
-        image = cv2.imdecode(np.frombuffer(path.read_bytes(), np.uint8), cv2.IMREAD_UNCHANGED)
+    for path, name in zip(files, targets):
+        image, _, why = read_image(path, cv2.IMREAD_UNCHANGED)
         if image is None:
             if not quiet:
-                print(f"uwcalib: {path}: unreadable or corrupt image, skipped", file=sys.stderr)
+                print(f"uwcalib: {path}: unreadable or corrupt image, skipped ({why})", file=sys.stderr)
             continue
         size = (image.shape[1], image.shape[0])
         expected = (record.get("image_width"), record.get("image_height"))
@@ -58,7 +76,7 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
         ok, data = cv2.imencode(path.suffix if path.suffix else ".png", result)
         if not ok:
             raise InputError(f"{path}: cannot encode the undistorted image as {path.suffix}")
-        target = out / path.name
+        target = out / name
         atomic_write(target, data.tobytes())
         written.append(target)
     if not written:

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from .base import Run
 from .sma import SMA
 
@@ -56,11 +57,11 @@ class ORSMA(SMA):
     ):
         super().__init__(z=z, update=update)
         if onp_rand not in ("vector", "scalar"):
-            raise ValueError(f"onp_rand {onp_rand!r}: 'vector' or 'scalar'")
+            raise InputError(f"onp_rand {onp_rand!r}: 'vector' or 'scalar'")
         if obl_k not in ("individual", "dimension"):
-            raise ValueError(f"obl_k {obl_k!r}: 'individual' or 'dimension'")
+            raise InputError(f"obl_k {obl_k!r}: 'individual' or 'dimension'")
         if not 0.0 <= jumping_rate <= 1.0:
-            raise ValueError(f"jumping_rate {jumping_rate!r} must be in [0, 1]")
+            raise InputError(f"jumping_rate {jumping_rate!r} must be in [0, 1]")
         self.onp = bool(onp)
         self.obl = bool(obl)
         self.jumping_rate = float(jumping_rate)

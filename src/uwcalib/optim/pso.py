@@ -23,6 +23,7 @@ from typing import Iterator
 
 import numpy as np
 
+from ..errors import InputError
 from .base import Optimizer, Run
 
 
@@ -41,7 +42,7 @@ class PSO(Optimizer):
         initial_velocity: str = "zero",
     ):
         if initial_velocity not in ("zero", "uniform"):
-            raise ValueError(f"initial_velocity {initial_velocity!r}: 'zero' or 'uniform'")
+            raise InputError(f"initial_velocity {initial_velocity!r}: 'zero' or 'uniform'")
         self.w = float(w)
         self.w_end = float(w if w_end is None else w_end)
         self.c1 = float(c1)

@@ -44,6 +44,7 @@ from typing import Iterator
 
 import numpy as np
 
+from ..errors import InputError
 from .base import Optimizer, Run
 
 _EPS = np.finfo(float).eps  # MATLAB's eps
@@ -56,7 +57,7 @@ class SMA(Optimizer):
 
     def __init__(self, z: float = 0.03, update: str = "synchronous"):
         if update not in ("synchronous", "sequential"):
-            raise ValueError(f"update {update!r}: 'synchronous' or 'sequential'")
+            raise InputError(f"update {update!r}: 'synchronous' or 'sequential'")
         self.z = float(z)
         self.update = update
 

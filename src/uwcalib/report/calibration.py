@@ -113,6 +113,7 @@ def _convergence_figure(result):
 def report_from_file(path, out) -> None:
     """Redraw the report of a saved calibration (``uwcalib report``): the file holds the corners,
     poses and history; the diagnostics are recomputed from them."""
+    from pathlib import Path
     from types import SimpleNamespace
 
     from ..calibfile import load_full
@@ -122,39 +123,53 @@ def report_from_file(path, out) -> None:
     from ..observations import ImageRecord, Observations
     from ..refine import flag_outliers
 
+    head = Path(path).read_bytes()[:4096] if Path(path).is_file() else b""
+    if Path(path).suffix.lower() != ".json" and head and not head.lstrip().startswith(b"%YAML"):
+        raise InputError(f"{path}: a ROS camera_info file holds no corners to report on; "
+                         "run calibrate --report instead")
     record = load_full(path)
     if not record.get("image_points"):
         raise InputError(f"{path}: holds no corners (written by an older uwcalib?); run calibrate --report instead")
-    size = (int(record["image_width"]), int(record["image_height"]))
-    names = list(record.get("view_names") or [])
-    report = [ImageRecord(d["name"], d["status"], d.get("method", ""), d.get("detail", ""),
-                          float(d.get("sharpness", "nan") or "nan")) for d in record.get("detection", [])]
-    obs = Observations([np.asarray(p, float) for p in record["object_points"]],
-                       [np.asarray(p, float) for p in record["image_points"]], size, names, report)
-    theta = np.asarray(record["theta"], float).ravel()
-    rvecs = np.asarray(record["rvecs"], float).reshape(-1, 3)
-    tvecs = np.asarray(record["tvecs"], float).reshape(-1, 3)
-    metric = record.get("metric", "mean")
-    errors = ReprojectionObjective(obs, rvecs, tvecs, metric)
-    residuals = errors.residuals(theta)
-    flagged, sigma = flag_outliers(residuals)
-    history = np.asarray(record.get("history") if record.get("history") is not None else [], float).ravel()
-    folds = record.get("validation_folds")
-    result = SimpleNamespace(
-        theta=theta, rvecs=rvecs, tvecs=tvecs, image_size=size, metric=metric, metrics=errors.metrics(theta),
-        rms=float(record["rms"]), optimizer=record.get("optimizer", "?"), refine_note=record.get("refine_note", ""),
-        views=view_diagnostics(obs, residuals), coverage=coverage(obs),
-        std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs)["theta"],
-        outliers=list(np.flatnonzero(flagged)), robust_sigma=sigma, history=history,
-        zhang_metrics={m: float(record.get(f"zhang_error_{m}", float("nan"))) for m in METRICS},
-        validation=None if not folds or folds < 0 else {"folds": int(folds),
-                                                        "held_out_rms": float(record["validation_held_out_rms"])},
-    )
+    try:
+        size = (int(record["image_width"]), int(record["image_height"]))
+        names = list(record.get("view_names") or [])
+        report = [ImageRecord(d["name"], d["status"], d.get("method", ""), d.get("detail", ""),
+                              float(d.get("sharpness", "nan") or "nan")) for d in record.get("detection", [])]
+        obs = Observations([np.asarray(p, float) for p in record["object_points"]],
+                           [np.asarray(p, float) for p in record["image_points"]], size, names, report)
+        theta = np.asarray(record["theta"], float).ravel()
+        rvecs = np.asarray(record["rvecs"], float).reshape(-1, 3)
+        tvecs = np.asarray(record["tvecs"], float).reshape(-1, 3)
+        metric = record.get("metric", "mean")
+        errors = ReprojectionObjective(obs, rvecs, tvecs, metric)
+        residuals = errors.residuals(theta)
+        flagged, sigma = flag_outliers(residuals)
+        history = np.asarray(record.get("history") if record.get("history") is not None else [], float).ravel()
+        folds = record.get("validation_folds")
+        result = SimpleNamespace(
+            theta=theta, rvecs=rvecs, tvecs=tvecs, image_size=size, metric=metric, metrics=errors.metrics(theta),
+            rms=float(record["rms"]), optimizer=record.get("optimizer", "?"), refine_note=record.get("refine_note", ""),
+            views=view_diagnostics(obs, residuals), coverage=coverage(obs),
+            std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs)["theta"],
+            outliers=list(np.flatnonzero(flagged)), robust_sigma=sigma, history=history,
+            zhang_metrics={m: float(record.get(f"zhang_error_{m}", float("nan"))) for m in METRICS},
+            validation=None if not folds or folds < 0 else {"folds": int(folds),
+                                                            "held_out_rms": float(record["validation_held_out_rms"])},
+        )
+    except InputError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError):
+        raise InputError(f"{path}: not a complete uwcalib calibration file (a node is missing or of the wrong type)") from None
     write_calibration_report(result, obs, out)
 
 
 def write_calibration_report(result, obs, path) -> None:
     """Write the HTML page for ``result`` (calibrated from ``obs``) to ``path``."""
+    atomic_write(path, calibration_report_html(result, obs))
+
+
+def calibration_report_html(result, obs) -> str:
+    """The HTML page for ``result`` (calibrated from ``obs``), as text."""
     from ..objective import ReprojectionObjective
 
     residuals = ReprojectionObjective(obs, result.rvecs, result.tvecs).residuals(result.theta)
@@ -188,4 +203,4 @@ td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}figure{{margin:1e
 <h2>Figures</h2>{images}
 </body></html>
 """
-    atomic_write(path, page)
+    return page

@@ -28,6 +28,8 @@ def _pyplot():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    # file names and labels are text, never mathtext: a `$...$` in a name must not be parsed
+    matplotlib.rcParams["text.parse_math"] = False
     return plt
 
 

@@ -1,8 +1,8 @@
 """``synth``: a folder of rendered calibration images with exact ground truth.
 
 Writes ``view00.png …`` (the calibration views), ``holdout/holdout00.png …`` (extra views of the
-same camera, for held-out scoring) and ``ground_truth.json``: the camera (``theta`` in paper order,
-K, dist in OpenCV order, image size), the board, the water and port, every view's pose and the
+same camera, for held-out scoring) and ``ground_truth.json``: the camera (its model and ``theta`` in
+the model's order — the paper's for opencv5 —, K, dist in OpenCV order, image size), the board, the water and port, every view's pose and the
 exact projections of its inner corners. Everything derives from one integer seed
 (``numpy.random.SeedSequence``): the same seed gives byte-identical files.
 """
@@ -21,7 +21,8 @@ import numpy as np
 
 from .. import __version__
 from ..calibfile import atomic_write, ensure_folder
-from ..camera import PARAM_NAMES, theta_from_opencv, theta_to_opencv
+from ..camera import theta_to_opencv
+from ..models import Camera, get_model
 from ..detection import board_points
 from ..errors import InputError
 from .rays import FlatPort, camera_rays
@@ -52,6 +53,11 @@ class SynthSpec:
     port: FlatPort | None = None
     camera_matrix: np.ndarray | None = None
     dist_coeffs: np.ndarray | None = None
+    #: the lens model, and (fisheye models) the horizontal field of view to give it, degrees;
+    #: or a whole camera (``params`` in the model's order)
+    model: str = "opencv5"
+    fov: float | None = None
+    params: tuple | None = None
 
     @property
     def board_margin(self) -> float:
@@ -59,15 +65,41 @@ class SynthSpec:
         return self.square if self.margin is None else self.margin
 
 
-def _camera(spec: SynthSpec):
+#: the distortion of the default fisheye cameras (kb4: monotone to beyond 100° off axis; ds)
+DEFAULT_KB4 = (0.02, -0.01, 0.003, -0.0005)
+DEFAULT_DS = (0.6, 0.6)
+
+
+def _camera(spec: SynthSpec) -> Camera:
+    """The camera to render: given whole, from OpenCV's K and dist, or the model's default."""
+    model = get_model(spec.model)
+    width, height = spec.image_size
+    if spec.params is not None:
+        return Camera(model, np.asarray(spec.params, float), spec.image_size)
     if spec.camera_matrix is not None:
-        return np.asarray(spec.camera_matrix, float), np.asarray(spec.dist_coeffs, float).ravel()[:5]
-    K, dist = theta_to_opencv(DEFAULT_THETA)
-    sx, sy = spec.image_size[0] / DEFAULT_SIZE[0], spec.image_size[1] / DEFAULT_SIZE[1]
-    K = K.copy()
-    K[0] *= sx
-    K[1] *= sy
-    return K, dist
+        return Camera(model, model.from_opencv(spec.camera_matrix, spec.dist_coeffs), spec.image_size)
+    if model.opencv == "pinhole":
+        K, dist = theta_to_opencv(DEFAULT_THETA)
+        sx, sy = width / DEFAULT_SIZE[0], height / DEFAULT_SIZE[1]
+        K = K.copy()
+        K[0] *= sx
+        K[1] *= sy
+        if spec.fov is not None:
+            K[0, 0] = K[1, 1] = width / (2.0 * np.tan(np.deg2rad(min(spec.fov, 170.0)) / 2.0))
+        params = model.from_opencv(K, dist)
+        return Camera(model, params, spec.image_size)
+    fov = 170.0 if spec.fov is None else float(spec.fov)
+    centre = (width / 2.0 + 0.006 * width, height / 2.0 - 0.008 * height)
+    if model.name == "kb4":
+        f = width / 2.0 / np.deg2rad(fov / 2.0)  # equidistant: the image width spans the field of view
+        params = np.array([f, 1.002 * f, *centre, *DEFAULT_KB4])
+    else:  # ds: the focal that puts the ray at fov/2 off axis on the image's side edge
+        unit = Camera(model, np.array([1.0, 1.0, 0.0, 0.0, *DEFAULT_DS]), spec.image_size)
+        half = np.deg2rad(fov / 2.0)
+        u = unit.project(np.array([[np.sin(half), 0.0, np.cos(half)]]))[0, 0]
+        f = width / 2.0 / u
+        params = np.array([f, 1.002 * f, *centre, *DEFAULT_DS])
+    return Camera(model, params, spec.image_size)
 
 
 def _encode_png(rgb: np.ndarray) -> bytes:
@@ -106,14 +138,14 @@ def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
     out = ensure_folder(out)
     ensure_folder(out / HOLDOUT_DIR)
     water = WATER[spec.water]
-    K, dist = _camera(spec)
+    camera = _camera(spec)
     margin = spec.board_margin
     root = np.random.SeedSequence(int(spec.seed))
     pose_seq, view_seq = root.spawn(2)
-    poses = sample_poses(spec.views + spec.holdout_views, K, dist, spec.image_size, spec.pattern, spec.square,
+    poses = sample_poses(spec.views + spec.holdout_views, camera, spec.image_size, spec.pattern, spec.square,
                          margin, np.random.default_rng(pose_seq), port=spec.port)
     rngs = [np.random.default_rng(s) for s in view_seq.spawn(len(poses))]
-    rays = camera_rays(K, dist, spec.image_size, SUPERSAMPLE, spec.port)
+    rays = camera_rays(camera, spec.image_size, SUPERSAMPLE, spec.port)
     images = render_views(poses, rays, spec, water, rngs)
 
     board = board_points(spec.pattern, spec.square)
@@ -124,17 +156,20 @@ def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
         relative = f"{HOLDOUT_DIR}/{name}" if holdout else name
         atomic_write(out / relative, _encode_png(image))
         rvec = cv2.Rodrigues(R)[0].ravel()
-        corners = project_points(board @ R.T + t, K, dist, spec.port)
+        corners = project_points(board @ R.T + t, camera, spec.port)
         records.append({"name": relative, "holdout": holdout, "rvec": rvec.tolist(), "tvec": t.tolist(),
                         "corners": corners.tolist()})
         if not quiet:
             print(f"  rendered {relative}", file=sys.stderr, flush=True)
-    theta = theta_from_opencv(K, dist)
+    camera_record = {"model": camera.model.name, "theta_names": list(camera.param_names),
+                     "theta": camera.params.tolist(), "camera_matrix": camera.camera_matrix.tolist(),
+                     "image_width": spec.image_size[0], "image_height": spec.image_size[1]}
+    if camera.model.opencv is not None:
+        camera_record["dist_coeffs"] = camera.to_opencv()[1].tolist()
     truth = {
         "uwcalib_version": __version__,
         "seed": int(spec.seed),
-        "camera": {"theta_names": list(PARAM_NAMES), "theta": theta.tolist(), "camera_matrix": K.tolist(),
-                   "dist_coeffs": dist.tolist(), "image_width": spec.image_size[0], "image_height": spec.image_size[1]},
+        "camera": camera_record,
         "pinhole_model_exact": spec.port is None,
         "note": ("the camera above is exact for these images" if spec.port is None else
                  "the images are seen through a flat port: the camera above is the lens behind the port, "

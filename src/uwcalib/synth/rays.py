@@ -1,8 +1,9 @@
 """Rays of a camera, pixel by pixel: the exact inverse of the lens model, and a flat port.
 
-:func:`undistort_exact` inverts OpenCV's distortion by Newton's method with the analytic
-Jacobian, to machine precision (not the one-step or fixed-iteration approximations): the rendered
-image then agrees with the forward model that ground truth uses. :func:`camera_rays` gives, for
+The inverse is the lens model's own (:func:`uwcalib.models.kernels.unproject_point`: Newton's
+method with the analytic Jacobian to machine precision for the OpenCV models and Kannala–Brandt,
+closed form for the double sphere), so the rendered image agrees with the forward model that
+ground truth uses, for every model. :func:`camera_rays` gives, for
 every sub-pixel sample, a ray (origin, direction) in the camera frame — from the centre for a bare
 lens, or traced through a flat port (air → glass → water) by Snell's law (:func:`refract`).
 """
@@ -14,72 +15,36 @@ from dataclasses import asdict, dataclass
 import numba
 import numpy as np
 
-_NEWTON_STEPS = 60
-
-
-@numba.njit(inline="always", cache=True)
-def _invert(xd, yd, k1, k2, k3, p1, p2):  # pragma: no cover - compiled
-    """Newton's method for the undistorted (x, y) of a distorted normalised point → (x, y, ok).
-
-    ok: converged (step < 1e-15) where the model is locally invertible (Jacobian > 0)."""
-    x, y = xd, yd
-    det = 0.0
-    for _ in range(_NEWTON_STEPS):
-        r2 = x * x + y * y
-        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        d_radial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
-        fx_ = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
-        fy_ = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
-        a = radial + 2.0 * x * x * d_radial + 2.0 * p1 * y + 6.0 * p2 * x
-        b = 2.0 * x * y * d_radial + 2.0 * p1 * x + 2.0 * p2 * y
-        d = radial + 2.0 * y * y * d_radial + 6.0 * p1 * y + 2.0 * p2 * x
-        det = a * d - b * b
-        if det == 0.0 or not np.isfinite(det):
-            return x, y, False
-        dx = (d * fx_ - b * fy_) / det
-        dy = (a * fy_ - b * fx_) / det
-        x -= dx
-        y -= dy
-        if abs(dx) < 1e-15 and abs(dy) < 1e-15:
-            return x, y, det > 0.0 and np.isfinite(x) and np.isfinite(y)
-    return x, y, False
+from ..models import kernels
+from ..models.kernels import unproject_point
 
 
 @numba.njit(parallel=True, cache=True)
-def _newton_undistort(xd, yd, k1, k2, k3, p1, p2, out_x, out_y, ok):  # pragma: no cover - compiled
-    for i in numba.prange(xd.size):
-        out_x[i], out_y[i], ok[i] = _invert(xd[i], yd[i], k1, k2, k3, p1, p2)
-
-
-@numba.njit(parallel=True, cache=True)
-def _pixel_rays(fx, fy, cx, cy, k1, k2, k3, p1, p2, width, height, s, directions, valid):  # pragma: no cover
-    """Undistorted ray directions (x, y, 1) of every sub-pixel sample, row-major, in place."""
+def _pixel_rays(code, k, width, height, s, directions, valid):  # pragma: no cover
+    """Ray directions of every sub-pixel sample, row-major, in place (the model's inverse map)."""
     row = width * s
     for sv in numba.prange(height * s):
         v = (sv // s) + ((sv % s) + 0.5) / s - 0.5
         for su in range(row):
             u = (su // s) + ((su % s) + 0.5) / s - 0.5
-            x, y, ok = _invert((u - cx) / fx, (v - cy) / fy, k1, k2, k3, p1, p2)
+            X, Y, Z, ok = unproject_point(code, k, u, v)
             i = sv * row + su
             valid[i] = ok
-            directions[i, 0] = x if ok else 0.0
-            directions[i, 1] = y if ok else 0.0
-            directions[i, 2] = 1.0
+            directions[i, 0] = X if ok else 0.0
+            directions[i, 1] = Y if ok else 0.0
+            directions[i, 2] = Z if ok else 1.0
 
 
 def undistort_exact(xy_distorted: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Undistorted normalised coordinates (M, 2) of distorted ones (M, 2), and a validity mask (M,).
+    """Undistorted normalised coordinates (M, 2) of distorted ones (M, 2) under OpenCV's 5
+    coefficients ``dist`` (k1, k2, p1, p2, k3), and a validity mask (M,): the opencv5 model's
+    inverse (:func:`uwcalib.models.opencv.unproject_point`) with fx = fy = 1, no offset."""
+    from ..models import OPENCV5
 
-    dist: OpenCV order (k1, k2, p1, p2, k3). Newton's method from the distorted point; a sample
-    whose iteration does not converge, or lands where the model folds over (Jacobian ≤ 0), is
-    marked invalid.
-    """
-    xy = np.ascontiguousarray(xy_distorted, dtype=np.float64).reshape(-1, 2)
-    k1, k2, p1, p2, k3 = (float(v) for v in np.asarray(dist, dtype=float).ravel()[:5])
-    out_x, out_y = np.empty(len(xy)), np.empty(len(xy))
-    ok = np.empty(len(xy), dtype=np.bool_)
-    _newton_undistort(np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]), k1, k2, k3, p1, p2, out_x, out_y, ok)
-    return np.column_stack([out_x, out_y]), ok
+    params = OPENCV5.from_opencv(np.eye(3), np.asarray(dist, dtype=float).ravel()[:5])
+    params[2:4] = 0.0
+    directions, ok = kernels.unproject(OPENCV5.code, params, np.asarray(xy_distorted, float).reshape(-1, 2))
+    return directions[:, :2] / directions[:, 2:3], ok
 
 
 @dataclass(frozen=True)
@@ -138,25 +103,26 @@ def pixel_samples(image_size: tuple[int, int], supersample: int) -> np.ndarray:
     return np.stack([uu, vv], axis=-1)
 
 
-def camera_rays(camera_matrix: np.ndarray, dist: np.ndarray, image_size: tuple[int, int], supersample: int,
-                port: FlatPort | None = None):
+def camera_rays(camera, image_size: tuple[int, int], supersample: int, port: FlatPort | None = None):
     """Rays of every sub-pixel sample, camera frame: (origins (N, 3) float32 or None, directions
     (N, 3) float32, valid (N,)), N = H·s · W·s in row-major sample order (the samples of
-    :func:`pixel_samples`)."""
+    :func:`pixel_samples`). camera: a :class:`uwcalib.models.Camera`."""
     width, height = image_size
-    k1, k2, p1, p2, k3 = (float(v) for v in np.asarray(dist, dtype=float).ravel()[:5])
     n = width * height * supersample * supersample
     directions = np.empty((n, 3), dtype=np.float32)
     valid = np.empty(n, dtype=np.bool_)
-    _pixel_rays(float(camera_matrix[0, 0]), float(camera_matrix[1, 1]), float(camera_matrix[0, 2]),
-                float(camera_matrix[1, 2]), k1, k2, k3, p1, p2, width, height, supersample, directions, valid)
+    _pixel_rays(camera.model.code, np.ascontiguousarray(camera.params, dtype=np.float64), width, height,
+                supersample, directions, valid)
     if port is None:
         return None, directions, valid
     origins = np.empty_like(directions)
     chunk = 1 << 20
     for start in range(0, n, chunk):
-        o, d = port_rays(directions[start:start + chunk].astype(np.float64), port)
-        bad = ~np.all(np.isfinite(d), axis=1)
+        air = directions[start:start + chunk].astype(np.float64)
+        forward = air[:, 2] > 1e-6  # a ray must travel toward the port
+        air[~forward] = (0.0, 0.0, 1.0)
+        o, d = port_rays(air, port)
+        bad = ~np.all(np.isfinite(d), axis=1) | ~forward
         valid[start:start + chunk] &= ~bad
         origins[start:start + chunk] = np.nan_to_num(o)
         directions[start:start + chunk] = np.nan_to_num(d)

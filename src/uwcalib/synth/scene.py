@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-from ..camera import theta_from_opencv, project
 from .rays import FlatPort
 
 
@@ -24,17 +23,17 @@ def board_outline(pattern, square: float, margin: float, per_edge: int = 12) -> 
     return np.column_stack([pts, np.zeros(len(pts))])
 
 
-def project_points(points_cam: np.ndarray, camera_matrix, dist, port: FlatPort | None = None) -> np.ndarray:
-    """Pixels (M, 2) of camera-frame points (M, 3): the lens model, through the port if any.
+def project_points(points_cam: np.ndarray, camera, port: FlatPort | None = None) -> np.ndarray:
+    """Pixels (M, 2) of camera-frame points (M, 3): the lens model of ``camera`` (a
+    :class:`uwcalib.models.Camera`), through the port if any.
 
     Through a flat port the ray from the centre to a point stays in the plane of the point and the
     optical axis; its slope in air ``s`` is the root of the (monotone) radial offset equation
     d·s + t·tan θ_glass + (Z − d − t)·tan θ_water = ρ, solved per point (Brent's method).
     """
     points_cam = np.asarray(points_cam, dtype=float)
-    theta = theta_from_opencv(camera_matrix, dist)
     if port is None:
-        return project(theta, points_cam)
+        return camera.project(points_cam)
     normalised = np.empty((len(points_cam), 2))
     for i, (X, Y, Z) in enumerate(points_cam):
         rho = float(np.hypot(X, Y))
@@ -55,13 +54,15 @@ def project_points(points_cam: np.ndarray, camera_matrix, dist, port: FlatPort |
             s_max *= 2.0
         s = brentq(offset, 0.0, s_max, xtol=1e-15, rtol=1e-15, maxiter=200)
         normalised[i] = s * X / rho, s * Y / rho
-    return project(theta, np.column_stack([normalised, np.ones(len(normalised))]))
+    return camera.project(np.column_stack([normalised, np.ones(len(normalised))]))
 
 
-def effective_focal(camera_matrix, port: FlatPort | None) -> float:
-    """Roughly how many pixels one unit of lateral offset at unit depth spans (n_water × f with a
-    flat port, the paraxial magnification), for choosing distances."""
-    f = float(np.mean([camera_matrix[0, 0], camera_matrix[1, 1]]))
+def effective_focal(camera, port: FlatPort | None) -> float:
+    """Roughly how many pixels one unit of lateral offset at unit depth spans near the axis
+    (n_water × f with a flat port, the paraxial magnification), for choosing distances."""
+    f = float(np.mean([camera.params[0], camera.params[1]]))
+    if camera.model.name == "ds":  # near the axis the double sphere's focal length is fx / (1 + ξ)
+        f /= 1.0 + camera.params[4]
     return f * (port.n_water if port is not None else 1.0)
 
 
@@ -72,7 +73,7 @@ def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     return cv2.Rodrigues((axis / np.linalg.norm(axis) * angle).reshape(3, 1))[0]
 
 
-def sample_poses(n_views: int, camera_matrix, dist, image_size, pattern, square: float, margin: float,
+def sample_poses(n_views: int, camera, image_size, pattern, square: float, margin: float,
                  rng: np.random.Generator, port: FlatPort | None = None, max_tilt_deg: float = 45.0,
                  border_px: float = 4.0, max_attempts: int = 20000) -> list[tuple[np.ndarray, np.ndarray]]:
     """``n_views`` poses (R (3, 3), t (3,)) board → camera with the whole board in the image.
@@ -87,8 +88,7 @@ def sample_poses(n_views: int, camera_matrix, dist, image_size, pattern, square:
     outline = board_outline(pattern, square, margin)
     centre = np.array([(cols - 1) / 2 * square, (rows - 1) / 2 * square, 0.0])
     board_width = (cols + 1) * square + 2 * margin
-    f_eff = effective_focal(camera_matrix, port)
-    fx, fy, cx, cy = camera_matrix[0, 0], camera_matrix[1, 1], camera_matrix[0, 2], camera_matrix[1, 2]
+    f_eff = effective_focal(camera, port)
     poses = []
     attempts = 0
     while len(poses) < n_views:
@@ -104,15 +104,25 @@ def sample_poses(n_views: int, camera_matrix, dist, image_size, pattern, square:
         tilt = np.deg2rad(rng.uniform(0.0, max_tilt_deg))
         spin = np.deg2rad(rng.uniform(-25.0, 25.0))
         R = rotation_matrix([np.cos(tilt_axis_angle), np.sin(tilt_axis_angle), 0.0], tilt) @ rotation_matrix([0, 0, 1], spin)
-        # aim (approximately: paraxial, undistorted) the board centre at pixel (u, v)
-        direction = np.array([(u - cx) / f_eff * (f_eff / fx), (v - cy) / f_eff * (f_eff / fy), 1.0])
+        # aim the board centre at pixel (u, v): paraxially, undistorted, for a pinhole lens; along
+        # the pixel's ray for a fisheye one
+        fx, fy, cx, cy = camera.params[:4]
+        if camera.model.opencv == "pinhole":
+            direction = np.array([(u - cx) / f_eff * (f_eff / fx), (v - cy) / f_eff * (f_eff / fy), 1.0])
+        else:
+            _, ray = camera.unproject([[u, v]])
+            if not np.isfinite(ray).all() or ray[0, 2] <= 0.2:
+                continue
+            direction = ray[0] / ray[0, 2]
         if port is not None:
             direction[:2] = [(u - cx) / (fx * port.n_water), (v - cy) / (fy * port.n_water)]
         t = z * direction - R @ centre
         points = outline @ R.T + t
         if np.any(points[:, 2] <= (port.distance + port.thickness if port else 0.0) + 1e-6):
             continue
-        pixels = project_points(points, camera_matrix, dist, port)
+        pixels = project_points(points, camera, port)
+        if not np.isfinite(pixels).all():
+            continue
         inside = ((pixels[:, 0] >= border_px) & (pixels[:, 0] <= width - 1 - border_px)
                   & (pixels[:, 1] >= border_px) & (pixels[:, 1] <= height - 1 - border_px))
         if not np.all(inside):

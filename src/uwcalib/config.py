@@ -1,0 +1,142 @@
+"""The options of a calibration: one checked, typed, immutable record.
+
+:func:`uwcalib.calibrate` builds a :class:`CalibrationConfig` from its keyword arguments (an
+unknown name or a bad value is an :class:`~uwcalib.errors.InputError` naming it) and hands it to
+the pipeline (:mod:`uwcalib.pipeline`). Every re-run the pipeline does — the second pass of
+``reject_outliers`` / ``drop_flagged``, each fold of ``validate``, each candidate of
+``model="auto"`` — is the same config with one field replaced, never a hand-made copy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+
+import numpy as np
+
+from .errors import InputError
+from .models import MODEL_NAMES, get_model
+from .objective import METRICS
+from .search_space import COORDINATES
+
+OBJECTIVES = ("fixed", "refit")
+INITS = ("zhang", "none")
+LOSSES = ("linear", "soft_l1", "huber", "cauchy")
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """What to do (see :func:`uwcalib.calibrate` for each option's meaning).
+
+    ``init=None`` means the model's default: ``"zhang"`` (OpenCV's closed-form calibration) for
+    the pinhole models, ``"none"`` (a global search from the image size alone) for the fisheye
+    models. ``objective=None``: ``"fixed"`` with a Zhang start, ``"refit"`` without one.
+    ``bounds=None``: ``"tight"`` around a Zhang start, ``"fov"`` without one.
+    """
+
+    model: str = "opencv5"
+    optimizer: str = "orsma"
+    iterations: int | None = 500
+    population: int = 30
+    seed: int = 0
+    metric: str = "mean"
+    bounds: object = None
+    max_evaluations: int | None = None
+    coordinates: str = "centred"
+    include_start: bool = True
+    optimizer_options: tuple = ()
+    objective: str | None = None
+    init: str | None = None
+    fix: tuple[str, ...] = ()
+    refine: bool = True
+    never_worse: bool = True
+    loss: str = "linear"
+    loss_scale: float = 1.0
+    reject_outliers: bool = False
+    outlier_threshold: float = 3.0
+    drop_flagged: bool = False
+    validate: str | None = None
+    #: the candidates of ``model="auto"``, and the folds it compares them on
+    auto_models: tuple[str, ...] = ("opencv5", "opencv8", "kb4", "ds")
+    auto_validate: str = "kfold:4"
+
+    @classmethod
+    def build(cls, base: "CalibrationConfig | None" = None, **options) -> "CalibrationConfig":
+        """``base`` (default: the defaults) with ``options`` replaced, checked."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(options) - names)
+        if unknown:
+            raise InputError(f"calibrate: unknown option {unknown[0]!r} (options: {', '.join(sorted(names))})")
+        if "optimizer_options" in options:
+            options["optimizer_options"] = tuple(sorted(dict(options["optimizer_options"] or {}).items()))
+        if "fix" in options:
+            value = options["fix"]
+            options["fix"] = tuple([value] if isinstance(value, str) else (value or ()))
+        config = replace(base or cls(), **options)
+        config.check()
+        return config
+
+    def replace(self, **changes) -> "CalibrationConfig":
+        return replace(self, **changes)
+
+    def check(self) -> None:
+        from . import optim
+
+        if self.model not in MODEL_NAMES:
+            raise InputError(f"model {self.model!r}: choose one of {', '.join(MODEL_NAMES)}")
+        if self.optimizer != "zhang" and self.optimizer not in optim.ALGORITHMS:
+            raise InputError(f"optimizer {self.optimizer!r}: choose one of zhang, {', '.join(optim.ALGORITHMS)}")
+        if self.metric not in METRICS:
+            raise InputError(f"metric {self.metric!r}: choose one of {', '.join(METRICS)}")
+        if self.coordinates not in COORDINATES:
+            raise InputError(f"coordinates {self.coordinates!r}: choose one of {', '.join(COORDINATES)}")
+        if self.objective is not None and self.objective not in OBJECTIVES:
+            raise InputError(f"objective {self.objective!r}: choose fixed or refit")
+        if self.init is not None and self.init not in INITS:
+            raise InputError(f"init {self.init!r}: choose zhang or none")
+        if self.init == "none" and self.objective == "fixed":
+            raise InputError("init='none' needs objective='refit' (there are no Zhang poses to hold fixed)")
+        if self.loss not in LOSSES:
+            raise InputError(f"loss {self.loss!r}: choose one of {', '.join(LOSSES)}")
+        for name in ("iterations", "max_evaluations"):
+            value = getattr(self, name)
+            if value is not None and (not isinstance(value, (int, np.integer)) or value < 1):
+                raise InputError(f"{name} {value!r}: a positive integer, or None")
+        if not isinstance(self.population, (int, np.integer)) or self.population < 2:
+            raise InputError(f"population {self.population!r}: an integer of at least 2")
+        if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise InputError(f"seed {self.seed!r}: a non-negative integer")
+        if not (np.isfinite(self.loss_scale) and self.loss_scale > 0):
+            raise InputError(f"loss_scale {self.loss_scale!r}: a positive number of px")
+        if not (np.isfinite(self.outlier_threshold) and self.outlier_threshold > 0):
+            raise InputError(f"outlier_threshold {self.outlier_threshold!r}: a positive number of robust sigmas")
+        if self.validate is not None and self.validate != "loo" and not str(self.validate).startswith("kfold:"):
+            raise InputError(f"validate {self.validate!r}: give loo or kfold:K")
+        if self.model != "auto":
+            names = get_model(self.model).param_names
+            bad = [n for n in self.fix if n not in names]
+            if bad:
+                raise InputError(f"fix {bad[0]!r}: not a parameter of {self.model} ({', '.join(names)})")
+            if len(self.fix) >= len(names):
+                raise InputError("fix: at least one parameter must stay free")
+
+    # --- the defaults that depend on the model -------------------------------------------------
+    def init_for(self, model) -> str:
+        if self.init is not None:
+            return self.init
+        return "zhang" if get_model(model).opencv == "pinhole" else "none"
+
+    def objective_for(self, init: str) -> str:
+        if self.objective is not None:
+            return self.objective
+        return "fixed" if init == "zhang" else "refit"
+
+    def free_mask(self, model) -> np.ndarray:
+        model = get_model(model)
+        return np.array([n not in self.fix for n in model.param_names])
+
+    def as_dict(self) -> dict:
+        out = asdict(self)
+        out["optimizer_options"] = dict(self.optimizer_options)
+        if not isinstance(self.bounds, (str, type(None))):
+            out["bounds"] = "custom"
+        return out

@@ -1,0 +1,52 @@
+"""Lens models: one module each (forward map, its Jacobians and its inverse side by side), a
+registry, and the :class:`Camera` value.
+
+=========  ==========================================  ===========================  ==========
+name       model                                       parameters                   OpenCV
+=========  ==========================================  ===========================  ==========
+opencv5    pinhole + Brown–Conrady, 5 coefficients     fx fy u0 v0 k1 k2 k3 p1 p2   calibrateCamera
+opencv8    pinhole + OpenCV's rational model           … + k4 k5 k6                 CALIB_RATIONAL_MODEL
+kb4        Kannala–Brandt, 4 coefficients              fx fy cx cy k1 k2 k3 k4      cv2.fisheye
+ds         double sphere (fields of view > 180°)       fx fy cx cy xi alpha         —
+=========  ==========================================  ===========================  ==========
+"""
+
+from __future__ import annotations
+
+from ..errors import InputError
+from . import ds, kb4, kernels, opencv
+from .base import Camera, CameraModel
+
+OPENCV5 = CameraModel(
+    "opencv5", kernels.OPENCV5, opencv.OPENCV5_NAMES, opencv="pinhole", n_dist=5, ros="plumb_bob",
+    max_fov_deg=179.0, description="pinhole + Brown-Conrady (OpenCV's 5 coefficients)",
+    reference="Brown 1966; OpenCV calibrateCamera; Du et al. 2022 (paper order)")
+OPENCV8 = CameraModel(
+    "opencv8", kernels.OPENCV8, opencv.OPENCV8_NAMES, opencv="pinhole", n_dist=8, ros="rational_polynomial",
+    max_fov_deg=179.0, description="pinhole + OpenCV's rational model (8 coefficients)",
+    reference="Claus & Fitzgibbon 2005; OpenCV CALIB_RATIONAL_MODEL")
+KB4 = CameraModel(
+    "kb4", kernels.KB4, kb4.NAMES, opencv="fisheye", n_dist=4, ros="equidistant", max_fov_deg=359.0,
+    description="Kannala-Brandt fisheye, 4 coefficients (cv2.fisheye)",
+    reference="Kannala & Brandt 2006, Eq. 6; OpenCV cv2.fisheye")
+DS = CameraModel(
+    "ds", kernels.DS, ds.NAMES, opencv=None, n_dist=0, ros=None, max_fov_deg=359.0,
+    description="double sphere (closed-form inverse, beyond 180 degrees)",
+    reference="Usenko, Demmel & Cremers 2018")
+
+MODELS: dict[str, CameraModel] = {m.name: m for m in (OPENCV5, OPENCV8, KB4, DS)}
+#: the names ``calibrate(model=...)`` accepts
+MODEL_NAMES: tuple[str, ...] = (*MODELS, "auto")
+
+
+def get_model(name) -> CameraModel:
+    """The model called ``name`` (or ``name`` itself when it is a :class:`CameraModel`)."""
+    if isinstance(name, CameraModel):
+        return name
+    try:
+        return MODELS[str(name)]
+    except KeyError:
+        raise InputError(f"model {name!r}: choose one of {', '.join(MODEL_NAMES)}") from None
+
+
+__all__ = ["Camera", "CameraModel", "DS", "KB4", "MODELS", "MODEL_NAMES", "OPENCV5", "OPENCV8", "get_model"]

@@ -1,0 +1,260 @@
+"""Camera models as data: a model is a name, its parameter names and a handful of functions; a
+:class:`Camera` is a model, a parameter vector, an image size and which parameters are free.
+
+Every stage (the objectives, the search box, the joint refinement, the uncertainty, the files,
+undistortion, the renderer) asks the model, never a hard-wired pinhole.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..errors import InputError
+from . import kernels
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """A lens model (central: every ray passes through the centre of projection).
+
+    name:           ``opencv5``, ``opencv8``, ``kb4``, ``ds``.
+    code:           its index in the compiled kernels (:mod:`.kernels`).
+    param_names:    the parameter vector's entries, in order (the first four are fx, fy and the
+                    principal point).
+    opencv:         ``"pinhole"`` (``cv2.calibrateCamera`` / ``projectPoints`` with ``n_dist``
+                    coefficients), ``"fisheye"`` (``cv2.fisheye``) or ``None``.
+    ros:            the ROS camera_info ``distortion_model`` name, or ``None``.
+    max_fov_deg:    the widest field of view the model can describe (full angle).
+    description:    one line for tables and ``--help``; reference: the source.
+    """
+
+    name: str
+    code: int
+    param_names: tuple[str, ...]
+    opencv: str | None
+    n_dist: int
+    ros: str | None
+    max_fov_deg: float
+    description: str
+    reference: str
+    central: bool = True
+
+    @property
+    def n_params(self) -> int:
+        return len(self.param_names)
+
+    # --- the maps ---------------------------------------------------------------------------
+    def project(self, params: np.ndarray, points_cam: np.ndarray) -> np.ndarray:
+        """Pixels of camera-frame points (M, 3): (M, 2) for params (D,), (P, M, 2) for (P, D).
+        NaN where a point is outside the model's domain (behind a pinhole camera, …)."""
+        params = np.asarray(params, dtype=float)
+        single = params.ndim == 1
+        points_cam = _points(points_cam)
+        batch = self.check_params(np.atleast_2d(params))
+        pixels, _ = kernels.project(self.code, batch, points_cam)
+        return pixels[0] if single else pixels
+
+    def jacobians(self, params: np.ndarray, points_cam: np.ndarray):
+        """pixels (M, 2), d pixel/d point (M, 2, 3), d pixel/d params (M, 2, D), ok (M,)."""
+        params = self.check_params(np.asarray(params, dtype=float))
+        pixels, J, ok = kernels.jacobians(self.code, params, _points(points_cam))
+        return pixels, J[:, :, :3], J[:, :, 3:], ok
+
+    def unproject(self, params: np.ndarray, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unit ray directions (M, 3) of pixels (M, 2) in the camera frame, and ok (M,)."""
+        params = self.check_params(np.asarray(params, dtype=float))
+        directions, ok = kernels.unproject(self.code, params, pixels)
+        directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+        return directions, ok
+
+    def check_params(self, params: np.ndarray) -> np.ndarray:
+        if params.shape[-1] != self.n_params:
+            raise InputError(f"model {self.name}: expected {self.n_params} parameters "
+                             f"({', '.join(self.param_names)}), got shape {params.shape}")
+        return params
+
+    # --- starts and boxes ---------------------------------------------------------------------
+    def focal_for_fov(self, image_size, fov_deg: float) -> float:
+        """The focal length (px) with which the image width spans ``fov_deg`` horizontally,
+        without distortion (pinhole: tan; fisheye models: the equidistant θ)."""
+        half = np.deg2rad(fov_deg) / 2.0
+        width = image_size[0]
+        if self.opencv == "pinhole":
+            return width / (2.0 * np.tan(min(half, np.deg2rad(89.0))))
+        return width / (2.0 * half)
+
+    def nominal(self, image_size, fov_deg: float | None = None) -> np.ndarray:
+        """An undistorted camera of this model centred on the image: the origin of the search
+        from no calibration. Default field of view: 90° (pinhole) or 180° (fisheye models)."""
+        width, height = image_size
+        fov = fov_deg if fov_deg is not None else (90.0 if self.opencv == "pinhole" else 180.0)
+        f = self.focal_for_fov(image_size, fov)
+        params = np.zeros(self.n_params)
+        params[:4] = f, f, width / 2.0, height / 2.0
+        if self.name == "ds":  # ξ = 0, α = ½: a pinhole; a wide start sits mid-way instead
+            params[0] = params[1] = f * 1.5
+            params[4:] = 0.5, 0.6
+        return params
+
+    def fov_box(self, image_size) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(lb, ub, start)`` that needs no calibration to set, from the image size alone."""
+        return _FOV_BOXES[self.name](self, image_size)
+
+    def tight_box(self, start: np.ndarray, image_size) -> tuple[np.ndarray, np.ndarray]:
+        """A box around a converged start: focal ± 10 %, principal point ± 5 % of the image, the
+        distortion terms by the model's own half-widths."""
+        start = np.asarray(start, dtype=float)
+        width, height = image_size
+        half = np.empty(self.n_params)
+        half[:4] = 0.1 * abs(start[0]), 0.1 * abs(start[1]), 0.05 * width, 0.05 * height
+        half[4:] = _TIGHT_DISTORTION[self.name]
+        return start - half, start + half
+
+    # --- OpenCV's form ------------------------------------------------------------------------
+    def to_opencv(self, params) -> tuple[np.ndarray, np.ndarray]:
+        """``K`` (3, 3) and the distortion vector in OpenCV's order (``cv2.fisheye``'s for kb4)."""
+        from . import kb4, opencv
+
+        if self.opencv == "pinhole":
+            return opencv.to_opencv(params, self.n_dist)
+        if self.opencv == "fisheye":
+            return kb4.to_opencv(params)
+        raise InputError(f"model {self.name} has no OpenCV form")
+
+    def from_opencv(self, camera_matrix, dist_coeffs) -> np.ndarray:
+        from . import kb4, opencv
+
+        if self.opencv == "pinhole":
+            return opencv.from_opencv(camera_matrix, dist_coeffs, self.n_dist)
+        if self.opencv == "fisheye":
+            return kb4.from_opencv(camera_matrix, dist_coeffs)
+        raise InputError(f"model {self.name} has no OpenCV form")
+
+    def normalise(self, points_cam: np.ndarray) -> np.ndarray:
+        """Camera-frame points (M, 3) scaled to a representative of their ray (central models
+        see rays): ``(X/Z, Y/Z, 1)`` for the pinhole models (bit-for-bit the normalised
+        coordinates OpenCV uses), unit vectors otherwise."""
+        points_cam = _points(points_cam)
+        if self.opencv == "pinhole":
+            return np.column_stack([points_cam[:, :2] / points_cam[:, 2:3], np.ones(len(points_cam))])
+        return points_cam / np.linalg.norm(points_cam, axis=1, keepdims=True)
+
+
+def _points(points_cam) -> np.ndarray:
+    points_cam = np.ascontiguousarray(points_cam, dtype=np.float64)
+    if points_cam.ndim != 2 or points_cam.shape[1] != 3:
+        raise InputError(f"points must have shape (M, 3), got {points_cam.shape}")
+    return points_cam
+
+
+# distortion half-widths of the tight box, per model
+_TIGHT_DISTORTION = {
+    "opencv5": np.array([1, 1, 1, 0.05, 0.05], float),
+    "opencv8": np.array([1, 1, 1, 0.05, 0.05, 1, 1, 1], float),
+    "kb4": np.array([0.1, 0.1, 0.1, 0.1], float),
+    "ds": np.array([0.2, 0.1], float),
+}
+
+#: horizontal field-of-view range of the no-calibration boxes, degrees
+FOV_RANGE_PINHOLE = (30.0, 150.0)
+FOV_RANGE_FISHEYE = (90.0, 240.0)
+
+
+def _pinhole_box(model: CameraModel, image_size):
+    """fx, fy: a horizontal field of view of 30–150°; principal point: the centre ± 5 %;
+    k1 ∈ [−0.6, 0.2], k2, k3 ∈ [−0.5, 0.5], p1, p2 ∈ ±0.01 (opencv8: k4–k6 ∈ ±0.5)."""
+    width, height = image_size
+    f_lo = model.focal_for_fov(image_size, FOV_RANGE_PINHOLE[1])
+    f_hi = model.focal_for_fov(image_size, FOV_RANGE_PINHOLE[0])
+    lb = [f_lo, f_lo, 0.45 * width, 0.45 * height, -0.6, -0.5, -0.5, -0.01, -0.01]
+    ub = [f_hi, f_hi, 0.55 * width, 0.55 * height, 0.2, 0.5, 0.5, 0.01, 0.01]
+    if model.name == "opencv8":
+        lb += [-0.5, -0.5, -0.5]
+        ub += [0.5, 0.5, 0.5]
+    start = np.zeros(model.n_params)
+    start[:4] = width / 2.0, width / 2.0, width / 2.0, height / 2.0  # 90°, centred, no distortion
+    return np.array(lb), np.array(ub), start
+
+
+def _kb4_box(model: CameraModel, image_size):
+    """fx, fy: an equidistant horizontal field of view of 90–240°; the centre ± 5 %;
+    k1 ∈ [−0.3, 0.3], k2 ∈ [−0.1, 0.1], k3, k4 ∈ [−0.05, 0.05]."""
+    width, height = image_size
+    f_lo = model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[1])
+    f_hi = model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[0])
+    lb = np.array([f_lo, f_lo, 0.45 * width, 0.45 * height, -0.3, -0.1, -0.05, -0.05])
+    ub = np.array([f_hi, f_hi, 0.55 * width, 0.55 * height, 0.3, 0.1, 0.05, 0.05])
+    return lb, ub, np.clip(model.nominal(image_size), lb, ub)
+
+
+def _ds_box(model: CameraModel, image_size):
+    """fx, fy: 0.5–3 × the equidistant focal of a 90–240° field of view; the centre ± 5 %;
+    ξ ∈ [−0.5, 1], α ∈ [0.2, 0.8]."""
+    width, height = image_size
+    f_lo = 0.5 * model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[1])
+    f_hi = 3.0 * model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[0])
+    lb = np.array([f_lo, f_lo, 0.45 * width, 0.45 * height, -0.5, 0.2])
+    ub = np.array([f_hi, f_hi, 0.55 * width, 0.55 * height, 1.0, 0.8])
+    return lb, ub, np.clip(model.nominal(image_size), lb, ub)
+
+
+_FOV_BOXES = {"opencv5": _pinhole_box, "opencv8": _pinhole_box, "kb4": _kb4_box, "ds": _ds_box}
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A calibrated (or candidate) camera: a model, its parameters, the image size, the free mask.
+
+    params: (D,) in ``model.param_names`` order. free: (D,) bool, the parameters a calibration
+    may change (all by default).
+    """
+
+    model: CameraModel
+    params: np.ndarray
+    image_size: tuple[int, int]
+    free: np.ndarray | None = field(default=None)
+
+    def __post_init__(self):
+        params = np.asarray(self.params, dtype=float).ravel()
+        self.model.check_params(params)
+        object.__setattr__(self, "params", params)
+        free = np.ones(self.model.n_params, bool) if self.free is None else np.asarray(self.free, bool).ravel()
+        object.__setattr__(self, "free", free)
+        object.__setattr__(self, "image_size", (int(self.image_size[0]), int(self.image_size[1])))
+
+    @property
+    def model_name(self) -> str:
+        return self.model.name
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return self.model.param_names
+
+    def with_params(self, params) -> "Camera":
+        return replace(self, params=np.asarray(params, float))
+
+    def project(self, points_cam) -> np.ndarray:
+        """Pixels (N, 2) of camera-frame points (N, 3) (NaN outside the model's domain)."""
+        return self.model.project(self.params, points_cam)
+
+    def unproject(self, pixels) -> tuple[np.ndarray, np.ndarray]:
+        """``(origins (N, 3), directions (N, 3))`` of the rays of pixels (N, 2); a central camera's
+        origins are all 0; directions are unit vectors (NaN where the pixel has no ray)."""
+        pixels = np.asarray(pixels, dtype=float).reshape(-1, 2)
+        directions, ok = self.model.unproject(self.params, pixels)
+        directions[~ok] = np.nan
+        return np.zeros_like(directions), directions
+
+    @property
+    def camera_matrix(self) -> np.ndarray:
+        fx, fy, cx, cy = self.params[:4]
+        return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+    def to_opencv(self):
+        return self.model.to_opencv(self.params)
+
+    def as_dict(self) -> dict:
+        return {"model": self.model.name, "params": dict(zip(self.param_names, map(float, self.params))),
+                "image_size": list(self.image_size)}

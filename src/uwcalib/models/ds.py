@@ -1,0 +1,93 @@
+"""``ds``: the double sphere model, for fields of view beyond 180°.
+
+Usenko, Demmel & Cremers, "The Double Sphere Camera Model", 3DV 2018, Eq. 40–47. A point is
+projected onto a unit sphere, then onto a second unit sphere shifted by ``ξ`` along the axis,
+then by a pinhole shifted by ``α/(1 − α)``::
+
+    d1 = √(X² + Y² + Z²),   z' = ξ d1 + Z,   d2 = √(X² + Y² + z'²)
+    u = fx X / (α d2 + (1 − α) z') + cx,   v = fy Y / (α d2 + (1 − α) z') + cy
+
+valid where ``Z > −w2 d1`` (Eq. 45) with ``w1 = α/(1 − α)`` (α ≤ ½) or ``(1 − α)/α``, and
+``w2 = (w1 + ξ)/√(2 w1 ξ + ξ² + 1)``. Its unprojection is closed-form (Eq. 47–50).
+
+Why this model for the wide end rather than EUCM (Khomutenko et al. 2016): both have six
+parameters, a closed-form inverse and no trigonometry; Usenko et al. measured the double sphere
+with a lower reprojection error than EUCM on every one of their lenses (Table 2, 122°–195°
+fields of view) at almost the same cost, and it reaches the accuracy of the 8-parameter
+Kannala–Brandt model there. Parameters ``(fx, fy, cx, cy, xi, alpha)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+
+from ._common import FASTMATH
+
+NAMES = ("fx", "fy", "cx", "cy", "xi", "alpha")
+
+
+@numba.njit(inline="always", fastmath=FASTMATH)
+def point(k, X, Y, Z, J, want):  # pragma: no cover - compiled
+    """Pixel (u, v, ok) and, into J (2, 3 + 6), the Jacobians (see :func:`.opencv.point`)."""
+    fx, fy, cx, cy, xi, alpha = k[0], k[1], k[2], k[3], k[4], k[5]
+    d1 = math.sqrt(X * X + Y * Y + Z * Z)
+    zs = xi * d1 + Z
+    d2 = math.sqrt(X * X + Y * Y + zs * zs)
+    den = alpha * d2 + (1.0 - alpha) * zs
+    w1 = alpha / (1.0 - alpha) if alpha <= 0.5 else (1.0 - alpha) / alpha
+    w2 = (w1 + xi) / math.sqrt(2.0 * w1 * xi + xi * xi + 1.0)
+    if not (den > 0.0 and Z > -w2 * d1):
+        return 0.0, 0.0, False
+    iden = 1.0 / den
+    mx = X * iden
+    my = Y * iden
+    u = fx * mx + cx
+    v = fy * my + cy
+    if want >= 1:
+        id1 = 1.0 / d1
+        id2 = 1.0 / d2
+        # d z'/d(X, Y, Z) and d d2/d(X, Y, Z)
+        zX, zY, zZ = xi * X * id1, xi * Y * id1, xi * Z * id1 + 1.0
+        d2X, d2Y, d2Z = (X + zs * zX) * id2, (Y + zs * zY) * id2, zs * zZ * id2
+        dX = alpha * d2X + (1.0 - alpha) * zX
+        dY = alpha * d2Y + (1.0 - alpha) * zY
+        dZ = alpha * d2Z + (1.0 - alpha) * zZ
+        i2 = iden * iden
+        J[0, 0] = fx * (iden - X * dX * i2)
+        J[0, 1] = -fx * X * dY * i2
+        J[0, 2] = -fx * X * dZ * i2
+        J[1, 0] = -fy * Y * dX * i2
+        J[1, 1] = fy * (iden - Y * dY * i2)
+        J[1, 2] = -fy * Y * dZ * i2
+        if want == 2:
+            J[0, 3], J[0, 4], J[0, 5], J[0, 6] = mx, 0.0, 1.0, 0.0
+            J[1, 3], J[1, 4], J[1, 5], J[1, 6] = 0.0, my, 0.0, 1.0
+            d_xi = alpha * zs * d1 * id2 + (1.0 - alpha) * d1  # d den / d ξ
+            d_alpha = d2 - zs  # d den / d α
+            J[0, 7], J[0, 8] = -fx * X * d_xi * i2, -fx * X * d_alpha * i2
+            J[1, 7], J[1, 8] = -fy * Y * d_xi * i2, -fy * Y * d_alpha * i2
+    return u, v, True
+
+
+@numba.njit(inline="always")
+def unproject_point(k, u, v):  # pragma: no cover - compiled
+    """Unit direction (X, Y, Z, ok) of pixel (u, v), closed form (Usenko et al., Eq. 47–50)."""
+    xi, alpha = k[4], k[5]
+    mx = (u - k[2]) / k[0]
+    my = (v - k[3]) / k[1]
+    r2 = mx * mx + my * my
+    if alpha > 0.5 and r2 > 1.0 / (2.0 * alpha - 1.0):
+        return 0.0, 0.0, 1.0, False
+    root = 1.0 - (2.0 * alpha - 1.0) * r2
+    mz = (1.0 - alpha * alpha * r2) / (alpha * math.sqrt(root) + 1.0 - alpha)
+    disc = mz * mz + (1.0 - xi * xi) * r2
+    if disc < 0.0:
+        return 0.0, 0.0, 1.0, False
+    scale = (mz * xi + math.sqrt(disc)) / (mz * mz + r2)
+    X, Y, Z = scale * mx, scale * my, scale * mz - xi
+    n = math.sqrt(X * X + Y * Y + Z * Z)
+    if not n > 0.0 or not math.isfinite(n):
+        return 0.0, 0.0, 1.0, False
+    return X / n, Y / n, Z / n, True

@@ -1,0 +1,135 @@
+"""``kb4``: the Kannala–Brandt fisheye model with four coefficients, as ``cv2.fisheye``.
+
+Kannala & Brandt, "A generic camera model and calibration method for conventional, wide-angle,
+and fish-eye lenses", IEEE TPAMI 28(8), 2006, Eq. 6 (the radially symmetric part, odd powers of
+θ up to θ⁹); OpenCV's ``cv2.fisheye`` module uses exactly this form. For a camera-frame point
+``(X, Y, Z)`` with ``r = √(X² + Y²)`` and ``θ = atan2(r, Z)`` (the angle off the optical axis)::
+
+    θd = θ (1 + k1 θ² + k2 θ⁴ + k3 θ⁶ + k4 θ⁸)
+    u = fx · θd · X / r + cx,   v = fy · θd · Y / r + cy
+
+Parameters ``(fx, fy, cx, cy, k1, k2, k3, k4)``; ``cv2.fisheye``'s ``D`` is ``(k1, k2, k3, k4)``
+and its skew is 0. Using ``atan2`` (OpenCV uses ``atan(r/Z)``) the model holds beyond 90° off
+axis, up to (not including) the point straight behind the camera.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from ._common import FASTMATH
+
+NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
+_AXIS = 1e-12  # r/|Z| below which the pinhole limit of the map is used
+
+
+@numba.njit(inline="always", fastmath=FASTMATH)
+def point(k, X, Y, Z, J, want):  # pragma: no cover - compiled
+    """Pixel (u, v, ok) and, into J (2, 3 + 8), the Jacobians (see :func:`.opencv.point`)."""
+    fx, fy, cx, cy = k[0], k[1], k[2], k[3]
+    k1, k2, k3, k4 = k[4], k[5], k[6], k[7]
+    r2 = X * X + Y * Y
+    r = math.sqrt(r2)
+    if r <= _AXIS * abs(Z):
+        if not Z > 0.0:
+            return 0.0, 0.0, False
+        # on the axis: θd/r → 1/Z, the map is the pinhole's to first order
+        iz = 1.0 / Z
+        u = fx * X * iz + cx
+        v = fy * Y * iz + cy
+        if want >= 1:
+            J[0, 0], J[0, 1], J[0, 2] = fx * iz, 0.0, -fx * X * iz * iz
+            J[1, 0], J[1, 1], J[1, 2] = 0.0, fy * iz, -fy * Y * iz * iz
+            if want == 2:
+                J[0, 3], J[0, 4], J[0, 5], J[0, 6] = X * iz, 0.0, 1.0, 0.0
+                J[1, 3], J[1, 4], J[1, 5], J[1, 6] = 0.0, Y * iz, 0.0, 1.0
+                for c in range(7, 11):
+                    J[0, c] = 0.0
+                    J[1, c] = 0.0
+        return u, v, True
+    theta = math.atan2(r, Z)
+    t2 = theta * theta
+    poly = 1.0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))
+    theta_d = theta * poly
+    ir = 1.0 / r
+    s = theta_d * ir  # pixels per unit of (X, Y) before the focal lengths
+    xd = s * X
+    yd = s * Y
+    u = fx * xd + cx
+    v = fy * yd + cy
+    if want >= 1:
+        d_theta_d = 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4)))
+        q = 1.0 / (r2 + Z * Z)
+        # dθ/dX = Z X / (r (r² + Z²)), dθ/dY = Z Y / (r (r² + Z²)), dθ/dZ = −r / (r² + Z²)
+        g = d_theta_d * Z * q * ir  # (dθd/dθ)(Z / (r (r² + Z²)))
+        ds_dX = g * X * ir - theta_d * X * ir * ir * ir
+        ds_dY = g * Y * ir - theta_d * Y * ir * ir * ir
+        ds_dZ = -d_theta_d * r * q * ir
+        J[0, 0] = fx * (s + X * ds_dX)
+        J[0, 1] = fx * X * ds_dY
+        J[0, 2] = fx * X * ds_dZ
+        J[1, 0] = fy * Y * ds_dX
+        J[1, 1] = fy * (s + Y * ds_dY)
+        J[1, 2] = fy * Y * ds_dZ
+        if want == 2:
+            J[0, 3], J[0, 4], J[0, 5], J[0, 6] = xd, 0.0, 1.0, 0.0
+            J[1, 3], J[1, 4], J[1, 5], J[1, 6] = 0.0, yd, 0.0, 1.0
+            power = theta * t2 * ir  # θ³ / r, then θ⁵ / r, …
+            for c in range(7, 11):
+                J[0, c] = fx * X * power
+                J[1, c] = fy * Y * power
+                power *= t2
+    return u, v, True
+
+
+_NEWTON_STEPS = 40
+
+
+@numba.njit(inline="always")
+def unproject_point(k, u, v):  # pragma: no cover - compiled
+    """Unit direction (X, Y, Z, ok) of pixel (u, v): θ from θd by Newton's method (θd is
+    monotone in θ where the lens is usable; ``ok`` is False where it is not, or θ ≥ π)."""
+    mx = (u - k[2]) / k[0]
+    my = (v - k[3]) / k[1]
+    theta_d = math.sqrt(mx * mx + my * my)
+    if theta_d < 1e-300:
+        return 0.0, 0.0, 1.0, True
+    k1, k2, k3, k4 = k[4], k[5], k[6], k[7]
+    theta = theta_d
+    converged = False
+    for _ in range(_NEWTON_STEPS):
+        t2 = theta * theta
+        f = theta * (1.0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))) - theta_d
+        df = 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4)))
+        if not df > 0.0 or not math.isfinite(df):
+            return 0.0, 0.0, 1.0, False
+        step = f / df
+        theta -= step
+        if abs(step) < 1e-15 * max(1.0, theta):
+            converged = True
+            break
+    if not converged or not (0.0 <= theta < math.pi):
+        return 0.0, 0.0, 1.0, False
+    t2 = theta * theta
+    if not 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4))) > 0.0:
+        return 0.0, 0.0, 1.0, False
+    s = math.sin(theta) / theta_d
+    return mx * s, my * s, math.cos(theta), True
+
+
+def to_opencv(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``K`` (3, 3) and ``cv2.fisheye``'s ``D`` (4,)."""
+    params = np.asarray(params, dtype=float)
+    fx, fy, cx, cy = params[:4]
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]), params[4:8].copy()
+
+
+def from_opencv(camera_matrix, dist_coeffs) -> np.ndarray:
+    camera_matrix = np.asarray(camera_matrix, dtype=float).reshape(3, 3)
+    D = np.zeros(4)
+    flat = np.asarray(dist_coeffs, dtype=float).ravel()[:4]
+    D[: flat.size] = flat
+    return np.concatenate([[camera_matrix[0, 0], camera_matrix[1, 1], camera_matrix[0, 2], camera_matrix[1, 2]], D])

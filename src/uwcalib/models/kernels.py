@@ -1,0 +1,159 @@
+"""The compiled kernels every stage uses, over any lens model (dispatched by its integer code).
+
+``point(code, k, X, Y, Z, J, want)`` selects the model's one implementation of its forward map
+(:mod:`.opencv`, :mod:`.kb4`, :mod:`.ds`); ``unproject(code, k, u, v)`` its inverse. The batched
+entry points below loop over candidates and points without temporaries:
+
+- :func:`project` — pixels (P, M, 2) of camera-frame points under P parameter vectors;
+- :func:`jacobians` — pixels, d/dpoint and d/dparams of one camera at M points (LM, σ);
+- :func:`unproject` — unit ray directions of M pixels;
+- :func:`score` — a metric of the reprojection error of P candidates (the fixed-pose fitness).
+
+Each has a parallel (over candidates) and a serial variant; :func:`.._common.pick` chooses by the
+amount of work (:data:`._common.SERIAL_BELOW`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from . import ds, kb4, opencv
+from ._common import FASTMATH, compile_pair, pick
+
+OPENCV5, OPENCV8, KB4, DS = 0, 1, 2, 3
+
+
+@numba.njit(inline="always", fastmath=FASTMATH)
+def point(code, k, X, Y, Z, J, want):  # pragma: no cover - compiled
+    if code == OPENCV5:
+        return opencv.point(k, X, Y, Z, J, want, False)
+    if code == OPENCV8:
+        return opencv.point(k, X, Y, Z, J, want, True)
+    if code == KB4:
+        return kb4.point(k, X, Y, Z, J, want)
+    return ds.point(k, X, Y, Z, J, want)
+
+
+@numba.njit(inline="always")
+def unproject_point(code, k, u, v):  # pragma: no cover - compiled
+    if code == OPENCV5:
+        return opencv.unproject_point(k, u, v, False)
+    if code == OPENCV8:
+        return opencv.unproject_point(k, u, v, True)
+    if code == KB4:
+        return kb4.unproject_point(k, u, v)
+    return ds.unproject_point(k, u, v)
+
+
+def _project(code, params, points, out, ok):  # pragma: no cover - compiled
+    J = np.empty((2, 1))
+    for p in numba.prange(params.shape[0]):
+        k = params[p]
+        for m in range(points.shape[0]):
+            u, v, good = point(code, k, points[m, 0], points[m, 1], points[m, 2], J, 0)
+            out[p, m, 0] = u if good else np.nan
+            out[p, m, 1] = v if good else np.nan
+            ok[p, m] = good
+
+
+def _jacobians(code, k, points, out, J, ok):  # pragma: no cover - compiled
+    for m in numba.prange(points.shape[0]):
+        u, v, good = point(code, k, points[m, 0], points[m, 1], points[m, 2], J[m], 2)
+        out[m, 0] = u
+        out[m, 1] = v
+        ok[m] = good
+
+
+def _unproject(code, k, pixels, out, ok):  # pragma: no cover - compiled
+    for m in numba.prange(pixels.shape[0]):
+        X, Y, Z, good = unproject_point(code, k, pixels[m, 0], pixels[m, 1])
+        out[m, 0], out[m, 1], out[m, 2] = X, Y, Z
+        ok[m] = good
+
+
+def _score(code, params, points, observed, view_start, metric):  # pragma: no cover - compiled
+    """params (P, D), points (M, 3) camera frame, observed (M, 2) px, view_start (V + 1,) → (P,).
+
+    metric: 0 sum, 1 mean, 2 rms, 3 tutorial (:data:`uwcalib.objective.METRICS`). A candidate
+    under which a corner leaves the model's domain, or whose error overflows, scores inf."""
+    n_candidates = params.shape[0]
+    n_points = points.shape[0]
+    n_views = view_start.shape[0] - 1
+    out = np.empty(n_candidates)
+    for p in numba.prange(n_candidates):
+        k = params[p]
+        J = np.empty((2, 1))
+        bad = False
+        total_dist = 0.0
+        total_sq = 0.0
+        tutorial = 0.0
+        for v in range(n_views):
+            view_sq = 0.0
+            for m in range(view_start[v], view_start[v + 1]):
+                u, w, good = point(code, k, points[m, 0], points[m, 1], points[m, 2], J, 0)
+                if not good:
+                    bad = True
+                du = u - observed[m, 0]
+                dv = w - observed[m, 1]
+                sq = du * du + dv * dv
+                if metric == 2:
+                    total_sq += sq
+                elif metric == 3:
+                    view_sq += sq
+                else:
+                    total_dist += math.sqrt(sq)
+            if metric == 3:
+                tutorial += math.sqrt(view_sq) / (view_start[v + 1] - view_start[v])
+        if metric == 0:
+            value = total_dist
+        elif metric == 1:
+            value = total_dist / n_points
+        elif metric == 2:
+            value = math.sqrt(total_sq / n_points)
+        else:
+            value = tutorial / n_views
+        out[p] = value if (not bad and math.isfinite(value)) else np.inf
+    return out
+
+
+_PROJECT = compile_pair(_project, fastmath=FASTMATH)
+_JACOBIANS = compile_pair(_jacobians, fastmath=FASTMATH)
+_UNPROJECT = compile_pair(_unproject)
+SCORE = compile_pair(_score, fastmath=FASTMATH)
+
+
+def project(code: int, params: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """params (P, D), points (M, 3) camera frame → pixels (P, M, 2) (NaN outside the model's
+    domain) and ok (P, M)."""
+    params = np.ascontiguousarray(params, dtype=np.float64)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    out = np.empty((params.shape[0], points.shape[0], 2))
+    ok = np.empty((params.shape[0], points.shape[0]), dtype=np.bool_)
+    pick(_PROJECT, params.shape[0] * points.shape[0])(code, params, points, out, ok)
+    return out, ok
+
+
+def jacobians(code: int, params: np.ndarray, points: np.ndarray):
+    """One camera (D,) at points (M, 3) → pixels (M, 2), J (M, 2, 3 + D) (d/dpoint | d/dparams),
+    ok (M,)."""
+    params = np.ascontiguousarray(params, dtype=np.float64)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    out = np.empty((points.shape[0], 2))
+    J = np.zeros((points.shape[0], 2, 3 + params.shape[0]))
+    ok = np.empty(points.shape[0], dtype=np.bool_)
+    pick(_JACOBIANS, 4 * points.shape[0])(code, params, points, out, J, ok)
+    return out, J, ok
+
+
+def unproject(code: int, params: np.ndarray, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One camera (D,), pixels (M, 2) → directions (M, 3) (unit for fisheye models, Z = 1 for the
+    OpenCV ones) and ok (M,)."""
+    params = np.ascontiguousarray(params, dtype=np.float64)
+    pixels = np.ascontiguousarray(np.asarray(pixels, dtype=np.float64).reshape(-1, 2))
+    out = np.empty((pixels.shape[0], 3))
+    ok = np.empty(pixels.shape[0], dtype=np.bool_)
+    pick(_UNPROJECT, 8 * pixels.shape[0])(code, params, pixels, out, ok)
+    return out, ok

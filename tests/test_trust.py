@@ -1,0 +1,385 @@
+"""Issue 12: no silent garbage, no overwritten files, one exit-code contract (small inputs, fast)."""
+
+import json
+import os
+import shutil
+import struct
+import zlib
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+
+import uwcalib
+from uwcalib import calibfile
+from uwcalib.cli import main
+from uwcalib.detection import board_points, detect, read_image
+from uwcalib.errors import InputError
+from uwcalib.verdict import Verdict, assess
+
+
+def run(args, capsys):
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_line_exit_2(code, err):
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+
+
+@pytest.fixture
+def few_left(left_dir, tmp_path):
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for p in sorted(left_dir.glob("*.jpg"))[:6]:
+        shutil.copy(p, folder / p.name)
+    return folder
+
+
+# --- the verdict -------------------------------------------------------------------------------
+
+K = np.array([[800.0, 0, 640], [0, 800, 360], [0, 0, 1]])
+
+
+def synthetic_views(n, tilt, rng, identical=False):
+    board = board_points((9, 6), 30.0)
+    board = board - board.mean(axis=0)
+    obj, img = [], []
+    for i in range(n):
+        rvec = rng.normal(0, tilt, 3) if not (identical and i) else rvec
+        tvec = np.array([rng.uniform(-100, 100), rng.uniform(-50, 50), rng.uniform(600, 900)]) \
+            if not (identical and i) else tvec
+        pix, _ = cv2.projectPoints(board, rvec, tvec, K, np.zeros(5))
+        obj.append(board)
+        img.append(pix.reshape(-1, 2) + (rng.normal(0, 0.1, (len(board), 2)) if not identical else 0))
+    return uwcalib.Observations(obj, img, (1280, 720))
+
+
+def test_tilted_views_are_ok_fronto_parallel_and_identical_are_not():
+    rng = np.random.default_rng(0)
+    good = uwcalib.calibrate(synthetic_views(12, 0.4, rng), optimizer="zhang")
+    assert assess(good).ok, assess(good)
+    fronto = uwcalib.calibrate(synthetic_views(12, 0.01, rng), optimizer="zhang")
+    verdict = assess(fronto)
+    assert not verdict.ok and "tilt" in str(verdict) and "add tilted views" in str(verdict)
+    same = uwcalib.calibrate(synthetic_views(13, 0.4, rng, identical=True), optimizer="zhang")
+    verdict = assess(same)
+    assert not verdict.ok and "1 distinct view" in str(verdict)
+
+
+def fake_result(**changes):
+    rng = np.random.default_rng(1)
+    theta = np.array([800.0, 800, 640, 360, -0.1, 0.01, 0, 0, 0])
+    rvecs = rng.normal(0, 0.4, (8, 3))
+    points = [rng.uniform((10, 10), (1270, 710), (54, 2)) for _ in range(8)]
+    base = dict(theta=theta, param_names=list(uwcalib.PARAM_NAMES), std_theta=theta * 1e-3, bounds=None,
+                camera_matrix=np.array([[800.0, 0, 640], [0, 800, 360], [0, 0, 1]]), rms=0.3,
+                per_view_rms=np.full(8, 0.3), rvecs=rvecs, image_size=(1280, 720), image_points=points)
+    base.update(changes)
+    return SimpleNamespace(**base)
+
+
+def test_verdict_checks_each_name_the_fix():
+    assert assess(fake_result()).ok and str(assess(fake_result())) == "ok"
+    cases = [
+        (dict(rms=float("nan")), "non-finite"),
+        (dict(rms=7.8), "residuals far above"),
+        (dict(camera_matrix=np.array([[20000.0, 0, 640], [0, 20000, 360], [0, 0, 1]])), "field of view"),
+        (dict(camera_matrix=np.array([[-2.85, 0, 640], [0, 800, 360], [0, 0, 1]])), "non-physical focal"),
+        (dict(std_theta=np.r_[200.0, 0.8, np.zeros(7)]), "ill-conditioned"),
+        (dict(bounds=(np.r_[810.0, np.full(8, -1e3)], np.full(9, 1e3))), "widen --bounds"),
+        (dict(image_size=(720, 1280)), "swapped"),
+        (dict(detection=[SimpleNamespace(name="a.png", detail="larger board: 9x6 found")]), "--pattern 9x6?"),
+    ]
+    for change, words in cases:
+        if "bounds" in change:
+            change["theta"] = np.r_[810.0, 800, 640, 360, -0.1, 0.01, 0, 0, 0]
+        verdict = assess(fake_result(**change))
+        assert not verdict.ok and words in str(verdict), (change, str(verdict))
+        assert verdict.as_dict() == {"ok": False, "reasons": verdict.reasons}
+
+
+def test_verdict_tolerates_missing_attributes():
+    assert assess(SimpleNamespace()).ok
+    assert isinstance(assess(SimpleNamespace(theta=None, rms=None, bounds=None)), Verdict)
+
+
+# --- the board larger than --pattern ---------------------------------------------------------------
+
+@pytest.mark.parametrize("pattern", ["8x6", "5x4"])
+def test_pattern_smaller_than_the_board_names_it(left_dir, tmp_path, capsys, pattern):
+    code, _, err = run(["calibrate", left_dir, "--pattern", pattern, "--square", "1", "-q",
+                        "--output", tmp_path / "c.yaml"], capsys)
+    one_line_exit_2(code, err)
+    assert "--pattern 9x6?" in err
+    assert not (tmp_path / "c.yaml").exists()
+
+
+def test_right_pattern_is_not_flagged(left_dir):
+    detect(left_dir, (9, 6), 1.0, quiet=True)  # raises if the check misfires
+    detect(left_dir, (6, 9), 1.0, quiet=True)
+
+
+# --- outputs never destroy inputs ----------------------------------------------------------------
+
+def test_output_onto_an_input_image_is_refused(few_left, capsys):
+    target = few_left / "left01.jpg"
+    before = target.read_bytes()
+    code, _, err = run(["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang",
+                        "--output", target], capsys)
+    one_line_exit_2(code, err)
+    assert "input" in err and target.read_bytes() == before
+
+
+def test_same_output_twice_is_refused(few_left, tmp_path, capsys):
+    code, _, err = run(["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang",
+                        "--output", tmp_path / "c.yaml", "--report", tmp_path / "c.yaml"], capsys)
+    one_line_exit_2(code, err)
+    assert "--report" in err and not (tmp_path / "c.yaml").exists()
+
+
+def test_output_onto_a_fifo_or_device_is_refused(few_left, tmp_path, capsys):
+    fifo = tmp_path / "pipe.yaml"
+    os.mkfifo(fifo)
+    for target in (fifo, "/dev/null"):
+        code, _, err = run(["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang",
+                            "--output", target], capsys)
+        one_line_exit_2(code, err)
+        assert "not a regular file" in err
+    assert os.path.exists("/dev/null") and not os.path.isfile("/dev/null")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_read_only_folder_fails_before_computing(few_left, tmp_path, capsys):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        code, _, err = run(["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q",
+                            "--output", folder / "c.yaml", "--no-cache"], capsys)
+    finally:
+        folder.chmod(0o700)
+    one_line_exit_2(code, err)
+    assert "cannot write" in err
+
+
+def test_atomic_write_refuses_a_device_and_maps_a_full_disk(tmp_path, monkeypatch):
+    with pytest.raises(InputError, match="not a regular file"):
+        calibfile.atomic_write("/dev/null", "x")
+
+    def full(*args):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(InputError, match="No space left"):
+        calibfile.atomic_write(tmp_path / "a.yaml", "x")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_undistort_never_overwrites_inputs_and_names_collisions_apart(left_dir, tmp_path, capsys):
+    zhang = tmp_path / "c.yaml"
+    code, _, err = run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang",
+                        "--output", zhang], capsys)
+    assert code == 0, err
+    imgs = tmp_path / "imgs"
+    (imgs / "a").mkdir(parents=True)
+    (imgs / "b").mkdir()
+    shutil.copy(left_dir / "left01.jpg", imgs / "a" / "left01.jpg")
+    shutil.copy(left_dir / "left02.jpg", imgs / "b" / "left01.jpg")
+    before = (imgs / "a" / "left01.jpg").read_bytes()
+    code, _, err = run(["undistort", zhang, imgs / "a", "--out", imgs / "a", "-q"], capsys)
+    one_line_exit_2(code, err)
+    code, _, err = run(["undistort", zhang, imgs / "a" / "left01.jpg", "--out", imgs / "a", "-q"], capsys)
+    one_line_exit_2(code, err)
+    assert (imgs / "a" / "left01.jpg").read_bytes() == before
+    out = tmp_path / "out"
+    code, out_text, err = run(["undistort", zhang, imgs / "a" / "left01.jpg", imgs / "b" / "left01.jpg",
+                               "--out", out, "-q"], capsys)
+    assert code == 0, err
+    assert "wrote 2" in out_text and len(list(out.iterdir())) == 2
+
+
+def test_undistort_refuses_a_nan_calibration(left_dir, tmp_path, capsys):
+    bad = tmp_path / "nan.json"
+    bad.write_text(json.dumps({"camera_matrix": [[float("nan"), 0, 320], [0, 500, 240], [0, 0, 1]],
+                               "distortion_coefficients": [0, 0, 0, 0, 0], "image_width": 640, "image_height": 480}))
+    code, _, err = run(["undistort", bad, left_dir / "left01.jpg", "--out", tmp_path / "out", "-q"], capsys)
+    one_line_exit_2(code, err)
+    assert "NaN" in err and not any((tmp_path / "out").glob("*"))
+
+
+def test_report_onto_its_calibration_is_refused(few_left, tmp_path, capsys):
+    cal = tmp_path / "c.yaml"
+    code, _, err = run(["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang",
+                        "--output", cal], capsys)
+    assert code == 0, err
+    before = cal.read_bytes()
+    code, _, err = run(["report", cal, "--out", tmp_path / "r.html"], capsys)
+    assert code == 0, err  # a real calibration reports fine ...
+    code, _, err = run(["report", cal, "--out", cal], capsys)
+    one_line_exit_2(code, err)  # ... but never onto itself
+    assert "input" in err and cal.read_bytes() == before
+
+
+# --- provenance -----------------------------------------------------------------------------------
+
+def test_big_ints_are_not_written_as_true(tmp_path):
+    text = calibfile.to_yaml({"seed": 2147483648, "iterations": 10**12, "small": 7, "huge": 10**30})
+    path = tmp_path / "p.yaml"
+    path.write_text(text)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("seed").real() == 2147483648 and fs.getNode("iterations").real() == 10**12
+    assert fs.getNode("small").isInt() and fs.getNode("small").real() == 7
+    assert fs.getNode("huge").string() == str(10**30)
+    assert "true" not in text
+
+
+# --- readers: exit 2 with one line ---------------------------------------------------------------
+
+ROS = """image_width: 640
+image_height: 480
+camera_name: camera
+camera_matrix:
+  rows: 3
+  cols: 3
+  data: [500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0]
+distortion_model: plumb_bob
+distortion_coefficients:
+  rows: 1
+  cols: 5
+  data: [0.0, 0.0, 0.0, 0.0, 0.0]
+"""
+
+BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{chr(98 + i)}: &{chr(98 + i)} [*{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, "
+    f"*{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}]\n" for i in range(8)) \
+    + "camera_matrix: {data: *i}\n"
+
+
+@pytest.mark.parametrize("name, content", [
+    ("empty.yaml", ""),
+    ("truncated.yaml", "%YAML:1.0\n---\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols"),
+    ("garbage.yaml", "\x00\x01\x02 not yaml {{{ ]]]"),
+    ("list.json", "[1, 2, 3]"),
+    ("typed.json", json.dumps({"camera_matrix": "abc", "distortion_coefficients": {"a": 1}})),
+    ("size.json", json.dumps({"camera_matrix": [[500, 0, 320], [0, 500, 240], [0, 0, 1]],
+                              "distortion_coefficients": [0] * 5, "image_width": "wide", "image_height": 480})),
+    ("bomb.yaml", BOMB),
+])
+def test_bad_calibration_files_exit_2(tmp_path, capsys, name, content):
+    cal = tmp_path / name
+    cal.write_text(content)
+    for args in (["undistort", cal, tmp_path, "--out", tmp_path / "out", "-q"],
+                 ["report", cal, "--out", tmp_path / "r.html"]):
+        code, _, err = run(args, capsys)
+        one_line_exit_2(code, err)
+        assert name in err
+    assert not (tmp_path / "r.html").exists()
+
+
+def test_report_on_a_ros_file_exit_2(tmp_path, capsys):
+    cal = tmp_path / "ost.yaml"
+    cal.write_text(ROS)
+    code, _, err = run(["report", cal, "--out", tmp_path / "r.html"], capsys)
+    one_line_exit_2(code, err)
+    assert "ROS" in err
+    assert calibfile.load(cal)["camera_matrix"][0, 0] == 500.0  # still readable where it is usable
+
+
+def test_bad_options_exit_2(few_left, tmp_path, capsys):
+    huge = tmp_path / "huge.json"
+    huge.write_text(json.dumps({"lb": [-1e300] * 9, "ub": [1e300] * 9}))
+    negative = tmp_path / "neg.json"
+    negative.write_text(json.dumps({"lb": [-1e6] * 9, "ub": [1e6] * 9}))
+    for extra in (["--square", "1e300"], ["--pattern", "2x2"], ["--pattern", "100000x100000"],
+                  ["--bounds", huge], ["--bounds", negative]):
+        args = ["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q", "--output", tmp_path / "c.yaml"]
+        code, _, err = run(args + [str(e) for e in extra], capsys)
+        one_line_exit_2(code, err)
+        assert str(extra[0]) in err
+    assert not (tmp_path / "c.yaml").exists()
+
+
+def test_fifo_as_images_exit_2(tmp_path, capsys):
+    fifo = tmp_path / "imgs"
+    os.mkfifo(fifo)
+    code, _, err = run(["calibrate", fifo, "--pattern", "9x6", "--square", "1", "--output", tmp_path / "c.yaml"],
+                       capsys)
+    one_line_exit_2(code, err)
+    assert "not a regular file or folder" in err
+
+
+def test_optimiser_constructor_errors_are_input_errors():
+    from uwcalib.optim.orsma import ORSMA
+    from uwcalib.optim.pso import PSO
+    from uwcalib.optim.sma import SMA
+
+    for make in (lambda: ORSMA(jumping_rate=2), lambda: PSO(initial_velocity="x"), lambda: SMA(update="x")):
+        with pytest.raises(InputError):
+            make()
+
+
+def test_broken_ground_truth_exit_2(few_left, tmp_path, capsys):
+    (few_left / "ground_truth.json").write_text(json.dumps({"nothing": 1}))
+    code, _, err = run(["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang",
+                        "--output", tmp_path / "c.yaml"], capsys)
+    assert code in (0, 2), err  # ignored, or refused with one line naming it
+    if code == 2:
+        one_line_exit_2(code, err)
+        assert "ground_truth.json" in err
+
+
+# --- bounded resources ---------------------------------------------------------------------------
+
+def png_header_only(width, height) -> bytes:
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    chunk = struct.pack(">I", len(ihdr)) + b"IHDR" + ihdr + struct.pack(">I", zlib.crc32(b"IHDR" + ihdr))
+    return b"\x89PNG\r\n\x1a\n" + chunk
+
+
+def test_huge_declared_image_is_skipped_not_fatal(few_left, tmp_path, capsys):
+    (few_left / "zz_huge.png").write_bytes(png_header_only(60000, 60000))
+    image, _, why = read_image(few_left / "zz_huge.png")
+    assert image is None and "60000x60000" in why
+    code, out, err = run(["calibrate", few_left, "--pattern", "9x6", "--square", "1", "--optimizer", "zhang",
+                          "--output", tmp_path / "c.yaml"], capsys)
+    assert code == 0, err
+    assert "zz_huge.png" in err and "limit" in err and "6/7 images used" in out
+
+
+def test_pixel_limit_is_applied_before_decoding(left_dir, monkeypatch):
+    monkeypatch.setenv("UWCALIB_MAX_IMAGE_PIXELS", "1000")
+    image, _, why = read_image(left_dir / "left01.jpg")
+    assert image is None and "640x480" in why
+
+
+def test_majority_size_wins_and_duplicate_names_are_unique(left_dir, tmp_path):
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a_small.png"), cv2.resize(cv2.imread(str(left_dir / "left01.jpg")), (320, 240)))
+    for p in sorted(left_dir.glob("*.jpg"))[:4]:
+        shutil.copy(p, folder / p.name)
+    obs = detect(folder, (9, 6), 1.0, quiet=True)
+    assert obs.image_size == (640, 480) and obs.n_views == 4
+    assert [r.status for r in obs.report if r.name == "a_small.png"] == ["wrong size"]
+    (tmp_path / "x").mkdir()
+    (tmp_path / "y").mkdir()
+    shutil.copy(left_dir / "left01.jpg", tmp_path / "x" / "left01.jpg")
+    shutil.copy(left_dir / "left03.jpg", tmp_path / "y" / "left01.jpg")
+    shutil.copy(left_dir / "left04.jpg", tmp_path / "y" / "left04.jpg")
+    obs = detect([tmp_path / "x" / "left01.jpg", tmp_path / "y" / "left01.jpg", tmp_path / "y" / "left04.jpg"],
+                 (9, 6), 1.0, quiet=True)
+    assert len(set(obs.names)) == 3 and "x/left01.jpg" in obs.names and "left04.jpg" in obs.names
+
+
+def test_mathtext_in_a_name_does_not_break_the_report(tmp_path):
+    from uwcalib.report.figures import _pyplot
+
+    plt = _pyplot()
+    fig, ax = plt.subplots()
+    ax.set_xticks([0], ["$\\frac{unbalanced$"])
+    fig.savefig(tmp_path / "f.png")  # would raise ValueError with mathtext on
+    plt.close(fig)
