@@ -35,7 +35,8 @@ def test_same_seed_same_calibration_and_seed_matters(left_obs):
 
 def test_include_start_means_never_worse_than_zhang_under_the_fitness(left_obs):
     for name in ("soa", "pso", "sma"):
-        res = uwcalib.calibrate(left_obs, optimizer=name, iterations=30, metric="mean", coordinates="raw", seed=0)
+        res = uwcalib.calibrate(left_obs, optimizer=name, iterations=30, metric="mean", coordinates="raw", seed=0,
+                                refine=False)
         assert res.metrics["mean"] <= res.zhang_metrics["mean"]
         assert res.history[0] <= res.zhang_metrics["mean"]
 

@@ -24,8 +24,8 @@ def test_calibrate_zhang_end_to_end(left_dir, left_obs, tmp_path, capsys):
     assert "left01.jpg: found" in err  # the per-image report
     assert "rms=" in out and "tutorial=" in out
     rms, K, dist, _, _ = cv2.calibrateCamera(
-        [p.astype(np.float32) for p in left_obs.object_points],
-        [p.astype(np.float32) for p in left_obs.image_points], (640, 480), None, None)
+        [p.astype(np.float64) for p in left_obs.object_points],  # float64: sub-pixel corners as detected
+        [p.astype(np.float64).reshape(-1, 1, 2) for p in left_obs.image_points], (640, 480), None, None)
     fs = cv2.FileStorage(str(out_path), cv2.FILE_STORAGE_READ)
     np.testing.assert_allclose(fs.getNode("camera_matrix").mat(), K, rtol=1e-6)
     np.testing.assert_allclose(fs.getNode("distortion_coefficients").mat().ravel(), dist.ravel()[:5], rtol=1e-6)

@@ -33,7 +33,7 @@ def test_validation_rejects_a_grid_shifted_onto_the_border(underwater_dir):
     """SB's grid on this image sits partly on the board's border (T/L junctions): rejected,
     whereas the classic detection of the same image passes."""
     gray = cv2.imread(str(sorted(underwater_dir.iterdir())[0]), cv2.IMREAD_GRAYSCALE)
-    classic = detection._refine(gray, detection._find_classic(gray, (8, 6)))
+    classic = detection._refine(gray, detection._find_classic(gray, (8, 6)), (8, 6))
     assert detection.validate_grid(gray, classic, (8, 6)) == ""
     shifted = classic.reshape(6, 8, 2).copy()
     spacing = shifted[:, 1:] - shifted[:, :-1]

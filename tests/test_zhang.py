@@ -9,8 +9,8 @@ from uwcalib.zhang import zhang_calibrate
 def test_zhang_equals_cv2_calibrate_camera(left_obs):
     zhang = zhang_calibrate(left_obs)
     rms, K, dist, _, _ = cv2.calibrateCamera(
-        [p.astype(np.float32) for p in left_obs.object_points],
-        [p.astype(np.float32) for p in left_obs.image_points],
+        [p.astype(np.float64) for p in left_obs.object_points],  # float64: sub-pixel corners as detected
+        [p.astype(np.float64).reshape(-1, 1, 2) for p in left_obs.image_points],
         left_obs.image_size, None, None,
     )
     assert zhang.rms == pytest.approx(rms, rel=1e-12)

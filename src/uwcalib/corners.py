@@ -51,10 +51,12 @@ import numpy as np
 FIT_RADIUS = 0.5
 #: cornerSubPix half-windows tried for the start, × the corner's grid spacing
 START_WINDOWS = (0.3, 0.4, 0.5)
-_MIN_RADIUS, _MAX_RADIUS = 3.0, 40.0
+#: fit-disc radius limits, px. The upper one is MAX_DENSE_RADIUS: a sparser (strided) disc aliases
+#: sharp edges (measured on clean renders: worst corner 0.43 px with 40, 0.1 px with 20)
+_MIN_RADIUS, _MAX_RADIUS = 3.0, 20.0
 _NPARAM = 9
 #: fit discs up to this radius (px) use every pixel; larger ones every k-th pixel and row
-MAX_DENSE_RADIUS = 12.0
+MAX_DENSE_RADIUS = 20.0
 
 
 def grid_spacing(corners: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
@@ -158,7 +160,7 @@ def model_row(p, x, y, J):  # pragma: no cover - compiled
 def _stride(R):  # pragma: no cover - compiled
     """Pixel step within the fit disc: every pixel up to R = MAX_DENSE_RADIUS px, then sparser, so
     that a fit costs at most about π·MAX_DENSE_RADIUS² pixels."""
-    return max(1, int(R / MAX_DENSE_RADIUS))
+    return max(1, int(math.ceil(R / MAX_DENSE_RADIUS)))
 
 
 @numba.njit(cache=True)
@@ -236,6 +238,8 @@ def fit_all(img, starts, a1, a2, radii, s0, iters, out):  # pragma: no cover - c
         cost, n = accumulate(img, p, cx, cy, R, H, W, A, g, Jrow, True)
         lam = 1e-3
         q = np.empty(_NPARAM)
+        A2 = np.zeros((_NPARAM, _NPARAM))
+        g2 = np.zeros(_NPARAM)
         for _ in range(iters):
             M = A.copy()
             for a in range(_NPARAM):
@@ -243,20 +247,20 @@ def fit_all(img, starts, a1, a2, radii, s0, iters, out):  # pragma: no cover - c
             step = np.linalg.solve(M, g)
             q[:] = p + step
             q[4] = min(max(q[4], 0.3), 0.5 * R)
-            cq, _n = accumulate(img, q, cx, cy, R, H, W, A, g, Jrow, False)
+            cq, _n = accumulate(img, q, cx, cy, R, H, W, A2, g2, Jrow, True)
             if cq < cost:
-                small = abs(step[0]) < 1e-4 and abs(step[1]) < 1e-4
+                converged = cost - cq < 1e-6 * cost or (abs(step[0]) < 1e-3 and abs(step[1]) < 1e-3)
                 p[:] = q
+                A[:, :] = A2
+                g[:] = g2
                 cost = cq
                 lam *= 0.3
-                accumulate(img, p, cx, cy, R, H, W, A, g, Jrow, True)
-                if small:
+                if converged:
                     break
             else:
                 lam *= 10.0
-                if lam > 1e8:
+                if lam > 1e6:
                     break
-        accumulate(img, p, cx, cy, R, H, W, A, g, Jrow, True)
         out[i, :_NPARAM] = p
         out[i, _NPARAM] = cost
         out[i, _NPARAM + 1] = n
@@ -264,7 +268,6 @@ def fit_all(img, starts, a1, a2, radii, s0, iters, out):  # pragma: no cover - c
         cov = np.linalg.pinv(A) * (cost / dof)
         out[i, _NPARAM + 2] = math.sqrt(max(0.5 * (cov[0, 0] + cov[1, 1]), 0.0))
         out[i, _NPARAM + 3] = lag1(img, p, cx, cy, R, H, W, Jrow)
-
 
 
 def _fit_kernel():
@@ -291,7 +294,7 @@ def fit_xjunctions(gray: np.ndarray, starts: np.ndarray, pattern: tuple[int, int
     _fit_kernel()(np.ascontiguousarray(gray, dtype=np.float64), starts, a1, a2,
                   np.ascontiguousarray(radii, dtype=np.float64), 1.5, int(iters), out)
     rho = out[:, _NPARAM + 3]
-    stride = np.maximum(1, (np.asarray(radii, dtype=np.float64) / MAX_DENSE_RADIUS).astype(int))
+    stride = np.maximum(1, np.ceil(np.asarray(radii, dtype=np.float64) / MAX_DENSE_RADIUS).astype(int))
     rho = np.sign(rho) * np.abs(rho) ** stride  # the correlation at the pixel step the fit used
     return {"xy": out[:, :2].copy(), "blur": out[:, 4].copy(), "contrast": out[:, 6].copy(),
             "sigma": out[:, _NPARAM + 2] * _correlation_factor(rho), "cost": out[:, _NPARAM].copy(),

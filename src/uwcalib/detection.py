@@ -39,7 +39,7 @@ IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".
 DETECTORS = ("auto", "classic", "sb")
 #: a corner whose patch correlates with its 180° rotation below this is not an X-junction
 XCORNER_MIN_SCORE = 0.5
-_CACHE_VERSION = "3"
+_CACHE_VERSION = "5"  # 4: X-junction model refinement (uwcalib.corners), per-corner sigma
 
 
 #: inner corners per side: OpenCV's detectors need more than 2; more than 200 is no real board
@@ -260,15 +260,16 @@ def validate_grid(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, int
     return ""
 
 
-def _refine(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    import cv2
+def _refine_with_sigma(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, int]):
+    """Sub-pixel corners (N, 2) and their 1-σ uncertainty (N,) px per axis: :mod:`uwcalib.corners`."""
+    from .corners import refine_corners
 
-    pts = corners.reshape(-1, 1, 2).astype(np.float32)
-    gaps = np.linalg.norm(pts[:, 0, None] - pts[None, :, 0], axis=-1)
-    np.fill_diagonal(gaps, np.inf)
-    half = int(np.clip(round(0.4 * float(np.median(gaps.min(axis=1)))), 3, 11))
-    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
-    return cv2.cornerSubPix(gray, pts, (half, half), (-1, -1), criteria).reshape(-1, 2)
+    return refine_corners(gray, corners, pattern)
+
+
+def _refine(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
+    """Sub-pixel corners (N, 2) of a (cols, rows) board."""
+    return _refine_with_sigma(gray, corners, pattern)[0]
 
 
 def _find_classic(gray, pattern):
@@ -287,11 +288,13 @@ def _find_sb(gray, pattern):
     return corners.reshape(-1, 2) if ok else None
 
 
-def detect_corners(gray: np.ndarray, pattern: tuple[int, int], detector: str = "auto"):
+def detect_corners(gray: np.ndarray, pattern: tuple[int, int], detector: str = "auto", *, with_sigma: bool = False):
     """Find the inner corners in one grayscale image.
 
     Returns ``(corners (N, 2) float64 or None, method, detail)``; ``method`` names the step that
-    succeeded, ``detail`` why candidates were rejected.
+    succeeded, ``detail`` why candidates were rejected. Whatever the detector, the corners are
+    refined by :func:`uwcalib.corners.refine_corners`; ``with_sigma`` appends their 1-σ
+    uncertainty (N,) px per axis (or None) to the tuple.
     """
     if detector not in DETECTORS:
         raise InputError(f"detector {detector!r}: choose one of {', '.join(DETECTORS)}")
@@ -313,15 +316,15 @@ def detect_corners(gray: np.ndarray, pattern: tuple[int, int], detector: str = "
         corners = finder(enhanced if use_clahe else gray, pattern)
         if corners is None:
             continue
-        if finder is _find_classic:
-            corners = _refine(gray, corners)
         if detector == "auto" and finder is _find_sb:
             why = validate_grid(gray, corners, pattern)
             if why:
                 rejected.append(f"{method} rejected: {why}")
                 continue
-        return corners.astype(np.float64), method, "; ".join(rejected)
-    return None, "", "; ".join(rejected)
+        corners, sigma = _refine_with_sigma(gray, corners, pattern)
+        found = (corners.astype(np.float64), method, "; ".join(rejected))
+        return found + (sigma,) if with_sigma else found
+    return (None, "", "; ".join(rejected)) + ((None,) if with_sigma else ())
 
 
 def board_sharpness(gray: np.ndarray, pattern: tuple[int, int], corners: np.ndarray) -> float:
@@ -388,6 +391,7 @@ def detect(
 
     records: list[ImageRecord] = []
     object_points, image_points, names = [], [], []
+    corner_sigma: list[np.ndarray] = []
     labels = view_names(files)
     image_size = _majority_size(files)  # of the headers: the first file's size must not win
     checked: list[tuple[int, str, np.ndarray, np.ndarray]] = []  # (record index, label, gray, corners)
@@ -406,13 +410,14 @@ def detect(
             _warn(f"{path}: {size[0]}x{size[1]} differs from {image_size[0]}x{image_size[1]}"
                   " (the most common size), skipped", quiet)
             continue
-        corners, method, detail, sharpness = _cached_detection(cache, data, gray, pattern, detector)
+        corners, method, detail, sharpness, sigma = _cached_detection(cache, data, gray, pattern, detector)
         if corners is None:
             records.append(ImageRecord(label, "not found", detail=detail))
             continue
         records.append(ImageRecord(label, "found", method=method, detail=detail, sharpness=sharpness))
         object_points.append(template.copy())
         image_points.append(corners)
+        corner_sigma.append(sigma)
         names.append(label)
         if board_check != "off" and len(checked) < BOARD_CHECK_VIEWS:
             checked.append((len(records) - 1, label, gray, corners))
@@ -454,7 +459,7 @@ def detect(
             f"{where}: no {pattern[0]}x{pattern[1]} chessboard found in any of {len(files)} image(s)"
             " (check --pattern: inner corners, cols x rows)"
         )
-    return Observations(object_points, image_points, image_size, names, records)
+    return Observations(object_points, image_points, image_size, names, records, corner_sigma=corner_sigma)
 
 
 #: how many found views :func:`detect` checks for a board larger than the pattern
@@ -608,13 +613,13 @@ def _majority_size(files: Sequence[Path]) -> tuple[int, int] | None:
 
 
 def _detect_and_measure(gray, pattern, detector):
-    corners, method, detail = detect_corners(gray, pattern, detector)
+    corners, method, detail, sigma = detect_corners(gray, pattern, detector, with_sigma=True)
     sharpness = board_sharpness(gray, pattern, corners) if corners is not None else float("nan")
-    return corners, method, detail, sharpness
+    return corners, method, detail, sharpness, sigma
 
 
 def _cached_detection(cache: Path | None, data: bytes, gray, pattern, detector):
-    """(corners or None, method, detail, sharpness), from the cache when it has this image."""
+    """(corners or None, method, detail, sharpness, corner sigma or None), from the cache when it has this image."""
     if cache is None:
         return _detect_and_measure(gray, pattern, detector)
     entry = cache / f"{_cache_key(data, pattern, detector)}.npz"
@@ -622,10 +627,11 @@ def _cached_detection(cache: Path | None, data: bytes, gray, pattern, detector):
         try:
             with np.load(entry, allow_pickle=False) as z:
                 corners = z["corners"] if bool(z["found"]) else None
-                return corners, str(z["method"]), str(z["detail"]), float(z["sharpness"])
+                sigma = z["sigma"] if corners is not None else None
+                return corners, str(z["method"]), str(z["detail"]), float(z["sharpness"]), sigma
         except (OSError, KeyError, ValueError):
             pass  # a damaged cache entry is recomputed
-    corners, method, detail, sharpness = _detect_and_measure(gray, pattern, detector)
+    corners, method, detail, sharpness, sigma = _detect_and_measure(gray, pattern, detector)
     tmp = entry.with_suffix(f".tmp{os.getpid()}.npz")
     try:
         cache.mkdir(parents=True, exist_ok=True)
@@ -636,6 +642,7 @@ def _cached_detection(cache: Path | None, data: bytes, gray, pattern, detector):
             method=method,
             detail=detail,
             sharpness=sharpness,
+            sigma=sigma if sigma is not None else np.zeros(0),
         )
         os.replace(tmp, entry)
     except OSError:  # a full or read-only disk: no cache entry (and no empty temporary file left)
@@ -643,4 +650,4 @@ def _cached_detection(cache: Path | None, data: bytes, gray, pattern, detector):
             tmp.unlink(missing_ok=True)
         except OSError:
             pass
-    return corners, method, detail, sharpness
+    return corners, method, detail, sharpness, sigma

@@ -41,6 +41,11 @@ class Observations:
     image_size:    (width, height) in pixels.
     names:         one label per view (the image file name when detected from files).
     report:        one :class:`ImageRecord` per input image, including those not used.
+    corner_sigma:  optional, list of (N_v,) arrays — each detected corner's 1-σ position
+                   uncertainty in px, per axis (x and y alike), from the detector's model fit
+                   (:func:`uwcalib.corners.refine_corners`): the standard error of the fitted
+                   corner given the image noise, blur, contrast and support around it. Use
+                   ``1 / sigma²`` as a least-squares weight. Empty when unknown.
     """
 
     object_points: list[np.ndarray]
@@ -48,6 +53,7 @@ class Observations:
     image_size: tuple[int, int]
     names: list[str] = field(default_factory=list)
     report: list[ImageRecord] = field(default_factory=list)
+    corner_sigma: list[np.ndarray] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.object_points = [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 3) for p in self.object_points]
@@ -63,6 +69,16 @@ class Observations:
         if width <= 0 or height <= 0:
             raise InputError(f"image_size must be positive (width, height), got {self.image_size}")
         self.image_size = (width, height)
+        if self.corner_sigma and any(s is None for s in self.corner_sigma):
+            self.corner_sigma = []  # unknown for some view (e.g. an old cache entry): unknown for all
+        self.corner_sigma = [np.ascontiguousarray(s, dtype=np.float64).reshape(-1) for s in self.corner_sigma]
+        if self.corner_sigma:
+            if len(self.corner_sigma) != len(self.image_points):
+                raise InputError(f"corner_sigma has {len(self.corner_sigma)} views but image_points has "
+                                 f"{len(self.image_points)}")
+            for i, (sig, img) in enumerate(zip(self.corner_sigma, self.image_points)):
+                if sig.shape[0] != img.shape[0]:
+                    raise InputError(f"view {i}: {sig.shape[0]} corner sigmas but {img.shape[0]} image points")
         if not self.names:
             self.names = [f"view{i:03d}" for i in range(len(self.object_points))]
         if len(self.names) != len(self.object_points):
@@ -85,6 +101,7 @@ class Observations:
             self.image_size,
             [self.names[i] for i in views],
             list(self.report),
+            [self.corner_sigma[i] for i in views] if self.corner_sigma else [],
         )
 
     def require_views(self, minimum: int = 3) -> None:

@@ -466,7 +466,7 @@ def _refine(obs, model, params, rvecs, tvecs, free, reference, config):
             note += f": the same optimum as OpenCV's own calibration ({reference.method}, rms {reference.rms:.9g})"
         elif rms < reference.rms:
             note += f": a better basin than OpenCV's own calibration ({reference.method}, rms {reference.rms:.9g})"
-        if config.never_worse and rms > reference.rms * (1 + 1e-12):
+        if config.never_worse and rms > reference.rms:
             params, rvecs, tvecs = reference.theta.copy(), reference.rvecs, reference.tvecs
             figures = (reference.rms, reference.per_view_rms)
             if not same:

@@ -194,9 +194,21 @@ def least_squares_refine(obs, model, params, rvecs, tvecs, loss: str = "linear",
         raise InputError(f"loss {loss!r}: choose one of {', '.join(LOSSES)}")
     problem = JointProblem(obs, model, params, free)
     x0 = problem.pack(params, rvecs, tvecs)
-    solution = least_squares(problem.residuals, x0, jac=problem.jacobian, loss=loss, f_scale=float(scale_px),
-                             method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev)
+    # least squares: MINPACK's Levenberg–Marquardt on the dense Jacobian (a calibration's is a few
+    # thousand rows by ~100 columns) converges to the optimum's last digits; the sparse trust-region
+    # solver (lsmr) stops short of them (measured: a 1e-5 relative spread of the rms over seeds),
+    # and its exact variant spends a second per full SVD. Robust losses need the trust region.
+    if loss == "linear" and problem.n_unknowns <= DENSE_BELOW:
+        solution = least_squares(problem.residuals, x0, jac=lambda x: problem.jacobian(x).toarray(), method="lm",
+                                 x_scale="jac", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=max_nfev)
+    else:
+        solution = least_squares(problem.residuals, x0, jac=problem.jacobian, loss=loss, f_scale=float(scale_px),
+                                 method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev)
     return problem.unpack(solution.x)
+
+
+#: unknowns (lens parameters + 6 per view) up to which the joint refinement solves densely
+DENSE_BELOW = 1000
 
 
 def robust_refine(obs, theta, rvecs, tvecs, loss: str = "soft_l1", scale_px: float = 1.0, model=OPENCV5):

@@ -26,13 +26,44 @@ def _output_names(files: list[Path]) -> list[str]:
     return names
 
 
-def undistortion_maps(camera_matrix, dist, image_size, alpha: float = 0.0):
-    """(map_x, map_y, new_camera_matrix) for ``cv2.remap``. alpha: 0 keeps only valid pixels
-    (crops), 1 keeps every source pixel (black borders), as ``cv2.getOptimalNewCameraMatrix``."""
+#: the widest half-angle an undistorted (pinhole) image of a fisheye lens shows, degrees
+MAX_HALF_ANGLE_DEG = 80.0
+
+
+def undistortion_maps(camera_matrix, dist, image_size, alpha: float = 0.0, camera=None):
+    """(map_x, map_y, new_camera_matrix) for ``cv2.remap``: the image a distortion-free pinhole
+    camera with ``new_camera_matrix`` would see.
+
+    Pinhole models (``camera`` None or opencv5/opencv8): OpenCV's maps; alpha 0 keeps only valid
+    pixels (crops), 1 keeps every source pixel (black borders), as ``cv2.getOptimalNewCameraMatrix``.
+    Any other model (``camera``, a :class:`uwcalib.models.Camera`): every output pixel's ray is
+    projected by the model itself; alpha 0 keeps the lens's focal length at the centre (the edges
+    crop), 1 widens the view to the image's horizontal edges, up to 80° off axis.
+    """
     import cv2
 
-    new_K, _ = cv2.getOptimalNewCameraMatrix(camera_matrix, dist, image_size, float(alpha), image_size)
-    map_x, map_y = cv2.initUndistortRectifyMap(camera_matrix, dist, None, new_K, image_size, cv2.CV_32FC1)
+    if camera is None or camera.model.opencv == "pinhole":
+        if camera is not None:
+            camera_matrix, dist = camera.to_opencv()
+        new_K, _ = cv2.getOptimalNewCameraMatrix(camera_matrix, dist, image_size, float(alpha), image_size)
+        map_x, map_y = cv2.initUndistortRectifyMap(camera_matrix, dist, None, new_K, image_size, cv2.CV_32FC1)
+        return map_x, map_y, new_K
+    width, height = image_size
+    fx, fy, cx, cy = camera.params[:4]
+    scale = 1.0 / (1.0 + camera.params[4]) if camera.model.name == "ds" else 1.0  # the focal at the centre
+    f_centre = np.array([fx, fy]) * scale
+    _, edges = camera.unproject(np.array([[0.0, cy], [width - 1.0, cy]]))
+    angle = np.nanmin(np.arccos(np.clip(edges[:, 2], -1, 1))) if np.isfinite(edges).any() else np.pi / 4
+    angle = min(float(angle), np.deg2rad(MAX_HALF_ANGLE_DEG))
+    f_wide = (width / 2.0) / np.tan(angle)
+    f_new = (1.0 - alpha) * f_centre + alpha * np.array([f_wide, f_wide * fy / fx])
+    new_K = np.array([[f_new[0], 0.0, cx], [0.0, f_new[1], cy], [0.0, 0.0, 1.0]])
+    u, v = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
+    rays = np.column_stack([(u.ravel() - cx) / f_new[0], (v.ravel() - cy) / f_new[1], np.ones(u.size)])
+    source = camera.project(rays)
+    source[~np.isfinite(source)] = -1.0  # outside: black
+    map_x = source[:, 0].reshape(height, width).astype(np.float32)
+    map_y = source[:, 1].reshape(height, width).astype(np.float32)
     return map_x, map_y, new_K
 
 
@@ -48,6 +79,13 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
         raise InputError(f"--alpha {alpha}: must be between 0 and 1")
     record = load(calibration)  # refuses NaN / infinite parameters (all-black images otherwise)
     K, dist = record["camera_matrix"], record["distortion_coefficients"]
+    camera = None
+    if record.get("image_width") and record.get("image_height"):
+        from .calibfile import camera_from_record
+
+        camera = camera_from_record(record, calibration)
+    elif record["camera_model"] not in ("opencv5", "opencv8"):
+        raise InputError(f"{calibration}: a {record['camera_model']} calibration needs image_width / image_height")
     files = list_images(images if isinstance(images, (str, Path)) else [Path(p) for p in images])
     folders = [Path(images)] if isinstance(images, (str, Path)) else [Path(p) for p in images if Path(p).is_dir()]
     check_output_folder(out, inputs=[*files, Path(calibration)], input_folders=folders)
@@ -70,7 +108,7 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
                       f"{int(expected[1])}; skipped", file=sys.stderr)
             continue
         if size not in maps:
-            maps[size] = undistortion_maps(K, dist, size, alpha)
+            maps[size] = undistortion_maps(K, dist, size, alpha, camera)
         map_x, map_y, _ = maps[size]
         result = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR)
         ok, data = cv2.imencode(path.suffix if path.suffix else ".png", result)

@@ -94,8 +94,7 @@ def fisheye_calibrate(obs: Observations) -> tuple[ZhangSolution | None, str]:
         rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(object_points, image_points, obs.image_size, None, None,
                                                         flags=flags, criteria=criteria)
     except cv2.error as exc:
-        reason = str(exc).strip().splitlines()[-1] if str(exc).strip() else "cv2.error"
-        return None, reason
+        return None, opencv_reason(exc)
     params = KB4.from_opencv(K, D)
     rvecs = np.asarray(rvecs, float).reshape(-1, 3)
     tvecs = np.asarray(tvecs, float).reshape(-1, 3)
@@ -107,6 +106,14 @@ def fisheye_calibrate(obs: Observations) -> tuple[ZhangSolution | None, str]:
                          std_intrinsics=None, model="kb4", method="cv2.fisheye.calibrate"), ""
 
 
+def opencv_reason(exc) -> str:
+    """One line from a ``cv2.error``: OpenCV's own explanation without the source path."""
+    lines = [line.strip() for line in str(exc).strip().splitlines() if line.strip()]
+    detail = " ".join(line.lstrip("> ").strip() for line in lines[1:])
+    head = lines[0].split("error:", 1)[-1].strip() if lines else "cv2.error"
+    return f"cv2.fisheye.calibrate: {detail or head}"
+
+
 def opencv_calibration(obs: Observations, model) -> tuple[ZhangSolution | None, str]:
     """OpenCV's calibration of ``obs`` with ``model`` → (solution, "") or (None, why not)."""
     import cv2
@@ -116,7 +123,7 @@ def opencv_calibration(obs: Observations, model) -> tuple[ZhangSolution | None, 
         try:
             return zhang_calibrate(obs, model=model), ""
         except cv2.error as exc:
-            return None, str(exc).strip().splitlines()[-1]
+            return None, opencv_reason(exc).replace("cv2.fisheye.calibrate", "cv2.calibrateCamera")
     if model.opencv == "fisheye":
         return fisheye_calibrate(obs)
     return None, f"OpenCV has no {model.name} model"

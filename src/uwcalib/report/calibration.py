@@ -15,7 +15,7 @@ import io
 import numpy as np
 
 from ..calibfile import atomic_write
-from ..camera import PARAM_NAMES, distort_normalised
+from ..models import Camera, get_model
 from ..objective import METRICS
 from .figures import _pyplot
 
@@ -82,14 +82,27 @@ def _coverage_figure(result):
     return _png(fig)
 
 
+def _camera_of(result) -> Camera:
+    camera = getattr(result, "camera", None)
+    return camera if camera is not None else Camera(get_model(getattr(result, "model", "opencv5")), result.theta,
+                                                    result.image_size)
+
+
 def _distortion_figure(result):
+    """Where each pixel of an ideal pinhole camera with the same fx, fy, centre lands (for the
+    double sphere, with its central focal length fx / (1 + ξ)); points the lens cannot see are
+    left out."""
+    camera = _camera_of(result)
     width, height = result.image_size
-    fx, fy, u0, v0 = result.theta[:4]
+    fx, fy, u0, v0 = camera.params[:4]
+    if camera.model.name == "ds":
+        fx, fy = fx / (1.0 + camera.params[4]), fy / (1.0 + camera.params[4])
     u, v = np.meshgrid(np.linspace(0, width, 24), np.linspace(0, height, 14))
-    xy = np.column_stack([(u.ravel() - u0) / fx, (v.ravel() - v0) / fy])
-    distorted = distort_normalised(result.theta, xy)
+    rays = np.column_stack([(u.ravel() - u0) / fx, (v.ravel() - v0) / fy, np.ones(u.size)])
+    distorted = camera.project(rays)
     grid = np.column_stack([u.ravel(), v.ravel()])
-    shift = distorted - grid
+    keep = np.isfinite(distorted).all(axis=1)
+    grid, shift = grid[keep], (distorted - grid)[keep]
     return _vector_field(result.image_size, grid, shift,
                          f"Distortion: where an ideal pixel lands (max {np.abs(shift).max():.1f} px)",
                          colour_by=np.linalg.norm(shift, axis=1), cmap="magma")
@@ -101,7 +114,8 @@ def _convergence_figure(result):
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 3.6))
     ax.plot(np.arange(1, result.history.size + 1), result.history, color="#d62728")
-    ax.axhline(result.zhang_metrics[result.metric], color="black", ls="--", lw=1, label="Zhang")
+    if result.zhang_metrics is not None and np.isfinite(result.zhang_metrics.get(result.metric, np.nan)):
+        ax.axhline(result.zhang_metrics[result.metric], color="black", ls="--", lw=1, label="OpenCV's calibration")
     ax.set_xlabel("iteration")
     ax.set_ylabel(f"best fitness, `{result.metric}` (px)")
     ax.set_title(f"Convergence of {result.optimizer}", fontsize=10)
@@ -138,19 +152,22 @@ def report_from_file(path, out) -> None:
         obs = Observations([np.asarray(p, float) for p in record["object_points"]],
                            [np.asarray(p, float) for p in record["image_points"]], size, names, report)
         theta = np.asarray(record["theta"], float).ravel()
+        model = get_model(record.get("camera_model") or "opencv5")
         rvecs = np.asarray(record["rvecs"], float).reshape(-1, 3)
         tvecs = np.asarray(record["tvecs"], float).reshape(-1, 3)
         metric = record.get("metric", "mean")
-        errors = ReprojectionObjective(obs, rvecs, tvecs, metric)
+        errors = ReprojectionObjective(obs, rvecs, tvecs, metric, model)
         residuals = errors.residuals(theta)
         flagged, sigma = flag_outliers(residuals)
+        camera = Camera(model, theta, size)
         history = np.asarray(record.get("history") if record.get("history") is not None else [], float).ravel()
         folds = record.get("validation_folds")
         result = SimpleNamespace(
-            theta=theta, rvecs=rvecs, tvecs=tvecs, image_size=size, metric=metric, metrics=errors.metrics(theta),
+            theta=theta, camera=camera, model=model.name, param_names=model.param_names,
+            rvecs=rvecs, tvecs=tvecs, image_size=size, metric=metric, metrics=errors.metrics(theta),
             rms=float(record["rms"]), optimizer=record.get("optimizer", "?"), refine_note=record.get("refine_note", ""),
             views=view_diagnostics(obs, residuals), coverage=coverage(obs),
-            std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs)["theta"],
+            std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs, model)["theta"],
             outliers=list(np.flatnonzero(flagged)), robust_sigma=sigma, history=history,
             zhang_metrics={m: float(record.get(f"zhang_error_{m}", float("nan"))) for m in METRICS},
             validation=None if not folds or folds < 0 else {"folds": int(folds),
@@ -172,9 +189,11 @@ def calibration_report_html(result, obs) -> str:
     """The HTML page for ``result`` (calibrated from ``obs``), as text."""
     from ..objective import ReprojectionObjective
 
-    residuals = ReprojectionObjective(obs, result.rvecs, result.tvecs).residuals(result.theta)
-    std = result.std_theta if result.std_theta is not None else np.full(9, np.nan)
-    rows = "".join(f"<tr><td>{n}</td><td>{v:.8g}</td><td>{s:.3g}</td></tr>" for n, v, s in zip(PARAM_NAMES, result.theta, std))
+    camera = _camera_of(result)
+    residuals = ReprojectionObjective(obs, result.rvecs, result.tvecs, model=camera.model).residuals(result.theta)
+    std = result.std_theta if result.std_theta is not None else np.full(camera.model.n_params, np.nan)
+    rows = "".join(f"<tr><td>{n}</td><td>{v:.8g}</td><td>{s:.3g}</td></tr>"
+                   for n, v, s in zip(camera.param_names, result.theta, std))
     errors = "".join(f"<tr><td><code>{m}</code></td><td>{result.metrics[m]:.6g}</td></tr>" for m in METRICS)
     flags = "".join(f"<li><b>{html.escape(v['name'])}</b>: {html.escape('; '.join(v['flags']))}</li>"
                     for v in result.views if v["flags"]) or "<li>none</li>"
@@ -190,7 +209,8 @@ def calibration_report_html(result, obs) -> str:
 td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}figure{{margin:1em 0}}img{{max-width:100%}}</style>
 </head><body>
 <h1>Calibration report</h1>
-<p>Optimizer <b>{html.escape(result.optimizer)}</b>, fitness <code>{html.escape(result.metric)}</code>,
+<p>Model <b>{html.escape(camera.model.name)}</b> ({html.escape(camera.model.description)}),
+optimizer <b>{html.escape(result.optimizer)}</b>, fitness <code>{html.escape(result.metric)}</code>,
 {obs.n_views} views, {obs.n_points} corners, image {result.image_size[0]}×{result.image_size[1]} px.
 {html.escape(result.refine_note)}</p>
 <h2>Parameters</h2>

@@ -1,0 +1,146 @@
+"""The lens models: accuracy on the real sets against OpenCV's own models, and kernel speed inside
+an optimiser loop, on an idle machine and with another process keeping one core busy.
+
+    .venv/bin/python benchmarks/bench_models.py [--speed-only | --table-only]
+
+(a) Per data set and model: uwcalib's rms (default calibration: search + joint LM) beside
+    OpenCV's own fit of the same model to the same corners (cv2.calibrateCamera, with
+    CALIB_RATIONAL_MODEL for opencv8; cv2.fisheye.calibrate for kb4), and the 4-fold held-out rms
+    (views dealt round-robin, each fold's pose by PnP, the whole pipeline re-run per fold).
+(b) The fixed-pose objective of every model inside an ORSMA run (P = 30, 200 iterations, the
+    fisheye1 corners): M point-projections/s of the objective calls, for the serial kernel (the
+    one calibrate uses at this size) and the parallel one — idle, then with a busy-loop process
+    pinned to nothing (the OS puts it on one of the two cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import time
+
+import numpy as np
+
+from _common import DATA
+
+SETS = [
+    ("opencv left", "opencv-samples-chessboard-9x6/left", (9, 6), 1.0, "classic"),
+    ("underwater dome", "sixer51-underwater-dome-8x6/underwater", (8, 6), 30.0, "classic"),
+    ("fisheye1", "urban-ocamcalib-fisheye-6x8/fisheye1", (6, 8), 32.5, "auto"),
+    ("fisheye2", "urban-ocamcalib-fisheye-6x8/fisheye2", (6, 8), 117.0, "auto"),
+]
+MODELS = ("opencv5", "opencv8", "kb4", "ds")
+
+
+def accuracy_table() -> None:
+    import uwcalib
+    from uwcalib.diagnostics import cross_validate
+    from uwcalib.zhang import fisheye_calibrate, zhang_calibrate
+
+    print("(a) rms px (OpenCV's own fit of the model to the same corners in brackets); "
+          "4-fold held-out rms px; seconds of the uwcalib calibration")
+    print(f"{'data set':<16s} " + "  ".join(f"{m:>34s}" for m in MODELS))
+    for label, folder, pattern, square, detector in SETS:
+        path = DATA / folder
+        if not path.is_dir():
+            print(f"{label:<16s} (missing: {path})")
+            continue
+        obs = uwcalib.detect(path, pattern, square, detector=detector, quiet=True)
+        cells = []
+        for model in MODELS:
+            if model in ("opencv5", "opencv8"):
+                opencv = f"{zhang_calibrate(obs, model=model).rms:.4f}"
+            elif model == "kb4":
+                fe, _ = fisheye_calibrate(obs)
+                opencv = "fails" if fe is None else f"{fe.rms:.4f}"
+            else:
+                opencv = "—"
+            t0 = time.perf_counter()
+            res = uwcalib.calibrate(obs, model=model)
+            seconds = time.perf_counter() - t0
+            held = cross_validate(obs, 4, lambda fold, m=model: uwcalib.calibrate(fold, model=m))["held_out_rms"]
+            cells.append(f"{res.rms:7.4f} ({opencv:>6s}) held {held:7.4f} {seconds:5.1f}s")
+        print(f"{label:<16s} " + "  ".join(f"{c:>34s}" for c in cells), flush=True)
+
+
+def _busy(stop) -> None:  # pragma: no cover - a load generator
+    x = 0.0
+    while not stop.is_set():
+        for i in range(100000):
+            x += i * 1e-9
+
+
+def kernel_speed(loaded: bool) -> None:
+    import uwcalib
+    from uwcalib import optim
+    from uwcalib.models import get_model
+    from uwcalib.models.kernels import SCORE
+    from uwcalib.objective import ReprojectionObjective, metric_code
+    from uwcalib.pose_refit import RefitObjective
+    from uwcalib.zhang import fisheye_calibrate
+
+    obs = uwcalib.detect(DATA / "urban-ocamcalib-fisheye-6x8/fisheye1", (6, 8), 32.5, quiet=True)
+    fe, _ = fisheye_calibrate(obs)
+    stop = multiprocessing.Event()
+    worker = None
+    if loaded:
+        worker = multiprocessing.Process(target=_busy, args=(stop,), daemon=True)
+        worker.start()
+        time.sleep(0.5)
+    try:
+        print(f"(b) objective inside an ORSMA loop, P=30, 200 iterations, {obs.n_points} corners, "
+              f"{'another process busy on one core' if loaded else 'idle machine'}")
+        print(f"    {'model':<8s} {'kernel':<9s} {'M proj/s':>9s} {'µs/call':>8s}")
+        for name in MODELS:
+            model = get_model(name)
+            lb, ub, start = model.fov_box(obs.image_size)
+            fixed = ReprojectionObjective(obs, fe.rvecs, fe.tvecs, "mean", model)
+            for variant, kernel in (("serial", SCORE[1]), ("parallel", SCORE[0])):
+                seconds, calls = 0.0, 0
+
+                def f(X):
+                    nonlocal seconds, calls
+                    t0 = time.perf_counter()
+                    out = kernel(model.code, np.ascontiguousarray(X), fixed.points, fixed.observed, fixed.view_start,
+                                 metric_code("mean"))
+                    seconds += time.perf_counter() - t0
+                    calls += 1
+                    return out
+
+                f(np.tile(start, (30, 1)))  # compile
+                seconds, calls = 0.0, 0
+                optim.minimize("orsma", f, lb, ub, iterations=200, population=30, seed=0)
+                per_s = calls * 30 * fixed.n_points / seconds
+                print(f"    {name:<8s} {variant:<9s} {per_s / 1e6:9.1f} {seconds / calls * 1e6:8.1f}", flush=True)
+        refit = RefitObjective(obs, None, None, "mean", model=get_model("kb4"))
+        lb, ub, start = get_model("kb4").fov_box(obs.image_size)
+        X = lb + np.random.default_rng(0).random((30, 8)) * (ub - lb)
+        refit(X)
+        t0 = time.perf_counter()
+        for _ in range(20):
+            refit(X)
+        print(f"    kb4 refit objective (poses from ray homographies, 6 Gauss-Newton steps): "
+              f"{(time.perf_counter() - t0) / 20 * 1e3:.1f} ms per population of 30", flush=True)
+        t0 = time.perf_counter()
+        uwcalib.calibrate(obs, model="kb4", init="none")
+        print(f"    calibrate --model kb4 --init none --refine on fisheye1: {time.perf_counter() - t0:.1f} s", flush=True)
+    finally:
+        stop.set()
+        if worker is not None:
+            worker.join(timeout=5)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--speed-only", action="store_true")
+    parser.add_argument("--table-only", action="store_true")
+    args = parser.parse_args()
+    if not args.speed_only:
+        accuracy_table()
+    if not args.table_only:
+        kernel_speed(loaded=False)
+        kernel_speed(loaded=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,197 @@
+"""The lens models (uwcalib.models): OpenCV's reference projections, analytic Jacobians against
+finite differences, inverses, and calibrations with each model on real and synthetic fisheye data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import uwcalib
+from uwcalib.detection import board_points
+from uwcalib.models import DS, KB4, MODELS, OPENCV5, OPENCV8, Camera
+from uwcalib.zhang import fisheye_calibrate, zhang_calibrate
+
+from conftest import data_set
+
+PARAMS = {
+    "opencv5": np.array([800.0, 810.0, 640.0, 360.0, -0.28, 0.09, -0.01, 0.0012, -0.0008]),
+    "opencv8": np.array([800.0, 810.0, 640.0, 360.0, -0.28, 0.09, -0.01, 0.0012, -0.0008, 0.01, -0.02, 0.003]),
+    "kb4": np.array([400.0, 405.0, 640.0, 360.0, 0.02, -0.01, 0.003, -0.001]),
+    "ds": np.array([400.0, 402.0, 640.0, 360.0, 0.6, 0.6]),
+}
+FISHEYE = "urban-ocamcalib-fisheye-6x8"
+
+
+def _points(seed=0, n=400, wide=False):
+    rng = np.random.default_rng(seed)
+    points = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-0.7, 0.7, n), rng.uniform(0.8, 2, n)])
+    if wide:  # a quarter of them 93–107° off axis
+        side = np.hypot(points[: n // 4, 0], points[: n // 4, 1])
+        points[: n // 4, 2] = -rng.uniform(0.05, 0.3, n // 4) * side
+    return points
+
+
+def test_pinhole_models_match_cv2_project_points():
+    import cv2
+
+    points = _points()
+    for model in (OPENCV5, OPENCV8):
+        K, dist = model.to_opencv(PARAMS[model.name])
+        # reference: cv2.projectPoints(points, rvec=0, tvec=0, K, dist)
+        reference = cv2.projectPoints(points, np.zeros(3), np.zeros(3), K, dist)[0].reshape(-1, 2)
+        np.testing.assert_allclose(model.project(PARAMS[model.name], points), reference, atol=1e-9)
+
+
+def test_kb4_matches_cv2_fisheye_project_points():
+    import cv2
+
+    points = _points()
+    K, D = KB4.to_opencv(PARAMS["kb4"])
+    reference = cv2.fisheye.projectPoints(points.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, D)[0].reshape(-1, 2)
+    np.testing.assert_allclose(KB4.project(PARAMS["kb4"], points), reference, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_analytic_jacobians_match_finite_differences(name):
+    model, params = MODELS[name], PARAMS[name]
+    points = _points(1, 60, wide=name in ("kb4", "ds"))
+    pixels, J_point, J_params, ok = model.jacobians(params, points)
+    assert ok.all()
+    for i in range(3):
+        step = np.zeros(3)
+        step[i] = 1e-6
+        numeric = (model.project(params, points + step) - model.project(params, points - step)) / 2e-6
+        np.testing.assert_allclose(J_point[:, :, i], numeric, rtol=1e-5, atol=1e-4)
+    for i in range(model.n_params):
+        step = np.zeros(model.n_params)
+        step[i] = 1e-6 * max(1.0, abs(params[i]))
+        numeric = (model.project(params + step, points) - model.project(params - step, points)) / (2 * step[i])
+        np.testing.assert_allclose(J_params[:, :, i], numeric, rtol=1e-5, atol=1e-4)
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_unproject_inverts_project(name):
+    model, params = MODELS[name], PARAMS[name]
+    camera = Camera(model, params, (1280, 720))
+    u, v = np.meshgrid(np.linspace(100, 1180, 19), np.linspace(60, 660, 11))
+    pixels = np.column_stack([u.ravel(), v.ravel()])
+    origins, directions = camera.unproject(pixels)
+    assert np.all(origins == 0) and np.all(np.isfinite(directions))
+    np.testing.assert_allclose(np.linalg.norm(directions, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(camera.project(directions), pixels, atol=1e-9)
+
+
+def test_fisheye_models_see_beyond_90_degrees_and_pinholes_do_not():
+    behind_the_side = np.array([[1.0, 0.2, -0.3]])
+    for name in ("kb4", "ds"):
+        pixel = MODELS[name].project(PARAMS[name], behind_the_side)
+        assert np.isfinite(pixel).all()
+        _, direction = Camera(MODELS[name], PARAMS[name], (1280, 720)).unproject(pixel)
+        np.testing.assert_allclose(direction[0], behind_the_side[0] / np.linalg.norm(behind_the_side), atol=1e-9)
+    assert np.isnan(OPENCV5.project(PARAMS["opencv5"], behind_the_side)).all()
+
+
+def test_joint_problem_sparse_jacobian_matches_finite_differences(synthetic_obs):
+    from uwcalib.refine import JointProblem
+
+    obs = synthetic_obs[0].subset(range(4))
+    zhang = zhang_calibrate(obs)
+    for model, params in ((OPENCV5, zhang.theta), (KB4, np.array([*zhang.theta[:4], 0.0, 0.0, 0.0, 0.0]))):
+        problem = JointProblem(obs, model, params)
+        x = problem.pack(params, zhang.rvecs, zhang.tvecs)
+        J = problem.jacobian(x).toarray()
+        for column in range(0, J.shape[1], 3):
+            step = np.zeros_like(x)
+            step[column] = 1e-6 * max(1.0, abs(x[column]))
+            numeric = (problem.residuals(x + step) - problem.residuals(x - step)) / (2 * step[column])
+            np.testing.assert_allclose(J[:, column], numeric, rtol=1e-4, atol=1e-3)
+
+
+def test_opencv5_figures_unchanged_on_the_left_set(left_obs):
+    """opencv5 through the model-generic core: the refined rms is OpenCV's own, bit for bit."""
+    res = uwcalib.calibrate(left_obs, iterations=50)
+    assert res.model == "opencv5" and res.theta.shape == (9,) and res.dist_coeffs.shape == (5,)
+    assert res.rms == zhang_calibrate(left_obs).rms
+
+
+def _fisheye_obs(name):
+    square = 32.5 if name == "fisheye1" else 117.0
+    return uwcalib.detect(data_set(f"{FISHEYE}/{name}"), (6, 8), square, quiet=True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["fisheye1", "fisheye2"])
+def test_fisheye_sets_kb4_and_opencv8_at_least_as_good_as_opencv(name):
+    obs = _fisheye_obs(name)
+    opencv_rational = zhang_calibrate(obs, model=OPENCV8)
+    opencv_fisheye, why = fisheye_calibrate(obs)
+    kb4 = uwcalib.calibrate(obs, model="kb4", iterations=100, never_worse=False)  # our own search + LM only
+    rational = uwcalib.calibrate(obs, model="opencv8", iterations=50)
+    pinhole = uwcalib.calibrate(obs, model="opencv5", iterations=50)
+    ds = uwcalib.calibrate(obs, model="ds", iterations=100)
+    if opencv_fisheye is not None:
+        assert kb4.rms <= opencv_fisheye.rms * 1.001
+    assert rational.rms <= opencv_rational.rms * 1.001
+    assert ds.rms < pinhole.rms and kb4.rms < pinhole.rms
+    assert pinhole.model_warnings and "kb4" in pinhole.model_warnings[0]  # the wrong model says so
+    assert not kb4.model_warnings
+
+
+def _kb4_set_cv2_fisheye_cannot_start(seed=3):
+    """12 synthetic views through a 175° Kannala–Brandt lens, 0.3 px noise: cv2.fisheye.calibrate
+    fails on them ("Too few image points can be undistorted to estimate the initial pose")."""
+    from uwcalib.synth.scene import project_points, sample_poses
+
+    truth = Camera(KB4, np.array([330.0, 330.5, 645.0, 355.0, 0.02, -0.01, 0.003, -0.0005]), (1280, 720))
+    rng = np.random.default_rng(seed)
+    board = board_points((9, 6), 30.0)
+    poses = sample_poses(12, truth, (1280, 720), (9, 6), 30.0, 30.0, rng, max_tilt_deg=60)
+    image_points = [project_points(board @ R.T + t, truth) + rng.normal(0, 0.3, (len(board), 2)) for R, t in poses]
+    return uwcalib.Observations([board] * len(poses), image_points, (1280, 720)), truth
+
+
+@pytest.mark.slow
+def test_kb4_from_no_start_reaches_one_optimum_where_cv2_fisheye_fails():
+    obs, truth = _kb4_set_cv2_fisheye_cannot_start()
+    assert fisheye_calibrate(obs)[0] is None  # OpenCV's fisheye calibration cannot start here
+    results = [uwcalib.calibrate(obs, model="kb4", iterations=60, seed=seed) for seed in range(10)]
+    rms = np.array([r.rms for r in results])
+    assert rms.max() - rms.min() <= 1e-6 * rms.min()  # 10 of 10 seeds: the same optimum
+    best = results[int(np.argmin(rms))]
+    assert abs(best.theta[0] / truth.params[0] - 1) < 0.002 and np.hypot(*(best.theta[2:4] - truth.params[2:4])) < 1.0
+    assert best.reference is None and "cv2.fisheye" in best.reference_note
+
+
+def test_files_round_trip_every_model(tmp_path, synthetic_obs):
+    from uwcalib import calibfile
+
+    obs = synthetic_obs[0]
+    for name in ("opencv8", "kb4", "ds"):
+        res = uwcalib.calibrate(obs, model=name, iterations=20, refine=False)
+        for suffix in (".yaml", ".json"):
+            path = tmp_path / f"{name}{suffix}"
+            res.save(path)
+            record = calibfile.load(path)
+            assert record["camera_model"] == name
+            np.testing.assert_allclose(record["params"], res.theta, rtol=1e-12)
+        if name != "ds":
+            ros = tmp_path / f"{name}-ost.yaml"
+            calibfile.save_ros(res, ros)
+            back = calibfile.load(ros)
+            assert back["camera_model"] == name
+            np.testing.assert_allclose(back["params"], res.theta, rtol=1e-12)
+    import cv2
+
+    fs = cv2.FileStorage(str(tmp_path / "kb4.yaml"), cv2.FILE_STORAGE_READ)  # OpenCV reads the fisheye nodes
+    assert fs.getNode("camera_model").string() == "kb4" and fs.getNode("distortion_coefficients").mat().size == 4
+
+
+def test_model_auto_picks_by_held_out_error(synthetic_obs):
+    obs = synthetic_obs[0]
+    res = uwcalib.calibrate(obs, model="auto", iterations=20, auto_models=("opencv5", "kb4"))
+    rows = {r["model"]: r for r in res.model_selection}
+    assert set(rows) == {"opencv5", "kb4"} and all(np.isfinite(r["held_out_rms"]) for r in rows.values())
+    best = min(rows.values(), key=lambda r: r["held_out_rms"])["held_out_rms"]
+    chosen = rows[res.model]
+    assert chosen["held_out_rms"] <= best * 1.01  # the winner, or a tie won by fewer parameters
+    assert "held-out rms" in res.summary()
