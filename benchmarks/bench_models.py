@@ -74,7 +74,7 @@ def kernel_speed(loaded: bool) -> None:
     import uwcalib
     from uwcalib import optim
     from uwcalib.models import get_model
-    from uwcalib.models.kernels import SCORE
+    from uwcalib.models.kernels import SCORES
     from uwcalib.objective import ReprojectionObjective, metric_code
     from uwcalib.pose_refit import RefitObjective
     from uwcalib.zhang import fisheye_calibrate
@@ -95,7 +95,7 @@ def kernel_speed(loaded: bool) -> None:
             model = get_model(name)
             lb, ub, start = model.fov_box(obs.image_size)
             fixed = ReprojectionObjective(obs, fe.rvecs, fe.tvecs, "mean", model)
-            for variant, kernel in (("serial", SCORE[1]), ("parallel", SCORE[0])):
+            for variant, kernel in (("serial", SCORES[model.code][1]), ("parallel", SCORES[model.code][0])):
                 seconds, calls = 0.0, 0
 
                 def f(X):

@@ -38,7 +38,8 @@ def test_include_start_means_never_worse_than_zhang_under_the_fitness(left_obs):
         res = uwcalib.calibrate(left_obs, optimizer=name, iterations=30, metric="mean", coordinates="raw", seed=0,
                                 refine=False)
         assert res.metrics["mean"] <= res.zhang_metrics["mean"]
-        assert res.history[0] <= res.zhang_metrics["mean"]
+        # the history is the compiled kernel's figure (fast-math sums: equal to the reference to 1e-12)
+        assert res.history[0] <= res.zhang_metrics["mean"] * (1 + 1e-12)
 
 
 def test_result_fields(left_obs):

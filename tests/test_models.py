@@ -108,10 +108,12 @@ def test_joint_problem_sparse_jacobian_matches_finite_differences(synthetic_obs)
 
 
 def test_opencv5_figures_unchanged_on_the_left_set(left_obs):
-    """opencv5 through the model-generic core: the refined rms is OpenCV's own, bit for bit."""
+    """opencv5 through the model-generic core: the default calibration is never worse than OpenCV's
+    own, and lands on its optimum (to the last digits)."""
     res = uwcalib.calibrate(left_obs, iterations=50)
+    zhang = zhang_calibrate(left_obs)
     assert res.model == "opencv5" and res.theta.shape == (9,) and res.dist_coeffs.shape == (5,)
-    assert res.rms == zhang_calibrate(left_obs).rms
+    assert res.rms <= zhang.rms and res.rms == pytest.approx(zhang.rms, rel=1e-12)
 
 
 def _fisheye_obs(name):

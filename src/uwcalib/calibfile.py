@@ -32,16 +32,18 @@ def _version() -> str:
     return __version__
 
 
-def check_output_path(path) -> Path:
-    """An output file whose folder exists (else :class:`InputError`)."""
+def check_output_path(path, option: str | None = None) -> Path:
+    """An output file: absent or a regular file, not a folder, in a folder that exists (else
+    :class:`InputError`, naming ``option`` when given)."""
     path = Path(path)
+    name = f"{option} {path}" if option else f"{path}"
     if path.is_dir():
-        raise InputError(f"{path}: is a folder, expected a file name")
+        raise InputError(f"{name}: is a folder, expected a file name")
     if os.path.lexists(path) and not path.is_file():
-        raise InputError(f"{path}: exists and is not a regular file (a device, FIFO or broken link); "
+        raise InputError(f"{name}: exists and is not a regular file (a device, FIFO or broken link); "
                          "refusing to replace it")
-    if not path.parent.exists() or not path.parent.is_dir():
-        raise InputError(f"{path}: folder {path.parent} does not exist")
+    if not path.parent.is_dir():
+        raise InputError(f"{name}: folder {path.parent} does not exist")
     return path
 
 

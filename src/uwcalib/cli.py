@@ -219,6 +219,9 @@ def _ground_truth(folder, pattern, square, detector, cache_dir):
               type=click.Choice(("fixed", "refit", "both")),
               help="fixed: poses at Zhang's (the paper); refit: re-solved per candidate; both: OUT/fixed and OUT/refit.")
 @click.option("--validate", help="kfold:K or loo: a held-out error per run (K times the work).")
+@click.option("--model", "model", default="opencv5", show_default=True,
+              type=click.Choice(("opencv5", "opencv8", "kb4", "ds")),
+              help="Lens model (opencv5: the paper's; others start from OpenCV's own fit of that model, --bounds tight).")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Master seed of the grid.")
 @click.option("--jobs", type=click.IntRange(min=1), help="Local worker processes (default: the cores).")
 @click.option("--executor", default="local", show_default=True, type=click.Choice(("local", "dask")))
@@ -227,7 +230,7 @@ def _ground_truth(folder, pattern, square, detector, cache_dir):
 @click.option("--out", default="results", show_default=True, type=click.Path(path_type=Path))
 @click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
 def reproduce(images, pattern, square, runs, iterations, optimizers, population, metric, bounds, budget,
-              coordinates, start, objective_name, validate, seed, jobs, executor, scheduler, detector, out,
+              coordinates, start, objective_name, validate, model, seed, jobs, executor, scheduler, detector, out,
               quiet) -> None:
     """The paper's experiment: Zhang, then each optimiser per budget, repeated; tables, figures, claims."""
     from .reproduce import reproduce as run_experiment
@@ -240,7 +243,7 @@ def reproduce(images, pattern, square, runs, iterations, optimizers, population,
         square=check_square(square, "--square") if square is not None else None,
         out=out, optimizers=optimizers or ("pso", "soa", "sma", "orsma"), iterations=iterations or (500, 1000),
         runs=runs, population=population, metric=metric, bounds=bounds, budget=budget, coordinates=coordinates,
-        start=start, objective=objective_name, validate=validate, seed=seed, jobs=jobs, executor=executor, scheduler=scheduler,
+        start=start, objective=objective_name, validate=validate, model=model, seed=seed, jobs=jobs, executor=executor, scheduler=scheduler,
         detector=detector, quiet=quiet, progress=stderr_progress(quiet), command="uwcalib " + " ".join(sys.argv[1:]),
     )
     for name, res in (results.items() if isinstance(results, dict) else [(None, results)]):

@@ -360,7 +360,8 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
     init = config.init_for(model)
     objective = config.objective_for(init)
     # 1. start
-    reference, reference_note = opencv_calibration(obs, model) if model.opencv else (None, f"OpenCV has no {model.name}")
+    reference, reference_note = (opencv_calibration(obs, model) if model.opencv
+                                 else (None, f"none (OpenCV has no {model.name} model)"))
     if init == "zhang":
         if reference is None:
             raise InputError(f"model {model.name}: OpenCV's calibration is not available ({reference_note}); "

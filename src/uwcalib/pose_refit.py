@@ -30,7 +30,7 @@ import numpy as np
 from .geometry import rotations, rvecs_from_rotations
 from .models import OPENCV5, get_model
 from .models._common import compile_pair, pick
-from .models.kernels import point, unproject_point
+from .models.kernels import point, reduce_metric, unproject_point
 from .objective import METRICS, check_metric, metric_code
 from .observations import Observations
 
@@ -284,14 +284,7 @@ def _score_refit(code, params, board, observed, view_start, R0, t0, homographies
             if keep_poses:
                 out_R[p, v] = R
                 out_t[p, v] = t
-        if metric == 0:
-            value = total_dist
-        elif metric == 1:
-            value = total_dist / n_points
-        elif metric == 2:
-            value = math.sqrt(total_sq / n_points)
-        else:
-            value = tutorial / n_views
+        value = reduce_metric(metric, total_dist, total_sq, tutorial, n_points, n_views)
         out[p] = value if (not bad and np.isfinite(value)) else np.inf
     return out
 
@@ -358,7 +351,11 @@ class RefitObjective:
         else:
             self.start_mode = _RAY_HOMOGRAPHY
             self.board_norm = _board_normalisations(obs)
-        self.steps = int(steps if steps is not None else (GAUSS_NEWTON_STEPS + (3 if self.from_homographies else 0)))
+        # from a homography start: 3 more steps for the pinhole models (opencv5's figures), 1 more
+        # from a ray homography, already a start through the candidate's own lens (measured: the
+        # same optimum from every seed, at 4/7 of the cost)
+        extra = {_GIVEN: 0, _PIXEL_HOMOGRAPHY: 3, _RAY_HOMOGRAPHY: 1}[self.start_mode]
+        self.steps = int(steps if steps is not None else GAUSS_NEWTON_STEPS + extra)
         self.nfev = 0
 
     def _run(self, params, metric, keep_poses=False):

@@ -35,7 +35,8 @@ from .report.stats import write_stats
 from .report.tables import write_params_tables, write_table1, write_table4
 from .scoring import GroundTruth
 from .search_space import COORDINATES, preset_bounds
-from .zhang import zhang_calibrate
+from .models import Camera, get_model
+from .zhang import opencv_calibration
 
 
 def corners_fingerprint(obs: Observations) -> str:
@@ -78,6 +79,7 @@ def reproduce(
     start: str = "random",
     objective: str = "fixed",
     validate: str | None = None,
+    model: str = "opencv5",
     jobs: int | None = None,
     executor: str = "local",
     scheduler=None,
@@ -114,7 +116,7 @@ def reproduce(
     config = ExperimentConfig(
         optimizers=tuple(optimizers), iterations=tuple(int(t) for t in iterations), runs=int(runs),
         population=int(population), metric=metric, bounds=bounds, budget=budget, coordinates=tuple(coords),
-        seed=int(seed), include_start=(start == "zhang"), objective=objective,
+        seed=int(seed), include_start=(start == "zhang"), objective=objective, model=model,
     )
     if executor not in ("local", "dask"):
         raise InputError(f"--executor {executor!r}: choose local or dask")
@@ -149,9 +151,14 @@ def reproduce(
             raise InputError(f"--validate {validate}: leaves fewer than 3 training views")
         config = dataclasses.replace(config, validate_folds=folds)
 
-    zhang = zhang_calibrate(obs)
-    lb, ub = preset_bounds(bounds, zhang.theta, obs.image_size)
-    reference_objective = ReprojectionObjective(obs, zhang.rvecs, zhang.tvecs, metric)
+    lens = get_model(model)
+    zhang, why = opencv_calibration(obs, lens)
+    if zhang is None:
+        raise InputError(f"--model {lens.name}: the experiment starts from OpenCV's calibration, which failed "
+                         f"here ({why})")
+    lb, ub = preset_bounds(bounds, zhang.theta, obs.image_size) if bounds == "paper" else \
+        lens.tight_box(zhang.theta, obs.image_size)
+    reference_objective = ReprojectionObjective(obs, zhang.rvecs, zhang.tvecs, metric, lens)
     reference_theta = fixed_pose_optimum(reference_objective, zhang.theta, metric, lb, ub)
     fingerprint = corners_fingerprint(obs)
 
@@ -184,9 +191,9 @@ def reproduce(
 
     problem = CalibrationProblem(obs, zhang.theta, zhang.rvecs, zhang.tvecs, lb, ub, metric, config.population,
                                  include_start=config.include_start, objective_name=config.objective,
-                                 validate_folds=config.validate_folds)
+                                 validate_folds=config.validate_folds, model=lens.name)
     specs = run_specs(config)
-    store = ResultStore(paths.results_csv, paths.histories)
+    store = ResultStore(paths.results_csv, paths.histories, lens.param_names)
     t0 = time.perf_counter()
     rows = run_grid(config, problem, specs, store, jobs=jobs, executor=executor, scheduler=scheduler,
                     progress=progress)
@@ -199,8 +206,9 @@ def reproduce(
         dataset=label,
     )
     if truth is not None:
-        results.truth = {row["key"]: truth.score(results.theta(row)) for row in results.rows}
-        results.truth_zhang = truth.score(zhang.theta)
+        results.truth = {row["key"]: truth.score(Camera(lens, results.theta(row), obs.image_size))
+                         for row in results.rows}
+        results.truth_zhang = truth.score(Camera(lens, zhang.theta, obs.image_size))
     write_table1(results, paths)
     write_params_tables(results, paths)
     write_table4(results, paths)

@@ -48,16 +48,10 @@ def check_writable_folder(folder: Path, option: str) -> None:
 
 def check_output_file(path, option: str = "--output") -> Path:
     """An output file: absent or a regular file, not a folder, its folder existing and writable."""
-    path = Path(path)
-    if path.is_dir():
-        raise InputError(f"{option} {path}: is a folder, expected a file name")
-    if os.path.lexists(path) and not path.is_file():
-        raise InputError(f"{option} {path}: exists and is not a regular file (a device, FIFO or broken link); "
-                         "refusing to replace it")
-    parent = path.parent
-    if not parent.is_dir():
-        raise InputError(f"{option} {path}: folder {parent} does not exist")
-    check_writable_folder(parent, option)
+    from .calibfile import check_output_path
+
+    path = check_output_path(path, option)
+    check_writable_folder(path.parent, option)
     return path
 
 

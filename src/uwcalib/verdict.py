@@ -225,6 +225,10 @@ def _check_conditioning(result, reasons):
     if theta is None or std is None or std.shape != theta.shape:
         return
     names = _names(result, theta.size)
+    if _get(result, "model") == "ds":
+        # the double sphere's fx and ξ trade off (near the axis only fx / (1 + ξ) is seen): their
+        # individual spreads say nothing about how well the camera is determined
+        return
     worst = []
     for focal, k_index in (("fx", 0), ("fy", 1)):
         if focal in names:

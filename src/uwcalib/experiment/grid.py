@@ -67,8 +67,16 @@ class ExperimentConfig:
     #: cross-validation folds per run (0: none): each run is repeated without each fold and scored
     #: on it, the ``held_out_rms`` column
     validate_folds: int = 0
+    #: the lens model (``opencv5``: the paper's)
+    model: str = "opencv5"
 
     def __post_init__(self) -> None:
+        from ..models import MODELS
+
+        if self.model not in MODELS:
+            raise InputError(f"--model {self.model!r}: choose one of {', '.join(MODELS)}")
+        if self.bounds == "paper" and self.model != "opencv5":
+            raise InputError(f"--bounds paper: the paper's box is for opencv5 (--model {self.model}: --bounds tight)")
         for name in self.optimizers:
             if name not in ALGORITHMS:
                 raise InputError(f"--optimizers {name!r}: choose from {', '.join(ALGORITHMS)}")
@@ -105,6 +113,8 @@ class ExperimentConfig:
     def as_dict(self) -> dict:
         d = asdict(self)
         d["optimizers"], d["iterations"], d["coordinates"] = list(self.optimizers), list(self.iterations), list(self.coordinates)
+        if self.model == "opencv5":  # the paper's: manifests written before models existed stay valid
+            d.pop("model")
         return d
 
 

@@ -19,7 +19,6 @@ from typing import Callable, Iterable
 import numpy as np
 
 from .. import optim
-from ..camera import PARAM_NAMES
 from ..objective import METRICS, ReprojectionObjective
 from ..observations import Observations
 from ..search_space import SearchSpace
@@ -46,6 +45,13 @@ class CalibrationProblem:
     optimizer_options: dict | None = None
     objective_name: str = "fixed"
     validate_folds: int = 0
+    model: str = "opencv5"
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        from ..models import get_model
+
+        return get_model(self.model).param_names
 
     def objective(self):
         """The fitness: poses fixed at Zhang's, or re-solved per candidate (``refit``)."""
@@ -54,9 +60,9 @@ class CalibrationProblem:
             if self.objective_name == "refit":
                 from ..pose_refit import RefitObjective
 
-                cached = RefitObjective(self.obs, self.rvecs, self.tvecs, self.metric)
+                cached = RefitObjective(self.obs, self.rvecs, self.tvecs, self.metric, model=self.model)
             else:
-                cached = ReprojectionObjective(self.obs, self.rvecs, self.tvecs, self.metric)
+                cached = ReprojectionObjective(self.obs, self.rvecs, self.tvecs, self.metric, self.model)
             self._objective = cached
         return cached
 
@@ -85,14 +91,23 @@ def held_out_rms(problem: CalibrationProblem, spec: RunSpec) -> float:
     from types import SimpleNamespace
 
     from ..diagnostics import cross_validate
+    from ..errors import InputError
+    from ..models import Camera, get_model
     from ..pose_refit import RefitObjective
-    from ..zhang import zhang_calibrate
+    from ..zhang import opencv_calibration
+
+    model = get_model(problem.model)
 
     def calibrate_fold(train):
-        zhang = zhang_calibrate(train)
-        cls = RefitObjective if problem.objective_name == "refit" else ReprojectionObjective
-        _, theta = _search(problem, spec, cls(train, zhang.rvecs, zhang.tvecs, problem.metric), zhang.theta)
-        return SimpleNamespace(theta=theta)
+        zhang, why = opencv_calibration(train, model)
+        if zhang is None:
+            raise InputError(f"--validate: OpenCV's {model.name} calibration of a fold failed ({why})")
+        if problem.objective_name == "refit":
+            objective = RefitObjective(train, zhang.rvecs, zhang.tvecs, problem.metric, model=model)
+        else:
+            objective = ReprojectionObjective(train, zhang.rvecs, zhang.tvecs, problem.metric, model)
+        _, theta = _search(problem, spec, objective, zhang.theta)
+        return SimpleNamespace(theta=theta, camera=Camera(model, theta, train.image_size))
 
     return cross_validate(problem.obs, problem.validate_folds, calibrate_fold)["held_out_rms"]
 
@@ -110,7 +125,7 @@ def execute(problem: CalibrationProblem, spec: RunSpec) -> tuple[dict, dict]:
         "stop_reason": result.stop_reason, "fitness": float(result.fun),
         **{f"error_{m}": float(errors[m]) for m in METRICS},
         "held_out_rms": held_out_rms(problem, spec) if problem.validate_folds else float("nan"),
-        **{name: float(v) for name, v in zip(PARAM_NAMES, theta)},
+        **{name: float(v) for name, v in zip(problem.param_names, theta)},
         "wall_time_s": float(wall),
     }
     history = {"key": spec.key, "history": result.history.tolist(), "history_nfev": result.history_nfev.tolist()}

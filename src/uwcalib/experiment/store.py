@@ -21,20 +21,20 @@ from ..calibfile import atomic_write
 from ..camera import PARAM_NAMES
 from ..objective import METRICS
 
-COLUMNS = (
-    ["key", "optimizer", "arm", "budget", "run", "coordinates", "seed", "nit", "nfev", "stop_reason", "fitness"]
-    + [f"error_{m}" for m in METRICS]
-    + ["held_out_rms"]
-    + list(PARAM_NAMES)
-    + ["wall_time_s"]
-)
+def columns(param_names=PARAM_NAMES) -> list[str]:
+    """The columns of results.csv for a model with ``param_names``."""
+    return (["key", "optimizer", "arm", "budget", "run", "coordinates", "seed", "nit", "nfev", "stop_reason",
+             "fitness"] + [f"error_{m}" for m in METRICS] + ["held_out_rms"] + list(param_names) + ["wall_time_s"])
+
+
+COLUMNS = columns()  # the paper's model, opencv5
 _INT_COLUMNS = {"budget", "run", "seed", "nit", "nfev"}
 _STR_COLUMNS = {"key", "optimizer", "arm", "coordinates", "stop_reason"}
 
 
-def _line(row: dict) -> str:
+def _line(row: dict, names=COLUMNS) -> str:
     buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="\n").writerow([_cell(row[c]) for c in COLUMNS])
+    csv.writer(buffer, lineterminator="\n").writerow([_cell(row[c]) for c in names])
     return buffer.getvalue()
 
 
@@ -42,9 +42,9 @@ def _cell(value) -> str:
     return repr(float(value)) if isinstance(value, float) else str(value)
 
 
-def _parse(record: dict) -> dict:
+def _parse(record: dict, names=COLUMNS) -> dict:
     out = {}
-    for c in COLUMNS:
+    for c in names:
         v = record[c]
         out[c] = v if c in _STR_COLUMNS else int(v) if c in _INT_COLUMNS else float(v)
     return out
@@ -53,9 +53,10 @@ def _parse(record: dict) -> dict:
 class ResultStore:
     """The files of one experiment folder."""
 
-    def __init__(self, results_csv: Path, histories_jsonl: Path):
+    def __init__(self, results_csv: Path, histories_jsonl: Path, param_names=PARAM_NAMES):
         self.results_csv = Path(results_csv)
         self.histories_jsonl = Path(histories_jsonl)
+        self.columns = columns(param_names)
 
     def rows(self) -> dict[str, dict]:
         """Completed runs by key (complete, well-formed lines only)."""
@@ -64,11 +65,11 @@ class ResultStore:
         rows = {}
         with self.results_csv.open(newline="") as fh:
             reader = csv.DictReader(fh)
-            if reader.fieldnames != COLUMNS:
+            if reader.fieldnames != self.columns:
                 return {}
             for record in reader:
                 try:
-                    row = _parse(record)
+                    row = _parse(record, self.columns)
                 except (TypeError, ValueError, KeyError):
                     continue  # a line cut short by an interruption
                 rows[row["key"]] = row
@@ -91,16 +92,16 @@ class ResultStore:
         _append_line(self.histories_jsonl, json.dumps(history) + "\n")
         if not self.results_csv.is_file() or self.results_csv.stat().st_size == 0:
             header = io.StringIO()
-            csv.writer(header, lineterminator="\n").writerow(COLUMNS)
+            csv.writer(header, lineterminator="\n").writerow(self.columns)
             _append_line(self.results_csv, header.getvalue())
-        _append_line(self.results_csv, _line(row))
+        _append_line(self.results_csv, _line(row, self.columns))
 
     def finalise(self, order: list[str]) -> None:
         """Rewrite both files with exactly the runs of ``order``, in that order."""
         rows, histories = self.rows(), self.histories()
         header = io.StringIO()
-        csv.writer(header, lineterminator="\n").writerow(COLUMNS)
-        atomic_write(self.results_csv, header.getvalue() + "".join(_line(rows[k]) for k in order))
+        csv.writer(header, lineterminator="\n").writerow(self.columns)
+        atomic_write(self.results_csv, header.getvalue() + "".join(_line(rows[k], self.columns) for k in order))
         atomic_write(self.histories_jsonl, "".join(json.dumps(histories[k]) + "\n" for k in order))
 
 

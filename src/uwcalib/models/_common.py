@@ -16,19 +16,24 @@ FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 SERIAL_BELOW = 1 << 19
 
 
-def compile_pair(py_func, **options):
-    """(parallel, serial) compiled variants of one kernel, both cached on disk.
-
-    The serial one is compiled from a renamed copy of the function: numba's cache index does not
-    tell the two apart by their flags, only by the function's qualified name.
-    """
-    parallel = numba.njit(parallel=True, cache=True, **options)(py_func)
-    code = py_func.__code__.replace(co_name=py_func.__name__ + "_serial",
-                                    co_qualname=py_func.__qualname__ + "_serial")
-    clone = types.FunctionType(code, py_func.__globals__, code.co_name, py_func.__defaults__, py_func.__closure__)
-    clone.__qualname__ = py_func.__qualname__ + "_serial"
+def _clone(py_func, suffix: str, constants: dict | None = None):
+    """A copy of ``py_func`` under another qualified name (numba's cache tells compiled variants
+    apart by name only, not by flags or globals), with ``constants`` added to its globals."""
+    code = py_func.__code__.replace(co_name=py_func.__name__ + suffix, co_qualname=py_func.__qualname__ + suffix)
+    namespace = py_func.__globals__ if not constants else {**py_func.__globals__, **constants}
+    clone = types.FunctionType(code, namespace, code.co_name, py_func.__defaults__, py_func.__closure__)
+    clone.__qualname__ = py_func.__qualname__ + suffix
     clone.__module__ = py_func.__module__
-    serial = numba.njit(cache=True, **options)(clone)
+    return clone
+
+
+def compile_pair(py_func, constants: dict | None = None, suffix: str = "", **options):
+    """(parallel, serial) compiled variants of one kernel, both cached on disk. ``constants``:
+    globals the kernel reads as compile-time constants (e.g. its lens model's code, so the model
+    dispatch is folded away)."""
+    parallel = numba.njit(parallel=True, cache=True, **options)(
+        _clone(py_func, suffix, constants) if (constants or suffix) else py_func)
+    serial = numba.njit(cache=True, **options)(_clone(py_func, suffix + "_serial", constants))
     return parallel, serial
 
 

@@ -74,11 +74,30 @@ def _unproject(code, k, pixels, out, ok):  # pragma: no cover - compiled
         ok[m] = good
 
 
+@numba.njit(inline="always")
+def reduce_metric(metric, total_dist, total_sq, tutorial, n_points, n_views):  # pragma: no cover - compiled
+    """The metric (0 sum, 1 mean, 2 rms, 3 tutorial) from the sums a kernel accumulated: Σ‖e‖,
+    Σ‖e‖², Σ_views √(Σ‖e‖²)/N_view — the one place the reductions are written."""
+    if metric == 0:
+        return total_dist
+    if metric == 1:
+        return total_dist / n_points
+    if metric == 2:
+        return math.sqrt(total_sq / n_points)
+    return tutorial / n_views
+
+
+MODEL_CODE = -1  # replaced by each model's code in its compiled copy of _score
+
+
 def _score(code, params, points, observed, view_start, metric):  # pragma: no cover - compiled
     """params (P, D), points (M, 3) camera frame, observed (M, 2) px, view_start (V + 1,) → (P,).
 
     metric: 0 sum, 1 mean, 2 rms, 3 tutorial (:data:`uwcalib.objective.METRICS`). A candidate
-    under which a corner leaves the model's domain, or whose error overflows, scores inf."""
+    under which a corner leaves the model's domain, or whose error overflows, scores inf.
+    Compiled once per model with ``MODEL_CODE`` a constant (``code`` is then ignored), so the
+    model dispatch folds away; one loop per metric, nothing else branching inside it."""
+    code = MODEL_CODE
     n_candidates = params.shape[0]
     n_points = points.shape[0]
     n_views = view_start.shape[0] - 1
@@ -86,35 +105,35 @@ def _score(code, params, points, observed, view_start, metric):  # pragma: no co
     for p in numba.prange(n_candidates):
         k = params[p]
         J = np.empty((2, 1))
-        bad = False
         total_dist = 0.0
         total_sq = 0.0
         tutorial = 0.0
-        for v in range(n_views):
-            view_sq = 0.0
-            for m in range(view_start[v], view_start[v + 1]):
+        bad = False
+        if metric == 3:
+            for v in range(n_views):
+                view_sq = 0.0
+                for m in range(view_start[v], view_start[v + 1]):
+                    u, w, good = point(code, k, points[m, 0], points[m, 1], points[m, 2], J, 0)
+                    bad |= not good
+                    du = u - observed[m, 0]
+                    dv = w - observed[m, 1]
+                    view_sq += du * du + dv * dv
+                tutorial += math.sqrt(view_sq) / (view_start[v + 1] - view_start[v])
+        elif metric == 2:
+            for m in range(n_points):
                 u, w, good = point(code, k, points[m, 0], points[m, 1], points[m, 2], J, 0)
-                if not good:
-                    bad = True
+                bad |= not good
                 du = u - observed[m, 0]
                 dv = w - observed[m, 1]
-                sq = du * du + dv * dv
-                if metric == 2:
-                    total_sq += sq
-                elif metric == 3:
-                    view_sq += sq
-                else:
-                    total_dist += math.sqrt(sq)
-            if metric == 3:
-                tutorial += math.sqrt(view_sq) / (view_start[v + 1] - view_start[v])
-        if metric == 0:
-            value = total_dist
-        elif metric == 1:
-            value = total_dist / n_points
-        elif metric == 2:
-            value = math.sqrt(total_sq / n_points)
+                total_sq += du * du + dv * dv
         else:
-            value = tutorial / n_views
+            for m in range(n_points):
+                u, w, good = point(code, k, points[m, 0], points[m, 1], points[m, 2], J, 0)
+                bad |= not good
+                du = u - observed[m, 0]
+                dv = w - observed[m, 1]
+                total_dist += math.sqrt(du * du + dv * dv)
+        value = reduce_metric(metric, total_dist, total_sq, tutorial, n_points, n_views)
         out[p] = value if (not bad and math.isfinite(value)) else np.inf
     return out
 
@@ -122,7 +141,9 @@ def _score(code, params, points, observed, view_start, metric):  # pragma: no co
 _PROJECT = compile_pair(_project, fastmath=FASTMATH)
 _JACOBIANS = compile_pair(_jacobians, fastmath=FASTMATH)
 _UNPROJECT = compile_pair(_unproject)
-SCORE = compile_pair(_score, fastmath=FASTMATH)
+#: per model code: (parallel, serial) fixed-pose scoring kernels
+SCORES = {c: compile_pair(_score, constants={"MODEL_CODE": c}, suffix=f"_model{c}", fastmath=FASTMATH)
+          for c in (OPENCV5, OPENCV8, KB4, DS)}
 
 
 def project(code: int, params: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -36,8 +36,7 @@ def point(k, X, Y, Z, J, want, rational):  # pragma: no cover - compiled
     J (2, 3 + D): with ``want >= 1`` its first 3 columns receive d(u, v)/d(X, Y, Z); with
     ``want == 2`` the next D columns d(u, v)/d(k). ``ok`` is False behind the camera (Z ≤ 0).
     """
-    if not Z > 0.0:
-        return 0.0, 0.0, False
+    good = Z > 0.0  # no early return: the value path stays branch-free (vectorisable)
     iz = 1.0 / Z
     x = X * iz
     y = Y * iz
@@ -86,7 +85,7 @@ def point(k, X, Y, Z, J, want, rational):  # pragma: no cover - compiled
                 g = -radial * s  # d radial / d(k4, k5, k6) = −radial/den · (r², r⁴, r⁶)
                 J[0, 12], J[0, 13], J[0, 14] = fx * x * g * r2, fx * x * g * r4, fx * x * g * r4 * r2
                 J[1, 12], J[1, 13], J[1, 14] = fy * y * g * r2, fy * y * g * r4, fy * y * g * r4 * r2
-    return u, v, True
+    return u, v, good
 
 
 _NEWTON_STEPS = 60

@@ -154,7 +154,8 @@ def claim_rows(results: ExperimentResults, coordinates: str) -> list[list]:
 def write_claims(results: ExperimentResults, paths: OutputPaths) -> None:
     cfg, metric = results.config, results.metric
     md = [f"# The paper's claims, checked ({results.dataset})\n\n",
-          f"Du et al. 2022, Section 6 and Conclusions, against this experiment: fitness and error `{metric}`, "
+          f"Du et al. 2022, Section 6 and Conclusions, against this experiment: lens model `{cfg.model}`"
+          f"{' (the paper’s)' if cfg.model == 'opencv5' else ' (the paper used opencv5)'}, fitness and error `{metric}`, "
           f"bounds `{cfg.bounds}`, objective `{cfg.objective}`, population {cfg.population}, {cfg.runs} runs, "
           f"equal-iterations arm, "
           f"median run per cell. Zhang's error here: {results.zhang_errors[metric]:.8g} px "

@@ -6,7 +6,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..camera import PARAM_NAMES
 from ..experiment.grid import ExperimentConfig
 
 
@@ -44,8 +43,14 @@ class ExperimentResults:
         column = column or f"error_{self.metric}"
         return np.array([r[column] for r in self.group(coordinates, arm, budget, optimizer)])
 
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        from ..models import get_model
+
+        return get_model(self.config.model).param_names
+
     def theta(self, row: dict) -> np.ndarray:
-        return np.array([row[n] for n in PARAM_NAMES])
+        return np.array([row[n] for n in self.param_names])
 
     @staticmethod
     def median_row(rows: list[dict], column: str) -> dict:

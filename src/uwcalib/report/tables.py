@@ -8,7 +8,6 @@ import io
 import numpy as np
 
 from ..calibfile import atomic_write
-from ..camera import PARAM_NAMES
 from ..objective import METRICS
 from .data import ExperimentResults
 from .paths import OutputPaths
@@ -49,7 +48,7 @@ def summary_statistics(values: np.ndarray) -> dict[str, float]:
 def write_table1(results: ExperimentResults, paths: OutputPaths) -> None:
     """Zhang's parameters and error under every metric (paper Table 1), and the reference line."""
     header = ["quantity", "Zhang (cv2.calibrateCamera)", f"least-squares optimum of `{results.metric}`"]
-    rows = [[name, results.zhang_theta[i], results.reference_theta[i]] for i, name in enumerate(PARAM_NAMES)]
+    rows = [[name, results.zhang_theta[i], results.reference_theta[i]] for i, name in enumerate(results.param_names)]
     rows += [[f"error `{m}` (px)", results.zhang_errors[m], results.reference_errors[m]] for m in METRICS]
     title = (f"# Table 1 — Zhang's calibration ({results.dataset})\n\n"
              f"Poses fixed at Zhang's; the right column is the local least-squares optimum of the fitness "
@@ -76,13 +75,13 @@ def write_params_tables(results: ExperimentResults, paths: OutputPaths) -> None:
                     columns.append(f"{optimizer} {label} (run {row['run']})")
                     picked.append(row)
                     csv_rows.append([coordinates, optimizer, label, row["run"], row["seed"]]
-                                    + [row[n] for n in PARAM_NAMES] + [row[metric_column]])
-            table = [[name] + [row[name] for row in picked] for name in PARAM_NAMES]
+                                    + [row[n] for n in results.param_names] + [row[metric_column]])
+            table = [[name] + [row[name] for row in picked] for name in results.param_names]
             table.append([f"error `{results.metric}` (px)"] + [row[metric_column] for row in picked])
             md.append(f"\n## coordinates `{coordinates}`\n\n" + markdown_table(["parameter", *columns], table))
         atomic_write(paths.params_table(index, budget, "md"), "".join(md))
         atomic_write(paths.params_table(index, budget, "csv"), csv_text(
-            ["coordinates", "optimizer", "which", "run", "seed", *PARAM_NAMES, f"error_{results.metric}"], csv_rows))
+            ["coordinates", "optimizer", "which", "run", "seed", *results.param_names, f"error_{results.metric}"], csv_rows))
 
 
 def table4_rows(results: ExperimentResults) -> list[list]:
