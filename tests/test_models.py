@@ -197,3 +197,45 @@ def test_model_auto_picks_by_held_out_error(synthetic_obs):
     chosen = rows[res.model]
     assert chosen["held_out_rms"] <= best * 1.01  # the winner, or a tie won by fewer parameters
     assert "held-out rms" in res.summary()
+
+
+@pytest.mark.slow
+def test_undistorting_a_kb4_calibration_straightens_the_fisheye2_rows(tmp_path):
+    import cv2
+
+    from test_diagnostics import _line_residual
+    from uwcalib.cli import main
+
+    obs = _fisheye_obs("fisheye2")
+    res = uwcalib.calibrate(obs, model="kb4", iterations=60)
+    calib = tmp_path / "kb4.yaml"
+    res.save(calib)
+    folder = data_set(f"{FISHEYE}/fisheye2")
+    names = list(obs.names)
+    assert main(["undistort", str(calib), *[str(folder / n) for n in names], "--out", str(tmp_path / "flat"),
+                 "--alpha", "1", "-q"]) == 0
+    curved, straight = [], []
+    for name, before in zip(names, obs.image_points):
+        after = uwcalib.detection.detect_corners(cv2.imread(str(tmp_path / "flat" / name), cv2.IMREAD_GRAYSCALE),
+                                                 (6, 8), "auto")[0]
+        if after is not None:
+            curved.append(_line_residual(before, (6, 8)))
+            straight.append(_line_residual(after, (6, 8)))
+    # over the views found again: the rows' deviation from straight lines drops ≥ 5× (a board seen
+    # head-on near the centre is nearly straight already; its own ratio is smaller)
+    ratios = np.array(curved) / np.array(straight)
+    assert len(ratios) >= 3 and np.sum(curved) >= 5 * np.sum(straight) and np.median(ratios) >= 5, ratios
+
+
+@pytest.mark.slow
+def test_rendered_kb4_fisheye_calibrates_to_its_ground_truth(tmp_path):
+    """synth --model kb4 --fov 170 (small, 10 views), then calibrate --model kb4 with its defaults."""
+    from uwcalib.scoring import GroundTruth
+    from uwcalib.synth import SynthSpec, synthesize
+
+    synthesize(tmp_path, SynthSpec(seed=1, views=10, holdout_views=0, water="none", model="kb4", fov=170.0,
+                                   image_size=(960, 540)))
+    obs = uwcalib.detect(tmp_path, (9, 6), 30.0, quiet=True)
+    truth = GroundTruth.of_folder(tmp_path, (9, 6), 30.0)
+    res = uwcalib.calibrate(obs, model="kb4", iterations=100, ground_truth=truth)
+    assert res.ground_truth["fx_error_pct"] <= 0.1 and res.ground_truth["pp_error_px"] <= 1.0, res.ground_truth

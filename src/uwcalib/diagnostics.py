@@ -24,6 +24,8 @@ from .observations import Observations
 Z_OUTLIER = 3.5
 #: a board is flagged as blurred when its edge width is above this many px *and* an outlier (z)
 BLUR_PX = 3.0
+#: edge widths from this up are OpenCV's "could not measure" sentinel, not a blur
+SHARPNESS_SENTINEL_PX = 1000.0
 
 
 def robust_z(values: np.ndarray) -> np.ndarray:
@@ -44,7 +46,8 @@ def view_diagnostics(obs: Observations, residuals: np.ndarray) -> list[dict]:
     """
     counts = [len(p) for p in obs.image_points]
     per_view = np.split(np.asarray(residuals), np.cumsum(counts)[:-1])
-    sharpness = {r.name: r.sharpness for r in obs.report}
+    # cv2.estimateChessboardSharpness returns a sentinel (9999 px) where it cannot measure: unknown
+    sharpness = {r.name: (r.sharpness if r.sharpness < SHARPNESS_SENTINEL_PX else float("nan")) for r in obs.report}
     rows = []
     for name, e, n in zip(obs.names, per_view, counts):
         m = report_metrics(e, [n])
