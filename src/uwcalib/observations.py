@@ -63,6 +63,8 @@ class Observations:
                 f"object_points has {len(self.object_points)} views but image_points has {len(self.image_points)}"
             )
         for i, (obj, img) in enumerate(zip(self.object_points, self.image_points)):
+            if not (np.isfinite(obj).all() and np.isfinite(img).all()):
+                raise InputError(f"view {i}: board or image points that are not finite numbers (NaN or inf)")
             if obj.shape[0] != img.shape[0]:
                 raise InputError(f"view {i}: {obj.shape[0]} object points but {img.shape[0]} image points")
         width, height = (int(v) for v in self.image_size)

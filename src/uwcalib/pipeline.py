@@ -473,7 +473,7 @@ def _refine(obs, model, params, rvecs, tvecs, free, reference, config):
             if not same:
                 note = f"OpenCV's own calibration ({reference.method}): the refined metaheuristic result was not better"
             else:
-                note += "; OpenCV's, lower in the last digits, kept"
+                note += f"; OpenCV's own solution kept (lower by {rms - reference.rms:.1e} px)"
     if config.loss != "linear":
         params, rvecs, tvecs = least_squares_refine(obs, model, params, rvecs, tvecs, config.loss, config.loss_scale,
                                                     free=free)

@@ -135,12 +135,24 @@ def execute(problem: CalibrationProblem, spec: RunSpec) -> tuple[dict, dict]:
 _WORKER_PROBLEM: CalibrationProblem | None = None
 
 
+def _watch_parent(parent: int) -> None:  # pragma: no cover - runs in a worker
+    """End this worker when the process that started it is gone (a SIGKILL of ``reproduce``
+    leaves no orphans computing on: the finished runs are on disk, a re-run resumes)."""
+    while True:
+        time.sleep(1.0)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
 def _init_worker(problem: CalibrationProblem) -> None:
     global _WORKER_PROBLEM
+    import threading
+
     import numba
 
     numba.set_num_threads(1)
     _WORKER_PROBLEM = problem
+    threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
 
 
 def _execute_in_worker(spec: RunSpec):
