@@ -9,10 +9,13 @@ held-out view by PnP with those intrinsics, RMS over all held-out corners (OpenC
 "median px" = median distance to the true corners. Every refinement starts from the same coarse
 detections (auto detector order: classic, classic+CLAHE, SB, SB+CLAHE).
 """
+
 import os, sys, subprocess, tempfile, time, pickle, json
 import numpy as np, cv2
 from scipy.optimize import least_squares
 from pathlib import Path
+
+
 class _D:
     @staticmethod
     def board_points(pattern, square):
@@ -20,102 +23,182 @@ class _D:
         grid = np.zeros((rows * cols, 3))
         grid[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square
         return grid
-detection=_D()
-D=Path(os.environ.get('UWCALIB_DATA', Path(__file__).resolve().parents[2] / 'shared' / 'data'))
-SYNTH=Path(tempfile.gettempdir())/'uwcalib-bench-corners'
-SETS={'left':(D/'opencv-samples-chessboard-9x6/left',(9,6),'pinhole'),'rov':(D/'bluerov-playground-wideangle-7x5',(7,5),'pinhole'),
-'dome':(D/'sixer51-underwater-dome-8x6/underwater',(8,6),'pinhole'),'fisheye1':(D/'urban-ocamcalib-fisheye-6x8/fisheye1',(6,8),'kb'),
-'fisheye2':(D/'urban-ocamcalib-fisheye-6x8/fisheye2',(6,8),'kb')}
-SYN={w:(SYNTH/w,(9,6),'pinhole') for w in ('clear','coastal','turbid')}
+
+
+detection = _D()
+D = Path(os.environ.get("UWCALIB_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+SYNTH = Path(tempfile.gettempdir()) / "uwcalib-bench-corners"
+SETS = {
+    "left": (D / "opencv-samples-chessboard-9x6/left", (9, 6), "pinhole"),
+    "rov": (D / "bluerov-playground-wideangle-7x5", (7, 5), "pinhole"),
+    "dome": (D / "sixer51-underwater-dome-8x6/underwater", (8, 6), "pinhole"),
+    "fisheye1": (D / "urban-ocamcalib-fisheye-6x8/fisheye1", (6, 8), "kb"),
+    "fisheye2": (D / "urban-ocamcalib-fisheye-6x8/fisheye2", (6, 8), "kb"),
+}
+SYN = {w: (SYNTH / w, (9, 6), "pinhole") for w in ("clear", "coastal", "turbid")}
+
+
 def raw(key):
-    f=SYNTH/f'raw_{key}.pkl'
-    if f.exists(): return pickle.load(open(f,'rb'))
-    p,pat,_={**SETS,**SYN}[key]
+    f = SYNTH / f"raw_{key}.pkl"
+    if f.exists():
+        return pickle.load(open(f, "rb"))
+    p, pat, _ = {**SETS, **SYN}[key]
     from uwcalib import detection
-    out=[]
+
+    out = []
     for path in detection.list_images(p):
-        gray=cv2.imread(str(path),cv2.IMREAD_GRAYSCALE)
-        enh=None
-        for m,fn,cl in [('classic',detection._find_classic,False),('classic+clahe',detection._find_classic,True),('sb',detection._find_sb,False),('sb+clahe',detection._find_sb,True)]:
-            img=gray
-            if cl: img=detection._clahe(gray)
-            c=fn(img,pat)
-            if c is None: continue
-            if fn is detection._find_sb and detection.validate_grid(gray,c,pat): continue
-            out.append((path.name,gray,c.astype(np.float64),m)); break
-    pickle.dump(out,open(f,'wb')); return out
-FAILS=[]
-def held_out(pts_list, key, size, folds=4):
-    _,pat,model={**SETS,**SYN}[key]
-    obj=detection.board_points(pat,1.0).astype(np.float64)
-    n=len(pts_list); res=[]; tr=[]
-    for k in range(folds):
-        tr_i=[i for i in range(n) if i%folds!=k]; te=[i for i in range(n) if i%folds==k]
-        if model=='pinhole':
-            rms,K,d,_,_=cv2.calibrateCamera([obj.astype(np.float32)]*len(tr_i),[pts_list[i].astype(np.float32) for i in tr_i],size,None,None)
-            tr.append(rms)
-            for i in te:
-                ok,r,t=cv2.solvePnP(obj,pts_list[i],K,d,flags=cv2.SOLVEPNP_ITERATIVE)
-                r,t=cv2.solvePnPRefineLM(obj,pts_list[i],K,d,r,t)
-                pr,_=cv2.projectPoints(obj,r,t,K,d); res.append(pr.reshape(-1,2)-pts_list[i])
-        else:
-            o=[obj.reshape(-1,1,3)]*len(tr_i); ip=[pts_list[i].reshape(-1,1,2) for i in tr_i]
-            try:
-                rms,K,d,_,_=cv2.fisheye.calibrate(o,ip,size,np.eye(3),np.zeros(4),flags=cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC|cv2.fisheye.CALIB_FIX_SKEW,criteria=(3,100,1e-10))
-                k=np.r_[K[0,0],K[1,1],K[0,2],K[1,2],d.ravel()]
-            except cv2.error:
-                rms,k=kb_calibrate([obj]*len(tr_i),[pts_list[i] for i in tr_i],size); FAILS.append(key)
-            tr.append(rms)
-            for i in te:
-                r,t=init_pose(obj,pts_list[i],k); r,t=pose_fit(obj,pts_list[i],k,r,t)
-                res.append(kb_project(obj,r,t,k)-pts_list[i])
-    r=np.concatenate(res); return float(np.sqrt((r**2).sum(1).mean())), float(np.mean(tr))
-def truth_err(key, names, pts):
-    gt=json.load(open(SYN[key][0]/'ground_truth.json'))
-    tc={v['name']:np.array(v['corners']) for v in gt['views']}
-    e=[]
-    for n,p in zip(names,pts):
-        t=tc[n]; d1=np.linalg.norm(p-t,axis=1); d2=np.linalg.norm(p[::-1]-t,axis=1)
-        e.append(d1 if d1.mean()<d2.mean() else d2)
-    e=np.concatenate(e); return float(np.median(e)), float(np.sqrt((e**2).mean()))
-def evaluate(key, refine):
-    R=raw(key); size=(R[0][1].shape[1],R[0][1].shape[0])
-    t=time.perf_counter(); pts=[refine(g,c,{**SETS,**SYN}[key][1],m) for _,g,c,m in R]; dt=time.perf_counter()-t
-    names=[r[0] for r in R]
-    out=dict(time=dt)
-    if key in SYN: out['med'],out['rmse']=truth_err(key,names,pts)
-    else: out['ho'],out['tr']=held_out(pts,key,size)
+        gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        for m, fn, cl in [
+            ("classic", detection._find_classic, False),
+            ("classic+clahe", detection._find_classic, True),
+            ("sb", detection._find_sb, False),
+            ("sb+clahe", detection._find_sb, True),
+        ]:
+            img = gray
+            if cl:
+                img = detection._clahe(gray)
+            c = fn(img, pat)
+            if c is None:
+                continue
+            if fn is detection._find_sb and detection.validate_grid(gray, c, pat):
+                continue
+            out.append((path.name, gray, c.astype(np.float64), m))
+            break
+    pickle.dump(out, open(f, "wb"))
     return out
 
+
+FAILS = []
+
+
+def held_out(pts_list, key, size, folds=4):
+    _, pat, model = {**SETS, **SYN}[key]
+    obj = detection.board_points(pat, 1.0).astype(np.float64)
+    n = len(pts_list)
+    res = []
+    tr = []
+    for k in range(folds):
+        tr_i = [i for i in range(n) if i % folds != k]
+        te = [i for i in range(n) if i % folds == k]
+        if model == "pinhole":
+            rms, K, d, _, _ = cv2.calibrateCamera(
+                [obj.astype(np.float32)] * len(tr_i),
+                [pts_list[i].astype(np.float32) for i in tr_i],
+                size,
+                None,
+                None,
+            )
+            tr.append(rms)
+            for i in te:
+                ok, r, t = cv2.solvePnP(obj, pts_list[i], K, d, flags=cv2.SOLVEPNP_ITERATIVE)
+                r, t = cv2.solvePnPRefineLM(obj, pts_list[i], K, d, r, t)
+                pr, _ = cv2.projectPoints(obj, r, t, K, d)
+                res.append(pr.reshape(-1, 2) - pts_list[i])
+        else:
+            o = [obj.reshape(-1, 1, 3)] * len(tr_i)
+            ip = [pts_list[i].reshape(-1, 1, 2) for i in tr_i]
+            try:
+                rms, K, d, _, _ = cv2.fisheye.calibrate(
+                    o,
+                    ip,
+                    size,
+                    np.eye(3),
+                    np.zeros(4),
+                    flags=cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW,
+                    criteria=(3, 100, 1e-10),
+                )
+                k = np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], d.ravel()]
+            except cv2.error:
+                rms, k = kb_calibrate([obj] * len(tr_i), [pts_list[i] for i in tr_i], size)
+                FAILS.append(key)
+            tr.append(rms)
+            for i in te:
+                r, t = init_pose(obj, pts_list[i], k)
+                r, t = pose_fit(obj, pts_list[i], k, r, t)
+                res.append(kb_project(obj, r, t, k) - pts_list[i])
+    r = np.concatenate(res)
+    return float(np.sqrt((r**2).sum(1).mean())), float(np.mean(tr))
+
+
+def truth_err(key, names, pts):
+    gt = json.load(open(SYN[key][0] / "ground_truth.json"))
+    tc = {v["name"]: np.array(v["corners"]) for v in gt["views"]}
+    e = []
+    for n, p in zip(names, pts):
+        t = tc[n]
+        d1 = np.linalg.norm(p - t, axis=1)
+        d2 = np.linalg.norm(p[::-1] - t, axis=1)
+        e.append(d1 if d1.mean() < d2.mean() else d2)
+    e = np.concatenate(e)
+    return float(np.median(e)), float(np.sqrt((e**2).mean()))
+
+
+def evaluate(key, refine):
+    R = raw(key)
+    size = (R[0][1].shape[1], R[0][1].shape[0])
+    t = time.perf_counter()
+    pts = [refine(g, c, {**SETS, **SYN}[key][1], m) for _, g, c, m in R]
+    dt = time.perf_counter() - t
+    names = [r[0] for r in R]
+    out = dict(time=dt)
+    if key in SYN:
+        out["med"], out["rmse"] = truth_err(key, names, pts)
+    else:
+        out["ho"], out["tr"] = held_out(pts, key, size)
+    return out
+
+
 def kb_project(obj, rvec, tvec, k):
-    fx,fy,cx,cy,k1,k2,k3,k4=k
-    R,_=cv2.Rodrigues(np.asarray(rvec,float)); X=obj@R.T+tvec
-    a=X[:,0]/X[:,2]; b=X[:,1]/X[:,2]; r=np.hypot(a,b); th=np.arctan(r)
-    thd=th*(1+k1*th**2+k2*th**4+k3*th**6+k4*th**8)
-    s=np.where(r>1e-12,thd/np.maximum(r,1e-12),1.0)
-    return np.stack([fx*a*s+cx, fy*b*s+cy],1)
-def init_pose(obj,img,k):
-    K=np.array([[k[0],0,k[2]],[0,k[1],k[3]],[0,0,1.]])
-    und=cv2.fisheye.undistortPoints(img.reshape(-1,1,2).astype(np.float64),K,np.array(k[4:],float)).reshape(-1,2)
-    ok,r,t=cv2.solvePnP(obj,und,np.eye(3),None,flags=cv2.SOLVEPNP_IPPE)
-    return r.ravel(),t.ravel()
-def pose_fit(obj,img,k,r,t):
-    f=lambda p:(kb_project(obj,p[:3],p[3:],k)-img).ravel()
-    s=least_squares(f,np.r_[r,t],method='lm'); return s.x[:3],s.x[3:]
-def kb_calibrate(objs,imgs,size):
-    w,h=size; k=np.array([max(w,h)/2.5,max(w,h)/2.5,w/2,h/2,0,0,0,0])
-    poses=[init_pose(o,i,k) for o,i in zip(objs,imgs)]
+    fx, fy, cx, cy, k1, k2, k3, k4 = k
+    R, _ = cv2.Rodrigues(np.asarray(rvec, float))
+    X = obj @ R.T + tvec
+    a = X[:, 0] / X[:, 2]
+    b = X[:, 1] / X[:, 2]
+    r = np.hypot(a, b)
+    th = np.arctan(r)
+    thd = th * (1 + k1 * th**2 + k2 * th**4 + k3 * th**6 + k4 * th**8)
+    s = np.where(r > 1e-12, thd / np.maximum(r, 1e-12), 1.0)
+    return np.stack([fx * a * s + cx, fy * b * s + cy], 1)
+
+
+def init_pose(obj, img, k):
+    K = np.array([[k[0], 0, k[2]], [0, k[1], k[3]], [0, 0, 1.0]])
+    und = cv2.fisheye.undistortPoints(
+        img.reshape(-1, 1, 2).astype(np.float64), K, np.array(k[4:], float)
+    ).reshape(-1, 2)
+    ok, r, t = cv2.solvePnP(obj, und, np.eye(3), None, flags=cv2.SOLVEPNP_IPPE)
+    return r.ravel(), t.ravel()
+
+
+def pose_fit(obj, img, k, r, t):
+    f = lambda p: (kb_project(obj, p[:3], p[3:], k) - img).ravel()
+    s = least_squares(f, np.r_[r, t], method="lm")
+    return s.x[:3], s.x[3:]
+
+
+def kb_calibrate(objs, imgs, size):
+    w, h = size
+    k = np.array([max(w, h) / 2.5, max(w, h) / 2.5, w / 2, h / 2, 0, 0, 0, 0])
+    poses = [init_pose(o, i, k) for o, i in zip(objs, imgs)]
     # first intrinsics-only alternate with poses once
-    V=len(objs)
+    V = len(objs)
+
     def res(p):
-        kk=p[:8]; out=[]
+        kk = p[:8]
+        out = []
         for v in range(V):
-            out.append((kb_project(objs[v],p[8+6*v:11+6*v],p[11+6*v:14+6*v],kk)-imgs[v]).ravel())
+            out.append(
+                (
+                    kb_project(objs[v], p[8 + 6 * v : 11 + 6 * v], p[11 + 6 * v : 14 + 6 * v], kk) - imgs[v]
+                ).ravel()
+            )
         return np.concatenate(out)
-    p0=np.r_[k,np.concatenate([np.r_[r,t] for r,t in poses])]
-    s=least_squares(res,p0,method='trf',x_scale='jac',max_nfev=200)
-    r=s.fun.reshape(-1,2); rms=float(np.sqrt((r**2).sum(1).mean()))
-    return rms,s.x[:8]
+
+    p0 = np.r_[k, np.concatenate([np.r_[r, t] for r, t in poses])]
+    s = least_squares(res, p0, method="trf", x_scale="jac", max_nfev=200)
+    r = s.fun.reshape(-1, 2)
+    rms = float(np.sqrt((r**2).sum(1).mean()))
+    return rms, s.x[:8]
 
 
 def today(gray, corners, pattern, method):
@@ -126,16 +209,25 @@ def today(gray, corners, pattern, method):
     if method.startswith("sb"):
         return corners  # SB corners were not refined
     crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
-    return cv2.cornerSubPix(gray, corners.reshape(-1, 1, 2).astype(np.float32), (half, half), (-1, -1), crit).reshape(-1, 2).astype(float)
+    return (
+        cv2.cornerSubPix(gray, corners.reshape(-1, 1, 2).astype(np.float32), (half, half), (-1, -1), crit)
+        .reshape(-1, 2)
+        .astype(float)
+    )
 
 
 def subpix11(gray, corners, pattern, method):
     crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
-    return cv2.cornerSubPix(gray, corners.reshape(-1, 1, 2).astype(np.float32), (5, 5), (-1, -1), crit).reshape(-1, 2).astype(float)
+    return (
+        cv2.cornerSubPix(gray, corners.reshape(-1, 1, 2).astype(np.float32), (5, 5), (-1, -1), crit)
+        .reshape(-1, 2)
+        .astype(float)
+    )
 
 
 def new(gray, corners, pattern, method):
     from uwcalib.corners import refine_corners
+
     return refine_corners(gray, corners, pattern)[0]
 
 
@@ -144,7 +236,9 @@ def main():
     uwcalib_cli = Path(sys.executable).with_name("uwcalib")
     for w, (folder, _, _) in SYN.items():
         if not (folder / "ground_truth.json").is_file():
-            subprocess.run([str(uwcalib_cli), "synth", "--out", str(folder), "--water", w, "--seed", "0"], check=True)
+            subprocess.run(
+                [str(uwcalib_cli), "synth", "--out", str(folder), "--water", w, "--seed", "0"], check=True
+            )
     new(*raw("left")[0][1:3], (9, 6), "classic")  # compile the numba kernel before timing
     print(f"{'set':10s} {'refinement':10s} {'metric':16s} {'value':>8s} {'train rms':>9s} {'refine s':>8s}")
     for key in list(SETS) + list(SYN):
@@ -153,7 +247,9 @@ def main():
             if key in SYN:
                 print(f"{key:10s} {name:10s} {'median px':16s} {r['med']:8.3f} {'':>9s} {r['time']:8.3f}")
             else:
-                print(f"{key:10s} {name:10s} {'held-out rms px':16s} {r['ho']:8.3f} {r['tr']:9.3f} {r['time']:8.3f}")
+                print(
+                    f"{key:10s} {name:10s} {'held-out rms px':16s} {r['ho']:8.3f} {r['tr']:9.3f} {r['time']:8.3f}"
+                )
     print("KB fits that fell back to scipy (OpenCV failed):", {k: FAILS.count(k) for k in set(FAILS)})
 
 

@@ -8,7 +8,7 @@ import pytest
 
 import uwcalib
 from uwcalib.detection import board_points
-from uwcalib.models import DS, KB4, MODELS, OPENCV5, OPENCV8, Camera
+from uwcalib.models import KB4, MODELS, OPENCV5, OPENCV8, Camera
 from uwcalib.zhang import fisheye_calibrate, zhang_calibrate
 
 from conftest import data_set
@@ -239,3 +239,13 @@ def test_rendered_kb4_fisheye_calibrates_to_its_ground_truth(tmp_path):
     truth = GroundTruth.of_folder(tmp_path, (9, 6), 30.0)
     res = uwcalib.calibrate(obs, model="kb4", iterations=100, ground_truth=truth)
     assert res.ground_truth["fx_error_pct"] <= 0.1 and res.ground_truth["pp_error_px"] <= 1.0, res.ground_truth
+
+
+@pytest.mark.slow
+def test_ds_from_no_start_reaches_one_optimum_on_fisheye1():
+    """The wide model from the image size alone, 10 seeds: one optimum on the real fisheye1 set.
+    (On the 175° synthetic Kannala–Brandt set above the double sphere has two minima 0.06 % apart
+    in rms, ξ 1.39 and 0.31: its fx, ξ and α trade off; see the README.)"""
+    obs = _fisheye_obs("fisheye1")
+    rms = np.array([uwcalib.calibrate(obs, model="ds", iterations=50, seed=seed).rms for seed in range(10)])
+    assert rms.max() - rms.min() <= 1e-6 * rms.min(), rms

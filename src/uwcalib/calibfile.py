@@ -147,6 +147,7 @@ def result_record(result) -> dict:
         record["std_theta"] = np.asarray(result.std_theta).tolist()
     record["view_flags"] = [" / ".join(v["flags"]) for v in result.views]
     record["view_sharpness_px"] = [float(v["sharpness_px"]) for v in result.views]
+    record["view_corner_sigma_px"] = [float(v.get("corner_sigma_px", float("nan"))) for v in result.views]
     record["coverage_empty_cells"] = len(result.coverage.get("empty_cells", []))
     record["coverage_fraction"] = float(result.coverage.get("covered_fraction", float("nan")))
     if result.validation is not None:
@@ -185,7 +186,7 @@ def to_yaml(record: dict) -> str:
         elif key == "distortion_coefficients":
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
         elif key in ("theta", "zhang_theta", "lower_bounds", "upper_bounds", "per_view_rms", "std_theta",
-                     "view_sharpness_px"):
+                     "view_sharpness_px", "view_corner_sigma_px"):
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
         elif key in ("rvecs", "tvecs"):
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(-1, 3))

@@ -15,7 +15,7 @@ import click
 
 from . import __version__
 from .pipeline import DEFAULT_COORDINATES, OPTIMIZERS, calibrate as run_calibration
-from .calibfile import atomic_write, check_output_path
+from .calibfile import atomic_write
 from .safety import check_outputs
 from .verdict import verdict_of
 from .detection import DETECTORS, check_square, detect, parse_pattern
@@ -151,7 +151,7 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
     click.echo(result.summary())
     click.echo(f"verdict: {verdict}")
     # every output rendered first, then written: a failure while rendering writes nothing
-    from .calibfile import result_record, ros_camera_info, to_yaml
+    from .calibfile import result_record, ros_camera_info
 
     record = result_record(result)
     record["verdict"] = str(verdict)

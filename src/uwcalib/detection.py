@@ -377,7 +377,6 @@ def detect(
     ``"off"`` skips the check. Images are skipped, with the reason, when unreadable, above
     :data:`MAX_IMAGE_PIXELS` (read from the header, before decoding) or not of the most common size.
     """
-    import cv2
 
     pattern = parse_pattern(pattern) if isinstance(pattern, str) else check_pattern(pattern)
     square = check_square(square)
@@ -471,7 +470,6 @@ _BOARD_CHECK_STEPS = 40
 def _side_scores(gray: np.ndarray, grid: np.ndarray, side: str):
     """Extrapolate ``grid`` (rows, cols, 2) one step beyond ``side``; (points (n, 2), their
     X-junction scores) after snapping them with cornerSubPix, or None when they leave the image."""
-    import cv2
 
     if side == "right":
         edge, inner = grid[:, -1], grid[:, -2]

@@ -49,10 +49,13 @@ def view_diagnostics(obs: Observations, residuals: np.ndarray) -> list[dict]:
     # cv2.estimateChessboardSharpness returns a sentinel (9999 px) where it cannot measure: unknown
     sharpness = {r.name: (r.sharpness if r.sharpness < SHARPNESS_SENTINEL_PX else float("nan")) for r in obs.report}
     rows = []
-    for name, e, n in zip(obs.names, per_view, counts):
+    sigmas = obs.corner_sigma if obs.corner_sigma else [None] * obs.n_views
+    for name, e, n, sigma in zip(obs.names, per_view, counts, sigmas):
         m = report_metrics(e, [n])
         rows.append({"name": name, "corners": n, **{f"error_{k}": v for k, v in m.items()},
-                     "sharpness_px": float(sharpness.get(name, float("nan")))})
+                     "sharpness_px": float(sharpness.get(name, float("nan"))),
+                     # the detector's own 1-σ per axis (uwcalib.corners), median over the view's corners
+                     "corner_sigma_px": float(np.median(sigma)) if sigma is not None and len(sigma) else float("nan")})
     z_error = robust_z([r["error_rms"] for r in rows])
     z_sharp = robust_z([r["sharpness_px"] for r in rows])
     for row, ze, zs in zip(rows, z_error, z_sharp):

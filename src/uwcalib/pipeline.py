@@ -252,6 +252,10 @@ class CalibrationResult:
                          f"{self.coverage['cells'][0] * self.coverage['cells'][1]} image cells have no corner "
                          f"(cells as (col, row) of a {self.coverage['cells'][0]}x{self.coverage['cells'][1]} grid: "
                          f"{self.coverage['empty_cells']})")
+        detector_sigma = np.array([v.get("corner_sigma_px", np.nan) for v in self.views], float)
+        if np.isfinite(detector_sigma).any():
+            lines.append(f"  detector's corner sigma per view (median, px per axis): {np.nanmin(detector_sigma):.3g}"
+                         f"–{np.nanmax(detector_sigma):.3g}")
         if self.validation is not None:
             lines.append(f"  held-out ({self.validation['folds']} folds): rms {self.validation['held_out_rms']:.6g} px")
         lines.append(f"  outlier corners: {len(self.outliers)} beyond the threshold (robust sigma {self.robust_sigma:.3g} px)"
@@ -533,7 +537,7 @@ def _without_outliers(result: CalibrationResult, obs: Observations) -> Observati
     drop: dict[int, set] = {}
     for view, entry in zip(result.outlier_views, result.outliers):
         drop.setdefault(int(view), set()).add(int(entry[1]))
-    keep_obj, keep_img, keep_names = [], [], []
+    keep_obj, keep_img, keep_names, keep_sigma = [], [], [], []
     for v, (obj, img) in enumerate(zip(obs.object_points, obs.image_points)):
         mask = np.ones(len(img), dtype=bool)
         mask[list(drop.get(v, ()))] = False
@@ -541,7 +545,9 @@ def _without_outliers(result: CalibrationResult, obs: Observations) -> Observati
             keep_obj.append(obj[mask])
             keep_img.append(img[mask])
             keep_names.append(obs.names[v])
-    return Observations(keep_obj, keep_img, obs.image_size, keep_names, list(obs.report))
+            if obs.corner_sigma:
+                keep_sigma.append(obs.corner_sigma[v][mask])
+    return Observations(keep_obj, keep_img, obs.image_size, keep_names, list(obs.report), corner_sigma=keep_sigma)
 
 
 #: the model check: an rms above this (px) with radially structured residuals means "wrong model"
