@@ -249,3 +249,24 @@ def test_ds_from_no_start_reaches_one_optimum_on_fisheye1():
     obs = _fisheye_obs("fisheye1")
     rms = np.array([uwcalib.calibrate(obs, model="ds", iterations=50, seed=seed).rms for seed in range(10)])
     assert rms.max() - rms.min() <= 1e-6 * rms.min(), rms
+
+
+def test_fixed_parameters_stay_fixed_and_bad_combinations_are_refused(synthetic_obs):
+    from uwcalib import InputError
+
+    obs = synthetic_obs[0]
+    res = uwcalib.calibrate(obs, model="kb4", fix=("k3", "k4"), iterations=20)
+    assert np.all(res.theta[6:] == 0.0) and not res.camera.free[6:].any()  # OpenCV's all-free fit may not replace it
+    res5 = uwcalib.calibrate(obs, init="none", fix=("k3",), iterations=20)
+    assert res5.theta[6] == 0.0
+    with pytest.raises(InputError, match="refit"):
+        uwcalib.calibrate(obs, model="kb4", objective="fixed", iterations=5)
+    with pytest.raises(InputError, match="choose a model"):
+        uwcalib.calibrate(obs, model="auto", fix=("k3",), iterations=5)
+
+
+def test_points_beyond_a_kb4_fold_have_no_pixel():
+    params = np.array([400.0, 405.0, 640.0, 480.0, 0.02, -0.01, 0.003, -0.001])  # θd stops growing near 1.85 rad
+    inside, beyond = np.sin(1.5), np.sin(2.0)
+    pixels = KB4.project(params, np.array([[inside, 0.0, np.cos(1.5)], [beyond, 0.0, np.cos(2.0)]]))
+    assert np.isfinite(pixels[0]).all() and np.isnan(pixels[1]).all()

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from .safety import ensure_numba_cache
+from .safety import drop_stale_kernel_caches, ensure_numba_cache
 
 ensure_numba_cache()  # before any numba kernel is compiled (a read-only install)
+drop_stale_kernel_caches()  # kernels compiled from sources that have changed since
 from .camera import PARAM_NAMES, project, theta_from_opencv, theta_to_opencv
 from .config import CalibrationConfig
 from .models import MODEL_NAMES, MODELS, Camera, CameraModel, get_model

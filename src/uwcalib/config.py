@@ -111,6 +111,8 @@ class CalibrationConfig:
             raise InputError(f"outlier_threshold {self.outlier_threshold!r}: a positive number of robust sigmas")
         if self.validate is not None and self.validate != "loo" and not str(self.validate).startswith("kfold:"):
             raise InputError(f"validate {self.validate!r}: give loo or kfold:K")
+        if self.model == "auto" and self.fix:
+            raise InputError("fix: the parameters differ between models; choose a model (not auto) to fix some")
         if self.model != "auto":
             names = get_model(self.model).param_names
             bad = [n for n in self.fix if n not in names]

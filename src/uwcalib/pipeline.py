@@ -362,6 +362,10 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
     obs.require_views(3)
     free = config.free_mask(model)
     init = config.init_for(model)
+    if init == "none" and config.objective == "fixed":
+        raise InputError(f"objective 'fixed' needs a start to hold the poses at, and model {model.name} starts "
+                         "from no calibration (init none): use objective 'refit', or init 'zhang' where OpenCV "
+                         "has the model")
     objective = config.objective_for(init)
     # 1. start
     reference, reference_note = (opencv_calibration(obs, model) if model.opencv
@@ -471,7 +475,9 @@ def _refine(obs, model, params, rvecs, tvecs, free, reference, config):
             note += f": the same optimum as OpenCV's own calibration ({reference.method}, rms {reference.rms:.9g})"
         elif rms < reference.rms:
             note += f": a better basin than OpenCV's own calibration ({reference.method}, rms {reference.rms:.9g})"
-        if config.never_worse and rms > reference.rms:
+        # OpenCV's fit frees every parameter: it may replace ours only where it agrees on the fixed ones
+        honours_fixed = free.all() or np.allclose(reference.theta[~free], params[~free], rtol=0, atol=1e-12)
+        if config.never_worse and honours_fixed and rms > reference.rms:
             params, rvecs, tvecs = reference.theta.copy(), reference.rvecs, reference.tvecs
             figures = (reference.rms, reference.per_view_rms)
             if not same:

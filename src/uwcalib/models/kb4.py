@@ -54,6 +54,8 @@ def point(k, X, Y, Z, J, want):  # pragma: no cover - compiled
     t2 = theta * theta
     poly = 1.0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))
     theta_d = theta * poly
+    d_theta_d = 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4)))
+    good = d_theta_d > 0.0  # beyond the lens's fold (θd no longer growing) a pixel has two rays
     ir = 1.0 / r
     s = theta_d * ir  # pixels per unit of (X, Y) before the focal lengths
     xd = s * X
@@ -61,7 +63,6 @@ def point(k, X, Y, Z, J, want):  # pragma: no cover - compiled
     u = fx * xd + cx
     v = fy * yd + cy
     if want >= 1:
-        d_theta_d = 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4)))
         q = 1.0 / (r2 + Z * Z)
         # dθ/dX = Z X / (r (r² + Z²)), dθ/dY = Z Y / (r (r² + Z²)), dθ/dZ = −r / (r² + Z²)
         g = d_theta_d * Z * q * ir  # (dθd/dθ)(Z / (r (r² + Z²)))
@@ -82,10 +83,11 @@ def point(k, X, Y, Z, J, want):  # pragma: no cover - compiled
                 J[0, c] = fx * X * power
                 J[1, c] = fy * Y * power
                 power *= t2
-    return u, v, True
+    return u, v, good
 
 
 _NEWTON_STEPS = 40
+_FOLD_SAMPLES = 16
 
 
 @numba.njit(inline="always")
@@ -113,9 +115,10 @@ def unproject_point(k, u, v):  # pragma: no cover - compiled
             break
     if not converged or not (0.0 <= theta < math.pi):
         return 0.0, 0.0, 1.0, False
-    t2 = theta * theta
-    if not 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4))) > 0.0:
-        return 0.0, 0.0, 1.0, False
+    for i in range(1, _FOLD_SAMPLES + 1):  # θd must grow all the way from the axis: no fold before θ
+        t2 = (theta * i / _FOLD_SAMPLES) ** 2
+        if not 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4))) > 0.0:
+            return 0.0, 0.0, 1.0, False
     s = math.sin(theta) / theta_d
     return mx * s, my * s, math.cos(theta), True
 

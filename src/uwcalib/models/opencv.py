@@ -89,6 +89,7 @@ def point(k, X, Y, Z, J, want, rational):  # pragma: no cover - compiled
 
 
 _NEWTON_STEPS = 60
+_FOLD_SAMPLES = 16
 
 
 @numba.njit(inline="always")
@@ -126,7 +127,23 @@ def unproject_point(k, u, v, rational):  # pragma: no cover - compiled
         x -= dx
         y -= dy
         if abs(dx) < 1e-15 and abs(dy) < 1e-15:
-            return x, y, 1.0, det > 0.0 and math.isfinite(x) and math.isfinite(y)
+            ok = det > 0.0 and math.isfinite(x) and math.isfinite(y)
+            # the radial map r → r · radial(r²) must grow all the way from the axis to this root,
+            # else the root is on the far side of the lens's fold (a second ray for the pixel)
+            r_end2 = x * x + y * y
+            for i in range(1, _FOLD_SAMPLES + 1):
+                s2 = r_end2 * (i / _FOLD_SAMPLES) ** 2
+                num = 1.0 + s2 * (k1 + s2 * (k2 + s2 * k3))
+                d_num = k1 + s2 * (2.0 * k2 + 3.0 * k3 * s2)
+                if rational:
+                    den = 1.0 + s2 * (k[9] + s2 * (k[10] + s2 * k[11]))
+                    d_den = k[9] + s2 * (2.0 * k[10] + 3.0 * k[11] * s2)
+                    growth = num / den + 2.0 * s2 * (d_num * den - num * d_den) / (den * den)
+                else:
+                    growth = num + 2.0 * s2 * d_num
+                if not growth > 0.0:
+                    ok = False
+            return x, y, 1.0, ok
     return x, y, 1.0, False
 
 
