@@ -101,7 +101,7 @@ def kernel_speed(loaded: bool) -> None:
                 def f(X):
                     nonlocal seconds, calls
                     t0 = time.perf_counter()
-                    out = kernel(model.code, np.ascontiguousarray(X), fixed.points, fixed.observed, fixed.view_start,
+                    out = kernel(model.code, np.ascontiguousarray(X), *fixed._columns, fixed.view_start,
                                  metric_code("mean"))
                     seconds += time.perf_counter() - t0
                     calls += 1

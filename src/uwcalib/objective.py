@@ -74,6 +74,9 @@ class ReprojectionObjective:
             self.model.normalise(views_to_camera_frame(obs.object_points, rvecs, tvecs)))
         #: (M, 2) detected pixels
         self.observed = np.ascontiguousarray(np.concatenate(obs.image_points))
+        # the kernel's layout: each coordinate contiguous (its loop vectorises)
+        self._columns = tuple(np.ascontiguousarray(self.points[:, i]) for i in range(3)) + tuple(
+            np.ascontiguousarray(self.observed[:, i]) for i in range(2))
         self.points_per_view = np.array([len(p) for p in obs.image_points], dtype=np.int64)
         #: (V + 1,) offset of each view's first corner in ``points`` / ``observed``
         self.view_start = np.concatenate([[0], np.cumsum(self.points_per_view)]).astype(np.int64)
@@ -99,7 +102,7 @@ class ReprojectionObjective:
             raise ValueError(f"candidates must have shape (P, {self.model.n_params}), got {batch.shape}")
         self.nfev += batch.shape[0]
         kernel = pick(SCORES[self.model.code], batch.shape[0] * self.n_points)
-        out = kernel(self.model.code, batch, self.points, self.observed, self.view_start, metric_code(metric))
+        out = kernel(self.model.code, batch, *self._columns, self.view_start, metric_code(metric))
         return float(out[0]) if single else out
 
     def residuals(self, params: np.ndarray) -> np.ndarray:

@@ -31,6 +31,9 @@ def compile_pair(py_func, constants: dict | None = None, suffix: str = "", **opt
     """(parallel, serial) compiled variants of one kernel, both cached on disk. ``constants``:
     globals the kernel reads as compile-time constants (e.g. its lens model's code, so the model
     dispatch is folded away)."""
+    # error_model "numpy": a division by zero gives inf/NaN (a candidate then scores inf) instead of
+    # raising — without the per-division check the loops vectorise (measured: 5× on the kernels)
+    options.setdefault("error_model", "numpy")
     parallel = numba.njit(parallel=True, cache=True, **options)(
         _clone(py_func, suffix, constants) if (constants or suffix) else py_func)
     serial = numba.njit(cache=True, **options)(_clone(py_func, suffix + "_serial", constants))

@@ -25,6 +25,33 @@ from ._common import FASTMATH
 NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
 _AXIS = 1e-12  # r/|Z| below which the pinhole limit of the map is used
 
+# Cephes' atan (S. L. Moshier, Cephes Math Library, atan.c): a rational approximation on
+# |x| ≤ tan(π/8) after range reduction, accurate to about 1 ulp — written with selects, not
+# branches or a library call, so the kernels' loops vectorise (libm's atan2 is scalar)
+_P = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
+      -1.228866684490136173410e2, -6.485021904942025371773e1)
+_Q = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
+      4.853903996359136964868e2, 1.945506571482613964425e2)
+_MOREBITS = 6.123233995736765886130e-17  # π/4 − fl(π/4)
+
+
+@numba.njit(inline="always", fastmath=FASTMATH)
+def angle_off_axis(r, z):  # pragma: no cover - compiled
+    """atan2(r, z) for r ≥ 0: the angle (0…π) between the optical axis and a point r off it at
+    depth z; the same as ``math.atan2`` to about 1e-16 (tested)."""
+    az = abs(z)
+    hi = max(r, az)
+    a = min(r, az) / (hi if hi > 0.0 else 1.0)  # in [0, 1]
+    reduced = a > 0.4142135623730950  # tan(π/8): use atan(a) = π/4 + atan((a − 1)/(a + 1))
+    x = (a - 1.0) / (a + 1.0) if reduced else a
+    x2 = x * x
+    p = (((_P[0] * x2 + _P[1]) * x2 + _P[2]) * x2 + _P[3]) * x2 + _P[4]
+    q = ((((x2 + _Q[0]) * x2 + _Q[1]) * x2 + _Q[2]) * x2 + _Q[3]) * x2 + _Q[4]
+    t = x + x * x2 * p / q
+    t = t + (0.7853981633974483 + 0.5 * _MOREBITS if reduced else 0.0)
+    t = (1.5707963267948966 - t + _MOREBITS) if r > az else t  # atan(r/|z|) from atan(|z|/r)
+    return (3.141592653589793 - t + 2.0 * _MOREBITS) if z < 0.0 else t
+
 
 @numba.njit(inline="always", fastmath=FASTMATH)
 def point(k, X, Y, Z, J, want):  # pragma: no cover - compiled
@@ -50,7 +77,7 @@ def point(k, X, Y, Z, J, want):  # pragma: no cover - compiled
                     J[0, c] = 0.0
                     J[1, c] = 0.0
         return u, v, True
-    theta = math.atan2(r, Z)
+    theta = angle_off_axis(r, Z)
     t2 = theta * theta
     poly = 1.0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))
     theta_d = theta * poly
