@@ -119,7 +119,7 @@ def kernel_speed(loaded: bool) -> None:
         t0 = time.perf_counter()
         for _ in range(20):
             refit(X)
-        print(f"    kb4 refit objective (poses from ray homographies, 6 Gauss-Newton steps): "
+        print(f"    kb4 refit objective (poses from ray homographies, {refit.steps} Gauss-Newton steps): "
               f"{(time.perf_counter() - t0) / 20 * 1e3:.1f} ms per population of 30", flush=True)
         t0 = time.perf_counter()
         uwcalib.calibrate(obs, model="kb4", init="none")
