@@ -124,6 +124,8 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
     square = _check_square_limit(check_square(square, "--square"))
     if validate is not None and validate != "loo" and not validate.startswith("kfold:"):
         raise InputError(f"--validate {validate!r}: give loo or kfold:K")
+    if ros_path is not None and model == "ds":  # before the work, not after it
+        raise InputError("--ros: ROS camera_info has no double-sphere model (use --model opencv5, opencv8 or kb4)")
     bounds_text, bounds = bounds, _read_bounds(bounds)
     source = images[0] if len(images) == 1 else list(images)
     inputs = list_images(source)  # every output is checked against these before computing
