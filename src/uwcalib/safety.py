@@ -110,16 +110,19 @@ def drop_stale_kernel_caches() -> None:
     compiled. numba checks only the file that defines a cached kernel, not the modules whose
     functions it inlines (every lens model is inlined into the kernels of :mod:`uwcalib.models`,
     :mod:`uwcalib.pose_refit` and the renderer): after an upgrade or an edit of ``models/kb4.py``
-    a stale kernel would run silently. A digest of the sources, kept beside the caches, decides."""
+    a stale kernel would run silently. A digest of the sources that use numba, kept beside the
+    caches, decides."""
     import hashlib
 
     package = Path(__file__).resolve().parent
     digest = hashlib.sha256()
     for source in sorted(package.rglob("*.py")):
         try:
-            digest.update(source.read_bytes())
+            text = source.read_bytes()
         except OSError:
             return
+        if b"numba" in text:  # the modules that define or inline compiled kernels
+            digest.update(source.name.encode() + text)
     stamp_root = Path(os.environ["NUMBA_CACHE_DIR"]) if os.environ.get("NUMBA_CACHE_DIR") else package / "__pycache__"
     stamp = stamp_root / "uwcalib-sources.sha256"
     current = digest.hexdigest()
