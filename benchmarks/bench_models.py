@@ -7,6 +7,9 @@ an optimiser loop, on an idle machine and with another process keeping one core 
     OpenCV's own fit of the same model to the same corners (cv2.calibrateCamera, with
     CALIB_RATIONAL_MODEL for opencv8; cv2.fisheye.calibrate for kb4), and the 4-fold held-out rms
     (views dealt round-robin, each fold's pose by PnP, the whole pipeline re-run per fold).
+(c) The wide models from no start (init none), 10 seeds, on 12 synthetic views through a 175°
+    Kannala-Brandt lens (0.3 px noise; the test set on which cv2.fisheye.calibrate cannot start):
+    the rms each seed ends at, and for ds its ξ and how far apart its distinct optima project.
 (b) The fixed-pose objective of every model inside an ORSMA run (P = 30, 200 iterations, the
     fisheye1 corners): M point-projections/s of the objective calls, for the serial kernel (the
     one calibrate uses at this size) and the parallel one — idle, then with a busy-loop process
@@ -130,13 +133,42 @@ def kernel_speed(loaded: bool) -> None:
             worker.join(timeout=5)
 
 
+def seeds_from_no_start() -> None:
+    import uwcalib
+    from uwcalib.models import KB4, Camera
+    from uwcalib.scoring import projection_difference
+    from uwcalib.synth.scene import corner_observations
+
+    truth = Camera(KB4, np.array([330.0, 330.5, 645.0, 355.0, 0.02, -0.01, 0.003, -0.0005]), (1280, 720))
+    obs = corner_observations(truth, 12, np.random.default_rng(3), max_tilt_deg=60)
+    print("(c) init none, 10 seeds, 12 synthetic views through a 175° Kannala-Brandt lens")
+    for model in ("kb4", "ds"):
+        results = [uwcalib.calibrate(obs, model=model, seed=seed) for seed in range(10)]
+        rms = np.array([r.rms for r in results])
+        optima = {}
+        for r in results:
+            optima.setdefault(round(r.rms, 6), r)
+        print(f"    {model:<4s} rms per seed: {' '.join(f'{v:.6f}' for v in rms)}  "
+              f"({len(optima)} distinct, spread {100 * (rms.max() / rms.min() - 1):.3f} %)")
+        if model == "ds" and len(optima) > 1:
+            (low, a), (high, b) = sorted(optima.items())[:2]
+            print(f"    ds optima: rms {low:.6f} (xi {a.theta[4]:.3f}) and {high:.6f} (xi {b.theta[4]:.3f}); "
+                  f"{projection_difference(a.camera, b.camera):.2f} px apart (RMS over the image); "
+                  f"from the truth {projection_difference(truth, a.camera):.2f} / {projection_difference(truth, b.camera):.2f} px")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--speed-only", action="store_true")
     parser.add_argument("--table-only", action="store_true")
+    parser.add_argument("--seeds-only", action="store_true")
     args = parser.parse_args()
+    if args.seeds_only:
+        seeds_from_no_start()
+        return
     if not args.speed_only:
         accuracy_table()
+        seeds_from_no_start()
     if not args.table_only:
         kernel_speed(loaded=False)
         kernel_speed(loaded=True)

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib.detection import board_points
 from uwcalib.models import KB4, MODELS, OPENCV5, OPENCV8, Camera
 from uwcalib.zhang import fisheye_calibrate, zhang_calibrate
 
@@ -142,14 +141,10 @@ def test_fisheye_sets_kb4_and_opencv8_at_least_as_good_as_opencv(name):
 def _kb4_set_cv2_fisheye_cannot_start(seed=3):
     """12 synthetic views through a 175° Kannala–Brandt lens, 0.3 px noise: cv2.fisheye.calibrate
     fails on them ("Too few image points can be undistorted to estimate the initial pose")."""
-    from uwcalib.synth.scene import project_points, sample_poses
+    from uwcalib.synth.scene import corner_observations
 
     truth = Camera(KB4, np.array([330.0, 330.5, 645.0, 355.0, 0.02, -0.01, 0.003, -0.0005]), (1280, 720))
-    rng = np.random.default_rng(seed)
-    board = board_points((9, 6), 30.0)
-    poses = sample_poses(12, truth, (1280, 720), (9, 6), 30.0, 30.0, rng, max_tilt_deg=60)
-    image_points = [project_points(board @ R.T + t, truth) + rng.normal(0, 0.3, (len(board), 2)) for R, t in poses]
-    return uwcalib.Observations([board] * len(poses), image_points, (1280, 720)), truth
+    return corner_observations(truth, 12, np.random.default_rng(seed), max_tilt_deg=60), truth
 
 
 @pytest.mark.slow
@@ -245,7 +240,7 @@ def test_rendered_kb4_fisheye_calibrates_to_its_ground_truth(tmp_path):
 def test_ds_from_no_start_reaches_one_optimum_on_fisheye1():
     """The wide model from the image size alone, 10 seeds: one optimum on the real fisheye1 set.
     (On the 175° synthetic Kannala–Brandt set above the double sphere has two minima 0.06 % apart
-    in rms, ξ 1.39 and 0.31: its fx, ξ and α trade off; see the README.)"""
+    in rms, ξ 1.39 and 0.31: its fx, ξ and α trade off; ``benchmarks/bench_models.py --seeds-only``.)"""
     obs = _fisheye_obs("fisheye1")
     rms = np.array([uwcalib.calibrate(obs, model="ds", iterations=50, seed=seed).rms for seed in range(10)])
     assert rms.max() - rms.min() <= 1e-6 * rms.min(), rms

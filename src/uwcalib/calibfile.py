@@ -363,13 +363,9 @@ def _load_ros(text: str, path: Path) -> dict | None:
     if ros_model not in ("plumb_bob", "rational_polynomial", "equidistant"):
         raise InputError(f"{path}: distortion_model {ros_model!r}: uwcalib reads plumb_bob, rational_polynomial "
                          "and equidistant")
-    if ros_model == "equidistant":
-        model = "kb4"
-    else:
-        model = "opencv8" if dist.size > 5 and np.any(dist[5:] != 0) else "opencv5"
     return {"camera_matrix": K, "distortion_coefficients": dist, "image_width": data.get("image_width"),
             "image_height": data.get("image_height"), "rms": None, "camera_name": data.get("camera_name"),
-            "format": "ros", "camera_model": model}
+            "format": "ros", "camera_model": "kb4" if ros_model == "equidistant" else None}
 
 
 def load(path) -> dict:

@@ -9,7 +9,7 @@ the pipeline (:mod:`uwcalib.pipeline`). Every re-run the pipeline does — the s
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -135,10 +135,3 @@ class CalibrationConfig:
     def free_mask(self, model) -> np.ndarray:
         model = get_model(model)
         return np.array([n not in self.fix for n in model.param_names])
-
-    def as_dict(self) -> dict:
-        out = asdict(self)
-        out["optimizer_options"] = dict(self.optimizer_options)
-        if not isinstance(self.bounds, (str, type(None))):
-            out["bounds"] = "custom"
-        return out

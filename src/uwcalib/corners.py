@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 #: model-fit disc radius, × the corner's grid spacing
@@ -130,8 +131,6 @@ def _edge_normals(corners: np.ndarray, pattern: tuple[int, int]):
     a2 = np.arctan2(along_col[..., 1], along_col[..., 0]) + np.pi / 2
     return a1.ravel(), a2.ravel()
 
-
-import numba  # noqa: E402  (a dependency; this module is imported lazily by detection)
 
 
 @numba.njit(cache=True)
@@ -270,10 +269,6 @@ def fit_all(img, starts, a1, a2, radii, s0, iters, out):  # pragma: no cover - c
         out[i, _NPARAM + 3] = lag1(img, p, cx, cy, R, H, W, Jrow)
 
 
-def _fit_kernel():
-    return fit_all
-
-
 def _correlation_factor(rho: np.ndarray) -> np.ndarray:
     """Inflation of a white-noise standard error for residuals with lag-1 correlation ``rho`` in x
     and y (a separable AR(1) field: variance of a mean × (1 + ρ) / (1 − ρ) per axis)."""
@@ -291,7 +286,7 @@ def fit_xjunctions(gray: np.ndarray, starts: np.ndarray, pattern: tuple[int, int
     starts = np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 2)
     a1, a2 = _edge_normals(starts, pattern)
     out = np.zeros((len(starts), _NPARAM + 4))
-    _fit_kernel()(np.ascontiguousarray(gray, dtype=np.float64), starts, a1, a2,
+    fit_all(np.ascontiguousarray(gray, dtype=np.float64), starts, a1, a2,
                   np.ascontiguousarray(radii, dtype=np.float64), 1.5, int(iters), out)
     rho = out[:, _NPARAM + 3]
     stride = np.maximum(1, np.ceil(np.asarray(radii, dtype=np.float64) / MAX_DENSE_RADIUS).astype(int))

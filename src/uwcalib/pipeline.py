@@ -52,6 +52,12 @@ class Search:
     run: optim.OptimizeResult | None
 
 
+def _of_search(read, without):
+    """A property read from the optimiser's result and the config (``read(run, config)``), or
+    ``without`` when there was no search (``optimizer="zhang"``)."""
+    return property(lambda self: without if self.search.run is None else read(self.search.run, self.config))
+
+
 @dataclass
 class CalibrationResult:
     """A calibration and how it was obtained. Errors are in pixels; ``metrics`` names each one.
@@ -150,65 +156,29 @@ class CalibrationResult:
     def zhang(self) -> ZhangSolution | None:
         return self.reference
 
-    @property
-    def optimizer(self) -> str:
-        return self.config.optimizer
-
-    @property
-    def metric(self) -> str:
-        return self.config.metric
+    optimizer = property(lambda self: self.config.optimizer)
+    metric = property(lambda self: self.config.metric)
+    bounds_name = property(lambda self: self.search.bounds_name)
 
     @property
     def _run(self):
         return self.search.run
 
-    @property
-    def iterations(self):
-        return None if self._run is None else self.config.iterations
-
-    @property
-    def max_evaluations(self):
-        return None if self._run is None else self.config.max_evaluations
-
-    @property
-    def population(self):
-        return None if self._run is None else self.config.population
-
-    @property
-    def seed(self):
-        return None if self._run is None else self._run.seed
-
-    @property
-    def coordinates(self):
-        return None if self._run is None else self.config.coordinates
+    # the search's settings and record; what a result without a search (optimizer "zhang") says
+    iterations = _of_search(lambda r, c: c.iterations, None)
+    max_evaluations = _of_search(lambda r, c: c.max_evaluations, None)
+    population = _of_search(lambda r, c: c.population, None)
+    coordinates = _of_search(lambda r, c: c.coordinates, None)
+    seed = _of_search(lambda r, c: r.seed, None)
+    history = _of_search(lambda r, c: r.history, np.zeros(0))
+    history_nfev = _of_search(lambda r, c: r.history_nfev, np.zeros(0, int))
+    nfev = _of_search(lambda r, c: int(r.nfev), 0)
+    nit = _of_search(lambda r, c: int(r.nit), 0)
+    stop_reason = _of_search(lambda r, c: r.stop_reason, "closed form + LM")
 
     @property
     def bounds(self):
         return None if self.search.lb is None else (self.search.lb, self.search.ub)
-
-    @property
-    def bounds_name(self):
-        return self.search.bounds_name
-
-    @property
-    def history(self) -> np.ndarray:
-        return np.zeros(0) if self._run is None else self._run.history
-
-    @property
-    def history_nfev(self) -> np.ndarray:
-        return np.zeros(0, int) if self._run is None else self._run.history_nfev
-
-    @property
-    def nfev(self) -> int:
-        return 0 if self._run is None else int(self._run.nfev)
-
-    @property
-    def nit(self) -> int:
-        return 0 if self._run is None else int(self._run.nit)
-
-    @property
-    def stop_reason(self) -> str:
-        return "closed form + LM" if self._run is None else self._run.stop_reason
 
     def save(self, path) -> None:
         """Write the calibration: OpenCV FileStorage YAML, or JSON for a ``.json`` path."""

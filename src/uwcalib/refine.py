@@ -22,7 +22,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .geometry import rotations_and_jacobians
-from .models import OPENCV5, get_model
+from .models import get_model
 from .objective import ReprojectionObjective
 
 _IRLS_STEPS = 60
@@ -96,11 +96,6 @@ def opencv_refine(obs, model, params: np.ndarray):
         raise InputError(f"the joint refinement failed from this start: {str(exc).strip().splitlines()[-1]}") from None
     return (model.from_opencv(K, np.asarray(dist).ravel()[:model.n_dist]), np.asarray(rvecs, float).reshape(-1, 3),
             np.asarray(tvecs, float).reshape(-1, 3), float(rms), np.asarray(per_view, float).ravel())
-
-
-def joint_refine(obs, theta: np.ndarray):
-    """``opencv5``'s :func:`opencv_refine` (kept for callers of the paper's model)."""
-    return opencv_refine(obs, OPENCV5, theta)
 
 
 LOSSES = ("linear", "soft_l1", "huber", "cauchy")
@@ -209,11 +204,6 @@ def least_squares_refine(obs, model, params, rvecs, tvecs, loss: str = "linear",
 
 #: unknowns (lens parameters + 6 per view) up to which the joint refinement solves densely
 DENSE_BELOW = 1000
-
-
-def robust_refine(obs, theta, rvecs, tvecs, loss: str = "soft_l1", scale_px: float = 1.0, model=OPENCV5):
-    """Joint refinement under a robust loss (:func:`least_squares_refine`)."""
-    return least_squares_refine(obs, model, theta, rvecs, tvecs, loss, scale_px)
 
 
 def flag_outliers(residuals: np.ndarray, threshold: float = 3.0) -> tuple[np.ndarray, float]:

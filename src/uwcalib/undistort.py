@@ -50,8 +50,7 @@ def undistortion_maps(camera_matrix, dist, image_size, alpha: float = 0.0, camer
         return map_x, map_y, new_K
     width, height = image_size
     fx, fy, cx, cy = camera.params[:4]
-    scale = 1.0 / (1.0 + camera.params[4]) if camera.model.name == "ds" else 1.0  # the focal at the centre
-    f_centre = np.array([fx, fy]) * scale
+    f_centre = camera.model.central_focal(camera.params)
     _, edges = camera.unproject(np.array([[0.0, cy], [width - 1.0, cy]]))
     angle = np.nanmin(np.arccos(np.clip(edges[:, 2], -1, 1))) if np.isfinite(edges).any() else np.pi / 4
     angle = min(float(angle), np.deg2rad(MAX_HALF_ANGLE_DEG))

@@ -7,7 +7,7 @@ undistortion, the renderer) asks the model, never a hard-wired pinhole.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -97,6 +97,13 @@ class CameraModel:
             params[0] = params[1] = f * 1.5
             params[4:] = 0.5, 0.6
         return params
+
+    def central_focal(self, params) -> np.ndarray:
+        """(fx, fy) of the pinhole camera this lens matches on its axis: fx, fy for every model but
+        the double sphere, whose image near the axis is a pinhole's of fx / (1 + ξ)."""
+        params = np.asarray(params, dtype=float)
+        scale = 1.0 / (1.0 + params[4]) if self.name == "ds" else 1.0
+        return params[:2] * scale
 
     def fov_box(self, image_size) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(lb, ub, start)`` that needs no calibration to set, from the image size alone."""
@@ -225,15 +232,8 @@ class Camera:
         object.__setattr__(self, "image_size", (int(self.image_size[0]), int(self.image_size[1])))
 
     @property
-    def model_name(self) -> str:
-        return self.model.name
-
-    @property
     def param_names(self) -> tuple[str, ...]:
         return self.model.param_names
-
-    def with_params(self, params) -> "Camera":
-        return replace(self, params=np.asarray(params, float))
 
     def project(self, points_cam) -> np.ndarray:
         """Pixels (N, 2) of camera-frame points (N, 3) (NaN outside the model's domain)."""
@@ -254,7 +254,3 @@ class Camera:
 
     def to_opencv(self):
         return self.model.to_opencv(self.params)
-
-    def as_dict(self) -> dict:
-        return {"model": self.model.name, "params": dict(zip(self.param_names, map(float, self.params))),
-                "image_size": list(self.image_size)}

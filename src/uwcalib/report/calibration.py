@@ -94,9 +94,7 @@ def _distortion_figure(result):
     left out."""
     camera = _camera_of(result)
     width, height = result.image_size
-    fx, fy, u0, v0 = camera.params[:4]
-    if camera.model.name == "ds":
-        fx, fy = fx / (1.0 + camera.params[4]), fy / (1.0 + camera.params[4])
+    (fx, fy), (u0, v0) = camera.model.central_focal(camera.params), camera.params[2:4]
     u, v = np.meshgrid(np.linspace(0, width, 24), np.linspace(0, height, 14))
     rays = np.column_stack([(u.ravel() - u0) / fx, (v.ravel() - v0) / fy, np.ones(u.size)])
     distorted = camera.project(rays)

@@ -60,9 +60,7 @@ def project_points(points_cam: np.ndarray, camera, port: FlatPort | None = None)
 def effective_focal(camera, port: FlatPort | None) -> float:
     """Roughly how many pixels one unit of lateral offset at unit depth spans near the axis
     (n_water × f with a flat port, the paraxial magnification), for choosing distances."""
-    f = float(np.mean([camera.params[0], camera.params[1]]))
-    if camera.model.name == "ds":  # near the axis the double sphere's focal length is fx / (1 + ξ)
-        f /= 1.0 + camera.params[4]
+    f = float(np.mean(camera.model.central_focal(camera.params)))
     return f * (port.n_water if port is not None else 1.0)
 
 
@@ -130,3 +128,18 @@ def sample_poses(n_views: int, camera, image_size, pattern, square: float, margi
         # the lens model must be single-valued over the board (no fold of strong distortion)
         poses.append((R, t))
     return poses
+
+
+def corner_observations(camera, n_views: int, rng: np.random.Generator, *, pattern=(9, 6), square: float = 30.0,
+                        noise_px: float = 0.3, max_tilt_deg: float = 45.0):
+    """Corners without images: ``n_views`` poses of :func:`sample_poses`, each board corner
+    projected exactly through ``camera`` plus Gaussian noise of ``noise_px`` per axis →
+    :class:`uwcalib.Observations` (the quick synthetic sets of the tests and benchmarks)."""
+    from ..detection import board_points
+    from ..observations import Observations
+
+    board = board_points(pattern, square)
+    poses = sample_poses(n_views, camera, camera.image_size, pattern, square, square, rng, max_tilt_deg=max_tilt_deg)
+    image_points = [project_points(board @ R.T + t, camera) + rng.normal(0, noise_px, (len(board), 2))
+                    for R, t in poses]
+    return Observations([board] * len(poses), image_points, camera.image_size)
