@@ -77,7 +77,7 @@ def kernel_speed(loaded: bool) -> None:
     import uwcalib
     from uwcalib import optim
     from uwcalib.models import get_model
-    from uwcalib.models.kernels import SCORES
+    from uwcalib.models.kernels import score_kernels
     from uwcalib.objective import ReprojectionObjective, metric_code
     from uwcalib.pose_refit import RefitObjective
     from uwcalib.zhang import fisheye_calibrate
@@ -98,7 +98,7 @@ def kernel_speed(loaded: bool) -> None:
             model = get_model(name)
             lb, ub, start = model.fov_box(obs.image_size)
             fixed = ReprojectionObjective(obs, fe.rvecs, fe.tvecs, "mean", model)
-            for variant, kernel in (("serial", SCORES[model.code][1]), ("parallel", SCORES[model.code][0])):
+            for variant, kernel in (("serial", score_kernels(model.code)[1]), ("parallel", score_kernels(model.code)[0])):
                 seconds, calls = 0.0, 0
 
                 def f(X):

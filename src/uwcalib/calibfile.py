@@ -88,8 +88,12 @@ def atomic_write(path, data: str | bytes) -> None:
         raise
 
 
-def result_record(result) -> dict:
-    """Plain-Python description of a :class:`~uwcalib.calibrate.CalibrationResult`."""
+def result_record(result, working_distance: float | None = None) -> dict:
+    """Plain-Python description of a :class:`~uwcalib.pipeline.CalibrationResult`.
+
+    A housing's exact model is ``camera_model`` + ``parameters``; its ``camera_matrix`` and
+    ``distortion_coefficients`` are OpenCV's pinhole fitted to it at ``working_distance`` (default:
+    the boards' median depth), for tools that read only those (``opencv_approximation`` says so)."""
     record = {
         "camera_model": result.model,
         "parameters": {name: float(v) for name, v in zip(result.param_names, result.theta)},
@@ -99,6 +103,25 @@ def result_record(result) -> dict:
     }
     if result.dist_coeffs is not None:
         record["distortion_coefficients"] = result.dist_coeffs.tolist()
+    if result.housing is not None:
+        from .refraction import pinhole_approximation, working_distance as median_distance
+
+        distance = float(working_distance) if working_distance else median_distance(result)
+        approx, approx_rms = pinhole_approximation(result.camera, distance)
+        K, dist = approx.to_opencv()
+        record["camera_matrix"], record["distortion_coefficients"] = K.tolist(), dist.tolist()
+        record["opencv_approximation"] = (
+            f"camera_matrix and distortion_coefficients are an opencv5 pinhole fitted to this {result.model} camera "
+            f"at depth {distance:.6g} (rms {approx_rms:.3g} px over the image); exact only there. The exact model: "
+            "camera_model and parameters")
+        record["housing"] = result.housing["kind"]
+        record["pinhole_rms_same_views"] = float(result.housing["pinhole_rms"])
+        record["air_views"] = int(result.housing["air_views"])
+        if "air_rms" in result.housing:
+            record["air_rms"] = float(result.housing["air_rms"])
+        if result.housing.get("std_jackknife") is not None:
+            record["std_jackknife"] = np.asarray(result.housing["std_jackknife"]).tolist()
+        record["not_identifiable"] = list(result.housing["not_identifiable"])
     record.update({
         "rms": float(result.rms),
         "optimizer": result.optimizer,

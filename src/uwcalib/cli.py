@@ -7,6 +7,7 @@ traceback); 1 an internal error. Set ``UWCALIB_DEBUG=1`` to see the traceback of
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -77,12 +78,31 @@ def cli() -> None:
 @click.argument("images", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--pattern", required=True, help="Inner corners COLSxROWS, e.g. 9x6.")
 @click.option("--square", required=True, type=float, help="Square side (the unit of translations).")
-@click.option("--optimizer", default="orsma", show_default=True, type=click.Choice(OPTIMIZERS))
+@click.option("--optimizer", default=None, type=click.Choice((*OPTIMIZERS, "none")),
+              help="The search: a metaheuristic, zhang (OpenCV alone) or none (the start refined by LM). "
+                   "Default: orsma; none with --housing.")
 @click.option("--iterations", default=500, show_default=True, type=click.IntRange(min=1))
 @click.option("--max-evaluations", type=click.IntRange(min=1), help="Evaluation budget (whichever comes first).")
 @click.option("--population", default=30, show_default=True, type=click.IntRange(min=2))
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
 @click.option("--metric", default="mean", show_default=True, type=click.Choice(METRICS), help="Fitness to minimise.")
+@click.option("--housing", type=click.Choice(("flat", "dome")),
+              help="A refractive port around the --model lens (lengths below in the unit of --square).")
+@click.option("--port-distance", type=float, help="flat: centre of projection to the glass's inner face (default 10).")
+@click.option("--glass-thickness", type=float, help="flat: the glass (default 10).")
+@click.option("--port-tilt", help="flat: the port normal's x,y components (about the tilt in radians; default 0,0).")
+@click.option("--dome-radii", help="dome: inner,outer radius (default 50,55).")
+@click.option("--dome-centre", help="dome: the spheres' centre x,y,z in the camera frame (default 0,0,0).")
+@click.option("--n-glass", type=float, help="Refractive index of the port (default 1.49, acrylic).")
+@click.option("--n-water", type=float, help="Refractive index of the water (default 1.333, fresh; sea 1.34).")
+@click.option("--free", "free_port", help="Port parameters to estimate, comma-separated: d, tilt, thickness, offset, "
+              "radii, n_water or a parameter's name. Default: none (with --air: d, or the dome's offset).")
+@click.option("--air", "air_images", type=click.Path(path_type=Path),
+              help="Views of the same camera and board in air: a joint air + water fit, the lens in common.")
+@click.option("--jackknife", is_flag=True, help="Also leave-one-view-out standard deviations (one refit per view).")
+@click.option("--working-distance", type=click.FloatRange(min=0, min_open=True),
+              help="Housing: the distance (unit of --square) of the OpenCV pinhole approximation written as "
+                   "camera_matrix/distortion_coefficients (default: the boards' median distance).")
 @click.option("--bounds", default="tight", show_default=True, help="tight, paper, or a JSON file {lb: [9], ub: [9]}.")
 @click.option("--coordinates", default=DEFAULT_COORDINATES, show_default=True, type=click.Choice(COORDINATES))
 @click.option("--random-start", is_flag=True, help="Do not put Zhang's solution in the initial population (the paper's way).")
@@ -114,7 +134,8 @@ def cli() -> None:
 @click.option("--force", is_flag=True, help="Write the calibration even when its verdict is not ok (recorded in the file).")
 @click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
 def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, population, seed, metric,
-              bounds, coordinates, random_start, model, fix, objective_name, init, refine, loss, loss_scale,
+              housing, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water, free_port,
+              air_images, jackknife, working_distance, bounds, coordinates, random_start, model, fix, objective_name, init, refine, loss, loss_scale,
               reject_outliers, detector, output, json_path, ros_path, validate, drop_flagged, report_path, no_cache, force,
               quiet) -> None:
     """Calibrate from pictures of a chessboard (IMAGES: a folder or image files)."""
@@ -133,9 +154,24 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
         inputs.append(Path(bounds_text))
     check_outputs([("--output", output), ("--json", json_path), ("--ros", ros_path), ("--report", report_path)],
                   inputs)
+    port = _port_options(housing, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass,
+                         n_water)
+    if (free_port or air_images is not None or jackknife or working_distance) and housing is None:
+        raise InputError("--free, --air, --jackknife and --working-distance need --housing flat or dome")
+    free_names = tuple(n.strip() for n in free_port.split(",") if n.strip()) if free_port else ()
+    if housing is not None:  # the housing's options checked before the detection's work
+        from .config import CalibrationConfig
+
+        CalibrationConfig.build(model=model, housing=housing, port=port, free=free_names)
     cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
     obs = detect(source, pattern, square, detector=detector, cache_dir=cache_dir, quiet=quiet,
                  board_check="record" if force else "raise")
+    air = None
+    if air_images is not None:
+        air = detect(air_images, pattern, square, detector=detector, cache_dir=cache_dir, quiet=quiet,
+                     board_check="record" if force else "raise")
+    housing_options = {} if housing is None else {
+        "housing": housing, "port": port, "air": air, "jackknife": jackknife, "free": free_names}
     truth = _ground_truth(source if len(images) == 1 else None, pattern, square, detector, cache_dir)
     result = run_calibration(
         obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
@@ -143,7 +179,7 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
         include_start=not random_start, callback=_progress_callback(iterations, quiet), ground_truth=truth,
         model=model, fix=tuple(n.strip() for n in fix.split(",") if n.strip()) if fix else (),
         objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale,
-        reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged,
+        reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged, **housing_options,
     )
     found = sum(r.status == "found" for r in obs.report)
     verdict = verdict_of(result)
@@ -155,7 +191,7 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
     # every output rendered first, then written: a failure while rendering writes nothing
     from .calibfile import result_record, ros_camera_info
 
-    record = result_record(result)
+    record = result_record(result, working_distance)
     record["verdict"] = str(verdict)
     record["verdict_ok"] = int(verdict.ok)
     contents = [(output, _render(record, output))]
@@ -171,6 +207,50 @@ def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, p
     for path, text in contents:
         atomic_write(path, text)
         click.echo(f"wrote {path}")
+
+
+def _numbers(text: str | None, option: str, count: int) -> list[float] | None:
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != count or not all(map(math.isfinite, values)):
+        raise InputError(f"{option} {text!r}: give {count} comma-separated numbers")
+    return values
+
+
+def _port_options(housing, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water):
+    """The port geometry the options give (name → value), checked against the housing."""
+    given = {"--port-distance": port_distance, "--glass-thickness": glass_thickness, "--port-tilt": port_tilt,
+             "--dome-radii": dome_radii, "--dome-centre": dome_centre, "--n-glass": n_glass, "--n-water": n_water}
+    if housing is None:
+        named = [k for k, v in given.items() if v is not None]
+        if named:
+            raise InputError(f"{named[0]}: only with --housing flat or dome")
+        return {}
+    wrong = {"flat": ("--dome-radii", "--dome-centre"), "dome": ("--port-distance", "--glass-thickness", "--port-tilt")}
+    for option in wrong[housing]:
+        if given[option] is not None:
+            raise InputError(f"{option}: not a parameter of the {housing} port")
+    port = {}
+    for option, name in (("--port-distance", "port_distance"), ("--glass-thickness", "glass_thickness"),
+                         ("--n-glass", "n_glass"), ("--n-water", "n_water")):
+        if given[option] is not None:
+            port[name] = given[option]
+    tilt = _numbers(port_tilt, "--port-tilt", 2)
+    if tilt is not None:
+        port["port_tilt_x"], port["port_tilt_y"] = tilt
+    radii = _numbers(dome_radii, "--dome-radii", 2)
+    if radii is not None:
+        if not 0 < radii[0] < radii[1]:
+            raise InputError(f"--dome-radii {dome_radii}: give inner,outer with 0 < inner < outer")
+        port["r_inner"], port["r_outer"] = radii
+    centre = _numbers(dome_centre, "--dome-centre", 3)
+    if centre is not None:
+        port["dome_x"], port["dome_y"], port["dome_z"] = centre
+    return port
 
 
 def _render(record: dict, path: Path) -> str:

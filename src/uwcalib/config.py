@@ -34,7 +34,8 @@ class CalibrationConfig:
     """
 
     model: str = "opencv5"
-    optimizer: str = "orsma"
+    #: ``None``: ``"orsma"`` for a lens, ``"none"`` (no search: the start refined by LM) for a housing
+    optimizer: str | None = None
     iterations: int | None = 500
     population: int = 30
     seed: int = 0
@@ -58,6 +59,18 @@ class CalibrationConfig:
     #: the candidates of ``model="auto"``, and the folds it compares them on
     auto_models: tuple[str, ...] = ("opencv5", "opencv8", "kb4", "ds")
     auto_validate: str = "kfold:4"
+    #: a refractive housing around the lens ``model``: ``"flat"``, ``"dome"`` (:mod:`uwcalib.models.housing`)
+    housing: str | None = None
+    #: the port's known geometry, (name, value) pairs (lengths in the board's unit); the rest default
+    port: tuple = ()
+    #: the port parameters to estimate (names or :data:`~uwcalib.models.housing.ALIASES`);
+    #: empty: :data:`~uwcalib.models.housing.DEFAULT_FREE` (``DEFAULT_FREE_WITH_AIR`` with ``air``)
+    free: tuple[str, ...] = ()
+    #: views of the same camera in air (:class:`~uwcalib.observations.Observations`): a joint
+    #: air + water housing fit, the lens in common
+    air: object = None
+    #: leave-one-view-out refits for the standard deviations (as well as the Jacobian's)
+    jackknife: bool = False
 
     @classmethod
     def build(cls, base: "CalibrationConfig | None" = None, **options) -> "CalibrationConfig":
@@ -68,9 +81,12 @@ class CalibrationConfig:
             raise InputError(f"calibrate: unknown option {unknown[0]!r} (options: {', '.join(sorted(names))})")
         if "optimizer_options" in options:
             options["optimizer_options"] = tuple(sorted(dict(options["optimizer_options"] or {}).items()))
-        if "fix" in options:
-            value = options["fix"]
-            options["fix"] = tuple([value] if isinstance(value, str) else (value or ()))
+        for name in ("fix", "free"):
+            if name in options:
+                value = options[name]
+                options[name] = tuple([value] if isinstance(value, str) else (value or ()))
+        if "port" in options:
+            options["port"] = tuple(sorted(dict(options["port"] or {}).items()))
         config = replace(base or cls(), **options)
         config.check()
         return config
@@ -83,8 +99,8 @@ class CalibrationConfig:
 
         if self.model not in MODEL_NAMES:
             raise InputError(f"model {self.model!r}: choose one of {', '.join(MODEL_NAMES)}")
-        if self.optimizer != "zhang" and self.optimizer not in optim.ALGORITHMS:
-            raise InputError(f"optimizer {self.optimizer!r}: choose one of zhang, {', '.join(optim.ALGORITHMS)}")
+        if self.optimizer is not None and self.optimizer not in ("zhang", "none", *optim.ALGORITHMS):
+            raise InputError(f"optimizer {self.optimizer!r}: choose one of zhang, none, {', '.join(optim.ALGORITHMS)}")
         if self.metric not in METRICS:
             raise InputError(f"metric {self.metric!r}: choose one of {', '.join(METRICS)}")
         if self.coordinates not in COORDINATES:
@@ -111,17 +127,59 @@ class CalibrationConfig:
             raise InputError(f"outlier_threshold {self.outlier_threshold!r}: a positive number of robust sigmas")
         if self.validate is not None and self.validate != "loo" and not str(self.validate).startswith("kfold:"):
             raise InputError(f"validate {self.validate!r}: give loo or kfold:K")
+        self._check_housing()
         if self.model == "auto" and self.fix:
             raise InputError("fix: the parameters differ between models; choose a model (not auto) to fix some")
         if self.model != "auto":
-            names = get_model(self.model).param_names
+            names = self.camera_model().param_names
             bad = [n for n in self.fix if n not in names]
             if bad:
                 raise InputError(f"fix {bad[0]!r}: not a parameter of {self.model} ({', '.join(names)})")
             if len(self.fix) >= len(names):
                 raise InputError("fix: at least one parameter must stay free")
 
+    def _check_housing(self) -> None:
+        from .models import HOUSINGS
+        from .models.housing import ALIASES, NAMES, port_vector
+        from .observations import Observations
+
+        if self.housing is None:
+            for name in ("port", "free", "air"):
+                if getattr(self, name):
+                    raise InputError(f"{name}: only with a housing (housing='flat' or 'dome')")
+            return
+        if self.housing not in HOUSINGS:
+            raise InputError(f"housing {self.housing!r}: choose one of {', '.join(HOUSINGS)}")
+        if self.model == "auto":
+            raise InputError("housing: choose the lens model behind the port (not auto)")
+        if "+" in self.model:
+            raise InputError(f"model {self.model!r} with housing {self.housing!r}: give the lens alone")
+        port = port_vector(self.housing, dict(self.port))  # names checked there
+        for name, value in zip(NAMES[self.housing], port):
+            if not np.isfinite(value):
+                raise InputError(f"port {name} {value!r}: not a finite number")
+            if (name.startswith("n_") or name.startswith("r_") or name in ("port_distance", "glass_thickness")) \
+                    and not value > 0:
+                raise InputError(f"port {name} {value:g}: must be positive")
+        for name in self.free:
+            if name not in ALIASES and name not in NAMES[self.housing]:
+                raise InputError(f"free {name!r}: not a parameter of the {self.housing} port "
+                                 f"({', '.join(NAMES[self.housing])}; or {', '.join(ALIASES)})")
+        if self.air is not None and not isinstance(self.air, Observations):
+            raise InputError(f"air: expected uwcalib.Observations, got {type(self.air).__name__}")
+
     # --- the defaults that depend on the model -------------------------------------------------
+    def camera_model(self):
+        """The model calibrated: the lens, or the lens behind the housing."""
+        from .models import housing_model
+
+        return housing_model(self.model, self.housing)
+
+    def optimizer_for(self, model) -> str:
+        if self.optimizer is not None:
+            return self.optimizer
+        return "none" if get_model(model).housing is not None else "orsma"
+
     def init_for(self, model) -> str:
         if self.init is not None:
             return self.init
@@ -133,5 +191,14 @@ class CalibrationConfig:
         return "fixed" if init == "zhang" else "refit"
 
     def free_mask(self, model) -> np.ndarray:
+        """(D,) the parameters the calibration may change: every lens parameter not in ``fix``; a
+        port's, those in ``free`` (or its defaults), not in ``fix``."""
         model = get_model(model)
-        return np.array([n not in self.fix for n in model.param_names])
+        free = np.array([n not in self.fix for n in model.param_names])
+        if model.housing is not None:
+            from .models.housing import ALIASES, DEFAULT_FREE, DEFAULT_FREE_WITH_AIR
+
+            default = (DEFAULT_FREE if self.air is None else DEFAULT_FREE_WITH_AIR)[model.housing]
+            named = [a for n in (self.free or default) for a in ALIASES.get(n, (n,))]
+            free[model.n_lens:] &= np.array([n in named for n in model.param_names[model.n_lens:]])
+        return free

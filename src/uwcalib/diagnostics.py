@@ -82,23 +82,24 @@ def coverage(obs: Observations, cells: tuple[int, int] = (6, 4)) -> dict:
             "covered_fraction": float((counts > 0).mean())}
 
 
-def jacobian(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None) -> tuple[np.ndarray, np.ndarray]:
+def jacobian(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None, air=None) -> tuple[np.ndarray, np.ndarray]:
     """Residuals (2M,) and their dense Jacobian (2M, D_free + 6V): columns the free lens
     parameters (the model's order), then every view's rvec, then every tvec — the model's analytic
     derivatives (:class:`uwcalib.refine.JointProblem`)."""
     from .refine import JointProblem
 
-    problem = JointProblem(obs, model, theta, free)
+    problem = JointProblem(obs, model, theta, free, air)
     x = problem.pack(theta, rvecs, tvecs)
     return problem.residuals(x), problem.jacobian(x).toarray()
 
 
-def intrinsic_uncertainty(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None) -> dict:
+def intrinsic_uncertainty(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None, air=None) -> dict:
     """Standard deviations: ``{"theta": (D,) model order (0 for a fixed parameter), "rvecs":
-    (V, 3), "tvecs": (V, 3), "sigma_px", "names", "covariance" (D_free + 6V square)}``."""
+    (V, 3), "tvecs": (V, 3), "sigma_px", "names", "covariance" (D_free + 6V square)}``.
+    air: the views in air of a joint air + water housing fit (:class:`uwcalib.refine.JointProblem`)."""
     model = get_model(model)
     free = np.ones(model.n_params, bool) if free is None else np.asarray(free, bool)
-    r, J = jacobian(obs, theta, rvecs, tvecs, model, free)
+    r, J = jacobian(obs, theta, rvecs, tvecs, model, free, air)
     dof = r.size - J.shape[1]
     if dof <= 0:
         raise InputError("too few corners to estimate uncertainties")

@@ -32,7 +32,7 @@ from .errors import InputError
 from .geometry import views_to_camera_frame
 from .models import OPENCV5, get_model
 from .models._common import pick
-from .models.kernels import SCORES
+from .models.kernels import score_kernels
 from .observations import Observations
 
 METRICS = ("sum", "mean", "rms", "tutorial")
@@ -101,7 +101,7 @@ class ReprojectionObjective:
         if batch.shape[1] != self.model.n_params:
             raise ValueError(f"candidates must have shape (P, {self.model.n_params}), got {batch.shape}")
         self.nfev += batch.shape[0]
-        kernel = pick(SCORES[self.model.code], batch.shape[0] * self.n_points)
+        kernel = pick(score_kernels(self.model.code), batch.shape[0] * self.n_points)
         out = kernel(self.model.code, batch, *self._columns, self.view_start, metric_code(metric))
         return float(out[0]) if single else out
 

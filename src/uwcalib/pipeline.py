@@ -35,7 +35,7 @@ from .refine import flag_outliers, least_squares_refine, opencv_refine
 from .search_space import BOUNDS_PRESETS, SearchSpace, check_bounds
 from .zhang import ZhangSolution, opencv_calibration
 
-#: names accepted by ``calibrate(optimizer=...)``
+#: names accepted by ``calibrate(optimizer=...)`` (and ``"none"``: no search, the start refined)
 OPTIMIZERS: tuple[str, ...] = ("zhang", *optim.ALGORITHMS)
 #: the coordinates ``calibrate`` searches in unless told: see the README's measurements
 DEFAULT_COORDINATES = "centred"
@@ -121,6 +121,10 @@ class CalibrationResult:
     model_selection: list = field(default_factory=list)
     #: the trust verdict (:func:`uwcalib.verdict.assess`)
     verdict: object = None
+    #: a housing's calibration (:func:`uwcalib.refraction.calibrate_housing`): the port's kind, free
+    #: parameters, the pinhole's rms on the same views, the views in air and their rms, the
+    #: parameters the views do not determine, and (jackknife) leave-one-view-out σ
+    housing: dict | None = None
 
     # --- the paper's pipeline's names ---------------------------------------------------------
     @property
@@ -156,7 +160,7 @@ class CalibrationResult:
     def zhang(self) -> ZhangSolution | None:
         return self.reference
 
-    optimizer = property(lambda self: self.config.optimizer)
+    optimizer = property(lambda self: self.config.optimizer_for(self.camera.model))
     metric = property(lambda self: self.config.metric)
     bounds_name = property(lambda self: self.search.bounds_name)
 
@@ -209,6 +213,16 @@ class CalibrationResult:
             lines.append(f"  evaluations {self.nfev}, iterations {self.nit} (stopped: {self.stop_reason})")
         if self.std_theta is not None:
             lines.append("  std dev: " + "  ".join(f"{n}={v:.3g}" for n, v in zip(self.param_names, self.std_theta)))
+        if self.housing is not None:
+            h = self.housing
+            if h.get("std_jackknife") is not None:
+                lines.append("  std dev (jackknife, leave one view out): "
+                             + "  ".join(f"{n}={v:.3g}" for n, v in zip(self.param_names, h["std_jackknife"])))
+            line = (f"  {h['kind']} port: OpenCV's pinhole on the same views in water rms {h['pinhole_rms']:.6g} px "
+                    f"(refraction absorbed), this model {self.rms:.6g} px")
+            if h["air_views"]:
+                line += f"; {h['air_views']} views in air, rms {h['air_rms']:.6g} px"
+            lines.append(line)
         for warning in self.model_warnings:
             lines.append(f"  model check: {warning}")
         for view in self.views:
@@ -328,7 +342,12 @@ def _fit(obs: Observations, config: CalibrationConfig, callback=None) -> Calibra
 
 
 def _single(obs: Observations, config: CalibrationConfig, callback=None) -> CalibrationResult:
-    model = get_model(config.model)
+    model = config.camera_model()
+    if model.housing is not None:
+        from .refraction import calibrate_housing
+
+        return calibrate_housing(obs, config, callback)
+    optimizer = config.optimizer_for(model)
     obs.require_views(3)
     free = config.free_mask(model)
     init = config.init_for(model)
@@ -349,7 +368,7 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
         fov_lb, fov_ub, start = model.fov_box(obs.image_size)
         start_poses = (None, None)
     # 2. search
-    if config.optimizer == "zhang":
+    if optimizer == "zhang":
         if reference is None:
             raise InputError(f"optimizer zhang: OpenCV has no {model.name} calibration of these corners "
                              f"({reference_note}); choose a metaheuristic")
@@ -370,13 +389,17 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
             X[:, free] = space.to_physical(np.atleast_2d(Z))
             return X
 
-        solver = optim.make(config.optimizer, **dict(config.optimizer_options))
-        run = solver.minimize(
-            lambda Z: fitness(physical(Z)), space.search_lb, space.search_ub,
-            iterations=config.iterations, max_evaluations=config.max_evaluations, population=config.population,
-            seed=config.seed, callback=callback, x0=space.to_search(space.start) if config.include_start else None,
-        )
-        params = physical(run.x)[0]
+        if optimizer == "none":  # no search: the start goes to the refinement
+            run = None
+            params = start.copy()
+        else:
+            solver = optim.make(optimizer, **dict(config.optimizer_options))
+            run = solver.minimize(
+                lambda Z: fitness(physical(Z)), space.search_lb, space.search_ub,
+                iterations=config.iterations, max_evaluations=config.max_evaluations, population=config.population,
+                seed=config.seed, callback=callback, x0=space.to_search(space.start) if config.include_start else None,
+            )
+            params = physical(run.x)[0]
         if not np.all(np.isfinite(params)):
             raise InputError("every candidate in the search box scored inf (no finite reprojection error): "
                              "check --bounds")

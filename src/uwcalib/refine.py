@@ -110,9 +110,13 @@ class JointProblem:
 
     x = (params[free], rvecs (V, 3) ravelled, tvecs (V, 3) ravelled). Residual rows: 2 per corner
     (u then v), views concatenated.
+
+    air: (V,) bool, for a housing model: the views taken in air, without the port — their corners
+    are projected by the lens alone (the lens's parameters in common with the views in water; the
+    port's parameters do not touch them). A joint air + water calibration.
     """
 
-    def __init__(self, obs, model, params, free=None):
+    def __init__(self, obs, model, params, free=None, air=None):
         self.model = get_model(model)
         self.params = np.asarray(params, dtype=float).copy()
         self.free = np.ones(self.model.n_params, bool) if free is None else np.asarray(free, bool)
@@ -121,6 +125,10 @@ class JointProblem:
         counts = np.array([len(p) for p in obs.image_points])
         self.view = np.repeat(np.arange(obs.n_views), counts)
         self.n_views = obs.n_views
+        self.in_air = (np.zeros(len(self.board), bool) if air is None
+                       else np.asarray(air, bool)[self.view])  # (M,) corner seen without the port
+        if self.in_air.any() and self.model.housing is None:
+            raise ValueError("views in air need a housing model")
         self.n_free = int(self.free.sum())
         self.n_unknowns = self.n_free + 6 * self.n_views
         M = len(self.board)
@@ -149,10 +157,30 @@ class JointProblem:
         cam = np.einsum("mij,mj->mi", R[self.view], self.board) + tvecs[self.view]
         return params, cam, dR
 
+    def _project(self, params, cam):
+        if not self.in_air.any():
+            return self.model.project(params, cam)
+        uv = np.empty((len(cam), 2))
+        water = ~self.in_air
+        uv[water] = self.model.project(params, cam[water])
+        uv[self.in_air] = self.model.lens.project(params[:self.model.n_lens], cam[self.in_air])
+        return uv
+
+    def _jacobians(self, params, cam):
+        if not self.in_air.any():
+            return self.model.jacobians(params, cam)
+        M = len(cam)
+        uv, J_point, J_params, ok = np.empty((M, 2)), np.empty((M, 2, 3)), np.zeros((M, 2, len(params))), np.empty(M, bool)
+        water, air = ~self.in_air, self.in_air
+        uv[water], J_point[water], J_params[water], ok[water] = self.model.jacobians(params, cam[water])
+        n_lens = self.model.n_lens
+        uv[air], J_point[air], J_params[air, :, :n_lens], ok[air] = self.model.lens.jacobians(params[:n_lens], cam[air])
+        return uv, J_point, J_params, ok
+
     def residuals(self, x) -> np.ndarray:
         """(2M,) projected − detected, px (a corner outside the model's domain: 1e4 px)."""
         params, cam, _ = self._camera_points(x)
-        uv = self.model.project(params, cam)
+        uv = self._project(params, cam)
         r = uv - self.observed
         r[~np.isfinite(r)] = _OUT_OF_DOMAIN_PX
         return r.ravel()
@@ -162,7 +190,7 @@ class JointProblem:
         from scipy.sparse import csr_matrix
 
         params, cam, dR = self._camera_points(x)
-        _, J_point, J_params, ok = self.model.jacobians(params, cam)
+        _, J_point, J_params, ok = self._jacobians(params, cam)
         J_point[~ok] = 0.0
         J_params[~ok] = 0.0
         # d cam / d rvec_k = dR_k · board  → (M, 3, 3) [point, xyz, k]
@@ -175,19 +203,20 @@ class JointProblem:
 
 
 def least_squares_refine(obs, model, params, rvecs, tvecs, loss: str = "linear", scale_px: float = 1.0,
-                         free=None, max_nfev: int = 200):
+                         free=None, max_nfev: int = 200, air=None):
     """Joint refinement of the lens parameters and every pose by scipy ``least_squares`` (TRF)
     with the model's analytic Jacobian in its sparse structure (:class:`JointProblem`); any model.
 
     loss: ``"linear"`` (least squares), ``"soft_l1"``, ``"huber"``, ``"cauchy"``; scale_px: where
     the loss turns robust (px). free: (D,) mask of the parameters to refine (all by default).
+    air: (V,) bool, the views in air of a joint air + water housing fit (:class:`JointProblem`).
     Returns (params (D,), rvecs (V, 3), tvecs (V, 3)).
     """
     if loss not in LOSSES:
         from .errors import InputError
 
         raise InputError(f"loss {loss!r}: choose one of {', '.join(LOSSES)}")
-    problem = JointProblem(obs, model, params, free)
+    problem = JointProblem(obs, model, params, free, air)
     x0 = problem.pack(params, rvecs, tvecs)
     # least squares: MINPACK's Levenberg–Marquardt on the dense Jacobian (a calibration's is a few
     # thousand rows by ~100 columns) converges to the optimum's last digits; the sparse trust-region

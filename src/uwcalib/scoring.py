@@ -41,8 +41,9 @@ def pnp_poses(camera: Camera, obs: Observations) -> tuple[np.ndarray, np.ndarray
     """Every view's pose with ``camera``'s intrinsics held: rvecs (V, 3), tvecs (V, 3), or None.
 
     Pinhole models: ``cv2.solvePnP`` + ``solvePnPRefineLM`` with OpenCV's own model. Others: PnP on
-    the unprojected directions (within 80° of the axis), then Gauss–Newton on the model's own
-    reprojection error (:class:`uwcalib.pose_refit.RefitObjective`, 20 steps)."""
+    the unprojected directions (within 80° of the axis; a housing's rays in water, their origins
+    on the port neglected), then Gauss–Newton on the model's own reprojection error
+    (:class:`uwcalib.pose_refit.RefitObjective`, 20 steps)."""
     import cv2
 
     model = camera.model
@@ -60,8 +61,8 @@ def pnp_poses(camera: Camera, obs: Observations) -> tuple[np.ndarray, np.ndarray
     from .pose_refit import RefitObjective
 
     for obj, img in zip(obs.object_points, obs.image_points):
-        directions, ok = model.unproject(camera.params, img)
-        ok &= directions[:, 2] > 0.17
+        _, directions = camera.unproject(img)  # a housing's: the rays in water, origins ignored for the start
+        ok = np.isfinite(directions).all(axis=1) & (directions[:, 2] > 0.17)
         if ok.sum() < 4:
             return None
         normalised = directions[ok, :2] / directions[ok, 2:3]

@@ -282,6 +282,16 @@ def _check_residuals(result, size, reasons):
                        "check --pattern and --square, drop bad views (--drop-flagged), or the lens is not pinhole")
 
 
+def _check_port(result, reasons):
+    housing = _get(result, "housing")
+    lines = housing.get("not_identifiable") if isinstance(housing, dict) else None
+    if lines:
+        names = ", ".join(line.split(" = ", 1)[0] for line in lines)
+        reasons.append(f"the port's {names} not determined by these views (see the model check): hold "
+                       f"{'it' if len(lines) == 1 else 'them'} at the known geometry (leave out of --free) or add views "
+                       "in air (--air)")
+
+
 def assess(result) -> Verdict:
     """The :class:`Verdict` on a calibration result (see the module docstring for the checks)."""
     reasons: list[str] = []
@@ -295,6 +305,7 @@ def assess(result) -> Verdict:
         _check_conditioning(result, reasons)
         _check_edges(result, reasons)
         _check_residuals(result, size, reasons)
+        _check_port(result, reasons)
     return Verdict(not reasons, reasons)
 
 

@@ -9,12 +9,15 @@ opencv8    pinhole + OpenCV's rational model           … + k4 k5 k6           
 kb4        Kannala–Brandt, 4 coefficients              fx fy cx cy k1 k2 k3 k4      cv2.fisheye
 ds         double sphere (fields of view > 180°)       fx fy cx cy xi alpha         —
 =========  ==========================================  ===========================  ==========
+
+A housing (:mod:`.housing`: ``flat``, ``dome``) wraps any of them: ``get_model("kb4+dome")`` or
+``housing_model("kb4", "dome")``; its parameters are the lens's, then the port's.
 """
 
 from __future__ import annotations
 
 from ..errors import InputError
-from . import ds, kb4, kernels, opencv
+from . import ds, housing, kb4, kernels, opencv
 from .base import Camera, CameraModel
 
 OPENCV5 = CameraModel(
@@ -39,14 +42,45 @@ MODELS: dict[str, CameraModel] = {m.name: m for m in (OPENCV5, OPENCV8, KB4, DS)
 MODEL_NAMES: tuple[str, ...] = (*MODELS, "auto")
 
 
+HOUSINGS: tuple[str, ...] = tuple(housing.KINDS)
+
+
+def housing_model(lens, kind: str | None) -> CameraModel:
+    """The model of ``lens`` (a name or model) behind a ``kind`` port (``"flat"``, ``"dome"``;
+    ``None``: the lens itself)."""
+    lens = get_model(lens)
+    if kind is None:
+        return lens
+    if lens.housing is not None:
+        raise InputError(f"model {lens.name} already has a housing")
+    if kind not in housing.KINDS:
+        raise InputError(f"housing {kind!r}: choose one of {', '.join(HOUSINGS)}")
+    return CameraModel(
+        f"{lens.name}+{kind}", lens.code + housing.STRIDE * housing.KINDS[kind], lens.param_names + housing.NAMES[kind],
+        opencv=None, n_dist=0, ros=None, max_fov_deg=lens.max_fov_deg,
+        description=f"{lens.description} behind a {kind} port", reference=lens.reference + "; " + _HOUSING_REFS[kind],
+        central=False, lens_model=lens, housing=kind)
+
+
+_HOUSING_REFS = {"flat": "Agrawal et al. 2012; Treibitz et al. 2012 (flat refractive geometry)",
+                 "dome": "She, Song, Koeser & Koch 2019 (refractive geometry for underwater domes)"}
+
+
 def get_model(name) -> CameraModel:
-    """The model called ``name`` (or ``name`` itself when it is a :class:`CameraModel`)."""
+    """The model called ``name`` (or ``name`` itself when it is a :class:`CameraModel`):
+    a lens (``opencv5`` …) or a lens behind a port (``opencv5+flat``, ``kb4+dome`` …)."""
     if isinstance(name, CameraModel):
         return name
+    text = str(name)
+    if "+" in text:
+        lens, _, kind = text.partition("+")
+        return housing_model(lens, kind)
     try:
-        return MODELS[str(name)]
+        return MODELS[text]
     except KeyError:
-        raise InputError(f"model {name!r}: choose one of {', '.join(MODEL_NAMES)}") from None
+        raise InputError(f"model {name!r}: choose one of {', '.join(MODEL_NAMES)} "
+                         f"(behind a port: LENS+{'|'.join(housing.KINDS)})") from None
 
 
-__all__ = ["Camera", "CameraModel", "DS", "KB4", "MODELS", "MODEL_NAMES", "OPENCV5", "OPENCV8", "get_model"]
+__all__ = ["Camera", "CameraModel", "DS", "HOUSINGS", "KB4", "MODELS", "MODEL_NAMES", "OPENCV5", "OPENCV8", "get_model",
+           "housing_model"]

@@ -40,6 +40,18 @@ class CameraModel:
     description: str
     reference: str
     central: bool = True
+    #: a housing's: the lens it wraps (``lens``) and the port (``"flat"``, ``"dome"``)
+    lens_model: "CameraModel | None" = None
+    housing: str | None = None
+
+    @property
+    def lens(self) -> "CameraModel":
+        """The lens: the model itself, or the one a housing wraps."""
+        return self if self.lens_model is None else self.lens_model
+
+    @property
+    def n_lens(self) -> int:
+        return self.lens.n_params
 
     @property
     def n_params(self) -> int:
@@ -91,6 +103,8 @@ class CameraModel:
         width, height = image_size
         fov = fov_deg if fov_deg is not None else (90.0 if self.opencv == "pinhole" else 180.0)
         f = self.focal_for_fov(image_size, fov)
+        if self.housing is not None:
+            return np.concatenate([self.lens.nominal(image_size, fov_deg), _port_defaults(self.housing)])
         params = np.zeros(self.n_params)
         params[:4] = f, f, width / 2.0, height / 2.0
         if self.name == "ds":  # ξ = 0, α = ½: a pinhole; a wide start sits mid-way instead
@@ -102,17 +116,29 @@ class CameraModel:
         """(fx, fy) of the pinhole camera this lens matches on its axis: fx, fy for every model but
         the double sphere, whose image near the axis is a pinhole's of fx / (1 + ξ)."""
         params = np.asarray(params, dtype=float)
+        if self.housing is not None:
+            return self.lens.central_focal(params[:self.n_lens])
         scale = 1.0 / (1.0 + params[4]) if self.name == "ds" else 1.0
         return params[:2] * scale
 
     def fov_box(self, image_size) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(lb, ub, start)`` that needs no calibration to set, from the image size alone."""
+        """``(lb, ub, start)`` that needs no calibration to set, from the image size alone (a
+        housing: its lens's, the port's parameters within :func:`port_box` of their defaults)."""
+        if self.housing is not None:
+            lb, ub, start = self.lens.fov_box(image_size)
+            port = _port_defaults(self.housing)
+            plb, pub = port_box(self.housing, port)
+            return np.concatenate([lb, plb]), np.concatenate([ub, pub]), np.concatenate([start, port])
         return _FOV_BOXES[self.name](self, image_size)
 
     def tight_box(self, start: np.ndarray, image_size) -> tuple[np.ndarray, np.ndarray]:
         """A box around a converged start: focal ± 10 %, principal point ± 5 % of the image, the
         distortion terms by the model's own half-widths."""
         start = np.asarray(start, dtype=float)
+        if self.housing is not None:
+            lb, ub = self.lens.tight_box(start[:self.n_lens], image_size)
+            plb, pub = port_box(self.housing, start[self.n_lens:])
+            return np.concatenate([lb, plb]), np.concatenate([ub, pub])
         width, height = image_size
         half = np.empty(self.n_params)
         half[:4] = 0.1 * abs(start[0]), 0.1 * abs(start[1]), 0.05 * width, 0.05 * height
@@ -142,11 +168,44 @@ class CameraModel:
     def normalise(self, points_cam: np.ndarray) -> np.ndarray:
         """Camera-frame points (M, 3) scaled to a representative of their ray (central models
         see rays): ``(X/Z, Y/Z, 1)`` for the pinhole models (bit-for-bit the normalised
-        coordinates OpenCV uses), unit vectors otherwise."""
+        coordinates OpenCV uses), unit vectors otherwise; a housing's unchanged (not central:
+        the point, not its ray, decides its pixel)."""
         points_cam = _points(points_cam)
+        if not self.central:
+            return points_cam
         if self.opencv == "pinhole":
             return np.column_stack([points_cam[:, :2] / points_cam[:, 2:3], np.ones(len(points_cam))])
         return points_cam / np.linalg.norm(points_cam, axis=1, keepdims=True)
+
+
+def _port_defaults(kind: str) -> np.ndarray:
+    from .housing import port_vector
+
+    return port_vector(kind)
+
+
+def port_box(kind: str, port: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The search box of a port's parameters about ``port``: lengths from 0 to 3 × their value
+    (the flat port's distance, the radii ± 10 %), the dome's centre within ± half its inner radius,
+    tilts ± 0.1 (≈ 6°), indices ± 0.02 (fresh ↔ sea water ± a margin)."""
+    from .housing import NAMES
+
+    port = np.asarray(port, dtype=float)
+    lb, ub = port.copy(), port.copy()
+    for i, name in enumerate(NAMES[kind]):
+        value = port[i]
+        if name in ("port_distance", "glass_thickness"):
+            lb[i], ub[i] = 0.0, 3.0 * max(value, 1e-9)
+        elif name.startswith("port_tilt"):
+            lb[i], ub[i] = value - 0.1, value + 0.1
+        elif name.startswith("dome_"):
+            r_inner = port[NAMES[kind].index("r_inner")]
+            lb[i], ub[i] = value - 0.5 * r_inner, value + 0.5 * r_inner
+        elif name.startswith("r_"):
+            lb[i], ub[i] = 0.9 * value, 1.1 * value
+        else:  # refractive indices
+            lb[i], ub[i] = value - 0.02, value + 0.02
+    return lb, ub
 
 
 def _points(points_cam) -> np.ndarray:
@@ -240,12 +299,18 @@ class Camera:
         return self.model.project(self.params, points_cam)
 
     def unproject(self, pixels) -> tuple[np.ndarray, np.ndarray]:
-        """``(origins (N, 3), directions (N, 3))`` of the rays of pixels (N, 2); a central camera's
-        origins are all 0; directions are unit vectors (NaN where the pixel has no ray)."""
+        """``(origins (N, 3), directions (N, 3))`` of the rays of pixels (N, 2) where they meet the
+        scene: a central camera's origins are all 0, a housing's on the port's outer surface;
+        directions are unit vectors (both NaN where the pixel has no ray)."""
         pixels = np.asarray(pixels, dtype=float).reshape(-1, 2)
-        directions, ok = self.model.unproject(self.params, pixels)
+        if self.model.central:
+            directions, ok = self.model.unproject(self.params, pixels)
+            origins = np.zeros_like(directions)
+        else:
+            origins, directions, ok = kernels.unproject_rays(self.model.code, self.params, pixels)
         directions[~ok] = np.nan
-        return np.zeros_like(directions), directions
+        origins[~ok] = np.nan
+        return origins, directions
 
     @property
     def camera_matrix(self) -> np.ndarray:

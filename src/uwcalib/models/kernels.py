@@ -20,32 +20,39 @@ import math
 import numba
 import numpy as np
 
-from . import ds, kb4, opencv
+from . import housing
 from ._common import FASTMATH, compile_pair, pick
 
-OPENCV5, OPENCV8, KB4, DS = 0, 1, 2, 3
+from .lenses import DS, KB4, OPENCV5, OPENCV8, lens_point, lens_unproject_point
 
 
 @numba.njit(inline="always", fastmath=FASTMATH)
 def point(code, k, X, Y, Z, J, want):  # pragma: no cover - compiled
-    if code == OPENCV5:
-        return opencv.point(k, X, Y, Z, J, want, False)
-    if code == OPENCV8:
-        return opencv.point(k, X, Y, Z, J, want, True)
-    if code == KB4:
-        return kb4.point(k, X, Y, Z, J, want)
-    return ds.point(k, X, Y, Z, J, want)
+    """Pixel (u, v, ok) of camera-frame point (X, Y, Z) under any model: a lens
+    (:func:`.lenses.lens_point`) or a housing wrapping one (:func:`.housing.housing_point`)."""
+    if code >= housing.STRIDE:
+        return housing.housing_point(code, k, X, Y, Z, J, want)
+    return lens_point(code, k, X, Y, Z, J, want)
 
 
 @numba.njit(inline="always")
 def unproject_point(code, k, u, v):  # pragma: no cover - compiled
-    if code == OPENCV5:
-        return opencv.unproject_point(k, u, v, False)
-    if code == OPENCV8:
-        return opencv.unproject_point(k, u, v, True)
-    if code == KB4:
-        return kb4.unproject_point(k, u, v)
-    return ds.unproject_point(k, u, v)
+    """Direction (X, Y, Z, ok) of the ray a pixel sees *leaving the lens* (for a housing, in the
+    air behind its port: the refraction is not applied; :func:`unproject_ray` applies it)."""
+    return lens_unproject_point(code % housing.STRIDE, k, u, v)
+
+
+@numba.njit(inline="always")
+def unproject_ray(code, k, u, v):  # pragma: no cover - compiled
+    """The ray of pixel (u, v) where it meets the scene: origin (ox, oy, oz), unit direction
+    (dx, dy, dz), ok — from the centre for a lens, from the port's outer surface for a housing."""
+    X, Y, Z, ok = lens_unproject_point(code % housing.STRIDE, k, u, v)
+    n = math.sqrt(X * X + Y * Y + Z * Z)
+    X, Y, Z = X / n, Y / n, Z / n
+    if code < housing.STRIDE:
+        return 0.0, 0.0, 0.0, X, Y, Z, ok
+    ox, oy, oz, dx, dy, dz, traced = housing.trace(code, k, X, Y, Z)
+    return ox, oy, oz, dx, dy, dz, ok and traced
 
 
 def _project(code, params, points, out, ok):  # pragma: no cover - compiled
@@ -71,6 +78,13 @@ def _unproject(code, k, pixels, out, ok):  # pragma: no cover - compiled
     for m in numba.prange(pixels.shape[0]):
         X, Y, Z, good = unproject_point(code, k, pixels[m, 0], pixels[m, 1])
         out[m, 0], out[m, 1], out[m, 2] = X, Y, Z
+        ok[m] = good
+
+
+def _unproject_rays(code, k, pixels, out, ok):  # pragma: no cover - compiled
+    for m in numba.prange(pixels.shape[0]):
+        ox, oy, oz, dx, dy, dz, good = unproject_ray(code, k, pixels[m, 0], pixels[m, 1])
+        out[m, 0], out[m, 1], out[m, 2], out[m, 3], out[m, 4], out[m, 5] = ox, oy, oz, dx, dy, dz
         ok[m] = good
 
 
@@ -143,9 +157,17 @@ def _score(code, params, X, Y, Z, U, V, view_start, metric):  # pragma: no cover
 _PROJECT = compile_pair(_project, fastmath=FASTMATH)
 _JACOBIANS = compile_pair(_jacobians, fastmath=FASTMATH)
 _UNPROJECT = compile_pair(_unproject)
-#: per model code: (parallel, serial) fixed-pose scoring kernels
-SCORES = {c: compile_pair(_score, constants={"MODEL_CODE": c}, suffix=f"_model{c}", fastmath=FASTMATH)
-          for c in (OPENCV5, OPENCV8, KB4, DS)}
+_UNPROJECT_RAYS = compile_pair(_unproject_rays)
+_SCORES: dict[int, tuple] = {}
+
+
+def score_kernels(code: int):
+    """The (parallel, serial) fixed-pose scoring kernels of model ``code`` (compiled on first use,
+    cached on disk)."""
+    if code not in _SCORES:
+        _SCORES[code] = compile_pair(_score, constants={"MODEL_CODE": code}, suffix=f"_model{code}",
+                                     fastmath=FASTMATH)
+    return _SCORES[code]
 
 
 def project(code: int, params: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -169,6 +191,17 @@ def jacobians(code: int, params: np.ndarray, points: np.ndarray):
     ok = np.empty(points.shape[0], dtype=np.bool_)
     pick(_JACOBIANS, 4 * points.shape[0])(code, params, points, out, J, ok)
     return out, J, ok
+
+
+def unproject_rays(code: int, params: np.ndarray, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One camera (D,), pixels (M, 2) → ray origins (M, 3), unit directions (M, 3) where the rays
+    meet the scene (a housing's: outside its port), ok (M,)."""
+    params = np.ascontiguousarray(params, dtype=np.float64)
+    pixels = np.ascontiguousarray(np.asarray(pixels, dtype=np.float64).reshape(-1, 2))
+    out = np.empty((pixels.shape[0], 6))
+    ok = np.empty(pixels.shape[0], dtype=np.bool_)
+    pick(_UNPROJECT_RAYS, 30 * pixels.shape[0])(code, params, pixels, out, ok)
+    return out[:, :3], out[:, 3:], ok
 
 
 def unproject(code: int, params: np.ndarray, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -6,6 +6,6 @@ inverse mapping with underwater light transport; :mod:`.water` — presets and i
 """
 
 from .dataset import GROUND_TRUTH, SynthSpec, default_dataset, load_ground_truth, synthesize
-from .rays import FlatPort
+from .rays import DomePort, FlatPort, housed
 
-__all__ = ["GROUND_TRUTH", "FlatPort", "SynthSpec", "default_dataset", "load_ground_truth", "synthesize"]
+__all__ = ["GROUND_TRUTH", "DomePort", "FlatPort", "housed", "SynthSpec", "default_dataset", "load_ground_truth", "synthesize"]

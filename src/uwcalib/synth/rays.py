@@ -5,7 +5,8 @@ method with the analytic Jacobian to machine precision for the OpenCV models and
 closed form for the double sphere), so the rendered image agrees with the forward model that
 ground truth uses, for every model. :func:`camera_rays` gives, for
 every sub-pixel sample, a ray (origin, direction) in the camera frame — from the centre for a bare
-lens, or traced through a flat port (air → glass → water) by Snell's law (:func:`refract`).
+lens, or traced through a flat or dome port by the housing model's own inverse
+(:mod:`uwcalib.models.housing`), the same maths the calibration's forward model uses.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numba
 import numpy as np
 
 from ..models import kernels
-from ..models.kernels import unproject_point
+from ..models.kernels import unproject_point, unproject_ray
 
 
 @numba.njit(parallel=True, cache=True)
@@ -51,9 +52,10 @@ def undistort_exact(xy_distorted: np.ndarray, dist: np.ndarray) -> tuple[np.ndar
 class FlatPort:
     """A flat port: the camera looks through a glass (or acrylic) plate into water.
 
-    Lengths in the unit of the board's squares (mm by default). The plate is perpendicular to the
-    optical axis, its inner face ``distance`` in front of the centre of projection.
+    Lengths in the unit of the board's squares (mm by default). The plate's inner face is
+    ``distance`` in front of the centre of projection; ``tilt`` is its normal's (x, y) components.
     Defaults: acrylic (n = 1.49), sea water (n = 1.34), 10 mm plate 10 mm in front of the lens.
+    The maths is the ``flat`` housing model's (:mod:`uwcalib.models.housing`).
     """
 
     distance: float = 10.0
@@ -61,35 +63,50 @@ class FlatPort:
     n_air: float = 1.0
     n_glass: float = 1.49
     n_water: float = 1.34
+    tilt: tuple[float, float] = (0.0, 0.0)
+    kind = "flat"
 
     def as_dict(self) -> dict:
         return {"type": "flat", **asdict(self)}
 
-
-def refract(direction: np.ndarray, normal: np.ndarray, n1: float, n2: float) -> np.ndarray:
-    """Snell's law in vector form: unit directions (M, 3) crossing a surface of unit normal (3,)
-    (pointing along the travel) from index n1 to n2. Total internal reflection gives NaN."""
-    d = direction / np.linalg.norm(direction, axis=1, keepdims=True)
-    cos_i = d @ normal  # (M,) > 0
-    ratio = n1 / n2
-    sin_t2 = ratio**2 * (1.0 - cos_i**2)
-    with np.errstate(invalid="ignore"):
-        cos_t = np.sqrt(1.0 - sin_t2)
-    out = ratio * d + (cos_t - ratio * cos_i)[:, None] * normal[None, :]
-    out[sin_t2 > 1.0] = np.nan
-    return out
+    def values(self) -> dict:
+        """The housing model's port parameters."""
+        return {"port_distance": self.distance, "port_tilt_x": self.tilt[0], "port_tilt_y": self.tilt[1],
+                "glass_thickness": self.thickness, "n_glass": self.n_glass / self.n_air,
+                "n_water": self.n_water / self.n_air}
 
 
-def port_rays(directions_air: np.ndarray, port: FlatPort) -> tuple[np.ndarray, np.ndarray]:
-    """Trace rays (M, 3) leaving the centre through the port → (origins (M, 3) on the outer face,
-    directions (M, 3) in water)."""
-    normal = np.array([0.0, 0.0, 1.0])
-    d_air = directions_air / np.linalg.norm(directions_air, axis=1, keepdims=True)
-    inner = d_air * (port.distance / d_air[:, 2:3])
-    d_glass = refract(d_air, normal, port.n_air, port.n_glass)
-    outer = inner + d_glass * (port.thickness / d_glass[:, 2:3])
-    d_water = refract(d_glass, normal, port.n_glass, port.n_water)
-    return outer, d_water
+@dataclass(frozen=True)
+class DomePort:
+    """A dome port: spheres of radii ``r_inner`` < ``r_outer`` about ``centre`` (camera frame, the
+    unit of the board's squares). Defaults: the shared sixer51 set's dome, centred."""
+
+    r_inner: float = 43.552
+    r_outer: float = 47.302
+    n_glass: float = 1.495
+    n_water: float = 1.333
+    centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    kind = "dome"
+
+    def as_dict(self) -> dict:
+        return {"type": "dome", **asdict(self)}
+
+    def values(self) -> dict:
+        return {"dome_x": self.centre[0], "dome_y": self.centre[1], "dome_z": self.centre[2],
+                "r_inner": self.r_inner, "r_outer": self.r_outer, "n_glass": self.n_glass, "n_water": self.n_water}
+
+
+def housed(camera, port):
+    """The camera ``camera`` (a lens) seen through ``port`` (:class:`FlatPort`, :class:`DomePort`)
+    as one :class:`uwcalib.models.Camera` of the housing model; ``camera`` itself without a port."""
+    if port is None:
+        return camera
+    from ..models import Camera, housing_model
+    from ..models.housing import port_vector
+
+    model = housing_model(camera.model, port.kind)
+    params = np.concatenate([camera.params, port_vector(port.kind, port.values())])
+    return Camera(model, params, camera.image_size)
 
 
 def pixel_samples(image_size: tuple[int, int], supersample: int) -> np.ndarray:
@@ -103,27 +120,35 @@ def pixel_samples(image_size: tuple[int, int], supersample: int) -> np.ndarray:
     return np.stack([uu, vv], axis=-1)
 
 
-def camera_rays(camera, image_size: tuple[int, int], supersample: int, port: FlatPort | None = None):
+@numba.njit(parallel=True, cache=True)
+def _pixel_port_rays(code, k, width, height, s, origins, directions, valid):  # pragma: no cover
+    """Rays (origin, direction) of every sub-pixel sample through a housing, row-major, in place."""
+    row = width * s
+    for sv in numba.prange(height * s):
+        v = (sv // s) + ((sv % s) + 0.5) / s - 0.5
+        for su in range(row):
+            u = (su // s) + ((su % s) + 0.5) / s - 0.5
+            ox, oy, oz, dx, dy, dz, ok = unproject_ray(code, k, u, v)
+            i = sv * row + su
+            valid[i] = ok
+            origins[i, 0], origins[i, 1], origins[i, 2] = (ox, oy, oz) if ok else (0.0, 0.0, 0.0)
+            directions[i, 0], directions[i, 1], directions[i, 2] = (dx, dy, dz) if ok else (0.0, 0.0, 1.0)
+
+
+def camera_rays(camera, image_size: tuple[int, int], supersample: int, port=None):
     """Rays of every sub-pixel sample, camera frame: (origins (N, 3) float32 or None, directions
     (N, 3) float32, valid (N,)), N = H·s · W·s in row-major sample order (the samples of
-    :func:`pixel_samples`). camera: a :class:`uwcalib.models.Camera`."""
+    :func:`pixel_samples`). camera: a :class:`uwcalib.models.Camera`; port: seen through it (the
+    housing model's own inverse, :func:`uwcalib.models.kernels.unproject_ray`)."""
     width, height = image_size
     n = width * height * supersample * supersample
+    camera = housed(camera, port)
     directions = np.empty((n, 3), dtype=np.float32)
     valid = np.empty(n, dtype=np.bool_)
-    _pixel_rays(camera.model.code, np.ascontiguousarray(camera.params, dtype=np.float64), width, height,
-                supersample, directions, valid)
-    if port is None:
+    k = np.ascontiguousarray(camera.params, dtype=np.float64)
+    if camera.model.central:
+        _pixel_rays(camera.model.code, k, width, height, supersample, directions, valid)
         return None, directions, valid
     origins = np.empty_like(directions)
-    chunk = 1 << 20
-    for start in range(0, n, chunk):
-        air = directions[start:start + chunk].astype(np.float64)
-        forward = air[:, 2] > 1e-6  # a ray must travel toward the port
-        air[~forward] = (0.0, 0.0, 1.0)
-        o, d = port_rays(air, port)
-        bad = ~np.all(np.isfinite(d), axis=1) | ~forward
-        valid[start:start + chunk] &= ~bad
-        origins[start:start + chunk] = np.nan_to_num(o)
-        directions[start:start + chunk] = np.nan_to_num(d)
+    _pixel_port_rays(camera.model.code, k, width, height, supersample, origins, directions, valid)
     return origins, directions, valid

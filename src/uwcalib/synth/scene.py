@@ -4,9 +4,7 @@ exact forward projection (through a flat port when there is one) that ground tru
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import brentq
-
-from .rays import FlatPort
+from .rays import FlatPort, housed
 
 
 def board_outline(pattern, square: float, margin: float, per_edge: int = 12) -> np.ndarray:
@@ -23,45 +21,18 @@ def board_outline(pattern, square: float, margin: float, per_edge: int = 12) -> 
     return np.column_stack([pts, np.zeros(len(pts))])
 
 
-def project_points(points_cam: np.ndarray, camera, port: FlatPort | None = None) -> np.ndarray:
+def project_points(points_cam: np.ndarray, camera, port=None) -> np.ndarray:
     """Pixels (M, 2) of camera-frame points (M, 3): the lens model of ``camera`` (a
-    :class:`uwcalib.models.Camera`), through the port if any.
-
-    Through a flat port the ray from the centre to a point stays in the plane of the point and the
-    optical axis; its slope in air ``s`` is the root of the (monotone) radial offset equation
-    d·s + t·tan θ_glass + (Z − d − t)·tan θ_water = ρ, solved per point (Brent's method).
-    """
-    points_cam = np.asarray(points_cam, dtype=float)
-    if port is None:
-        return camera.project(points_cam)
-    normalised = np.empty((len(points_cam), 2))
-    for i, (X, Y, Z) in enumerate(points_cam):
-        rho = float(np.hypot(X, Y))
-        if rho == 0.0:
-            normalised[i] = 0.0
-            continue
-        water_depth = Z - port.distance - port.thickness
-
-        def offset(s):
-            sin_a = s / np.sqrt(1.0 + s * s)
-            sin_g = port.n_air / port.n_glass * sin_a
-            sin_w = port.n_air / port.n_water * sin_a
-            return (port.distance * s + port.thickness * sin_g / np.sqrt(1.0 - sin_g**2)
-                    + water_depth * sin_w / np.sqrt(1.0 - sin_w**2) - rho)
-
-        s_max = 1.0
-        while offset(s_max) < 0:
-            s_max *= 2.0
-        s = brentq(offset, 0.0, s_max, xtol=1e-15, rtol=1e-15, maxiter=200)
-        normalised[i] = s * X / rho, s * Y / rho
-    return camera.project(np.column_stack([normalised, np.ones(len(normalised))]))
+    :class:`uwcalib.models.Camera`), through the port if any (the housing model's exact forward
+    map, :mod:`uwcalib.models.housing`)."""
+    return housed(camera, port).project(np.asarray(points_cam, dtype=float))
 
 
 def effective_focal(camera, port: FlatPort | None) -> float:
     """Roughly how many pixels one unit of lateral offset at unit depth spans near the axis
     (n_water × f with a flat port, the paraxial magnification), for choosing distances."""
     f = float(np.mean(camera.model.central_focal(camera.params)))
-    return f * (port.n_water if port is not None else 1.0)
+    return f * (port.n_water if port is not None and port.kind == "flat" else 1.0)
 
 
 def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -72,14 +43,16 @@ def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
 
 
 def sample_poses(n_views: int, camera, image_size, pattern, square: float, margin: float,
-                 rng: np.random.Generator, port: FlatPort | None = None, max_tilt_deg: float = 45.0,
-                 border_px: float = 4.0, max_attempts: int = 20000) -> list[tuple[np.ndarray, np.ndarray]]:
+                 rng: np.random.Generator, port=None, max_tilt_deg: float = 45.0,
+                 border_px: float = 4.0, max_attempts: int = 20000,
+                 distance: tuple[float, float] | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """``n_views`` poses (R (3, 3), t (3,)) board → camera with the whole board in the image.
 
     The board centre aims at a cell of a 3×3 grid over the image (cycling, jittered), so views
     cover the whole frame; the board spans 35–75 % of the image width; it is tilted up to
     ``max_tilt_deg`` about a random in-plane axis and turned up to ±25° in its plane. A pose is
     rejected unless every point of the board's outer edge projects at least ``border_px`` inside.
+    distance: (near, far) — the board centre's depth drawn uniformly from it instead (board units).
     """
     width, height = image_size
     cols, rows = pattern
@@ -97,7 +70,8 @@ def sample_poses(n_views: int, camera, image_size, pattern, square: float, margi
         gx, gy = cell % 3, cell // 3
         u = (0.2 + 0.3 * gx + rng.uniform(-0.12, 0.12)) * width
         v = (0.2 + 0.3 * gy + rng.uniform(-0.12, 0.12)) * height
-        z = f_eff * board_width / (rng.uniform(0.35, 0.75) * width)
+        z = (f_eff * board_width / (rng.uniform(0.35, 0.75) * width) if distance is None
+             else rng.uniform(*distance))
         tilt_axis_angle = rng.uniform(0.0, 2 * np.pi)
         tilt = np.deg2rad(rng.uniform(0.0, max_tilt_deg))
         spin = np.deg2rad(rng.uniform(-25.0, 25.0))
@@ -112,13 +86,16 @@ def sample_poses(n_views: int, camera, image_size, pattern, square: float, margi
             if not np.isfinite(ray).all() or ray[0, 2] <= 0.2:
                 continue
             direction = ray[0] / ray[0, 2]
-        if port is not None:
-            direction[:2] = [(u - cx) / (fx * port.n_water), (v - cy) / (fy * port.n_water)]
+        if port is not None:  # along the pixel's ray out of the port
+            origin, ray = housed(camera, port).unproject([[u, v]])
+            if not np.isfinite(ray).all() or ray[0, 2] <= 0.2:
+                continue
+            direction = (origin[0] + (z - origin[0, 2]) / ray[0, 2] * ray[0]) / z
         t = z * direction - R @ centre
         points = outline @ R.T + t
-        if np.any(points[:, 2] <= (port.distance + port.thickness if port else 0.0) + 1e-6):
+        if np.any(points[:, 2] <= 1e-6):
             continue
-        pixels = project_points(points, camera, port)
+        pixels = project_points(points, camera, port)  # NaN where a point is not beyond the port
         if not np.isfinite(pixels).all():
             continue
         inside = ((pixels[:, 0] >= border_px) & (pixels[:, 0] <= width - 1 - border_px)
@@ -130,16 +107,22 @@ def sample_poses(n_views: int, camera, image_size, pattern, square: float, margi
     return poses
 
 
-def corner_observations(camera, n_views: int, rng: np.random.Generator, *, pattern=(9, 6), square: float = 30.0,
-                        noise_px: float = 0.3, max_tilt_deg: float = 45.0):
-    """Corners without images: ``n_views`` poses of :func:`sample_poses`, each board corner
-    projected exactly through ``camera`` plus Gaussian noise of ``noise_px`` per axis →
-    :class:`uwcalib.Observations` (the quick synthetic sets of the tests and benchmarks)."""
+def corner_views(camera, n_views: int, rng: np.random.Generator, *, pattern=(9, 6), square: float = 30.0,
+                 noise_px: float = 0.3, max_tilt_deg: float = 45.0, port=None, distance=None):
+    """Corners without images: ``n_views`` poses of :func:`sample_poses` (``port``, ``distance``
+    as there), each board corner projected exactly through ``camera`` (and the port) plus Gaussian
+    noise of ``noise_px`` per axis → (:class:`uwcalib.Observations`, the true poses [(R, t)])."""
     from ..detection import board_points
     from ..observations import Observations
 
     board = board_points(pattern, square)
-    poses = sample_poses(n_views, camera, camera.image_size, pattern, square, square, rng, max_tilt_deg=max_tilt_deg)
-    image_points = [project_points(board @ R.T + t, camera) + rng.normal(0, noise_px, (len(board), 2))
+    poses = sample_poses(n_views, camera, camera.image_size, pattern, square, square, rng, port=port,
+                         max_tilt_deg=max_tilt_deg, distance=distance)
+    image_points = [project_points(board @ R.T + t, camera, port) + rng.normal(0, noise_px, (len(board), 2))
                     for R, t in poses]
-    return Observations([board] * len(poses), image_points, camera.image_size)
+    return Observations([board] * len(poses), image_points, camera.image_size), poses
+
+
+def corner_observations(camera, n_views: int, rng: np.random.Generator, **options):
+    """The observations of :func:`corner_views` (the quick synthetic sets of the tests and benchmarks)."""
+    return corner_views(camera, n_views, rng, **options)[0]
