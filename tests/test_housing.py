@@ -270,3 +270,24 @@ def test_real_dome_joint_air_and_water(underwater_dir):
     offset, sigma = res.theta[9:12], res.std_theta[9:12]
     assert np.linalg.norm(offset) < 15 and np.all(sigma < 1.0)  # a decentred dome, determined to < 1 mm
     assert abs(res.rms - res.housing["pinhole_rms"]) < 0.02  # a narrow lens: the pinhole absorbs the dome
+
+
+def test_convert_and_undistort_a_housing_calibration(tmp_path, capsys):
+    from uwcalib.calibfile import camera_from_record, load
+
+    _, _, obs = _flat_set(4, views=8)
+    res = uwcalib.calibrate(obs, housing="flat", port=GEOMETRY)
+    res.save(tmp_path / "calib.yaml")
+    assert main(["convert", str(tmp_path / "calib.yaml"), "--n-water", "1.345", "--out", str(tmp_path / "sea.json")]) == 0
+    sea = camera_from_record(load(tmp_path / "sea.json"))
+    assert sea.params[-1] == 1.345 and np.allclose(sea.params[:-1], res.theta[:-1])
+    assert main(["convert", str(tmp_path / "calib.yaml"), "--out", str(tmp_path / "calib.yaml")]) == 2
+    image = np.full((SIZE[1], SIZE[0]), 128, np.uint8)
+    cv2.imwrite(str(tmp_path / "a.png"), image)
+    assert main(["undistort", str(tmp_path / "calib.yaml"), str(tmp_path / "a.png"), "--out", str(tmp_path / "u")]) == 0
+    assert (tmp_path / "u" / "a.png").exists()  # at the file's working distance
+    capsys.readouterr()
+    from uwcalib.undistort import undistortion_maps
+
+    with pytest.raises(uwcalib.InputError, match="--distance"):
+        undistortion_maps(None, None, SIZE, camera=res.camera)

@@ -104,16 +104,10 @@ def result_record(result, working_distance: float | None = None) -> dict:
     if result.dist_coeffs is not None:
         record["distortion_coefficients"] = result.dist_coeffs.tolist()
     if result.housing is not None:
-        from .refraction import pinhole_approximation, working_distance as median_distance
+        from .refraction import working_distance as median_distance
 
-        distance = float(working_distance) if working_distance else median_distance(result)
-        approx, approx_rms = pinhole_approximation(result.camera, distance)
-        K, dist = approx.to_opencv()
-        record["camera_matrix"], record["distortion_coefficients"] = K.tolist(), dist.tolist()
-        record["opencv_approximation"] = (
-            f"camera_matrix and distortion_coefficients are an opencv5 pinhole fitted to this {result.model} camera "
-            f"at depth {distance:.6g} (rms {approx_rms:.3g} px over the image); exact only there. The exact model: "
-            "camera_model and parameters")
+        record.update(approximation_nodes(result.camera, float(working_distance) if working_distance
+                                          else median_distance(result)))
         record["housing"] = result.housing["kind"]
         record["pinhole_rms_same_views"] = float(result.housing["pinhole_rms"])
         record["air_views"] = int(result.housing["air_views"])
@@ -249,6 +243,20 @@ def to_yaml(record: dict) -> str:
         else:
             fs.write(key, str(value))
     return fs.releaseAndGetString()
+
+
+def approximation_nodes(camera, distance: float) -> dict:
+    """The nodes a housing's file carries for OpenCV-only readers: ``camera_matrix`` and
+    ``distortion_coefficients`` of the opencv5 pinhole fitted to ``camera`` at depth ``distance``."""
+    from .refraction import pinhole_approximation
+
+    approx, approx_rms = pinhole_approximation(camera, distance)
+    K, dist = approx.to_opencv()
+    return {"camera_matrix": K.tolist(), "distortion_coefficients": dist.tolist(), "working_distance": float(distance),
+            "opencv_approximation": (
+                f"camera_matrix and distortion_coefficients are an opencv5 pinhole fitted to this {camera.model.name} "
+                f"camera at depth {distance:.6g} (rms {approx_rms:.3g} px over the image); exact only there. The exact "
+                "model: camera_model and parameters")}
 
 
 def save(result, path) -> None:

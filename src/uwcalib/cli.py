@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import click
+import numpy as np
 
 from . import __version__
 from .pipeline import DEFAULT_COORDINATES, OPTIMIZERS, calibrate as run_calibration
@@ -362,17 +363,21 @@ def _parse_size(text: str) -> tuple[int, int]:
 @click.option("--fov", type=click.FloatRange(min=10, max=240), help="Horizontal field of view, degrees (default: 65 "
               "for the pinhole models, 170 for kb4 and ds).")
 @click.option("--water", default="clear", show_default=True, type=click.Choice(("none", "clear", "coastal", "turbid")))
-@click.option("--port", default="none", show_default=True, type=click.Choice(("none", "flat")))
-@click.option("--port-distance", default=10.0, show_default=True, type=float, help="Lens to glass, mm.")
-@click.option("--glass-thickness", default=10.0, show_default=True, type=float, help="mm.")
+@click.option("--port", default="none", show_default=True, type=click.Choice(("none", "flat", "dome")),
+              help="Render through a port (the housing model's own maths, as calibrate --housing uses).")
+@click.option("--port-distance", default=10.0, show_default=True, type=float, help="flat: lens to glass, mm.")
+@click.option("--glass-thickness", default=10.0, show_default=True, type=float, help="flat: mm.")
+@click.option("--port-tilt", default="0,0", show_default=True, help="flat: the normal's x,y components.")
+@click.option("--dome-radii", default="43.552,47.302", show_default=True, help="dome: inner,outer radius, mm.")
+@click.option("--dome-centre", default="0,0,0", show_default=True, help="dome: centre x,y,z in the camera frame, mm.")
 @click.option("--n-glass", default=1.49, show_default=True, type=float, help="Acrylic 1.49, glass 1.52.")
 @click.option("--n-water", default=1.34, show_default=True, type=float, help="Sea water 1.34, fresh 1.33.")
 @click.option("--quiet", "-q", is_flag=True)
 def synth(out, seed, views, holdout_views, size, pattern, square, camera_file, model, fov, water, port,
-          port_distance, glass_thickness, n_glass, n_water, quiet) -> None:
+          port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water, quiet) -> None:
     """Render calibration images of a known camera, with ground_truth.json."""
     from .calibfile import load
-    from .synth import FlatPort, SynthSpec, synthesize
+    from .synth import DomePort, FlatPort, SynthSpec, synthesize
 
     image_size = _parse_size(size)
     params = None
@@ -381,17 +386,29 @@ def synth(out, seed, views, holdout_views, size, pattern, square, camera_file, m
         model, params = record["camera_model"], tuple(record["params"])
         if record.get("image_width") and record.get("image_height"):
             image_size = (int(record["image_width"]), int(record["image_height"]))
+        if "+" in model and port != "none":
+            raise InputError(f"--port: {camera_file} is already a camera behind a port ({model})")
     elif fov is not None and model in ("opencv5", "opencv8") and fov >= 170:
         raise InputError(f"--fov {fov:g}: a pinhole model cannot see 170 degrees or more; use --model kb4 or ds")
     flat = None
+    if port != "none":
+        for name, value in (("--n-glass", n_glass), ("--n-water", n_water)):
+            if not value >= 1.0:
+                raise InputError(f"{name} {value:g}: a refractive index is at least 1")
     if port == "flat":
         for name, value in (("--port-distance", port_distance), ("--glass-thickness", glass_thickness)):
             if not value > 0:
                 raise InputError(f"{name} {value:g}: must be positive")
-        for name, value in (("--n-glass", n_glass), ("--n-water", n_water)):
-            if not value >= 1.0:
-                raise InputError(f"{name} {value:g}: a refractive index is at least 1")
-        flat = FlatPort(port_distance, glass_thickness, 1.0, n_glass, n_water)
+        flat = FlatPort(port_distance, glass_thickness, 1.0, n_glass, n_water,
+                        tilt=tuple(_numbers(port_tilt, "--port-tilt", 2)))
+    elif port == "dome":
+        radii = _numbers(dome_radii, "--dome-radii", 2)
+        centre = _numbers(dome_centre, "--dome-centre", 3)
+        if not 0 < radii[0] < radii[1]:
+            raise InputError(f"--dome-radii {dome_radii}: give inner,outer with 0 < inner < outer")
+        if np.linalg.norm(centre) >= radii[0]:
+            raise InputError(f"--dome-centre {dome_centre}: the camera must be inside the dome (|centre| < inner radius)")
+        flat = DomePort(radii[0], radii[1], n_glass, n_water, tuple(centre))
     spec = SynthSpec(seed=seed, views=views, holdout_views=holdout_views, image_size=image_size,
                      pattern=parse_pattern(pattern), square=check_square(square, "--square"), water=water, port=flat,
                      model=model, fov=fov, params=params)
@@ -431,16 +448,36 @@ def report_command(calibration, out) -> None:
 
 @cli.command()
 @click.argument("calibration", type=click.Path(path_type=Path))
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="The calibration file to write (.yaml/.json).")
+@click.option("--n-water", type=float, help="Re-evaluate the housing in water of this index (fresh 1.333, sea 1.34).")
+@click.option("--working-distance", type=click.FloatRange(min=0, min_open=True),
+              help="Fit the file's OpenCV pinhole approximation at this depth (unit of the square size).")
+def convert(calibration, out, n_water, working_distance) -> None:
+    """A housing calibration in other water, or with its OpenCV pinhole approximation at another
+    depth, without recalibrating."""
+    from .refraction import converted_record
+
+    check_outputs([("--out", out)], [calibration])
+    record = converted_record(calibration, n_water, working_distance)
+    atomic_write(out, _render(record, out))
+    click.echo(f"{record['converted_from']}\n{record['opencv_approximation']}\nwrote {out}")
+
+
+@cli.command()
+@click.argument("calibration", type=click.Path(path_type=Path))
 @click.argument("images", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="Folder for the undistorted images.")
 @click.option("--alpha", default=0.0, show_default=True, type=float,
               help="0: crop to valid pixels; 1: keep every source pixel (cv2.getOptimalNewCameraMatrix).")
+@click.option("--distance", type=click.FloatRange(min=0, min_open=True),
+              help="Behind a port: the scene depth to undistort for (default: the file's working_distance).")
 @click.option("--quiet", "-q", is_flag=True)
-def undistort(calibration, images, out, alpha, quiet) -> None:
+def undistort(calibration, images, out, alpha, distance, quiet) -> None:
     """Undistort images with a calibration file (OpenCV YAML, JSON or ROS camera_info)."""
     from .undistort import undistort_images
 
-    written = undistort_images(calibration, images[0] if len(images) == 1 else list(images), out, alpha, quiet)
+    written = undistort_images(calibration, images[0] if len(images) == 1 else list(images), out, alpha, quiet,
+                               distance)
     click.echo(f"wrote {len(written)} undistorted image(s) to {out}")
 
 

@@ -303,6 +303,27 @@ def calibrate(obs: Observations | None = None, object_points=None, image_points=
         raise InputError(f"expected uwcalib.Observations (or object_points, image_points, image_size), "
                          f"got {type(obs).__name__}")
     config = CalibrationConfig.build(config, **options)
+    with single_threaded_blas():
+        result = _calibrate(obs, config, callback)
+    if ground_truth is not None:
+        result.ground_truth = ground_truth.score(result.camera)
+    from .verdict import assess
+
+    result.verdict = assess(result)
+    return result
+
+
+def single_threaded_blas():
+    """A context in which BLAS/LAPACK run on the calling thread: every matrix uwcalib factorises is
+    small (a few hundred unknowns) and its parallel work is numba's; OpenBLAS's threads on such
+    matrices cost, on a machine whose other core is busy, 500× the work (measured: a 243 × 243
+    Cholesky 0.8 ms on one thread, 460 ms on two with the machine loaded)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _calibrate(obs: Observations, config: CalibrationConfig, callback=None) -> CalibrationResult:
     if config.model == "auto":
         result = select_model(obs, config, callback)
     else:
@@ -310,11 +331,6 @@ def calibrate(obs: Observations | None = None, object_points=None, image_points=
         if config.validate:
             result.validation = cross_validate(obs, parse_validation(config.validate, obs.n_views),
                                                lambda fold: _fit(fold, config))
-    if ground_truth is not None:
-        result.ground_truth = ground_truth.score(result.camera)
-    from .verdict import assess
-
-    result.verdict = assess(result)
     return result
 
 

@@ -202,15 +202,64 @@ class JointProblem:
         return csr_matrix((data, (self._rows, self._cols)), shape=(2 * len(self.board), self.n_unknowns))
 
 
+def normal_equations_lm(problem: "JointProblem", x0: np.ndarray, max_iterations: int = 100) -> np.ndarray:
+    """Levenberg–Marquardt on the normal equations, as OpenCV's calibration solver does
+    (``cv::LMSolver``; Marquardt 1963 with Nielsen's 1999 damping update): each step solves
+    (JᵀJ + λ diag JᵀJ) δ = −Jᵀr with a dense Cholesky of the (n × n) normal matrix, formed from the
+    sparse Jacobian. For the housing fits, whose Jacobian (thousands of rows by a few hundred
+    columns) makes MINPACK's dense QR cost ~0.4 s an iteration (measured: 7 of 8 s on the sixer51
+    joint dome fit), this costs milliseconds. Stops when a step changes the cost by < 1e-14
+    relative, or moves no unknown by more than 1e-12 of its scale."""
+    from scipy.linalg import cho_factor, cho_solve
+
+    x = np.asarray(x0, float).copy()
+    r = problem.residuals(x)
+    cost = float(r @ r)
+    lam, nu = 1e-3, 2.0
+    J = problem.jacobian(x)
+    for _ in range(max_iterations):
+        H = (J.T @ J).toarray()
+        g = J.T @ r
+        diag = np.maximum(np.diag(H), 1e-300)
+        while True:
+            try:
+                step = -cho_solve(cho_factor(H + lam * np.diag(diag)), g)
+            except np.linalg.LinAlgError:
+                lam *= nu
+                nu *= 2.0
+                continue
+            trial = x + step
+            r_trial = problem.residuals(trial)
+            cost_trial = float(r_trial @ r_trial)
+            predicted = float(step @ (lam * diag * step - g))  # the linear model's decrease
+            if cost_trial < cost:
+                rho = (cost - cost_trial) / max(predicted, 1e-300)
+                lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                nu = 2.0
+                break
+            lam *= nu
+            nu *= 2.0
+            if lam > 1e16:
+                return x
+        small_step = np.all(np.abs(step) <= 1e-12 * (np.abs(x) + 1e-12 / np.sqrt(diag)))
+        converged = (cost - cost_trial) <= 1e-14 * cost or small_step
+        x, r, cost = trial, r_trial, cost_trial
+        if converged:
+            break
+        J = problem.jacobian(x)
+    return x
+
+
 def least_squares_refine(obs, model, params, rvecs, tvecs, loss: str = "linear", scale_px: float = 1.0,
-                         free=None, max_nfev: int = 200, air=None):
+                         free=None, max_nfev: int = 200, air=None, method: str = "minpack"):
     """Joint refinement of the lens parameters and every pose by scipy ``least_squares`` (TRF)
     with the model's analytic Jacobian in its sparse structure (:class:`JointProblem`); any model.
 
     loss: ``"linear"`` (least squares), ``"soft_l1"``, ``"huber"``, ``"cauchy"``; scale_px: where
     the loss turns robust (px). free: (D,) mask of the parameters to refine (all by default).
     air: (V,) bool, the views in air of a joint air + water housing fit (:class:`JointProblem`).
-    Returns (params (D,), rvecs (V, 3), tvecs (V, 3)).
+    method: ``"minpack"`` (the dense LM below) or ``"normal"`` (:func:`normal_equations_lm`, for
+    large problems; least squares only). Returns (params (D,), rvecs (V, 3), tvecs (V, 3)).
     """
     if loss not in LOSSES:
         from .errors import InputError
@@ -222,6 +271,8 @@ def least_squares_refine(obs, model, params, rvecs, tvecs, loss: str = "linear",
     # thousand rows by ~100 columns) converges to the optimum's last digits; the sparse trust-region
     # solver (lsmr) stops short of them (measured: a 1e-5 relative spread of the rms over seeds),
     # and its exact variant spends a second per full SVD. Robust losses need the trust region.
+    if loss == "linear" and method == "normal":
+        return problem.unpack(normal_equations_lm(problem, x0))
     if loss == "linear" and problem.n_unknowns <= DENSE_BELOW:
         solution = least_squares(problem.residuals, x0, jac=lambda x: problem.jacobian(x).toarray(), method="lm",
                                  x_scale="jac", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=max_nfev)

@@ -99,6 +99,9 @@ class GroundTruth:
         self.image_size = (int(record["camera"]["image_width"]), int(record["camera"]["image_height"]))
         self.camera = Camera(get_model(record["camera"].get("model", "opencv5")), self.theta, self.image_size)
         self.pinhole_exact = bool(record.get("pinhole_model_exact", True))
+        behind = record.get("camera_behind_port")
+        #: the exact camera of images rendered through a port (a housing model), or None
+        self.housed = None if not behind else Camera(get_model(behind["model"]), behind["theta"], self.image_size)
         self._pattern, self._square, self._detector, self._cache = pattern, square, detector, cache_dir
         self._holdout: Observations | None = None
 
@@ -130,7 +133,12 @@ class GroundTruth:
         est = estimate.params
         out: dict[str, float | None] = {"fx_error_pct": None, "fy_error_pct": None, "pp_error_px": None,
                                         "projection_diff_px": None, "holdout_rms_px": None}
-        if self.pinhole_exact:
+        truth = self.housed if (self.housed is not None and estimate.model.name == self.housed.model.name) else None
+        if truth is not None:  # a housing calibrated on images rendered through the same kind of port
+            out["fx_error_pct"] = float(100 * abs(est[0] - truth.params[0]) / truth.params[0])
+            out["fy_error_pct"] = float(100 * abs(est[1] - truth.params[1]) / truth.params[1])
+            out["pp_error_px"] = float(np.hypot(*(est[2:4] - truth.params[2:4])))
+        elif self.pinhole_exact:
             if estimate.model.name == self.camera.model.name:
                 out["fx_error_pct"] = float(100 * abs(est[0] - self.theta[0]) / self.theta[0])
                 out["fy_error_pct"] = float(100 * abs(est[1] - self.theta[1]) / self.theta[1])

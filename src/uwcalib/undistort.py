@@ -30,7 +30,7 @@ def _output_names(files: list[Path]) -> list[str]:
 MAX_HALF_ANGLE_DEG = 80.0
 
 
-def undistortion_maps(camera_matrix, dist, image_size, alpha: float = 0.0, camera=None):
+def undistortion_maps(camera_matrix, dist, image_size, alpha: float = 0.0, camera=None, distance: float | None = None):
     """(map_x, map_y, new_camera_matrix) for ``cv2.remap``: the image a distortion-free pinhole
     camera with ``new_camera_matrix`` would see.
 
@@ -39,9 +39,15 @@ def undistortion_maps(camera_matrix, dist, image_size, alpha: float = 0.0, camer
     Any other model (``camera``, a :class:`uwcalib.models.Camera`): every output pixel's ray is
     projected by the model itself; alpha 0 keeps the lens's focal length at the centre (the edges
     crop), 1 widens the view to the image's horizontal edges, up to 80° off axis.
+    A camera behind a port (not central) is undistorted for the scene at depth ``distance``: the
+    output is the pinhole image of points at that depth (exact there, approximate nearer and
+    farther); its focal length the apparent one in water (× n_water behind a flat port).
     """
     import cv2
 
+    if camera is not None and not camera.model.central and not (distance and distance > 0):
+        raise InputError(f"a {camera.model.name} camera (behind a port) is undistorted for one scene depth: give "
+                         "--distance (in the unit of the calibration's square size)")
     if camera is None or camera.model.opencv == "pinhole":
         if camera is not None:
             camera_matrix, dist = camera.to_opencv()
@@ -51,6 +57,8 @@ def undistortion_maps(camera_matrix, dist, image_size, alpha: float = 0.0, camer
     width, height = image_size
     fx, fy, cx, cy = camera.params[:4]
     f_centre = camera.model.central_focal(camera.params)
+    if camera.model.housing == "flat":
+        f_centre = f_centre * camera.params[camera.model.param_names.index("n_water")]
     _, edges = camera.unproject(np.array([[0.0, cy], [width - 1.0, cy]]))
     angle = np.nanmin(np.arccos(np.clip(edges[:, 2], -1, 1))) if np.isfinite(edges).any() else np.pi / 4
     angle = min(float(angle), np.deg2rad(MAX_HALF_ANGLE_DEG))
@@ -59,18 +67,20 @@ def undistortion_maps(camera_matrix, dist, image_size, alpha: float = 0.0, camer
     new_K = np.array([[f_new[0], 0.0, cx], [0.0, f_new[1], cy], [0.0, 0.0, 1.0]])
     u, v = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
     rays = np.column_stack([(u.ravel() - cx) / f_new[0], (v.ravel() - cy) / f_new[1], np.ones(u.size)])
-    source = camera.project(rays)
+    source = camera.project(rays if camera.model.central else rays * distance)
     source[~np.isfinite(source)] = -1.0  # outside: black
     map_x = source[:, 0].reshape(height, width).astype(np.float32)
     map_y = source[:, 1].reshape(height, width).astype(np.float32)
     return map_x, map_y, new_K
 
 
-def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool = False) -> list[Path]:
+def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool = False,
+                     distance: float | None = None) -> list[Path]:
     """Undistort every image into folder ``out`` (same file names); returns the written paths.
 
     calibration: a calibration file (OpenCV YAML, JSON or ROS camera_info). Images of another size
-    than the calibration's, or unreadable, are skipped with a warning.
+    than the calibration's, or unreadable, are skipped with a warning. distance: the scene depth a
+    camera behind a port is undistorted for (default: the file's ``working_distance``).
     """
     import cv2
 
@@ -85,6 +95,11 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
         camera = camera_from_record(record, calibration)
     elif record["camera_model"] not in ("opencv5", "opencv8"):
         raise InputError(f"{calibration}: a {record['camera_model']} calibration needs image_width / image_height")
+    if distance is None and record.get("working_distance") is not None:
+        distance = float(record["working_distance"])
+    if camera is not None and not camera.model.central and not (distance and distance > 0):
+        raise InputError(f"{calibration}: a {camera.model.name} camera (behind a port) is undistorted for one scene "
+                         "depth: give --distance")
     files = list_images(images if isinstance(images, (str, Path)) else [Path(p) for p in images])
     folders = [Path(images)] if isinstance(images, (str, Path)) else [Path(p) for p in images if Path(p).is_dir()]
     check_output_folder(out, inputs=[*files, Path(calibration)], input_folders=folders)
@@ -107,7 +122,7 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
                       f"{int(expected[1])}; skipped", file=sys.stderr)
             continue
         if size not in maps:
-            maps[size] = undistortion_maps(K, dist, size, alpha, camera)
+            maps[size] = undistortion_maps(K, dist, size, alpha, camera, distance)
         map_x, map_y, _ = maps[size]
         result = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR)
         ok, data = cv2.imencode(path.suffix if path.suffix else ".png", result)

@@ -25,7 +25,7 @@ from ..camera import theta_to_opencv
 from ..models import Camera, get_model
 from ..detection import board_points
 from ..errors import InputError
-from .rays import FlatPort, camera_rays
+from .rays import FlatPort, camera_rays, housed
 from .render import render_radiance
 from .scene import project_points, sample_poses
 from .water import WATER, Water, finish, illumination_field
@@ -179,6 +179,10 @@ def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
                   "corner_order": "row by row, as uwcalib.detection.board_points"},
         "water": water.as_dict(),
         "port": None if spec.port is None else spec.port.as_dict(),
+        # the exact camera of these images: the lens behind the port, as calibrate --housing models it
+        "camera_behind_port": None if spec.port is None else {
+            "model": housed(camera, spec.port).model.name, "theta_names": list(housed(camera, spec.port).param_names),
+            "theta": housed(camera, spec.port).params.tolist()},
         "supersample": SUPERSAMPLE,
         "views": records,
     }
