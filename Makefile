@@ -26,6 +26,7 @@ bench: $(STAMP)
 	$(PY) -m pip install --quiet --no-deps 'mealpy==3.0.3' 'opfunu==1.0.4'
 	$(PY) benchmarks/bench_speed.py
 	$(PY) benchmarks/bench_functions.py
+	$(PY) benchmarks/bench_housings.py --part speed
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

@@ -141,32 +141,34 @@ def part_starts(n_starts, seeds):
         free = reference.camera.free
         lb, ub = model.tight_box(reference.start, obs.image_size)
         rng = np.random.default_rng(0)
-        target = reference.rms
-        hits, t0 = 0, time.perf_counter()
+        from uwcalib.refraction import _joined, housing_start
+
+        joined, mask = _joined(obs, air_obs)
+        lm_rms, t0 = [], time.perf_counter()
         for _ in range(n_starts):
             start = reference.start.copy()
             start[free] = rng.uniform(lb[free], ub[free])
-            from uwcalib.refraction import _joined, housing_start
-
-            joined, mask = _joined(obs, air_obs)
             params0, (rv, tv), air_poses, _, _ = housing_start(obs, air_obs, model, start[model.n_lens:])
             params0[free] = start[free]
             all_r = np.concatenate([rv, air_poses[0]]) if air_obs is not None else rv
             all_t = np.concatenate([tv, air_poses[1]]) if air_obs is not None else tv
-            p, r, t = least_squares_refine(joined, model, params0, all_r, all_t, free=free, air=mask)
+            p, r, t = least_squares_refine(joined, model, params0, all_r, all_t, free=free, air=mask, method="normal")
             problem = JointProblem(joined, model, p, free, mask)
-            rms = float(np.sqrt(np.mean(problem.residuals(problem.pack(p, r, t)).reshape(-1, 2)[~mask[problem.view]] ** 2) * 2))
-            hits += abs(rms - target) <= 1e-6 * target
+            residuals = problem.residuals(problem.pack(p, r, t)).reshape(-1, 2)[~mask[problem.view]]
+            lm_rms.append(float(np.sqrt(np.mean(residuals ** 2) * 2)))
         lm_seconds = (time.perf_counter() - t0) / n_starts
-        global_hits, t0 = 0, time.perf_counter()
+        global_rms, t0 = [], time.perf_counter()
         for seed in range(seeds):
             res = uwcalib.calibrate(obs, housing=model.housing, air=air_obs, port=geo, free=free_names,
                                     optimizer="orsma", iterations=40, population=20, seed=seed)
-            global_hits += abs(res.rms - target) <= 1e-6 * target
+            global_rms.append(res.rms)
         global_seconds = (time.perf_counter() - t0) / seeds
-        print(f"{name:14s}: LM from random starts reached the best rms ({target:.6f} px) in {hits}/{n_starts} "
-              f"({lm_seconds:.2f} s each); ORSMA 40x20 + LM in {global_hits}/{seeds} ({global_seconds:.1f} s each, "
-              f"{global_seconds / lm_seconds:.0f}× the cost)")
+        best = min(reference.rms, *lm_rms, *global_rms)
+        hit = lambda values: sum(v <= best * (1 + 1e-6) for v in values)  # noqa: E731
+        print(f"{name:14s}: best rms {best:.6f} px (from the nominal start: {reference.rms:.6f}); LM from random "
+              f"starts reached it in {hit(lm_rms)}/{n_starts} (worst {max(lm_rms):.6f}; {lm_seconds:.2f} s each); "
+              f"ORSMA 40x20 + LM in {hit(global_rms)}/{seeds} (worst {max(global_rms):.6f}; {global_seconds:.1f} s "
+              f"each, {global_seconds / lm_seconds:.0f}x the cost)")
 
 
 def part_speed():

@@ -291,3 +291,12 @@ def test_convert_and_undistort_a_housing_calibration(tmp_path, capsys):
 
     with pytest.raises(uwcalib.InputError, match="--distance"):
         undistortion_maps(None, None, SIZE, camera=res.camera)
+
+
+def test_the_report_of_a_housing_calibration():
+    from uwcalib.report.calibration import calibration_report_html
+
+    _, _, obs = _flat_set(5, views=6)
+    res = uwcalib.calibrate(obs, housing="flat", port=GEOMETRY)
+    html = calibration_report_html(res, obs)
+    assert "opencv5+flat" in html and "port_distance" in html and html.count("data:image/png") >= 4

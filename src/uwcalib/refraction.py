@@ -130,7 +130,7 @@ def jackknife(obs, air_mask, model, params, rvecs, tvecs, free) -> np.ndarray:
         estimates.append(p)
     estimates = np.array(estimates)
     n = len(estimates)
-    return np.sqrt((n - 1) / n * ((estimates - estimates.mean(axis=0)) ** 2).sum(axis=0))
+    return np.where(free, np.sqrt((n - 1) / n * ((estimates - estimates.mean(axis=0)) ** 2).sum(axis=0)), 0.0)
 
 
 def calibrate_housing(obs: Observations, config, callback=None):
@@ -184,14 +184,12 @@ def calibrate_housing(obs: Observations, config, callback=None):
                                                     config.loss_scale, free=free, air=air_mask)
     water = ~air_mask
     rvecs, tvecs = all_r[water], all_t[water]
-    note = (f"{start_note}; joint LM (scipy least_squares) of the lens, the port's "
+    note = (f"{start_note}; joint Levenberg–Marquardt of the lens, the port's "
             f"{', '.join(n for n, f in zip(model.param_names[model.n_lens:], free[model.n_lens:]) if f) or 'nothing'} "
             f"and every pose{' of the views in water and in air' if air is not None else ''}")
     if notes:
         note += "; " + "; ".join(notes)
-    reference_note = (f"OpenCV's {model.lens.name} calibration of the views in water, refraction absorbed: "
-                      f"rms {pinhole.rms:.6g} px")
-    result = _describe(obs, config, model, params, rvecs, tvecs, free, None, reference_note, start, search,
+    result = _describe(obs, config, model, params, rvecs, tvecs, free, None, "", start, search,
                        "refit", "zhang", True, note)
     # 4. the port: uncertainty over every view (water and air), identifiability
     details = {"kind": model.housing, "free": [n for n, f in zip(model.param_names, free) if f],

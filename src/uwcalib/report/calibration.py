@@ -95,14 +95,23 @@ def _distortion_figure(result):
     camera = _camera_of(result)
     width, height = result.image_size
     (fx, fy), (u0, v0) = camera.model.central_focal(camera.params), camera.params[2:4]
+    depth, where = 1.0, ""
+    if not camera.model.central:  # behind a port: the scene at the boards' median depth, the apparent focal
+        from ..refraction import working_distance
+
+        depth = working_distance(result)
+        where = f" at depth {depth:.4g}"
+        if camera.model.housing == "flat":
+            n_water = camera.params[camera.model.param_names.index("n_water")]
+            fx, fy = fx * n_water, fy * n_water
     u, v = np.meshgrid(np.linspace(0, width, 24), np.linspace(0, height, 14))
-    rays = np.column_stack([(u.ravel() - u0) / fx, (v.ravel() - v0) / fy, np.ones(u.size)])
+    rays = np.column_stack([(u.ravel() - u0) / fx, (v.ravel() - v0) / fy, np.ones(u.size)]) * depth
     distorted = camera.project(rays)
     grid = np.column_stack([u.ravel(), v.ravel()])
     keep = np.isfinite(distorted).all(axis=1)
     grid, shift = grid[keep], (distorted - grid)[keep]
-    return _vector_field(result.image_size, grid, shift,
-                         f"Distortion: where an ideal pixel lands (max {np.abs(shift).max():.1f} px)",
+    largest = f"max {np.abs(shift).max():.1f} px" if len(shift) else "no pixel has a ray"
+    return _vector_field(result.image_size, grid, shift, f"Distortion{where}: where an ideal pixel lands ({largest})",
                          colour_by=np.linalg.norm(shift, axis=1), cmap="magma")
 
 
@@ -162,7 +171,8 @@ def report_from_file(path, out) -> None:
         folds = record.get("validation_folds")
         result = SimpleNamespace(
             theta=theta, camera=camera, model=model.name, param_names=model.param_names,
-            rvecs=rvecs, tvecs=tvecs, image_size=size, metric=metric, metrics=errors.metrics(theta),
+            rvecs=rvecs, tvecs=tvecs, object_points=obs.object_points, image_size=size, metric=metric,
+            metrics=errors.metrics(theta),
             rms=float(record["rms"]), optimizer=record.get("optimizer", "?"), refine_note=record.get("refine_note", ""),
             views=view_diagnostics(obs, residuals), coverage=coverage(obs),
             std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs, model)["theta"],
