@@ -8,7 +8,10 @@ metric), the
 provenance ``optimizer``, ``metric`` (the fitness the optimiser minimised), ``iterations``,
 ``seed``, ``uwcalib_version``, and more: ``theta`` (paper order), the error under every metric
 (``error_sum``, ``error_mean``, ``error_rms``, ``error_tutorial``), Zhang's, the evaluations used,
-the search box and coordinates, per-view RMS with the view names, and the detection report.
+the search box and coordinates, per-view RMS with the view names, and the detection report; for the
+projection uncertainty (``uwcalib uncertainty``): ``uncertainty_covariance`` ((D+6)² — the lens
+parameters with the poses marginalised, then the 6 frame-shift terms; :mod:`uwcalib.uncertainty`),
+``uncertainty_names``, ``uncertainty_sigma_px`` (the corner noise σ in it) and ``uncertainty_method``.
 
 Files are written whole or not at all: to a temporary file in the same folder, then renamed.
 """
@@ -145,6 +148,12 @@ def result_record(result) -> dict:
             record[f"ground_truth_{key}"] = float("nan") if value is None else float(value)
     if result.std_theta is not None:
         record["std_theta"] = np.asarray(result.std_theta).tolist()
+    covariance = getattr(result, "covariance", None)
+    if covariance is not None:  # the projection uncertainty's inputs (uwcalib.uncertainty)
+        record["uncertainty_covariance"] = np.asarray(covariance["covariance"], float).tolist()
+        record["uncertainty_names"] = list(covariance["names"])
+        record["uncertainty_sigma_px"] = float(covariance["sigma_px"])
+        record["uncertainty_method"] = covariance["method"]
     record["view_flags"] = [" / ".join(v["flags"]) for v in result.views]
     record["view_sharpness_px"] = [float(v["sharpness_px"]) for v in result.views]
     record["view_corner_sigma_px"] = [float(v.get("corner_sigma_px", float("nan"))) for v in result.views]
@@ -188,6 +197,8 @@ def to_yaml(record: dict) -> str:
         elif key in ("theta", "zhang_theta", "lower_bounds", "upper_bounds", "per_view_rms", "std_theta",
                      "view_sharpness_px", "view_corner_sigma_px"):
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
+        elif key == "uncertainty_covariance":
+            fs.write(key, np.asarray(value, dtype=np.float64))
         elif key in ("rvecs", "tvecs"):
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(-1, 3))
         elif key == "history":
@@ -198,7 +209,7 @@ def to_yaml(record: dict) -> str:
                 fs.write("", np.asarray(points, dtype=np.float64))
             fs.endWriteStruct()
         elif key in ("theta_names", "view_names", "view_flags", "dropped_views", "free_parameters", "model_warnings",
-                     "model_selection"):
+                     "model_selection", "uncertainty_names"):
             fs.startWriteStruct(key, cv2.FileNode_SEQ)
             for name in value:
                 fs.write("", str(name))

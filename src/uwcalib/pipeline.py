@@ -33,6 +33,7 @@ from .observations import Observations
 from .pose_refit import RefitObjective
 from .refine import flag_outliers, least_squares_refine, opencv_refine
 from .search_space import BOUNDS_PRESETS, SearchSpace, check_bounds
+from .uncertainty import calibration_covariance
 from .zhang import ZhangSolution, opencv_calibration
 
 #: names accepted by ``calibrate(optimizer=...)``
@@ -107,6 +108,9 @@ class CalibrationResult:
     std_theta: np.ndarray | None = None
     std_rvecs: np.ndarray | None = None
     std_tvecs: np.ndarray | None = None
+    #: the covariance of the lens parameters (poses marginalised) and of the frame shift, for the
+    #: projection uncertainty (:func:`.uncertainty.calibration_covariance`), or None
+    covariance: dict | None = None
     #: held-out validation (:func:`.diagnostics.cross_validate`), when asked for
     validation: dict | None = None
     #: the corners calibrated on (saved in the files so ``uwcalib report`` can redraw them)
@@ -481,6 +485,10 @@ def _describe(obs, config, model, params, rvecs, tvecs, free, reference, referen
         uncertainty = intrinsic_uncertainty(obs, params, rvecs, tvecs, model, free)
     except (InputError, np.linalg.LinAlgError):
         uncertainty = {"theta": None, "rvecs": None, "tvecs": None}
+    try:
+        covariance = calibration_covariance(obs, camera, rvecs, tvecs)
+    except (InputError, np.linalg.LinAlgError):
+        covariance = None
     flagged, sigma = flag_outliers(residuals, config.outlier_threshold)
     view_of = errors.view_of_point
     local = np.arange(errors.n_points) - errors.view_start[view_of]
@@ -500,7 +508,7 @@ def _describe(obs, config, model, params, rvecs, tvecs, free, reference, referen
         objective=objective, init=init, refined=refined, refine_note=note,
         view_names=list(obs.names), detection=list(obs.report), outliers=outliers, robust_sigma=sigma,
         views=views, coverage=coverage(obs), std_theta=uncertainty["theta"], std_rvecs=uncertainty["rvecs"],
-        std_tvecs=uncertainty["tvecs"], object_points=list(obs.object_points), image_points=list(obs.image_points),
+        std_tvecs=uncertainty["tvecs"], covariance=covariance, object_points=list(obs.object_points), image_points=list(obs.image_points),
         outlier_views=[int(view_of[i]) for i in np.flatnonzero(flagged)],
     )
     result.model_warnings = model_fit_warnings(result, residuals, errors)

@@ -2,7 +2,8 @@
 
 The parameters with their standard deviations; the per-view error bar chart with the flagged
 views marked; the residual vectors over the image; the corner coverage; the distortion field; the
-convergence curve. Figures are PNGs embedded as data URIs and the page has no script, so the single
+convergence curve; how good it is (:mod:`.quality`: the projection uncertainty map and its curve
+against distance, the poses in 3-D, the suggested next views). Figures are PNGs embedded as data URIs and the page has no script, so the single
 file can be mailed and opened anywhere.
 """
 
@@ -201,6 +202,11 @@ def calibration_report_html(result, obs) -> str:
     figures = [_per_view_figure(result), _residual_figure(result, obs, residuals), _coverage_figure(result),
                _distortion_figure(result), _convergence_figure(result)]
     images = "".join(f'<figure><img alt="figure" src="{src}"></figure>' for src in figures if src)
+    from .quality import quality_section
+
+    quality, quality_figures = quality_section(obs, camera, result.rvecs, result.tvecs,
+                                               getattr(result, "covariance", None))
+    quality += "".join(f'<figure><img alt="figure" src="{src}"></figure>' for src in quality_figures)
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>uwcalib calibration report</title>
 <style>body{{font-family:sans-serif;max-width:980px;margin:2em auto;color:#222}}table{{border-collapse:collapse}}
@@ -219,6 +225,7 @@ optimizer <b>{html.escape(result.optimizer)}</b>, fitness <code>{html.escape(res
 <h2>Flagged views</h2><ul>{flags}</ul>
 <p>{len(result.outliers)} outlier corners (robust σ {result.robust_sigma:.3g} px).</p>
 <h2>Figures</h2>{images}
+{quality}
 </body></html>
 """
     return page
