@@ -369,5 +369,5 @@ def format_map(grid: dict, cells=(6, 4), empty_cells=()) -> str:
              f"  max per cell of a {cells[0]}x{cells[1]} grid (rows top to bottom; * = no corner in the cell):"]
     empty = {tuple(c) for c in empty_cells}
     for r, row in enumerate(cell_summary(grid, cells)):
-        lines.append("   " + " ".join(f"{v:7.3g}{'*' if (c, r) in empty else ' '}" for c, v in enumerate(row)))
+        lines.append(("   " + " ".join(f"{v:7.3g}{'*' if (c, r) in empty else ' '}" for c, v in enumerate(row))).rstrip())
     return "\n".join(lines)
