@@ -280,3 +280,16 @@ def test_split_half_on_the_opencv_left_set(left_obs, capsys):
                                  results[0].covariance["covariance"], results[1].covariance["covariance"], cols=24)
     row = diff["rows"][0]
     assert 0 < row["median_px"] < 1 and row["median_k"] is not None and np.isfinite(row["median_k"])
+
+
+def test_a_fixed_parameter_has_no_variance_also_when_recomputed_from_a_file(calibrated, tmp_path):
+    res, obs, _ = calibrated
+    fixed = uwcalib.calibrate(obs, optimizer="zhang", fix="k3")
+    k3 = list(fixed.param_names).index("k3")
+    assert not np.any(fixed.covariance["covariance"][k3]) and np.all(np.diag(fixed.covariance["covariance"])[:k3] > 0)
+    fixed.save(tmp_path / "f.json")
+    record = json.loads((tmp_path / "f.json").read_text())
+    record.pop("uncertainty_covariance")
+    (tmp_path / "old.json").write_text(json.dumps(record))
+    np.testing.assert_allclose(U.load_calibration(tmp_path / "old.json").covariance, fixed.covariance["covariance"],
+                               rtol=1e-6, atol=1e-12)

@@ -459,5 +459,15 @@ def camera_from_record(record: dict, path=None):
 
     if not (record.get("image_width") and record.get("image_height")):
         raise InputError(f"{path or 'calibration'}: no image_width / image_height")
-    return Camera(get_model(record["camera_model"]), record["params"],
-                  (int(record["image_width"]), int(record["image_height"])))
+    model = get_model(record["camera_model"])
+    return Camera(model, record["params"], (int(record["image_width"]), int(record["image_height"])),
+                  free_mask(record, model))
+
+
+def free_mask(record: dict, model):
+    """(D,) bool: the parameters the calibration estimated (its ``free_parameters`` node), or None
+    (all) for a file without it."""
+    names = record.get("free_parameters")
+    if not isinstance(names, list) or not names:
+        return None
+    return [name in names for name in model.param_names]

@@ -311,10 +311,6 @@ def load_calibration(path):
 
     record = load(path)
     camera = camera_from_record(record, path)
-    free = record.get("free_parameters")
-    if isinstance(free, list) and free:
-        camera = type(camera)(camera.model, camera.params, camera.image_size,
-                              np.array([n in free for n in camera.model.param_names]))
     full = None if record.get("format") == "ros" else record  # load() keeps every node of a uwcalib file
     obs = rvecs = tvecs = None
     try:

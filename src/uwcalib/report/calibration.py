@@ -129,7 +129,7 @@ def report_from_file(path, out) -> None:
     from pathlib import Path
     from types import SimpleNamespace
 
-    from ..calibfile import load_full
+    from ..calibfile import free_mask, load_full
     from ..diagnostics import coverage, intrinsic_uncertainty, view_diagnostics
     from ..errors import InputError
     from ..objective import ReprojectionObjective
@@ -158,7 +158,7 @@ def report_from_file(path, out) -> None:
         errors = ReprojectionObjective(obs, rvecs, tvecs, metric, model)
         residuals = errors.residuals(theta)
         flagged, sigma = flag_outliers(residuals)
-        camera = Camera(model, theta, size)
+        camera = Camera(model, theta, size, free_mask(record, model))
         history = np.asarray(record.get("history") if record.get("history") is not None else [], float).ravel()
         folds = record.get("validation_folds")
         result = SimpleNamespace(
