@@ -11,7 +11,8 @@ synthetic — a known camera per model (opencv5, opencv8, kb4, ds; 1280x720), 14
   Prints the ratio predicted/empirical: median and worst over the image; also without the frame
   shift, and the delete-one-view jackknife of that one realisation.
 advise — the shared underwater set (sixer51 dome, 25 views, opencv5 by OpenCV + joint LM): the
-  uncertainty per coverage cell, where the empty cells rank, the top-3 suggestions; then each
+  uncertainty per coverage cell at the median corner distance and at infinity, where the empty
+  cells rank, the top-3 suggestions (scored at infinity, advise's default); then each
   suggestion taken as a synthetic view (its corners through the calibrated camera + noise at the
   calibration's σ, 20 noise seeds), re-solved, and the measured drop of the worst 1-σ against
   the predicted one; the same for the three together. Also the jackknife on the real views.
@@ -42,6 +43,11 @@ def _grid(camera, cols):
     return np.column_stack([uu.ravel(), vv.ravel()])
 
 
+def _within(ratio, tolerance: float = 0.2) -> float:
+    """The fraction of ``ratio`` within 1 − tolerance … 1 / (1 − tolerance) (0.8–1.25 for 20 %)."""
+    return float(np.mean((ratio >= 1 - tolerance) & (ratio <= 1 / (1 - tolerance))))
+
+
 def synthetic(realisations: int, rng) -> None:
     import uwcalib
     from uwcalib import uncertainty as U
@@ -57,8 +63,10 @@ def synthetic(realisations: int, rng) -> None:
           "ratio = predicted / empirical over a 24x14 pixel grid")
     print("  'one noisy solution': predicted from one realisation's own solution and sigma estimate (what a user gets);")
     print("  'truth': predicted at the true camera and poses with sigma 0.3 (mrcal's test); worst = farthest from 1")
-    print(f"{'model':8s} {'distance':>9s} {'median':>7s} {'worst':>7s} {'min':>6s} {'max':>6s}  "
-          f"{'truth: median':>13s} {'worst':>6s}  {'no frame shift: median':>22s}  {'jackknife/pred median':>21s}")
+    print("  'in 20%': the fraction of the grid where the ratio is within 0.8-1.25")
+    print(f"{'model':8s} {'distance':>9s} {'median':>7s} {'worst':>7s} {'min':>6s} {'max':>6s} {'in 20%':>6s}  "
+          f"{'truth: median':>13s} {'worst':>6s} {'in 20%':>6s}  {'no frame shift: median':>22s}  "
+          f"{'jackknife/pred median':>21s}")
     for name, theta in THETAS.items():
         camera = Camera(get_model(name), DEFAULT_THETA if theta is None else theta, (1280, 720))
         poses = sample_poses(14, camera, camera.image_size, (9, 6), 30.0, 30.0, rng)
@@ -95,9 +103,9 @@ def synthetic(realisations: int, rng) -> None:
             coarse = pixels[::7]
             jack = U.worst_direction_stdev(U.jackknife_projection(first, solved, r1, t1, coarse, distance))
             jack_ratio = jack / U.worst_direction_stdev(U.projection_covariance(solved, cov, coarse, distance))
-            print(f"{name:8s} {distance:9.4g} {np.median(ratio):7.3f} {worst:7.3f} {ratio.min():6.3f} {ratio.max():6.3f}  "
-                  f"{np.median(truth):13.3f} {truth_worst:6.3f}  {np.median(naive / naive_emp):22.3f}  "
-                  f"{np.median(jack_ratio):21.3f}")
+            print(f"{name:8s} {distance:9.4g} {np.median(ratio):7.3f} {worst:7.3f} {ratio.min():6.3f} {ratio.max():6.3f} "
+                  f"{_within(ratio):6.1%}  {np.median(truth):13.3f} {truth_worst:6.3f} {_within(truth):6.1%}  "
+                  f"{np.median(naive / naive_emp):22.3f}  {np.median(jack_ratio):21.3f}")
 
 
 def advise_underwater(rng, seeds: int = 20) -> None:
@@ -118,18 +126,19 @@ def advise_underwater(rng, seeds: int = 20) -> None:
     board = U.typical_distance(obs, res.rvecs, res.tvecs)
     print(f"\n== advise: {UNDERWATER.name}, {obs.n_views} views, opencv5, rms {res.rms:.4g} px (OpenCV's), "
           f"corner sigma {res.covariance['sigma_px']:.3g} px, median corner distance {board:.4g} mm")
-    grid = U.uncertainty_map(camera, cov, board)
     empty = res.coverage["empty_cells"]
-    print(U.format_map(grid, empty_cells=empty))
-    cells = U.cell_summary(grid)
-    order = np.argsort(-cells.ravel())
-    ranks = [int(np.flatnonzero(order == r * cells.shape[1] + c)[0]) + 1 for c, r in empty]
-    covered = np.ones(cells.shape, bool)
-    for c, r in empty:
-        covered[r, c] = False
-    print(f"empty cells {empty}: ranks {ranks} of {cells.size} by the cell's max 1-sigma; the highest cell is "
-          f"{tuple(int(x) for x in np.unravel_index(order[0], cells.shape)[::-1])}; mean of the cells' max: empty "
-          f"{cells[~covered].mean():.3g} px, covered {cells[covered].mean():.3g} px")
+    for distance in (board, np.inf):
+        grid = U.uncertainty_map(camera, cov, distance)
+        print(U.format_map(grid, empty_cells=empty))
+        cells = U.cell_summary(grid)
+        order = np.argsort(-cells.ravel())
+        ranks = [int(np.flatnonzero(order == r * cells.shape[1] + c)[0]) + 1 for c, r in empty]
+        covered = np.ones(cells.shape, bool)
+        for c, r in empty:
+            covered[r, c] = False
+        print(f"  empty cells {empty}: ranks {ranks} of {cells.size} by the cell's max 1-sigma; the highest cell is "
+              f"{tuple(int(x) for x in np.unravel_index(order[0], cells.shape)[::-1])}; mean of the cells' max: empty "
+              f"{cells[~covered].mean():.3g} px, covered {cells[covered].mean():.3g} px")
     advice = advise(obs, camera, res.rvecs, res.tvecs)
     print(format_advice(advice))
     in_empty = [tuple(s["cell"]) in {tuple(e) for e in empty} for s in advice["suggestions"]]

@@ -11,7 +11,7 @@ calibrated camera. Its predicted effect is the covariance of the calibration wit
 (:func:`uwcalib.uncertainty.calibration_covariance`, same corner noise σ, the new pose one more
 unknown), which needs no new solve: the Jacobian at the solution is all a linearised prediction
 uses. The score is the worst (largest) 1-σ projection uncertainty over the image at the
-evaluation distance; the suggestions are the best candidates, one per image cell.
+evaluation distance (infinity unless told); the suggestions are the best candidates, one per image cell.
 """
 
 from __future__ import annotations
@@ -87,7 +87,8 @@ def worst_uncertainty(obs, camera, rvecs, tvecs, distance, sigma_px=None, views=
 def advise(obs, camera, rvecs, tvecs, distance=None, top: int = 3, cells=(6, 4)) -> dict:
     """Suggested next board placements, best first.
 
-    distance: where the uncertainty is scored (default: the median corner distance). Returns
+    distance: where the uncertainty is scored (default infinity: the far field, the asymptote the
+    uncertainty rises to beyond the boards, whatever the length unit). Returns
     ``{"distance", "sigma_px", "worst_px" (now), "empty_cells", "tilts" (V, 2) deg,
     "missing_tilts" [text], "suggestions": [{"cell" (col, row), "region", "distance", "tilt",
     "worst_px" (after), "gain_px", "gain_fraction", "pixels" (N, 2), "R", "t"}]}``.
@@ -97,7 +98,7 @@ def advise(obs, camera, rvecs, tvecs, distance=None, top: int = 3, cells=(6, 4))
     base = calibration_covariance(obs, camera, rvecs, tvecs)
     sigma_px = base["sigma_px"]
     typical = typical_distance(obs, rvecs, tvecs)
-    distance = typical if distance is None else float(distance)
+    distance = np.inf if distance is None else float(distance)
     worst_now = float(np.nanmax(uncertainty_map(camera, base["covariance"], distance, SCORE_COLS)["sigma"]))
     board = np.asarray(obs.object_points[0], float)
     width, height = camera.image_size
@@ -151,8 +152,9 @@ def region_name(col: int, row: int, cells=(6, 4)) -> str:
 def format_advice(advice: dict) -> str:
     """The lines ``uwcalib advise`` prints."""
     d = advice["distance"]
+    where = "infinity" if np.isinf(d) else f"distance {d:.4g}"
     lines = [f"worst 1-sigma projection uncertainty now: {advice['worst_px']:.3g} px (worst direction, over the image, "
-             f"at distance {d:.4g}; corner noise sigma {advice['sigma_px']:.3g} px)"]
+             f"at {where}; corner noise sigma {advice['sigma_px']:.3g} px)"]
     cols, rows = advice["cells"]
     if advice["empty_cells"]:
         names = ", ".join(f"({c},{r}) {region_name(c, r, advice['cells'])}" for c, r in advice["empty_cells"])

@@ -404,7 +404,8 @@ def _loaded_with_covariance(path):
 @click.argument("calibration", type=click.Path(path_type=Path))
 @click.option("--distance", "distances", multiple=True,
               help="Distance(s) of the points, the calibration's length unit (that of --square), or inf; several "
-                   "allowed (--distance 500 1000 inf). Default: the median distance of the calibration's corners.")
+                   "allowed (--distance 500 1000 inf). Default: the median distance of the calibration's corners, "
+                   "and infinity.")
 @click.option("--vs-distance-at", "vs_at", help="U,V: also the uncertainty against distance along this pixel's ray.")
 @click.option("--cols", default=48, show_default=True, type=click.IntRange(4, 400), help="Grid columns over the image.")
 @click.option("--plot", "plot", type=click.Path(path_type=Path),
@@ -423,7 +424,7 @@ def uncertainty(calibration, distances, vs_at, cols, plot, jackknife) -> None:
     camera = loaded.camera
     pixel = _pixel(vs_at, camera, "--vs-distance-at") if vs_at else None
     board = None if loaded.obs is None else U.typical_distance(loaded.obs, loaded.rvecs, loaded.tvecs)
-    values = _distances(distances) if distances else [board if board is not None else float("inf")]
+    values = _distances(distances) if distances else [*([board] if board is not None else []), float("inf")]
     empty = coverage(loaded.obs)["empty_cells"] if loaded.obs is not None else []
     click.echo(f"{calibration}: model {camera.model.name}, covariance {loaded.source}, corner noise sigma "
                f"{loaded.sigma_px:.3g} px" + ("" if board is None else f", median corner distance {board:.4g}"))
@@ -490,7 +491,8 @@ def compare_command(first, second, distances, cols, plot) -> None:
 @cli.command()
 @click.argument("calibration", type=click.Path(path_type=Path))
 @click.option("--top", default=3, show_default=True, type=click.IntRange(1, 24), help="How many suggestions.")
-@click.option("--distance", "distance", help="Where the uncertainty is scored (default: the median corner distance).")
+@click.option("--distance", "distance", help="Where the uncertainty is scored, the calibration's length unit, or inf "
+                                            "(default: inf).")
 @click.option("--plot", "plot", type=click.Path(path_type=Path), help="Write the suggestions drawn on the image as PNG.")
 def advise(calibration, top, distance, plot) -> None:
     """Which board placements (image region, distance, tilt) would lower the worst projection

@@ -205,7 +205,7 @@ def advice_figure(advice: dict, image_size, corners=None):
     ax.set_xlabel("u (px)")
     ax.set_ylabel("v (px)")
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=1)
-    ax.set_title(f"Next views (now worst 1-σ {advice['worst_px']:.3g} px at distance {advice['distance']:.4g}; "
+    ax.set_title(f"Next views (now worst 1-σ {advice['worst_px']:.3g} px at {_distance_label(advice['distance'])}; "
                  "red: empty cells)", fontsize=9)
     fig.tight_layout()
     return fig
@@ -276,6 +276,6 @@ with the poses marginalised and the reference-frame shift included (mrcal's meth
 <table><tr><th>points at</th><th>median over the image (px)</th><th>max (px)</th></tr>{rows}</table>
 <h2>Next views</h2>
 <p>Empty coverage cells: {empty}. {html.escape('; '.join(advice['missing_tilts']) or 'Tilts: both ways about both axes.')}
-Now the worst 1-σ is {advice['worst_px']:.3g} px at distance {advice['distance']:.4g}; one more view
+Now the worst 1-σ is {advice['worst_px']:.3g} px at {_distance_label(advice['distance'])}; one more view
 (predicted, each alone):</p><ol>{suggestions}</ol>"""
     return text, figures
