@@ -35,7 +35,9 @@ def _heat_map(ax, u, v, values, image_size, label, unit=" px"):
     ax.set_aspect("equal")
     ax.set_xlabel("u (px)")
     ax.set_ylabel("v (px)")
-    ax.figure.colorbar(im, ax=ax, label=label, shrink=0.85)
+    capped = finite.size and vmax < finite.max()
+    ax.figure.colorbar(im, ax=ax, label=label + (" (capped: 99th percentile)" if capped else ""),
+                       shrink=0.85, extend="max" if capped else "neither")
     return im
 
 
