@@ -18,6 +18,9 @@ advise — the shared underwater set (sixer51 dome, 25 views, opencv5 by OpenCV 
   the predicted one; the same for the three together. Also the jackknife on the real views.
 split — the OpenCV left set, odd and even views calibrated separately; their projection
   difference against the combined uncertainty (uwcalib.difference).
+housing — once refractive housings exist (uwcalib.models.housing_model; skipped before): opencv5
+  behind a dome and a flat port (non-central rays), the lens free and the port fixed, the same
+  prediction-against-realisations check, and what ignoring the port (the bare lens) costs at 0.5-4 m.
 """
 
 from __future__ import annotations
@@ -192,11 +195,66 @@ def split_half() -> None:
     print(format_difference(diff))
 
 
+#: the ports of the housing part (the geometry of tests/test_housing.py on main)
+PORTS = {"flat": {"port_distance": 25.0, "port_tilt_x": 0.03, "port_tilt_y": -0.02, "glass_thickness": 8.0,
+                  "n_glass": 1.49, "n_water": 1.333},
+         "dome": {"dome_x": 1.5, "dome_y": -2.0, "dome_z": 6.0, "r_inner": 43.552, "r_outer": 47.302,
+                  "n_glass": 1.495, "n_water": 1.333}}
+
+
+def housing(realisations: int, rng) -> None:
+    import uwcalib
+    from uwcalib import models
+    from uwcalib import uncertainty as U
+    from uwcalib.detection import board_points
+    from uwcalib.difference import projection_difference
+    from uwcalib.geometry import rvecs_from_rotations
+    from uwcalib.refine import least_squares_refine
+    from uwcalib.synth.scene import sample_poses
+
+    if not hasattr(models, "housing_model"):
+        print("\n== housing: skipped, this uwcalib has no refractive housings yet")
+        return
+    from uwcalib.models.housing import port_vector
+
+    lens = [900.0, 905.0, 642.0, 478.0, -0.08, 0.02, 0.0, 0.001, -0.0008]
+    board = board_points((9, 6), 30.0)
+    print(f"\n== housing: opencv5 behind a port, 12 views, 0.3 px noise, {realisations} realisations, lens free, port "
+          "fixed; ratio = predicted (at the truth) / empirical, 8x6 grid, at the median corner distance")
+    for kind, port in PORTS.items():
+        model = models.housing_model("opencv5", kind)
+        free = np.zeros(model.n_params, bool)
+        free[:len(lens)] = True
+        camera = models.Camera(model, np.concatenate([lens, port_vector(kind, port)]), (1280, 960), free)
+        poses = sample_poses(12, camera, camera.image_size, (9, 6), 30.0, 30.0, rng)
+        R = np.stack([p[0] for p in poses])
+        t = np.stack([p[1] for p in poses])
+        r0 = rvecs_from_rotations(R)
+        exact = [camera.project(board @ Ri.T + ti) for Ri, ti in zip(R, t)]
+        obs = uwcalib.Observations([board] * 12, exact, camera.image_size)
+        cov = U.calibration_covariance(obs, camera, r0, t, sigma_px=0.3)["covariance"]
+        distance = U.typical_distance(obs, r0, t)
+        pixels = _grid(camera, 8)
+        predicted = U.worst_direction_stdev(U.projection_covariance(camera, cov, pixels, distance))
+        solutions = [least_squares_refine(uwcalib.Observations([board] * 12, [p + rng.normal(0, 0.3, p.shape)
+                                                                              for p in exact], camera.image_size),
+                                          model, camera.params, r0, t, free=free) for _ in range(realisations)]
+        q = np.stack([U.shifted_projection(camera, p, r0, t, r, tt, pixels, distance) for p, r, tt in solutions])
+        d = q - q.mean(axis=0)
+        ratio = predicted / U.worst_direction_stdev(np.einsum("kni,knj->nij", d, d) / (len(q) - 1))
+        bare = models.Camera(model.lens_model, lens, camera.image_size)
+        diff = projection_difference(camera, bare, [500.0, 1000.0, 2000.0, 4000.0], cols=16)
+        costs = ", ".join(f"{row['distance']:g} mm {row['median_px']:.3g} px" for row in diff["rows"])
+        print(f"{kind:5s} distance {distance:.4g} mm: median predicted 1-sigma {np.median(predicted):.3g} px; ratio "
+              f"median {np.median(ratio):.3f}, range {ratio.min():.3f}-{ratio.max():.3f}, in 20% {_within(ratio):.1%}")
+        print(f"      the bare lens against the housing (median |dq|, implied transformation removed): {costs}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--realisations", type=int, default=200)
-    parser.add_argument("--part", nargs="+", default=["synthetic", "advise", "split"],
-                        choices=["synthetic", "advise", "split"])
+    parser.add_argument("--part", nargs="+", default=["synthetic", "advise", "split", "housing"],
+                        choices=["synthetic", "advise", "split", "housing"])
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
@@ -206,6 +264,8 @@ def main() -> int:
         advise_underwater(rng)
     if "split" in args.part:
         split_half()
+    if "housing" in args.part:
+        housing(args.realisations, rng)
     return 0
 
 
