@@ -2,7 +2,8 @@
 
 The parameters with their standard deviations; the per-view error bar chart with the flagged
 views marked; the residual vectors over the image; the corner coverage; the distortion field; the
-convergence curve. Figures are PNGs embedded as data URIs and the page has no script, so the single
+convergence curve; how good it is (:mod:`.quality`: the projection uncertainty map and its curve
+against distance, the poses in 3-D, the suggested next views). Figures are PNGs embedded as data URIs and the page has no script, so the single
 file can be mailed and opened anywhere.
 """
 
@@ -137,7 +138,7 @@ def report_from_file(path, out) -> None:
     from pathlib import Path
     from types import SimpleNamespace
 
-    from ..calibfile import load_full
+    from ..calibfile import free_mask, load_full
     from ..diagnostics import coverage, intrinsic_uncertainty, view_diagnostics
     from ..errors import InputError
     from ..objective import ReprojectionObjective
@@ -166,7 +167,7 @@ def report_from_file(path, out) -> None:
         errors = ReprojectionObjective(obs, rvecs, tvecs, metric, model)
         residuals = errors.residuals(theta)
         flagged, sigma = flag_outliers(residuals)
-        camera = Camera(model, theta, size)
+        camera = Camera(model, theta, size, free_mask(record, model))
         history = np.asarray(record.get("history") if record.get("history") is not None else [], float).ravel()
         folds = record.get("validation_folds")
         result = SimpleNamespace(
@@ -211,6 +212,11 @@ def calibration_report_html(result, obs) -> str:
     figures = [_per_view_figure(result), _residual_figure(result, obs, residuals), _coverage_figure(result),
                _distortion_figure(result), _convergence_figure(result)]
     images = "".join(f'<figure><img alt="figure" src="{src}"></figure>' for src in figures if src)
+    from .quality import quality_section
+
+    quality, quality_figures = quality_section(obs, camera, result.rvecs, result.tvecs,
+                                               getattr(result, "covariance", None))
+    quality += "".join(f'<figure><img alt="figure" src="{src}"></figure>' for src in quality_figures)
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>uwcalib calibration report</title>
 <style>body{{font-family:sans-serif;max-width:980px;margin:2em auto;color:#222}}table{{border-collapse:collapse}}
@@ -229,6 +235,7 @@ optimizer <b>{html.escape(result.optimizer)}</b>, fitness <code>{html.escape(res
 <h2>Flagged views</h2><ul>{flags}</ul>
 <p>{len(result.outliers)} outlier corners (robust σ {result.robust_sigma:.3g} px).</p>
 <h2>Figures</h2>{images}
+{quality}
 </body></html>
 """
     return page
