@@ -144,31 +144,38 @@ def part_starts(n_starts, seeds):
         from uwcalib.refraction import _joined, housing_start
 
         joined, mask = _joined(obs, air_obs)
-        lm_rms, t0 = [], time.perf_counter()
-        for _ in range(n_starts):
-            start = reference.start.copy()
-            start[free] = rng.uniform(lb[free], ub[free])
-            params0, (rv, tv), air_poses, _, _ = housing_start(obs, air_obs, model, start[model.n_lens:])
-            params0[free] = start[free]
-            all_r = np.concatenate([rv, air_poses[0]]) if air_obs is not None else rv
-            all_t = np.concatenate([tv, air_poses[1]]) if air_obs is not None else tv
-            p, r, t = least_squares_refine(joined, model, params0, all_r, all_t, free=free, air=mask, method="normal")
-            problem = JointProblem(joined, model, p, free, mask)
-            residuals = problem.residuals(problem.pack(p, r, t)).reshape(-1, 2)[~mask[problem.view]]
-            lm_rms.append(float(np.sqrt(np.mean(residuals ** 2) * 2)))
-        lm_seconds = (time.perf_counter() - t0) / n_starts
+        port_free = free.copy()
+        port_free[:model.n_lens] = False
+        variants = {}
+        for label, randomised in (("port random, lens from OpenCV", port_free), ("everything random", free)):
+            lm_rms, t0 = [], time.perf_counter()
+            for _ in range(n_starts):
+                start = reference.start.copy()
+                start[randomised] = rng.uniform(lb[randomised], ub[randomised])
+                params0, (rv, tv), air_poses, _, _ = housing_start(obs, air_obs, model, start[model.n_lens:])
+                params0[randomised] = start[randomised]
+                all_r = np.concatenate([rv, air_poses[0]]) if air_obs is not None else rv
+                all_t = np.concatenate([tv, air_poses[1]]) if air_obs is not None else tv
+                p, r, t = least_squares_refine(joined, model, params0, all_r, all_t, free=free, air=mask,
+                                               method="normal")
+                problem = JointProblem(joined, model, p, free, mask)
+                residuals = problem.residuals(problem.pack(p, r, t)).reshape(-1, 2)[~mask[problem.view]]
+                lm_rms.append(float(np.sqrt(np.mean(residuals ** 2) * 2)))
+            variants[label] = (lm_rms, (time.perf_counter() - t0) / n_starts)
         global_rms, t0 = [], time.perf_counter()
         for seed in range(seeds):
             res = uwcalib.calibrate(obs, housing=model.housing, air=air_obs, port=geo, free=free_names,
                                     optimizer="orsma", iterations=40, population=20, seed=seed)
             global_rms.append(res.rms)
         global_seconds = (time.perf_counter() - t0) / seeds
-        best = min(reference.rms, *lm_rms, *global_rms)
+        best = min(reference.rms, *global_rms, *(v for values, _ in variants.values() for v in values))
         hit = lambda values: sum(v <= best * (1 + 1e-6) for v in values)  # noqa: E731
-        print(f"{name:14s}: best rms {best:.6f} px (from the nominal start: {reference.rms:.6f}); LM from random "
-              f"starts reached it in {hit(lm_rms)}/{n_starts} (worst {max(lm_rms):.6f}; {lm_seconds:.2f} s each); "
-              f"ORSMA 40x20 + LM in {hit(global_rms)}/{seeds} (worst {max(global_rms):.6f}; {global_seconds:.1f} s "
-              f"each, {global_seconds / lm_seconds:.0f}x the cost)")
+        print(f"{name}: best rms {best:.6f} px (LM from uwcalib's start: {reference.rms:.6f})")
+        for label, (values, seconds) in variants.items():
+            print(f"  LM from {n_starts} random starts ({label}, in the tight box): {hit(values)}/{n_starts} reach it "
+                  f"(worst {max(values):.6f} px; {seconds:.2f} s each)")
+        print(f"  ORSMA 40x20 + LM (population seeded with uwcalib's start; tight box): {hit(global_rms)}/{seeds} reach it (worst "
+              f"{max(global_rms):.6f} px; {global_seconds:.1f} s each)")
 
 
 def part_speed():

@@ -300,3 +300,12 @@ def test_the_report_of_a_housing_calibration():
     res = uwcalib.calibrate(obs, housing="flat", port=GEOMETRY)
     html = calibration_report_html(res, obs)
     assert "opencv5+flat" in html and "port_distance" in html and html.count("data:image/png") >= 4
+
+
+def test_a_metaheuristic_can_search_a_housing_model():
+    _, _, obs = _flat_set(6, views=6)
+    lm = uwcalib.calibrate(obs, housing="flat", port=GEOMETRY)
+    searched = uwcalib.calibrate(obs, housing="flat", port=GEOMETRY, optimizer="orsma", iterations=4, population=6,
+                                 seed=1)
+    assert searched.optimizer == "orsma" and searched.history.size == 4 and searched.nfev > 0
+    assert searched.rms <= lm.rms * (1 + 1e-6)  # the search's best, then the same LM

@@ -402,24 +402,10 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
                                    (fov_lb, fov_ub) if init == "none" else None)
         fitness = (ReprojectionObjective(obs, *start_poses, config.metric, model) if objective == "fixed"
                    else RefitObjective(obs, *start_poses, metric=config.metric, model=model))
-        space = SearchSpace(lb[free], ub[free], start[free], config.coordinates)
-
-        def physical(Z):  # search coordinates (P, D_free) → full parameter vectors (P, D)
-            X = np.broadcast_to(start, (np.atleast_2d(Z).shape[0], model.n_params)).copy()
-            X[:, free] = space.to_physical(np.atleast_2d(Z))
-            return X
-
         if optimizer == "none":  # no search: the start goes to the refinement
-            run = None
-            params = start.copy()
+            run, params = None, start.copy()
         else:
-            solver = optim.make(optimizer, **dict(config.optimizer_options))
-            run = solver.minimize(
-                lambda Z: fitness(physical(Z)), space.search_lb, space.search_ub,
-                iterations=config.iterations, max_evaluations=config.max_evaluations, population=config.population,
-                seed=config.seed, callback=callback, x0=space.to_search(space.start) if config.include_start else None,
-            )
-            params = physical(run.x)[0]
+            params, run = run_search(fitness, start, free, lb, ub, config, optimizer, callback)
         if not np.all(np.isfinite(params)):
             raise InputError("every candidate in the search box scored inf (no finite reprojection error): "
                              "check --bounds")
@@ -433,6 +419,26 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
             refined = True
     return _describe(obs, config, model, params, rvecs, tvecs, free, reference, reference_note, start, search,
                      objective, init, refined, note, opencv_figures)
+
+
+def run_search(fitness, start, free, lb, ub, config, optimizer: str, callback=None):
+    """Stage 2: the metaheuristic ``optimizer`` over the free parameters in the box (lb, ub), in
+    ``config.coordinates``, scoring whole populations with ``fitness(params (P, D)) -> (P,)``;
+    → (the best full parameter vector (D,), the optimiser's result)."""
+    space = SearchSpace(lb[free], ub[free], start[free], config.coordinates)
+
+    def physical(Z):  # search coordinates (P, D_free) → full parameter vectors (P, D)
+        X = np.broadcast_to(start, (np.atleast_2d(Z).shape[0], start.size)).copy()
+        X[:, free] = space.to_physical(np.atleast_2d(Z))
+        return X
+
+    solver = optim.make(optimizer, **dict(config.optimizer_options))
+    run = solver.minimize(
+        lambda Z: fitness(physical(Z)), space.search_lb, space.search_ub,
+        iterations=config.iterations, max_evaluations=config.max_evaluations, population=config.population,
+        seed=config.seed, callback=callback, x0=space.to_search(space.start) if config.include_start else None,
+    )
+    return physical(run.x)[0], run
 
 
 def _box(bounds, model, init, start, image_size, fov_box):

@@ -135,9 +135,7 @@ def jackknife(obs, air_mask, model, params, rvecs, tvecs, free) -> np.ndarray:
 
 def calibrate_housing(obs: Observations, config, callback=None):
     """The pipeline for a housing model (module docstring) → :class:`uwcalib.pipeline.CalibrationResult`."""
-    from . import optim
-    from .pipeline import Search, _describe
-    from .search_space import SearchSpace
+    from .pipeline import Search, _describe, run_search
 
     model = config.camera_model()
     obs.require_views(3)
@@ -158,19 +156,7 @@ def calibrate_housing(obs: Observations, config, callback=None):
     if optimizer not in ("none", "zhang"):
         lb, ub = model.tight_box(start, obs.image_size)
         fitness = RefitObjective(obs, rvecs, tvecs, metric=config.metric, model=model)
-        space = SearchSpace(lb[free], ub[free], start[free], config.coordinates)
-
-        def physical(Z):
-            X = np.broadcast_to(start, (np.atleast_2d(Z).shape[0], model.n_params)).copy()
-            X[:, free] = space.to_physical(np.atleast_2d(Z))
-            return X
-
-        solver = optim.make(optimizer, **dict(config.optimizer_options))
-        run = solver.minimize(lambda Z: fitness(physical(Z)), space.search_lb, space.search_ub,
-                              iterations=config.iterations, max_evaluations=config.max_evaluations,
-                              population=config.population, seed=config.seed, callback=callback,
-                              x0=space.to_search(space.start) if config.include_start else None)
-        params = physical(run.x)[0]
+        params, run = run_search(fitness, start, free, lb, ub, config, optimizer, callback)
         rvecs, tvecs = fitness.poses(params)
         search = Search(lb, ub, "tight", run)
     # 3. refine: every view, in water and in air, the lens in common

@@ -22,7 +22,7 @@ every stage keeps each corner's 3-D point (no divide-by-depth). Both directions 
   whose left side is increasing and concave in u, so Newton's method from u = r/z (the straight
   line, left of the root) converges monotonically (5–6 steps to 1e-14). Dome port (She, Song,
   Köser & Koch 2019, Refractive geometry for underwater domes): the ray stays in the plane of the
-  centre, the dome centre and the point; the secant method on the air ray's angle in that plane,
+  centre, the dome centre and the point; the secant method on the air ray's slope in that plane,
   from the straight line, zeroes the distance of the point from the traced water ray.
 - **Inverse** (:func:`trace`): the lens's ray, intersected with each surface and refracted by
   Snell's law in vector form.
@@ -159,17 +159,21 @@ def dome_trace(cx, cy, cz, r1, r2, ng, nw, ax, ay, az):  # pragma: no cover - co
 
 
 @numba.njit(cache=True, fastmath=FASTMATH)
-def _dome_miss(phi, cp, q, r1, r2, ng, nw, rho):  # pragma: no cover - compiled
+def _dome_miss(slope, cp, q, r1, r2, ng, nw, rho):  # pragma: no cover - compiled
     """In the plane (e1 toward the point, e2 toward the dome centre's offset from that line):
-    the signed distance of the point (rho, 0) from the water ray of the air ray at angle phi."""
-    ox, oy, _, wx, wy, _, ok = dome_trace(cp, q, 0.0, r1, r2, ng, nw, math.cos(phi), math.sin(phi), 0.0)
+    the signed distance of the point (rho, 0) from the water ray of the air ray of slope
+    ``slope`` = tan(angle from e1)."""
+    c = 1.0 / math.sqrt(1.0 + slope * slope)
+    ox, oy, _, wx, wy, _, ok = dome_trace(cp, q, 0.0, r1, r2, ng, nw, c, slope * c, 0.0)
     ex, ey = rho - ox, -oy
     return wx * ey - wy * ex, ok and (wx * ex + wy * ey) > 0.0
 
 
 @numba.njit(cache=True, fastmath=FASTMATH)
 def dome_direction(cx, cy, cz, r1, r2, ng, nw, X, Y, Z):  # pragma: no cover - compiled
-    """The unit air ray (ax, ay, az, ok) from the centre that reaches (X, Y, Z) through a dome."""
+    """The unit air ray (ax, ay, az, ok) from the centre that reaches (X, Y, Z) through a dome:
+    the secant method on the air ray's slope in the plane of the centre, the dome centre and the
+    point, from the straight line (slope 0)."""
     rho = math.sqrt(X * X + Y * Y + Z * Z)
     ex, ey, ez = X / rho, Y / rho, Z / rho
     ux, uy, uz = X - cx, Y - cy, Z - cz
@@ -181,23 +185,24 @@ def dome_direction(cx, cy, cz, r1, r2, ng, nw, X, Y, Z):  # pragma: no cover - c
         _, _, _, _, _, _, ok = dome_trace(cx, cy, cz, r1, r2, ng, nw, ex, ey, ez)
         return ex, ey, ez, good and ok
     fx, fy, fz = qx / q, qy / q, qz / q
-    phi0, phi1 = 0.0, 1e-6
-    g0, ok0 = _dome_miss(phi0, cp, q, r1, r2, ng, nw, rho)
-    g1, ok1 = _dome_miss(phi1, cp, q, r1, r2, ng, nw, rho)
+    s0, s1 = 0.0, 1e-6
+    g0, ok0 = _dome_miss(s0, cp, q, r1, r2, ng, nw, rho)
+    g1, ok1 = _dome_miss(s1, cp, q, r1, r2, ng, nw, rho)
     converged = False
     for _ in range(_DOME_STEPS):
         if g1 == g0:
             converged = abs(g1) <= 1e-12 * rho
             break
-        phi2 = phi1 - g1 * (phi1 - phi0) / (g1 - g0)
-        phi0, g0 = phi1, g1
-        phi1 = phi2
-        g1, ok1 = _dome_miss(phi1, cp, q, r1, r2, ng, nw, rho)
-        if abs(phi1 - phi0) <= 1e-14:
+        s2 = s1 - g1 * (s1 - s0) / (g1 - g0)
+        s0, g0 = s1, g1
+        s1 = s2
+        g1, ok1 = _dome_miss(s1, cp, q, r1, r2, ng, nw, rho)
+        if abs(s1 - s0) <= 1e-14 * (1.0 + abs(s1)):
             converged = True
             break
-    c, s = math.cos(phi1), math.sin(phi1)
-    good = good and ok0 and ok1 and converged and math.isfinite(phi1)
+    c = 1.0 / math.sqrt(1.0 + s1 * s1)
+    s = s1 * c
+    good = good and ok0 and ok1 and converged and math.isfinite(s1)
     return c * ex + s * fx, c * ey + s * fy, c * ez + s * fz, good
 
 
