@@ -19,6 +19,8 @@ from .calibfile import atomic_write
 from .safety import check_outputs
 from .verdict import verdict_of
 from .detection import DETECTORS, check_square, detect, parse_pattern
+from .frames import DEFAULT_MAX_FRAMES
+from .targets import DICTIONARIES, Chessboard, board_image, make_target
 from .errors import InputError
 from .models import MODEL_NAMES
 from .objective import METRICS
@@ -73,10 +75,44 @@ def cli() -> None:
     """Underwater camera calibration: Zhang's method refined by metaheuristics (Du et al. 2022)."""
 
 
+def _target_options(f):
+    """--board, --squares, --marker, --dictionary (with --pattern and --square: the target)."""
+    for option in reversed([
+        click.option("--board", "board", help="charuco (with --squares, --square, --marker, --dictionary) or a board "
+                     "file (board.yaml, as synth writes); default: a chessboard of --pattern."),
+        click.option("--squares", help="ChArUco squares COLSxROWS, e.g. 10x7."),
+        click.option("--marker", type=float, help="ChArUco marker side, the unit of --square."),
+        click.option("--dictionary", default="DICT_5X5_100", show_default=True, type=click.Choice(DICTIONARIES),
+                     help="ChArUco markers' ArUco dictionary."),
+    ]):
+        f = option(f)
+    return f
+
+
+def _target(pattern, square, board, squares, marker, dictionary):
+    """The target of the options (chessboard, ChArUco or a board file); --pattern auto stays auto."""
+    from .detection import AUTO_PATTERN
+
+    if board is None and pattern is not None and pattern.strip().lower() == "auto":
+        return Chessboard(AUTO_PATTERN, _check_square_limit(check_square(1.0 if square is None else square, "--square")))
+    if board is None and square is None:
+        raise InputError("--square is needed (the side of a square, the unit of translations)")
+    if square is not None:
+        _check_square_limit(check_square(square, "--square"))
+    return make_target(board, pattern=pattern, square=square, squares=squares, marker=marker, dictionary=dictionary)
+
+
 @cli.command()
 @click.argument("images", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--pattern", required=True, help="Inner corners COLSxROWS, e.g. 9x6.")
-@click.option("--square", required=True, type=float, help="Square side (the unit of translations).")
+@click.option("--pattern", help="Chessboard inner corners COLSxROWS, e.g. 9x6, or auto (found from the images).")
+@click.option("--square", type=float, help="Square side (the unit of translations).")
+@_target_options
+@click.option("--max-frames", type=click.IntRange(min=3), default=DEFAULT_MAX_FRAMES, show_default=True,
+              help="Video: at most this many frames.")
+@click.option("--every", type=click.IntRange(min=1), help="Video: every N-th frame (plain sampling, no selection).")
+@click.option("--start", type=float, default=0.0, show_default=True, help="Video: from this time, s.")
+@click.option("--stop", type=float, help="Video: up to this time, s.")
+@click.option("--save-frames", type=click.Path(path_type=Path), help="Video: write the chosen frames, frames.csv and board.yaml here.")
 @click.option("--optimizer", default="orsma", show_default=True, type=click.Choice(OPTIMIZERS))
 @click.option("--iterations", default=500, show_default=True, type=click.IntRange(min=1))
 @click.option("--max-evaluations", type=click.IntRange(min=1), help="Evaluation budget (whichever comes first).")
@@ -113,30 +149,39 @@ def cli() -> None:
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--force", is_flag=True, help="Write the calibration even when its verdict is not ok (recorded in the file).")
 @click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
-def calibrate(images, pattern, square, optimizer, iterations, max_evaluations, population, seed, metric,
+def calibrate(images, pattern, square, board, squares, marker, dictionary, max_frames, every, start, stop,
+              save_frames, optimizer, iterations, max_evaluations, population, seed, metric,
               bounds, coordinates, random_start, model, fix, objective_name, init, refine, loss, loss_scale,
               reject_outliers, detector, output, json_path, ros_path, validate, drop_flagged, report_path, no_cache, force,
               quiet) -> None:
-    """Calibrate from pictures of a chessboard (IMAGES: a folder or image files)."""
+    """Calibrate from pictures of a chessboard or ChArUco board (IMAGES: a folder, image files or a video)."""
     from .detection import list_images
+    from .frames import FrameOptions, Video, is_video
 
-    pattern = parse_pattern(pattern)
-    square = _check_square_limit(check_square(square, "--square"))
+    target = _target(pattern, square, board, squares, marker, dictionary)
     if validate is not None and validate != "loo" and not validate.startswith("kfold:"):
         raise InputError(f"--validate {validate!r}: give loo or kfold:K")
     if ros_path is not None and model == "ds":  # before the work, not after it
         raise InputError("--ros: ROS camera_info has no double-sphere model (use --model opencv5, opencv8 or kb4)")
     bounds_text, bounds = bounds, _read_bounds(bounds)
     source = images[0] if len(images) == 1 else list(images)
-    inputs = list_images(source)  # every output is checked against these before computing
+    video = len(images) == 1 and is_video(source)
+    if video:
+        Video(source)  # readable, before any work
+        inputs = [Path(source)]
+    else:
+        inputs = list_images(source)  # every output is checked against these before computing
     if not isinstance(bounds, str):
         inputs.append(Path(bounds_text))
+    if board not in (None, "charuco"):
+        inputs.append(Path(board))
     check_outputs([("--output", output), ("--json", json_path), ("--ros", ros_path), ("--report", report_path)],
                   inputs)
+    frames = FrameOptions(max_frames=max_frames, every=every, start=start, stop=stop) if video else None
     cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
-    obs = detect(source, pattern, square, detector=detector, cache_dir=cache_dir, quiet=quiet,
-                 board_check="record" if force else "raise")
-    truth = _ground_truth(source if len(images) == 1 else None, pattern, square, detector, cache_dir)
+    obs = detect(source, board=target, detector=detector, cache_dir=cache_dir, quiet=quiet,
+                 board_check="record" if force else "raise", frames=frames, save_frames=save_frames)
+    truth = _ground_truth(source if len(images) == 1 and not video else None, target, detector, cache_dir)
     result = run_calibration(
         obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
         bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
@@ -191,10 +236,10 @@ def _check_square_limit(square: float) -> float:
     return square
 
 
-def _ground_truth(folder, pattern, square, detector, cache_dir):
+def _ground_truth(folder, target, detector, cache_dir):
     """GroundTruth.of_folder, a broken ground_truth.json an input error naming it."""
     try:
-        return GroundTruth.of_folder(folder, pattern, square, detector, cache_dir)
+        return GroundTruth.of_folder(folder, None, None, detector, cache_dir, board=target)
     except InputError:
         raise
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
@@ -287,10 +332,16 @@ def _parse_size(text: str) -> tuple[int, int]:
 @click.option("--glass-thickness", default=10.0, show_default=True, type=float, help="mm.")
 @click.option("--n-glass", default=1.49, show_default=True, type=float, help="Acrylic 1.49, glass 1.52.")
 @click.option("--n-water", default=1.34, show_default=True, type=float, help="Sea water 1.34, fresh 1.33.")
+@click.option("--board", "board", default="chessboard", show_default=True, type=click.Choice(("chessboard", "charuco")),
+              help="The target: a chessboard of --pattern, or a ChArUco board of --pattern + 1 squares per side.")
+@click.option("--marker", type=float, help="ChArUco marker side, mm (default 22/30 of --square).")
+@click.option("--dictionary", default="DICT_5X5_100", show_default=True, type=click.Choice(DICTIONARIES))
+@click.option("--occlusion", default=0.0, show_default=True, type=click.FloatRange(0.0, 1.0),
+              help="Fraction of the views with 20-50 %% of the board hidden (an occluder, or partly out of frame).")
 @click.option("--quiet", "-q", is_flag=True)
 def synth(out, seed, views, holdout_views, size, pattern, square, camera_file, model, fov, water, port,
-          port_distance, glass_thickness, n_glass, n_water, quiet) -> None:
-    """Render calibration images of a known camera, with ground_truth.json."""
+          port_distance, glass_thickness, n_glass, n_water, board, marker, dictionary, occlusion, quiet) -> None:
+    """Render calibration images of a known camera, with ground_truth.json and board.yaml."""
     from .calibfile import load
     from .synth import FlatPort, SynthSpec, synthesize
 
@@ -314,9 +365,51 @@ def synth(out, seed, views, holdout_views, size, pattern, square, camera_file, m
         flat = FlatPort(port_distance, glass_thickness, 1.0, n_glass, n_water)
     spec = SynthSpec(seed=seed, views=views, holdout_views=holdout_views, image_size=image_size,
                      pattern=parse_pattern(pattern), square=check_square(square, "--square"), water=water, port=flat,
-                     model=model, fov=fov, params=params)
+                     model=model, fov=fov, params=params, board=board, marker=marker, dictionary=dictionary,
+                     occlusion=occlusion)
+    spec.target  # a bad board fails before any rendering
     synthesize(out, spec, quiet=quiet or not sys.stderr.isatty())  # per-view progress on a terminal only
-    click.echo(f"wrote {views} views, {holdout_views} held-out views and ground_truth.json to {out}")
+    click.echo(f"wrote {views} views, {holdout_views} held-out views, ground_truth.json and board.yaml "
+               f"({spec.target.describe()}) to {out}")
+
+
+@cli.command("board")
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="The image to write: .png or .pdf.")
+@click.option("--pattern", help="Chessboard inner corners COLSxROWS (default 9x6 without --board).")
+@click.option("--square", type=float, default=30.0, show_default=True, help="Square side, mm (the printed size).")
+@_target_options
+@click.option("--dpi", default=300, show_default=True, type=click.IntRange(72, 1200), help="Print resolution.")
+@click.option("--margin", default=0.5, show_default=True, type=click.FloatRange(0.0, 5.0),
+              help="White quiet zone around the board, in squares.")
+def board_command(out, pattern, square, board, squares, marker, dictionary, dpi, margin) -> None:
+    """Draw a chessboard or ChArUco board to print at its true size (and its board file beside it)."""
+    from .targets import save_board
+
+    suffix = out.suffix.lower()
+    if suffix not in (".png", ".pdf"):
+        raise InputError(f"--out {out}: give a .png or .pdf file")
+    if board not in (None, "charuco"):
+        check_outputs([("--out", out)], [Path(board)])
+    target = _target(pattern or ("9x6" if board is None else None), square, board, squares, marker, dictionary)
+    px_per_square = int(round(target.square / 25.4 * dpi))
+    if px_per_square < 8:
+        raise InputError(f"--dpi {dpi}: {px_per_square} px per {target.square:g} mm square, too few to print (at least 8)")
+    image = board_image(target, px_per_square, margin)
+    if image.size > 400_000_000:
+        raise InputError(f"--dpi {dpi}: a {image.shape[1]}x{image.shape[0]} px image is too large")
+    from io import BytesIO
+
+    from PIL import Image
+
+    buffer = BytesIO()
+    Image.fromarray(image).save(buffer, format="PDF" if suffix == ".pdf" else "PNG", resolution=float(dpi),
+                                dpi=(dpi, dpi))
+    board_file = out.with_suffix(".yaml")
+    atomic_write(out, buffer.getvalue())
+    save_board(board_file, target)
+    width_mm, height_mm = (v / dpi * 25.4 for v in image.shape[::-1])
+    click.echo(f"wrote {out} ({target.describe()}; {width_mm:.0f} x {height_mm:.0f} mm at {dpi} dpi: print at 100 %) "
+               f"and {board_file}")
 
 
 @cli.command()

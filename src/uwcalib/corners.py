@@ -56,6 +56,8 @@ START_WINDOWS = (0.3, 0.4, 0.5)
 #: sharp edges (measured on clean renders: worst corner 0.43 px with 40, 0.1 px with 20)
 _MIN_RADIUS, _MAX_RADIUS = 3.0, 20.0
 _NPARAM = 9
+#: corners :func:`refine_partial` needs: each one's neighbours must fit a homography (4 points)
+MIN_PARTIAL_CORNERS = 5
 #: fit discs up to this radius (px) use every pixel; larger ones every k-th pixel and row
 MAX_DENSE_RADIUS = 20.0
 
@@ -276,15 +278,16 @@ def _correlation_factor(rho: np.ndarray) -> np.ndarray:
     return (1.0 + rho) / (1.0 - rho)
 
 
-def fit_xjunctions(gray: np.ndarray, starts: np.ndarray, pattern: tuple[int, int], radii: np.ndarray,
+def fit_xjunctions(gray: np.ndarray, starts: np.ndarray, normals: tuple[np.ndarray, np.ndarray], radii: np.ndarray,
                    iters: int = 20) -> dict:
-    """Fit the blurred X-junction model around each start (N, 2) within ``radii`` (N,) px.
+    """Fit the blurred X-junction model around each start (N, 2) within ``radii`` (N,) px, from
+    the initial edge normals ``normals`` ((N,), (N,) radians).
 
     Returns arrays: ``xy`` (N, 2), ``blur`` s px, ``contrast`` b, ``sigma`` 1-σ px per axis, ``cost``
     (weighted residual sum of squares), ``pixels`` used, ``rho`` residual lag-1 correlation.
     """
     starts = np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 2)
-    a1, a2 = _edge_normals(starts, pattern)
+    a1, a2 = (np.ascontiguousarray(a, dtype=np.float64) for a in normals)
     out = np.zeros((len(starts), _NPARAM + 4))
     fit_all(np.ascontiguousarray(gray, dtype=np.float64), starts, a1, a2,
                   np.ascontiguousarray(radii, dtype=np.float64), 1.5, int(iters), out)
@@ -302,20 +305,81 @@ def refine_corners(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, in
     gray: the 8-bit (or float) grayscale image; corners: (N, 2) coarse inner corners in OpenCV's
     order (row by row), N = cols × rows of ``pattern``.
     """
-    gray = np.asarray(gray)
     corners = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
-    spacing = grid_spacing(corners, pattern)
+    return _refine(gray, corners, grid_spacing(corners, pattern), lambda ref: grid_prediction(ref, pattern),
+                   lambda start: _edge_normals(start, pattern))
+
+
+def refine_partial(gray: np.ndarray, corners: np.ndarray, grid_index: np.ndarray, clear: float = FIT_RADIUS):
+    """:func:`refine_corners` for any subset of a grid's corners (a ChArUco view, an occluded board).
+
+    corners: (N, 2) coarse pixels; grid_index: (N, 2) integer (col, row) of each corner on the
+    board's grid. The grid neighbours that :func:`refine_corners` reads off the full grid come
+    here from a homography of the grid indices fitted, per corner, to the detected corners of
+    the 5 × 5 block around it (the corner itself left out; all other corners when the block has
+    fewer than 5): its prediction, its steps along the row and the column (the spacing and the
+    edge directions). clear: the radius around a corner, × the spacing, holding nothing but
+    the X-junction (0.5 on a chessboard; less on a ChArUco board, whose markers come closer) —
+    the fit disc and the start windows scale with it.
+    """
+    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
+    index = np.asarray(grid_index, dtype=np.float64).reshape(-1, 2)
+    if len(corners) < MIN_PARTIAL_CORNERS:
+        raise ValueError(f"refine_partial needs at least {MIN_PARTIAL_CORNERS} corners, got {len(corners)}")
+    steps = local_grid_steps(corners, index)
+    spacing = steps["spacing"]
+    normals = (np.arctan2(steps["along_row"][:, 1], steps["along_row"][:, 0]) + np.pi / 2,
+               np.arctan2(steps["along_col"][:, 1], steps["along_col"][:, 0]) + np.pi / 2)
+    return _refine(gray, corners, spacing, lambda ref: local_grid_steps(ref, index)["predicted"],
+                   lambda start: normals, clear)
+
+
+def local_grid_steps(corners: np.ndarray, grid_index: np.ndarray, half: int = 2) -> dict:
+    """Per corner (N,): ``predicted`` (N, 2) where its neighbours put it, ``along_row`` /
+    ``along_col`` (N, 2) the pixel step to the next corner of its row / column, ``spacing`` (N,)
+    the shortest of the steps to its 8 neighbours; from a homography grid index → pixel fitted
+    to the corners within ``half`` grid steps (itself excluded)."""
+    import cv2
+
+    n = len(corners)
+    out = {"predicted": corners.copy(), "along_row": np.zeros((n, 2)), "along_col": np.zeros((n, 2))}
+    for k in range(n):
+        near = np.abs(grid_index - grid_index[k]).max(axis=1) <= half
+        near[k] = False
+        if near.sum() < 5:
+            near = np.ones(n, bool)
+            near[k] = False
+        H, _ = cv2.findHomography(grid_index[near], corners[near], 0)
+        if H is None:
+            H, _ = cv2.findHomography(grid_index, corners, 0)
+        probe = grid_index[k] + np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+        q = np.c_[probe, np.ones(3)] @ H.T
+        q = q[:, :2] / q[:, 2:3]
+        out["predicted"][k] = q[0]
+        out["along_row"][k], out["along_col"][k] = q[1] - q[0], q[2] - q[0]
+    r, c = out["along_row"], out["along_col"]
+    out["spacing"] = np.min(np.stack([np.linalg.norm(v, axis=1) for v in (r, c, r + c, r - c)]), axis=0)
+    bad = ~np.isfinite(out["predicted"]).all(axis=1)
+    out["predicted"][bad] = corners[bad]
+    return out
+
+
+def _refine(gray, corners, spacing, predict, normals_of, clear: float = FIT_RADIUS):
+    """The steps 2–4 of the module doc: ``predict(reference (N, 2)) -> (N, 2)`` the grid's
+    prediction of each corner, ``normals_of(start (N, 2))`` its initial edge normals."""
+    gray = np.asarray(gray)
+    scale = clear / FIT_RADIUS
     gray8 = gray if gray.dtype == np.uint8 else np.clip(gray, 0, 255).astype(np.uint8)
-    candidates = np.stack([subpix(gray8, corners, f * spacing) for f in START_WINDOWS])  # (C, N, 2)
+    candidates = np.stack([subpix(gray8, corners, f * scale * spacing) for f in START_WINDOWS])  # (C, N, 2)
     reference = np.median(candidates, axis=0)
-    predicted = grid_prediction(reference, pattern)
+    predicted = predict(reference)
     miss = np.linalg.norm(candidates - predicted[None], axis=-1)  # (C, N)
     pick = np.argmin(miss, axis=0)
     start = candidates[pick, np.arange(len(corners))]
     start_miss = miss[pick, np.arange(len(corners))]
 
-    radii = np.clip(FIT_RADIUS * spacing, _MIN_RADIUS, _MAX_RADIUS)
-    fit = fit_xjunctions(gray, start, pattern, radii)
+    radii = np.clip(clear * spacing, _MIN_RADIUS, _MAX_RADIUS)
+    fit = fit_xjunctions(gray, start, normals_of(start), radii)
     moved = np.linalg.norm(fit["xy"] - start, axis=1)
     ok = (
         np.isfinite(fit["xy"]).all(axis=1)

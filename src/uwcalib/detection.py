@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -33,13 +34,14 @@ import numpy as np
 
 from .errors import InputError
 from .observations import ImageRecord, Observations
+from .targets import Charuco, Chessboard, Target, board_points
 from .verdict import LARGER_BOARD_MARKER
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp")
 DETECTORS = ("auto", "classic", "sb")
 #: a corner whose patch correlates with its 180° rotation below this is not an X-junction
 XCORNER_MIN_SCORE = 0.5
-_CACHE_VERSION = "5"  # 4: X-junction model refinement (uwcalib.corners), per-corner sigma
+_CACHE_VERSION = "6"  # 4: X-junction model refinement (uwcalib.corners), per-corner sigma; 6: targets, ids
 
 
 #: inner corners per side: OpenCV's detectors need more than 2; more than 200 is no real board
@@ -78,14 +80,6 @@ def check_square(square: float, name: str = "square size") -> float:
     if not np.isfinite(value) or value <= 0:
         raise InputError(f"{name} {square:g}: must be a positive number")
     return value
-
-
-def board_points(pattern: tuple[int, int], square: float) -> np.ndarray:
-    """Inner-corner positions in the board frame, (cols*rows, 3), row by row as OpenCV orders them."""
-    cols, rows = pattern
-    grid = np.zeros((rows * cols, 3))
-    grid[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square
-    return grid
 
 
 def list_images(images: str | os.PathLike | Iterable[str | os.PathLike]) -> list[Path]:
@@ -338,11 +332,11 @@ def board_sharpness(gray: np.ndarray, pattern: tuple[int, int], corners: np.ndar
     return float(values[0])
 
 
-def _cache_key(data: bytes, pattern, detector: str) -> str:
+def _cache_key(data: bytes, target: Target, detector: str) -> str:
     import cv2
 
     h = hashlib.sha256(data)
-    h.update(f"|{pattern[0]}x{pattern[1]}|{detector}|{_CACHE_VERSION}|{cv2.__version__}".encode())
+    h.update(f"|{sorted(target.as_dict().items())}|{detector}|{_CACHE_VERSION}|{cv2.__version__}".encode())
     return h.hexdigest()[:32]
 
 
@@ -351,53 +345,142 @@ def _warn(message: str, quiet: bool) -> None:
         print(f"uwcalib: {message}", file=sys.stderr)
 
 
+def resolve_target(pattern, square, board) -> Target:
+    """The target to detect: ``board`` (a :class:`~uwcalib.targets.Chessboard` or
+    :class:`~uwcalib.targets.Charuco`, a board file, or a description dict) when given, else a
+    chessboard of ``pattern`` (``"auto"`` resolved later, from the images) and ``square``."""
+    from .targets import load_board, target_from_dict
+
+    if board is not None:
+        if isinstance(board, (Chessboard, Charuco)):
+            return board
+        if isinstance(board, dict):
+            return target_from_dict(board)
+        return load_board(board)
+    square = check_square(square)
+    if isinstance(pattern, str) and pattern.strip().lower() == "auto":
+        return Chessboard(AUTO_PATTERN, square)
+    return Chessboard(parse_pattern(pattern) if isinstance(pattern, str) else check_pattern(pattern), square)
+
+
+#: the pattern of a chessboard whose size is to be found from the images (``--pattern auto``)
+AUTO_PATTERN = (0, 0)
+
+
+@dataclass(frozen=True)
+class ViewDetection:
+    """What detection found in one image: corners (N, 2) px, their ids on the target (N,) (the
+    index into ``target.object_points()``), their 1-σ sigma (N,) px, or all None when not found."""
+
+    corners: np.ndarray | None
+    ids: np.ndarray | None
+    method: str
+    detail: str
+    sharpness: float
+    sigma: np.ndarray | None
+
+
+def detect_view(gray: np.ndarray, target: Target, detector: str = "auto", charuco_detector=None) -> ViewDetection:
+    """Find ``target`` in one grayscale image (chessboards: :func:`detect_corners`; ChArUco:
+    :func:`uwcalib.charuco.find_charuco`)."""
+    if isinstance(target, Charuco):
+        from .charuco import find_charuco
+
+        corners, ids, detail, sigma = find_charuco(gray, target, charuco_detector)
+        return ViewDetection(corners, ids, "charuco" if corners is not None else "", detail,
+                             image_sharpness(gray, corners) if corners is not None else float("nan"), sigma)
+    corners, method, detail, sharpness, sigma = _detect_and_measure(gray, target.pattern, detector)
+    ids = None if corners is None else np.arange(len(corners))
+    return ViewDetection(corners, ids, method, detail, sharpness, sigma)
+
+
+def image_sharpness(gray: np.ndarray, corners: np.ndarray) -> float:
+    """Edge width (px) of the board around its corners, for any target (``cv2.estimateChessboardSharpness``
+    needs a whole grid): per corner, the gray-level range of the 13 × 13 patch around it over the
+    steepest slope in it — a blurred step's 10–90 % rise width (2.56 σ for a Gaussian blur of σ;
+    the range over the peak slope is √(2π) σ = 2.51 σ) —, the median over the corners."""
+    import cv2
+
+    gray32 = gray.astype(np.float32)
+    # the 3x3 Sobel kernel gives 8 × the slope per pixel
+    slope = cv2.magnitude(cv2.Sobel(gray32, cv2.CV_32F, 1, 0, ksize=3),
+                          cv2.Sobel(gray32, cv2.CV_32F, 0, 1, ksize=3)) / 8.0
+    height, width = gray.shape[:2]
+    widths = []
+    for x, y in np.asarray(corners).reshape(-1, 2):
+        x0, y0 = int(round(x)) - 6, int(round(y)) - 6
+        if x0 < 0 or y0 < 0 or x0 + 13 > width or y0 + 13 > height:
+            continue
+        peak = float(slope[y0:y0 + 13, x0:x0 + 13].max())
+        if peak > 0:
+            widths.append(float(np.ptp(gray32[y0:y0 + 13, x0:x0 + 13])) / peak)
+    return float(np.median(widths)) if widths else float("nan")
+
+
 def detect(
     images,
     pattern: tuple[int, int] | str = (9, 6),
     square: float = 1.0,
     *,
+    board=None,
     detector: str = "auto",
     cache_dir: str | os.PathLike | None = None,
     quiet: bool = False,
     board_check: str = "raise",
+    frames=None,
+    save_frames: str | os.PathLike | None = None,
 ) -> Observations:
-    """Detect a ``cols x rows`` inner-corner chessboard in a folder or list of images.
+    """Detect a target in a folder or list of images, or in a video.
 
-    pattern: ``(cols, rows)`` inner corners, or ``"9x6"``. square: square side, in the unit the
-    calibration should use for translations. cache_dir: folder for per-image detection results
-    (created if needed); ``None`` disables caching. The per-image report is printed on stderr
-    (unless ``quiet``) and kept in ``Observations.report``.
+    pattern: a chessboard's ``(cols, rows)`` inner corners, ``"9x6"``, or ``"auto"`` (found from
+    the images: :mod:`uwcalib.board_size`). square: square side, in the unit the calibration
+    should use for translations. board: instead of pattern and square, a target
+    (:class:`~uwcalib.targets.Chessboard`, :class:`~uwcalib.targets.Charuco`) or a board file
+    (``board.yaml``): ChArUco views may show any part of the board, each corner identified by
+    its id. cache_dir: folder for per-image detection results (created if needed); ``None``
+    disables caching. The per-image report is printed on stderr (unless ``quiet``) and kept in
+    ``Observations.report``.
+
+    images may be a video file (``.mp4``, ``.avi``, ``.mov``, ``.mkv``, … anything OpenCV's FFmpeg
+    backend reads): frames are chosen by :func:`uwcalib.frames.select_frames` (``frames``: a
+    :class:`~uwcalib.frames.FrameOptions`), and written to ``save_frames`` when given.
 
     Raises :class:`InputError` when no image exists, or when the board is found in none.
 
-    board_check: on a few views where the board is found, look for a grid one corner larger
+    board_check (chessboards): on a few views where the board is found, look for a grid one corner larger
     (:func:`larger_pattern`): the board is then larger than ``pattern`` and a sub-grid was found.
     ``"raise"`` (default) raises :class:`InputError` naming the larger pattern; ``"record"``
     notes it in that view's report detail (``larger board: 9x6 found``; the verdict then fails);
     ``"off"`` skips the check. Images are skipped, with the reason, when unreadable, above
     :data:`MAX_IMAGE_PIXELS` (read from the header, before decoding) or not of the most common size.
     """
+    from .frames import is_video
 
-    pattern = parse_pattern(pattern) if isinstance(pattern, str) else check_pattern(pattern)
-    square = check_square(square)
+    target = resolve_target(pattern, square, board)
     if detector not in DETECTORS:
         raise InputError(f"--detector {detector!r}: choose one of {', '.join(DETECTORS)}")
     if board_check not in ("raise", "record", "off"):
         raise InputError(f"board_check {board_check!r}: choose raise, record or off")
-    files = list_images(images)
-    cache = Path(cache_dir) if cache_dir is not None else None
-    template = board_points(pattern, square)
+    if isinstance(images, (str, os.PathLike)) and is_video(images):
+        from .frames import detect_video
 
-    records: list[ImageRecord] = []
-    object_points, image_points, names = [], [], []
-    corner_sigma: list[np.ndarray] = []
+        return detect_video(images, target, detector=detector, options=frames, save_frames=save_frames,
+                            quiet=quiet, board_check=board_check)
+    files = list_images(images)
+    where = str(images) if isinstance(images, (str, os.PathLike)) else f"{files[0].parent}/*"
+    if target.kind == "chessboard" and target.pattern == AUTO_PATTERN:
+        from .board_size import pattern_of_images
+
+        target = Chessboard(pattern_of_images(files, where), target.square)
+        _warn(f"--pattern auto: {target.pattern[0]}x{target.pattern[1]} inner corners", quiet)
+    cache = Path(cache_dir) if cache_dir is not None else None
     labels = view_names(files)
     image_size = _majority_size(files)  # of the headers: the first file's size must not win
-    checked: list[tuple[int, str, np.ndarray, np.ndarray]] = []  # (record index, label, gray, corners)
+    views = []
     for path, label in zip(files, labels):
         gray, data, why = read_image(path)
         if gray is None:
-            records.append(ImageRecord(label, "unreadable", detail=why))
+            views.append((label, None, ImageRecord(label, "unreadable", detail=why), None))
             _warn(f"{path}: unreadable or corrupt image, skipped ({why})" if why != "not a readable image"
                   else f"{path}: unreadable or corrupt image, skipped", quiet)
             continue
@@ -405,60 +488,95 @@ def detect(
         if image_size is None:
             image_size = size
         elif size != image_size:
-            records.append(ImageRecord(label, "wrong size", detail=f"{size[0]}x{size[1]}"))
+            views.append((label, None, ImageRecord(label, "wrong size", detail=f"{size[0]}x{size[1]}"), None))
             _warn(f"{path}: {size[0]}x{size[1]} differs from {image_size[0]}x{image_size[1]}"
                   " (the most common size), skipped", quiet)
             continue
-        corners, method, detail, sharpness, sigma = _cached_detection(cache, data, gray, pattern, detector)
-        if corners is None:
-            records.append(ImageRecord(label, "not found", detail=detail))
+        views.append((label, gray, None, _cached_detection(cache, data, gray, target, detector)))
+    if image_size is None:
+        raise InputError(f"{where}: none of the {len(files)} image(s) could be read")
+    return assemble(views, target, image_size, where, quiet=quiet, board_check=board_check)
+
+
+def assemble(views, target: Target, image_size, where: str, *, quiet: bool = False,
+             board_check: str = "raise") -> Observations:
+    """Observations from per-image results: ``views`` a list of (label, gray or None, ImageRecord
+    when the image was not usable else None, ViewDetection or None); the report printed unless quiet."""
+    records: list[ImageRecord] = []
+    object_points, image_points, names, corner_sigma, corner_ids = [], [], [], [], []
+    template = target.object_points()
+    checked: list[tuple[int, str, np.ndarray, np.ndarray]] = []  # (record index, label, gray, corners)
+    for label, gray, record, found in views:
+        if record is not None:
+            records.append(record)
             continue
-        records.append(ImageRecord(label, "found", method=method, detail=detail, sharpness=sharpness))
-        object_points.append(template.copy())
-        image_points.append(corners)
-        corner_sigma.append(sigma)
+        if found.corners is None:
+            records.append(ImageRecord(label, "not found", detail=found.detail))
+            continue
+        records.append(ImageRecord(label, "found", method=found.method, detail=found.detail,
+                                   sharpness=found.sharpness))
+        object_points.append(template[found.ids])
+        image_points.append(found.corners)
+        corner_sigma.append(found.sigma)
+        corner_ids.append(found.ids)
         names.append(label)
-        if board_check != "off" and len(checked) < BOARD_CHECK_VIEWS:
-            checked.append((len(records) - 1, label, gray, corners))
+        if target.kind == "chessboard" and board_check != "off" and len(checked) < BOARD_CHECK_VIEWS:
+            checked.append((len(records) - 1, label, gray, found.corners))
+    if checked:
+        _check_board_size(checked, records, target.pattern, board_check, quiet)
+    if not quiet:
+        for rec in records:
+            extra = f" ({rec.method})" if rec.method else ""
+            print(f"  {rec.name}: {rec.status}{extra}", file=sys.stderr)
+    if not image_points:
+        raise InputError(_nothing_found(views, target, where))
+    return Observations(object_points, image_points, image_size, names, records, corner_sigma=corner_sigma,
+                        corner_ids=corner_ids)
+
+
+def _nothing_found(views, target: Target, where: str) -> str:
+    """The message when the target is in no image; for a chessboard, the size the images show."""
+    n = len(views)
+    if target.kind == "charuco":
+        return (f"{where}: no {target.describe()} found in any of {n} image(s) (check --squares, --marker and "
+                "--dictionary; markers found: " + "; ".join(sorted({v[3].detail for v in views if v[3]}))[:200] + ")")
+    from .board_size import find_pattern, sample_evenly
+
+    grays = sample_evenly([v[1] for v in views if v[1] is not None])
+    found, _ = find_pattern(grays) if grays else (None, None)
+    hint = f"; the images show a {found[0]}x{found[1]} board (--pattern {found[0]}x{found[1]}, or --pattern auto)" \
+        if found is not None and set(found) != set(target.pattern) else " (check --pattern: inner corners, cols x rows)"
+    return f"{where}: no {target.pattern[0]}x{target.pattern[1]} chessboard found in any of {n} image(s){hint}"
+
+
+def _check_board_size(checked, records, pattern, board_check: str, quiet: bool) -> None:
+    """:func:`larger_pattern` on the ``checked`` views: raise or record a board larger than ``pattern``."""
     larger = {}
     for index, label, gray, corners in checked:
         size = larger_pattern(gray, corners, pattern)
         if size is not None:
             larger[index] = (label, size)
-    if checked and 2 * len(larger) >= len(checked):  # most checked views: a sub-grid of a larger board
-        # each view shows the board continuing at least this far (SB's sub-grids can be bent, so
-        # one view alone may stop short): the union, confirmed by the classic detector if it can
-        best = (max(size[0] for _, size in larger.values()), max(size[1] for _, size in larger.values()))
-        grays = {i: g for i, _, g, _ in checked}
-        index, label = next(iter(larger)), next(iter(larger.values()))[0]
-        for i, (name, _) in larger.items():
-            if _classic_finds(grays[i], best):
-                index, label = i, name
-                break
-        found = f"{best[0]}x{best[1]}"
-        if board_check == "raise":
-            raise InputError(
-                f"--pattern {pattern[0]}x{pattern[1]}: the board in {label} has more inner corners "
-                f"({found} found); --pattern {found}? (--force calibrates the {pattern[0]}x{pattern[1]} sub-grid)")
-        rec = records[index]
-        note = f"{LARGER_BOARD_MARKER}{found} found"
-        records[index] = ImageRecord(rec.name, rec.status, rec.method, f"{rec.detail}; {note}" if rec.detail else note,
-                                     rec.sharpness)
-        _warn(f"{label}: the board has more inner corners than --pattern ({found} found)", quiet)
-
-    if not quiet:
-        for rec in records:
-            extra = f" ({rec.method})" if rec.method else ""
-            print(f"  {rec.name}: {rec.status}{extra}", file=sys.stderr)
-    where = str(images) if isinstance(images, (str, os.PathLike)) else f"{files[0].parent}/*"
-    if image_size is None:
-        raise InputError(f"{where}: none of the {len(files)} image(s) could be read")
-    if not image_points:
+    if not (2 * len(larger) >= len(checked)):  # most checked views: a sub-grid of a larger board
+        return
+    # each view shows the board continuing at least this far (SB's sub-grids can be bent, so
+    # one view alone may stop short): the union, confirmed by the classic detector if it can
+    best = (max(size[0] for _, size in larger.values()), max(size[1] for _, size in larger.values()))
+    grays = {i: g for i, _, g, _ in checked}
+    index, label = next(iter(larger)), next(iter(larger.values()))[0]
+    for i, (name, _) in larger.items():
+        if _classic_finds(grays[i], best):
+            index, label = i, name
+            break
+    found = f"{best[0]}x{best[1]}"
+    if board_check == "raise":
         raise InputError(
-            f"{where}: no {pattern[0]}x{pattern[1]} chessboard found in any of {len(files)} image(s)"
-            " (check --pattern: inner corners, cols x rows)"
-        )
-    return Observations(object_points, image_points, image_size, names, records, corner_sigma=corner_sigma)
+            f"--pattern {pattern[0]}x{pattern[1]}: the board in {label} has more inner corners "
+            f"({found} found); --pattern {found}? (--force calibrates the {pattern[0]}x{pattern[1]} sub-grid)")
+    rec = records[index]
+    note = f"{LARGER_BOARD_MARKER}{found} found"
+    records[index] = ImageRecord(rec.name, rec.status, rec.method, f"{rec.detail}; {note}" if rec.detail else note,
+                                 rec.sharpness)
+    _warn(f"{label}: the board has more inner corners than --pattern ({found} found)", quiet)
 
 
 #: how many found views :func:`detect` checks for a board larger than the pattern
@@ -616,36 +734,31 @@ def _detect_and_measure(gray, pattern, detector):
     return corners, method, detail, sharpness, sigma
 
 
-def _cached_detection(cache: Path | None, data: bytes, gray, pattern, detector):
-    """(corners or None, method, detail, sharpness, corner sigma or None), from the cache when it has this image."""
+def _cached_detection(cache: Path | None, data: bytes, gray, target: Target, detector: str) -> ViewDetection:
+    """:func:`detect_view` of one image, from the cache when it has this image and target."""
     if cache is None:
-        return _detect_and_measure(gray, pattern, detector)
-    entry = cache / f"{_cache_key(data, pattern, detector)}.npz"
+        return detect_view(gray, target, detector)
+    entry = cache / f"{_cache_key(data, target, detector)}.npz"
     if entry.is_file():
         try:
             with np.load(entry, allow_pickle=False) as z:
-                corners = z["corners"] if bool(z["found"]) else None
-                sigma = z["sigma"] if corners is not None else None
-                return corners, str(z["method"]), str(z["detail"]), float(z["sharpness"]), sigma
+                found = bool(z["found"])
+                return ViewDetection(z["corners"] if found else None, z["ids"] if found else None, str(z["method"]),
+                                     str(z["detail"]), float(z["sharpness"]), z["sigma"] if found else None)
         except (OSError, KeyError, ValueError):
             pass  # a damaged cache entry is recomputed
-    corners, method, detail, sharpness, sigma = _detect_and_measure(gray, pattern, detector)
+    view = detect_view(gray, target, detector)
     tmp = entry.with_suffix(f".tmp{os.getpid()}.npz")
     try:
         cache.mkdir(parents=True, exist_ok=True)
-        np.savez(
-            tmp,
-            found=corners is not None,
-            corners=corners if corners is not None else np.zeros((0, 2)),
-            method=method,
-            detail=detail,
-            sharpness=sharpness,
-            sigma=sigma if sigma is not None else np.zeros(0),
-        )
+        found = view.corners is not None
+        np.savez(tmp, found=found, corners=view.corners if found else np.zeros((0, 2)),
+                 ids=view.ids if found else np.zeros(0, np.int64), method=view.method, detail=view.detail,
+                 sharpness=view.sharpness, sigma=view.sigma if found else np.zeros(0))
         os.replace(tmp, entry)
     except OSError:  # a full or read-only disk: no cache entry (and no empty temporary file left)
         try:
             tmp.unlink(missing_ok=True)
         except OSError:
             pass
-    return corners, method, detail, sharpness, sigma
+    return view

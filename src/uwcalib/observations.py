@@ -46,6 +46,9 @@ class Observations:
                    (:func:`uwcalib.corners.refine_corners`): the standard error of the fitted
                    corner given the image noise, blur, contrast and support around it. Use
                    ``1 / sigma²`` as a least-squares weight. Empty when unknown.
+    corner_ids:    optional, list of (N_v,) int arrays — each corner's id on the target (its row
+                   in the target's ``object_points()``; a view of a ChArUco board or an occluded
+                   board has only some). Empty when unknown.
     """
 
     object_points: list[np.ndarray]
@@ -54,6 +57,7 @@ class Observations:
     names: list[str] = field(default_factory=list)
     report: list[ImageRecord] = field(default_factory=list)
     corner_sigma: list[np.ndarray] = field(default_factory=list)
+    corner_ids: list[np.ndarray] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.object_points = [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 3) for p in self.object_points]
@@ -81,6 +85,9 @@ class Observations:
             for i, (sig, img) in enumerate(zip(self.corner_sigma, self.image_points)):
                 if sig.shape[0] != img.shape[0]:
                     raise InputError(f"view {i}: {sig.shape[0]} corner sigmas but {img.shape[0]} image points")
+        self.corner_ids = [np.asarray(i, dtype=np.int64).reshape(-1) for i in self.corner_ids]
+        if self.corner_ids and [len(i) for i in self.corner_ids] != [len(p) for p in self.image_points]:
+            raise InputError("corner_ids: one id per image point, per view")
         if not self.names:
             self.names = [f"view{i:03d}" for i in range(len(self.object_points))]
         if len(self.names) != len(self.object_points):
@@ -104,6 +111,7 @@ class Observations:
             [self.names[i] for i in views],
             list(self.report),
             [self.corner_sigma[i] for i in views] if self.corner_sigma else [],
+            [self.corner_ids[i] for i in views] if self.corner_ids else [],
         )
 
     def require_views(self, minimum: int = 3) -> None:

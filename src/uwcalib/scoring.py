@@ -91,7 +91,7 @@ def holdout_rms(camera, holdout: Observations) -> float:
 class GroundTruth:
     """The truth of a synthetic data set folder, and its held-out views (detected lazily)."""
 
-    def __init__(self, folder, record: dict, pattern, square, detector: str = "auto", cache_dir=None):
+    def __init__(self, folder, record: dict, pattern, square, detector: str = "auto", cache_dir=None, board=None):
         self.folder = Path(folder)
         self.record = record
         self.theta = np.asarray(record["camera"]["theta"], dtype=float)
@@ -99,16 +99,18 @@ class GroundTruth:
         self.camera = Camera(get_model(record["camera"].get("model", "opencv5")), self.theta, self.image_size)
         self.pinhole_exact = bool(record.get("pinhole_model_exact", True))
         self._pattern, self._square, self._detector, self._cache = pattern, square, detector, cache_dir
+        self._board = board
         self._holdout: Observations | None = None
 
     @classmethod
-    def of_folder(cls, folder, pattern, square, detector: str = "auto", cache_dir=None) -> "GroundTruth | None":
+    def of_folder(cls, folder, pattern, square, detector: str = "auto", cache_dir=None,
+                  board=None) -> "GroundTruth | None":
         from .synth.dataset import load_ground_truth
 
         if folder is None or not Path(folder).is_dir():
             return None
         record = load_ground_truth(folder)
-        return None if record is None else cls(folder, record, pattern, square, detector, cache_dir)
+        return None if record is None else cls(folder, record, pattern, square, detector, cache_dir, board)
 
     def holdout(self) -> Observations | None:
         from .detection import detect
@@ -116,8 +118,8 @@ class GroundTruth:
 
         folder = self.folder / HOLDOUT_DIR
         if self._holdout is None and folder.is_dir() and any(folder.iterdir()):
-            self._holdout = detect(folder, self._pattern, self._square, detector=self._detector,
-                                   cache_dir=self._cache, quiet=True)
+            self._holdout = detect(folder, self._pattern, self._square, board=self._board, detector=self._detector,
+                                   cache_dir=self._cache, quiet=True, board_check="off")
         return self._holdout
 
     def score(self, estimate) -> dict[str, float | None]:

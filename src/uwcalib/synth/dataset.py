@@ -25,6 +25,7 @@ from ..camera import theta_to_opencv
 from ..models import Camera, get_model
 from ..detection import board_points
 from ..errors import InputError
+from ..targets import save_board
 from .rays import FlatPort, camera_rays
 from .render import render_radiance
 from .scene import project_points, sample_poses
@@ -58,11 +59,31 @@ class SynthSpec:
     model: str = "opencv5"
     fov: float | None = None
     params: tuple | None = None
+    #: the target: "chessboard" or "charuco" (``pattern`` + 1 squares per side, markers of side
+    #: ``marker``, default 22/30 of the square, from ``dictionary``)
+    board: str = "chessboard"
+    marker: float | None = None
+    dictionary: str = "DICT_5X5_100"
+    #: the fraction of views in which part of the board is hidden (20–50 % of its corners):
+    #: alternately covered by an occluder and pushed partly out of the frame
+    occlusion: float = 0.0
 
     @property
     def board_margin(self) -> float:
         """The white margin around the squares: ``margin``, or one square."""
         return self.square if self.margin is None else self.margin
+
+    @property
+    def target(self):
+        """The :mod:`uwcalib.targets` target rendered."""
+        from ..targets import Charuco, Chessboard
+
+        if self.board == "charuco":
+            marker = self.square * 22.0 / 30.0 if self.marker is None else self.marker
+            return Charuco((self.pattern[0] + 1, self.pattern[1] + 1), self.square, marker, self.dictionary)
+        if self.board != "chessboard":
+            raise InputError(f"--board {self.board!r}: choose chessboard or charuco")
+        return Chessboard(self.pattern, self.square)
 
 
 #: the distortion of the default fisheye cameras (kb4: monotone to beyond 100° off axis; ds)
@@ -110,14 +131,32 @@ def _encode_png(rgb: np.ndarray) -> bytes:
     return data.tobytes()
 
 
-def render_views(poses, rays, spec: SynthSpec, water: Water, rngs) -> list[np.ndarray]:
-    """uint8 RGB images, one per pose; rngs: one generator per view (lighting, noise)."""
+#: pixels per square of the texture a ChArUco board is rendered from
+TEXTURE_PX_PER_SQUARE = 120
+
+
+def board_texture(target) -> np.ndarray | None:
+    """(Ht, Wt) reflectance in [0, 1] over the squares of a ChArUco board; None for a chessboard
+    (the renderer draws its checker exactly)."""
+    from ..targets import board_image
+
+    if target.kind == "chessboard":
+        return None
+    return board_image(target, TEXTURE_PX_PER_SQUARE, margin_squares=0).astype(np.float64) / 255.0
+
+
+def render_views(poses, rays, spec: SynthSpec, water: Water, rngs, occluders=None) -> list[np.ndarray]:
+    """uint8 RGB images, one per pose; rngs: one generator per view (lighting, noise);
+    occluders: per view (nx, ny, c) or None (see :func:`.render.render_radiance`)."""
     images = []
     margin = spec.board_margin
-    for (R, t), rng in zip(poses, rngs):
+    texture = board_texture(spec.target)
+    occluders = occluders or [None] * len(poses)
+    for (R, t), rng, occluder in zip(poses, rngs, occluders):
         illumination = illumination_field(spec.image_size, water, rng)
         radiance = render_radiance(rays, spec.image_size, SUPERSAMPLE, R, t, spec.pattern, spec.square, margin,
-                                   illumination, water.beta, water.veil, metres_per_unit=1e-3)
+                                   illumination, water.beta, water.veil, metres_per_unit=1e-3, texture=texture,
+                                   occluder=occluder)
         centre = R @ np.array([(spec.pattern[0] - 1) / 2 * spec.square, (spec.pattern[1] - 1) / 2 * spec.square, 0]) + t
         images.append(finish(radiance, water, float(np.linalg.norm(centre)) * 1e-3, rng))
     return images
@@ -135,30 +174,36 @@ def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
         raise InputError(f"--holdout-views {spec.holdout_views}: must be ≥ 0")
     if min(spec.image_size) < 64:
         raise InputError(f"--size {spec.image_size[0]}x{spec.image_size[1]}: at least 64x64")
+    if not 0.0 <= spec.occlusion <= 1.0:
+        raise InputError(f"--occlusion {spec.occlusion:g}: a fraction of the views, 0 to 1")
+    target = spec.target
     out = ensure_folder(out)
     ensure_folder(out / HOLDOUT_DIR)
     water = WATER[spec.water]
     camera = _camera(spec)
     margin = spec.board_margin
     root = np.random.SeedSequence(int(spec.seed))
-    pose_seq, view_seq = root.spawn(2)
+    pose_seq, view_seq, partial_seq = root.spawn(3)
     poses = sample_poses(spec.views + spec.holdout_views, camera, spec.image_size, spec.pattern, spec.square,
                          margin, np.random.default_rng(pose_seq), port=spec.port)
+    poses, occluders = partial_views(poses, camera, spec, np.random.default_rng(partial_seq))
     rngs = [np.random.default_rng(s) for s in view_seq.spawn(len(poses))]
     rays = camera_rays(camera, spec.image_size, SUPERSAMPLE, spec.port)
-    images = render_views(poses, rays, spec, water, rngs)
+    images = render_views(poses, rays, spec, water, rngs, occluders)
 
     board = board_points(spec.pattern, spec.square)
     records = []
-    for i, ((R, t), image) in enumerate(zip(poses, images)):
+    for i, ((R, t), image, occluder) in enumerate(zip(poses, images, occluders)):
         holdout = i >= spec.views
         name = f"holdout{i - spec.views:02d}.png" if holdout else f"view{i:02d}.png"
         relative = f"{HOLDOUT_DIR}/{name}" if holdout else name
         atomic_write(out / relative, _encode_png(image))
         rvec = cv2.Rodrigues(R)[0].ravel()
         corners = project_points(board @ R.T + t, camera, spec.port)
+        visible = visible_corners(corners, board, occluder, spec)
         records.append({"name": relative, "holdout": holdout, "rvec": rvec.tolist(), "tvec": t.tolist(),
-                        "corners": corners.tolist()})
+                        "corners": corners.tolist(), "visible": np.flatnonzero(visible).tolist(),
+                        "occluder": None if occluder is None else list(occluder)})
         if not quiet:
             print(f"  rendered {relative}", file=sys.stderr, flush=True)
     camera_record = {"model": camera.model.name, "theta_names": list(camera.param_names),
@@ -176,14 +221,71 @@ def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
                  "and no pinhole-plus-distortion model reproduces these images exactly, so 'true' "
                  "pinhole parameters for them do not exist"),
         "board": {"pattern": list(spec.pattern), "square": spec.square, "margin": margin, "unit": "mm",
-                  "corner_order": "row by row, as uwcalib.detection.board_points"},
+                  "corner_order": "row by row, as uwcalib.detection.board_points (= the ChArUco corner ids)",
+                  "target": target.as_dict(), "occlusion": spec.occlusion},
         "water": water.as_dict(),
         "port": None if spec.port is None else spec.port.as_dict(),
         "supersample": SUPERSAMPLE,
         "views": records,
     }
+    save_board(out / BOARD_FILE, target)
     atomic_write(out / GROUND_TRUTH, json.dumps(truth, indent=1) + "\n")
     return truth
+
+
+#: the board file ``synth`` writes beside ground_truth.json
+BOARD_FILE = "board.yaml"
+#: the fraction of a partial view's corners hidden, drawn uniformly in this range
+HIDDEN_RANGE = (0.2, 0.5)
+
+
+def partial_views(poses, camera, spec: SynthSpec, rng: np.random.Generator):
+    """(poses, occluders): ``spec.occlusion`` of the views made partial, 20–50 % of their corners
+    hidden — by turns covered by an occluder on the board (a half-plane of the board frame,
+    (nx, ny, c): the points with nx·x + ny·y > c) and pushed partly out of the frame (the board
+    moved sideways, parallel to the image, until that share of its corners leaves the image)."""
+    n = len(poses)
+    occluders: list = [None] * n
+    poses = list(poses)
+    k = int(round(spec.occlusion * n))
+    if k == 0:
+        return poses, occluders
+    board = board_points(spec.pattern, spec.square)
+    width, height = spec.image_size
+    for turn, i in enumerate(sorted(rng.choice(n, size=k, replace=False))):
+        hidden = rng.uniform(*HIDDEN_RANGE)
+        angle = rng.uniform(0.0, 2 * np.pi)
+        direction = np.array([np.cos(angle), np.sin(angle)])
+        R, t = poses[i]
+        if turn % 2 == 0:
+            along = board[:, :2] @ direction
+            # the boundary half a square beyond the last hidden corner's neighbours
+            c = float(np.quantile(along, 1.0 - hidden)) - 0.5 * spec.square
+            occluders[i] = (float(direction[0]), float(direction[1]), c)
+            continue
+        pixels = project_points(board @ R.T + t, camera, spec.port)
+        # how far each corner can move along `direction` before it leaves the image
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(direction[0] > 0, (width - 1 - pixels[:, 0]) / direction[0],
+                            np.where(direction[0] < 0, -pixels[:, 0] / direction[0], np.inf))
+            room = np.minimum(room, np.where(direction[1] > 0, (height - 1 - pixels[:, 1]) / direction[1],
+                                             np.where(direction[1] < 0, -pixels[:, 1] / direction[1], np.inf)))
+        shift_px = float(np.quantile(room, hidden)) + 0.5 * np.median(np.linalg.norm(np.diff(pixels, axis=0), axis=1))
+        depth = float((R @ board.mean(axis=0) + t)[2])
+        f = camera.model.central_focal(camera.params)
+        shift = np.array([shift_px * direction[0] / f[0] * depth, shift_px * direction[1] / f[1] * depth, 0.0])
+        poses[i] = (R, t + shift)
+    return poses, occluders
+
+
+def visible_corners(corners: np.ndarray, board: np.ndarray, occluder, spec: SynthSpec) -> np.ndarray:
+    """(N,) bool: the corners inside the image (3 px from its border) and half a square clear of the occluder."""
+    width, height = spec.image_size
+    inside = (corners[:, 0] >= 3) & (corners[:, 0] <= width - 4) & (corners[:, 1] >= 3) & (corners[:, 1] <= height - 4)
+    if occluder is not None:
+        nx, ny, c = occluder
+        inside &= board[:, 0] * nx + board[:, 1] * ny < c - 0.5 * spec.square
+    return inside
 
 
 def load_ground_truth(folder) -> dict | None:

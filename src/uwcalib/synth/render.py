@@ -24,8 +24,11 @@ import numpy as np
 @numba.njit(parallel=True, cache=True, fastmath=False)
 def _render(origins, has_origins, directions, valid, height, width, s,
             rotation, translation, square, cols, rows, margin,
-            rho_black, rho_white, rho_background, illumination, beta, veil, metres_per_unit):  # pragma: no cover
-    """→ (height, width, 3) radiance. directions (H·s·W·s, 3) row-major samples."""
+            rho_black, rho_white, rho_background, illumination, beta, veil, metres_per_unit,
+            texture, use_texture, occluder, rho_occluder):  # pragma: no cover
+    """→ (height, width, 3) radiance. directions (H·s·W·s, 3) row-major samples; texture (Ht, Wt)
+    in [0, 1] over the squares' area when use_texture; occluder (nx, ny, c): the board points with
+    nx·x + ny·y > c are covered (reflectance rho_occluder)."""
     out = np.zeros((height, width, 3))
     normal0, normal1, normal2 = rotation[0, 2], rotation[1, 2], rotation[2, 2]
     n_dot_t = normal0 * translation[0] + normal1 * translation[1] + normal2 * translation[2]
@@ -62,9 +65,18 @@ def _render(origins, has_origins, directions, valid, height, width, s,
                                 if x_lo - margin <= bx <= x_hi + margin and y_lo - margin <= by <= y_hi + margin:
                                     hit = True
                                     path = lam * math.sqrt(dx * dx + dy * dy + dz * dz)
-                                    if x_lo <= bx < x_hi and y_lo <= by < y_hi:
-                                        parity = (int(math.floor(bx / square)) + int(math.floor(by / square))) & 1
-                                        rho = rho_black if parity == 0 else rho_white
+                                    if occluder[0] * bx + occluder[1] * by > occluder[2]:
+                                        rho = rho_occluder
+                                    elif x_lo <= bx < x_hi and y_lo <= by < y_hi:
+                                        if use_texture:
+                                            tx = int((bx - x_lo) / (x_hi - x_lo) * texture.shape[1])
+                                            ty = int((by - y_lo) / (y_hi - y_lo) * texture.shape[0])
+                                            tx = min(max(tx, 0), texture.shape[1] - 1)
+                                            ty = min(max(ty, 0), texture.shape[0] - 1)
+                                            rho = rho_black + (rho_white - rho_black) * texture[ty, tx]
+                                        else:
+                                            parity = (int(math.floor(bx / square)) + int(math.floor(by / square))) & 1
+                                            rho = rho_black if parity == 0 else rho_white
                                     else:
                                         rho = rho_white
                     light = illumination[v, u]
@@ -90,12 +102,16 @@ def _render(origins, has_origins, directions, valid, height, width, s,
 
 def render_radiance(rays, image_size, supersample, rotation, translation, pattern, square, margin,
                     illumination, beta, veil, metres_per_unit,
-                    rho_black=0.04, rho_white=0.85, rho_background=0.25) -> np.ndarray:
+                    rho_black=0.04, rho_white=0.85, rho_background=0.25, texture=None, occluder=None,
+                    rho_occluder=0.3) -> np.ndarray:
     """Radiance image (H, W, 3), RGB, for one board pose.
 
     rays: (origins or None, directions, valid) from :func:`.rays.camera_rays`; rotation (3, 3),
     translation (3,): board → camera; pattern (cols, rows) inner corners; square, margin: board
     units; illumination (H, W); beta (3,) attenuation per metre, veil (3,) veiling light.
+    texture: (Ht, Wt) in [0, 1] (0 black, 1 white) over the squares' area (a ChArUco board's
+    image), instead of the checker; occluder: (nx, ny, c), board points with nx·x + ny·y > c are
+    covered by something of reflectance rho_occluder (a hand, a rope: a partial view).
     """
     origins, directions, valid = rays
     width, height = image_size
@@ -105,4 +121,8 @@ def render_radiance(rays, image_size, supersample, rotation, translation, patter
                    np.ascontiguousarray(translation, dtype=np.float64).ravel(), float(square),
                    int(pattern[0]), int(pattern[1]), float(margin), rho_black, rho_white, rho_background,
                    np.ascontiguousarray(illumination, dtype=np.float64), np.asarray(beta, dtype=np.float64),
-                   np.asarray(veil, dtype=np.float64), float(metres_per_unit))
+                   np.asarray(veil, dtype=np.float64), float(metres_per_unit),
+                   np.zeros((1, 1)) if texture is None else np.ascontiguousarray(texture, dtype=np.float64),
+                   texture is not None,
+                   np.array([0.0, 0.0, 1.0]) if occluder is None else np.asarray(occluder, dtype=np.float64),
+                   float(rho_occluder))

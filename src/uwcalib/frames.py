@@ -1,0 +1,346 @@
+"""Video input: the frames of a video worth calibrating from.
+
+``uwcalib calibrate dive.mp4 ...`` reads any container OpenCV's FFmpeg backend reads. Two modes:
+
+- **plain sampling** (``every=N``): every N-th frame between ``start`` and ``stop`` (seconds) in which
+  the board is found, at most ``max_frames`` of them, spread evenly;
+- **selection** (the default), in three passes over the video:
+
+  1. *screening* — every frame in [start, stop) is reduced to at most :data:`SCREEN_WIDTH` px and
+     the board looked for (chessboards: ``findChessboardCorners`` with its fast check; ChArUco:
+     the marker detector); where found, its corners (full-resolution pixels), their edge width
+     (:func:`uwcalib.detection.image_sharpness`) and the board's outline are kept — a few hundred
+     bytes per frame, never the frame;
+  2. *choice* — frames blurrier than :data:`BLUR_FACTOR` × the median edge width of the frames
+     with a board are skipped (motion blur); then, greedily, the frame that adds most: image cells
+     (an 8 × 6 grid) its corners cover that no chosen frame covers, plus board tilt (from the
+     outline's homography, a focal length of the image width assumed) unlike the chosen frames';
+     a frame whose board outline lies within :data:`DUPLICATE_PX_FRACTION` of the image diagonal
+     of a chosen one's is a near-duplicate and skipped; up to ``max_frames``;
+  3. *detection* — the chosen frames are read again and detected at full resolution, with the
+     usual sub-pixel refinement.
+
+Every frame gets a line in the report (``Observations.report``): kept, or why it was skipped
+(``no board``, ``blurred``, ``near-duplicate of frameN``, ``adds little``). ``save_frames`` writes
+the chosen frames as PNG, with ``frames.csv`` (the per-frame report), so the calibration can be
+re-run from the folder and inspected.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .observations import ImageRecord
+
+VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".webm", ".wmv", ".ts", ".mts", ".mjpeg")
+#: screening resolution (px, the longer side at most)
+SCREEN_WIDTH = 800
+#: frames whose edge width is above this × the median of the frames with a board are blurred
+BLUR_FACTOR = 1.3
+#: a board outline within this fraction of the image diagonal (mean corner distance) of a chosen one's is a duplicate
+DUPLICATE_PX_FRACTION = 0.03
+#: the image grid whose cells the coverage counts
+COVERAGE_CELLS = (8, 6)
+DEFAULT_MAX_FRAMES = 40
+
+
+@dataclass(frozen=True)
+class FrameOptions:
+    """How frames are taken from a video: ``max_frames`` at most; ``every`` N-th frame (plain
+    sampling, no selection) or ``None`` (selection); ``start``/``stop`` in seconds."""
+
+    max_frames: int = DEFAULT_MAX_FRAMES
+    every: int | None = None
+    start: float = 0.0
+    stop: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.max_frames < 3:
+            raise InputError(f"--max-frames {self.max_frames}: calibration needs at least 3")
+        if self.every is not None and self.every < 1:
+            raise InputError(f"--every {self.every}: at least 1")
+        if not self.start >= 0:
+            raise InputError(f"--start {self.start:g}: seconds from the beginning, at least 0")
+        if self.stop is not None and not self.stop > self.start:
+            raise InputError(f"--stop {self.stop:g}: must be after --start ({self.start:g} s)")
+
+
+def is_video(path) -> bool:
+    return Path(path).suffix.lower() in VIDEO_EXTENSIONS
+
+
+class Video:
+    """Frames of a video file, in order, as grayscale arrays (OpenCV's FFmpeg backend)."""
+
+    def __init__(self, path) -> None:
+        import cv2
+
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise InputError(f"{self.path}: no such file" if not self.path.exists() else f"{self.path}: not a regular file")
+        capture = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+        ok = capture.isOpened()
+        self.fps = float(capture.get(cv2.CAP_PROP_FPS)) if ok else 0.0
+        self.n_frames = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) if ok else 0
+        self.size = (int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+        first = capture.read()[1] if ok else None
+        capture.release()
+        if first is None:
+            raise InputError(f"{self.path}: not a readable video (OpenCV's FFmpeg backend cannot decode it)")
+        if not (self.fps > 0 and math.isfinite(self.fps)):
+            self.fps = 25.0
+
+    def frames(self, start: float = 0.0, stop: float | None = None, wanted=None):
+        """Yield (index, gray (H, W) uint8) of frames with start ≤ t < stop; only the indices in
+        ``wanted`` (a set) are decoded when given."""
+        import cv2
+
+        capture = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+        first, last = int(math.ceil(start * self.fps - 1e-9)), (math.inf if stop is None else stop * self.fps)
+        index = 0
+        try:
+            while index < last:
+                if wanted is not None and index not in wanted or index < first:
+                    if not capture.grab():
+                        break
+                    index += 1
+                    if wanted is not None and index > max(wanted, default=-1):
+                        break
+                    continue
+                ok, frame = capture.read()
+                if not ok or frame is None:
+                    break
+                yield index, cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+                index += 1
+        finally:
+            capture.release()
+
+
+@dataclass
+class Screened:
+    """One frame's screening: corners (N, 2) full-resolution px or None, the board outline
+    (4, 2) px, edge width px (at screening scale), the tilt (2,) degrees."""
+
+    index: int
+    corners: np.ndarray | None = None
+    outline: np.ndarray | None = None
+    edge_width: float = float("nan")
+    tilt: np.ndarray | None = None
+
+
+def _screen(gray: np.ndarray, target, index: int, charuco_detector) -> Screened:
+    import cv2
+
+    from .detection import image_sharpness
+
+    scale = min(1.0, SCREEN_WIDTH / max(gray.shape[:2]))
+    small = gray if scale == 1.0 else cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    if target.kind == "charuco":
+        corners, ids, _, _ = charuco_detector.detectBoard(small)
+        if ids is None or len(ids) < 6:
+            return Screened(index)
+        ids = np.asarray(ids).ravel()
+        board = target.object_points()[ids, :2]
+    else:
+        flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
+        ok, corners = cv2.findChessboardCorners(small, target.pattern, flags)
+        if not ok:
+            return Screened(index)
+        board = target.object_points()[:, :2]
+    pixels = np.asarray(corners, np.float64).reshape(-1, 2)
+    width = image_sharpness(small, pixels)
+    pixels = (pixels + 0.5) / scale - 0.5
+    H, _ = cv2.findHomography(board, pixels, 0)
+    if H is None:
+        return Screened(index)
+    full = target.object_points()[:, :2]
+    box = np.array([[full[:, 0].min(), full[:, 1].min()], [full[:, 0].max(), full[:, 1].min()],
+                    [full[:, 0].max(), full[:, 1].max()], [full[:, 0].min(), full[:, 1].max()]])
+    outline = cv2.perspectiveTransform(box.reshape(-1, 1, 2), H).reshape(-1, 2)
+    return Screened(index, pixels, outline, width, _tilt(H, gray.shape[1], gray.shape[0]))
+
+
+def _tilt(H: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The board's tilt (about the image x and y axes, degrees) from its homography, a focal
+    length of the image width and the principal point at the centre assumed."""
+    K = np.array([[width, 0, (width - 1) / 2], [0, width, (height - 1) / 2], [0, 0, 1.0]])
+    M = np.linalg.solve(K, H)
+    r1, r2 = M[:, 0] / np.linalg.norm(M[:, 0]), M[:, 1] / np.linalg.norm(M[:, 1])
+    normal = np.cross(r1, r2)
+    normal *= np.sign(normal[2]) or 1.0
+    return np.degrees([np.arctan2(normal[1], normal[2]), np.arctan2(normal[0], normal[2])])
+
+
+def choose(screened: list[Screened], image_size, max_frames: int) -> tuple[list[int], dict[int, str]]:
+    """(chosen frame indices in order, {frame index: why skipped}) — pass 2 of the module doc."""
+    why: dict[int, str] = {}
+    found = [s for s in screened if s.corners is not None]
+    for s in screened:
+        if s.corners is None:
+            why[s.index] = "no board"
+    if not found:
+        return [], why
+    widths = np.array([s.edge_width for s in found])
+    limit = BLUR_FACTOR * float(np.nanmedian(widths)) if np.isfinite(widths).any() else math.inf
+    sharp = []
+    for s in found:
+        if not s.edge_width <= limit:
+            why[s.index] = f"blurred (edge width {s.edge_width:.2f} px > {limit:.2f} px)"
+        else:
+            sharp.append(s)
+    width, height = image_size
+    cols, rows = COVERAGE_CELLS
+    cells = np.zeros((len(sharp), rows * cols), bool)
+    for k, s in enumerate(sharp):
+        cx = np.clip((s.corners[:, 0] / width * cols).astype(int), 0, cols - 1)
+        cy = np.clip((s.corners[:, 1] / height * rows).astype(int), 0, rows - 1)
+        cells[k, cy * cols + cx] = True
+    tilts = np.array([s.tilt for s in sharp])  # (M, 2)
+    outlines = np.array([s.outline for s in sharp])  # (M, 4, 2)
+    sharpness = np.array([s.edge_width for s in sharp])
+    diagonal = math.hypot(width, height)
+    covered = np.zeros(rows * cols)
+    chosen: list[int] = []
+    open_ = np.ones(len(sharp), bool)
+    nearest_tilt = np.full(len(sharp), 90.0)
+    while open_.any() and len(chosen) < max_frames:
+        gain = (cells / (1.0 + covered)).sum(axis=1) / max(1, cells.sum(axis=1).max())
+        novelty = np.minimum(nearest_tilt, 30.0) / 30.0
+        score = gain + novelty - 0.05 * sharpness / limit
+        score[~open_] = -np.inf
+        k = int(np.argmax(score))
+        chosen.append(k)
+        open_[k] = False
+        covered += cells[k]
+        nearest_tilt = np.minimum(nearest_tilt, np.linalg.norm(tilts - tilts[k], axis=1))
+        distance = np.linalg.norm(outlines - outlines[k], axis=2).mean(axis=1) / diagonal
+        duplicate = open_ & (distance < DUPLICATE_PX_FRACTION)
+        for j in np.flatnonzero(duplicate):
+            why[sharp[j].index] = f"near-duplicate of frame{sharp[k].index:06d}"
+        open_ &= ~duplicate
+    for j in np.flatnonzero(open_):
+        why[sharp[j].index] = "adds little"
+    return sorted(sharp[k].index for k in chosen), why
+
+
+def sample_plain(screened_found: list[int], max_frames: int) -> list[int]:
+    """At most ``max_frames`` of the given frame indices, spread evenly."""
+    if len(screened_found) <= max_frames:
+        return list(screened_found)
+    picks = np.unique(np.linspace(0, len(screened_found) - 1, max_frames).round().astype(int))
+    return [screened_found[i] for i in picks]
+
+
+def _progress(quiet: bool):
+    if quiet or not sys.stderr.isatty():
+        return lambda done, total, what: None
+
+    def show(done, total, what):
+        of = f"/{total}" if total else ""
+        sys.stderr.write(f"\r  {what}: frame {done}{of}  ")
+        if total and done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def label(index: int) -> str:
+    return f"frame{index:06d}"
+
+
+def detect_video(path, target, *, detector: str = "auto", options: FrameOptions | None = None,
+                 save_frames=None, quiet: bool = False, board_check: str = "raise"):
+    """:class:`~uwcalib.observations.Observations` from the frames of a video (module doc)."""
+    from .detection import AUTO_PATTERN, assemble, detect_view
+    from .targets import Chessboard
+
+    options = options or FrameOptions()
+    video = Video(path)
+    show = _progress(quiet)
+    span = None if video.n_frames <= 0 else int(min(video.n_frames, (options.stop or math.inf) * video.fps)
+                                                 - math.ceil(options.start * video.fps))
+    if target.kind == "chessboard" and target.pattern == AUTO_PATTERN:
+        from .board_size import find_pattern
+
+        step = max(1, (span or 250) // 8)
+        grays = [g for i, g in video.frames(options.start, options.stop) if i % step == 0][:8]
+        pattern, _ = find_pattern(grays)
+        if pattern is None:
+            raise InputError(f"{path}: --pattern auto found no chessboard in {len(grays)} sampled frame(s)")
+        target = Chessboard(pattern, target.square)
+        if not quiet:
+            print(f"uwcalib: --pattern auto: {pattern[0]}x{pattern[1]} inner corners", file=sys.stderr)
+    charuco_detector = None
+    if target.kind == "charuco":
+        from .charuco import detector_for
+
+        charuco_detector = detector_for(target)
+    screened = []
+    for n, (index, gray) in enumerate(video.frames(options.start, options.stop)):
+        if options.every is None or index % options.every == 0:
+            screened.append(_screen(gray, target, index, charuco_detector))
+        show(n + 1, span, "screening")
+    if not screened:
+        raise InputError(f"{path}: no frames between --start {options.start:g} s and --stop "
+                         f"{options.stop if options.stop is not None else 'the end'}")
+    if options.every is None:
+        chosen, why = choose(screened, video.size, options.max_frames)
+    else:
+        found = [s.index for s in screened if s.corners is not None]
+        chosen = sample_plain(found, options.max_frames)
+        why = {s.index: ("no board" if s.corners is None else "not sampled") for s in screened}
+    wanted = set(chosen)
+    detected = {}
+    frames_out = {}
+    for n, (index, gray) in enumerate(video.frames(options.start, options.stop, wanted)):
+        detected[index] = detect_view(gray, target, detector, charuco_detector)
+        if save_frames is not None:
+            frames_out[index] = gray
+        show(n + 1, len(wanted), "detecting")
+    views = []
+    for s in screened:
+        if s.index in detected:
+            views.append((label(s.index), None, None, detected[s.index]))
+        else:
+            views.append((label(s.index), None, ImageRecord(label(s.index), "skipped", detail=why[s.index]), None))
+    obs = assemble(views, target, video.size, str(path), quiet=True, board_check="off")
+    if not quiet:
+        counts: dict[str, int] = {}
+        for rec in obs.report:
+            key = rec.status if rec.status != "skipped" else rec.detail.split(" (")[0].split(" of ")[0]
+            counts[key] = counts.get(key, 0) + 1
+        print(f"uwcalib: {path}: {len(screened)} frames screened: " + ", ".join(f"{v} {k}" for k, v in counts.items()),
+              file=sys.stderr)
+    if save_frames is not None:
+        write_frames(save_frames, frames_out, obs.report, target)
+    return obs
+
+
+def write_frames(folder, frames: dict[int, np.ndarray], report, target) -> None:
+    """The chosen frames as ``frameNNNNNN.png``, ``frames.csv`` (every frame: status, why) and
+    ``board.yaml`` into ``folder`` (each file whole or not at all)."""
+    import cv2
+
+    from .calibfile import atomic_write, ensure_folder
+    from .targets import board_file_text
+
+    folder = ensure_folder(folder)
+    for index, gray in frames.items():
+        ok, data = cv2.imencode(".png", gray)
+        atomic_write(folder / f"{label(index)}.png", data.tobytes())
+    text = io.StringIO()
+    writer = csv.writer(text)
+    writer.writerow(["frame", "status", "method", "detail"])
+    for rec in report:
+        writer.writerow([rec.name, rec.status, rec.method, rec.detail])
+    atomic_write(folder / "frames.csv", text.getvalue())
+    atomic_write(folder / "board.yaml", board_file_text(target))
