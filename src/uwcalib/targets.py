@@ -166,6 +166,8 @@ def target_from_dict(data: dict, where: str = "board") -> Target:
                 raise InputError(f"{where}: squares must be [cols, rows]")
             return Charuco(squares, _positive(data["square"], f"{where}: square"),
                            _positive(data["marker"], f"{where}: marker"), str(data.get("dictionary", "DICT_5X5_100")))
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
     except KeyError as exc:
         raise InputError(f"{where}: a {kind} board needs {exc.args[0]!r}") from None
     except (TypeError, ValueError):

@@ -1,0 +1,164 @@
+"""Targets (ChArUco, board files), partial views, --pattern auto, video frame selection."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import uwcalib
+from uwcalib.cli import main
+from uwcalib.errors import InputError
+from uwcalib.targets import Charuco, Chessboard, board_image, load_board, save_board
+
+
+@pytest.fixture(scope="module")
+def charuco_partial(tmp_path_factory):
+    """A small clean-water ChArUco set, every view partial (occluded or partly out of frame)."""
+    from uwcalib.synth import SynthSpec, synthesize
+
+    folder = tmp_path_factory.mktemp("charuco")
+    synthesize(folder, SynthSpec(seed=3, views=8, holdout_views=0, image_size=(960, 540), board="charuco",
+                                 water="clear", occlusion=1.0))
+    return folder, json.loads((folder / "ground_truth.json").read_text())
+
+
+def test_board_file_round_trip(tmp_path):
+    for target in (Charuco((10, 7), 30.0, 22.0, "DICT_5X5_100"), Chessboard((9, 6), 25.0)):
+        save_board(tmp_path / "b.yaml", target)
+        assert load_board(tmp_path / "b.yaml") == target
+
+
+@pytest.mark.parametrize("text, culprit", [("type: charuco\nsquares: [10, 7]\nsquare: 30\n", "marker"),
+                                           ("type: hexagons\n", "hexagons"), ("[1, 2", "not a YAML"),
+                                           ("type: charuco\nsquares: [12, 10]\nsquare: 30\nmarker: 22\n"
+                                            "dictionary: DICT_4X4_50\n", "DICT_4X4_50")])
+def test_bad_board_files_name_the_culprit(tmp_path, text, culprit):
+    path = tmp_path / "board.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=culprit):
+        load_board(path)
+
+
+def test_charuco_corners_are_found_by_id_in_partial_views(charuco_partial):
+    folder, truth = charuco_partial
+    obs = uwcalib.detect(folder, board=folder / "board.yaml", quiet=True)
+    assert obs.n_views == len(truth["views"])
+    views = {v["name"]: v for v in truth["views"]}
+    counts = {len(ids) for ids in obs.corner_ids}
+    assert max(counts) < 54 and len(counts) > 1  # partial, and of different sizes
+    for name, ids, pixels, board in zip(obs.names, obs.corner_ids, obs.image_points, obs.object_points):
+        view = views[name]
+        np.testing.assert_allclose(board, Charuco((10, 7), 30.0, 22.0).object_points()[ids])
+        error = np.linalg.norm(pixels - np.asarray(view["corners"])[ids], axis=1)
+        assert np.sqrt(np.mean(error**2)) < 0.15, name  # rms against the exact projections, px
+        if view["occluder"] is not None:  # nothing reported under the occluder
+            nx, ny, c = view["occluder"]
+            assert np.all(board[:, 0] * nx + board[:, 1] * ny < c), name
+
+
+def test_partial_views_calibrate_to_the_ground_truth(charuco_partial):
+    folder, truth = charuco_partial
+    obs = uwcalib.detect(folder, board=folder / "board.yaml", quiet=True)
+    res = uwcalib.calibrate(obs, iterations=50, seed=0)
+    theta = np.asarray(truth["camera"]["theta"])
+    assert abs(res.theta[0] - theta[0]) / theta[0] < 0.005
+    assert np.hypot(*(res.theta[2:4] - theta[2:4])) < 2.0
+    from uwcalib.report.calibration import calibration_report_html
+
+    assert f"{obs.n_points} corners" in calibration_report_html(res, obs)
+
+
+def test_cli_calibrates_from_the_board_file_synth_wrote(charuco_partial, tmp_path, capsys):
+    folder, _ = charuco_partial
+    out = tmp_path / "calib.yaml"
+    assert main(["calibrate", str(folder), "--board", str(folder / "board.yaml"), "--iterations", "20",
+                 "--output", str(out), "-q"]) == 0
+    assert "fx error" in capsys.readouterr().out and out.is_file()
+
+
+@pytest.mark.parametrize("args, culprit", [
+    (["--board", "charuco", "--squares", "10x7", "--square", "30"], "--marker"),
+    (["--board", "charuco", "--squares", "10x7", "--square", "30", "--marker", "22", "--dictionary", "DICT_X"],
+     "--dictionary"),
+    (["--board", "charuco", "--squares", "10y7", "--square", "30", "--marker", "22"], "--squares"),
+    (["--pattern", "9x6"], "--square"),
+])
+def test_cli_bad_target_options_exit_2(tmp_path, capsys, args, culprit):
+    assert main(["calibrate", str(tmp_path), *args]) == 2
+    err = capsys.readouterr().err
+    assert culprit in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_board_command_writes_a_printable_board(tmp_path, capsys):
+    import cv2
+
+    out = tmp_path / "board.png"
+    assert main(["board", "--out", str(out), "--board", "charuco", "--squares", "10x7", "--square", "30",
+                 "--marker", "22", "--dpi", "150"]) == 0
+    image = cv2.imread(str(out), cv2.IMREAD_GRAYSCALE)
+    target = load_board(tmp_path / "board.yaml")
+    # the printed board is found by OpenCV's own detector, every corner
+    _, ids, _, _ = cv2.aruco.CharucoDetector(target.opencv_board()).detectBoard(image)
+    assert len(ids) == 54
+    assert main(["board", "--out", str(tmp_path / "b.txt")]) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+def test_board_image_of_a_chessboard_is_found_by_opencv():
+    import cv2
+
+    image = board_image(Chessboard((9, 6), 30.0), 40)
+    assert cv2.findChessboardCorners(image, (9, 6))[0]
+
+
+def test_pattern_auto_on_real_sets(left_dir):
+    from tests.conftest import data_set
+
+    assert uwcalib.detect(left_dir, "auto", 1.0, quiet=True, detector="classic").image_points[0].shape == (54, 2)
+    from uwcalib.board_size import pattern_of_images
+    from uwcalib.detection import list_images
+
+    folder = data_set("bluerov-playground-wideangle-7x5")
+    assert pattern_of_images(list_images(folder), str(folder)) == (7, 5)
+
+
+def test_a_wrong_pattern_is_named_with_the_one_the_images_show(left_dir):
+    with pytest.raises(InputError, match="9x6"):
+        uwcalib.detect(left_dir, (10, 7), 1.0, quiet=True, detector="classic")
+
+
+def test_video_frame_selection_skips_duplicates_and_saves_frames(charuco_partial, tmp_path):
+    import cv2
+
+    from uwcalib.frames import FrameOptions
+
+    folder, truth = charuco_partial
+    video = tmp_path / "dive.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10, (960, 540))
+    names = [v["name"] for v in truth["views"]]
+    for name in names:
+        image = cv2.imread(str(folder / name))
+        for _ in range(3):  # a board held still: three near-identical frames
+            writer.write(image)
+    writer.release()
+    saved = tmp_path / "frames"
+    obs = uwcalib.detect(video, board=folder / "board.yaml", frames=FrameOptions(max_frames=20), save_frames=saved,
+                         quiet=True)
+    assert len(obs.report) == 3 * len(names)
+    assert 3 <= obs.n_views <= len(names)  # at most one frame per distinct pose
+    assert any("near-duplicate" in r.detail for r in obs.report)
+    assert sorted(p.name for p in saved.glob("*.png")) == sorted(f"{n}.png" for n in obs.names)
+    again = uwcalib.detect(saved, board=saved / "board.yaml", quiet=True)
+    assert again.n_views == obs.n_views
+    plain = uwcalib.detect(video, board=folder / "board.yaml", frames=FrameOptions(max_frames=4, every=3), quiet=True)
+    assert plain.n_views <= 4
+
+
+def test_a_corrupt_video_is_an_input_error(tmp_path, capsys):
+    bad = tmp_path / "dive.mp4"
+    bad.write_bytes(b"not a video at all" * 100)
+    assert main(["calibrate", str(bad), "--pattern", "9x6", "--square", "30"]) == 2
+    err = capsys.readouterr().err
+    assert "dive.mp4" in err and "Traceback" not in err
