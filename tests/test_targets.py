@@ -162,3 +162,22 @@ def test_a_corrupt_video_is_an_input_error(tmp_path, capsys):
     assert main(["calibrate", str(bad), "--pattern", "9x6", "--square", "30"]) == 2
     err = capsys.readouterr().err
     assert "dive.mp4" in err and "Traceback" not in err
+
+
+def test_every_partial_view_hides_at_least_a_fifth_of_the_board(charuco_partial):
+    _, truth = charuco_partial
+    hidden = [1 - len(v["visible"]) / len(v["corners"]) for v in truth["views"]]
+    assert min(hidden) >= 0.2, hidden
+
+
+def test_synth_video_renders_a_moving_board_with_truth_per_frame(tmp_path, capsys):
+    import cv2
+
+    video = tmp_path / "dive.mp4"
+    assert main(["synth", "--video", str(video), "--duration", "0.4", "--fps", "10", "--size", "320x180", "-q"]) == 0
+    truth = json.loads(video.with_suffix(".json").read_text())
+    capture = cv2.VideoCapture(str(video))
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == len(truth["frames"]) == 4
+    assert (tmp_path / "board.yaml").is_file() and not list(tmp_path.glob(".*tmp*"))
+    assert main(["synth", "--video", str(tmp_path / "x.gif"), "-q"]) == 2
+    assert "--video" in capsys.readouterr().err

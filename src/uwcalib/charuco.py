@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .corners import MIN_PARTIAL_CORNERS, refine_partial
+from .corners import MIN_PARTIAL_CORNERS, local_grid_steps, refine_partial
 from .targets import Charuco
 
 #: a view needs at least this many ChArUco corners to be used (a pose has 6 unknowns)
@@ -61,5 +61,46 @@ def find_charuco(gray: np.ndarray, target: Charuco, detector=None):
     ids, corners = ids[order], corners[order]
     cols = target.inner_corners[0]
     grid_index = np.column_stack([ids % cols, ids // cols])
-    refined, sigma = refine_partial(gray, corners, grid_index, clear_radius(target))
-    return refined, ids, f"{n_markers} markers, {len(ids)} corners", sigma
+    clear = clear_radius(target)
+    refined, sigma = refine_partial(gray, corners, grid_index, clear)
+    # a view may show any part of the board, so a doubtful corner is dropped, not kept: one whose
+    # fit leaves it uncertain (a far or steeply foreshortened board, where markers crowd the fit
+    # disc), then one off the grid of its neighbours
+    certain = sigma <= MAX_CORNER_SIGMA_PX
+    keep = certain.copy()
+    if certain.sum() >= MIN_CORNERS:
+        keep[certain] = grid_consistent(refined[certain], grid_index[certain])
+    detail = f"{n_markers} markers, {int(keep.sum())} corners"
+    if not certain.all():
+        detail += f"; {int((~certain).sum())} with sigma > {MAX_CORNER_SIGMA_PX:g} px dropped"
+    if (certain & ~keep).any():
+        detail += f"; {int((certain & ~keep).sum())} off the grid of their neighbours dropped"
+    if keep.sum() < MIN_CORNERS:
+        return None, None, detail, None
+    return refined[keep], ids[keep], detail, sigma[keep]
+
+
+#: ChArUco corners whose 1-σ (from the X-junction fit) is above this are dropped
+MAX_CORNER_SIGMA_PX = 0.5
+#: a refined corner farther than this (px) from where its neighbours put it, and than
+#: OFF_GRID_FACTOR × the view's median such distance, is dropped
+OFF_GRID_MIN_PX = 0.3
+OFF_GRID_FACTOR = 5.0
+
+
+def grid_consistent(corners: np.ndarray, grid_index: np.ndarray) -> np.ndarray:
+    """(N,) bool: the corners that agree with the grid of their neighbours. The worst one is
+    dropped while it lies more than max(OFF_GRID_MIN_PX, OFF_GRID_FACTOR × the median) from the
+    prediction of the others' local homography (:func:`uwcalib.corners.local_grid_steps`): a fit
+    pulled onto a marker's edge on a steeply foreshortened board, or a corner beside an occluder."""
+    from .corners import local_grid_steps
+
+    keep = np.ones(len(corners), bool)
+    while MIN_CORNERS < keep.sum():
+        idx = np.flatnonzero(keep)
+        miss = np.linalg.norm(corners[idx] - local_grid_steps(corners[idx], grid_index[idx])["predicted"], axis=1)
+        worst = int(np.argmax(miss))
+        if miss[worst] <= max(OFF_GRID_MIN_PX, OFF_GRID_FACTOR * float(np.median(miss))):
+            break
+        keep[idx[worst]] = False
+    return keep

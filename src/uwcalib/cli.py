@@ -313,7 +313,11 @@ def _parse_size(text: str) -> tuple[int, int]:
 
 
 @cli.command()
-@click.option("--out", required=True, type=click.Path(path_type=Path), help="Folder to write (created).")
+@click.option("--out", type=click.Path(path_type=Path), help="Folder to write (created); not with --video.")
+@click.option("--video", "video", type=click.Path(path_type=Path),
+              help="Render a video instead (.mp4/.avi): a hand-held board, motion blur; VIDEO.json beside it.")
+@click.option("--duration", default=60.0, show_default=True, type=float, help="With --video: seconds.")
+@click.option("--fps", default=25.0, show_default=True, type=float, help="With --video: frames per second.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
 @click.option("--views", default=14, show_default=True, type=click.IntRange(min=3))
 @click.option("--holdout-views", default=6, show_default=True, type=click.IntRange(min=0),
@@ -339,7 +343,7 @@ def _parse_size(text: str) -> tuple[int, int]:
 @click.option("--occlusion", default=0.0, show_default=True, type=click.FloatRange(0.0, 1.0),
               help="Fraction of the views with 20-50 %% of the board hidden (an occluder, or partly out of frame).")
 @click.option("--quiet", "-q", is_flag=True)
-def synth(out, seed, views, holdout_views, size, pattern, square, camera_file, model, fov, water, port,
+def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, square, camera_file, model, fov, water, port,
           port_distance, glass_thickness, n_glass, n_water, board, marker, dictionary, occlusion, quiet) -> None:
     """Render calibration images of a known camera, with ground_truth.json and board.yaml."""
     from .calibfile import load
@@ -368,6 +372,16 @@ def synth(out, seed, views, holdout_views, size, pattern, square, camera_file, m
                      model=model, fov=fov, params=params, board=board, marker=marker, dictionary=dictionary,
                      occlusion=occlusion)
     spec.target  # a bad board fails before any rendering
+    if (out is None) == (video is None):
+        raise InputError("synth: give --out DIR (still images) or --video FILE (a video), one of them")
+    if video is not None:
+        from .synth.video import synthesize_video
+
+        check_outputs([("--video", video)], [])
+        truth = synthesize_video(video, spec, duration, fps, quiet=quiet or not sys.stderr.isatty())
+        click.echo(f"wrote {video} ({len(truth['frames'])} frames, {spec.image_size[0]}x{spec.image_size[1]}, "
+                   f"{spec.target.describe()}), {video.with_suffix('.json')} and {video.parent / 'board.yaml'}")
+        return
     synthesize(out, spec, quiet=quiet or not sys.stderr.isatty())  # per-view progress on a terminal only
     click.echo(f"wrote {views} views, {holdout_views} held-out views, ground_truth.json and board.yaml "
                f"({spec.target.describe()}) to {out}")

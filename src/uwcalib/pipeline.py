@@ -513,7 +513,7 @@ def _without_outliers(result: CalibrationResult, obs: Observations) -> Observati
     drop: dict[int, set] = {}
     for view, entry in zip(result.outlier_views, result.outliers):
         drop.setdefault(int(view), set()).add(int(entry[1]))
-    keep_obj, keep_img, keep_names, keep_sigma = [], [], [], []
+    keep_obj, keep_img, keep_names, keep_sigma, keep_ids = [], [], [], [], []
     for v, (obj, img) in enumerate(zip(obs.object_points, obs.image_points)):
         mask = np.ones(len(img), dtype=bool)
         mask[list(drop.get(v, ()))] = False
@@ -523,7 +523,10 @@ def _without_outliers(result: CalibrationResult, obs: Observations) -> Observati
             keep_names.append(obs.names[v])
             if obs.corner_sigma:
                 keep_sigma.append(obs.corner_sigma[v][mask])
-    return Observations(keep_obj, keep_img, obs.image_size, keep_names, list(obs.report), corner_sigma=keep_sigma)
+            if obs.corner_ids:
+                keep_ids.append(obs.corner_ids[v][mask])
+    return Observations(keep_obj, keep_img, obs.image_size, keep_names, list(obs.report), corner_sigma=keep_sigma,
+                        corner_ids=keep_ids)
 
 
 #: the model check: an rms above this (px) with radially structured residuals means "wrong model"

@@ -273,7 +273,12 @@ def partial_views(poses, camera, spec: SynthSpec, rng: np.random.Generator):
         shift_px = float(np.quantile(room, hidden)) + 0.5 * np.median(np.linalg.norm(np.diff(pixels, axis=0), axis=1))
         depth = float((R @ board.mean(axis=0) + t)[2])
         f = camera.model.central_focal(camera.params)
-        shift = np.array([shift_px * direction[0] / f[0] * depth, shift_px * direction[1] / f[1] * depth, 0.0])
+        for _ in range(20):  # perspective and distortion: push further until that share has left
+            shift = np.array([shift_px * direction[0] / f[0] * depth, shift_px * direction[1] / f[1] * depth, 0.0])
+            moved = project_points(board @ R.T + t + shift, camera, spec.port)
+            if 1.0 - visible_corners(moved, board, None, spec).mean() >= hidden:
+                break
+            shift_px *= 1.1
         poses[i] = (R, t + shift)
     return poses, occluders
 

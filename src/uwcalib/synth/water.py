@@ -63,9 +63,11 @@ def illumination_field(image_size: tuple[int, int], water: Water, rng: np.random
     return 1.0 - water.light_falloff * (1.0 - np.exp(-r2 / (2.0 * sigma**2)))
 
 
-def finish(radiance: np.ndarray, water: Water, path_m: float, rng: np.random.Generator) -> np.ndarray:
+def finish(radiance: np.ndarray, water: Water, path_m: float, rng: np.random.Generator,
+           poisson: bool = True) -> np.ndarray:
     """Forward-scatter blur, exposure, sensor noise, 8-bit quantisation: (H, W, 3) RGB float →
-    uint8 RGB."""
+    uint8 RGB. poisson=False draws the shot noise from its normal approximation (variance =
+    mean; faster, for video frames; the two differ below a few photo-electrons)."""
     import cv2
 
     image = radiance * water.gain
@@ -73,8 +75,10 @@ def finish(radiance: np.ndarray, water: Water, path_m: float, rng: np.random.Gen
     if sigma > 0:
         image = cv2.GaussianBlur(image, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT)
     image = np.clip(image, 0.0, 1.0)
-    if water.photons > 0:
+    if water.photons > 0 and poisson:
         image = rng.poisson(image * water.photons) / water.photons
+    elif water.photons > 0:
+        image = image + np.sqrt(image / water.photons) * rng.standard_normal(image.shape, dtype=np.float32)
     if water.read_noise > 0:
         image = image + rng.normal(0.0, water.read_noise, image.shape)
     return np.clip(np.round(image * 255.0), 0, 255).astype(np.uint8)

@@ -1,0 +1,154 @@
+"""``synth --video out.mp4``: a board moved as a hand-held one is, filmed underwater, with the
+exact pose and corners of every frame.
+
+The board is *held* at a pose for 1–4 s (a little hand tremor: ±0.4° and ±1 mm, a few Hz), then
+*moved* to the next pose in 0.6–1.5 s along a smooth-step path (slow–fast–slow), so frames in the
+middle of a move are motion-blurred: each frame averages :data:`SHUTTER_SAMPLES` renders spread
+over the exposure (:data:`EXPOSURE_FRACTION` of the frame period). The held poses are drawn by
+:func:`.scene.sample_poses` (the whole board in view, aimed over a 3 × 3 grid of the image, tilted
+up to 45°). Every frame then gets the water model of the still images (:func:`.water.finish`).
+
+Writes the video (``mp4v``; whole or not at all), ``<video>.json`` — the camera, and per frame the
+time, the pose at mid-exposure, the exact corner projections and the motion of the corners during
+the exposure, px — and ``board.yaml`` beside it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..errors import InputError
+from ..targets import save_board
+from .dataset import SynthSpec, _camera, board_points, board_texture
+from .rays import camera_rays
+from .render import render_radiance
+from .scene import project_points, sample_poses
+from .water import WATER, finish, illumination_field
+
+#: renders averaged per frame over the exposure (motion blur), and the exposure / frame period
+SHUTTER_SAMPLES = 2
+EXPOSURE_FRACTION = 0.5
+#: the sub-pixel grid of each render (the video's anti-aliasing, with the shutter samples)
+VIDEO_SUPERSAMPLE = 2
+HOLD_SECONDS, MOVE_SECONDS = (1.0, 4.0), (0.6, 1.5)
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def trajectory(n_holds: int, camera, spec: SynthSpec, rng: np.random.Generator):
+    """A function time (s) → (R (3, 3), t (3,)) board → camera, and the total duration (s)."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    poses = sample_poses(n_holds, camera, spec.image_size, spec.pattern, spec.square, spec.board_margin, rng)
+    holds = rng.uniform(*HOLD_SECONDS, n_holds)
+    moves = rng.uniform(*MOVE_SECONDS, n_holds)
+    starts = np.concatenate([[0.0], np.cumsum(holds + moves)[:-1]])  # each hold's start
+    rotations = Rotation.from_matrix(np.array([R for R, _ in poses]))
+    translations = np.array([t for _, t in poses])
+    tremor_f = rng.uniform(2.0, 5.0, 6)  # Hz, per rotation / translation axis
+    tremor_phase = rng.uniform(0, 2 * np.pi, 6)
+
+    def pose(time: float):
+        k = int(np.clip(np.searchsorted(starts, time, side="right") - 1, 0, n_holds - 1))
+        into = time - starts[k]
+        if into <= holds[k] or k == n_holds - 1:
+            rot, t = rotations[k], translations[k].copy()
+        else:
+            s = float(_smoothstep((into - holds[k]) / moves[k]))
+            rot = Slerp([0.0, 1.0], rotations[[k, k + 1]])([s])[0]
+            t = (1 - s) * translations[k] + s * translations[k + 1]
+        wobble = np.sin(2 * np.pi * tremor_f * time + tremor_phase)
+        rot = Rotation.from_rotvec(np.deg2rad(0.4) * wobble[:3]) * rot
+        return rot.as_matrix(), t + 1.0 * wobble[3:]
+
+    return pose, float(starts[-1] + holds[-1])
+
+
+def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float = 25.0, quiet: bool = True) -> dict:
+    """Render the video ``path`` (``.mp4``/``.avi``) of ``duration`` s; returns the ground truth."""
+    import cv2
+
+    from ..calibfile import atomic_write
+
+    path = Path(path)
+    if path.suffix.lower() not in (".mp4", ".avi", ".mov", ".mkv"):
+        raise InputError(f"--video {path}: give a .mp4, .avi, .mov or .mkv file")
+    if not (0 < duration <= 3600):
+        raise InputError(f"--duration {duration:g}: seconds, more than 0 and at most 3600")
+    if not (1 <= fps <= 240):
+        raise InputError(f"--fps {fps:g}: 1 to 240")
+    if spec.water not in WATER:
+        raise InputError(f"--water {spec.water!r}: choose one of {', '.join(WATER)}")
+    target = spec.target
+    water = WATER[spec.water]
+    camera = _camera(spec)
+    root = np.random.SeedSequence(int(spec.seed))
+    path_seq, frame_seq = root.spawn(2)
+    rng = np.random.default_rng(path_seq)
+    n_holds = max(2, int(np.ceil(duration / (np.mean(HOLD_SECONDS) + np.mean(MOVE_SECONDS)))) + 1)
+    pose_at, _ = trajectory(n_holds, camera, spec, rng)
+    rays = camera_rays(camera, spec.image_size, VIDEO_SUPERSAMPLE, spec.port)
+    texture = board_texture(target)
+    board = board_points(spec.pattern, spec.square)
+    n_frames = int(round(duration * fps))
+    exposure = EXPOSURE_FRACTION / fps
+    width, height = spec.image_size
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
+    if not writer.isOpened():
+        raise InputError(f"--video {path}: OpenCV cannot write this container")
+    frames = []
+    frame_rngs = frame_seq.spawn(n_frames)
+    try:
+        for i in range(n_frames):
+            frame_rng = np.random.default_rng(frame_rngs[i])
+            time = i / fps
+            illumination = illumination_field(spec.image_size, water, frame_rng)
+            offsets = (np.arange(SHUTTER_SAMPLES) + 0.5) / SHUTTER_SAMPLES - 0.5
+            radiance = np.zeros((height, width, 3))
+            corner_paths = []
+            for dt in offsets * exposure:
+                R, t = pose_at(time + dt)
+                radiance += render_radiance(rays, spec.image_size, VIDEO_SUPERSAMPLE, R, t, spec.pattern, spec.square,
+                                            spec.board_margin, illumination, water.beta, water.veil,
+                                            metres_per_unit=1e-3, texture=texture)
+                corner_paths.append(project_points(board @ R.T + t, camera, spec.port))
+            R, t = pose_at(time)
+            centre = R @ board.mean(axis=0) + t
+            image = finish(radiance / SHUTTER_SAMPLES, water, float(np.linalg.norm(centre)) * 1e-3, frame_rng,
+                           poisson=False)
+            writer.write(np.ascontiguousarray(image[:, :, ::-1]))
+            corners = project_points(board @ R.T + t, camera, spec.port)
+            motion = float(np.max(np.linalg.norm(corner_paths[-1] - corner_paths[0], axis=1)))
+            frames.append({"frame": i, "time": time, "rvec": cv2.Rodrigues(R)[0].ravel().tolist(), "tvec": t.tolist(),
+                           "corners": corners.tolist(), "motion_px": motion})
+            if not quiet and (i % 25 == 0 or i == n_frames - 1):
+                sys.stderr.write(f"\r  rendered frame {i + 1}/{n_frames}  ")
+                sys.stderr.flush()
+        writer.release()
+        if not quiet:
+            sys.stderr.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        writer.release()
+        tmp.unlink(missing_ok=True)
+        raise
+    truth = {"uwcalib_version": __version__, "seed": int(spec.seed), "fps": fps, "duration": duration,
+             "camera": {"model": camera.model.name, "theta_names": list(camera.param_names),
+                        "theta": camera.params.tolist(), "image_width": width, "image_height": height},
+             "board": {"target": target.as_dict(), "corner_order": "row by row (= the ChArUco corner ids)"},
+             "water": water.as_dict(), "exposure_s": exposure, "shutter_samples": SHUTTER_SAMPLES,
+             "frames": frames}
+    save_board(path.parent / "board.yaml", target)
+    atomic_write(path.with_suffix(".json"), json.dumps(truth) + "\n")
+    return truth
