@@ -2,7 +2,7 @@
 partial-view calibration, and --pattern auto on the shared real sets. Every figure printed is
 measured here, nothing is expected.
 
-    .venv/bin/python benchmarks/bench_targets.py [--out /tmp/bench_targets] [--seed 1]
+    .venv/bin/python benchmarks/bench_targets.py [--out /tmp/bench_targets] [--seed 1] [--partial-seeds 1 2 3]
 
 (a) ``synth --board charuco|chessboard --water W --occlusion 0.3`` with one seed (the same poses,
     the same occluders): views where each detector finds the board, corners, and the calibration's
@@ -63,16 +63,16 @@ def part_a(root: Path, seed: int, waters) -> None:
                   + calibrate_and_score(folder, obs))
 
 
-def part_b(root: Path, seed: int) -> None:
+def part_b(root: Path, seeds) -> None:
     print("(b) every view partial: ChArUco, --occlusion 1 (14 views, clear water)")
-    folder = render(root / f"charuco-clear-occ1-seed{seed}", seed=seed, views=14, holdout_views=0, board="charuco",
-                    water="clear", occlusion=1.0)
-    obs = uwcalib.detect(folder, board=folder / "board.yaml", quiet=True)
-    total = 54
-    missing = np.array([1.0 - len(ids) / total for ids in obs.corner_ids])
-    print(f"  {obs.n_views}/{len(obs.report)} views; corners missing per view: min {missing.min():.0%}, "
-          f"median {np.median(missing):.0%}, max {missing.max():.0%}")
-    print("  " + calibrate_and_score(folder, obs))
+    for seed in seeds:
+        folder = render(root / f"charuco-clear-occ1-seed{seed}", seed=seed, views=14, holdout_views=0,
+                        board="charuco", water="clear", occlusion=1.0)
+        obs = uwcalib.detect(folder, board=folder / "board.yaml", quiet=True)
+        total = 54
+        missing = np.array([1.0 - len(ids) / total for ids in obs.corner_ids])
+        print(f"  seed {seed}: {obs.n_views}/{len(obs.report)} views; corners missing per view: min {missing.min():.0%}, "
+              f"median {np.median(missing):.0%}, max {missing.max():.0%}; " + calibrate_and_score(folder, obs))
 
 
 def part_c() -> None:
@@ -97,13 +97,14 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("/tmp/bench_targets"))
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--partial-seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--waters", nargs="+", default=["turbid", "coastal"])
     parser.add_argument("--parts", default="abc")
     args = parser.parse_args()
     if "a" in args.parts:
         part_a(args.out, args.seed, args.waters)
     if "b" in args.parts:
-        part_b(args.out, args.seed)
+        part_b(args.out, args.partial_seeds)
     if "c" in args.parts:
         part_c()
     return 0

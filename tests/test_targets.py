@@ -181,3 +181,21 @@ def test_synth_video_renders_a_moving_board_with_truth_per_frame(tmp_path, capsy
     assert (tmp_path / "board.yaml").is_file() and not list(tmp_path.glob(".*tmp*"))
     assert main(["synth", "--video", str(tmp_path / "x.gif"), "-q"]) == 2
     assert "--video" in capsys.readouterr().err
+
+
+def test_choose_skips_blurred_and_duplicate_frames_and_prefers_new_coverage():
+    from uwcalib.frames import Screened, choose
+
+    def frame(index, x, y, width=1.5, tilt=(0.0, 0.0)):
+        corners = np.array([[x + 20 * i, y + 20 * j] for j in range(3) for i in range(3)], float)
+        outline = corners[[0, 2, 8, 6]]
+        return Screened(index, corners, outline, width, np.array(tilt))
+
+    frames = [frame(0, 50, 50), frame(1, 51, 50),  # a duplicate of frame 0
+              frame(2, 500, 300, width=4.0),  # blurred
+              frame(3, 300, 200, tilt=(30.0, 0.0)), frame(4, 52, 51, tilt=(1.0, 0.0)), Screened(5)]
+    chosen, why = choose(frames, (640, 360), max_frames=10)
+    assert chosen == [0, 3] or chosen == [1, 3]
+    assert why[2].startswith("blurred") and why[5] == "no board"
+    assert "near-duplicate" in why[4] and "near-duplicate" in why[1 if chosen[0] == 0 else 0]
+    assert choose(frames, (640, 360), max_frames=1)[0] in ([0], [1], [3])

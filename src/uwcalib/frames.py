@@ -31,6 +31,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -168,6 +169,38 @@ def _screen(gray: np.ndarray, target, index: int, charuco_detector) -> Screened:
     return Screened(index, pixels, outline, width, _tilt(H, gray.shape[1], gray.shape[0]))
 
 
+def screen_frames(video: Video, target, options: FrameOptions, progress) -> list[Screened]:
+    """Pass 1 over every (or every ``options.every``-th) frame: :class:`Screened` per frame, in
+    order. Frames are decoded here and screened by a pool of threads, one per core (OpenCV's
+    detectors release the GIL; each thread has its own ChArUco detector), a few frames in flight."""
+    import threading
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    local = threading.local()
+
+    def screen(gray, index):
+        if target.kind == "charuco" and not hasattr(local, "detector"):
+            from .charuco import detector_for
+
+            local.detector = detector_for(target)
+        return _screen(gray, target, index, getattr(local, "detector", None))
+
+    workers = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
+    screened: list[Screened] = []
+    pending: deque = deque()
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for n, (index, gray) in enumerate(video.frames(options.start, options.stop)):
+            if options.every is None or index % options.every == 0:
+                pending.append(pool.submit(screen, gray, index))
+            while len(pending) > 2 * workers:
+                screened.append(pending.popleft().result())
+            progress(n + 1)
+        while pending:
+            screened.append(pending.popleft().result())
+    return screened
+
+
 def _tilt(H: np.ndarray, width: int, height: int) -> np.ndarray:
     """The board's tilt (about the image x and y axes, degrees) from its homography, a focal
     length of the image width and the principal point at the centre assumed."""
@@ -284,11 +317,7 @@ def detect_video(path, target, *, detector: str = "auto", options: FrameOptions 
         from .charuco import detector_for
 
         charuco_detector = detector_for(target)
-    screened = []
-    for n, (index, gray) in enumerate(video.frames(options.start, options.stop)):
-        if options.every is None or index % options.every == 0:
-            screened.append(_screen(gray, target, index, charuco_detector))
-        show(n + 1, span, "screening")
+    screened = screen_frames(video, target, options, lambda n: show(n, span, "screening"))
     if not screened:
         raise InputError(f"{path}: no frames between --start {options.start:g} s and --stop "
                          f"{options.stop if options.stop is not None else 'the end'}")

@@ -73,13 +73,15 @@ def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
 
 def sample_poses(n_views: int, camera, image_size, pattern, square: float, margin: float,
                  rng: np.random.Generator, port: FlatPort | None = None, max_tilt_deg: float = 45.0,
-                 border_px: float = 4.0, max_attempts: int = 20000) -> list[tuple[np.ndarray, np.ndarray]]:
+                 border_px: float = 4.0, max_attempts: int = 20000,
+                 cells: tuple[int, ...] = tuple(range(9))) -> list[tuple[np.ndarray, np.ndarray]]:
     """``n_views`` poses (R (3, 3), t (3,)) board → camera with the whole board in the image.
 
     The board centre aims at a cell of a 3×3 grid over the image (cycling, jittered), so views
     cover the whole frame; the board spans 35–75 % of the image width; it is tilted up to
     ``max_tilt_deg`` about a random in-plane axis and turned up to ±25° in its plane. A pose is
     rejected unless every point of the board's outer edge projects at least ``border_px`` inside.
+    cells: the grid cells (0–8, row by row) aimed at, in turn.
     """
     width, height = image_size
     cols, rows = pattern
@@ -93,7 +95,7 @@ def sample_poses(n_views: int, camera, image_size, pattern, square: float, margi
         attempts += 1
         if attempts > max_attempts:
             raise RuntimeError("could not place the board: the camera's field of view is too small for it")
-        cell = len(poses) % 9
+        cell = cells[len(poses) % len(cells)]
         gx, gy = cell % 3, cell // 3
         u = (0.2 + 0.3 * gx + rng.uniform(-0.12, 0.12)) * width
         v = (0.2 + 0.3 * gy + rng.uniform(-0.12, 0.12)) * height

@@ -1,12 +1,15 @@
 """``synth --video out.mp4``: a board moved as a hand-held one is, filmed underwater, with the
 exact pose and corners of every frame.
 
-The board is *held* at a pose for 1–4 s (a little hand tremor: ±0.4° and ±1 mm, a few Hz), then
-*moved* to the next pose in 0.6–1.5 s along a smooth-step path (slow–fast–slow), so frames in the
-middle of a move are motion-blurred: each frame averages :data:`SHUTTER_SAMPLES` renders spread
-over the exposure (:data:`EXPOSURE_FRACTION` of the frame period). The held poses are drawn by
-:func:`.scene.sample_poses` (the whole board in view, aimed over a 3 × 3 grid of the image, tilted
-up to 45°). Every frame then gets the water model of the still images (:func:`.water.finish`).
+The board is *held* at a pose (a little hand tremor: ±0.4° and ±1 mm, a few Hz), then *moved* to
+the next pose in 0.6–1.5 s along a smooth-step path (slow–fast–slow), so frames in the middle of a
+move are motion-blurred: each frame averages :data:`SHUTTER_SAMPLES` renders spread over the
+exposure (:data:`EXPOSURE_FRACTION` of the frame period). As a diver or an ROV pilot does, the
+board is mostly shown near the middle of the picture, nearly facing the camera, and held there
+(:data:`CENTRAL_SHARE` of the holds: aimed at the central cell, tilted up to 15°, held 2–6 s); the
+other holds are short sweeps to the rest of the frame (aimed over the 3 × 3 grid, tilted up to
+45°, held 0.5–1.5 s). All poses are drawn by :func:`.scene.sample_poses` (the whole board in view).
+Every frame then gets the water model of the still images (:func:`.water.finish`).
 
 Writes the video (``mp4v``; whole or not at all), ``<video>.json`` — the camera, and per frame the
 time, the pose at mid-exposure, the exact corner projections and the motion of the corners during
@@ -36,7 +39,11 @@ SHUTTER_SAMPLES = 2
 EXPOSURE_FRACTION = 0.5
 #: the sub-pixel grid of each render (the video's anti-aliasing, with the shutter samples)
 VIDEO_SUPERSAMPLE = 2
-HOLD_SECONDS, MOVE_SECONDS = (1.0, 4.0), (0.6, 1.5)
+#: the share of central holds, and how long central and sweeping holds and the moves last, s
+CENTRAL_SHARE = 0.6
+CENTRAL_HOLD_SECONDS, SWEEP_HOLD_SECONDS, MOVE_SECONDS = (2.0, 6.0), (0.5, 1.5), (0.6, 1.5)
+MEAN_CYCLE_SECONDS = (CENTRAL_SHARE * np.mean(CENTRAL_HOLD_SECONDS) + (1 - CENTRAL_SHARE) * np.mean(SWEEP_HOLD_SECONDS)
+                      + np.mean(MOVE_SECONDS))
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -48,8 +55,12 @@ def trajectory(n_holds: int, camera, spec: SynthSpec, rng: np.random.Generator):
     """A function time (s) → (R (3, 3), t (3,)) board → camera, and the total duration (s)."""
     from scipy.spatial.transform import Rotation, Slerp
 
-    poses = sample_poses(n_holds, camera, spec.image_size, spec.pattern, spec.square, spec.board_margin, rng)
-    holds = rng.uniform(*HOLD_SECONDS, n_holds)
+    central = rng.random(n_holds) < CENTRAL_SHARE
+    args = (camera, spec.image_size, spec.pattern, spec.square, spec.board_margin, rng)
+    near = iter(sample_poses(int(central.sum()), *args, max_tilt_deg=15.0, cells=(4,)))
+    sweep = iter(sample_poses(int((~central).sum()), *args))
+    poses = [next(near) if c else next(sweep) for c in central]
+    holds = np.where(central, rng.uniform(*CENTRAL_HOLD_SECONDS, n_holds), rng.uniform(*SWEEP_HOLD_SECONDS, n_holds))
     moves = rng.uniform(*MOVE_SECONDS, n_holds)
     starts = np.concatenate([[0.0], np.cumsum(holds + moves)[:-1]])  # each hold's start
     rotations = Rotation.from_matrix(np.array([R for R, _ in poses]))
@@ -94,7 +105,7 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
     root = np.random.SeedSequence(int(spec.seed))
     path_seq, frame_seq = root.spawn(2)
     rng = np.random.default_rng(path_seq)
-    n_holds = max(2, int(np.ceil(duration / (np.mean(HOLD_SECONDS) + np.mean(MOVE_SECONDS)))) + 1)
+    n_holds = max(2, int(np.ceil(duration / MEAN_CYCLE_SECONDS)) + 1)
     pose_at, _ = trajectory(n_holds, camera, spec, rng)
     rays = camera_rays(camera, spec.image_size, VIDEO_SUPERSAMPLE, spec.port)
     texture = board_texture(target)
