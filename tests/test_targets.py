@@ -199,3 +199,17 @@ def test_choose_skips_blurred_and_duplicate_frames_and_prefers_new_coverage():
     assert why[2].startswith("blurred") and why[5] == "no board"
     assert "near-duplicate" in why[4] and "near-duplicate" in why[1 if chosen[0] == 0 else 0]
     assert choose(frames, (640, 360), max_frames=1)[0] in ([0], [1], [3])
+
+
+def test_choose_skips_frames_where_the_board_moves():
+    from uwcalib.frames import Screened, choose
+
+    def frame(index, x):
+        corners = np.array([[x + 20 * i, 100 + 20 * j] for j in range(3) for i in range(3)], float)
+        return Screened(index, corners, corners[[0, 2, 8, 6]], 1.5, np.zeros(2))
+
+    held = [frame(i, 50 + 0.2 * (i % 2)) for i in range(10)]  # held still (tremor)
+    moving = [frame(10 + i, 60 + 15 * i) for i in range(10)]  # swept across: 15 px per frame
+    chosen, why = choose(held + moving + [frame(30 + i, 400 + 0.2 * (i % 2)) for i in range(10)], (640, 360), 10)
+    assert all(why[f.index].startswith("moving") for f in moving[1:-1])
+    assert len(chosen) == 2 and chosen[0] < 10 <= 30 <= chosen[1]

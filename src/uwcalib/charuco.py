@@ -61,6 +61,8 @@ def find_charuco(gray: np.ndarray, target: Charuco, detector=None):
     ids, corners = ids[order], corners[order]
     cols = target.inner_corners[0]
     grid_index = np.column_stack([ids % cols, ids // cols])
+    if min(np.ptp(grid_index, axis=0)) == 0 or _on_one_line(grid_index):
+        return None, None, f"{n_markers} markers, {len(ids)} corners on one line of the board", None
     clear = clear_radius(target)
     refined, sigma = refine_partial(gray, corners, grid_index, clear)
     # a view may show any part of the board, so a doubtful corner is dropped, not kept: one whose
@@ -68,16 +70,22 @@ def find_charuco(gray: np.ndarray, target: Charuco, detector=None):
     # disc), then one off the grid of its neighbours
     certain = sigma <= MAX_CORNER_SIGMA_PX
     keep = certain.copy()
-    if certain.sum() >= MIN_CORNERS:
+    if certain.sum() >= MIN_CORNERS and not _on_one_line(grid_index[certain]):
         keep[certain] = grid_consistent(refined[certain], grid_index[certain])
     detail = f"{n_markers} markers, {int(keep.sum())} corners"
     if not certain.all():
         detail += f"; {int((~certain).sum())} with sigma > {MAX_CORNER_SIGMA_PX:g} px dropped"
     if (certain & ~keep).any():
         detail += f"; {int((certain & ~keep).sum())} off the grid of their neighbours dropped"
-    if keep.sum() < MIN_CORNERS:
-        return None, None, detail, None
+    if keep.sum() < MIN_CORNERS or _on_one_line(grid_index[keep]):
+        return None, None, detail + " (too few, or on one line)", None
     return refined[keep], ids[keep], detail, sigma[keep]
+
+
+def _on_one_line(grid_index: np.ndarray) -> bool:
+    """Whether the grid positions (N, 2) are collinear (no homography, no pose from them)."""
+    centred = grid_index - grid_index.mean(axis=0)
+    return bool(np.linalg.svd(centred.astype(float), compute_uv=False)[-1] < 1e-9)
 
 
 #: ChArUco corners whose 1-σ (from the X-junction fit) is above this are dropped
@@ -98,6 +106,8 @@ def grid_consistent(corners: np.ndarray, grid_index: np.ndarray) -> np.ndarray:
     keep = np.ones(len(corners), bool)
     while MIN_CORNERS < keep.sum():
         idx = np.flatnonzero(keep)
+        if _on_one_line(grid_index[idx]):
+            break
         miss = np.linalg.norm(corners[idx] - local_grid_steps(corners[idx], grid_index[idx])["predicted"], axis=1)
         worst = int(np.argmax(miss))
         if miss[worst] <= max(OFF_GRID_MIN_PX, OFF_GRID_FACTOR * float(np.median(miss))):

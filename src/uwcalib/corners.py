@@ -343,6 +343,9 @@ def local_grid_steps(corners: np.ndarray, grid_index: np.ndarray, half: int = 2)
 
     n = len(corners)
     out = {"predicted": corners.copy(), "along_row": np.zeros((n, 2)), "along_col": np.zeros((n, 2))}
+    overall, _ = cv2.findHomography(grid_index, corners, 0)
+    if overall is None:
+        raise ValueError("local_grid_steps: the corners' grid indices are degenerate (on one line?)")
     for k in range(n):
         near = np.abs(grid_index - grid_index[k]).max(axis=1) <= half
         near[k] = False
@@ -351,7 +354,7 @@ def local_grid_steps(corners: np.ndarray, grid_index: np.ndarray, half: int = 2)
             near[k] = False
         H, _ = cv2.findHomography(grid_index[near], corners[near], 0)
         if H is None:
-            H, _ = cv2.findHomography(grid_index, corners, 0)
+            H = overall
         probe = grid_index[k] + np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
         q = np.c_[probe, np.ones(3)] @ H.T
         q = q[:, :2] / q[:, 2:3]

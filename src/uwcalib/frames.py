@@ -12,7 +12,9 @@
      (:func:`uwcalib.detection.image_sharpness`) and the board's outline are kept — a few hundred
      bytes per frame, never the frame;
   2. *choice* — frames blurrier than :data:`BLUR_FACTOR` × the median edge width of the frames
-     with a board are skipped (motion blur); then, greedily, the frame that adds most: image cells
+     with a board are skipped, and so are frames whose board moves faster than
+     :data:`MOVING_FACTOR` × the median speed (px per frame, from the outline in the neighbouring
+     frames; at least :data:`MIN_MOVING_PX`): motion blur, and poses between two held ones; then, greedily, the frame that adds most: image cells
      (an 8 × 6 grid) its corners cover that no chosen frame covers, plus board tilt (from the
      outline's homography, a focal length of the image width assumed) unlike the chosen frames';
      a frame whose board outline lies within :data:`DUPLICATE_PX_FRACTION` of the image diagonal
@@ -21,7 +23,7 @@
      usual sub-pixel refinement.
 
 Every frame gets a line in the report (``Observations.report``): kept, or why it was skipped
-(``no board``, ``blurred``, ``near-duplicate of frameN``, ``adds little``). ``save_frames`` writes
+(``no board``, ``blurred``, ``moving``, ``near-duplicate of frameN``, ``adds little``). ``save_frames`` writes
 the chosen frames as PNG, with ``frames.csv`` (the per-frame report), so the calibration can be
 re-run from the folder and inspected.
 """
@@ -48,6 +50,12 @@ SCREEN_WIDTH = 800
 BLUR_FACTOR = 1.3
 #: a board outline within this fraction of the image diagonal (mean corner distance) of a chosen one's is a duplicate
 DUPLICATE_PX_FRACTION = 0.03
+#: frames whose board moves faster than max(MIN_MOVING_PX, MOVING_FACTOR × the median speed) px per
+#: frame are moving (motion blur, rolling shutter, a pose between two held ones)
+MOVING_FACTOR = 2.0
+MIN_MOVING_PX = 1.0
+#: the speed is measured against frames with a board at most this many frames away
+SPEED_GAP_FRAMES = 3
 #: the image grid whose cells the coverage counts
 COVERAGE_CELLS = (8, 6)
 DEFAULT_MAX_FRAMES = 40
@@ -223,10 +231,15 @@ def choose(screened: list[Screened], image_size, max_frames: int) -> tuple[list[
         return [], why
     widths = np.array([s.edge_width for s in found])
     limit = BLUR_FACTOR * float(np.nanmedian(widths)) if np.isfinite(widths).any() else math.inf
+    speeds = board_speeds(found)
+    fastest = max(MIN_MOVING_PX, MOVING_FACTOR * float(np.median(speeds[np.isfinite(speeds)]))) \
+        if np.isfinite(speeds).any() else math.inf
     sharp = []
-    for s in found:
+    for s, speed in zip(found, speeds):
         if not s.edge_width <= limit:
             why[s.index] = f"blurred (edge width {s.edge_width:.2f} px > {limit:.2f} px)"
+        elif speed > fastest:
+            why[s.index] = f"moving ({speed:.1f} px/frame > {fastest:.1f})"
         else:
             sharp.append(s)
     width, height = image_size
@@ -262,6 +275,19 @@ def choose(screened: list[Screened], image_size, max_frames: int) -> tuple[list[
     for j in np.flatnonzero(open_):
         why[sharp[j].index] = "adds little"
     return sorted(sharp[k].index for k in chosen), why
+
+
+def board_speeds(found: list[Screened]) -> np.ndarray:
+    """(M,) how fast each frame's board moves, px per frame: the larger of the mean outline-corner
+    displacements to the previous and the next frame with a board, when those are at most
+    :data:`SPEED_GAP_FRAMES` away; NaN when neither is."""
+    speeds = np.full(len(found), np.nan)
+    for k, s in enumerate(found):
+        for j in (k - 1, k + 1):
+            if 0 <= j < len(found) and 0 < abs(found[j].index - s.index) <= SPEED_GAP_FRAMES:
+                step = np.linalg.norm(found[j].outline - s.outline, axis=1).mean() / abs(found[j].index - s.index)
+                speeds[k] = step if not np.isfinite(speeds[k]) else max(speeds[k], step)
+    return speeds
 
 
 def sample_plain(screened_found: list[int], max_frames: int) -> list[int]:
