@@ -113,15 +113,10 @@ def test_board_image_of_a_chessboard_is_found_by_opencv():
     assert cv2.findChessboardCorners(image, (9, 6))[0]
 
 
-def test_pattern_auto_on_real_sets(left_dir):
-    from tests.conftest import data_set
-
-    assert uwcalib.detect(left_dir, "auto", 1.0, quiet=True, detector="classic").image_points[0].shape == (54, 2)
-    from uwcalib.board_size import pattern_of_images
-    from uwcalib.detection import list_images
-
-    folder = data_set("bluerov-playground-wideangle-7x5")
-    assert pattern_of_images(list_images(folder), str(folder)) == (7, 5)
+def test_pattern_auto_on_a_real_set(left_dir):
+    # (the four shared sets: benchmarks/bench_targets.py, part c)
+    obs = uwcalib.detect(left_dir, "auto", 1.0, quiet=True, detector="classic")
+    assert all(len(p) == 54 for p in obs.image_points)
 
 
 def test_a_wrong_pattern_is_named_with_the_one_the_images_show(left_dir):
