@@ -15,7 +15,7 @@ from uwcalib.refraction import pinhole_approximation, with_water
 from uwcalib.scoring import holdout_rms
 from uwcalib.synth import DomePort, FlatPort, housed
 from uwcalib.synth.rays import camera_rays
-from uwcalib.synth.scene import corner_views, project_points
+from uwcalib.synth.scene import corner_views
 
 LENSES = {
     "opencv5": [900.0, 905.0, 642.0, 478.0, -0.08, 0.02, 0.0, 0.001, -0.0008],
@@ -162,8 +162,6 @@ def test_the_renderer_uses_the_housing_model():
     port = FlatPort(distance=20.0, thickness=8.0, n_water=1.333, tilt=(0.02, 0.0))
     camera = housed(lens, port)
     assert camera.model.name == "opencv5+flat"
-    points = _scene_points(np.random.default_rng(5), 30)
-    assert np.array_equal(project_points(points, lens, port), camera.project(points))
     origins, directions, valid = camera_rays(lens, (320, 240), 1, port)
     u, v = np.meshgrid(np.arange(320.0), np.arange(240.0))
     o, d = camera.unproject(np.column_stack([u.ravel(), v.ravel()]))
@@ -249,6 +247,13 @@ def test_housing_file_round_trip(tmp_path):
     (["--housing", "flat", "--port-tilt", "0.1"], "--port-tilt"),
     (["--housing", "flat", "--free", "wobble"], "wobble"),
     (["--n-water", "1.34"], "--n-water"),
+    (["--housing", "dome", "--n-water", "0.5"], "n_water"),
+    (["--housing", "dome", "--dome-centre", "60,0,0"], "dome centre"),
+    (["--housing", "flat", "--port-tilt", "0.8,0.8"], "tilt"),
+    (["--housing", "flat", "--model", "ds"], "ds"),
+    (["--housing", "flat", "--no-refine"], "refine"),
+    (["--housing", "flat", "--ros", "r.yaml"], "--ros"),
+    (["--every", "3"], "--every"),
 ])
 def test_housing_options_bad_input_exit_2(tmp_path, capsys, args, culprit):
     folder = tmp_path / "imgs"

@@ -243,7 +243,8 @@ def test_cli_uncertainty_compare_advise(calibrated, capsys):
     assert plot.stat().st_size > 1000 and (folder / "u-vs-distance.png").stat().st_size > 1000
     assert main(["compare", str(folder / "c.yaml"), str(folder / "c.json"), "--distance", "500", "inf"]) == 0
     out = capsys.readouterr().out
-    assert "within the uncertainty" in out and "exceeds" not in out.split("\n")[2]
+    rows = [line for line in out.splitlines() if line.split() and line.split()[0] in ("500", "inf")]
+    assert len(rows) == 2 and all(line.rstrip().endswith("within the uncertainty") for line in rows), out
     assert main(["advise", str(folder / "c.yaml"), "--top", "2", "--plot", str(folder / "a.png")]) == 0
     out = capsys.readouterr().out
     assert out.count("board centred towards cell") == 2 and (folder / "a.png").stat().st_size > 1000

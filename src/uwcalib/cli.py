@@ -186,9 +186,19 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
         raise InputError(f"--validate {validate!r}: give loo or kfold:K")
     if ros_path is not None and model == "ds":  # before the work, not after it
         raise InputError("--ros: ROS camera_info has no double-sphere model (use --model opencv5, opencv8 or kb4)")
+    if ros_path is not None and housing is not None:
+        raise InputError("--ros: ROS camera_info has no refractive port model (the YAML's camera_matrix and "
+                         "distortion_coefficients hold an OpenCV pinhole approximation)")
     bounds_text, bounds = bounds, _read_bounds(bounds)
     source = images[0] if len(images) == 1 else list(images)
     video = len(images) == 1 and is_video(source)
+    if not video:
+        given = [name for name, value, default in (("--every", every, None), ("--start", start, 0.0),
+                                                   ("--stop", stop, None), ("--save-frames", save_frames, None),
+                                                   ("--max-frames", max_frames, DEFAULT_MAX_FRAMES))
+                 if value != default]
+        if given:
+            raise InputError(f"{given[0]}: only for a video input ({source} is not one)")
     if video:
         Video(source)  # readable, before any work
         inputs = [Path(source)]
@@ -200,6 +210,11 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
         inputs.append(Path(board))
     check_outputs([("--output", output), ("--json", json_path), ("--ros", ros_path), ("--report", report_path)],
                   inputs)
+    if save_frames is not None:  # the frames, frames.csv and board.yaml go there: never onto an input
+        written = [Path(save_frames) / name for name in ("board.yaml", "frames.csv")]
+        for path in inputs:
+            if any(Path(path).resolve() == w.resolve() for w in written) or Path(path).resolve() == Path(save_frames).resolve():
+                raise InputError(f"--save-frames {save_frames}: would overwrite the input {path}")
     port = _port_options(housing, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass,
                          n_water)
     if (free_port or air_images is not None or jackknife or working_distance) and housing is None:
@@ -208,7 +223,8 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
     if housing is not None:  # the housing's options checked before the detection's work
         from .config import CalibrationConfig
 
-        CalibrationConfig.build(model=model, housing=housing, port=port, free=free_names)
+        CalibrationConfig.build(model=model, housing=housing, port=port, free=free_names, refine=refine, init=init,
+                                objective=objective_name, bounds=bounds)
     frames = FrameOptions(max_frames=max_frames, every=every, start=start, stop=stop) if video else None
     cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
     obs = detect(source, board=target, detector=detector, cache_dir=cache_dir, quiet=quiet,
@@ -476,7 +492,8 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
     if video is not None:
         from .synth.video import synthesize_video
 
-        check_outputs([("--video", video)], [])
+        check_outputs([("--video", video), ("--video", video.with_suffix(".json")),
+                       ("--video", video.parent / "board.yaml")], [] if camera_file is None else [camera_file])
         truth = synthesize_video(video, spec, duration, fps, quiet=quiet or not sys.stderr.isatty())
         click.echo(f"wrote {video} ({len(truth['frames'])} frames, {spec.image_size[0]}x{spec.image_size[1]}, "
                    f"{spec.target.describe()}), {video.with_suffix('.json')} and {video.parent / 'board.yaml'}")
@@ -501,8 +518,8 @@ def board_command(out, pattern, square, board, squares, marker, dictionary, dpi,
     suffix = out.suffix.lower()
     if suffix not in (".png", ".pdf"):
         raise InputError(f"--out {out}: give a .png or .pdf file")
-    if board not in (None, "charuco"):
-        check_outputs([("--out", out)], [Path(board)])
+    check_outputs([("--out", out), ("--out", out.with_suffix(".yaml"))],
+                  [Path(board)] if board not in (None, "charuco") else [])
     target = _target(pattern or ("9x6" if board is None else None), square, board, squares, marker, dictionary)
     px_per_square = int(round(target.square / 25.4 * dpi))
     if px_per_square < 8:

@@ -154,13 +154,31 @@ class CalibrationConfig:
             raise InputError("housing: choose the lens model behind the port (not auto)")
         if "+" in self.model:
             raise InputError(f"model {self.model!r} with housing {self.housing!r}: give the lens alone")
-        port = port_vector(self.housing, dict(self.port))  # names checked there
-        for name, value in zip(NAMES[self.housing], port):
+        if get_model(self.model).opencv is None:
+            raise InputError(f"housing: the lens {self.model} has no OpenCV calibration to start from; "
+                             "use opencv5, opencv8 or kb4 behind a port")
+        ignored = [name for name, used in (("bounds", self.bounds in (None, "tight")), ("init", self.init is None),
+                                           ("objective", self.objective is None), ("refine", self.refine))
+                   if not used]
+        if ignored:
+            raise InputError(f"{ignored[0]}: not an option of a housing calibration (it starts from OpenCV's fit, "
+                             "searches the tight box with the refit objective when asked, and always refines)")
+        port = dict(zip(NAMES[self.housing], port_vector(self.housing, dict(self.port))))  # names checked there
+        for name, value in port.items():
             if not np.isfinite(value):
                 raise InputError(f"port {name} {value!r}: not a finite number")
-            if (name.startswith("n_") or name.startswith("r_") or name in ("port_distance", "glass_thickness")) \
-                    and not value > 0:
+            if name.startswith("n_") and not value >= 1.0:
+                raise InputError(f"port {name} {value:g}: a refractive index is at least 1")
+            if (name.startswith("r_") or name in ("port_distance", "glass_thickness")) and not value > 0:
                 raise InputError(f"port {name} {value:g}: must be positive")
+        if self.housing == "flat" and port["port_tilt_x"] ** 2 + port["port_tilt_y"] ** 2 >= 1.0:
+            raise InputError(f"port tilt ({port['port_tilt_x']:g}, {port['port_tilt_y']:g}): the normal's x, y "
+                             "components must have x² + y² < 1")
+        if self.housing == "dome":
+            if not port["r_outer"] > port["r_inner"]:
+                raise InputError(f"port r_outer {port['r_outer']:g}: must exceed r_inner {port['r_inner']:g}")
+            if np.hypot(port["dome_x"], np.hypot(port["dome_y"], port["dome_z"])) >= port["r_inner"]:
+                raise InputError("port dome centre: the camera must be inside the dome (|centre| < r_inner)")
         for name in self.free:
             if name not in ALIASES and name not in NAMES[self.housing]:
                 raise InputError(f"free {name!r}: not a parameter of the {self.housing} port "

@@ -477,7 +477,13 @@ def detect(
     labels = view_names(files)
     image_size = _majority_size(files)  # of the headers: the first file's size must not win
     views = []
-    for path, label in zip(files, labels):
+    # the gray images kept until the end: the first found views (the board-size check) and an even
+    # sample (the "nothing found" hint) — not every image of a large set
+    from .board_size import sample_evenly
+
+    sampled = set(sample_evenly(list(range(len(files)))))
+    found_kept = 0
+    for index, (path, label) in enumerate(zip(files, labels)):
         gray, data, why = read_image(path)
         if gray is None:
             views.append((label, None, ImageRecord(label, "unreadable", detail=why), None))
@@ -492,7 +498,10 @@ def detect(
             _warn(f"{path}: {size[0]}x{size[1]} differs from {image_size[0]}x{image_size[1]}"
                   " (the most common size), skipped", quiet)
             continue
-        views.append((label, gray, None, _cached_detection(cache, data, gray, target, detector)))
+        found = _cached_detection(cache, data, gray, target, detector)
+        keep = index in sampled or (found.corners is not None and found_kept < BOARD_CHECK_VIEWS)
+        found_kept += int(keep and found.corners is not None)
+        views.append((label, gray if keep else None, None, found))
     if image_size is None:
         raise InputError(f"{where}: none of the {len(files)} image(s) could be read")
     return assemble(views, target, image_size, where, quiet=quiet, board_check=board_check)

@@ -331,7 +331,9 @@ def detect_video(path, target, *, detector: str = "auto", options: FrameOptions 
         from .board_size import find_pattern
 
         step = max(1, (span or 250) // 8)
-        grays = [g for i, g in video.frames(options.start, options.stop) if i % step == 0][:8]
+        from itertools import islice
+
+        grays = list(islice((g for i, g in video.frames(options.start, options.stop) if i % step == 0), 8))
         pattern, _ = find_pattern(grays)
         if pattern is None:
             raise InputError(f"{path}: --pattern auto found no chessboard in {len(grays)} sampled frame(s)")

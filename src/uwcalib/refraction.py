@@ -130,6 +130,9 @@ def jackknife(obs, air_mask, model, params, rvecs, tvecs, free) -> np.ndarray:
         estimates.append(p)
     estimates = np.array(estimates)
     n = len(estimates)
+    if n < 2:
+        raise InputError(f"--jackknife: {obs.n_views} views leave fewer than 2 refits with 3 views in water each; "
+                         "add views or drop --jackknife")
     return np.where(free, np.sqrt((n - 1) / n * ((estimates - estimates.mean(axis=0)) ** 2).sum(axis=0)), 0.0)
 
 
@@ -145,11 +148,11 @@ def calibrate_housing(obs: Observations, config, callback=None):
     air = config.air
     params, (rvecs, tvecs), air_poses, pinhole, start_note = housing_start(obs, air, model, port)
     tilt_free = model.housing == "flat" and free[model.param_names.index("port_tilt_x"):][:2].any()
-    if tilt_free and model.lens.opencv == "pinhole":
+    if tilt_free and model.lens.opencv == "pinhole" and air is None:
         for name in ("p1", "p2"):  # the tilt and the tangential terms describe the same image change
             i = model.param_names.index(name)
             free[i], params[i] = False, 0.0
-        notes.append("p1, p2 held at 0: the port's tilt is free and would trade against them")
+        notes.append("p1, p2 held at 0: the port's tilt is free and, without views in air, would trade against them")
     start = params.copy()
     optimizer = config.optimizer_for(model)
     search = Search(None, None, None, None)
@@ -180,6 +183,13 @@ def calibrate_housing(obs: Observations, config, callback=None):
     # 4. the port: uncertainty over every view (water and air), identifiability
     details = {"kind": model.housing, "free": [n for n, f in zip(model.param_names, free) if f],
                "pinhole_rms": float(pinhole.rms), "air_views": 0 if air is None else air.n_views}
+    try:
+        from .uncertainty import calibration_covariance
+
+        # every view, in water and in air, constrains the lens: the figures of _describe (water only) replaced
+        result.covariance = calibration_covariance(joined, result.camera, all_r, all_t, air=air_mask)
+    except (InputError, np.linalg.LinAlgError):
+        result.covariance = None
     try:
         unc = intrinsic_uncertainty(joined, params, all_r, all_t, model, free, air_mask)
         result.std_theta = unc["theta"]

@@ -287,9 +287,10 @@ def _check_port(result, reasons):
     lines = housing.get("not_identifiable") if isinstance(housing, dict) else None
     if lines:
         names = ", ".join(line.split(" = ", 1)[0] for line in lines)
+        more = "more views in air" if housing.get("air_views") else "views in air (--air)"
         reasons.append(f"the port's {names} not determined by these views (see the model check): hold "
-                       f"{'it' if len(lines) == 1 else 'them'} at the known geometry (leave out of --free) or add views "
-                       "in air (--air)")
+                       f"{'it' if len(lines) == 1 else 'them'} at the known geometry (leave out of --free) or add "
+                       f"{more}")
 
 
 def assess(result) -> Verdict:

@@ -176,7 +176,7 @@ def report_from_file(path, out) -> None:
             metrics=errors.metrics(theta),
             rms=float(record["rms"]), optimizer=record.get("optimizer", "?"), refine_note=record.get("refine_note", ""),
             views=view_diagnostics(obs, residuals), coverage=coverage(obs),
-            std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs, model)["theta"],
+            std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs, model, camera.free)["theta"],
             outliers=list(np.flatnonzero(flagged)), robust_sigma=sigma, history=history,
             zhang_metrics={m: float(record.get(f"zhang_error_{m}", float("nan"))) for m in METRICS},
             validation=None if not folds or folds < 0 else {"folds": int(folds),
