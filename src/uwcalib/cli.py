@@ -96,7 +96,9 @@ def _target(pattern, square, board, squares, marker, dictionary):
     from .detection import AUTO_PATTERN
 
     if board is None and pattern is not None and pattern.strip().lower() == "auto":
-        return Chessboard(AUTO_PATTERN, _check_square_limit(check_square(1.0 if square is None else square, "--square")))
+        if square is None:
+            raise InputError("--square is needed (the side of a square, the unit of translations)")
+        return Chessboard(AUTO_PATTERN, _check_square_limit(check_square(square, "--square")))
     if board is None and square is None:
         raise InputError("--square is needed (the side of a square, the unit of translations)")
     if square is not None:
@@ -181,6 +183,13 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
     from .detection import list_images
     from .frames import FrameOptions, Video, is_video
 
+    ignored = ([("--pattern", pattern)] if board == "charuco" else
+               [("--pattern", pattern), ("--square", square), ("--squares", squares), ("--marker", marker)]
+               if board not in (None, "chessboard") else [("--squares", squares), ("--marker", marker)])
+    for option, value in ignored:
+        if value is not None:
+            raise InputError(f"{option}: not used with {'--board ' + board if board else 'a chessboard'} "
+                             f"({'the board file gives the geometry' if board not in (None, 'chessboard', 'charuco') else 'see --help'})")
     target = _target(pattern, square, board, squares, marker, dictionary)
     if validate is not None and validate != "loo" and not validate.startswith("kfold:"):
         raise InputError(f"--validate {validate!r}: give loo or kfold:K")
