@@ -100,7 +100,8 @@ def advise(obs, camera, rvecs, tvecs, distance=None, top: int = 3, cells=(6, 4))
     typical = typical_distance(obs, rvecs, tvecs)
     distance = np.inf if distance is None else float(distance)
     worst_now = float(np.nanmax(uncertainty_map(camera, base["covariance"], distance, SCORE_COLS)["sigma"]))
-    board = np.asarray(obs.object_points[0], float)
+    # the whole board: every corner any view saw (a ChArUco or occluded view may show part of it)
+    board = np.unique(np.concatenate([np.asarray(p, float) for p in obs.object_points]), axis=0)
     width, height = camera.image_size
     candidates = []
     for row in range(cells[1]):

@@ -161,7 +161,7 @@ def poses_figure(object_points, rvecs, tvecs, names=None):
     ax.legend(fontsize=8, loc="upper left")
     # board-centred: the board at the origin in its own frame, each camera centre −Rᵀt
     ax = fig.add_subplot(1, 2, 2, projection="3d")
-    board = np.asarray(object_points[0], float)
+    board = np.unique(np.concatenate([np.asarray(p, float) for p in object_points]), axis=0)  # every corner seen
     hull = board[[np.argmin(board[:, 0] + board[:, 1]), np.argmax(board[:, 0] - board[:, 1]),
                   np.argmax(board[:, 0] + board[:, 1]), np.argmin(board[:, 0] - board[:, 1])]]
     ax.add_collection3d(Poly3DCollection([hull], facecolor="grey", alpha=0.4, edgecolor="black"))
