@@ -96,6 +96,37 @@ def part_flat(seeds, water_change=False, noise_px=0.3):
                   + f" | {np.median(est[:, 0]):.1f} ± {np.median(est[:, 1]):.1f} (spread {est[:, 0].std():.1f})")
 
 
+def part_flat_k1k2(seeds):
+    """The wide lens again, both models' distortion restricted to k1, k2 (k3, p1, p2 held at 0 —
+    the synthetic lens's true values, and a common choice behind a flat port): OpenCV's pinhole with
+    CALIB_FIX_K3 | CALIB_ZERO_TANGENT_DIST, the flat model with fix=("k3", "p1", "p2")."""
+    import cv2
+
+    import uwcalib
+    from uwcalib.models import Camera, get_model
+    from uwcalib.synth import housed
+
+    print(f"\n== flat port, wide lens, distortion k1, k2 only (both models), noise 0.3 px: far held-out rms px / "
+          f"3-D mm, median over {seeds} seeds ==")
+    opencv5 = get_model("opencv5")
+    for d in (10.0, 30.0, 50.0):
+        rows = {k: [] for k in ("truth", "pinhole", "flat")}
+        for seed in range(seeds):
+            lens, _, test_port, train, test, poses = _flat_sets(1000.0, d, seed)
+            geometry = {"port_distance": d, "glass_thickness": 8.0, "n_glass": 1.49, "n_water": 1.333}
+            _, K, dist, _, _ = cv2.calibrateCamera([o.astype(np.float32) for o in train.object_points],
+                                                   [i.astype(np.float32) for i in train.image_points], train.image_size,
+                                                   None, None, flags=cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST)
+            cameras = {"truth": housed(lens, test_port),
+                       "pinhole": Camera(opencv5, opencv5.from_opencv(K, dist.ravel()), train.image_size),
+                       "flat": uwcalib.calibrate(train, housing="flat", port=geometry, fix=("k3", "p1", "p2")).camera}
+            for key, camera in cameras.items():
+                rows[key].append(_poses_error(camera, test, poses))
+        med = {k: (np.median([r[0] for r in v]), np.median([r[1] for r in v])) for k, v in rows.items()}
+        print(f"d {d:4.0f} mm | " + " | ".join(f"{k} {m[0]:.4f} / {m[1]:5.2f}" for k, m in med.items())
+              + f" | flat / pinhole 3-D {med['flat'][1] / med['pinhole'][1]:.2f}")
+
+
 def part_dome():
     import uwcalib
     root = DATA / "sixer51-underwater-dome-8x6"
@@ -226,13 +257,16 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--starts", type=int, default=20)
-    parser.add_argument("--part", default="all", choices=("all", "flat", "water", "dome", "starts", "speed"))
+    parser.add_argument("--part", default="all", choices=("all", "flat", "k1k2", "water", "dome", "starts", "speed"))
     args = parser.parse_args()
     if args.part in ("all", "speed"):
         part_speed()
     if args.part in ("all", "flat"):
         part_flat(args.seeds)
         part_flat(args.seeds, noise_px=0.0)  # the models' own error, without the noise's
+        part_flat_k1k2(args.seeds)
+    if args.part == "k1k2":
+        part_flat_k1k2(args.seeds)
     if args.part in ("all", "water"):
         part_flat(args.seeds, water_change=True)
         part_flat(args.seeds, water_change=True, noise_px=0.0)
