@@ -314,3 +314,21 @@ def test_a_metaheuristic_can_search_a_housing_model():
                                  seed=1)
     assert searched.optimizer == "orsma" and searched.history.size == 4 and searched.nfev > 0
     assert searched.rms <= lm.rms * (1 + 1e-6)  # the search's best, then the same LM
+
+
+def test_the_normal_equation_lm_reaches_minpacks_optimum():
+    from uwcalib.refine import least_squares_refine
+
+    lens, port, obs = _flat_set(7, views=6)
+    truth = housed(lens, port)
+    start = truth.params.copy()
+    start[[0, 1, 4]] *= (1.02, 0.98, 0.5)
+    pnp = uwcalib.scoring.pnp_poses(Camera(truth.model, start, SIZE), obs)
+    free = np.r_[np.ones(9, bool), True, np.zeros(5, bool)]
+    costs = []
+    for method in ("minpack", "normal"):
+        p, r, t = least_squares_refine(obs, truth.model, start, *pnp, free=free, method=method)
+        problem = JointProblem(obs, truth.model, p, free)
+        residuals = problem.residuals(problem.pack(p, r, t))
+        costs.append(float(residuals @ residuals))
+    assert costs[1] == pytest.approx(costs[0], rel=1e-8) and costs[1] < 0.3**2 * 2 * obs.n_points * 1.2

@@ -224,9 +224,11 @@ def normal_equations_lm(problem: "JointProblem", x0: np.ndarray, max_iterations:
         while True:
             try:
                 step = -cho_solve(cho_factor(H + lam * np.diag(diag)), g)
-            except np.linalg.LinAlgError:
+            except (np.linalg.LinAlgError, ValueError):  # not positive definite, or not finite
                 lam *= nu
                 nu *= 2.0
+                if lam > 1e16 or not np.isfinite(H).all():
+                    return x
                 continue
             trial = x + step
             r_trial = problem.residuals(trial)
