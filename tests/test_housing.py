@@ -12,7 +12,7 @@ from uwcalib.models.housing import port_vector
 from uwcalib.objective import ReprojectionObjective
 from uwcalib.refine import JointProblem
 from uwcalib.refraction import pinhole_approximation, with_water
-from uwcalib.scoring import holdout_rms
+from uwcalib.scoring import holdout_rms, pnp_poses
 from uwcalib.synth import DomePort, FlatPort, housed
 from uwcalib.synth.rays import camera_rays
 from uwcalib.synth.scene import corner_views
@@ -323,7 +323,7 @@ def test_the_normal_equation_lm_reaches_minpacks_optimum():
     truth = housed(lens, port)
     start = truth.params.copy()
     start[[0, 1, 4]] *= (1.02, 0.98, 0.5)
-    pnp = uwcalib.scoring.pnp_poses(Camera(truth.model, start, SIZE), obs)
+    pnp = pnp_poses(Camera(truth.model, start, SIZE), obs)
     free = np.r_[np.ones(9, bool), True, np.zeros(5, bool)]
     costs = []
     for method in ("minpack", "normal"):
