@@ -97,6 +97,9 @@ class CalibrationConfig:
     def check(self) -> None:
         from . import optim
 
+        if "+" in str(self.model):
+            lens, _, port = str(self.model).partition("+")
+            raise InputError(f"model {self.model!r}: give the lens and the port apart (model={lens!r}, housing={port!r})")
         if self.model not in MODEL_NAMES:
             raise InputError(f"model {self.model!r}: choose one of {', '.join(MODEL_NAMES)}")
         if self.optimizer is not None and self.optimizer not in ("zhang", "none", *optim.ALGORITHMS):
@@ -152,8 +155,6 @@ class CalibrationConfig:
             raise InputError(f"housing {self.housing!r}: choose one of {', '.join(HOUSINGS)}")
         if self.model == "auto":
             raise InputError("housing: choose the lens model behind the port (not auto)")
-        if "+" in self.model:
-            raise InputError(f"model {self.model!r} with housing {self.housing!r}: give the lens alone")
         if get_model(self.model).opencv is None:
             raise InputError(f"housing: the lens {self.model} has no OpenCV calibration to start from; "
                              "use opencv5, opencv8 or kb4 behind a port")
