@@ -516,8 +516,10 @@ SAME_OPTIMUM = 1e-6
 
 
 def _describe(obs, config, model, params, rvecs, tvecs, free, reference, reference_note, start, search, objective,
-              init, refined, note, opencv_figures=None) -> CalibrationResult:
-    """Stage 4: every figure of the final fit."""
+              init, refined, note, opencv_figures=None, uncertainty=None) -> CalibrationResult:
+    """Stage 4: every figure of the final fit. uncertainty: ``(intrinsic_uncertainty record,
+    calibration_covariance record or None)`` computed by the caller over more views than ``obs``
+    (a housing's views in air), instead of over ``obs``."""
     camera = Camera(model, params, obs.image_size, free)
     errors = ReprojectionObjective(obs, rvecs, tvecs, config.metric, model)
     residuals = errors.residuals(params)  # (M, 2), once for every figure below
@@ -526,14 +528,7 @@ def _describe(obs, config, model, params, rvecs, tvecs, free, reference, referen
                          "(a degenerate fit); check the pattern and the views")
     metrics = report_metrics(residuals, errors.points_per_view)
     views = view_diagnostics(obs, residuals)
-    try:
-        uncertainty = intrinsic_uncertainty(obs, params, rvecs, tvecs, model, free)
-    except (InputError, np.linalg.LinAlgError):
-        uncertainty = {"theta": None, "rvecs": None, "tvecs": None}
-    try:
-        covariance = calibration_covariance(obs, camera, rvecs, tvecs)
-    except (InputError, np.linalg.LinAlgError):
-        covariance = None
+    uncertainty, covariance = uncertainty or describe_uncertainty(obs, camera, rvecs, tvecs)
     flagged, sigma = flag_outliers(residuals, config.outlier_threshold)
     view_of = errors.view_of_point
     local = np.arange(errors.n_points) - errors.view_start[view_of]
@@ -558,6 +553,21 @@ def _describe(obs, config, model, params, rvecs, tvecs, free, reference, referen
     )
     result.model_warnings = model_fit_warnings(result, residuals, errors)
     return result
+
+
+def describe_uncertainty(obs, camera, rvecs, tvecs, air=None):
+    """(parameter standard deviations of :func:`.diagnostics.intrinsic_uncertainty`, the projection
+    covariance of :func:`.uncertainty.calibration_covariance`), each empty or None where the views
+    cannot give it."""
+    try:
+        uncertainty = intrinsic_uncertainty(obs, camera.params, rvecs, tvecs, camera.model, camera.free, air)
+    except (InputError, np.linalg.LinAlgError):
+        uncertainty = {"theta": None, "rvecs": None, "tvecs": None}
+    try:
+        covariance = calibration_covariance(obs, camera, rvecs, tvecs, air=air)
+    except (InputError, np.linalg.LinAlgError):
+        covariance = None
+    return uncertainty, covariance
 
 
 def _without_outliers(result: CalibrationResult, obs: Observations) -> Observations:

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .diagnostics import intrinsic_uncertainty
 from .errors import InputError
 from .models import Camera
 from .models.base import port_box
@@ -138,7 +137,7 @@ def jackknife(obs, air_mask, model, params, rvecs, tvecs, free) -> np.ndarray:
 
 def calibrate_housing(obs: Observations, config, callback=None):
     """The pipeline for a housing model (module docstring) → :class:`uwcalib.pipeline.CalibrationResult`."""
-    from .pipeline import Search, _describe, run_search
+    from .pipeline import Search, _describe, describe_uncertainty, run_search
 
     model = config.camera_model()
     obs.require_views(3)
@@ -178,26 +177,19 @@ def calibrate_housing(obs: Observations, config, callback=None):
             f"and every pose{' of the views in water and in air' if air is not None else ''}")
     if notes:
         note += "; " + "; ".join(notes)
+    # the standard deviations and the projection covariance over every view, in water and in air
+    unc, covariance = describe_uncertainty(joined, Camera(model, params, obs.image_size, free), all_r, all_t,
+                                           air_mask)
+    water_unc = dict(unc)
+    if unc["rvecs"] is not None:
+        water_unc["rvecs"], water_unc["tvecs"] = unc["rvecs"][water], unc["tvecs"][water]
     result = _describe(obs, config, model, params, rvecs, tvecs, free, None, "", start, search,
-                       "refit", "zhang", True, note)
-    # 4. the port: uncertainty over every view (water and air), identifiability
+                       "refit", "zhang", True, note, uncertainty=(water_unc, covariance))
+    # 4. the port: identifiability
     details = {"kind": model.housing, "free": [n for n, f in zip(model.param_names, free) if f],
-               "pinhole_rms": float(pinhole.rms), "air_views": 0 if air is None else air.n_views}
-    try:
-        from .uncertainty import calibration_covariance
-
-        # every view, in water and in air, constrains the lens: the figures of _describe (water only) replaced
-        result.covariance = calibration_covariance(joined, result.camera, all_r, all_t, air=air_mask)
-    except (InputError, np.linalg.LinAlgError):
-        result.covariance = None
-    try:
-        unc = intrinsic_uncertainty(joined, params, all_r, all_t, model, free, air_mask)
-        result.std_theta = unc["theta"]
-        result.std_rvecs, result.std_tvecs = unc["rvecs"][water], unc["tvecs"][water]
-        details["not_identifiable"] = identifiability(model.param_names, params, unc["theta"], unc["covariance"],
-                                                      free, model, port)
-    except (InputError, np.linalg.LinAlgError):
-        details["not_identifiable"] = []
+               "pinhole_rms": float(pinhole.rms), "air_views": 0 if air is None else air.n_views,
+               "not_identifiable": [] if unc["theta"] is None else
+               identifiability(model.param_names, params, unc["theta"], unc["covariance"], free, model, port)}
     if air is not None:
         air_errors = ReprojectionObjective(air, all_r[air_mask], all_t[air_mask], "rms", model.lens)
         details["air_rms"] = air_errors.metrics(params[:model.n_lens])["rms"]
