@@ -7,7 +7,20 @@ calibrateCamera pinhole LM; Kannala-Brandt on the fisheye sets: cv2.fisheye.cali
 RECOMPUTE_EXTRINSIC|FIX_SKEW, and where OpenCV fails a scipy least_squares KB fit), pose of each
 held-out view by PnP with those intrinsics, RMS over all held-out corners (OpenCV's definition).
 "median px" = median distance to the true corners. Every refinement starts from the same coarse
-detections (auto detector order: classic, classic+CLAHE, SB, SB+CLAHE).
+detections (auto detector order: classic, classic+CLAHE, SB, SB+CLAHE), except "sb": OpenCV's
+findChessboardCornersSB (EXHAUSTIVE | ACCURACY) run on its own, its corners as they come, on the
+views where it finds the board (their number is printed).
+
+--weights: uwcalib's calibration (the default pipeline; kb4 on the fisheye sets) with every corner
+the same (weights none) and weighted by the detector's σ (weights detector,
+uwcalib.refine.corner_weights): 4-fold held-out rms on the real sets (unweighted, OpenCV's
+definition), and on rendered sets (clear, coastal, turbid; seeds 0-4) the errors against the ground
+truth (focal %, principal point px, projection difference over the image px), median over seeds.
+
+--timing: the time to detect each set, today's way (the auto detector's finder + one cornerSubPix
+window per image, serially) against uwcalib's (the finder + refine_corners; serially, and
+uwcalib.detection.in_order over the images on 2 threads), in the same process, 3 repeats, the
+best of each; and the same with another process keeping one core busy (--busy).
 """
 
 import os, sys, subprocess, tempfile, time, pickle, json
@@ -118,6 +131,29 @@ def held_out(pts_list, key, size, folds=4):
                 res.append(kb_project(obj, r, t, k) - pts_list[i])
     r = np.concatenate(res)
     return float(np.sqrt((r**2).sum(1).mean())), float(np.mean(tr))
+
+
+def held_out_by_coverage(pts_list, key, size, folds=4):
+    """The fisheye sets' held-out rms (scipy Kannala-Brandt fits) split at the largest distance from
+    the principal point that the fold's training corners reach: (rms within, n within, rms beyond,
+    n beyond) — the corners beyond are the model's extrapolation, not the detector's error."""
+    _, pat, _ = {**SETS, **SYN}[key]
+    obj = detection.board_points(pat, 1.0).astype(np.float64)
+    n = len(pts_list)
+    inside, outside = [], []
+    for k in range(folds):
+        tr_i = [i for i in range(n) if i % folds != k]
+        _, kk = kb_calibrate([obj] * len(tr_i), [pts_list[i] for i in tr_i], size)
+        reach = max(np.linalg.norm(pts_list[i] - kk[2:4], axis=1).max() for i in tr_i)
+        for i in (i for i in range(n) if i % folds == k):
+            r, t = pose_fit(obj, pts_list[i], kk, *init_pose(obj, pts_list[i], kk))
+            e = kb_project(obj, r, t, kk) - pts_list[i]
+            beyond = np.linalg.norm(pts_list[i] - kk[2:4], axis=1) > reach
+            inside.append(e[~beyond])
+            outside.append(e[beyond])
+    rms = lambda e: float(np.sqrt((e ** 2).sum(1).mean())) if len(e) else float("nan")  # noqa: E731
+    inside, outside = np.concatenate(inside), np.concatenate(outside)
+    return rms(inside), len(inside), rms(outside), len(outside)
 
 
 def truth_err(key, names, pts):
@@ -231,6 +267,123 @@ def new(gray, corners, pattern, method):
     return refine_corners(gray, corners, pattern)[0]
 
 
+def sb(gray, corners, pattern, method):
+    ok, c = cv2.findChessboardCornersSB(gray, pattern, cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE
+                                        | cv2.CALIB_CB_ACCURACY)
+    return c.reshape(-1, 2).astype(float) if ok else None
+
+
+def evaluate_sb(key):
+    R = raw(key)
+    size = (R[0][1].shape[1], R[0][1].shape[0])
+    pattern = {**SETS, **SYN}[key][1]
+    t = time.perf_counter()
+    found = [(name, sb(g, None, pattern, "")) for name, g, _, _ in R]
+    dt = time.perf_counter() - t
+    names = [n for n, c in found if c is not None]
+    pts = [c for _, c in found if c is not None]
+    out = dict(time=dt, views=f"{len(pts)}/{len(R)}")
+    if key in SYN:
+        out["med"], out["rmse"] = truth_err(key, names, pts)
+    else:
+        out["ho"], out["tr"] = held_out(pts, key, size)
+    return out
+
+
+def finder(gray, pattern):
+    """The auto detector's coarse corners (as raw()), or None."""
+    from uwcalib import detection
+
+    for fn, enhance in ((detection._find_classic, False), (detection._find_classic, True),
+                        (detection._find_sb, False), (detection._find_sb, True)):
+        c = fn(detection._clahe(gray) if enhance else gray, pattern)
+        if c is not None and not (fn is detection._find_sb and detection.validate_grid(gray, c, pattern)):
+            return c.astype(np.float64)
+    return None
+
+
+def timing(busy=False):
+    from uwcalib.detection import in_order
+
+    hog = None
+    if busy:
+        hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        print(f"\n== detection time per set, s (best of 3){', one core kept busy' if busy else ''} ==")
+        print(f"{'set':10s} {'views':>5s} {'today':>7s} {'new, 1 thread':>14s} {'ratio':>6s} "
+              f"{'new, 2 threads':>15s} {'ratio':>6s}")
+        for key in list(SETS) + list(SYN):
+            folder, pattern, _ = {**SETS, **SYN}[key]
+            from uwcalib.detection import list_images
+
+            grays = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in list_images(folder)]
+
+            def run(refine, gray):
+                c = finder(gray, pattern)
+                return None if c is None else refine(gray, c, pattern, "classic")
+
+            best = {}
+            for label, refine, workers in (("today", today, 1), ("new1", new, 1), ("new2", new, 2)):
+                times = []
+                for _ in range(3):
+                    t = time.perf_counter()
+                    list(in_order(lambda g: run(refine, g), grays, workers))
+                    times.append(time.perf_counter() - t)
+                best[label] = min(times)
+            print(f"{key:10s} {len(grays):5d} {best['today']:7.3f} {best['new1']:14.3f} "
+                  f"{best['new1'] / best['today']:6.2f} {best['new2']:15.3f} {best['new2'] / best['today']:6.2f}",
+                  flush=True)
+    finally:
+        if hog is not None:
+            hog.kill()
+
+
+def weights_part(seeds=5):
+    import uwcalib
+    from uwcalib.detection import detect
+    from uwcalib.diagnostics import cross_validate
+    from uwcalib.scoring import GroundTruth
+
+    cache = SYNTH / "detections"
+    print("\n== corner weights: 4-fold held-out rms px (unweighted figure) on the real sets ==")
+    print(f"{'set':10s} {'model':7s} {'weights none':>13s} {'detector':>9s} {'floor px':>9s}")
+    for key, (folder, pattern, kind) in SETS.items():
+        model = "kb4" if kind == "kb" else "opencv5"
+        obs = detect(folder, pattern, 1.0, quiet=True, cache_dir=cache)
+        row = {}
+        for weights in ("none", "detector"):
+            fit = lambda o: uwcalib.calibrate(o, model=model, weights=weights)  # noqa: E731
+            row[weights] = cross_validate(obs, 4, fit)["held_out_rms"]
+        floor = uwcalib.calibrate(obs, model=model, weights="detector").weighting["floor_px"]
+        print(f"{key:10s} {model:7s} {row['none']:13.4f} {row['detector']:9.4f} {floor:9.4f}", flush=True)
+    uwcalib_cli = Path(sys.executable).with_name("uwcalib")
+    print(f"\n== corner weights on rendered sets (14 views), errors against the truth, median over {seeds} seeds ==")
+    print(f"{'water':8s} {'weights':9s} {'fx error %':>10s} {'pp error px':>11s} {'projection diff px':>18s} "
+          f"{'held-out rms px':>15s} {'floor px':>9s}")
+    for water in ("clear", "coastal", "turbid"):
+        scores = {"none": [], "detector": []}
+        floors = []
+        for seed in range(seeds):
+            folder = SYNTH / f"{water}-seed{seed}"
+            if not (folder / "ground_truth.json").is_file():
+                subprocess.run([str(uwcalib_cli), "synth", "--out", str(folder), "--water", water, "--seed", str(seed)],
+                               check=True, capture_output=True)
+            obs = detect(folder, (9, 6), 30.0, quiet=True, cache_dir=cache)
+            truth = GroundTruth.of_folder(folder, (9, 6), 30.0, cache_dir=cache)
+            for weights in scores:
+                result = uwcalib.calibrate(obs, weights=weights, ground_truth=truth)
+                scores[weights].append(result.ground_truth)
+                if weights == "detector":
+                    floors.append(result.weighting["floor_px"])
+        for weights, rows in scores.items():
+            med = {k: float(np.median([r[k] for r in rows])) for k in rows[0] if rows[0][k] is not None}
+            floor = f"{np.median(floors):9.4f}" if weights == "detector" else f"{'':9s}"
+            print(f"{water:8s} {weights:9s} {med['fx_error_pct']:10.4f} {med['pp_error_px']:11.3f} "
+                  f"{med['projection_diff_px']:18.3f} {med['holdout_rms_px']:15.4f} {floor}", flush=True)
+        wins = sum(d["projection_diff_px"] < n["projection_diff_px"] for n, d in zip(scores["none"], scores["detector"]))
+        print(f"{water:8s} weighted closer to the truth (projection difference) in {wins}/{seeds} seeds", flush=True)
+
+
 def main():
     SYNTH.mkdir(parents=True, exist_ok=True)
     uwcalib_cli = Path(sys.executable).with_name("uwcalib")
@@ -240,6 +393,12 @@ def main():
                 [str(uwcalib_cli), "synth", "--out", str(folder), "--water", w, "--seed", "0"], check=True
             )
     new(*raw("left")[0][1:3], (9, 6), "classic")  # compile the numba kernel before timing
+    if "--timing" in sys.argv:
+        timing(busy="--busy" in sys.argv)
+        return
+    if "--weights" in sys.argv:
+        weights_part()
+        return
     print(f"{'set':10s} {'refinement':10s} {'metric':16s} {'value':>8s} {'train rms':>9s} {'refine s':>8s}")
     for key in list(SETS) + list(SYN):
         for name, fn in (("today", today), ("subpix11", subpix11), ("new", new)):
@@ -250,6 +409,16 @@ def main():
                 print(
                     f"{key:10s} {name:10s} {'held-out rms px':16s} {r['ho']:8.3f} {r['tr']:9.3f} {r['time']:8.3f}"
                 )
+        if SETS.get(key, (None, None, ""))[2] == "kb":
+            R = raw(key)
+            pts = [new(g, c, SETS[key][1], m) for _, g, c, m in R]
+            within, n_in, beyond, n_out = held_out_by_coverage(pts, key, (R[0][1].shape[1], R[0][1].shape[0]))
+            print(f"{key:10s} {'new':10s} held-out rms px within the training corners' reach {within:.3f} ({n_in} corners), "
+                  f"beyond it {beyond:.3f} ({n_out} corners; scipy KB fits)", flush=True)
+        r = evaluate_sb(key)
+        metric, value = ("median px", r["med"]) if key in SYN else ("held-out rms px", r["ho"])
+        print(f"{key:10s} {'sb':10s} {metric:16s} {value:8.3f} {r.get('tr', float('nan')):9.3f} {r['time']:8.3f}"
+              f"  ({r['views']} views: SB's own detection, not refined)", flush=True)
     print("KB fits that fell back to scipy (OpenCV failed):", {k: FAILS.count(k) for k in set(FAILS)})
 
 

@@ -91,3 +91,83 @@ def test_detect_reports_a_sigma_per_corner(left_dir, tmp_path):
     again = uwcalib.detect(left_dir, (9, 6), 1.0, cache_dir=tmp_path, quiet=True)  # from the cache
     for a, b in zip(obs.corner_sigma, again.corner_sigma):
         np.testing.assert_array_equal(a, b)
+
+
+def test_detection_is_the_same_on_one_thread_and_on_two(left_dir):
+    one = uwcalib.detect(left_dir, (9, 6), 1.0, quiet=True, workers=1)
+    two = uwcalib.detect(left_dir, (9, 6), 1.0, quiet=True, workers=2)
+    assert one.names == two.names
+    for a, b, sa, sb in zip(one.image_points, two.image_points, one.corner_sigma, two.corner_sigma):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(sa, sb)
+    with pytest.raises(InputError, match="workers"):
+        uwcalib.detect(left_dir, (9, 6), 1.0, quiet=True, workers=0)
+
+
+def test_corner_weights_recover_the_noise_floor():
+    from uwcalib.refine import corner_weights
+
+    rng = np.random.default_rng(3)
+    detector = rng.uniform(0.02, 0.5, 4000)
+    for floor in (0.0, 0.1, 0.3):
+        residuals = rng.normal(size=(4000, 2)) * np.sqrt(detector ** 2 + floor ** 2)[:, None]
+        sqrt_weight, estimate = corner_weights(detector, residuals, n_unknowns=0)
+        assert abs(estimate - floor) < 0.02, (floor, estimate)
+        assert np.median(sqrt_weight) == pytest.approx(1.0)
+        # the weights order the corners as their total noise does
+        assert np.all(np.diff(sqrt_weight[np.argsort(detector)]) <= 1e-12)
+
+
+def _heteroscedastic(seed):
+    """Synthetic corners of a known camera where half the views are 10× noisier than the others,
+    each corner's true σ given as its detector σ; → (observations, true params)."""
+    from uwcalib.models import Camera, get_model
+    from uwcalib.synth.scene import corner_views
+
+    camera = Camera(get_model("opencv5"), [800.0, 800.0, 640.0, 360.0, -0.1, 0.02, 0.0, 0.0, 0.0], (1280, 720))
+    obs, _ = corner_views(camera, 12, np.random.default_rng(seed), noise_px=0.0)
+    rng = np.random.default_rng(seed + 100)
+    sigma = [np.full(len(p), 0.05 if v % 2 else 0.8) for v, p in enumerate(obs.image_points)]
+    noisy = [p + rng.normal(size=p.shape) * s[:, None] for p, s in zip(obs.image_points, sigma)]
+    return uwcalib.Observations(obs.object_points, noisy, obs.image_size, corner_sigma=sigma), camera.params
+
+
+def test_weighting_by_the_detector_sigma_brings_the_calibration_closer_to_the_truth():
+    errors = {"none": [], "detector": []}
+    for seed in range(4):
+        obs, truth = _heteroscedastic(seed)
+        for weights in errors:
+            result = uwcalib.calibrate(obs, optimizer="zhang", weights=weights)
+            errors[weights].append(np.abs(result.theta[:4] - truth[:4]).max())
+        assert result.weighting["floor_px"] < 0.05  # the given σ explain the residuals
+        assert result.std_theta[0] < uwcalib.calibrate(obs, optimizer="zhang").std_theta[0]
+    assert np.median(errors["detector"]) < 0.6 * np.median(errors["none"]), errors
+
+
+def test_weights_need_the_detector_sigma_and_a_lens_model(left_obs):
+    bare = uwcalib.Observations(left_obs.object_points, left_obs.image_points, left_obs.image_size)
+    with pytest.raises(InputError, match="per-corner σ"):
+        uwcalib.calibrate(bare, optimizer="zhang", weights="detector")
+    with pytest.raises(InputError, match="weights"):
+        uwcalib.calibrate(left_obs, housing="flat", weights="detector")
+    with pytest.raises(InputError, match="weights"):
+        uwcalib.calibrate(left_obs, weights="median")
+
+
+@pytest.mark.parametrize("suffix", [".yaml", ".json"])
+def test_a_weighted_calibration_file_keeps_the_corner_sigma_for_its_report(left_obs, tmp_path, suffix):
+    from uwcalib.calibfile import load_full, save
+    from uwcalib.report.calibration import report_from_file
+
+    result = uwcalib.calibrate(left_obs, optimizer="zhang", weights="detector")
+    path = tmp_path / f"calib{suffix}"
+    save(result, path)
+    record = load_full(path)
+    assert record["corner_weights"] == "detector"
+    assert record["corner_weights_floor_px"] == pytest.approx(result.weighting["floor_px"])
+    for stored, sigma in zip(record["corner_sigma"], left_obs.corner_sigma):
+        np.testing.assert_allclose(np.asarray(stored, float).ravel(), sigma)
+    report_from_file(path, tmp_path / "report.html")
+    page = (tmp_path / "report.html").read_text()
+    assert "Corner uncertainty from the detector" in page
+    assert f"σ_floor {result.weighting['floor_px']:.3g} px" in page

@@ -183,6 +183,9 @@ def result_record(result, working_distance: float | None = None) -> dict:
         record["dropped_views"] = [v["name"] for v in result.dropped_views]
         record["rms_before_drop"] = float(result.before_drop["rms"])
     record["refine_note"] = result.refine_note
+    if getattr(result, "weighting", None) is not None:
+        record["corner_weights"] = result.weighting["weights"]
+        record["corner_weights_floor_px"] = float(result.weighting["floor_px"])
     record["view_names"] = list(result.view_names)
     record["per_view_rms"] = np.asarray(result.per_view_rms).tolist()
     record["detection"] = [r.as_dict() for r in result.detection]
@@ -193,6 +196,8 @@ def result_record(result, working_distance: float | None = None) -> dict:
     if getattr(result, "object_points", None) is not None:
         record["object_points"] = [np.asarray(p, float).tolist() for p in result.object_points]
         record["image_points"] = [np.asarray(p, float).tolist() for p in result.image_points]
+        if getattr(result, "corner_sigma", None):
+            record["corner_sigma"] = [np.asarray(s, float).tolist() for s in result.corner_sigma]
     return record
 
 
@@ -220,10 +225,10 @@ def to_yaml(record: dict) -> str:
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(-1, 3))
         elif key == "history":
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1) if len(value) else np.zeros((1, 0)))
-        elif key in ("object_points", "image_points"):
+        elif key in ("object_points", "image_points", "corner_sigma"):
             fs.startWriteStruct(key, cv2.FileNode_SEQ)
             for points in value:
-                fs.write("", np.asarray(points, dtype=np.float64))
+                fs.write("", np.asarray(points, dtype=np.float64).reshape(len(points), -1))
             fs.endWriteStruct()
         elif key in ("theta_names", "view_names", "view_flags", "dropped_views", "free_parameters", "model_warnings",
                      "model_selection", "uncertainty_names"):

@@ -161,6 +161,9 @@ def _target(pattern, square, board, squares, marker, dictionary):
 @click.option("--loss", default="linear", show_default=True, type=click.Choice(("linear", "soft_l1", "huber", "cauchy")),
               help="Loss of the refinement (robust ones after the LM).")
 @click.option("--loss-scale", default=1.0, show_default=True, type=click.FloatRange(min=0, min_open=True), help="px.")
+@click.option("--weights", default="none", show_default=True, type=click.Choice(("none", "detector")),
+              help="detector: weight each corner by the detector's sigma (and a floor estimated from the residuals) "
+                   "in the joint LM; helps in turbid water. none: every corner the same (OpenCV).")
 @click.option("--reject-outliers", is_flag=True, help="Drop corners beyond 3 robust sigmas and calibrate once more.")
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
 @click.option("--output", default="calib.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
@@ -176,7 +179,7 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
               save_frames, optimizer, iterations, max_evaluations, population, seed, metric,
               housing, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water, free_port,
               air_images, jackknife, working_distance, bounds, coordinates, random_start, model, fix, objective_name,
-              init, refine, loss, loss_scale,
+              init, refine, loss, loss_scale, weights,
               reject_outliers, detector, output, json_path, ros_path, validate, drop_flagged, report_path, no_cache, force,
               quiet) -> None:
     """Calibrate from pictures of a chessboard or ChArUco board (IMAGES: a folder, image files or a video)."""
@@ -250,7 +253,7 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
         bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
         include_start=not random_start, callback=_progress_callback(iterations, quiet), ground_truth=truth,
         model=model, fix=tuple(n.strip() for n in fix.split(",") if n.strip()) if fix else (),
-        objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale,
+        objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale, weights=weights,
         reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged, **housing_options,
     )
     found = sum(r.status == "found" for r in obs.report)

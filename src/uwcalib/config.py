@@ -21,6 +21,9 @@ from .search_space import COORDINATES
 OBJECTIVES = ("fixed", "refit")
 INITS = ("zhang", "none")
 LOSSES = ("linear", "soft_l1", "huber", "cauchy")
+#: ``"none"``: every corner counts the same (OpenCV); ``"detector"``: weighted by the detector's
+#: per-corner σ (:func:`uwcalib.refine.corner_weights`)
+WEIGHTS = ("none", "detector")
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,8 @@ class CalibrationConfig:
     never_worse: bool = True
     loss: str = "linear"
     loss_scale: float = 1.0
+    #: corner weights in the joint refinement: ``"none"`` or ``"detector"`` (:data:`WEIGHTS`)
+    weights: str = "none"
     reject_outliers: bool = False
     outlier_threshold: float = 3.0
     drop_flagged: bool = False
@@ -116,6 +121,10 @@ class CalibrationConfig:
             raise InputError("init='none' needs objective='refit' (there are no Zhang poses to hold fixed)")
         if self.loss not in LOSSES:
             raise InputError(f"loss {self.loss!r}: choose one of {', '.join(LOSSES)}")
+        if self.weights not in WEIGHTS:
+            raise InputError(f"weights {self.weights!r}: choose one of {', '.join(WEIGHTS)}")
+        if self.weights != "none" and not self.refine:
+            raise InputError("weights: the corners are weighted in the joint refinement; not with refine off")
         for name in ("iterations", "max_evaluations"):
             value = getattr(self, name)
             if value is not None and (not isinstance(value, (int, np.integer)) or value < 1):
@@ -159,7 +168,8 @@ class CalibrationConfig:
             raise InputError(f"housing: the lens {self.model} has no OpenCV calibration to start from; "
                              "use opencv5, opencv8 or kb4 behind a port")
         ignored = [name for name, used in (("bounds", self.bounds in (None, "tight")), ("init", self.init is None),
-                                           ("objective", self.objective is None), ("refine", self.refine))
+                                           ("objective", self.objective is None), ("refine", self.refine),
+                                           ("weights", self.weights == "none"))
                    if not used]
         if ignored:
             raise InputError(f"{ignored[0]}: not an option of a housing calibration (it starts from OpenCV's fit, "

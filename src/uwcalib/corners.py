@@ -7,12 +7,13 @@
    (the distance to its nearest grid neighbour, of the 8 around it), so squares that shrink
    toward a fisheye's edge or under foreshortening get smaller windows; no window is tuned per
    data set.
-2. **A start the grid agrees with.** ``cv2.cornerSubPix`` is run with half-windows of 0.3, 0.4
-   and 0.5 × the spacing. Small windows are noise-limited and fail on blurred boards; large ones
-   can jump to a neighbouring corner or stay on a grossly misplaced coarse corner. Per corner the
-   candidate nearest to where its grid neighbours put it (a homography fitted to the 5 × 5 block
-   around it, the corner itself left out) is kept: a criterion the data answer, not a tuned
-   window.
+2. **A start the grid agrees with.** ``cv2.cornerSubPix`` is run with a half-window of 0.4 × the
+   spacing. Where that lands further than :data:`SUSPECT_MISS` × the spacing from where the
+   corner's grid neighbours put it (a homography fitted to the block around it, the corner
+   itself left out), half-windows of 0.3 and 0.5 × are tried too and the candidate nearest the
+   prediction is kept: small windows are noise-limited and fail on blurred boards, large ones
+   can jump to a neighbouring corner or stay on a grossly misplaced coarse corner — a criterion
+   the data answer, not a tuned window.
 3. **A model fitted over the whole neighbourhood.** Within a disc of radius 0.5 × the spacing
    the image is fitted, by Levenberg–Marquardt on the raw pixels, with a blurred X-junction::
 
@@ -52,14 +53,20 @@ import numpy as np
 FIT_RADIUS = 0.5
 #: cornerSubPix half-windows tried for the start, × the corner's grid spacing
 START_WINDOWS = (0.3, 0.4, 0.5)
-#: fit-disc radius limits, px. The upper one is MAX_DENSE_RADIUS: a sparser (strided) disc aliases
-#: sharp edges (measured on clean renders: worst corner 0.43 px with 40, 0.1 px with 20)
+#: fit-disc radius limits, px. Larger discs were tried, sampled every 2nd or 3rd pixel to keep the
+#: cost: that aliases sharp edges (measured on clean renders: worst corner 0.43 px with 40, 0.1 px with 20)
 _MIN_RADIUS, _MAX_RADIUS = 3.0, 20.0
 _NPARAM = 9
+#: the fit stops after a Gauss–Newton step that moves the corner less than this, px (the fit
+#: converges quadratically: the position is then within about STEP_TOL² of the optimum)
+STEP_TOL = 0.01
+#: the same for the first, sparse stage of the fit (every 2nd pixel and row)
+COARSE_TOL = 0.05
+#: a cornerSubPix start (0.4 × spacing) further than this from its grid prediction, × the
+#: spacing, is suspect: the other START_WINDOWS are tried for it and the one nearest the prediction kept
+SUSPECT_MISS = 0.15
 #: corners :func:`refine_partial` needs: each one's neighbours must fit a homography (4 points)
 MIN_PARTIAL_CORNERS = 5
-#: fit discs up to this radius (px) use every pixel; larger ones every k-th pixel and row
-MAX_DENSE_RADIUS = 20.0
 
 
 def grid_spacing(corners: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
@@ -112,12 +119,18 @@ def grid_prediction(corners: np.ndarray, pattern: tuple[int, int]) -> np.ndarray
     scale = np.linalg.norm(xy - centre, axis=-1).mean(axis=1)[:, None, None] + 1e-12
     x, y = ((xy - centre) / scale)[..., 0], ((xy - centre) / scale)[..., 1]
     one, zero = np.ones_like(u), np.zeros_like(u)
-    rows_x = np.stack([u, v, one, zero, zero, zero, -x * u, -x * v, -x], -1)
-    rows_y = np.stack([zero, zero, zero, u, v, one, -y * u, -y * v, -y], -1)
-    _, _, vt = np.linalg.svd(np.concatenate([rows_x, rows_y], axis=1))
-    h = vt[:, -1].reshape(-1, 3, 3)
-    p = h[:, :, 2]  # the corner is at grid offset (0, 0)
-    pred = p[:, :2] / p[:, 2:3] * scale[:, 0] + centre[:, 0]
+    # h33 = 1 (the corner's own homogeneous weight: finite, it is in the image): 16 equations in 8
+    # unknowns per corner, by batched normal equations
+    rows_x = np.stack([u, v, one, zero, zero, zero, -x * u, -x * v], -1)
+    rows_y = np.stack([zero, zero, zero, u, v, one, -y * u, -y * v], -1)
+    M = np.concatenate([rows_x, rows_y], axis=1)  # (N, 16, 8)
+    Mt = M.transpose(0, 2, 1)
+    with np.errstate(all="ignore"):
+        try:
+            h = np.linalg.solve(Mt @ M, Mt @ np.concatenate([x, y], axis=1)[..., None])[..., 0]
+        except np.linalg.LinAlgError:  # a degenerate block (collinear corners): no prediction
+            h = np.full((len(M), 8), np.nan)
+    pred = np.stack([h[:, 2], h[:, 5]], 1) * scale[:, 0] + centre[:, 0]
     bad = ~np.isfinite(pred).all(axis=1)
     pred[bad] = c.reshape(-1, 2)[bad]
     return pred
@@ -136,82 +149,90 @@ def _edge_normals(corners: np.ndarray, pattern: tuple[int, int]):
 
 
 @numba.njit(cache=True)
-def model_row(p, x, y, J):  # pragma: no cover - compiled
-    dx, dy = x - p[0], y - p[1]
+def _erf_gauss(z):  # pragma: no cover - compiled
+    """(erf z, exp(−z²)) with one exponential: Abramowitz & Stegun 7.1.26, |error of erf| ≤ 1.5e-7
+    (1e-5 grey levels at a contrast of 100: far below any image noise). Odd in z, as erf is, so
+    the junction model stays point-symmetric and its approximation moves no corner."""
+    x = abs(z)
+    gauss = math.exp(-x * x)
+    t = 1.0 / (1.0 + 0.3275911 * x)
+    poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))))
+    e = 1.0 - poly * gauss
+    return (e if z >= 0.0 else -e), gauss
+
+
+@numba.njit(cache=True)
+def _pass(img, p, cx, cy, R, step, A, g, res):  # pragma: no cover - compiled
+    """One pass over the fit disc (centre cx, cy, radius R px, every ``step``-th pixel and row) at
+    parameters ``p``: the residual sum of squares and the pixel count; fills the normal matrix
+    ``A`` (9, 9) and gradient ``g`` (9,) of the model below, and, when ``res`` is not empty, the
+    residual image (2⌈R⌉+1)² (NaN outside the disc) for :func:`_lag1`.
+
+    Model: I = a + b·erf(d1/√2s)·erf(d2/√2s) + gx·dx + gy·dy, p = (x, y, θ1, θ2, s, a, b, gx, gy),
+    d_k = cos θ_k·dx + sin θ_k·dy the signed distance to edge k."""
+    H, W = img.shape
+    r = int(math.ceil(R))
+    xi, yi = int(round(cx)), int(round(cy))
     c1, s1, c2, s2 = math.cos(p[2]), math.sin(p[2]), math.cos(p[3]), math.sin(p[3])
     s = p[4]
-    d1, d2 = c1 * dx + s1 * dy, c2 * dx + s2 * dy
-    z1, z2 = d1 / (math.sqrt(2.0) * s), d2 / (math.sqrt(2.0) * s)
-    e1, e2 = math.erf(z1), math.erf(z2)
+    inv = 1.0 / (math.sqrt(2.0) * s)
     k = math.sqrt(2.0 / math.pi) / s
-    g1, g2 = k * math.exp(-z1 * z1), k * math.exp(-z2 * z2)
-    de1, de2 = p[6] * g1 * e2, p[6] * e1 * g2
-    J[0] = -(de1 * c1 + de2 * c2) - p[7]
-    J[1] = -(de1 * s1 + de2 * s2) - p[8]
-    J[2] = de1 * (-s1 * dx + c1 * dy)
-    J[3] = de2 * (-s2 * dx + c2 * dy)
-    J[4] = -(de1 * d1 + de2 * d2) / s
-    J[5] = 1.0
-    J[6] = e1 * e2
-    J[7] = dx
-    J[8] = dy
-    return p[5] + p[6] * e1 * e2 + p[7] * dx + p[8] * dy
-
-@numba.njit(cache=True)
-def _stride(R):  # pragma: no cover - compiled
-    """Pixel step within the fit disc: every pixel up to R = MAX_DENSE_RADIUS px, then sparser, so
-    that a fit costs at most about π·MAX_DENSE_RADIUS² pixels."""
-    return max(1, int(math.ceil(R / MAX_DENSE_RADIUS)))
-
-
-@numba.njit(cache=True)
-def accumulate(img, p, cx, cy, R, H, W, A, g, Jrow, want):  # pragma: no cover - compiled
-    r = int(math.ceil(R))
-    step = _stride(R)
-    xi, yi = int(round(cx)), int(round(cy))
+    a0, b0, gx, gy = p[5], p[6], p[7], p[8]
+    keep = res.shape[0] > 0
+    if keep:
+        res[:, :] = np.nan
+    A[:, :] = 0.0
+    g[:] = 0.0
+    J = np.empty(_NPARAM)
     cost = 0.0
     n = 0
-    if want:
-        A[:, :] = 0.0
-        g[:] = 0.0
+    R2 = R * R
     for y in range(max(0, yi - r), min(H, yi + r + 1), step):
+        dy = y - p[1]
         for x in range(max(0, xi - r), min(W, xi + r + 1), step):
-            if (x - cx) ** 2 + (y - cy) ** 2 > R * R:
+            if (x - cx) ** 2 + (y - cy) ** 2 > R2:
                 continue
-            f = model_row(p, float(x), float(y), Jrow)
-            res = img[y, x] - f
-            cost += res * res
+            dx = x - p[0]
+            d1, d2 = c1 * dx + s1 * dy, c2 * dx + s2 * dy
+            z1, z2 = d1 * inv, d2 * inv
+            e1, q1 = _erf_gauss(z1)
+            e2, q2 = _erf_gauss(z2)
+            de1, de2 = b0 * k * q1 * e2, b0 * k * q2 * e1
+            J[0] = -(de1 * c1 + de2 * c2) - gx
+            J[1] = -(de1 * s1 + de2 * s2) - gy
+            J[2] = de1 * (-s1 * dx + c1 * dy)
+            J[3] = de2 * (-s2 * dx + c2 * dy)
+            J[4] = -(de1 * d1 + de2 * d2) / s
+            J[5] = 1.0
+            J[6] = e1 * e2
+            J[7] = dx
+            J[8] = dy
+            e = img[y, x] - (a0 + b0 * e1 * e2 + gx * dx + gy * dy)
+            cost += e * e
             n += 1
-            if want:
-                for a in range(_NPARAM):
-                    g[a] += Jrow[a] * res
-                    for b in range(a + 1):
-                        A[a, b] += Jrow[a] * Jrow[b]
-    if want:
-        for a in range(_NPARAM):
-            for b in range(a):
-                A[b, a] = A[a, b]
+            if keep:
+                res[y - yi + r, x - xi + r] = e
+            for i in range(_NPARAM):
+                g[i] += J[i] * e
+                for j in range(i + 1):
+                    A[i, j] += J[i] * J[j]
+    for i in range(_NPARAM):
+        for j in range(i):
+            A[j, i] = A[i, j]
     return cost, n
 
+
 @numba.njit(cache=True)
-def lag1(img, p, cx, cy, R, H, W, Jrow):  # pragma: no cover - compiled
-    """Mean lag-1 autocorrelation of the residuals (horizontal and vertical)."""
-    r = int(math.ceil(R))
-    xi, yi = int(round(cx)), int(round(cy))
-    side = 2 * r + 1
-    res = np.full((side, side), np.nan)
-    for y in range(max(0, yi - r), min(H, yi + r + 1)):
-        for x in range(max(0, xi - r), min(W, xi + r + 1)):
-            if (x - cx) ** 2 + (y - cy) ** 2 <= R * R:
-                res[y - yi + r, x - xi + r] = img[y, x] - model_row(p, float(x), float(y), Jrow)
-    num, den, cnt = 0.0, 0.0, 0
+def _lag1(res):  # pragma: no cover - compiled
+    """Mean lag-1 autocorrelation (horizontal and vertical) of a residual image (NaN = no pixel)."""
+    side = res.shape[0]
+    num, den = 0.0, 0.0
     for i in range(side):
         for j in range(side):
             v = res[i, j]
             if v != v:
                 continue
             den += v * v
-            cnt += 1
             if j + 1 < side and res[i, j + 1] == res[i, j + 1]:
                 num += 0.5 * v * res[i, j + 1]
             if i + 1 < side and res[i + 1, j] == res[i + 1, j]:
@@ -220,55 +241,79 @@ def lag1(img, p, cx, cy, R, H, W, Jrow):  # pragma: no cover - compiled
         return 0.0
     return num / den
 
-@numba.njit(cache=True, parallel=True)
+
+@numba.njit(cache=True)
+def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res):  # pragma: no cover - compiled
+    """Levenberg–Marquardt on the model of :func:`_pass` from ``p`` (updated in place) at pixel
+    step ``step``; returns (cost, n). It stops when a step would move the corner less than ``tol``
+    px: that step is taken without another pass (Gauss–Newton converges quadratically, so it
+    leaves the corner within about tol² of the optimum), and ``A``, ``g``, ``res`` and the cost
+    are those of the pass before it."""
+    cost, n = _pass(img, p, cx, cy, R, step, A, g, res)
+    lam = 1e-3
+    q = np.empty(_NPARAM)
+    A2 = np.empty((_NPARAM, _NPARAM))
+    g2 = np.empty(_NPARAM)
+    M = np.empty((_NPARAM, _NPARAM))
+    for _ in range(iters):
+        M[:, :] = A
+        for a in range(_NPARAM):
+            M[a, a] += lam * (A[a, a] + 1e-12)
+        delta = np.linalg.solve(M, g)
+        q[:] = p + delta
+        q[4] = min(max(q[4], 0.3), 0.5 * R)
+        if abs(delta[0]) < tol and abs(delta[1]) < tol and abs(q[4] - p[4]) < 0.1 * p[4]:
+            p[:] = q
+            break
+        cq, nq = _pass(img, q, cx, cy, R, step, A2, g2, trial_res)
+        if cq < cost and nq == n:
+            p[:] = q
+            A[:, :] = A2
+            g[:] = g2
+            res[:, :] = trial_res
+            cost = cq
+            lam *= 0.3
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+    return cost, n
+
+
+@numba.njit(cache=True, nogil=True)
 def fit_all(img, starts, a1, a2, radii, s0, iters, out):  # pragma: no cover - compiled
-    H, W = img.shape
+    """Fit every corner (see :func:`fit_xjunctions`), serially: images are refined in parallel
+    (one per thread, :func:`uwcalib.detection.detect`), which keeps both cores busy whatever the
+    board size and does not oversubscribe a busy machine."""
     N = starts.shape[0]
-    for i in numba.prange(N):
+    none = np.empty((0, 0))
+    A = np.zeros((_NPARAM, _NPARAM))
+    g = np.zeros(_NPARAM)
+    E = np.zeros((_NPARAM, 2))
+    E[0, 0], E[1, 1] = 1.0, 1.0
+    for i in range(N):
         cx, cy, R = starts[i, 0], starts[i, 1], radii[i]
         p = np.zeros(_NPARAM)
         p[0], p[1], p[2], p[3], p[4] = cx, cy, a1[i], a2[i], s0
-        A = np.zeros((_NPARAM, _NPARAM))
-        g = np.zeros(_NPARAM)
-        Jrow = np.zeros(_NPARAM)
-        # the linear parameters (a, b, gx, gy) by least squares, the others held
-        accumulate(img, p, cx, cy, R, H, W, A, g, Jrow, True)
-        L = A[5:, 5:] + 1e-9 * np.eye(4)
-        # g holds J^T (I - f) with f using a = b = gx = gy = 0, i.e. J^T I: solve for them
-        p[5:] = np.linalg.solve(L, g[5:])
-        cost, n = accumulate(img, p, cx, cy, R, H, W, A, g, Jrow, True)
-        lam = 1e-3
-        q = np.empty(_NPARAM)
-        A2 = np.zeros((_NPARAM, _NPARAM))
-        g2 = np.zeros(_NPARAM)
-        for _ in range(iters):
-            M = A.copy()
-            for a in range(_NPARAM):
-                M[a, a] += lam * (A[a, a] + 1e-12)
-            step = np.linalg.solve(M, g)
-            q[:] = p + step
-            q[4] = min(max(q[4], 0.3), 0.5 * R)
-            cq, _n = accumulate(img, q, cx, cy, R, H, W, A2, g2, Jrow, True)
-            if cq < cost:
-                converged = cost - cq < 1e-6 * cost or (abs(step[0]) < 1e-3 and abs(step[1]) < 1e-3)
-                p[:] = q
-                A[:, :] = A2
-                g[:] = g2
-                cost = cq
-                lam *= 0.3
-                if converged:
-                    break
-            else:
-                lam *= 10.0
-                if lam > 1e6:
-                    break
+        # the linear parameters (a, b, gx, gy) by least squares, the others held: with them at 0
+        # the pass's g holds J^T I for their columns. Then LM on every 2nd pixel and row to
+        # COARSE_TOL, and on every pixel (the estimate: a sparse disc aliases sharp edges)
+        coarse = 2 if R >= 6.0 else 1
+        _pass(img, p, cx, cy, R, coarse, A, g, none)
+        p[5:] = np.linalg.solve(A[5:, 5:] + 1e-9 * np.eye(4), g[5:])
+        if coarse > 1:
+            _lm(img, p, cx, cy, R, coarse, iters, COARSE_TOL, A, g, none, none)
+        side = 2 * int(math.ceil(R)) + 1
+        res, trial_res = np.empty((side, side)), np.empty((side, side))
+        cost, n = _lm(img, p, cx, cy, R, 1, iters, STEP_TOL, A, g, res, trial_res)
         out[i, :_NPARAM] = p
         out[i, _NPARAM] = cost
         out[i, _NPARAM + 1] = n
         dof = max(n - _NPARAM, 1)
-        cov = np.linalg.pinv(A) * (cost / dof)
-        out[i, _NPARAM + 2] = math.sqrt(max(0.5 * (cov[0, 0] + cov[1, 1]), 0.0))
-        out[i, _NPARAM + 3] = lag1(img, p, cx, cy, R, H, W, Jrow)
+        # the position's variances: the first two columns of A^-1, scaled by the residual variance
+        var = np.linalg.lstsq(A, E)[0]
+        out[i, _NPARAM + 2] = math.sqrt(max(0.5 * (var[0, 0] + var[1, 1]) * cost / dof, 0.0))
+        out[i, _NPARAM + 3] = _lag1(res)
 
 
 def _correlation_factor(rho: np.ndarray) -> np.ndarray:
@@ -289,11 +334,10 @@ def fit_xjunctions(gray: np.ndarray, starts: np.ndarray, normals: tuple[np.ndarr
     starts = np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 2)
     a1, a2 = (np.ascontiguousarray(a, dtype=np.float64) for a in normals)
     out = np.zeros((len(starts), _NPARAM + 4))
-    fit_all(np.ascontiguousarray(gray, dtype=np.float64), starts, a1, a2,
+    gray = np.asarray(gray)
+    fit_all(np.ascontiguousarray(gray, dtype=np.uint8 if gray.dtype == np.uint8 else np.float64), starts, a1, a2,
                   np.ascontiguousarray(radii, dtype=np.float64), 1.5, int(iters), out)
     rho = out[:, _NPARAM + 3]
-    stride = np.maximum(1, np.ceil(np.asarray(radii, dtype=np.float64) / MAX_DENSE_RADIUS).astype(int))
-    rho = np.sign(rho) * np.abs(rho) ** stride  # the correlation at the pixel step the fit used
     return {"xy": out[:, :2].copy(), "blur": out[:, 4].copy(), "contrast": out[:, 6].copy(),
             "sigma": out[:, _NPARAM + 2] * _correlation_factor(rho), "cost": out[:, _NPARAM].copy(),
             "pixels": out[:, _NPARAM + 1].copy(), "rho": rho}
@@ -373,13 +417,18 @@ def _refine(gray, corners, spacing, predict, normals_of, clear: float = FIT_RADI
     gray = np.asarray(gray)
     scale = clear / FIT_RADIUS
     gray8 = gray if gray.dtype == np.uint8 else np.clip(gray, 0, 255).astype(np.uint8)
-    candidates = np.stack([subpix(gray8, corners, f * scale * spacing) for f in START_WINDOWS])  # (C, N, 2)
-    reference = np.median(candidates, axis=0)
-    predicted = predict(reference)
-    miss = np.linalg.norm(candidates - predicted[None], axis=-1)  # (C, N)
-    pick = np.argmin(miss, axis=0)
-    start = candidates[pick, np.arange(len(corners))]
-    start_miss = miss[pick, np.arange(len(corners))]
+    start = subpix(gray8, corners, START_WINDOWS[1] * scale * spacing)
+    predicted = predict(start)
+    start_miss = np.linalg.norm(start - predicted, axis=1)
+    suspect = np.flatnonzero(start_miss > SUSPECT_MISS * spacing)
+    if len(suspect):  # blur or a neighbour pulled the window: the candidate the grid agrees with
+        others = [f for f in START_WINDOWS if f != START_WINDOWS[1]]
+        candidates = np.stack([start[suspect]] + [subpix(gray8, corners[suspect], f * scale * spacing[suspect])
+                                                  for f in others])  # (C, S, 2)
+        miss = np.linalg.norm(candidates - predicted[suspect][None], axis=-1)
+        pick = np.argmin(miss, axis=0)
+        start[suspect] = candidates[pick, np.arange(len(suspect))]
+        start_miss[suspect] = miss[pick, np.arange(len(suspect))]
 
     radii = np.clip(clear * spacing, _MIN_RADIUS, _MAX_RADIUS)
     fit = fit_xjunctions(gray, start, normals_of(start), radii)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -41,7 +42,7 @@ IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".
 DETECTORS = ("auto", "classic", "sb")
 #: a corner whose patch correlates with its 180° rotation below this is not an X-junction
 XCORNER_MIN_SCORE = 0.5
-_CACHE_VERSION = "6"  # 4: X-junction model refinement (uwcalib.corners), per-corner sigma; 6: targets, ids
+_CACHE_VERSION = "7"  # 4: X-junction model refinement (uwcalib.corners), per-corner sigma; 6: targets, ids; 7: faster fit
 
 
 #: inner corners per side: OpenCV's detectors need more than 2; more than 200 is no real board
@@ -332,6 +333,35 @@ def board_sharpness(gray: np.ndarray, pattern: tuple[int, int], corners: np.ndar
     return float(values[0])
 
 
+def default_workers() -> int:
+    """Threads for per-image work: one per core this process may use, at most 8."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(8, cores))
+
+
+def in_order(fn, items, workers: int | None = None):
+    """``map(fn, items)`` on a pool of ``workers`` threads (default :func:`default_workers`),
+    yielding results in order with at most 2 × workers in flight (so a large set's images are
+    not all held at once). OpenCV's detectors and uwcalib's corner kernel release the GIL."""
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    workers = default_workers() if workers is None else int(workers)
+    if workers < 1:
+        raise InputError(f"workers {workers}: must be at least 1")
+    if workers == 1:
+        yield from map(fn, items)
+        return
+    pending: deque = deque()
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for item in items:
+            pending.append(pool.submit(fn, item))
+            if len(pending) >= 2 * workers:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+
 def _cache_key(data: bytes, target: Target, detector: str) -> str:
     import cv2
 
@@ -429,6 +459,7 @@ def detect(
     board_check: str = "raise",
     frames=None,
     save_frames: str | os.PathLike | None = None,
+    workers: int | None = None,
 ) -> Observations:
     """Detect a target in a folder or list of images, or in a video.
 
@@ -453,6 +484,9 @@ def detect(
     notes it in that view's report detail (``larger board: 9x6 found``; the verdict then fails);
     ``"off"`` skips the check. Images are skipped, with the reason, when unreadable, above
     :data:`MAX_IMAGE_PIXELS` (read from the header, before decoding) or not of the most common size.
+
+    workers: images read and detected at once, on threads (default: one per core); the result
+    does not depend on it.
     """
     from .frames import is_video
 
@@ -483,22 +517,32 @@ def detect(
 
     sampled = set(sample_evenly(list(range(len(files)))))
     found_kept = 0
-    for index, (path, label) in enumerate(zip(files, labels)):
+
+    def read_and_detect(path):
+        """(gray or None, why unreadable, detection or None): an image whose size differs from
+        the headers' majority is not detected (the main loop skips it)."""
         gray, data, why = read_image(path)
+        if gray is None or (image_size is not None and (gray.shape[1], gray.shape[0]) != image_size):
+            return gray, why, None
+        return gray, why, _cached_detection(cache, data, gray, target, detector)
+
+    for index, (path, label, (gray, why, found)) in enumerate(
+            zip(files, labels, in_order(read_and_detect, files, workers))):
         if gray is None:
             views.append((label, None, ImageRecord(label, "unreadable", detail=why), None))
             _warn(f"{path}: unreadable or corrupt image, skipped ({why})" if why != "not a readable image"
                   else f"{path}: unreadable or corrupt image, skipped", quiet)
             continue
         size = (gray.shape[1], gray.shape[0])
-        if image_size is None:
+        if image_size is None:  # no header understood: the first readable image's size
             image_size = size
-        elif size != image_size:
+        if size != image_size:
             views.append((label, None, ImageRecord(label, "wrong size", detail=f"{size[0]}x{size[1]}"), None))
             _warn(f"{path}: {size[0]}x{size[1]} differs from {image_size[0]}x{image_size[1]}"
                   " (the most common size), skipped", quiet)
             continue
-        found = _cached_detection(cache, data, gray, target, detector)
+        if found is None:  # read before the size was known (no header understood)
+            found = _cached_detection(cache, path.read_bytes(), gray, target, detector)
         keep = index in sampled or (found.corners is not None and found_kept < BOARD_CHECK_VIEWS)
         found_kept += int(keep and found.corners is not None)
         views.append((label, gray if keep else None, None, found))
@@ -757,7 +801,7 @@ def _cached_detection(cache: Path | None, data: bytes, gray, target: Target, det
         except (OSError, KeyError, ValueError):
             pass  # a damaged cache entry is recomputed
     view = detect_view(gray, target, detector)
-    tmp = entry.with_suffix(f".tmp{os.getpid()}.npz")
+    tmp = entry.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}.npz")  # the same image twice, on two threads
     try:
         cache.mkdir(parents=True, exist_ok=True)
         found = view.corners is not None

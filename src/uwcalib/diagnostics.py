@@ -82,24 +82,28 @@ def coverage(obs: Observations, cells: tuple[int, int] = (6, 4)) -> dict:
             "covered_fraction": float((counts > 0).mean())}
 
 
-def jacobian(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None, air=None) -> tuple[np.ndarray, np.ndarray]:
+def jacobian(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None, air=None,
+             sqrt_weight=None) -> tuple[np.ndarray, np.ndarray]:
     """Residuals (2M,) and their dense Jacobian (2M, D_free + 6V): columns the free lens
     parameters (the model's order), then every view's rvec, then every tvec — the model's analytic
-    derivatives (:class:`uwcalib.refine.JointProblem`)."""
+    derivatives (:class:`uwcalib.refine.JointProblem`; rows weighted by ``sqrt_weight`` (M,))."""
     from .refine import JointProblem
 
-    problem = JointProblem(obs, model, theta, free, air)
+    problem = JointProblem(obs, model, theta, free, air, sqrt_weight)
     x = problem.pack(theta, rvecs, tvecs)
     return problem.residuals(x), problem.jacobian(x).toarray()
 
 
-def intrinsic_uncertainty(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None, air=None) -> dict:
+def intrinsic_uncertainty(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None, air=None,
+                          sqrt_weight=None) -> dict:
     """Standard deviations: ``{"theta": (D,) model order (0 for a fixed parameter), "rvecs":
     (V, 3), "tvecs": (V, 3), "sigma_px", "names", "covariance" (D_free + 6V square)}``.
-    air: the views in air of a joint air + water housing fit (:class:`uwcalib.refine.JointProblem`)."""
+    air: the views in air of a joint air + water housing fit (:class:`uwcalib.refine.JointProblem`).
+    sqrt_weight: (M,) the weights of a weighted fit (:func:`uwcalib.refine.corner_weights`): the
+    covariance is then σ̂² (JᵀWJ)⁻¹, σ̂ that of a corner of weight 1."""
     model = get_model(model)
     free = np.ones(model.n_params, bool) if free is None else np.asarray(free, bool)
-    r, J = jacobian(obs, theta, rvecs, tvecs, model, free, air)
+    r, J = jacobian(obs, theta, rvecs, tvecs, model, free, air, sqrt_weight)
     dof = r.size - J.shape[1]
     if dof <= 0:
         raise InputError("too few corners to estimate uncertainties")

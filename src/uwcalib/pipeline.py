@@ -116,6 +116,8 @@ class CalibrationResult:
     #: the corners calibrated on (saved in the files so ``uwcalib report`` can redraw them)
     object_points: list | None = None
     image_points: list | None = None
+    #: the detector's 1-σ of each of those corners (px per axis), or empty when unknown
+    corner_sigma: list = field(default_factory=list)
     #: with drop_flagged: the views dropped and the calibration before dropping them
     dropped_views: list = field(default_factory=list)
     before_drop: dict | None = None
@@ -125,6 +127,8 @@ class CalibrationResult:
     model_selection: list = field(default_factory=list)
     #: the trust verdict (:func:`uwcalib.verdict.assess`)
     verdict: object = None
+    #: with weights="detector": ``{"weights": "detector", "floor_px": σ_floor}`` (:func:`uwcalib.refine.corner_weights`)
+    weighting: dict | None = None
     #: a housing's calibration (:func:`uwcalib.refraction.calibrate_housing`): the port's kind, free
     #: parameters, the pinhole's rms on the same views, the views in air and their rms, the
     #: parameters the views do not determine, and (jackknife) leave-one-view-out σ
@@ -244,6 +248,9 @@ class CalibrationResult:
         if np.isfinite(detector_sigma).any():
             lines.append(f"  detector's corner sigma per view (median, px per axis): {np.nanmin(detector_sigma):.3g}"
                          f"–{np.nanmax(detector_sigma):.3g}")
+        if self.weighting is not None:
+            lines.append(f"  corners weighted by the detector's sigma, with a floor of {self.weighting['floor_px']:.3g} px "
+                         "for what the detector cannot see (the rms above is the unweighted figure of this fit)")
         if self.validation is not None:
             lines.append(f"  held-out ({self.validation['folds']} folds): rms {self.validation['held_out_rms']:.6g} px")
         lines.append(f"  outlier corners: {len(self.outliers)} beyond the threshold (robust sigma {self.robust_sigma:.3g} px)"
@@ -369,6 +376,9 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
         return calibrate_housing(obs, config, callback)
     optimizer = config.optimizer_for(model)
     obs.require_views(3)
+    if config.weights == "detector" and not obs.corner_sigma:
+        raise InputError("weights detector: these observations carry no per-corner σ from uwcalib's detector "
+                         "(corners given directly, or read from an old cache); use weights none")
     free = config.free_mask(model)
     init = config.init_for(model)
     if init == "none" and config.objective == "fixed":
@@ -376,6 +386,7 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
                          "from no calibration (init none): use objective 'refit', or init 'zhang' where OpenCV "
                          "has the model")
     objective = config.objective_for(init)
+    weighting = None
     # 1. start
     reference, reference_note = (opencv_calibration(obs, model) if model.opencv
                                  else (None, f"none (OpenCV has no {model.name} model)"))
@@ -397,6 +408,9 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
         objective = "fixed"
         refined, note = False, ""
         opencv_figures = (reference.rms, reference.per_view_rms)
+        if config.weights == "detector":
+            params, rvecs, tvecs, weighting, note = _weighted(obs, model, params, rvecs, tvecs, free)
+            refined, opencv_figures = True, None
     else:
         lb, ub, bounds_name = _box(config.bounds, model, init, start, obs.image_size,
                                    (fov_lb, fov_ub) if init == "none" else None)
@@ -414,11 +428,31 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
         refined, note, opencv_figures = False, "", None
         # 3. refine
         if config.refine:
-            params, rvecs, tvecs, note, opencv_figures = _refine(obs, model, params, rvecs, tvecs, free, reference,
-                                                                 config)
+            params, rvecs, tvecs, note, opencv_figures, weighting = _refine(obs, model, params, rvecs, tvecs, free,
+                                                                            reference, config)
             refined = True
-    return _describe(obs, config, model, params, rvecs, tvecs, free, reference, reference_note, start, search,
-                     objective, init, refined, note, opencv_figures)
+    result = _describe(obs, config, model, params, rvecs, tvecs, free, reference, reference_note, start, search,
+                       objective, init, refined, note, opencv_figures,
+                       sqrt_weight=None if weighting is None else weighting["sqrt_weight"])
+    if weighting is not None:
+        result.weighting = {"weights": "detector", "floor_px": weighting["floor_px"]}
+    return result
+
+
+def _weighted(obs, model, params, rvecs, tvecs, free):
+    """The joint LM again, each corner weighted by its detector σ and a floor estimated from the
+    residuals (:func:`uwcalib.refine.corner_weights`), from the unweighted solution; →
+    (params, rvecs, tvecs, {"sqrt_weight" (M,), "floor_px"}, a note)."""
+    from .refine import corner_weights
+
+    residuals = ReprojectionObjective(obs, rvecs, tvecs, "rms", model).residuals(params)
+    sqrt_weight, floor = corner_weights(np.concatenate(obs.corner_sigma), residuals,
+                                        int(np.sum(free)) + 6 * obs.n_views)
+    params, rvecs, tvecs = least_squares_refine(obs, model, params, rvecs, tvecs, free=free, sqrt_weight=sqrt_weight)
+    note = (f"weighted least squares: each corner by 1 / (σ_detector² + σ_floor²), σ_floor {floor:.3f} px "
+            "estimated from the residuals (what the detector cannot see: board, model); the rms is therefore "
+            "above the unweighted optimum's")
+    return params, rvecs, tvecs, {"sqrt_weight": sqrt_weight, "floor_px": floor}, note
 
 
 def run_search(fitness, start, free, lb, ub, config, optimizer: str, callback=None):
@@ -473,7 +507,7 @@ def _box(bounds, model, init, start, image_size, fov_box):
 
 def _refine(obs, model, params, rvecs, tvecs, free, reference, config):
     """Stage 3: (params, rvecs, tvecs, note, OpenCV's (rms, per-view rms) when OpenCV's LM made
-    the result, else None)."""
+    the result, else None, the corner weighting of ``config.weights`` (:func:`_weighted`) or None)."""
     figures = None
     opencv_lm = model.opencv == "pinhole" and free.all()
     if opencv_lm:
@@ -503,12 +537,18 @@ def _refine(obs, model, params, rvecs, tvecs, free, reference, config):
                 note = f"OpenCV's own calibration ({reference.method}): the refined metaheuristic result was not better"
             else:
                 note += f"; OpenCV's own solution kept (lower by {rms - reference.rms:.1e} px)"
+    weighting = None
+    if config.weights == "detector":  # from the unweighted optimum (never worse than OpenCV's) above
+        params, rvecs, tvecs, weighting, weighted_note = _weighted(obs, model, params, rvecs, tvecs, free)
+        figures = None
+        note += f"; then {weighted_note}"
     if config.loss != "linear":
         params, rvecs, tvecs = least_squares_refine(obs, model, params, rvecs, tvecs, config.loss, config.loss_scale,
-                                                    free=free)
+                                                    free=free,
+                                                    sqrt_weight=None if weighting is None else weighting["sqrt_weight"])
         figures = None
         note += f"; then robust least squares ({config.loss}, scale {config.loss_scale:g} px)"
-    return params, rvecs, tvecs, note, figures
+    return params, rvecs, tvecs, note, figures, weighting
 
 
 #: relative RMS difference within which the refined result and OpenCV's are the same optimum
@@ -516,7 +556,7 @@ SAME_OPTIMUM = 1e-6
 
 
 def _describe(obs, config, model, params, rvecs, tvecs, free, reference, reference_note, start, search, objective,
-              init, refined, note, opencv_figures=None, uncertainty=None) -> CalibrationResult:
+              init, refined, note, opencv_figures=None, uncertainty=None, sqrt_weight=None) -> CalibrationResult:
     """Stage 4: every figure of the final fit. uncertainty: ``(intrinsic_uncertainty record,
     calibration_covariance record or None)`` computed by the caller over more views than ``obs``
     (a housing's views in air), instead of over ``obs``."""
@@ -528,7 +568,7 @@ def _describe(obs, config, model, params, rvecs, tvecs, free, reference, referen
                          "(a degenerate fit); check the pattern and the views")
     metrics = report_metrics(residuals, errors.points_per_view)
     views = view_diagnostics(obs, residuals)
-    uncertainty, covariance = uncertainty or describe_uncertainty(obs, camera, rvecs, tvecs)
+    uncertainty, covariance = uncertainty or describe_uncertainty(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
     flagged, sigma = flag_outliers(residuals, config.outlier_threshold)
     view_of = errors.view_of_point
     local = np.arange(errors.n_points) - errors.view_start[view_of]
@@ -549,22 +589,24 @@ def _describe(obs, config, model, params, rvecs, tvecs, free, reference, referen
         view_names=list(obs.names), detection=list(obs.report), outliers=outliers, robust_sigma=sigma,
         views=views, coverage=coverage(obs), std_theta=uncertainty["theta"], std_rvecs=uncertainty["rvecs"],
         std_tvecs=uncertainty["tvecs"], covariance=covariance, object_points=list(obs.object_points), image_points=list(obs.image_points),
+        corner_sigma=list(obs.corner_sigma),
         outlier_views=[int(view_of[i]) for i in np.flatnonzero(flagged)],
     )
     result.model_warnings = model_fit_warnings(result, residuals, errors)
     return result
 
 
-def describe_uncertainty(obs, camera, rvecs, tvecs, air=None):
+def describe_uncertainty(obs, camera, rvecs, tvecs, air=None, sqrt_weight=None):
     """(parameter standard deviations of :func:`.diagnostics.intrinsic_uncertainty`, the projection
     covariance of :func:`.uncertainty.calibration_covariance`), each empty or None where the views
-    cannot give it."""
+    cannot give it; sqrt_weight: (M,) a weighted fit's corner weights."""
     try:
-        uncertainty = intrinsic_uncertainty(obs, camera.params, rvecs, tvecs, camera.model, camera.free, air)
+        uncertainty = intrinsic_uncertainty(obs, camera.params, rvecs, tvecs, camera.model, camera.free, air,
+                                            sqrt_weight)
     except (InputError, np.linalg.LinAlgError):
         uncertainty = {"theta": None, "rvecs": None, "tvecs": None}
     try:
-        covariance = calibration_covariance(obs, camera, rvecs, tvecs, air=air)
+        covariance = calibration_covariance(obs, camera, rvecs, tvecs, air=air, sqrt_weight=sqrt_weight)
     except (InputError, np.linalg.LinAlgError):
         covariance = None
     return uncertainty, covariance

@@ -114,9 +114,12 @@ class JointProblem:
     air: (V,) bool, for a housing model: the views taken in air, without the port — their corners
     are projected by the lens alone (the lens's parameters in common with the views in water; the
     port's parameters do not touch them). A joint air + water calibration.
+
+    sqrt_weight: (M,) per corner, both residual rows multiplied by it (weighted least squares:
+    :func:`corner_weights`); None for ordinary least squares.
     """
 
-    def __init__(self, obs, model, params, free=None, air=None):
+    def __init__(self, obs, model, params, free=None, air=None, sqrt_weight=None):
         self.model = get_model(model)
         self.params = np.asarray(params, dtype=float).copy()
         self.free = np.ones(self.model.n_params, bool) if free is None else np.asarray(free, bool)
@@ -132,6 +135,7 @@ class JointProblem:
         self.n_free = int(self.free.sum())
         self.n_unknowns = self.n_free + 6 * self.n_views
         M = len(self.board)
+        self.row_weight = None if sqrt_weight is None else np.repeat(np.asarray(sqrt_weight, float).reshape(M), 2)
         rows = np.arange(2 * M)
         # sparsity: every row depends on the free intrinsics and on its view's 6 pose parameters
         view_of_row = np.repeat(self.view, 2)
@@ -183,7 +187,7 @@ class JointProblem:
         uv = self._project(params, cam)
         r = uv - self.observed
         r[~np.isfinite(r)] = _OUT_OF_DOMAIN_PX
-        return r.ravel()
+        return r.ravel() if self.row_weight is None else r.ravel() * self.row_weight
 
     def jacobian(self, x):
         """Sparse (2M, n_free + 6V) CSR Jacobian of :meth:`residuals`."""
@@ -198,6 +202,8 @@ class JointProblem:
         J_rvec = np.einsum("mai,mik->mak", J_point, d_cam_d_rvec)  # (M, 2, 3)
         intr = J_params[:, :, self.free].reshape(-1, self.n_free)
         pose = np.concatenate([J_rvec, J_point], axis=2).reshape(-1, 6)
+        if self.row_weight is not None:
+            intr, pose = intr * self.row_weight[:, None], pose * self.row_weight[:, None]
         data = np.concatenate([intr.ravel(), pose.ravel()])
         return csr_matrix((data, (self._rows, self._cols)), shape=(2 * len(self.board), self.n_unknowns))
 
@@ -253,7 +259,7 @@ def normal_equations_lm(problem: "JointProblem", x0: np.ndarray, max_iterations:
 
 
 def least_squares_refine(obs, model, params, rvecs, tvecs, loss: str = "linear", scale_px: float = 1.0,
-                         free=None, max_nfev: int = 200, air=None, method: str = "minpack"):
+                         free=None, max_nfev: int = 200, air=None, method: str = "minpack", sqrt_weight=None):
     """Joint refinement of the lens parameters and every pose by scipy ``least_squares`` (TRF)
     with the model's analytic Jacobian in its sparse structure (:class:`JointProblem`); any model.
 
@@ -261,13 +267,14 @@ def least_squares_refine(obs, model, params, rvecs, tvecs, loss: str = "linear",
     the loss turns robust (px). free: (D,) mask of the parameters to refine (all by default).
     air: (V,) bool, the views in air of a joint air + water housing fit (:class:`JointProblem`).
     method: ``"minpack"`` (the dense LM below) or ``"normal"`` (:func:`normal_equations_lm`, for
-    large problems; least squares only). Returns (params (D,), rvecs (V, 3), tvecs (V, 3)).
+    large problems; least squares only). sqrt_weight: (M,) per-corner weights' square roots
+    (:func:`corner_weights`), None for none. Returns (params (D,), rvecs (V, 3), tvecs (V, 3)).
     """
     if loss not in LOSSES:
         from .errors import InputError
 
         raise InputError(f"loss {loss!r}: choose one of {', '.join(LOSSES)}")
-    problem = JointProblem(obs, model, params, free, air)
+    problem = JointProblem(obs, model, params, free, air, sqrt_weight)
     x0 = problem.pack(params, rvecs, tvecs)
     # least squares: MINPACK's Levenberg–Marquardt on the dense Jacobian (a calibration's is a few
     # thousand rows by ~100 columns) converges to the optimum's last digits; the sparse trust-region
@@ -286,6 +293,38 @@ def least_squares_refine(obs, model, params, rvecs, tvecs, loss: str = "linear",
 
 #: unknowns (lens parameters + 6 per view) up to which the joint refinement solves densely
 DENSE_BELOW = 1000
+
+
+def corner_weights(detector_sigma: np.ndarray, residuals: np.ndarray, n_unknowns: int):
+    """Square roots of per-corner least-squares weights from the detector's uncertainty:
+    (sqrt_weight (M,), σ_floor px).
+
+    A corner's error is its detector noise (``detector_sigma``, (M,) px per axis, from the image:
+    :mod:`uwcalib.corners`) plus what the detector cannot see — the board's flatness and printing,
+    the model's misfit — of one unknown size σ_floor for every corner. σ_floor is estimated from
+    the residuals (M, 2) of an unweighted fit with ``n_unknowns`` unknowns, by the variance-component
+    condition Σ ‖e‖² / (σ_det² + σ_f²) = 2M − n_unknowns (Helmert's estimator, as in geodetic
+    adjustment; the left side falls monotonically in σ_f, so the root is unique; σ_f = 0 when the
+    detector's σ alone already explains the residuals). Weight = 1 / (σ_det² + σ_f²), scaled so that
+    its median is 1: weighted residuals stay in the pixels of a typical corner, and a robust
+    loss's scale keeps its meaning.
+    """
+    from scipy.optimize import brentq
+
+    sigma2 = np.maximum(np.square(np.asarray(detector_sigma, float).reshape(-1)), 1e-8)
+    e2 = np.square(np.asarray(residuals, float).reshape(len(sigma2), 2)).sum(axis=1)
+    dof = 2 * len(sigma2) - int(n_unknowns)
+    if dof <= 0:
+        raise ValueError("corner_weights: no degrees of freedom")
+    excess = lambda f2: float(np.sum(e2 / (sigma2 + f2))) - dof  # noqa: E731
+    floor2 = 0.0
+    if excess(0.0) > 0:
+        hi = max(float(e2.mean()), 1e-12)
+        while excess(hi) > 0:
+            hi *= 4.0
+        floor2 = brentq(excess, 0.0, hi, xtol=1e-12 * hi)
+    weight = 1.0 / (sigma2 + floor2)
+    return np.sqrt(weight / np.median(weight)), float(np.sqrt(floor2))
 
 
 def flag_outliers(residuals: np.ndarray, threshold: float = 3.0) -> tuple[np.ndarray, float]:

@@ -68,7 +68,8 @@ def _rotation_rates(rvecs) -> tuple[np.ndarray, np.ndarray]:
     return R, np.swapaxes(W, 1, 2)  # (V, 3 xyz, 3 k)
 
 
-def calibration_covariance(obs, camera, rvecs, tvecs, sigma_px: float | None = None, air=None) -> dict:
+def calibration_covariance(obs, camera, rvecs, tvecs, sigma_px: float | None = None, air=None,
+                           sqrt_weight=None) -> dict:
     """The covariance of ``z = (lens parameters, frame shift ω, τ)`` at a solution.
 
     camera: the calibrated :class:`~uwcalib.models.Camera` (its ``free`` mask says which
@@ -78,8 +79,10 @@ def calibration_covariance(obs, camera, rvecs, tvecs, sigma_px: float | None = N
     units (σ² included), "names": D + 6 names, "sigma_px", "intrinsic": (D, D) the lens block
     (poses marginalised), "method"}``. air: (V,) bool, a housing's views in air of a joint fit
     (:class:`uwcalib.refine.JointProblem`): their corners constrain the lens, not the port.
+    sqrt_weight: (M,) the weights of a weighted fit (:func:`uwcalib.refine.corner_weights`; σ is
+    then that of a corner of weight 1).
     """
-    blocks = view_blocks(obs, camera, rvecs, tvecs, air=air)
+    blocks = view_blocks(obs, camera, rvecs, tvecs, air=air, sqrt_weight=sqrt_weight)
     if sigma_px is None:
         dof = 2 * blocks.n_points - (blocks.n + 6 * blocks.n_views)
         if dof <= 0:
@@ -89,7 +92,7 @@ def calibration_covariance(obs, camera, rvecs, tvecs, sigma_px: float | None = N
     return combine_blocks([blocks], camera, sigma_px)
 
 
-def view_blocks(obs, camera, rvecs, tvecs, lens_scale=None, air=None):
+def view_blocks(obs, camera, rvecs, tvecs, lens_scale=None, air=None, sqrt_weight=None):
     """What each view contributes to the covariance, summed over ``obs``' views (a
     :class:`types.SimpleNamespace`): the triangular factor ``R`` (n, n) of the lens columns with
     the views' pose directions projected out, the frame-shift sums ``LK`` (6, n) and ``LCL`` (6, 6)
@@ -109,7 +112,7 @@ def view_blocks(obs, camera, rvecs, tvecs, lens_scale=None, air=None):
 
     from .refine import JointProblem
 
-    problem = JointProblem(obs, camera.model, camera.params, camera.free, air)
+    problem = JointProblem(obs, camera.model, camera.params, camera.free, air, sqrt_weight)
     x = problem.pack(camera.params, rvecs, tvecs)
     r = problem.residuals(x)
     J = problem.jacobian(x)

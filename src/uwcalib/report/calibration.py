@@ -68,6 +68,56 @@ def _vector_field(image_size, origins, vectors, title, colour_by=None, **style):
     return _png(fig)
 
 
+def _corner_sigma_figure(obs):
+    """Each corner at its place in the image, coloured by the detector's 1-σ (px per axis, log
+    scale): where the image is blurred, noisy or low in contrast. None without detector σ."""
+    if not obs.corner_sigma:
+        return None
+    from matplotlib.colors import LogNorm
+    from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
+
+    plt = _pyplot()
+    points, sigma = np.concatenate(obs.image_points), np.concatenate(obs.corner_sigma)
+    width, height = obs.image_size
+    fig, ax = plt.subplots(figsize=(7, 7 * height / width + 0.6))
+    low, high = np.percentile(sigma, [1, 99])
+    order = np.argsort(sigma)  # the largest drawn last, on top
+    dots = ax.scatter(points[order, 0], points[order, 1], c=sigma[order], s=9, cmap="viridis",
+                      norm=LogNorm(max(low, 1e-4), max(high, low * 1.01, 2e-4)))
+    bar = fig.colorbar(dots, ax=ax, label="detector σ (px per axis)", fraction=0.035, pad=0.02)
+    bar.ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    bar.ax.yaxis.set_major_formatter(FormatStrFormatter("%.3g"))
+    bar.ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlim(0, width)
+    ax.set_ylim(height, 0)
+    ax.set_aspect("equal")
+    ax.set_title(f"Detector's corner σ (median {np.median(sigma):.3g} px)", fontsize=10)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _corner_sigma_section(obs, result) -> str:
+    """Per view: the detector's median and largest corner σ against the view's residual rms."""
+    if not obs.corner_sigma:
+        return ""
+    sigma = np.concatenate(obs.corner_sigma)
+    rows = "".join(
+        f"<tr><td>{html.escape(name)}</td><td>{np.median(s):.3g}</td><td>{np.max(s):.3g}</td>"
+        f"<td>{v['error_rms'] / np.sqrt(2):.3g}</td></tr>"
+        for name, s, v in zip(obs.names, obs.corner_sigma, result.views))
+    weighting = getattr(result, "weighting", None)
+    used = ("The calibration weighted each corner by 1 / (σ² + σ_floor²), σ_floor "
+            f"{weighting['floor_px']:.3g} px estimated from the residuals." if weighting else
+            "The calibration weighted every corner the same (<code>--weights detector</code> uses these σ).")
+    return f"""<h2>Corner uncertainty from the detector</h2>
+<p>The X-junction fit gives each corner a 1-σ position uncertainty from the image alone (noise, blur,
+contrast): median {np.median(sigma):.3g} px per axis, 95th percentile {np.percentile(sigma, 95):.3g} px. The
+residual's robust σ is {result.robust_sigma:.3g} px: what the detector σ does not explain comes from the board
+and the model. {used}</p>
+<table><tr><th>view</th><th>median σ px</th><th>largest σ px</th><th>residual rms / √2 px (per axis)</th></tr>{rows}</table>
+"""
+
+
 def _coverage_figure(result):
     plt = _pyplot()
     counts = np.array(result.coverage["counts"])
@@ -157,8 +207,10 @@ def report_from_file(path, out) -> None:
         names = list(record.get("view_names") or [])
         report = [ImageRecord(d["name"], d["status"], d.get("method", ""), d.get("detail", ""),
                               float(d.get("sharpness", "nan") or "nan")) for d in record.get("detection", [])]
+        sigma = record.get("corner_sigma") or []
         obs = Observations([np.asarray(p, float) for p in record["object_points"]],
-                           [np.asarray(p, float) for p in record["image_points"]], size, names, report)
+                           [np.asarray(p, float) for p in record["image_points"]], size, names, report,
+                           corner_sigma=[np.asarray(s, float).reshape(-1) for s in sigma])
         theta = np.asarray(record["theta"], float).ravel()
         model = get_model(record.get("camera_model") or "opencv5")
         rvecs = np.asarray(record["rvecs"], float).reshape(-1, 3)
@@ -211,6 +263,9 @@ def calibration_report_html(result, obs) -> str:
                   f"<b>{result.validation['held_out_rms']:.6g} px</b> (<code>rms</code>).</p>")
     figures = [_per_view_figure(result), _residual_figure(result, obs, residuals), _coverage_figure(result),
                _distortion_figure(result), _convergence_figure(result)]
+    sigma_figure = _corner_sigma_figure(obs)
+    corner_sigma = _corner_sigma_section(obs, result) + (
+        f'<figure><img alt="figure" src="{sigma_figure}"></figure>' if sigma_figure else "")
     images = "".join(f'<figure><img alt="figure" src="{src}"></figure>' for src in figures if src)
     from .quality import quality_section
 
@@ -235,6 +290,7 @@ optimizer <b>{html.escape(result.optimizer)}</b>, fitness <code>{html.escape(res
 <h2>Flagged views</h2><ul>{flags}</ul>
 <p>{len(result.outliers)} outlier corners (robust σ {result.robust_sigma:.3g} px).</p>
 <h2>Figures</h2>{images}
+{corner_sigma}
 {quality}
 </body></html>
 """
