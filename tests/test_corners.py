@@ -140,7 +140,10 @@ def test_weighting_by_the_detector_sigma_brings_the_calibration_closer_to_the_tr
             result = uwcalib.calibrate(obs, optimizer="zhang", weights=weights)
             errors[weights].append(np.abs(result.theta[:4] - truth[:4]).max())
         assert result.weighting["floor_px"] < 0.05  # the given σ explain the residuals
-        assert result.std_theta[0] < uwcalib.calibrate(obs, optimizer="zhang").std_theta[0]
+        plain = uwcalib.calibrate(obs, optimizer="zhang")
+        assert result.std_theta[0] < plain.std_theta[0]
+        assert plain.weighting["weights"] == "none" and plain.weighting["floor_px"] < 0.05
+        assert "--weights detector would weight the corners" in plain.summary()
     assert np.median(errors["detector"]) < 0.6 * np.median(errors["none"]), errors
 
 
@@ -170,4 +173,5 @@ def test_a_weighted_calibration_file_keeps_the_corner_sigma_for_its_report(left_
     report_from_file(path, tmp_path / "report.html")
     page = (tmp_path / "report.html").read_text()
     assert "Corner uncertainty from the detector" in page
-    assert f"σ_floor {result.weighting['floor_px']:.3g} px" in page
+    assert f"The calibration weighted each corner by 1 / (σ² + σ_floor²), σ_floor {result.weighting['floor_px']:.3g} px" in page
+    assert f"<td>fx</td><td>{result.theta[0]:.8g}</td><td>{result.std_theta[0]:.3g}</td>" in page  # the weighted σ

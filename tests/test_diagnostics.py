@@ -125,8 +125,9 @@ def test_html_report_renders_in_headless_chromium(left_dir, tmp_path, capsys):
                  "--report", str(report), "-q"])
     assert code == 0
     text = report.read_text()
-    assert text.count("data:image/png;base64,") == 9 and "<script" not in text
+    assert text.count("data:image/png;base64,") == 10 and "<script" not in text
     assert "How good is it: projection uncertainty" in text and "Next views" in text
+    assert "Corner uncertainty from the detector" in text  # the detector's σ map and per-view table
     assert all(name in text for name in _flagged_views(tmp_path / "c.yaml"))  # the flagged views, by name
     assert oct(report.stat().st_mode & 0o777) != oct(0o600)  # written with the usual permissions
     if chromium is None:
@@ -159,7 +160,7 @@ def test_report_from_a_saved_calibration(left_dir, tmp_path, capsys):
         out = tmp_path / f"{source.suffix[1:]}.html"
         assert main(["report", str(source), "--out", str(out)]) == 0
         pages.append(out.read_text())
-        assert pages[-1].count("data:image/png;base64,") == 9
+        assert pages[-1].count("data:image/png;base64,") == 10  # with the detector σ map (the file keeps corner_sigma)
         assert all(name in pages[-1] for name in _flagged_views(yaml_path))
     assert pages[0] == pages[1]  # the YAML and the JSON hold the same calibration
     assert main(["report", str(tmp_path / "absent.yaml"), "--out", str(tmp_path / "x.html")]) == 2

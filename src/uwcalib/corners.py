@@ -25,8 +25,15 @@
    least-squares (maximum-likelihood under Gaussian pixel noise) estimator, using every pixel of
    the neighbourhood rather than the gradients alone, so it degrades slowly with noise: it is
    what makes turbid-water corners usable. The model is point-symmetric about the corner, as is
-   a real X-junction under any smooth local distortion (curved edges included, to second
-   order), so unmodelled blur shape or edge curvature leaves no first-order bias.
+   a real X-junction under a locally affine map, so an unmodelled (symmetric) blur shape leaves
+   no bias. Edge curvature does: a straight-line fit to an edge bent by κ (1/px) over a disc of
+   radius R sits about κR²/3 off its tangent (the mean of t² along it), and the corner moves
+   with it (at the edge of a fisheye image, κ ≈ 1/200–1/500 px⁻¹ and R ≈ 8 px: an estimated
+   0.04–0.1 px; not corrected).
+   The pass over the disc evaluates erf and its Gaussian from one exponential
+   (:func:`_erf_gauss`); the fit runs on every 2nd pixel and row until a step moves the corner
+   less than 0.05 px, then on every pixel until 0.01 px (the estimate is the dense fit's: a
+   sparse disc aliases sharp edges).
 4. **Uncertainty.** ``sigma`` is the 1-σ standard error of the fitted position, px, per axis (the
    mean of the x and y variances of ``σ̂² (JᵀJ)⁻¹``, σ̂² the residual variance of the fit),
    inflated by the residual correlation between neighbouring pixels (noise after blur,

@@ -127,7 +127,8 @@ class CalibrationResult:
     model_selection: list = field(default_factory=list)
     #: the trust verdict (:func:`uwcalib.verdict.assess`)
     verdict: object = None
-    #: with weights="detector": ``{"weights": "detector", "floor_px": σ_floor}`` (:func:`uwcalib.refine.corner_weights`)
+    #: ``{"weights": "none" | "detector", "floor_px": σ_floor}`` where the detector's σ is known: the
+    #: corner error it does not explain (:func:`uwcalib.refine.corner_weights`), and whether it weighted the fit
     weighting: dict | None = None
     #: a housing's calibration (:func:`uwcalib.refraction.calibrate_housing`): the port's kind, free
     #: parameters, the pinhole's rms on the same views, the views in air and their rms, the
@@ -248,9 +249,13 @@ class CalibrationResult:
         if np.isfinite(detector_sigma).any():
             lines.append(f"  detector's corner sigma per view (median, px per axis): {np.nanmin(detector_sigma):.3g}"
                          f"–{np.nanmax(detector_sigma):.3g}")
-        if self.weighting is not None:
+        if self.weighting is not None and self.weighting["weights"] == "detector":
             lines.append(f"  corners weighted by the detector's sigma, with a floor of {self.weighting['floor_px']:.3g} px "
                          "for what the detector cannot see (the rms above is the unweighted figure of this fit)")
+        elif self.weighting is not None and self.weighting["floor_px"] < np.nanmedian(detector_sigma):
+            lines.append(f"  the detector's sigma explains these residuals (floor {self.weighting['floor_px']:.3g} px beyond "
+                         "it): --weights detector would weight the corners by it (measured: closer to the truth in turbid "
+                         "water, docs/corners.md)")
         if self.validation is not None:
             lines.append(f"  held-out ({self.validation['folds']} folds): rms {self.validation['held_out_rms']:.6g} px")
         lines.append(f"  outlier corners: {len(self.outliers)} beyond the threshold (robust sigma {self.robust_sigma:.3g} px)"
@@ -436,6 +441,12 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
                        sqrt_weight=None if weighting is None else weighting["sqrt_weight"])
     if weighting is not None:
         result.weighting = {"weights": "detector", "floor_px": weighting["floor_px"]}
+    elif obs.corner_sigma:  # how far the detector's σ explains these residuals: the hint to weight by it
+        from .refine import corner_weights
+
+        residuals = ReprojectionObjective(obs, rvecs, tvecs, "rms", model).residuals(params)
+        _, floor = corner_weights(np.concatenate(obs.corner_sigma), residuals, int(np.sum(free)) + 6 * obs.n_views)
+        result.weighting = {"weights": "none", "floor_px": floor}
     return result
 
 

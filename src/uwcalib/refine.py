@@ -323,8 +323,13 @@ def corner_weights(detector_sigma: np.ndarray, residuals: np.ndarray, n_unknowns
         while excess(hi) > 0:
             hi *= 4.0
         floor2 = brentq(excess, 0.0, hi, xtol=1e-12 * hi)
-    weight = 1.0 / (sigma2 + floor2)
-    return np.sqrt(weight / np.median(weight)), float(np.sqrt(floor2))
+    return sqrt_weights(np.sqrt(sigma2), np.sqrt(floor2)), float(np.sqrt(floor2))
+
+
+def sqrt_weights(detector_sigma: np.ndarray, floor_px: float) -> np.ndarray:
+    """(M,) square roots of the weights 1 / (σ_det² + σ_floor²), median 1 (:func:`corner_weights`)."""
+    weight = 1.0 / (np.maximum(np.square(np.asarray(detector_sigma, float).reshape(-1)), 1e-8) + float(floor_px) ** 2)
+    return np.sqrt(weight / np.median(weight))
 
 
 def flag_outliers(residuals: np.ndarray, threshold: float = 3.0) -> tuple[np.ndarray, float]:

@@ -107,8 +107,8 @@ def _corner_sigma_section(obs, result) -> str:
         for name, s, v in zip(obs.names, obs.corner_sigma, result.views))
     weighting = getattr(result, "weighting", None)
     used = ("The calibration weighted each corner by 1 / (σ² + σ_floor²), σ_floor "
-            f"{weighting['floor_px']:.3g} px estimated from the residuals." if weighting else
-            "The calibration weighted every corner the same (<code>--weights detector</code> uses these σ).")
+            f"{weighting['floor_px']:.3g} px estimated from the residuals." if weighting and weighting["weights"] == "detector"
+            else "The calibration weighted every corner the same (<code>--weights detector</code> uses these σ).")
     return f"""<h2>Corner uncertainty from the detector</h2>
 <p>The X-junction fit gives each corner a 1-σ position uncertainty from the image alone (noise, blur,
 contrast): median {np.median(sigma):.3g} px per axis, 95th percentile {np.percentile(sigma, 95):.3g} px. The
@@ -182,6 +182,15 @@ def _convergence_figure(result):
     return _png(fig)
 
 
+def _file_weights(record: dict, obs):
+    """The corner weights of a calibration file written with ``--weights detector``, else None."""
+    if record.get("corner_weights") != "detector" or not obs.corner_sigma:
+        return None
+    from ..refine import sqrt_weights
+
+    return sqrt_weights(np.concatenate(obs.corner_sigma), float(record["corner_weights_floor_px"]))
+
+
 def report_from_file(path, out) -> None:
     """Redraw the report of a saved calibration (``uwcalib report``): the file holds the corners,
     poses and history; the diagnostics are recomputed from them."""
@@ -228,8 +237,11 @@ def report_from_file(path, out) -> None:
             metrics=errors.metrics(theta),
             rms=float(record["rms"]), optimizer=record.get("optimizer", "?"), refine_note=record.get("refine_note", ""),
             views=view_diagnostics(obs, residuals), coverage=coverage(obs),
-            std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs, model, camera.free)["theta"],
+            std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs, model, camera.free,
+                                            sqrt_weight=_file_weights(record, obs))["theta"],
             outliers=list(np.flatnonzero(flagged)), robust_sigma=sigma, history=history,
+            weighting=None if not record.get("corner_weights") else {
+                "weights": record["corner_weights"], "floor_px": float(record["corner_weights_floor_px"])},
             zhang_metrics={m: float(record.get(f"zhang_error_{m}", float("nan"))) for m in METRICS},
             validation=None if not folds or folds < 0 else {"folds": int(folds),
                                                             "held_out_rms": float(record["validation_held_out_rms"])},
