@@ -14,9 +14,6 @@ water  — the same, the test views in sea water (n 1.345): the pinhole as calib
          model re-evaluated with n_water = 1.345 (no recalibration), the truth.
 dome   — the shared sixer51 set: joint air + water dome fit (offset, Jacobian and jackknife σ);
          4-fold held-out rms against the pinhole's; an underwater-only all-free fit.
-board  — the flat-port sweep (wide lens) again with larger training boards (60, 80 mm squares: the
-         40 mm board covers 20–40 % of the image width at 0.5–1.5 m): how the 3-D comparison depends
-         on how well the training views determine the focal length.
 starts — LM from random starts in the search box against a global search (ORSMA, refit
          objective) + LM, on the flat port (d free) and the anchored dome: success rate and time.
 speed  — compiled forward projection per 48-corner view on one core; calibration times.
@@ -47,7 +44,7 @@ def _poses_error(camera, obs, true_poses):
     return rms, float(np.median(np.concatenate(errors)))
 
 
-def _flat_sets(fx, d, seed, n_water_test=1.333, noise_px=0.3, square=40.0):
+def _flat_sets(fx, d, seed, n_water_test=1.333, noise_px=0.3):
     from uwcalib.models import Camera, get_model
     from uwcalib.synth import FlatPort
     from uwcalib.synth.scene import corner_views
@@ -56,32 +53,30 @@ def _flat_sets(fx, d, seed, n_water_test=1.333, noise_px=0.3, square=40.0):
     port = FlatPort(distance=d, thickness=8.0, n_glass=1.49, n_water=1.333)
     rng = np.random.default_rng(seed)
     scale = 1000.0 / fx  # the boards fill as much of a narrow lens's image
-    train, _ = corner_views(lens, 20, rng, square=square * scale, port=port, distance=(500, 1500), noise_px=noise_px)
+    train, _ = corner_views(lens, 20, rng, square=40.0 * scale, port=port, distance=(500, 1500), noise_px=noise_px)
     test_port = FlatPort(distance=d, thickness=8.0, n_glass=1.49, n_water=n_water_test)
     test, test_poses = corner_views(lens, 20, rng, square=120.0 * scale, port=test_port, distance=(2000, 4000),
                                     noise_px=noise_px)
     return lens, port, test_port, train, test, test_poses
 
 
-def part_flat(seeds, water_change=False, noise_px=0.3, square=40.0, lenses=(1000.0, 2400.0)):
+def part_flat(seeds, water_change=False, noise_px=0.3):
     import uwcalib
     from uwcalib.refraction import with_water
     from uwcalib.synth import housed
 
     label = "water change (test in n 1.345)" if water_change else "flat port, train 0.5–1.5 m, test 2–4 m"
-    if square != 40.0:
-        label += f", training squares {square:g} mm (board {10 * square:g} x {7 * square:g} mm)"
     print(f"\n== {label}, corner noise {noise_px:g} px: far held-out rms px / median 3-D corner error mm, "
           f"median over {seeds} seeds ==")
     print(f"{'lens':>7s} {'d mm':>5s} | {'truth':>15s} | {'pinhole':>15s} | {'flat, d given':>15s} | "
           f"{'flat, d free':>15s} | d free: estimate ± σ")
-    for fx in lenses:
+    for fx in (1000.0, 2400.0):
         for d in (10.0, 30.0, 50.0):
             rows = {k: [] for k in ("truth", "pinhole", "given", "free")}
             estimates = []
             for seed in range(seeds):
                 lens, port, test_port, train, test, poses = _flat_sets(fx, d, seed, 1.345 if water_change else 1.333,
-                                                                       noise_px, square)
+                                                                       noise_px)
                 geometry = {"port_distance": d, "glass_thickness": 8.0, "n_glass": 1.49, "n_water": 1.333}
                 pinhole = uwcalib.calibrate(train, optimizer="zhang").camera
                 given = uwcalib.calibrate(train, housing="flat", port=geometry)
@@ -265,7 +260,7 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--starts", type=int, default=20)
     parser.add_argument("--part", default="all",
-                        choices=("all", "flat", "k1k2", "board", "water", "dome", "starts", "speed"))
+                        choices=("all", "flat", "k1k2", "water", "dome", "starts", "speed"))
     args = parser.parse_args()
     if args.part in ("all", "speed"):
         part_speed()
@@ -275,9 +270,6 @@ def main() -> int:
         part_flat_k1k2(args.seeds)
     if args.part == "k1k2":
         part_flat_k1k2(args.seeds)
-    if args.part in ("all", "board"):  # sensitivity: the same, with boards that fill more of the image
-        for square in (60.0, 80.0):
-            part_flat(args.seeds, square=square, lenses=(1000.0,))
     if args.part in ("all", "water"):
         part_flat(args.seeds, water_change=True)
         part_flat(args.seeds, water_change=True, noise_px=0.0)
