@@ -64,8 +64,8 @@ START_WINDOWS = (0.3, 0.4, 0.5)
 #: cost: that aliases sharp edges (measured on clean renders: worst corner 0.43 px with 40, 0.1 px with 20)
 _MIN_RADIUS, _MAX_RADIUS = 3.0, 20.0
 _NPARAM = 9
-#: the fit stops after a Gauss–Newton step that moves the corner less than this, px (the fit
-#: converges quadratically: the position is then within about STEP_TOL² of the optimum)
+#: the fit stops at a step that would move the corner less than this, px, and takes it (measured:
+#: stopping at 0.03 px instead leaves corners up to 0.025 px, p99 0.002–0.01 px, from these)
 STEP_TOL = 0.01
 #: the same for the first, sparse stage of the fit (every 2nd pixel and row)
 COARSE_TOL = 0.05
@@ -253,9 +253,8 @@ def _lag1(res):  # pragma: no cover - compiled
 def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res):  # pragma: no cover - compiled
     """Levenberg–Marquardt on the model of :func:`_pass` from ``p`` (updated in place) at pixel
     step ``step``; returns (cost, n). It stops when a step would move the corner less than ``tol``
-    px: that step is taken without another pass (Gauss–Newton converges quadratically, so it
-    leaves the corner within about tol² of the optimum), and ``A``, ``g``, ``res`` and the cost
-    are those of the pass before it."""
+    px (and change the blur by less than 10 %): that step is taken without another pass, and
+    ``A``, ``g``, ``res`` and the cost are those of the pass before it."""
     cost, n = _pass(img, p, cx, cy, R, step, A, g, res)
     lam = 1e-3
     q = np.empty(_NPARAM)
