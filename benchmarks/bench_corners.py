@@ -4,7 +4,7 @@ Renders the synthetic sets (uwcalib synth --water clear|coastal|turbid --seed 0)
 $TMPDIR/uwcalib-bench-corners once and caches the coarse detections there; needs $UWCALIB_DATA.
 Metrics: "held-out rms px" = views dealt round-robin into 4 folds, calibrate on 3 (OpenCV's
 calibrateCamera pinhole LM; Kannala-Brandt on the fisheye sets: cv2.fisheye.calibrate with
-RECOMPUTE_EXTRINSIC|FIX_SKEW, and where OpenCV fails a scipy least_squares KB fit), pose of each
+RECOMPUTE_EXTRINSIC|FIX_SKEW and a scipy least_squares KB fit, the lower of the two), pose of each
 held-out view by PnP with those intrinsics, RMS over all held-out corners (OpenCV's definition).
 "median px" = median distance to the true corners. Every refinement starts from the same coarse
 detections (auto detector order: classic, classic+CLAHE, SB, SB+CLAHE), except "sb": OpenCV's
@@ -122,7 +122,12 @@ def held_out(pts_list, key, size, folds=4):
                 )
                 k = np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], d.ravel()]
             except cv2.error:
-                rms, k = kb_calibrate([obj] * len(tr_i), [pts_list[i] for i in tr_i], size)
+                rms, k = np.inf, None
+            # cv2.fisheye can also return a diverged fit without raising (seen on fisheye2: a fold
+            # at 16 px after a 1e-13 px change of the corners): the scipy fit wins when it is lower
+            scipy_rms, scipy_k = kb_calibrate([obj] * len(tr_i), [pts_list[i] for i in tr_i], size)
+            if scipy_rms < rms:
+                rms, k = scipy_rms, scipy_k
                 FAILS.append(key)
             tr.append(rms)
             for i in te:
@@ -419,7 +424,8 @@ def main():
         metric, value = ("median px", r["med"]) if key in SYN else ("held-out rms px", r["ho"])
         print(f"{key:10s} {'sb':10s} {metric:16s} {value:8.3f} {r.get('tr', float('nan')):9.3f} {r['time']:8.3f}"
               f"  ({r['views']} views: SB's own detection, not refined)", flush=True)
-    print("KB fits that fell back to scipy (OpenCV failed):", {k: FAILS.count(k) for k in set(FAILS)})
+    print("KB fold fits where scipy's fit was lower than cv2.fisheye's (or cv2 failed):",
+          {k: FAILS.count(k) for k in set(FAILS)})
 
 
 if __name__ == "__main__":

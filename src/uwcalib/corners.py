@@ -168,12 +168,31 @@ def _erf_gauss(z):  # pragma: no cover - compiled
     return (e if z >= 0.0 else -e), gauss
 
 
+@numba.njit(cache=True, fastmath={"reassoc", "contract"})
+def _normal_matrix(Jt, e, n, A, g):  # pragma: no cover - compiled
+    """A = Jᵀ J (9, 9) and g = Jᵀ e of the first ``n`` rows of Jᵀ ``Jt`` (9, ≥ n): dot products over
+    contiguous rows, which the compiler vectorises (the reassociation it needs changes the sums
+    only in their last bits)."""
+    for i in range(_NPARAM):
+        gi = 0.0
+        for k in range(n):
+            gi += Jt[i, k] * e[k]
+        g[i] = gi
+        for j in range(i + 1):
+            aij = 0.0
+            for k in range(n):
+                aij += Jt[i, k] * Jt[j, k]
+            A[i, j] = aij
+            A[j, i] = aij
+
+
 @numba.njit(cache=True)
-def _pass(img, p, cx, cy, R, step, A, g, res):  # pragma: no cover - compiled
+def _pass(img, p, cx, cy, R, step, A, g, res, Jt, e):  # pragma: no cover - compiled
     """One pass over the fit disc (centre cx, cy, radius R px, every ``step``-th pixel and row) at
     parameters ``p``: the residual sum of squares and the pixel count; fills the normal matrix
-    ``A`` (9, 9) and gradient ``g`` (9,) of the model below, and, when ``res`` is not empty, the
-    residual image (2⌈R⌉+1)² (NaN outside the disc) for :func:`_lag1`.
+    ``A`` (9, 9) and gradient ``g`` (9,) of the model below (the Jacobian's rows go to ``Jt``
+    (9, ≥ pixels), the residuals to ``e``), and, when ``res`` is not empty, the residual image
+    (2⌈R⌉+1)² (NaN outside the disc) for :func:`_lag1`.
 
     Model: I = a + b·erf(d1/√2s)·erf(d2/√2s) + gx·dx + gy·dy, p = (x, y, θ1, θ2, s, a, b, gx, gy),
     d_k = cos θ_k·dx + sin θ_k·dy the signed distance to edge k."""
@@ -188,9 +207,6 @@ def _pass(img, p, cx, cy, R, step, A, g, res):  # pragma: no cover - compiled
     keep = res.shape[0] > 0
     if keep:
         res[:, :] = np.nan
-    A[:, :] = 0.0
-    g[:] = 0.0
-    J = np.empty(_NPARAM)
     cost = 0.0
     n = 0
     R2 = R * R
@@ -205,27 +221,22 @@ def _pass(img, p, cx, cy, R, step, A, g, res):  # pragma: no cover - compiled
             e1, q1 = _erf_gauss(z1)
             e2, q2 = _erf_gauss(z2)
             de1, de2 = b0 * k * q1 * e2, b0 * k * q2 * e1
-            J[0] = -(de1 * c1 + de2 * c2) - gx
-            J[1] = -(de1 * s1 + de2 * s2) - gy
-            J[2] = de1 * (-s1 * dx + c1 * dy)
-            J[3] = de2 * (-s2 * dx + c2 * dy)
-            J[4] = -(de1 * d1 + de2 * d2) / s
-            J[5] = 1.0
-            J[6] = e1 * e2
-            J[7] = dx
-            J[8] = dy
-            e = img[y, x] - (a0 + b0 * e1 * e2 + gx * dx + gy * dy)
-            cost += e * e
-            n += 1
+            Jt[0, n] = -(de1 * c1 + de2 * c2) - gx
+            Jt[1, n] = -(de1 * s1 + de2 * s2) - gy
+            Jt[2, n] = de1 * (-s1 * dx + c1 * dy)
+            Jt[3, n] = de2 * (-s2 * dx + c2 * dy)
+            Jt[4, n] = -(de1 * d1 + de2 * d2) / s
+            Jt[5, n] = 1.0
+            Jt[6, n] = e1 * e2
+            Jt[7, n] = dx
+            Jt[8, n] = dy
+            r_ = img[y, x] - (a0 + b0 * e1 * e2 + gx * dx + gy * dy)
+            e[n] = r_
+            cost += r_ * r_
             if keep:
-                res[y - yi + r, x - xi + r] = e
-            for i in range(_NPARAM):
-                g[i] += J[i] * e
-                for j in range(i + 1):
-                    A[i, j] += J[i] * J[j]
-    for i in range(_NPARAM):
-        for j in range(i):
-            A[j, i] = A[i, j]
+                res[y - yi + r, x - xi + r] = r_
+            n += 1
+    _normal_matrix(Jt, e, n, A, g)
     return cost, n
 
 
@@ -250,12 +261,12 @@ def _lag1(res):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res):  # pragma: no cover - compiled
+def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res, Jt, e):  # pragma: no cover - compiled
     """Levenberg–Marquardt on the model of :func:`_pass` from ``p`` (updated in place) at pixel
     step ``step``; returns (cost, n). It stops when a step would move the corner less than ``tol``
     px (and change the blur by less than 10 %): that step is taken without another pass, and
     ``A``, ``g``, ``res`` and the cost are those of the pass before it."""
-    cost, n = _pass(img, p, cx, cy, R, step, A, g, res)
+    cost, n = _pass(img, p, cx, cy, R, step, A, g, res, Jt, e)
     lam = 1e-3
     q = np.empty(_NPARAM)
     A2 = np.empty((_NPARAM, _NPARAM))
@@ -271,7 +282,7 @@ def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res):  # pragma: n
         if abs(delta[0]) < tol and abs(delta[1]) < tol and abs(q[4] - p[4]) < 0.1 * p[4]:
             p[:] = q
             break
-        cq, nq = _pass(img, q, cx, cy, R, step, A2, g2, trial_res)
+        cq, nq = _pass(img, q, cx, cy, R, step, A2, g2, trial_res, Jt, e)
         if cq < cost and nq == n:
             p[:] = q
             A[:, :] = A2
@@ -305,13 +316,14 @@ def fit_all(img, starts, a1, a2, radii, s0, iters, out):  # pragma: no cover - c
         # the pass's g holds J^T I for their columns. Then LM on every 2nd pixel and row to
         # COARSE_TOL, and on every pixel (the estimate: a sparse disc aliases sharp edges)
         coarse = 2 if R >= 6.0 else 1
-        _pass(img, p, cx, cy, R, coarse, A, g, none)
+        side = 2 * int(math.ceil(R)) + 1
+        Jt, e = np.empty((_NPARAM, side * side)), np.empty(side * side)
+        _pass(img, p, cx, cy, R, coarse, A, g, none, Jt, e)
         p[5:] = np.linalg.solve(A[5:, 5:] + 1e-9 * np.eye(4), g[5:])
         if coarse > 1:
-            _lm(img, p, cx, cy, R, coarse, iters, COARSE_TOL, A, g, none, none)
-        side = 2 * int(math.ceil(R)) + 1
+            _lm(img, p, cx, cy, R, coarse, iters, COARSE_TOL, A, g, none, none, Jt, e)
         res, trial_res = np.empty((side, side)), np.empty((side, side))
-        cost, n = _lm(img, p, cx, cy, R, 1, iters, STEP_TOL, A, g, res, trial_res)
+        cost, n = _lm(img, p, cx, cy, R, 1, iters, STEP_TOL, A, g, res, trial_res, Jt, e)
         out[i, :_NPARAM] = p
         out[i, _NPARAM] = cost
         out[i, _NPARAM + 1] = n
