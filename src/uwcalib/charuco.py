@@ -39,47 +39,167 @@ def detector_for(target: Charuco):
 
 def find_charuco(gray: np.ndarray, target: Charuco, detector=None):
     """``(corners (M, 2) px or None, ids (M,) int or None, detail)`` of one grayscale image; the
-    corners refined (:func:`refine_partial`) — with their 1-σ ``sigma`` (M,) px as a 4th item."""
+    corners refined (:func:`refine_partial`) — with their 1-σ ``sigma`` (M,) px as a 4th item.
+
+    Up to three attempts, each a later one only where the earlier left corners missing: OpenCV's
+    detector on the image, on its CLAHE-enhanced version, and board-level decoding
+    (:func:`decode_markers`, with OpenCV's markers that agree with it). Every attempt's corners
+    are refined and checked (:func:`_checked`); the one keeping the most corners wins."""
     from .detection import _clahe
 
     detector = detector_for(target) if detector is None else detector
-    corners, ids, _marker_corners, marker_ids = detector.detectBoard(gray)
-    if ids is None or len(ids) < target.inner_corners[0] * target.inner_corners[1]:
-        # hazy, low-contrast water: the markers on a CLAHE-enhanced image, where that finds more corners
-        enhanced = detector.detectBoard(_clahe(gray))
-        if enhanced[1] is not None and (ids is None or len(enhanced[1]) > len(ids)):
-            corners, ids, _marker_corners, marker_ids = enhanced
-    n_markers = 0 if marker_ids is None else len(marker_ids)
-    if ids is None or len(ids) < MIN_CORNERS:
-        found = 0 if ids is None else len(ids)
-        detail = (f"{n_markers} markers, {found} corners (needs {MIN_CORNERS})" if n_markers
-                  else f"no {target.dictionary} markers")
-        return None, None, detail, None
+    total = target.inner_corners[0] * target.inner_corners[1]
+    attempts = []  # (corners, ids, sigma, detail, markers) per attempt that gave corners
+
+    def attempt(found, how="", grown=None):
+        corners, ids, marker_corners, marker_ids = found
+        n_markers = 0 if marker_ids is None else len(marker_ids)
+        if ids is None or len(ids) < MIN_CORNERS:
+            n = 0 if ids is None else len(ids)
+            return (f"{how}{n_markers} markers, {n} corners (needs {MIN_CORNERS})" if n_markers
+                    else f"{how}no {target.dictionary} markers")
+        result = _checked(gray, target, corners, ids, f"{how}{n_markers} markers", grown)
+        if result[0] is not None:
+            attempts.append(result + (len(result[1]),))
+        return result[3]
+
+    first = detector.detectBoard(gray)
+    details = [attempt(first)]
+    if first[1] is None or len(first[1]) < total:
+        # hazy, low-contrast water: the markers on a CLAHE-enhanced image
+        details.append(attempt(detector.detectBoard(_clahe(gray)), "CLAHE: "))
+    if not attempts or max(a[-1] for a in attempts) < total:
+        # turbid water: the markers decoded together, on the board's lattice
+        marker_corners, marker_ids, why = decode_markers(gray, target)
+        if marker_corners is None:
+            details.append(f"board decoding: {why}")
+        else:
+            marker_corners, marker_ids = _with_agreeing(marker_corners, marker_ids, first[2], first[3], target)
+            found = detector.detectBoard(gray, None, None, [m.reshape(1, 4, 2).astype(np.float32) for m in marker_corners],
+                                         marker_ids.reshape(-1, 1).astype(np.int32))
+            corners, ids, grown = _with_square_corners(found[0], found[1], marker_corners, marker_ids, target, gray.shape)
+            details.append(attempt((corners, ids, marker_corners, marker_ids), f"board decoding ({why}): ", grown))
+    if not attempts:
+        return None, None, "; ".join(details), None
+    corners, ids, sigma, detail, _ = max(attempts, key=lambda a: a[-1])
+    return corners, ids, detail, sigma
+
+
+def _checked(gray, target: Charuco, corners, ids, detail: str, grown=None):
+    """``(corners, ids, sigma, detail)`` — OpenCV's ChArUco corners refined
+    (:func:`refine_partial`), the doubtful ones dropped; corners None when too few are left.
+    grown: (N,) bool, the corners predicted from a single marker (:func:`_with_square_corners`),
+    which must also be X-junctions once refined (:func:`uwcalib.detection.xcorner_scores`)."""
+    from .detection import XCORNER_MIN_SCORE, xcorner_scores
+
     ids = np.asarray(ids, dtype=np.int64).ravel()
     corners = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
+    grown = np.zeros(len(ids), bool) if grown is None else np.asarray(grown, bool)
     order = np.argsort(ids)
-    ids, corners = ids[order], corners[order]
+    ids, corners, grown = ids[order], corners[order], grown[order]
+    if grown.any():
+        # a corner predicted from one marker's outline may be hidden (an occluder, off the image)
+        height, width = gray.shape[:2]
+        inside = (corners[:, 0] >= 3) & (corners[:, 1] >= 3) & (corners[:, 0] <= width - 4) & (corners[:, 1] <= height - 4)
+        ids, corners, grown = ids[inside], corners[inside], grown[inside]
+        if len(ids) < MIN_CORNERS:
+            return None, None, None, f"{detail}, {len(ids)} corners in the image"
     cols = target.inner_corners[0]
     grid_index = np.column_stack([ids % cols, ids // cols])
     if min(np.ptp(grid_index, axis=0)) == 0 or _on_one_line(grid_index):
-        return None, None, f"{n_markers} markers, {len(ids)} corners on one line of the board", None
+        return None, None, None, f"{detail}, {len(ids)} corners on one line of the board"
     clear = clear_radius(target)
     refined, sigma = refine_partial(gray, corners, grid_index, clear)
     # a view may show any part of the board, so a doubtful corner is dropped, not kept: one whose
     # fit leaves it uncertain (a far or steeply foreshortened board, where markers crowd the fit
     # disc), then one off the grid of its neighbours
     certain = sigma <= MAX_CORNER_SIGMA_PX
+    if grown.any():
+        not_x = grown & (xcorner_scores(gray, refined) < XCORNER_MIN_SCORE)
+        certain &= ~not_x
+        if not_x.any():
+            detail += f", {int(not_x.sum())} predicted corners not X-junctions dropped"
     keep = certain.copy()
     if certain.sum() >= MIN_CORNERS and not _on_one_line(grid_index[certain]):
         keep[certain] = grid_consistent(refined[certain], grid_index[certain])
-    detail = f"{n_markers} markers, {int(keep.sum())} corners"
+    detail = f"{detail}, {int(keep.sum())} corners"
     if not certain.all():
         detail += f"; {int((~certain).sum())} with sigma > {MAX_CORNER_SIGMA_PX:g} px dropped"
     if (certain & ~keep).any():
         detail += f"; {int((certain & ~keep).sum())} off the grid of their neighbours dropped"
     if keep.sum() < MIN_CORNERS or _on_one_line(grid_index[keep]):
-        return None, None, detail + " (too few, or on one line)", None
-    return refined[keep], ids[keep], detail, sigma[keep]
+        return None, None, None, detail + " (too few, or on one line)"
+    return refined[keep], ids[keep], sigma[keep], detail
+
+
+def _with_square_corners(corners, ids, marker_corners, marker_ids, target: Charuco, shape):
+    """OpenCV's corners interpolated between decoded markers (``corners``, ``ids``: it needs two
+    markers beside a corner) plus the other corners of every decoded marker's square, each
+    predicted by the homography of the decoded markers within 2 squares of it (the marker's own
+    affine map when it has no neighbour): ``(corners (N, 2), ids (N,), grown (N,) bool)``."""
+    import cv2
+
+    layout = BoardLayout(target)
+    row = {int(k): i for i, k in enumerate(layout.ids)}
+    cols, rows = target.inner_corners
+    have = set() if ids is None else {int(k) for k in np.asarray(ids).ravel()}
+    marker_cells = np.array([layout.cells[row[int(k)]] for k in marker_ids])
+    extra_corners, extra_ids = [], []
+    for (c, r), quad in zip(marker_cells, marker_corners):
+        near = np.abs(marker_cells - (c, r)).max(axis=1) <= 2
+        src = layout.corners[[row[int(k)] for k in marker_ids[near]]].reshape(-1, 2)
+        dst = np.asarray(marker_corners, float)[near].reshape(-1, 2)
+        if near.sum() >= 2:
+            H = cv2.findHomography(src, dst, 0)[0]
+        else:
+            A = cv2.estimateAffine2D(src, dst, method=cv2.LMEDS)[0]
+            H = None if A is None else np.vstack([A, [0.0, 0.0, 1.0]])
+        if H is None:
+            continue
+        for i in (c - 1, c):
+            for j in (r - 1, r):
+                corner_id = j * cols + i
+                if 0 <= i < cols and 0 <= j < rows and corner_id not in have:
+                    have.add(corner_id)
+                    point = np.array([[[(i + 1) * layout.square, (j + 1) * layout.square]]])
+                    extra_corners.append(cv2.perspectiveTransform(point, H).reshape(2))
+                    extra_ids.append(corner_id)
+    base_corners = np.zeros((0, 2)) if ids is None else np.asarray(corners, float).reshape(-1, 2)
+    base_ids = np.zeros(0, np.int64) if ids is None else np.asarray(ids, np.int64).ravel()
+    grown = np.r_[np.zeros(len(base_ids), bool), np.ones(len(extra_ids), bool)]
+    if not extra_ids:
+        return base_corners, base_ids, grown
+    return np.vstack([base_corners, np.array(extra_corners)]), np.r_[base_ids, np.array(extra_ids, np.int64)], grown
+
+
+def _with_agreeing(marker_corners, marker_ids, cv_corners, cv_ids, target: Charuco):
+    """The decoded markers plus those of OpenCV's own decoding (``cv_corners``, ``cv_ids``) that
+    are not among them and lie where the decoded markers' homography puts their id (within
+    :data:`LINK_TOLERANCE` of the side); OpenCV's others are dropped."""
+    import cv2
+
+    if cv_ids is None or not len(cv_ids):
+        return marker_corners, marker_ids
+    layout = BoardLayout(target)
+    row = {int(k): i for i, k in enumerate(layout.ids)}
+    H, _ = cv2.findHomography(layout.corners[[row[int(k)] for k in marker_ids]].reshape(-1, 2),
+                              np.asarray(marker_corners, float).reshape(-1, 2), 0)
+    if H is None:
+        return marker_corners, marker_ids
+    extra_corners, extra_ids = [], []
+    for quad, k in zip(cv_corners, np.asarray(cv_ids).ravel()):
+        quad = np.asarray(quad, float).reshape(4, 2)
+        if int(k) in set(marker_ids.tolist()) or int(k) not in row:
+            continue
+        predicted = cv2.perspectiveTransform(layout.corners[row[int(k)]].reshape(-1, 1, 2), H).reshape(4, 2)
+        side = float(np.linalg.norm(predicted - np.roll(predicted, 1, axis=0), axis=1).mean())
+        if np.linalg.norm(quad - predicted, axis=1).max() <= LINK_TOLERANCE * side:
+            extra_corners.append(quad)
+            extra_ids.append(int(k))
+    if not extra_ids:
+        return marker_corners, marker_ids
+    return (np.concatenate([marker_corners, np.array(extra_corners)]),
+            np.concatenate([marker_ids, np.array(extra_ids, dtype=marker_ids.dtype)]))
 
 
 def _on_one_line(grid_index: np.ndarray) -> bool:
@@ -114,3 +234,251 @@ def grid_consistent(corners: np.ndarray, grid_index: np.ndarray) -> np.ndarray:
             break
         keep[idx[worst]] = False
     return keep
+
+
+# --- board-level decoding (turbid water) --------------------------------------------------------
+#
+# In turbid water the forward-scatter blur (σ ≈ 2–3 px) and the shot noise leave a marker's
+# 5 × 5 bits at ~3 px each too faint to decode one marker at a time, and OpenCV's decoder then
+# finds nothing — or, worse, a wrong id. The markers' outlines (dark squares) are still found by
+# its contour step (with a low adaptive-threshold constant) as *rejected candidates*. They lie on
+# the board's marker lattice, so the ids are decoded for all of them at once: the candidates are
+# linked into a lattice (each predicted from its linked neighbours' homography), then every
+# placement of that lattice on the board (4 rotations × the offsets where every candidate lands
+# on a marker square) is scored by the correlation of all the candidates' soft bits with the
+# markers' codes there, summed. The placement is accepted only when that sum stands
+# DECODE_MIN_Z standard deviations (of a wrong placement's score) above both zero and the next
+# placement's: a wrong id then needs many markers to be misread the same way at once.
+
+#: the adaptive-threshold constant and window sizes of the candidate search (OpenCV's default constant is 7)
+CANDIDATE_THRESHOLD_CONSTANT = 2.0
+CANDIDATE_WINDOWS = (7, 31, 8)
+#: a lattice needs this many linked candidates to be placed
+DECODE_MIN_MARKERS = 3
+#: how far (standard deviations of a wrong placement's score) the best placement must lead
+DECODE_MIN_Z = 6.0
+#: a lattice whose linked markers alone place it this surely is read further, around them
+EXTEND_MIN_Z = 2.0
+#: a linked candidate's corners must lie within this fraction of the marker's side of the prediction
+LINK_TOLERANCE = 0.2
+#: a thresholded outline is a few px too large or small (blur), so its homography misjudges the
+#: scale: the lattice is linked with the marker's outline taken as each of these × its side, the
+#: largest lattice kept
+OUTLINE_SCALES = (0.8, 0.9, 1.0, 1.1, 1.25)
+#: lattice steps (in squares) tried from a linked marker to find the next, nearest first
+_STEPS = sorted({(du, dv) for du in range(-4, 5) for dv in range(-4, 5)
+                 if (du + dv) % 2 == 0 and (du, dv) != (0, 0) and abs(du) + abs(dv) <= 4},
+                key=lambda d: (abs(d[0]) + abs(d[1]), d))
+_ROTATIONS = (np.array([[1, 0], [0, 1]]), np.array([[0, -1], [1, 0]]), np.array([[-1, 0], [0, -1]]),
+              np.array([[0, 1], [-1, 0]]))
+
+
+class BoardLayout:
+    """The markers of a ChArUco board: object corners (K, 4, 2) in OpenCV's board frame, ids (K,),
+    codes (K, n, n) as ±1 (white +1), and the square (col, row) each sits in."""
+
+    def __init__(self, target: Charuco) -> None:
+        import cv2
+
+        board = target.opencv_board()
+        self.square, self.marker = float(target.square), float(target.marker)
+        self.corners = np.array([np.asarray(c, float)[:, :2] for c in board.getObjPoints()])
+        self.ids = np.asarray(board.getIds(), int).ravel()
+        dictionary = board.getDictionary()
+        self.bits = int(dictionary.markerSize)
+        codes = [cv2.aruco.Dictionary.getBitsFromByteList(dictionary.bytesList[k:k + 1], self.bits) for k in self.ids]
+        self.codes = np.array([2.0 * np.asarray(c, float).reshape(self.bits, self.bits) - 1.0 for c in codes])
+        self.cells = np.round(self.corners.mean(axis=1) / self.square - 0.5).astype(int)
+        self.by_cell = {tuple(c): k for k, c in enumerate(self.cells)}
+        half = self.marker / 2
+        #: a marker's corners about its centre, in the order OpenCV gives them
+        self.canonical = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+
+
+def _soft_bits(gray: np.ndarray, quad: np.ndarray, bits: int) -> np.ndarray:
+    """(bits, bits) the marker's cells read through the quad (corners in the marker's order),
+    zero-mean and unit rms: the mean of each cell's central half."""
+    import cv2
+
+    cells, px = bits + 2, 8
+    side = cells * px
+    target = np.array([[0, 0], [side, 0], [side, side], [0, side]], np.float32)
+    H = cv2.getPerspectiveTransform(quad.astype(np.float32), target)
+    warp = cv2.warpPerspective(gray, H, (side, side), flags=cv2.INTER_LINEAR).astype(np.float64)
+    means = warp.reshape(cells, px, cells, px)[:, px // 4:3 * px // 4, :, px // 4:3 * px // 4].mean(axis=(1, 3))
+    inner = means[1:-1, 1:-1] - means[1:-1, 1:-1].mean()
+    return inner / (np.sqrt(np.mean(inner**2)) + 1e-9)
+
+
+def _link(quads: np.ndarray, seed: int, layout: BoardLayout, outline_scale: float = 1.0) -> dict:
+    """{lattice cell (u, v) in squares: (candidate index, corner shift)} — the candidates reached
+    from ``seed`` by lattice steps, each predicted by the homography of the linked markers within
+    4 squares (an outline taken as ``outline_scale`` × the marker's side); a candidate's corners
+    ``np.roll(quads[index], -shift, axis=0)`` are in the seed's corner order."""
+    import cv2
+
+    canonical = layout.canonical * outline_scale
+    centres = quads.mean(axis=1)
+    linked = {(0, 0): (seed, 0)}
+    used = {seed}
+    queue = [(0, 0)]
+    while queue:
+        cell = queue.pop(0)
+        near = [c for c in linked if max(abs(c[0] - cell[0]), abs(c[1] - cell[1])) <= 4]
+        src = np.concatenate([canonical + layout.square * np.array(c, float) for c in near])
+        dst = np.concatenate([np.roll(quads[linked[c][0]], -linked[c][1], axis=0) for c in near])
+        if len(near) < 4:  # an affine map: a homography of one or two noisy outlines extrapolates badly
+            A, _ = cv2.estimateAffine2D(src, dst, method=cv2.LMEDS) if len(near) > 1 else \
+                (cv2.estimateAffine2D(src, dst, method=cv2.LMEDS)[0], None)
+            H = None if A is None else np.vstack([A, [0.0, 0.0, 1.0]])
+        else:
+            H = cv2.findHomography(src, dst, 0)[0]
+        if H is None:
+            continue
+        for du, dv in _STEPS:
+            new = (cell[0] + du, cell[1] + dv)
+            if new in linked:
+                continue
+            predicted = cv2.perspectiveTransform((canonical + layout.square * np.array(new, float))
+                                                 .reshape(-1, 1, 2), H).reshape(4, 2)
+            tolerance = LINK_TOLERANCE * float(np.linalg.norm(predicted - np.roll(predicted, 1, axis=0), axis=1).mean())
+            distance = np.linalg.norm(centres - predicted.mean(axis=0), axis=1)
+            j = int(np.argmin(distance))
+            if j in used or distance[j] > tolerance:
+                continue
+            shift = min(range(4), key=lambda r: np.abs(np.roll(quads[j], -r, axis=0) - predicted).max())
+            if np.linalg.norm(np.roll(quads[j], -shift, axis=0) - predicted, axis=1).max() > tolerance:
+                continue
+            linked[new] = (j, shift)
+            used.add(j)
+            queue.append(new)
+    return linked
+
+
+def _place(cells: np.ndarray, score: np.ndarray, layout: BoardLayout, n_required: int | None = None):
+    """The surest placement of lattice cells (N, 2) on the board: ``(z, rotation, marker rows of the
+    first n_required cells)`` or None when they fit nowhere. score (N, 4, markers): each cell's
+    correlation with each marker's code, per rotation. The first ``n_required`` cells (default
+    all) must land on marker squares; the others add their correlation where they do. z: how far
+    the best placement's summed correlation leads the next (or zero), in standard deviations of a
+    wrong placement's (the correlations' spreads over the codes, summed in variance, over the
+    cells it counts)."""
+    n_required = len(cells) if n_required is None else n_required
+    spread = score.var(axis=(1, 2))  # (N,)
+    placements = []
+    for rho, R in enumerate(_ROTATIONS):
+        turned = cells @ R.T
+        for offset in {tuple(layout.cells[k] - turned[0]) for k in range(len(layout.ids))}:
+            ks = [layout.by_cell.get((int(u + offset[0]), int(v + offset[1]))) for u, v in turned]
+            if None in ks[:n_required]:
+                continue
+            on = [i for i, k in enumerate(ks) if k is not None]
+            total = float(sum(score[i, rho, ks[i]] for i in on))
+            placements.append((total, float(np.sqrt(spread[on].sum())), rho, ks))
+    if not placements:
+        return None
+    placements.sort(key=lambda p: -p[0])
+    total, sd, rho, ks = placements[0]
+    runner_up = max(0.0, placements[1][0]) if len(placements) > 1 else 0.0
+    return (total - runner_up) / sd, rho, ks[:n_required]
+
+
+def _unlinked_cells(gray, quads, linked: dict, scale: float, layout: BoardLayout, orders):
+    """The marker cells within 2 lattice steps of the linked ones but not linked, whose outline
+    (predicted by the homography of all linked outlines) lies in the image: ``(cells (E, 2),
+    correlations (E, 4 rotations, markers))``."""
+    import cv2
+
+    canonical = layout.canonical * scale
+    cells = np.array(list(linked))
+    src = np.concatenate([canonical + layout.square * np.array(c, float) for c in linked])
+    dst = np.concatenate([np.roll(quads[j], -shift, axis=0) for j, shift in linked.values()])
+    H = cv2.findHomography(src, dst, 0)[0] if len(linked) >= 4 else None
+    if H is None:
+        return np.zeros((0, 2), int), np.zeros((0, 4, len(layout.ids)))
+    height, width = gray.shape[:2]
+    taken = set(linked)
+    extra_cells, extra_score = [], []
+    for u in range(cells[:, 0].min() - 2, cells[:, 0].max() + 3):
+        for v in range(cells[:, 1].min() - 2, cells[:, 1].max() + 3):
+            if (u + v) % 2 or (u, v) in taken or np.abs(cells - (u, v)).max(axis=1).min() > 2:
+                continue
+            quad = cv2.perspectiveTransform((canonical + layout.square * np.array([u, v], float))
+                                            .reshape(-1, 1, 2), H).reshape(4, 2)
+            if quad.min() < 2 or (quad[:, 0] > width - 3).any() or (quad[:, 1] > height - 3).any():
+                continue
+            extra_cells.append((u, v))
+            extra_score.append([(_soft_bits(gray, quad[order], layout.bits)[None] * layout.codes).mean(axis=(1, 2))
+                                for order in orders])
+    if not extra_cells:
+        return np.zeros((0, 2), int), np.zeros((0, 4, len(layout.ids)))
+    return np.array(extra_cells), np.array(extra_score)
+
+
+def decode_markers(gray: np.ndarray, target: Charuco, layout: BoardLayout | None = None):
+    """``(marker corners (K, 4, 2) in each marker's own order, ids (K,), detail)`` by board-level
+    decoding (the section comment above), or ``(None, None, why)`` when no placement is sure.
+    Every lattice the candidates form (from each seed, at each of :data:`OUTLINE_SCALES`) is
+    placed; the surest placement of any is kept."""
+    import cv2
+
+    layout = BoardLayout(target) if layout is None else layout
+    params = cv2.aruco.DetectorParameters()
+    params.adaptiveThreshConstant = CANDIDATE_THRESHOLD_CONSTANT
+    params.adaptiveThreshWinSizeMin, params.adaptiveThreshWinSizeMax, params.adaptiveThreshWinSizeStep = CANDIDATE_WINDOWS
+    found, _, rejected = cv2.aruco.ArucoDetector(target.aruco_dictionary(), params).detectMarkers(gray)
+    quads = [np.asarray(q, float).reshape(4, 2) for q in list(found) + list(rejected)]
+    if len(quads) < DECODE_MIN_MARKERS:
+        return None, None, f"{len(quads)} marker candidates"
+    quads = np.array(quads)
+    lattices, seen = [], set()
+    for scale in OUTLINE_SCALES:
+        covered: set = set()
+        for seed in range(len(quads)):
+            if seed in covered:
+                continue
+            linked = _link(quads, seed, layout, scale)
+            members = frozenset(j for j, _ in linked.values())
+            covered |= members
+            if len(linked) >= DECODE_MIN_MARKERS and members not in seen:
+                seen.add(members)
+                lattices.append((linked, scale))
+    if not lattices:
+        return None, None, f"{len(quads)} marker candidates, fewer than {DECODE_MIN_MARKERS} on any lattice"
+    n_markers = len(layout.ids)
+    # orders[rho][i]: the lattice corner that is the marker's corner i when the lattice is turned by rho
+    orders = [np.array([int(np.argmin(np.linalg.norm(layout.canonical @ R.T - c, axis=1))) for c in layout.canonical])
+              for R in _ROTATIONS]
+    cache: dict = {}
+
+    def correlations(j: int, order: np.ndarray) -> np.ndarray:  # (n_markers,) candidate j read in this corner order
+        key = (j, tuple(order))
+        if key not in cache:
+            cache[key] = (_soft_bits(gray, quads[j][order], layout.bits)[None] * layout.codes).mean(axis=(1, 2))
+        return cache[key]
+
+    best = None  # (z, quads in marker order, ids, n linked)
+    for linked, scale in lattices:
+        cells = np.array(list(linked))
+        score = np.array([[correlations(j, (order + shift) % 4) for order in orders] for j, shift in linked.values()])
+        placed = _place(cells, score, layout)
+        if placed is not None and placed[0] >= EXTEND_MIN_Z:
+            # more evidence: the lattice cells around the linked ones, read where the lattice puts them
+            # (markers whose outline was not found; off the board in some placements, adding nothing there)
+            extra_cells, extra_score = _unlinked_cells(gray, quads, linked, scale, layout, orders)
+            if len(extra_cells):
+                wider = _place(np.vstack([cells, extra_cells]), np.concatenate([score, extra_score]), layout, len(cells))
+                placed = max(placed, wider, key=lambda p: p[0])
+        if placed is not None and (best is None or placed[0] > best[0]):
+            z, rho, ks = placed
+            per = score[np.arange(len(cells)), rho, ks[:len(cells)]]
+            keep = per > 0  # a linked candidate that disagrees with its code is no marker of the board
+            ordered = np.array([quads[j][(orders[rho] + shift) % 4] for j, shift in linked.values()])
+            best = (z, ordered[keep], layout.ids[np.asarray(ks[:len(cells)])[keep]], len(linked))
+    if best is None:
+        return None, None, f"{len(quads)} marker candidates, no lattice fits on the board"
+    z, marker_corners, marker_ids, n_linked = best
+    if z < DECODE_MIN_Z:
+        return None, None, (f"{len(quads)} marker candidates, {len(lattices)} lattices, no sure placement "
+                            f"(best {z:.1f} σ < {DECODE_MIN_Z:g})")
+    return marker_corners, marker_ids, f"{len(marker_ids)} of {n_linked} linked markers decoded on the board ({z:.0f} σ)"
