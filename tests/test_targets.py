@@ -208,3 +208,54 @@ def test_choose_skips_frames_where_the_board_moves():
     chosen, why = choose(held + moving + [frame(30 + i, 400 + 0.2 * (i % 2)) for i in range(10)], (640, 360), 10)
     assert all(why[f.index].startswith("moving") for f in moving[1:-1])
     assert len(chosen) == 2 and chosen[0] < 10 <= 30 <= chosen[1]
+
+
+def _blurred_board(target, px: int, seed: int, ids=None):
+    """A ChArUco board drawn by OpenCV (``ids`` on it: the board's own by default), tilted, at low
+    contrast, blurred (σ 2 px) and noisy (8 grey levels) as in turbid water; and the exact pixel of
+    every inner corner."""
+    import cv2
+
+    board = target.opencv_board() if ids is None else cv2.aruco.CharucoBoard(
+        target.squares, target.square, target.marker, target.aruco_dictionary(), np.asarray(ids))
+    w, h = target.squares[0] * px + 2 * px, target.squares[1] * px + 2 * px
+    flat = board.generateImage((w, h), marginSize=px).astype(float)
+    H = cv2.getPerspectiveTransform(np.float32([[0, 0], [w, 0], [w, h], [0, h]]),
+                                    np.float32([[60, 40], [w + 20, 70], [w - 10, h + 30], [40, h + 60]]))
+    image = 50 + cv2.warpPerspective(flat, H, (w + 80, h + 120), borderValue=255) / 255 * 70
+    image = cv2.GaussianBlur(image, (0, 0), 2.0) + np.random.default_rng(seed).normal(0, 8, (h + 120, w + 80))
+    cols, rows = target.inner_corners
+    grid = np.array([[(i + 2) * px - 0.5, (j + 2) * px - 0.5] for j in range(rows) for i in range(cols)])
+    return np.clip(np.round(image), 0, 255).astype(np.uint8), cv2.perspectiveTransform(grid.reshape(-1, 1, 2), H).reshape(-1, 2)
+
+
+def test_turbid_charuco_markers_are_decoded_on_the_board_lattice():
+    from uwcalib.charuco import detector_for, find_charuco
+
+    target = Charuco((10, 7), 30.0, 22.0)
+    gray, truth = _blurred_board(target, 36, seed=0)
+    assert detector_for(target).detectBoard(gray)[1] is None  # OpenCV decodes no marker here
+    corners, ids, detail, sigma = find_charuco(gray, target)
+    assert "board decoding" in detail and len(ids) >= 20
+    # every corner at its own id's place (a wrong id would be a square, 36 px, or more away)
+    assert np.linalg.norm(corners - truth[ids], axis=1).max() < 2.0
+
+
+def test_another_board_of_the_same_dictionary_is_not_taken_for_ours():
+    from uwcalib.charuco import find_charuco
+
+    target = Charuco((10, 7), 30.0, 22.0)
+    gray, _ = _blurred_board(target, 36, seed=0, ids=np.arange(35, 70))  # markers 35–69: valid codes, not ours
+    corners, ids, detail, _ = find_charuco(gray, target)
+    assert corners is None and "no sure placement" in detail
+
+
+def test_decoded_turbid_renders_have_no_wrong_ids(tmp_path):
+    from uwcalib.synth import SynthSpec, synthesize
+
+    synthesize(tmp_path, SynthSpec(seed=0, views=4, holdout_views=0, board="charuco", water="turbid", occlusion=0.3))
+    truth = {v["name"]: np.asarray(v["corners"]) for v in json.loads((tmp_path / "ground_truth.json").read_text())["views"]}
+    obs = uwcalib.detect(tmp_path, board=tmp_path / "board.yaml", quiet=True)
+    assert any("board decoding" in r.detail for r in obs.report if r.status == "found")
+    for name, ids, pixels in zip(obs.names, obs.corner_ids, obs.image_points):
+        assert np.linalg.norm(pixels - truth[name][ids], axis=1).max() < 2.0, name  # px, against the exact projection
