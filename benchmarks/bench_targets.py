@@ -2,11 +2,12 @@
 partial-view calibration, and --pattern auto on the shared real sets. Every figure printed is
 measured here, nothing is expected.
 
-    .venv/bin/python benchmarks/bench_targets.py [--out /tmp/bench_targets] [--seed 1] [--partial-seeds 1 2 3]
+    .venv/bin/python benchmarks/bench_targets.py [--out /tmp/bench_targets] [--seeds 0 1 2] [--partial-seeds 1 2 3]
 
-(a) ``synth --board charuco|chessboard --water W --occlusion 0.3`` with one seed (the same poses,
-    the same occluders): views where each detector finds the board, corners, and the calibration's
-    focal (fx, %) and principal-point (px) errors against the ground truth;
+(a) ``synth --board charuco|chessboard --water W --occlusion 0.3``, per seed (the same poses, the
+    same occluders for both boards): views where each detector finds the board, corners, wrong ids
+    (corners > 2 px from the exact projection of their id), detection time per view, and the
+    calibration's focal (fx, %) and principal-point (px) errors against the ground truth;
 (b) a ChArUco set in which every view is partial (``--occlusion 1``): the share of corners missing per
     view, and the same errors;
 (c) ``--pattern auto`` on the four real sets in $UWCALIB_DATA (default ../shared/data).
@@ -47,20 +48,39 @@ def render(out: Path, **spec) -> Path:
     return out
 
 
-def part_a(root: Path, seed: int, waters) -> None:
+def wrong_ids(folder: Path, obs) -> int:
+    """Corners farther than 2 px from the exact projection of their id (ground_truth.json): a wrong
+    id is at least a square away."""
+    import json
+
+    truth = {v["name"]: np.asarray(v["corners"]) for v in json.loads((folder / "ground_truth.json").read_text())["views"]}
+    return int(sum((np.linalg.norm(px - truth[name][ids], axis=1) > 2.0).sum()
+                   for name, ids, px in zip(obs.names, obs.corner_ids, obs.image_points)))
+
+
+def part_a(root: Path, seeds, waters) -> None:
     print("(a) ChArUco vs chessboard, the same poses, --occlusion 0.3 (14 views)")
-    for water in waters:
-        for board in ("charuco", "chessboard"):
-            folder = render(root / f"{board}-{water}-occ03-seed{seed}", seed=seed, views=14, holdout_views=0,
-                            board=board, water=water, occlusion=0.3)
-            try:
-                obs = uwcalib.detect(folder, board=folder / "board.yaml", quiet=True)
-            except InputError as exc:
-                print(f"  {water:8s} {board:10s}: nothing found ({exc})")
-                continue
-            found = sum(r.status == "found" for r in obs.report)
-            print(f"  {water:8s} {board:10s}: board found in {found}/{len(obs.report)} views, {obs.n_points} corners; "
-                  + calibrate_and_score(folder, obs))
+    for seed in seeds:
+        for water in waters:
+            views = {}
+            for board in ("charuco", "chessboard"):
+                folder = render(root / f"{board}-{water}-occ03-seed{seed}", seed=seed, views=14, holdout_views=0,
+                                board=board, water=water, occlusion=0.3)
+                t0 = time.perf_counter()
+                try:
+                    obs = uwcalib.detect(folder, board=folder / "board.yaml", quiet=True, cache_dir=None)
+                except InputError as exc:
+                    print(f"  seed {seed} {water:8s} {board:10s}: nothing found ({exc})")
+                    views[board] = set()
+                    continue
+                seconds = (time.perf_counter() - t0) / len(obs.report)
+                views[board] = {r.name for r in obs.report if r.status == "found"}
+                print(f"  seed {seed} {water:8s} {board:10s}: board found in {len(views[board])}/{len(obs.report)} views, "
+                      f"{obs.n_points} corners, {wrong_ids(folder, obs)} wrong ids, {seconds:.2f} s per view; "
+                      + calibrate_and_score(folder, obs))
+            missed = sorted(views["chessboard"] - views["charuco"])
+            print(f"  seed {seed} {water:8s} views the chessboard finds and ChArUco misses: "
+                  f"{', '.join(m.removesuffix('.png') for m in missed) or 'none'}")
 
 
 def part_b(root: Path, seeds) -> None:
@@ -96,13 +116,13 @@ def part_c() -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("/tmp/bench_targets"))
-    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--partial-seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--waters", nargs="+", default=["turbid", "coastal"])
     parser.add_argument("--parts", default="abc")
     args = parser.parse_args()
     if "a" in args.parts:
-        part_a(args.out, args.seed, args.waters)
+        part_a(args.out, args.seeds, args.waters)
     if "b" in args.parts:
         part_b(args.out, args.partial_seeds)
     if "c" in args.parts:

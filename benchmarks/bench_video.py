@@ -5,15 +5,20 @@
 Per seed: ``synth --video`` (640x360, 25 fps, a 9x6 chessboard held and moved by hand, motion blur,
 clear water; rendered once into --out), then
 
-- *selection*: ``detect(video, frames=FrameOptions(max_frames=M))`` — its wall time is compared
-  with the video's duration;
-- *evenly spaced*: the same number of frames, evenly spaced over the frames where the board is
-  found (``FrameOptions(every=1, max_frames=n)``);
+- *information*: ``detect(video, frames=FrameOptions(max_frames=M))`` — the default selection, by
+  the intrinsics' information gain (Kalibr's frame gating; ``uwcalib.frames.information_order``);
+  its wall time is compared with the video's duration;
+- *coverage*: ``FrameOptions(max_frames=M, selection="coverage")`` — the earlier rule (new image
+  cells and tilt);
+- *evenly spaced*: as many frames as each selection kept, evenly spaced over the frames where the
+  board is found (``FrameOptions(every=1, max_frames=n)``);
 
-each calibrated (opencv5, orsma, 100 iterations, seed 0) and scored against the ground truth:
-fx error (%), principal-point error (px), and the projection difference (px: how far the two
-cameras put the same rays apart, over the image; :func:`uwcalib.scoring.projection_difference`).
-rms is OpenCV's. Medians over the seeds are printed. Every figure is measured here.
+each calibrated (opencv5, orsma, 100 iterations, seed 0) and scored against the ground truth.
+The headline metric, chosen before any result was seen, is the **projection difference** (px: the
+RMS distance between where the true and the estimated camera put the same directions, over a
+16-px grid of the image; :func:`uwcalib.scoring.projection_difference`); the fx error (%) and the
+principal-point error (px) are printed too. rms is OpenCV's. Medians over the seeds are printed.
+Every figure is measured here.
 """
 
 from __future__ import annotations
@@ -44,6 +49,11 @@ def score(obs, truth_camera) -> tuple[float, float, float, float]:
             float(projection_difference(truth_camera, res.camera)), float(res.rms))
 
 
+def fmt(scores) -> str:
+    return (f"projection diff {scores[2]:.3f} px, fx error {scores[0]:.3f} %, pp error {scores[1]:.2f} px, "
+            f"rms {scores[3]:.3f} px")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("/tmp/bench_video"))
@@ -67,27 +77,34 @@ def main() -> int:
                         (truth["camera"]["image_width"], truth["camera"]["image_height"]))
         board = video.parent / "board.yaml"
         for max_frames in args.max_frames:
-            t0 = time.perf_counter()
-            chosen = uwcalib.detect(video, board=board, frames=FrameOptions(max_frames=max_frames), quiet=True)
-            seconds = time.perf_counter() - t0
-            even = uwcalib.detect(video, board=board, frames=FrameOptions(max_frames=chosen.n_views, every=1),
-                                  quiet=True)
-            selected, spaced = score(chosen, camera), score(even, camera)
-            rows.append((max_frames, seconds, selected, spaced))
-            print(f"seed {seed}, --max-frames {max_frames}: {len(truth['frames'])} frames ({truth['duration']:g} s); "
-                  f"selection: {chosen.n_views} frames in {seconds:.1f} s, fx error {selected[0]:.3f} %, pp error "
-                  f"{selected[1]:.2f} px, projection diff {selected[2]:.2f} px, rms {selected[3]:.3f} px; evenly spaced: "
-                  f"{even.n_views} frames, fx error {spaced[0]:.3f} %, pp error {spaced[1]:.2f} px, projection diff "
-                  f"{spaced[2]:.2f} px, rms {spaced[3]:.3f} px", flush=True)
+            row = {"max_frames": max_frames}
+            for selection in ("information", "coverage"):
+                t0 = time.perf_counter()
+                chosen = uwcalib.detect(video, board=board, frames=FrameOptions(max_frames=max_frames, selection=selection),
+                                        quiet=True)
+                seconds = time.perf_counter() - t0
+                even = uwcalib.detect(video, board=board, frames=FrameOptions(max_frames=chosen.n_views, every=1),
+                                      quiet=True)
+                row[selection], row[f"even-{selection}"] = score(chosen, camera), score(even, camera)
+                row[f"{selection}-seconds"], row[f"{selection}-n"] = seconds, chosen.n_views
+                print(f"seed {seed}, --max-frames {max_frames}: {len(truth['frames'])} frames ({truth['duration']:g} s); "
+                      f"{selection}: {chosen.n_views} frames in {seconds:.1f} s, {fmt(row[selection])}; evenly spaced: "
+                      f"{even.n_views} frames, {fmt(row[f'even-{selection}'])}", flush=True)
+            rows.append(row)
     for max_frames in args.max_frames:
-        group = [r for r in rows if r[0] == max_frames]
+        group = [r for r in rows if r["max_frames"] == max_frames]
         if not group:
             continue
-        med = lambda k, i: float(np.median([r[k][i] for r in group]))  # noqa: E731
-        print(f"--max-frames {max_frames}, median over {len(group)} seeds: selection time "
-              f"{np.median([r[1] for r in group]):.1f} s for {args.duration:g} s of video; fx error: selection "
-              f"{med(2, 0):.3f} % vs evenly spaced {med(3, 0):.3f} %; pp error: selection {med(2, 1):.2f} px vs "
-              f"{med(3, 1):.2f} px; projection diff: selection {med(2, 2):.2f} px vs {med(3, 2):.2f} px")
+        for selection in ("information", "coverage"):
+            med = lambda key, i: float(np.median([r[key][i] for r in group]))  # noqa: E731
+            wins = sum(r[selection][2] < r[f"even-{selection}"][2] for r in group)
+            print(f"--max-frames {max_frames}, {selection}, median over {len(group)} seeds: "
+                  f"{np.median([r[f'{selection}-n'] for r in group]):g} frames in "
+                  f"{np.median([r[f'{selection}-seconds'] for r in group]):.1f} s for {args.duration:g} s of video; "
+                  f"projection diff (headline): selection {med(selection, 2):.3f} px vs evenly spaced "
+                  f"{med(f'even-{selection}', 2):.3f} px (selection closer in {wins}/{len(group)} seeds); fx error: "
+                  f"{med(selection, 0):.3f} % vs {med(f'even-{selection}', 0):.3f} %; pp error: {med(selection, 1):.2f} px "
+                  f"vs {med(f'even-{selection}', 1):.2f} px")
     return 0
 
 

@@ -259,3 +259,35 @@ def test_decoded_turbid_renders_have_no_wrong_ids(tmp_path):
     assert any("board decoding" in r.detail for r in obs.report if r.status == "found")
     for name, ids, pixels in zip(obs.names, obs.corner_ids, obs.image_points):
         assert np.linalg.norm(pixels - truth[name][ids], axis=1).max() < 2.0, name  # px, against the exact projection
+
+
+def test_information_selection_chooses_more_information_than_coverage():
+    """Kalibr-style selection (frames.information_order): from frames of a known camera — a row of
+    fronto-parallel boards and a few tilted ones — the chosen frames' information about the
+    intrinsics (log det, at the true camera) exceeds that of the coverage rule's choice."""
+    import cv2
+
+    from uwcalib.frames import Screened, choose, frame_information
+
+    obj = Chessboard((9, 6), 20.0).object_points()
+    K, dist = np.array([[500.0, 0, 320], [0, 500, 180], [0, 0, 1]]), np.array([-0.2, 0.05, 0, 0, 0])
+
+    def frame(index, degrees, shift):
+        rvec = np.deg2rad(np.asarray(degrees, float))
+        tvec = np.array([shift[0], shift[1], 450.0]) - cv2.Rodrigues(rvec)[0] @ obj.mean(axis=0)
+        px = cv2.projectPoints(obj, rvec, tvec, K, dist)[0].reshape(-1, 2)
+        return Screened(index, px, px[[0, 8, 53, 45]], 1.5, np.asarray(degrees[:2], float))
+
+    frontal = [frame(10 * i, (0, 0, 0), (-100 + 20 * i, 0)) for i in range(11)]
+    tilted = [frame(200 + 10 * i, r, s) for i, (r, s) in enumerate(
+        [((35, 0, 0), (-60, -40)), ((-35, 0, 0), (60, 40)), ((0, 35, 0), (60, -40)), ((0, -35, 0), (-60, 40)),
+         ((25, 25, 0), (0, 0))])]
+    frames = frontal + tilted
+    logdet = {}
+    for selection in ("information", "coverage"):
+        chosen, why = choose(frames, (640, 360), 5, obj, selection)
+        assert len(chosen) == 5 and all(f.index in chosen or f.index in why for f in frames)
+        info = frame_information([f for f in frames if f.index in chosen], obj, K, dist).sum(axis=0)
+        logdet[selection] = np.linalg.slogdet(info)[1]
+    assert logdet["information"] > logdet["coverage"]
+    assert choose(frames, (640, 360), 5, None, "information")[0] == choose(frames, (640, 360), 5, obj, "coverage")[0]

@@ -59,6 +59,12 @@ SPEED_GAP_FRAMES = 3
 #: the image grid whose cells the coverage counts
 COVERAGE_CELLS = (8, 6)
 DEFAULT_MAX_FRAMES = 40
+SELECTIONS = ("information", "coverage")
+#: the first rough calibration (for the information gain) uses this many frames of the coverage rule
+ROUGH_FRAMES = 15
+#: a frame that adds less information than this (nats: ½ log of the ratio of the intrinsics'
+#: covariance determinants before and after) adds little
+MIN_GAIN_NATS = 0.01
 
 
 @dataclass(frozen=True)
@@ -70,8 +76,13 @@ class FrameOptions:
     every: int | None = None
     start: float = 0.0
     stop: float | None = None
+    #: how frames are chosen: ``"information"`` (the intrinsics' information gain, as Kalibr) or
+    #: ``"coverage"`` (new image cells and tilt; the earlier rule, kept for comparison)
+    selection: str = "information"
 
     def __post_init__(self) -> None:
+        if self.selection not in SELECTIONS:
+            raise InputError(f"selection {self.selection!r}: choose one of {', '.join(SELECTIONS)}")
         if self.max_frames < 3:
             raise InputError(f"--max-frames {self.max_frames}: calibration needs at least 3")
         if self.every is not None and self.every < 1:
@@ -143,6 +154,8 @@ class Screened:
     outline: np.ndarray | None = None
     edge_width: float = float("nan")
     tilt: np.ndarray | None = None
+    #: the corners' ids (rows of the target's object points); None: every corner, in order
+    ids: np.ndarray | None = None
 
 
 def _screen(gray: np.ndarray, target, index: int, charuco_detector) -> Screened:
@@ -174,7 +187,8 @@ def _screen(gray: np.ndarray, target, index: int, charuco_detector) -> Screened:
     box = np.array([[full[:, 0].min(), full[:, 1].min()], [full[:, 0].max(), full[:, 1].min()],
                     [full[:, 0].max(), full[:, 1].max()], [full[:, 0].min(), full[:, 1].max()]])
     outline = cv2.perspectiveTransform(box.reshape(-1, 1, 2), H).reshape(-1, 2)
-    return Screened(index, pixels, outline, width, _tilt(H, gray.shape[1], gray.shape[0]))
+    return Screened(index, pixels, outline, width, _tilt(H, gray.shape[1], gray.shape[0]),
+                    ids if target.kind == "charuco" else None)
 
 
 def screen_frames(video: Video, target, options: FrameOptions, progress) -> list[Screened]:
@@ -220,8 +234,13 @@ def _tilt(H: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.degrees([np.arctan2(normal[1], normal[2]), np.arctan2(normal[0], normal[2])])
 
 
-def choose(screened: list[Screened], image_size, max_frames: int) -> tuple[list[int], dict[int, str]]:
-    """(chosen frame indices in order, {frame index: why skipped}) — pass 2 of the module doc."""
+def choose(screened: list[Screened], image_size, max_frames: int, object_points=None,
+           selection: str = "information") -> tuple[list[int], dict[int, str]]:
+    """(chosen frame indices in order, {frame index: why skipped}) — pass 2 of the module doc.
+
+    object_points: (N, 3) the target's corners (rows = corner ids), needed by the
+    ``"information"`` selection (:func:`information_order`); without them, or when its rough
+    calibration fails, frames are chosen by coverage (:func:`coverage_order`)."""
     why: dict[int, str] = {}
     found = [s for s in screened if s.corners is not None]
     for s in screened:
@@ -242,6 +261,24 @@ def choose(screened: list[Screened], image_size, max_frames: int) -> tuple[list[
             why[s.index] = f"moving ({speed:.1f} px/frame > {fastest:.1f})"
         else:
             sharp.append(s)
+    order = None
+    if selection == "information" and object_points is not None and len(sharp) > 3:
+        order = information_order(sharp, image_size, object_points, max_frames, why, limit)
+    if order is None:
+        order = coverage_order(sharp, image_size, max_frames, why, limit)
+    return sorted(sharp[k].index for k in order), why
+
+
+def _duplicates(outlines: np.ndarray, k: int, open_: np.ndarray, diagonal: float) -> np.ndarray:
+    """The open frames whose board outline lies within DUPLICATE_PX_FRACTION of the diagonal of frame k's."""
+    distance = np.linalg.norm(outlines - outlines[k], axis=2).mean(axis=1) / diagonal
+    return open_ & (distance < DUPLICATE_PX_FRACTION)
+
+
+def coverage_order(sharp: list[Screened], image_size, max_frames: int, why: dict, limit: float) -> list[int]:
+    """The frames of ``sharp`` chosen greedily by new image cells covered plus tilt unlike the
+    chosen ones' (positions in ``sharp``, in the order chosen); near-duplicates and the frames
+    left over get their reason in ``why``."""
     width, height = image_size
     cols, rows = COVERAGE_CELLS
     cells = np.zeros((len(sharp), rows * cols), bool)
@@ -267,14 +304,107 @@ def choose(screened: list[Screened], image_size, max_frames: int) -> tuple[list[
         open_[k] = False
         covered += cells[k]
         nearest_tilt = np.minimum(nearest_tilt, np.linalg.norm(tilts - tilts[k], axis=1))
-        distance = np.linalg.norm(outlines - outlines[k], axis=2).mean(axis=1) / diagonal
-        duplicate = open_ & (distance < DUPLICATE_PX_FRACTION)
+        duplicate = _duplicates(outlines, k, open_, diagonal)
         for j in np.flatnonzero(duplicate):
             why[sharp[j].index] = f"near-duplicate of frame{sharp[k].index:06d}"
         open_ &= ~duplicate
     for j in np.flatnonzero(open_):
         why[sharp[j].index] = "adds little"
-    return sorted(sharp[k].index for k in chosen), why
+    return chosen
+
+
+def frame_information(sharp: list[Screened], object_points: np.ndarray, K: np.ndarray, dist: np.ndarray):
+    """(M, 9, 9) what each frame tells about the intrinsics (fx, fy, cx, cy, k1, k2, p1, p2, k3)
+    with its own pose unknown — the Schur complement ``A − B C⁻¹ Bᵀ`` of the pose block of its
+    Gauss–Newton normal matrix ``JᵀJ`` at the rough calibration (J from ``cv2.projectPoints``; the
+    pose by ``cv2.solvePnP``), in units of (corner noise)⁻²; NaN where the pose fails."""
+    import cv2
+
+    info = np.full((len(sharp), 9, 9), np.nan)
+    for k, s in enumerate(sharp):
+        obj = object_points if s.ids is None else object_points[s.ids]
+        obj = np.ascontiguousarray(obj, np.float64).reshape(-1, 1, 3)
+        img = np.ascontiguousarray(s.corners, np.float64).reshape(-1, 1, 2)
+        ok, rvec, tvec = cv2.solvePnP(obj, img, K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
+        if not ok:
+            continue
+        _, J = cv2.projectPoints(obj, rvec, tvec, K, dist)  # columns: rvec, tvec, fx fy, cx cy, 5 distortion
+        pose, lens = J[:, :6], J[:, 6:15]
+        A, B, C = lens.T @ lens, lens.T @ pose, pose.T @ pose
+        try:
+            info[k] = A - B @ np.linalg.solve(C, B.T)
+        except np.linalg.LinAlgError:
+            continue
+    return info
+
+
+def information_order(sharp: list[Screened], image_size, object_points, max_frames: int, why: dict,
+                      limit: float) -> list[int] | None:
+    """The frames of ``sharp`` chosen by information gain (positions in ``sharp``, in the order
+    chosen), or None when the rough calibration fails.
+
+    Kalibr's frame gating (Maye, Furgale & Siegwart 2013, "Self-supervised calibration for robotic
+    systems", IEEE IV; Kalibr's ``kalibr_calibrate_cameras``): a frame is worth keeping as far as it
+    reduces the uncertainty of the intrinsics, measured by the entropy of their marginal
+    covariance. Kalibr gates frames one after the other in time; here the whole video has been
+    screened first, so the choice is greedy over all of it: a first rough calibration
+    (``cv2.calibrateCamera``, 5 distortion terms) from :data:`ROUGH_FRAMES` frames of the coverage
+    rule gives every frame's pose and its information about the intrinsics
+    (:func:`frame_information`); then, from the information of the frames chosen so far
+    (Λ, starting from a weak prior), the frame that most increases ``log det Λ`` — most reduces
+    the entropy ½ log det Λ⁻¹ of the intrinsics' covariance — is chosen next, until
+    ``max_frames`` or a gain below :data:`MIN_GAIN_NATS`. Near-duplicates of a chosen frame's
+    board outline are skipped as in the coverage rule (they would add little anyway)."""
+    import cv2
+
+    rough = coverage_order(sharp, image_size, ROUGH_FRAMES, {}, limit)
+    if len(rough) < 3:
+        return None
+    obj = [np.asarray(object_points if sharp[k].ids is None else object_points[sharp[k].ids], np.float32)
+           for k in rough]
+    img = [np.asarray(sharp[k].corners, np.float32) for k in rough]
+    try:
+        rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, tuple(int(v) for v in image_size), None, None)
+    except cv2.error:
+        return None
+    if not (np.isfinite(rms) and rms < 5.0 and np.isfinite(K).all() and np.isfinite(dist).all()):
+        return None
+    info = frame_information(sharp, object_points, K, dist.ravel()[:5])
+    usable = np.isfinite(info).all(axis=(1, 2))
+    if usable.sum() < 3:
+        return None
+    # unit columns (fx and k3 differ by orders of magnitude); log det changes by a constant only
+    scale = np.sqrt(np.nanmean(np.einsum("kii->ki", info[usable]), axis=0))
+    scale[~(scale > 0)] = 1.0
+    info = info / np.outer(scale, scale)
+    info[~usable] = 0.0
+    prior = 1e-6 * np.eye(9) * float(np.mean(np.einsum("kii->k", info[usable]))) / 9
+    outlines = np.array([s.outline for s in sharp])
+    diagonal = math.hypot(*image_size)
+    total = prior.copy()
+    chosen: list[int] = []
+    open_ = usable.copy()
+    for j in np.flatnonzero(~usable):
+        why[sharp[j].index] = "adds little (no pose from the rough calibration)"
+    logdet = np.linalg.slogdet(total)[1]
+    while open_.any() and len(chosen) < max_frames:
+        candidates = np.flatnonzero(open_)
+        gains = 0.5 * (np.linalg.slogdet(total[None] + info[candidates])[1] - logdet)
+        best = int(np.argmax(gains))
+        if gains[best] < MIN_GAIN_NATS:
+            break
+        k = int(candidates[best])
+        chosen.append(k)
+        open_[k] = False
+        total = total + info[k]
+        logdet = np.linalg.slogdet(total)[1]
+        duplicate = _duplicates(outlines, k, open_, diagonal)
+        for j in np.flatnonzero(duplicate):
+            why[sharp[j].index] = f"near-duplicate of frame{sharp[k].index:06d}"
+        open_ &= ~duplicate
+    for j in np.flatnonzero(open_):
+        why[sharp[j].index] = "adds little"
+    return chosen
 
 
 def board_speeds(found: list[Screened]) -> np.ndarray:
@@ -350,7 +480,7 @@ def detect_video(path, target, *, detector: str = "auto", options: FrameOptions 
         raise InputError(f"{path}: no frames between --start {options.start:g} s and --stop "
                          f"{options.stop if options.stop is not None else 'the end'}")
     if options.every is None:
-        chosen, why = choose(screened, video.size, options.max_frames)
+        chosen, why = choose(screened, video.size, options.max_frames, target.object_points(), options.selection)
     else:
         found = [s.index for s in screened if s.corners is not None]
         chosen = sample_plain(found, options.max_frames)
