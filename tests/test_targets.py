@@ -291,3 +291,23 @@ def test_information_selection_chooses_more_information_than_coverage():
         logdet[selection] = np.linalg.slogdet(info)[1]
     assert logdet["information"] > logdet["coverage"]
     assert choose(frames, (640, 360), 5, None, "information")[0] == choose(frames, (640, 360), 5, obj, "coverage")[0]
+
+
+def test_calibrating_a_synthetic_video_prints_its_ground_truth_errors(charuco_partial, tmp_path, capsys):
+    import cv2
+
+    folder, truth = charuco_partial
+    video = tmp_path / "dive.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10, (960, 540))
+    for view in truth["views"]:
+        writer.write(cv2.imread(str(folder / view["name"])))
+    writer.release()
+    # the camera record as synth --video writes it beside the video (here: the stills' camera)
+    (tmp_path / "dive.json").write_text(json.dumps({"camera": truth["camera"], "frames": []}))
+    assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", "-q"]) == 0
+    out = capsys.readouterr().out
+    assert "ground truth: fx error %=" in out and "projection diff px=" in out
+    (tmp_path / "dive.json").write_text("{not json")
+    assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "dive.json" in err and "Traceback" not in err

@@ -244,7 +244,8 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
                      board_check="record" if force else "raise")
     housing_options = {} if housing is None else {
         "housing": housing, "port": port, "air": air, "jackknife": jackknife, "free": free_names}
-    truth = _ground_truth(source if len(images) == 1 and not video else None, target, detector, cache_dir)
+    truth = (_ground_truth(source, target, detector, cache_dir, video=True) if video else
+             _ground_truth(source if len(images) == 1 else None, target, detector, cache_dir))
     result = run_calibration(
         obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
         bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
@@ -343,15 +344,18 @@ def _check_square_limit(square: float) -> float:
     return square
 
 
-def _ground_truth(folder, target, detector, cache_dir):
-    """GroundTruth.of_folder, a broken ground_truth.json an input error naming it."""
+def _ground_truth(folder, target, detector, cache_dir, video: bool = False):
+    """GroundTruth.of_folder (or of_video: ``synth --video``'s ``<video>.json``), a broken ground
+    truth file an input error naming it."""
+    where = Path(folder).with_suffix(".json") if video else Path(folder) / "ground_truth.json"
     try:
+        if video:
+            return GroundTruth.of_video(folder)
         return GroundTruth.of_folder(folder, None, None, detector, cache_dir, board=target)
     except InputError:
         raise
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
-        raise InputError(f"{Path(folder) / 'ground_truth.json'}: not a valid ground truth file "
-                         f"({type(exc).__name__}: {exc})") from None
+        raise InputError(f"{where}: not a valid ground truth file ({type(exc).__name__}: {exc})") from None
 
 
 @cli.command()

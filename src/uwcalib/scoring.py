@@ -105,6 +105,29 @@ class GroundTruth:
         self._pattern, self._square, self._detector, self._cache = pattern, square, detector, cache_dir
         self._board = board
         self._holdout: Observations | None = None
+        self._holdout_allowed = True
+
+    @classmethod
+    def of_video(cls, video) -> "GroundTruth | None":
+        """The truth of a video made by ``synth --video`` (``<video>.json`` beside it, with its
+        camera and per-frame truth), or None when there is none. No held-out views: the errors
+        against the camera only."""
+        import json
+
+        from .errors import InputError
+
+        path = Path(video).with_suffix(".json")
+        if not path.is_file():
+            return None
+        try:
+            record = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise InputError(f"{path}: not a valid ground-truth file") from None
+        if not (isinstance(record, dict) and "frames" in record and "camera" in record):
+            return None  # some other JSON beside the video
+        truth = cls(path.parent, record, None, None)
+        truth._holdout_allowed = False
+        return truth
 
     @classmethod
     def of_folder(cls, folder, pattern, square, detector: str = "auto", cache_dir=None,
@@ -121,7 +144,7 @@ class GroundTruth:
         from .synth.dataset import HOLDOUT_DIR
 
         folder = self.folder / HOLDOUT_DIR
-        if self._holdout is None and folder.is_dir() and any(folder.iterdir()):
+        if self._holdout is None and self._holdout_allowed and folder.is_dir() and any(folder.iterdir()):
             self._holdout = detect(folder, self._pattern, self._square, board=self._board, detector=self._detector,
                                    cache_dir=self._cache, quiet=True, board_check="off")
         return self._holdout
