@@ -311,3 +311,16 @@ def test_calibrating_a_synthetic_video_prints_its_ground_truth_errors(charuco_pa
     assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", "-q"]) == 2
     err = capsys.readouterr().err
     assert "dive.json" in err and "Traceback" not in err
+
+
+def test_synth_video_with_occlusion_hides_part_of_the_board(tmp_path):
+    video = tmp_path / "dive.mp4"
+    assert main(["synth", "--video", str(video), "--duration", "0.3", "--fps", "10", "--size", "320x180",
+                 "--occlusion", "1", "-q"]) == 0
+    frames = json.loads(video.with_suffix(".json").read_text())["frames"]
+    # the first hold (≥ 0.5 s) is covered by an occluder: 20–50 % of the corners hidden, none under it
+    for frame in frames:
+        assert frame["occluder"] is not None and 0.5 <= len(frame["visible"]) / len(frame["corners"]) <= 0.8
+        nx, ny, c = frame["occluder"]
+        board = Chessboard((9, 6), 30.0).object_points()[frame["visible"]]
+        assert np.all(board[:, 0] * nx + board[:, 1] * ny < c)

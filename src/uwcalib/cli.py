@@ -456,7 +456,8 @@ def _parse_size(text: str) -> tuple[int, int]:
 @click.option("--marker", type=float, help="ChArUco marker side, mm (default 22/30 of --square).")
 @click.option("--dictionary", default="DICT_5X5_100", show_default=True, type=click.Choice(DICTIONARIES))
 @click.option("--occlusion", default=0.0, show_default=True, type=click.FloatRange(0.0, 1.0),
-              help="Fraction of the views with 20-50 %% of the board hidden (an occluder, or partly out of frame).")
+              help="Fraction of the views (with --video: of the holds) with 20-50 % of the board hidden (an occluder, "
+                   "or partly out of frame).")
 @click.option("--quiet", "-q", is_flag=True)
 def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, square, camera_file, model, fov, water,
           port, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water, board, marker,

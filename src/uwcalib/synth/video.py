@@ -13,7 +13,8 @@ Every frame then gets the water model of the still images (:func:`.water.finish`
 
 Writes the video (``mp4v``; whole or not at all), ``<video>.json`` — the camera, and per frame the
 time, the pose at mid-exposure, the exact corner projections and the motion of the corners during
-the exposure, px — and ``board.yaml`` beside it.
+the exposure, px, the ``visible`` corner ids and the ``occluder`` (with ``--occlusion``: that share of
+the holds partial, as in the still images) — and ``board.yaml`` beside it.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import numpy as np
 from .. import __version__
 from ..errors import InputError
 from ..targets import save_board
-from .dataset import SynthSpec, _camera, board_points, board_texture
+from .dataset import SynthSpec, _camera, board_points, board_texture, partial_views, visible_corners
 from .rays import camera_rays
 from .render import render_radiance
 from .scene import project_points, sample_poses
@@ -51,8 +52,13 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def trajectory(n_holds: int, camera, spec: SynthSpec, rng: np.random.Generator):
-    """A function time (s) → (R (3, 3), t (3,)) board → camera, and the total duration (s)."""
+def trajectory(n_holds: int, camera, spec: SynthSpec, rng: np.random.Generator,
+               partial_rng: np.random.Generator | None = None):
+    """A function time (s) → (R (3, 3), t (3,)) board → camera, the total duration (s), and a
+    function time → the occluder (nx, ny, c) of the hold then (or None). With ``spec.occlusion``,
+    that share of the holds is partial as the still images' views are
+    (:func:`.dataset.partial_views`, drawn from ``partial_rng``): an occluder on the board during
+    the hold and the move after it, or the held pose pushed partly out of the frame."""
     from scipy.spatial.transform import Rotation, Slerp
 
     central = rng.random(n_holds) < CENTRAL_SHARE
@@ -60,6 +66,9 @@ def trajectory(n_holds: int, camera, spec: SynthSpec, rng: np.random.Generator):
     near = iter(sample_poses(int(central.sum()), *args, max_tilt_deg=15.0, cells=(4,)))
     sweep = iter(sample_poses(int((~central).sum()), *args))
     poses = [next(near) if c else next(sweep) for c in central]
+    occluders = [None] * n_holds
+    if spec.occlusion > 0 and partial_rng is not None:
+        poses, occluders = partial_views(poses, camera, spec, partial_rng)
     holds = np.where(central, rng.uniform(*CENTRAL_HOLD_SECONDS, n_holds), rng.uniform(*SWEEP_HOLD_SECONDS, n_holds))
     moves = rng.uniform(*MOVE_SECONDS, n_holds)
     starts = np.concatenate([[0.0], np.cumsum(holds + moves)[:-1]])  # each hold's start
@@ -68,8 +77,11 @@ def trajectory(n_holds: int, camera, spec: SynthSpec, rng: np.random.Generator):
     tremor_f = rng.uniform(2.0, 5.0, 6)  # Hz, per rotation / translation axis
     tremor_phase = rng.uniform(0, 2 * np.pi, 6)
 
+    def hold_of(time: float) -> int:
+        return int(np.clip(np.searchsorted(starts, time, side="right") - 1, 0, n_holds - 1))
+
     def pose(time: float):
-        k = int(np.clip(np.searchsorted(starts, time, side="right") - 1, 0, n_holds - 1))
+        k = hold_of(time)
         into = time - starts[k]
         if into <= holds[k] or k == n_holds - 1:
             rot, t = rotations[k], translations[k].copy()
@@ -81,7 +93,7 @@ def trajectory(n_holds: int, camera, spec: SynthSpec, rng: np.random.Generator):
         rot = Rotation.from_rotvec(np.deg2rad(0.4) * wobble[:3]) * rot
         return rot.as_matrix(), t + 1.0 * wobble[3:]
 
-    return pose, float(starts[-1] + holds[-1])
+    return pose, float(starts[-1] + holds[-1]), lambda time: occluders[hold_of(time)]
 
 
 def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float = 25.0, quiet: bool = True) -> dict:
@@ -103,10 +115,12 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
     water = WATER[spec.water]
     camera = _camera(spec)
     root = np.random.SeedSequence(int(spec.seed))
-    path_seq, frame_seq = root.spawn(2)
+    path_seq, frame_seq, partial_seq = root.spawn(3)  # (the first two as before --occlusion existed)
     rng = np.random.default_rng(path_seq)
     n_holds = max(2, int(np.ceil(duration / MEAN_CYCLE_SECONDS)) + 1)
-    pose_at, _ = trajectory(n_holds, camera, spec, rng)
+    if not 0.0 <= spec.occlusion <= 1.0:
+        raise InputError(f"--occlusion {spec.occlusion:g}: a fraction of the holds, 0 to 1")
+    pose_at, _, occluder_at = trajectory(n_holds, camera, spec, rng, np.random.default_rng(partial_seq))
     rays = camera_rays(camera, spec.image_size, VIDEO_SUPERSAMPLE, spec.port)
     texture = board_texture(target)
     board = board_points(spec.pattern, spec.square)
@@ -128,11 +142,12 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
             offsets = (np.arange(SHUTTER_SAMPLES) + 0.5) / SHUTTER_SAMPLES - 0.5
             radiance = np.zeros((height, width, 3))
             corner_paths = []
+            occluder = occluder_at(time)
             for dt in offsets * exposure:
                 R, t = pose_at(time + dt)
                 radiance += render_radiance(rays, spec.image_size, VIDEO_SUPERSAMPLE, R, t, spec.pattern, spec.square,
                                             spec.board_margin, illumination, water.beta, water.veil,
-                                            metres_per_unit=1e-3, texture=texture)
+                                            metres_per_unit=1e-3, texture=texture, occluder=occluder)
                 corner_paths.append(project_points(board @ R.T + t, camera, spec.port))
             R, t = pose_at(time)
             centre = R @ board.mean(axis=0) + t
@@ -141,8 +156,10 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
             writer.write(np.ascontiguousarray(image[:, :, ::-1]))
             corners = project_points(board @ R.T + t, camera, spec.port)
             motion = float(np.max(np.linalg.norm(corner_paths[-1] - corner_paths[0], axis=1)))
+            visible = np.flatnonzero(visible_corners(corners, board, occluder, spec))
             frames.append({"frame": i, "time": time, "rvec": cv2.Rodrigues(R)[0].ravel().tolist(), "tvec": t.tolist(),
-                           "corners": corners.tolist(), "motion_px": motion})
+                           "corners": corners.tolist(), "motion_px": motion, "visible": visible.tolist(),
+                           "occluder": None if occluder is None else list(occluder)})
             if not quiet and (i % 25 == 0 or i == n_frames - 1):
                 sys.stderr.write(f"\r  rendered frame {i + 1}/{n_frames}  ")
                 sys.stderr.flush()
