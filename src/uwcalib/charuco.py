@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .corners import MIN_PARTIAL_CORNERS, local_grid_steps, refine_partial
+from .corners import FIT_RADIUS, MIN_PARTIAL_CORNERS, local_grid_steps, refine_partial
 from .targets import Charuco
 
 #: a view needs at least this many ChArUco corners to be used (a pose has 6 unknowns)
@@ -110,6 +110,13 @@ def _checked(gray, target: Charuco, corners, ids, detail: str, grown=None):
         return None, None, None, f"{detail}, {len(ids)} corners on one line of the board"
     clear = clear_radius(target)
     refined, sigma = refine_partial(gray, corners, grid_index, clear)
+    # again over the whole X-junction disc, the markers masked out of the fit (more pixels than the
+    # marker-free disc: what blurred, noisy corners need); per corner, the fit with the smaller 1-σ
+    masked = markers_masked(gray, refined, grid_index, target, clear)
+    if masked is not None:
+        wide, wide_sigma = refine_partial(gray, refined, grid_index, clear, masked, FIT_RADIUS)
+        better = wide_sigma < sigma
+        refined, sigma = np.where(better[:, None], wide, refined), np.where(better, wide_sigma, sigma)
     # a view may show any part of the board, so a doubtful corner is dropped, not kept: one whose
     # fit leaves it uncertain (a far or steeply foreshortened board, where markers crowd the fit
     # disc), then one off the grid of its neighbours
@@ -130,6 +137,53 @@ def _checked(gray, target: Charuco, corners, ids, detail: str, grown=None):
     if keep.sum() < MIN_CORNERS or _on_one_line(grid_index[keep]):
         return None, None, None, detail + " (too few, or on one line)"
     return refined[keep], ids[keep], sigma[keep], detail
+
+
+def markers_masked(gray, corners, grid_index, target: Charuco, clear: float):
+    """A float copy of ``gray`` with every marker near the corners set to NaN (the X-junction fit
+    skips those pixels), or None when no marker could be placed. Each marker's outline comes from
+    a homography (grid index → px) fitted to the corners within 1.5 squares of its centre (2.5
+    when fewer than 4 are), grown by twice the image's blur (the fit's, median over the corners)
+    + 0.5 px, at most 3/4 of the white gap around the marker, so that its blurred halo is out too."""
+    import cv2
+
+    from .corners import fit_xjunctions, local_grid_steps
+
+    corners = np.asarray(corners, float)
+    steps = local_grid_steps(corners, grid_index)
+    normals = (np.arctan2(steps["along_row"][:, 1], steps["along_row"][:, 0]) + np.pi / 2,
+               np.arctan2(steps["along_col"][:, 1], steps["along_col"][:, 0]) + np.pi / 2)
+    fit = fit_xjunctions(gray, corners, normals, np.clip(clear * steps["spacing"], 3.0, 20.0))
+    blur = float(np.nanmedian(fit["blur"])) if np.isfinite(fit["blur"]).any() else 1.0
+    layout = BoardLayout(target)
+    index = layout.corners / layout.square - 1.0  # (K, 4, 2) the markers' corners in grid-index units
+    gap = (layout.square - layout.marker) / 2 / layout.square  # the white gap, × the square
+    mask = np.zeros(gray.shape[:2], np.uint8)
+    placed = 0
+    for quad in index:
+        centre = quad.mean(axis=0)
+        for reach in (1.5, 2.5):
+            near = np.abs(grid_index - centre).max(axis=1) <= reach
+            if near.sum() >= 4 and not _on_one_line(grid_index[near]):
+                break
+        else:
+            continue
+        H, _ = cv2.findHomography(grid_index[near].astype(float), corners[near], 0)
+        if H is None:
+            continue
+        outline = cv2.perspectiveTransform(quad.reshape(-1, 1, 2), H).reshape(4, 2)
+        middle = outline.mean(axis=0)
+        half_side = 0.5 * float(np.linalg.norm(outline - np.roll(outline, 1, axis=0), axis=1).mean())
+        square_px = half_side * 2 / (layout.marker / layout.square)
+        margin = min(2.0 * blur + 0.5, 0.75 * gap * square_px)
+        grown = middle + (outline - middle) * (1.0 + margin / max(half_side, 1e-6))
+        cv2.fillPoly(mask, [np.round(grown * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
+        placed += 1
+    if not placed:
+        return None
+    image = gray.astype(np.float64)
+    image[mask.astype(bool)] = np.nan
+    return image
 
 
 def _with_square_corners(corners, ids, marker_corners, marker_ids, target: Charuco, shape):

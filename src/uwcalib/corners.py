@@ -178,6 +178,8 @@ def accumulate(img, p, cx, cy, R, H, W, A, g, Jrow, want):  # pragma: no cover -
         for x in range(max(0, xi - r), min(W, xi + r + 1), step):
             if (x - cx) ** 2 + (y - cy) ** 2 > R * R:
                 continue
+            if img[y, x] != img[y, x]:  # NaN: a pixel masked out (a ChArUco marker)
+                continue
             f = model_row(p, float(x), float(y), Jrow)
             res = img[y, x] - f
             cost += res * res
@@ -310,7 +312,8 @@ def refine_corners(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, in
                    lambda start: _edge_normals(start, pattern))
 
 
-def refine_partial(gray: np.ndarray, corners: np.ndarray, grid_index: np.ndarray, clear: float = FIT_RADIUS):
+def refine_partial(gray: np.ndarray, corners: np.ndarray, grid_index: np.ndarray, clear: float = FIT_RADIUS,
+                   fit_image: np.ndarray | None = None, fit_clear: float | None = None):
     """:func:`refine_corners` for any subset of a grid's corners (a ChArUco view, an occluded board).
 
     corners: (N, 2) coarse pixels; grid_index: (N, 2) integer (col, row) of each corner on the
@@ -320,7 +323,9 @@ def refine_partial(gray: np.ndarray, corners: np.ndarray, grid_index: np.ndarray
     fewer than 5): its prediction, its steps along the row and the column (the spacing and the
     edge directions). clear: the radius around a corner, × the spacing, holding nothing but
     the X-junction (0.5 on a chessboard; less on a ChArUco board, whose markers come closer) —
-    the fit disc and the start windows scale with it.
+    the fit disc and the start windows scale with it. fit_image / fit_clear: the model is fitted
+    to this float image instead, in a disc of fit_clear × the spacing (its NaN pixels — masked
+    markers — left out of the fit); the start windows still scale with ``clear``.
     """
     corners = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
     index = np.asarray(grid_index, dtype=np.float64).reshape(-1, 2)
@@ -331,7 +336,7 @@ def refine_partial(gray: np.ndarray, corners: np.ndarray, grid_index: np.ndarray
     normals = (np.arctan2(steps["along_row"][:, 1], steps["along_row"][:, 0]) + np.pi / 2,
                np.arctan2(steps["along_col"][:, 1], steps["along_col"][:, 0]) + np.pi / 2)
     return _refine(gray, corners, spacing, lambda ref: local_grid_steps(ref, index)["predicted"],
-                   lambda start: normals, clear)
+                   lambda start: normals, clear, fit_image, fit_clear)
 
 
 def local_grid_steps(corners: np.ndarray, grid_index: np.ndarray, half: int = 2) -> dict:
@@ -367,9 +372,11 @@ def local_grid_steps(corners: np.ndarray, grid_index: np.ndarray, half: int = 2)
     return out
 
 
-def _refine(gray, corners, spacing, predict, normals_of, clear: float = FIT_RADIUS):
+def _refine(gray, corners, spacing, predict, normals_of, clear: float = FIT_RADIUS, fit_image=None,
+            fit_clear: float | None = None):
     """The steps 2–4 of the module doc: ``predict(reference (N, 2)) -> (N, 2)`` the grid's
-    prediction of each corner, ``normals_of(start (N, 2))`` its initial edge normals."""
+    prediction of each corner, ``normals_of(start (N, 2))`` its initial edge normals; the fit on
+    ``fit_image`` (default ``gray``) within ``fit_clear`` (default ``clear``) × the spacing."""
     gray = np.asarray(gray)
     scale = clear / FIT_RADIUS
     gray8 = gray if gray.dtype == np.uint8 else np.clip(gray, 0, 255).astype(np.uint8)
@@ -381,8 +388,8 @@ def _refine(gray, corners, spacing, predict, normals_of, clear: float = FIT_RADI
     start = candidates[pick, np.arange(len(corners))]
     start_miss = miss[pick, np.arange(len(corners))]
 
-    radii = np.clip(clear * spacing, _MIN_RADIUS, _MAX_RADIUS)
-    fit = fit_xjunctions(gray, start, normals_of(start), radii)
+    radii = np.clip((clear if fit_clear is None else fit_clear) * spacing, _MIN_RADIUS, _MAX_RADIUS)
+    fit = fit_xjunctions(gray if fit_image is None else fit_image, start, normals_of(start), radii)
     moved = np.linalg.norm(fit["xy"] - start, axis=1)
     ok = (
         np.isfinite(fit["xy"]).all(axis=1)
