@@ -1,14 +1,19 @@
-"""ChArUco corners in one image: OpenCV's detector, then uwcalib's X-junction refinement.
-
-The markers are looked for in the image, and where that does not give every corner, in its
-CLAHE-enhanced version too (hazy water; as the chessboard detector's ``auto`` does); the one with
-more corners is kept.
+"""ChArUco corners in one image: OpenCV's detector, board-level decoding in turbid water, then
+uwcalib's X-junction refinement.
 
 ``cv2.aruco.CharucoDetector`` finds the ArUco markers, identifies the board from their ids and
 interpolates the chessboard corners between them (any part of the board: the view may be
-occluded or leave the frame). Each corner's id gives its place on the grid, which is what
-:func:`uwcalib.corners.refine_partial` needs to refine it like a chessboard corner, with a fit disc
-that stays clear of the markers (:func:`clear_radius`).
+occluded or leave the frame). Where that does not give every corner it is tried again on the
+CLAHE-enhanced image (hazy water; as the chessboard detector's ``auto`` does), and then the
+markers are decoded together on the board's lattice (:func:`decode_markers`: turbid water, where
+single markers cannot be read; the corners of every decoded marker's square are then predicted
+and kept if they refine to X-junctions). The attempt keeping the most corners wins.
+
+Each corner's id gives its place on the grid, which is what :func:`uwcalib.corners.refine_partial`
+needs to refine it like a chessboard corner: first in a disc that stays clear of the markers
+(:func:`clear_radius`), then over the whole X-junction disc with the markers masked out of the
+fit (:func:`markers_masked`), keeping per corner the fit with the smaller 1-σ. Doubtful corners
+are dropped (:func:`_checked`).
 """
 
 from __future__ import annotations
@@ -113,14 +118,22 @@ def _checked(gray, target: Charuco, corners, ids, detail: str, grown=None):
     # again over the whole X-junction disc, the markers masked out of the fit (more pixels than the
     # marker-free disc: what blurred, noisy corners need); per corner, the fit with the smaller 1-σ
     masked = markers_masked(gray, refined, grid_index, target, clear)
+    disagree = np.zeros(len(ids), bool)
     if masked is not None:
         wide, wide_sigma = refine_partial(gray, refined, grid_index, clear, masked, FIT_RADIUS)
+        # the two fits estimate the same point: where they disagree beyond their 1-σ (3 σ + 0.05 px)
+        # the model does not hold there (an occluder's edge across the disc, a marker in it)
+        disagree = (np.linalg.norm(wide - refined, axis=1)
+                    > DISAGREE_SIGMAS * np.sqrt(sigma**2 + wide_sigma**2) + DISAGREE_MIN_PX)
         better = wide_sigma < sigma
         refined, sigma = np.where(better[:, None], wide, refined), np.where(better, wide_sigma, sigma)
     # a view may show any part of the board, so a doubtful corner is dropped, not kept: one whose
     # fit leaves it uncertain (a far or steeply foreshortened board, where markers crowd the fit
-    # disc), then one off the grid of its neighbours
-    certain = sigma <= MAX_CORNER_SIGMA_PX
+    # disc), one whose two fits disagree, one predicted from a marker that is no X-junction, then
+    # one off the grid of its neighbours
+    certain = (sigma <= MAX_CORNER_SIGMA_PX) & ~disagree
+    if disagree.any():
+        detail += f", {int(disagree.sum())} whose two fits disagree dropped"
     if grown.any():
         not_x = grown & (xcorner_scores(gray, refined) < XCORNER_MIN_SCORE)
         certain &= ~not_x
@@ -130,8 +143,8 @@ def _checked(gray, target: Charuco, corners, ids, detail: str, grown=None):
     if certain.sum() >= MIN_CORNERS and not _on_one_line(grid_index[certain]):
         keep[certain] = grid_consistent(refined[certain], grid_index[certain])
     detail = f"{detail}, {int(keep.sum())} corners"
-    if not certain.all():
-        detail += f"; {int((~certain).sum())} with sigma > {MAX_CORNER_SIGMA_PX:g} px dropped"
+    if (sigma > MAX_CORNER_SIGMA_PX).any():
+        detail += f"; {int((sigma > MAX_CORNER_SIGMA_PX).sum())} with sigma > {MAX_CORNER_SIGMA_PX:g} px dropped"
     if (certain & ~keep).any():
         detail += f"; {int((certain & ~keep).sum())} off the grid of their neighbours dropped"
     if keep.sum() < MIN_CORNERS or _on_one_line(grid_index[keep]):
@@ -264,6 +277,10 @@ def _on_one_line(grid_index: np.ndarray) -> bool:
 
 #: ChArUco corners whose 1-σ (from the X-junction fit) is above this are dropped
 MAX_CORNER_SIGMA_PX = 0.5
+#: and those whose marker-free and masked whole-disc fits lie farther apart than this many
+#: combined standard deviations plus DISAGREE_MIN_PX
+DISAGREE_SIGMAS = 3.0
+DISAGREE_MIN_PX = 0.05
 #: a refined corner farther than this (px) from where its neighbours put it, and than
 #: OFF_GRID_FACTOR × the view's median such distance, is dropped
 OFF_GRID_MIN_PX = 0.3

@@ -14,11 +14,15 @@
   2. *choice* — frames blurrier than :data:`BLUR_FACTOR` × the median edge width of the frames
      with a board are skipped, and so are frames whose board moves faster than
      :data:`MOVING_FACTOR` × the median speed (px per frame, from the outline in the neighbouring
-     frames; at least :data:`MIN_MOVING_PX`): motion blur, and poses between two held ones; then, greedily, the frame that adds most: image cells
-     (an 8 × 6 grid) its corners cover that no chosen frame covers, plus board tilt (from the
-     outline's homography, a focal length of the image width assumed) unlike the chosen frames';
-     a frame whose board outline lies within :data:`DUPLICATE_PX_FRACTION` of the image diagonal
-     of a chosen one's is a near-duplicate and skipped; up to ``max_frames``;
+     frames; at least :data:`MIN_MOVING_PX`): motion blur, and poses between two held ones. Of the
+     rest, by default (``selection="information"``, :func:`information_order`), greedily the frame
+     that most reduces the uncertainty of the intrinsics — their information (log det) from a
+     first rough calibration, as Kalibr's frame gating by information gain; or
+     (``selection="coverage"``, :func:`coverage_order`) the frame that adds most image cells (an
+     8 × 6 grid) no chosen frame covers, plus board tilt (from the outline's homography, a focal
+     length of the image width assumed) unlike the chosen frames'. Either way a frame whose board
+     outline lies within :data:`DUPLICATE_PX_FRACTION` of the image diagonal of a chosen one's is
+     a near-duplicate and skipped; up to ``max_frames``;
   3. *detection* — the chosen frames are read again and detected at full resolution, with the
      usual sub-pixel refinement.
 
