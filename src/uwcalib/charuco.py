@@ -82,7 +82,7 @@ def find_charuco(gray: np.ndarray, target: Charuco, detector=None):
             marker_corners, marker_ids = _with_agreeing(marker_corners, marker_ids, first[2], first[3], target)
             found = detector.detectBoard(gray, None, None, [m.reshape(1, 4, 2).astype(np.float32) for m in marker_corners],
                                          marker_ids.reshape(-1, 1).astype(np.int32))
-            corners, ids, grown = _with_square_corners(found[0], found[1], marker_corners, marker_ids, target, gray.shape)
+            corners, ids, grown = _with_square_corners(found[0], found[1], marker_corners, marker_ids, target)
             details.append(attempt((corners, ids, marker_corners, marker_ids), f"board decoding ({why}): ", grown))
     if not attempts:
         return None, None, "; ".join(details), None
@@ -160,13 +160,13 @@ def markers_masked(gray, corners, grid_index, target: Charuco, clear: float):
     + 0.5 px, at most 3/4 of the white gap around the marker, so that its blurred halo is out too."""
     import cv2
 
-    from .corners import fit_xjunctions, local_grid_steps
+    from .corners import _MAX_RADIUS, _MIN_RADIUS, fit_xjunctions
 
     corners = np.asarray(corners, float)
     steps = local_grid_steps(corners, grid_index)
     normals = (np.arctan2(steps["along_row"][:, 1], steps["along_row"][:, 0]) + np.pi / 2,
                np.arctan2(steps["along_col"][:, 1], steps["along_col"][:, 0]) + np.pi / 2)
-    fit = fit_xjunctions(gray, corners, normals, np.clip(clear * steps["spacing"], 3.0, 20.0))
+    fit = fit_xjunctions(gray, corners, normals, np.clip(clear * steps["spacing"], _MIN_RADIUS, _MAX_RADIUS))
     blur = float(np.nanmedian(fit["blur"])) if np.isfinite(fit["blur"]).any() else 1.0
     layout = BoardLayout(target)
     index = layout.corners / layout.square - 1.0  # (K, 4, 2) the markers' corners in grid-index units
@@ -199,7 +199,7 @@ def markers_masked(gray, corners, grid_index, target: Charuco, clear: float):
     return image
 
 
-def _with_square_corners(corners, ids, marker_corners, marker_ids, target: Charuco, shape):
+def _with_square_corners(corners, ids, marker_corners, marker_ids, target: Charuco):
     """OpenCV's corners interpolated between decoded markers (``corners``, ``ids``: it needs two
     markers beside a corner) plus the other corners of every decoded marker's square, each
     predicted by the homography of the decoded markers within 2 squares of it (the marker's own
@@ -212,7 +212,7 @@ def _with_square_corners(corners, ids, marker_corners, marker_ids, target: Charu
     have = set() if ids is None else {int(k) for k in np.asarray(ids).ravel()}
     marker_cells = np.array([layout.cells[row[int(k)]] for k in marker_ids])
     extra_corners, extra_ids = [], []
-    for (c, r), quad in zip(marker_cells, marker_corners):
+    for c, r in marker_cells:
         near = np.abs(marker_cells - (c, r)).max(axis=1) <= 2
         src = layout.corners[[row[int(k)] for k in marker_ids[near]]].reshape(-1, 2)
         dst = np.asarray(marker_corners, float)[near].reshape(-1, 2)
