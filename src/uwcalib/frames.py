@@ -453,7 +453,9 @@ def label(index: int) -> str:
 def detect_video(path, target, *, detector: str = "auto", options: FrameOptions | None = None,
                  save_frames=None, quiet: bool = False, board_check: str = "raise"):
     """:class:`~uwcalib.observations.Observations` from the frames of a video (module doc)."""
-    from .detection import AUTO_PATTERN, assemble, detect_view
+    import threading
+
+    from .detection import AUTO_PATTERN, assemble, detect_view, in_order
     from .targets import Chessboard
 
     options = options or FrameOptions()
@@ -474,11 +476,6 @@ def detect_video(path, target, *, detector: str = "auto", options: FrameOptions 
         target = Chessboard(pattern, target.square)
         if not quiet:
             print(f"uwcalib: --pattern auto: {pattern[0]}x{pattern[1]} inner corners", file=sys.stderr)
-    charuco_detector = None
-    if target.kind == "charuco":
-        from .charuco import detector_for
-
-        charuco_detector = detector_for(target)
     screened = screen_frames(video, target, options, lambda n: show(n, span, "screening"))
     if not screened:
         raise InputError(f"{path}: no frames between --start {options.start:g} s and --stop "
@@ -492,8 +489,19 @@ def detect_video(path, target, *, detector: str = "auto", options: FrameOptions 
     wanted = set(chosen)
     detected = {}
     frames_out = {}
-    for n, (index, gray) in enumerate(video.frames(options.start, options.stop, wanted)):
-        detected[index] = detect_view(gray, target, detector, charuco_detector)
+    local = threading.local()
+
+    def detect_frame(item):  # on a pool thread: each thread its own ChArUco detector
+        index, gray = item
+        if target.kind == "charuco" and not hasattr(local, "detector"):
+            from .charuco import detector_for
+
+            local.detector = detector_for(target)
+        return index, gray, detect_view(gray, target, detector, getattr(local, "detector", None))
+
+    frames_in = video.frames(options.start, options.stop, wanted)
+    for n, (index, gray, found) in enumerate(in_order(detect_frame, frames_in)):
+        detected[index] = found
         if save_frames is not None:
             frames_out[index] = gray
         show(n + 1, len(wanted), "detecting")
