@@ -273,10 +273,15 @@ def choose(screened: list[Screened], image_size, max_frames: int, object_points=
     return sorted(sharp[k].index for k in order), why
 
 
-def _duplicates(outlines: np.ndarray, k: int, open_: np.ndarray, diagonal: float) -> np.ndarray:
-    """The open frames whose board outline lies within DUPLICATE_PX_FRACTION of the diagonal of frame k's."""
+def _take(k: int, sharp: list[Screened], outlines: np.ndarray, open_: np.ndarray, diagonal: float, why: dict) -> None:
+    """Close frame k and, as near-duplicates of it, the open frames whose board outline lies within
+    DUPLICATE_PX_FRACTION of the image diagonal of its own (their reason in ``why``)."""
+    open_[k] = False
     distance = np.linalg.norm(outlines - outlines[k], axis=2).mean(axis=1) / diagonal
-    return open_ & (distance < DUPLICATE_PX_FRACTION)
+    duplicate = open_ & (distance < DUPLICATE_PX_FRACTION)
+    for j in np.flatnonzero(duplicate):
+        why[sharp[j].index] = f"near-duplicate of frame{sharp[k].index:06d}"
+    open_ &= ~duplicate
 
 
 def coverage_order(sharp: list[Screened], image_size, max_frames: int, why: dict, limit: float) -> list[int]:
@@ -305,13 +310,9 @@ def coverage_order(sharp: list[Screened], image_size, max_frames: int, why: dict
         score[~open_] = -np.inf
         k = int(np.argmax(score))
         chosen.append(k)
-        open_[k] = False
         covered += cells[k]
         nearest_tilt = np.minimum(nearest_tilt, np.linalg.norm(tilts - tilts[k], axis=1))
-        duplicate = _duplicates(outlines, k, open_, diagonal)
-        for j in np.flatnonzero(duplicate):
-            why[sharp[j].index] = f"near-duplicate of frame{sharp[k].index:06d}"
-        open_ &= ~duplicate
+        _take(k, sharp, outlines, open_, diagonal, why)
     for j in np.flatnonzero(open_):
         why[sharp[j].index] = "adds little"
     return chosen
@@ -399,13 +400,9 @@ def information_order(sharp: list[Screened], image_size, object_points, max_fram
             break
         k = int(candidates[best])
         chosen.append(k)
-        open_[k] = False
         total = total + info[k]
         logdet = np.linalg.slogdet(total)[1]
-        duplicate = _duplicates(outlines, k, open_, diagonal)
-        for j in np.flatnonzero(duplicate):
-            why[sharp[j].index] = f"near-duplicate of frame{sharp[k].index:06d}"
-        open_ &= ~duplicate
+        _take(k, sharp, outlines, open_, diagonal, why)
     for j in np.flatnonzero(open_):
         why[sharp[j].index] = "adds little"
     return chosen
