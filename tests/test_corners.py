@@ -175,3 +175,49 @@ def test_a_weighted_calibration_file_keeps_the_corner_sigma_for_its_report(left_
     assert "Corner uncertainty from the detector" in page
     assert f"The calibration weighted each corner by 1 / (σ² + σ_floor²), σ_floor {result.weighting['floor_px']:.3g} px" in page
     assert f"<td>fx</td><td>{result.theta[0]:.8g}</td><td>{result.std_theta[0]:.3g}</td>" in page  # the weighted σ
+
+
+def test_a_degenerate_grid_block_loses_only_its_own_predictions():
+    lattice = np.mgrid[0:9, 0:6].T.reshape(-1, 2).astype(float) * 30.0 + 40.0
+    grid = lattice + np.random.default_rng(0).normal(0, 0.1, lattice.shape)  # detected corners, 0.1 px off
+    grid[[0, 1, 2, 9, 10, 11, 18, 19, 20]] = grid[0]  # the top-left 3x3 block collapsed onto one point
+    predicted = C.grid_prediction(grid, (9, 6))
+    itself = np.all(predicted == grid, axis=1)  # no prediction: the corner itself
+    assert 0 < itself.sum() <= 16  # at most the corners whose 3x3 blocks reach the collapse, not all 54
+    far = np.arange(54).reshape(6, 9)[4:].ravel()
+    assert np.all(np.linalg.norm(predicted[far] - lattice[far], axis=1) < 0.5)  # the others predicted
+
+
+def _few_corners(k=4):
+    """3 synthetic views of 4 corners each, with a detector σ: fewer residuals than unknowns."""
+    from uwcalib.models import Camera, get_model
+    from uwcalib.synth.scene import corner_views
+
+    camera = Camera(get_model("opencv5"), [800.0, 800.0, 640.0, 360.0, -0.1, 0.02, 0.0, 0.0, 0.0], (1280, 720))
+    obs, _ = corner_views(camera, 3, np.random.default_rng(0), noise_px=0.1)
+    pick = np.random.default_rng(1).choice(len(obs.object_points[0]), k, replace=False)
+    return uwcalib.Observations([p[pick] for p in obs.object_points], [p[pick] for p in obs.image_points],
+                                obs.image_size, corner_sigma=[np.full(k, 0.05)] * 3)
+
+
+def test_too_few_corners_for_the_noise_floor_is_a_clear_error_not_a_crash():
+    obs = _few_corners()
+    result = uwcalib.calibrate(obs, init="none", objective="refit", iterations=3, refine=False)
+    assert result.weighting is None  # no degrees of freedom: no hint, and no traceback
+    with pytest.raises(InputError, match="degrees of freedom"):
+        uwcalib.calibrate(obs, init="none", objective="refit", iterations=3, weights="detector")
+
+
+def test_weighted_uncertainty_and_advice_agree(left_obs):
+    from uwcalib.advise import advise
+    from uwcalib.refine import weights_of
+    from uwcalib.uncertainty import uncertainty_map
+
+    result = uwcalib.calibrate(left_obs, optimizer="zhang", weights="detector", loss="huber")
+    assert "robust least squares (huber" in result.refine_note  # the loss is not dropped on this path
+    camera = result.camera
+    worst = np.nanmax(uncertainty_map(camera, result.covariance["covariance"], np.inf, 48)["sigma"])
+    advice = advise(left_obs, camera, result.rvecs, result.tvecs, sqrt_weight=weights_of(result.weighting, left_obs))
+    assert advice["worst_px"] == pytest.approx(worst, rel=1e-6)
+    unweighted = advise(left_obs, camera, result.rvecs, result.tvecs)
+    assert unweighted["worst_px"] != pytest.approx(worst, rel=1e-3)  # the weights do change it

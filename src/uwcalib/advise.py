@@ -84,18 +84,20 @@ def worst_uncertainty(obs, camera, rvecs, tvecs, distance, sigma_px=None, views=
     return float(np.nanmax(uncertainty_map(camera, cov, distance, SCORE_COLS)["sigma"]))
 
 
-def advise(obs, camera, rvecs, tvecs, distance=None, top: int = 3, cells=(6, 4)) -> dict:
+def advise(obs, camera, rvecs, tvecs, distance=None, top: int = 3, cells=(6, 4), sqrt_weight=None) -> dict:
     """Suggested next board placements, best first.
 
     distance: where the uncertainty is scored (default infinity: the far field, the asymptote the
     uncertainty rises to beyond the boards, whatever the length unit). Returns
     ``{"distance", "sigma_px", "worst_px" (now), "empty_cells", "tilts" (V, 2) deg,
     "missing_tilts" [text], "suggestions": [{"cell" (col, row), "region", "distance", "tilt",
-    "worst_px" (after), "gain_px", "gain_fraction", "pixels" (N, 2), "R", "t"}]}``.
+    "worst_px" (after), "gain_px", "gain_fraction", "pixels" (N, 2), "R", "t"}]}``. sqrt_weight:
+    (M,) a weighted calibration's corner weights (:func:`uwcalib.refine.corner_weights`; a
+    suggested view's corners count as a corner of weight 1, the median).
     """
     rvecs, tvecs = np.asarray(rvecs, float).reshape(-1, 3), np.asarray(tvecs, float).reshape(-1, 3)
-    blocks = view_blocks(obs, camera, rvecs, tvecs)
-    base = calibration_covariance(obs, camera, rvecs, tvecs)
+    blocks = view_blocks(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
+    base = calibration_covariance(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
     sigma_px = base["sigma_px"]
     typical = typical_distance(obs, rvecs, tvecs)
     distance = np.inf if distance is None else float(distance)

@@ -764,7 +764,8 @@ def advise(calibration, top, distance, plot) -> None:
     if loaded.obs is None:
         raise InputError(f"{calibration}: holds no corners and poses (calibrate again with this uwcalib)")
     score_at = _distances([distance])[0] if distance is not None else None
-    advice = run_advise(loaded.obs, loaded.camera, loaded.rvecs, loaded.tvecs, score_at, top)
+    advice = run_advise(loaded.obs, loaded.camera, loaded.rvecs, loaded.tvecs, score_at, top,
+                        sqrt_weight=loaded.sqrt_weight)
     click.echo(format_advice(advice))
     if plot is not None:
         from .report.quality import advice_figure, save_figure

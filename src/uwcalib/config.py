@@ -123,7 +123,7 @@ class CalibrationConfig:
             raise InputError(f"loss {self.loss!r}: choose one of {', '.join(LOSSES)}")
         if self.weights not in WEIGHTS:
             raise InputError(f"weights {self.weights!r}: choose one of {', '.join(WEIGHTS)}")
-        if self.weights != "none" and not self.refine:
+        if self.weights != "none" and not self.refine and self.optimizer != "zhang":
             raise InputError("weights: the corners are weighted in the joint refinement; not with refine off")
         for name in ("iterations", "max_evaluations"):
             value = getattr(self, name)

@@ -132,11 +132,14 @@ def grid_prediction(corners: np.ndarray, pattern: tuple[int, int]) -> np.ndarray
     rows_y = np.stack([zero, zero, zero, u, v, one, -y * u, -y * v], -1)
     M = np.concatenate([rows_x, rows_y], axis=1)  # (N, 16, 8)
     Mt = M.transpose(0, 2, 1)
+    normal, rhs = Mt @ M, Mt @ np.concatenate([x, y], axis=1)[..., None]
     with np.errstate(all="ignore"):
         try:
-            h = np.linalg.solve(Mt @ M, Mt @ np.concatenate([x, y], axis=1)[..., None])[..., 0]
-        except np.linalg.LinAlgError:  # a degenerate block (collinear corners): no prediction
+            h = np.linalg.solve(normal, rhs)[..., 0]
+        except np.linalg.LinAlgError:  # some block degenerate (collinear corners): no prediction for it alone
             h = np.full((len(M), 8), np.nan)
+            good = np.linalg.cond(normal) < 1e12
+            h[good] = np.linalg.solve(normal[good], rhs[good])[..., 0]
     pred = np.stack([h[:, 2], h[:, 5]], 1) * scale[:, 0] + centre[:, 0]
     bad = ~np.isfinite(pred).all(axis=1)
     pred[bad] = c.reshape(-1, 2)[bad]
@@ -267,8 +270,9 @@ def _lag1(res):  # pragma: no cover - compiled
 def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res, Jt, e):  # pragma: no cover - compiled
     """Levenberg–Marquardt on the model of :func:`_pass` from ``p`` (updated in place) at pixel
     step ``step``; returns (cost, n). It stops when a step would move the corner less than ``tol``
-    px (and change the blur by less than 10 %): that step is taken without another pass, and
-    ``A``, ``g``, ``res`` and the cost are those of the pass before it."""
+    px (and change the blur by less than 10 %) with the damping no larger than at the start (after
+    a rejected step a small step only means a large damping): that step is taken without another
+    pass, and ``A``, ``g``, ``res`` and the cost are those of the pass before it."""
     cost, n = _pass(img, p, cx, cy, R, step, A, g, res, Jt, e)
     lam = 1e-3
     q = np.empty(_NPARAM)
@@ -282,8 +286,8 @@ def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res, Jt, e):  # pr
         delta = np.linalg.solve(M, g)
         q[:] = p + delta
         q[4] = min(max(q[4], 0.3), 0.5 * R)
-        if abs(delta[0]) < tol and abs(delta[1]) < tol and abs(q[4] - p[4]) < 0.1 * p[4]:
-            p[:] = q
+        if lam <= 1e-3 and abs(delta[0]) < tol and abs(delta[1]) < tol and abs(q[4] - p[4]) < 0.1 * p[4]:
+            p[:] = q  # small because converged, not because damped after a rejected step
             break
         cq, nq = _pass(img, q, cx, cy, R, step, A2, g2, trial_res, Jt, e)
         if cq < cost and nq == n:

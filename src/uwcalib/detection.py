@@ -346,9 +346,10 @@ def in_order(fn, items, workers: int | None = None):
     from collections import deque
     from concurrent.futures import ThreadPoolExecutor
 
-    workers = default_workers() if workers is None else int(workers)
-    if workers < 1:
-        raise InputError(f"workers {workers}: must be at least 1")
+    if workers is None:
+        workers = default_workers()
+    elif isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise InputError(f"workers {workers!r}: a whole number of threads, at least 1")
     if workers == 1:
         yield from map(fn, items)
         return

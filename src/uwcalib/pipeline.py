@@ -252,7 +252,7 @@ class CalibrationResult:
         if self.weighting is not None and self.weighting["weights"] == "detector":
             lines.append(f"  corners weighted by the detector's sigma, with a floor of {self.weighting['floor_px']:.3g} px "
                          "for what the detector cannot see (the rms above is the unweighted figure of this fit)")
-        elif self.weighting is not None and self.weighting["floor_px"] < np.nanmedian(detector_sigma):
+        elif self.weighting is not None and self.weighting["floor_px"] < self.weighting.get("detector_median_px", 0.0):
             lines.append(f"  the detector's sigma explains these residuals (floor {self.weighting['floor_px']:.3g} px beyond "
                          "it): --weights detector would weight the corners by it (measured: closer to the truth in turbid "
                          "water, docs/corners.md)")
@@ -416,6 +416,11 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
         if config.weights == "detector":
             params, rvecs, tvecs, weighting, note = _weighted(obs, model, params, rvecs, tvecs, free)
             refined, opencv_figures = True, None
+            if config.loss != "linear":
+                params, rvecs, tvecs = least_squares_refine(obs, model, params, rvecs, tvecs, config.loss,
+                                                            config.loss_scale, free=free,
+                                                            sqrt_weight=weighting["sqrt_weight"])
+                note += f"; then robust least squares ({config.loss}, scale {config.loss_scale:g} px)"
     else:
         lb, ub, bounds_name = _box(config.bounds, model, init, start, obs.image_size,
                                    (fov_lb, fov_ub) if init == "none" else None)
@@ -445,8 +450,14 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
         from .refine import corner_weights
 
         residuals = ReprojectionObjective(obs, rvecs, tvecs, "rms", model).residuals(params)
-        _, floor = corner_weights(np.concatenate(obs.corner_sigma), residuals, int(np.sum(free)) + 6 * obs.n_views)
-        result.weighting = {"weights": "none", "floor_px": floor}
+        try:
+            _, floor = corner_weights(np.concatenate(obs.corner_sigma), residuals,
+                                      int(np.sum(free)) + 6 * obs.n_views)
+            result.weighting = {"weights": "none", "floor_px": floor}
+        except ValueError:  # no degrees of freedom: nothing to say
+            pass
+    if result.weighting is not None:
+        result.weighting["detector_median_px"] = float(np.median(np.concatenate(obs.corner_sigma)))
     return result
 
 
@@ -457,8 +468,11 @@ def _weighted(obs, model, params, rvecs, tvecs, free):
     from .refine import corner_weights
 
     residuals = ReprojectionObjective(obs, rvecs, tvecs, "rms", model).residuals(params)
-    sqrt_weight, floor = corner_weights(np.concatenate(obs.corner_sigma), residuals,
-                                        int(np.sum(free)) + 6 * obs.n_views)
+    unknowns = int(np.sum(free)) + 6 * obs.n_views
+    if 2 * obs.n_points <= unknowns:
+        raise InputError(f"weights detector: {obs.n_points} corners leave no degrees of freedom for the "
+                         f"{unknowns} unknowns (the noise floor cannot be estimated)")
+    sqrt_weight, floor = corner_weights(np.concatenate(obs.corner_sigma), residuals, unknowns)
     params, rvecs, tvecs = least_squares_refine(obs, model, params, rvecs, tvecs, free=free, sqrt_weight=sqrt_weight)
     note = (f"weighted least squares: each corner by 1 / (σ_detector² + σ_floor²), σ_floor {floor:.3f} px "
             "estimated from the residuals (what the detector cannot see: board, model); the rms is therefore "

@@ -275,6 +275,11 @@ def least_squares_refine(obs, model, params, rvecs, tvecs, loss: str = "linear",
 
         raise InputError(f"loss {loss!r}: choose one of {', '.join(LOSSES)}")
     problem = JointProblem(obs, model, params, free, air, sqrt_weight)
+    if 2 * len(problem.board) < problem.n_unknowns:
+        from .errors import InputError
+
+        raise InputError(f"{len(problem.board)} corners give {2 * len(problem.board)} residuals for "
+                         f"{problem.n_unknowns} unknowns: too few corners (no degrees of freedom) to refine")
     x0 = problem.pack(params, rvecs, tvecs)
     # least squares: MINPACK's Levenberg–Marquardt on the dense Jacobian (a calibration's is a few
     # thousand rows by ~100 columns) converges to the optimum's last digits; the sparse trust-region
@@ -307,7 +312,9 @@ def corner_weights(detector_sigma: np.ndarray, residuals: np.ndarray, n_unknowns
     adjustment; the left side falls monotonically in σ_f, so the root is unique; σ_f = 0 when the
     detector's σ alone already explains the residuals). Weight = 1 / (σ_det² + σ_f²), scaled so that
     its median is 1: weighted residuals stay in the pixels of a typical corner, and a robust
-    loss's scale keeps its meaning.
+    loss's scale keeps its meaning. (An approximation of Helmert's estimator: one global redundancy
+    2M − n instead of each corner's own, from the unweighted fit, not iterated — its bias is of the
+    order n / M, a few per cent here.) Raises ValueError when 2M ≤ n_unknowns.
     """
     from scipy.optimize import brentq
 
@@ -324,6 +331,14 @@ def corner_weights(detector_sigma: np.ndarray, residuals: np.ndarray, n_unknowns
             hi *= 4.0
         floor2 = brentq(excess, 0.0, hi, xtol=1e-12 * hi)
     return sqrt_weights(np.sqrt(sigma2), np.sqrt(floor2)), float(np.sqrt(floor2))
+
+
+def weights_of(weighting: dict | None, obs) -> np.ndarray | None:
+    """The (M,) square-root weights of a calibration's ``weighting`` record (``{"weights",
+    "floor_px"}``) on its observations, or None where it was not weighted (or has no σ)."""
+    if not weighting or weighting.get("weights") != "detector" or not obs.corner_sigma:
+        return None
+    return sqrt_weights(np.concatenate(obs.corner_sigma), float(weighting["floor_px"]))
 
 
 def sqrt_weights(detector_sigma: np.ndarray, floor_px: float) -> np.ndarray:

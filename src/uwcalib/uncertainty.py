@@ -307,7 +307,8 @@ def load_calibration(path):
     ``.covariance`` ((D+6)² or None), ``.sigma_px``, ``.obs`` / ``.rvecs`` / ``.tvecs`` (None when
     the file holds no corners), ``.source`` (how the covariance was obtained). The covariance is
     the file's ``uncertainty_covariance`` node; a file without it (an older uwcalib) but with its
-    corners and poses gets it recomputed from them; a file with neither has ``covariance=None``."""
+    corners and poses gets it recomputed from them; a file with neither has ``covariance=None``.
+    ``.sqrt_weight``: the corner weights of a ``--weights detector`` calibration, else None."""
     from types import SimpleNamespace
 
     from .calibfile import camera_from_record, load
@@ -319,14 +320,20 @@ def load_calibration(path):
     obs = rvecs = tvecs = None
     try:
         if full is not None and full.get("image_points") and full.get("rvecs") is not None:
+            sigma = full.get("corner_sigma") or []
             obs = Observations([np.asarray(p, float).reshape(-1, 3) for p in full["object_points"]],
-                               [np.asarray(p, float).reshape(-1, 2) for p in full["image_points"]], camera.image_size)
+                               [np.asarray(p, float).reshape(-1, 2) for p in full["image_points"]], camera.image_size,
+                               corner_sigma=[np.asarray(s, float).reshape(-1) for s in sigma])
             rvecs = np.asarray(full["rvecs"], float).reshape(-1, 3)
             tvecs = np.asarray(full["tvecs"], float).reshape(-1, 3)
             if len(rvecs) != obs.n_views or len(tvecs) != obs.n_views:
                 raise InputError(f"{path}: {len(rvecs)} poses for {obs.n_views} views")
     except (KeyError, TypeError, ValueError):
         raise InputError(f"{path}: its corners or poses are malformed") from None
+    from .refine import weights_of
+
+    sqrt_weight = None if obs is None or full is None or not full.get("corner_weights") else weights_of(
+        {"weights": full["corner_weights"], "floor_px": full.get("corner_weights_floor_px", 0.0)}, obs)
     covariance, sigma, source = None, None, "none"
     stored = None if full is None else full.get("uncertainty_covariance")
     if stored is not None:
@@ -334,10 +341,10 @@ def load_calibration(path):
         sigma = float(full.get("uncertainty_sigma_px", float("nan")))
         source = "the file's uncertainty_covariance"
     elif obs is not None:
-        computed = calibration_covariance(obs, camera, rvecs, tvecs)
+        computed = calibration_covariance(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
         covariance, sigma, source = computed["covariance"], computed["sigma_px"], "recomputed from the file's corners"
     return SimpleNamespace(camera=camera, covariance=covariance, sigma_px=sigma, obs=obs, rvecs=rvecs, tvecs=tvecs,
-                           source=source, path=path)
+                           source=source, path=path, sqrt_weight=sqrt_weight)
 
 
 def cell_summary(grid: dict, cells=(6, 4)) -> np.ndarray:

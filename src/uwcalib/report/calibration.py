@@ -18,6 +18,7 @@ import numpy as np
 from ..calibfile import atomic_write
 from ..models import Camera, get_model
 from ..objective import METRICS
+from ..refine import weights_of
 from .figures import _pyplot
 
 
@@ -182,15 +183,6 @@ def _convergence_figure(result):
     return _png(fig)
 
 
-def _file_weights(record: dict, obs):
-    """The corner weights of a calibration file written with ``--weights detector``, else None."""
-    if record.get("corner_weights") != "detector" or not obs.corner_sigma:
-        return None
-    from ..refine import sqrt_weights
-
-    return sqrt_weights(np.concatenate(obs.corner_sigma), float(record["corner_weights_floor_px"]))
-
-
 def report_from_file(path, out) -> None:
     """Redraw the report of a saved calibration (``uwcalib report``): the file holds the corners,
     poses and history; the diagnostics are recomputed from them."""
@@ -230,6 +222,8 @@ def report_from_file(path, out) -> None:
         flagged, sigma = flag_outliers(residuals)
         camera = Camera(model, theta, size, free_mask(record, model))
         history = np.asarray(record.get("history") if record.get("history") is not None else [], float).ravel()
+        weighting = None if not record.get("corner_weights") else {
+            "weights": record["corner_weights"], "floor_px": float(record["corner_weights_floor_px"])}
         folds = record.get("validation_folds")
         result = SimpleNamespace(
             theta=theta, camera=camera, model=model.name, param_names=model.param_names,
@@ -238,10 +232,9 @@ def report_from_file(path, out) -> None:
             rms=float(record["rms"]), optimizer=record.get("optimizer", "?"), refine_note=record.get("refine_note", ""),
             views=view_diagnostics(obs, residuals), coverage=coverage(obs),
             std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs, model, camera.free,
-                                            sqrt_weight=_file_weights(record, obs))["theta"],
+                                            sqrt_weight=weights_of(weighting, obs))["theta"],
             outliers=list(np.flatnonzero(flagged)), robust_sigma=sigma, history=history,
-            weighting=None if not record.get("corner_weights") else {
-                "weights": record["corner_weights"], "floor_px": float(record["corner_weights_floor_px"])},
+            weighting=weighting,
             zhang_metrics={m: float(record.get(f"zhang_error_{m}", float("nan"))) for m in METRICS},
             validation=None if not folds or folds < 0 else {"folds": int(folds),
                                                             "held_out_rms": float(record["validation_held_out_rms"])},
@@ -282,7 +275,8 @@ def calibration_report_html(result, obs) -> str:
     from .quality import quality_section
 
     quality, quality_figures = quality_section(obs, camera, result.rvecs, result.tvecs,
-                                               getattr(result, "covariance", None))
+                                               getattr(result, "covariance", None),
+                                               weights_of(getattr(result, "weighting", None), obs))
     quality += "".join(f'<figure><img alt="figure" src="{src}"></figure>' for src in quality_figures)
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>uwcalib calibration report</title>

@@ -230,10 +230,10 @@ def save_figure(fig, path) -> None:
     atomic_write(path, png_bytes(fig, 110))
 
 
-def quality_section(obs, camera, rvecs, tvecs, covariance=None) -> tuple[str, list[str]]:
+def quality_section(obs, camera, rvecs, tvecs, covariance=None, sqrt_weight=None) -> tuple[str, list[str]]:
     """The report's "How good is it" section: (HTML text, PNG data URIs) — the uncertainty map at
     the median corner distance, the curve against distance at the centre and at the worst pixel,
-    the poses in 3-D and the suggested next views."""
+    the poses in 3-D and the suggested next views. sqrt_weight: (M,) a weighted fit's corner weights."""
     import base64
     import html
 
@@ -245,7 +245,7 @@ def quality_section(obs, camera, rvecs, tvecs, covariance=None) -> tuple[str, li
         return "data:image/png;base64," + base64.b64encode(png_bytes(fig)).decode()
 
     if covariance is None:
-        covariance = calibration_covariance(obs, camera, rvecs, tvecs)
+        covariance = calibration_covariance(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
     cov = covariance["covariance"]
     board = typical_distance(obs, rvecs, tvecs)
     cover = coverage(obs)
@@ -258,7 +258,7 @@ def quality_section(obs, camera, rvecs, tvecs, covariance=None) -> tuple[str, li
     distances = np.geomspace(0.1 * board, 100 * board, 60)
     curves = {f"pixel ({p[0]:.0f}, {p[1]:.0f})": uncertainty_vs_distance(camera, cov, p, distances)
               for p in (centre_px, worst_px)}
-    advice = advise(obs, camera, rvecs, tvecs)
+    advice = advise(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
     figures = [uri(uncertainty_map_figure(grid, camera.image_size, corners, cover["empty_cells"])),
                uri(vs_distance_figure(distances, curves, board)),
                uri(poses_figure(obs.object_points, rvecs, tvecs)),
