@@ -221,3 +221,19 @@ def test_weighted_uncertainty_and_advice_agree(left_obs):
     assert advice["worst_px"] == pytest.approx(worst, rel=1e-6)
     unweighted = advise(left_obs, camera, result.rvecs, result.tvecs)
     assert unweighted["worst_px"] != pytest.approx(worst, rel=1e-3)  # the weights do change it
+
+
+def test_in_order_runs_on_the_threads_asked_and_keeps_the_order():
+    import threading
+    import time
+
+    from uwcalib.detection import in_order
+
+    def work(i):
+        time.sleep(0.01 * (i % 3))  # later items can finish first
+        return i, threading.get_ident()
+
+    results = list(in_order(work, range(12), workers=2))
+    assert [i for i, _ in results] == list(range(12))
+    assert len({t for _, t in results}) == 2
+    assert len({t for _, t in in_order(work, range(4), workers=1)}) == 1

@@ -309,6 +309,24 @@ def load_full(path) -> dict:
 MAX_CALIBRATION_BYTES = 64 * 1024 * 1024
 
 
+def record_observations(record: dict, image_size, names=(), report=()):
+    """The :class:`~uwcalib.observations.Observations` a calibration record keeps (its
+    ``object_points``, ``image_points`` and, where written, the detector's ``corner_sigma``)."""
+    from .observations import Observations
+
+    sigma = record.get("corner_sigma") or []
+    return Observations([np.asarray(p, float).reshape(-1, 3) for p in record["object_points"]],
+                        [np.asarray(p, float).reshape(-1, 2) for p in record["image_points"]], tuple(image_size),
+                        list(names), list(report), corner_sigma=[np.asarray(v, float).reshape(-1) for v in sigma])
+
+
+def record_weighting(record: dict) -> dict | None:
+    """A record's corner weighting (``{"weights", "floor_px"}``, as ``CalibrationResult.weighting``), or None."""
+    if not record.get("corner_weights"):
+        return None
+    return {"weights": str(record["corner_weights"]), "floor_px": float(record.get("corner_weights_floor_px", 0.0))}
+
+
 def _check_calibration_file(path) -> Path:
     path = Path(path)
     if not path.is_file():

@@ -37,7 +37,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -198,33 +197,38 @@ def _screen(gray: np.ndarray, target, index: int, charuco_detector) -> Screened:
 def screen_frames(video: Video, target, options: FrameOptions, progress) -> list[Screened]:
     """Pass 1 over every (or every ``options.every``-th) frame: :class:`Screened` per frame, in
     order. Frames are decoded here and screened by a pool of threads, one per core (OpenCV's
-    detectors release the GIL; each thread has its own ChArUco detector), a few frames in flight."""
+    detectors release the GIL; each thread has its own ChArUco detector), a few frames in flight
+    (:func:`uwcalib.detection.in_order`)."""
+    from .detection import in_order
+
+    detector = _thread_detector(target)
+
+    def decoded():
+        for n, (index, gray) in enumerate(video.frames(options.start, options.stop)):
+            progress(n + 1)
+            if options.every is None or index % options.every == 0:
+                yield index, gray
+
+    return list(in_order(lambda item: _screen(item[1], target, item[0], detector()), decoded()))
+
+
+def _thread_detector(target):
+    """A function giving the calling thread its own ChArUco detector for ``target`` (None for a
+    chessboard): OpenCV's detector objects are not shared between threads."""
     import threading
-    from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
 
     local = threading.local()
 
-    def screen(gray, index):
-        if target.kind == "charuco" and not hasattr(local, "detector"):
+    def detector():
+        if target.kind != "charuco":
+            return None
+        if not hasattr(local, "detector"):
             from .charuco import detector_for
 
             local.detector = detector_for(target)
-        return _screen(gray, target, index, getattr(local, "detector", None))
+        return local.detector
 
-    workers = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
-    screened: list[Screened] = []
-    pending: deque = deque()
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        for n, (index, gray) in enumerate(video.frames(options.start, options.stop)):
-            if options.every is None or index % options.every == 0:
-                pending.append(pool.submit(screen, gray, index))
-            while len(pending) > 2 * workers:
-                screened.append(pending.popleft().result())
-            progress(n + 1)
-        while pending:
-            screened.append(pending.popleft().result())
-    return screened
+    return detector
 
 
 def _tilt(H: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -450,8 +454,6 @@ def label(index: int) -> str:
 def detect_video(path, target, *, detector: str = "auto", options: FrameOptions | None = None,
                  save_frames=None, quiet: bool = False, board_check: str = "raise"):
     """:class:`~uwcalib.observations.Observations` from the frames of a video (module doc)."""
-    import threading
-
     from .detection import AUTO_PATTERN, assemble, detect_view, in_order
     from .targets import Chessboard
 
@@ -486,15 +488,11 @@ def detect_video(path, target, *, detector: str = "auto", options: FrameOptions 
     wanted = set(chosen)
     detected = {}
     frames_out = {}
-    local = threading.local()
+    charuco_detector = _thread_detector(target)
 
-    def detect_frame(item):  # on a pool thread: each thread its own ChArUco detector
+    def detect_frame(item):  # on a pool thread
         index, gray = item
-        if target.kind == "charuco" and not hasattr(local, "detector"):
-            from .charuco import detector_for
-
-            local.detector = detector_for(target)
-        return index, gray, detect_view(gray, target, detector, getattr(local, "detector", None))
+        return index, gray, detect_view(gray, target, detector, charuco_detector())
 
     frames_in = video.frames(options.start, options.stop, wanted)
     for n, (index, gray, found) in enumerate(in_order(detect_frame, frames_in)):

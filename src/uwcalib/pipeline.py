@@ -252,7 +252,7 @@ class CalibrationResult:
         if self.weighting is not None and self.weighting["weights"] == "detector":
             lines.append(f"  corners weighted by the detector's sigma, with a floor of {self.weighting['floor_px']:.3g} px "
                          "for what the detector cannot see (the rms above is the unweighted figure of this fit)")
-        elif self.weighting is not None and self.weighting["floor_px"] < self.weighting.get("detector_median_px", 0.0):
+        elif self.weighting is not None and self.weighting["floor_px"] < np.median(np.concatenate(self.corner_sigma)):
             lines.append(f"  the detector's sigma explains these residuals (floor {self.weighting['floor_px']:.3g} px beyond "
                          "it): --weights detector would weight the corners by it (measured: closer to the truth in turbid "
                          "water, docs/corners.md)")
@@ -417,10 +417,8 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
             params, rvecs, tvecs, weighting, note = _weighted(obs, model, params, rvecs, tvecs, free)
             refined, opencv_figures = True, None
             if config.loss != "linear":
-                params, rvecs, tvecs = least_squares_refine(obs, model, params, rvecs, tvecs, config.loss,
-                                                            config.loss_scale, free=free,
-                                                            sqrt_weight=weighting["sqrt_weight"])
-                note += f"; then robust least squares ({config.loss}, scale {config.loss_scale:g} px)"
+                params, rvecs, tvecs, robust_note = _robust(obs, model, params, rvecs, tvecs, free, config, weighting)
+                note += robust_note
     else:
         lb, ub, bounds_name = _box(config.bounds, model, init, start, obs.image_size,
                                    (fov_lb, fov_ub) if init == "none" else None)
@@ -441,24 +439,34 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
             params, rvecs, tvecs, note, opencv_figures, weighting = _refine(obs, model, params, rvecs, tvecs, free,
                                                                             reference, config)
             refined = True
-    result = _describe(obs, config, model, params, rvecs, tvecs, free, reference, reference_note, start, search,
-                       objective, init, refined, note, opencv_figures,
-                       sqrt_weight=None if weighting is None else weighting["sqrt_weight"])
-    if weighting is not None:
-        result.weighting = {"weights": "detector", "floor_px": weighting["floor_px"]}
-    elif obs.corner_sigma:  # how far the detector's σ explains these residuals: the hint to weight by it
-        from .refine import corner_weights
+    return _describe(obs, config, model, params, rvecs, tvecs, free, reference, reference_note, start, search,
+                     objective, init, refined, note, opencv_figures, weighting=weighting)
 
-        residuals = ReprojectionObjective(obs, rvecs, tvecs, "rms", model).residuals(params)
-        try:
-            _, floor = corner_weights(np.concatenate(obs.corner_sigma), residuals,
-                                      int(np.sum(free)) + 6 * obs.n_views)
-            result.weighting = {"weights": "none", "floor_px": floor}
-        except ValueError:  # no degrees of freedom: nothing to say
-            pass
-    if result.weighting is not None:
-        result.weighting["detector_median_px"] = float(np.median(np.concatenate(obs.corner_sigma)))
-    return result
+
+def _weighting_record(obs, residuals, free, weighting, model):
+    """``CalibrationResult.weighting``: the weighted fit's (``weighting`` from :func:`_weighted`),
+    else, where the detector's σ is known, the floor these residuals (M, 2) leave beyond it — the
+    summary's hint — or None (no σ, no degrees of freedom, or a housing, which is not weighted)."""
+    if weighting is not None:
+        return {"weights": "detector", "floor_px": weighting["floor_px"]}
+    if not obs.corner_sigma or model.housing is not None:
+        return None
+    from .refine import corner_weights
+
+    try:
+        _, floor = corner_weights(np.concatenate(obs.corner_sigma), residuals, int(np.sum(free)) + 6 * obs.n_views)
+    except ValueError:  # no degrees of freedom: nothing to say
+        return None
+    return {"weights": "none", "floor_px": floor}
+
+
+def _robust(obs, model, params, rvecs, tvecs, free, config, weighting):
+    """The robust least squares of ``config.loss`` after the fit (on the weighted residuals of a
+    weighted one): (params, rvecs, tvecs, the note's addition)."""
+    params, rvecs, tvecs = least_squares_refine(obs, model, params, rvecs, tvecs, config.loss, config.loss_scale,
+                                                free=free,
+                                                sqrt_weight=None if weighting is None else weighting["sqrt_weight"])
+    return params, rvecs, tvecs, f"; then robust least squares ({config.loss}, scale {config.loss_scale:g} px)"
 
 
 def _weighted(obs, model, params, rvecs, tvecs, free):
@@ -568,11 +576,9 @@ def _refine(obs, model, params, rvecs, tvecs, free, reference, config):
         figures = None
         note += f"; then {weighted_note}"
     if config.loss != "linear":
-        params, rvecs, tvecs = least_squares_refine(obs, model, params, rvecs, tvecs, config.loss, config.loss_scale,
-                                                    free=free,
-                                                    sqrt_weight=None if weighting is None else weighting["sqrt_weight"])
+        params, rvecs, tvecs, robust_note = _robust(obs, model, params, rvecs, tvecs, free, config, weighting)
         figures = None
-        note += f"; then robust least squares ({config.loss}, scale {config.loss_scale:g} px)"
+        note += robust_note
     return params, rvecs, tvecs, note, figures, weighting
 
 
@@ -581,10 +587,11 @@ SAME_OPTIMUM = 1e-6
 
 
 def _describe(obs, config, model, params, rvecs, tvecs, free, reference, reference_note, start, search, objective,
-              init, refined, note, opencv_figures=None, uncertainty=None, sqrt_weight=None) -> CalibrationResult:
+              init, refined, note, opencv_figures=None, uncertainty=None, weighting=None) -> CalibrationResult:
     """Stage 4: every figure of the final fit. uncertainty: ``(intrinsic_uncertainty record,
     calibration_covariance record or None)`` computed by the caller over more views than ``obs``
-    (a housing's views in air), instead of over ``obs``."""
+    (a housing's views in air), instead of over ``obs``. weighting: a weighted fit's (:func:`_weighted`)."""
+    sqrt_weight = None if weighting is None else weighting["sqrt_weight"]
     camera = Camera(model, params, obs.image_size, free)
     errors = ReprojectionObjective(obs, rvecs, tvecs, config.metric, model)
     residuals = errors.residuals(params)  # (M, 2), once for every figure below
@@ -618,6 +625,7 @@ def _describe(obs, config, model, params, rvecs, tvecs, free, reference, referen
         outlier_views=[int(view_of[i]) for i in np.flatnonzero(flagged)],
     )
     result.model_warnings = model_fit_warnings(result, residuals, errors)
+    result.weighting = _weighting_record(obs, residuals, free, weighting, model)
     return result
 
 

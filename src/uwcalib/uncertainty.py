@@ -311,8 +311,7 @@ def load_calibration(path):
     ``.sqrt_weight``: the corner weights of a ``--weights detector`` calibration, else None."""
     from types import SimpleNamespace
 
-    from .calibfile import camera_from_record, load
-    from .observations import Observations
+    from .calibfile import camera_from_record, load, record_observations, record_weighting
 
     record = load(path)
     camera = camera_from_record(record, path)
@@ -320,10 +319,7 @@ def load_calibration(path):
     obs = rvecs = tvecs = None
     try:
         if full is not None and full.get("image_points") and full.get("rvecs") is not None:
-            sigma = full.get("corner_sigma") or []
-            obs = Observations([np.asarray(p, float).reshape(-1, 3) for p in full["object_points"]],
-                               [np.asarray(p, float).reshape(-1, 2) for p in full["image_points"]], camera.image_size,
-                               corner_sigma=[np.asarray(s, float).reshape(-1) for s in sigma])
+            obs = record_observations(full, camera.image_size)
             rvecs = np.asarray(full["rvecs"], float).reshape(-1, 3)
             tvecs = np.asarray(full["tvecs"], float).reshape(-1, 3)
             if len(rvecs) != obs.n_views or len(tvecs) != obs.n_views:
@@ -332,8 +328,7 @@ def load_calibration(path):
         raise InputError(f"{path}: its corners or poses are malformed") from None
     from .refine import weights_of
 
-    sqrt_weight = None if obs is None or full is None or not full.get("corner_weights") else weights_of(
-        {"weights": full["corner_weights"], "floor_px": full.get("corner_weights_floor_px", 0.0)}, obs)
+    sqrt_weight = None if obs is None else weights_of(record_weighting(full), obs)
     covariance, sigma, source = None, None, "none"
     stored = None if full is None else full.get("uncertainty_covariance")
     if stored is not None:

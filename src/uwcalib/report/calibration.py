@@ -189,11 +189,11 @@ def report_from_file(path, out) -> None:
     from pathlib import Path
     from types import SimpleNamespace
 
-    from ..calibfile import free_mask, load_full
+    from ..calibfile import free_mask, load_full, record_observations, record_weighting
     from ..diagnostics import coverage, intrinsic_uncertainty, view_diagnostics
     from ..errors import InputError
     from ..objective import ReprojectionObjective
-    from ..observations import ImageRecord, Observations
+    from ..observations import ImageRecord
     from ..refine import flag_outliers
 
     head = Path(path).read_bytes()[:4096] if Path(path).is_file() else b""
@@ -208,10 +208,7 @@ def report_from_file(path, out) -> None:
         names = list(record.get("view_names") or [])
         report = [ImageRecord(d["name"], d["status"], d.get("method", ""), d.get("detail", ""),
                               float(d.get("sharpness", "nan") or "nan")) for d in record.get("detection", [])]
-        sigma = record.get("corner_sigma") or []
-        obs = Observations([np.asarray(p, float) for p in record["object_points"]],
-                           [np.asarray(p, float) for p in record["image_points"]], size, names, report,
-                           corner_sigma=[np.asarray(s, float).reshape(-1) for s in sigma])
+        obs = record_observations(record, size, names, report)
         theta = np.asarray(record["theta"], float).ravel()
         model = get_model(record.get("camera_model") or "opencv5")
         rvecs = np.asarray(record["rvecs"], float).reshape(-1, 3)
@@ -222,8 +219,7 @@ def report_from_file(path, out) -> None:
         flagged, sigma = flag_outliers(residuals)
         camera = Camera(model, theta, size, free_mask(record, model))
         history = np.asarray(record.get("history") if record.get("history") is not None else [], float).ravel()
-        weighting = None if not record.get("corner_weights") else {
-            "weights": record["corner_weights"], "floor_px": float(record["corner_weights_floor_px"])}
+        weighting = record_weighting(record)
         folds = record.get("validation_folds")
         result = SimpleNamespace(
             theta=theta, camera=camera, model=model.name, param_names=model.param_names,
