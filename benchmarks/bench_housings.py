@@ -10,6 +10,8 @@ flat   — synthetic flat port (10 mm … 50 mm to the glass, 8 mm acrylic, fres
          the 3-D error of the corners those poses place (mm); the true camera's as the floor.
          Fits: OpenCV's pinhole (opencv5), the flat port with the geometry given (lens free), and
          the flat port with d free as well.
+board  — the flat part again with a 12x9 training board of 30 mm squares (twice the corners, more
+         of the image): how much of the 3-D error is the calibration's noise.
 water  — the same, the test views in sea water (n 1.345): the pinhole as calibrated, the flat
          model re-evaluated with n_water = 1.345 (no recalibration), the truth.
 dome   — the shared sixer51 set: joint air + water dome fit (offset, Jacobian and jackknife σ);
@@ -44,7 +46,7 @@ def _poses_error(camera, obs, true_poses):
     return rms, float(np.median(np.concatenate(errors)))
 
 
-def _flat_sets(fx, d, seed, n_water_test=1.333, noise_px=0.3):
+def _flat_sets(fx, d, seed, n_water_test=1.333, noise_px=0.3, pattern=(9, 6), square=40.0):
     from uwcalib.models import Camera, get_model
     from uwcalib.synth import FlatPort
     from uwcalib.synth.scene import corner_views
@@ -53,19 +55,21 @@ def _flat_sets(fx, d, seed, n_water_test=1.333, noise_px=0.3):
     port = FlatPort(distance=d, thickness=8.0, n_glass=1.49, n_water=1.333)
     rng = np.random.default_rng(seed)
     scale = 1000.0 / fx  # the boards fill as much of a narrow lens's image
-    train, _ = corner_views(lens, 20, rng, square=40.0 * scale, port=port, distance=(500, 1500), noise_px=noise_px)
+    train, _ = corner_views(lens, 20, rng, pattern=pattern, square=square * scale, port=port, distance=(500, 1500),
+                            noise_px=noise_px)
     test_port = FlatPort(distance=d, thickness=8.0, n_glass=1.49, n_water=n_water_test)
     test, test_poses = corner_views(lens, 20, rng, square=120.0 * scale, port=test_port, distance=(2000, 4000),
                                     noise_px=noise_px)
     return lens, port, test_port, train, test, test_poses
 
 
-def part_flat(seeds, water_change=False, noise_px=0.3):
+def part_flat(seeds, water_change=False, noise_px=0.3, pattern=(9, 6), square=40.0):
     import uwcalib
     from uwcalib.refraction import with_water
     from uwcalib.synth import housed
 
     label = "water change (test in n 1.345)" if water_change else "flat port, train 0.5–1.5 m, test 2–4 m"
+    label += f", training board {pattern[0]}x{pattern[1]} of {square:g} mm squares"
     print(f"\n== {label}, corner noise {noise_px:g} px: far held-out rms px / median 3-D corner error mm, "
           f"median over {seeds} seeds ==")
     print(f"{'lens':>7s} {'d mm':>5s} | {'truth':>15s} | {'pinhole':>15s} | {'flat, d given':>15s} | "
@@ -76,7 +80,7 @@ def part_flat(seeds, water_change=False, noise_px=0.3):
             estimates = []
             for seed in range(seeds):
                 lens, port, test_port, train, test, poses = _flat_sets(fx, d, seed, 1.345 if water_change else 1.333,
-                                                                       noise_px)
+                                                                       noise_px, pattern, square)
                 geometry = {"port_distance": d, "glass_thickness": 8.0, "n_glass": 1.49, "n_water": 1.333}
                 pinhole = uwcalib.calibrate(train, optimizer="zhang").camera
                 given = uwcalib.calibrate(train, housing="flat", port=geometry)
@@ -260,7 +264,7 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--starts", type=int, default=20)
     parser.add_argument("--part", default="all",
-                        choices=("all", "flat", "k1k2", "water", "dome", "starts", "speed"))
+                        choices=("all", "flat", "k1k2", "board", "water", "dome", "starts", "speed"))
     args = parser.parse_args()
     if args.part in ("all", "speed"):
         part_speed()
@@ -270,6 +274,8 @@ def main() -> int:
         part_flat_k1k2(args.seeds)
     if args.part == "k1k2":
         part_flat_k1k2(args.seeds)
+    if args.part in ("all", "board"):  # a board with twice the corners, covering more of the image
+        part_flat(args.seeds, pattern=(12, 9), square=30.0)
     if args.part in ("all", "water"):
         part_flat(args.seeds, water_change=True)
         part_flat(args.seeds, water_change=True, noise_px=0.0)
