@@ -21,6 +21,11 @@ truth (focal %, principal point px, projection difference over the image px), me
 window per image, serially) against uwcalib's (the finder + refine_corners; serially, and
 uwcalib.detection.in_order over the images on 2 threads), in the same process, 3 repeats, the
 best of each; and the same with another process keeping one core busy (--busy).
+
+--radial: does the refinement lose accuracy toward a fisheye's edge, where squares shrink and edges
+bend? A rendered Kannala-Brandt camera (uwcalib synth --model kb4, 170 deg, clear water, seeds 0-2):
+the median distance of uwcalib's corners from the true ones, and their mean offset along the radius
+(+ outward), by distance from the principal point.
 """
 
 import os, sys, subprocess, tempfile, time, pickle, json
@@ -389,6 +394,38 @@ def weights_part(seeds=5):
         print(f"{water:8s} weighted closer to the truth (projection difference) in {wins}/{seeds} seeds", flush=True)
 
 
+def radial_part(seeds=(0, 1, 2)):
+    import uwcalib
+
+    uwcalib_cli = Path(sys.executable).with_name("uwcalib")
+    errors, radii, radial = [], [], []
+    for seed in seeds:
+        folder = SYNTH / f"kb4_clear_{seed}"
+        if not (folder / "ground_truth.json").is_file():
+            subprocess.run([str(uwcalib_cli), "synth", "--out", str(folder), "--model", "kb4", "--water", "clear",
+                            "--seed", str(seed), "--holdout-views", "0", "-q"], check=True)
+        gt = json.load(open(folder / "ground_truth.json"))
+        centre = np.array(gt["camera"]["camera_matrix"])[:2, 2]
+        truth = {v["name"]: np.array(v["corners"]) for v in gt["views"]}
+        obs = uwcalib.detect(folder, (9, 6), 30.0, quiet=True)
+        for name, found in zip(obs.names, obs.image_points):
+            true = truth[Path(name).name if Path(name).name in truth else Path(name).stem]
+            if np.linalg.norm(found[::-1] - true, axis=1).mean() < np.linalg.norm(found - true, axis=1).mean():
+                found = found[::-1]  # the board read from its other end
+            outward = (true - centre) / np.linalg.norm(true - centre, axis=1, keepdims=True)
+            errors.append(np.linalg.norm(found - true, axis=1))
+            radii.append(np.linalg.norm(true - centre, axis=1))
+            radial.append(((found - true) * outward).sum(axis=1))
+    errors, radii, radial = np.concatenate(errors), np.concatenate(radii), np.concatenate(radial)
+    print(f"\n== rendered kb4 fisheye (170 deg, clear water, seeds {list(seeds)}): uwcalib's corners against the "
+          f"truth, by distance from the principal point ==")
+    print(f"{'radius px':>12s} {'corners':>8s} {'median px':>10s} {'mean radial px':>15s}")
+    for lo, hi in ((0, 150), (150, 300), (300, 450), (450, 600), (600, 900)):
+        m = (radii >= lo) & (radii < hi)
+        if m.any():
+            print(f"{lo:5d}-{hi:<6d} {m.sum():8d} {np.median(errors[m]):10.4f} {radial[m].mean():+15.4f}")
+
+
 def main():
     SYNTH.mkdir(parents=True, exist_ok=True)
     uwcalib_cli = Path(sys.executable).with_name("uwcalib")
@@ -403,6 +440,9 @@ def main():
         return
     if "--weights" in sys.argv:
         weights_part()
+        return
+    if "--radial" in sys.argv:
+        radial_part()
         return
     print(f"{'set':10s} {'refinement':10s} {'metric':16s} {'value':>8s} {'train rms':>9s} {'refine s':>8s}")
     for key in list(SETS) + list(SYN):
