@@ -383,3 +383,155 @@ def test_mathtext_in_a_name_does_not_break_the_report(tmp_path):
     ax.set_xticks([0], ["$\\frac{unbalanced$"])
     fig.savefig(tmp_path / "f.png")  # would raise ValueError with mathtext on
     plt.close(fig)
+
+
+# --- the audit of this session: a re-run replaces only what uwcalib wrote, in its own format ------
+
+
+def test_a_list_of_image_files_calibrates(few_left, tmp_path, capsys):
+    files = sorted(few_left.glob("*.jpg"))
+    code, out, err = run(["calibrate", *files, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang",
+                          "--output", tmp_path / "c.yaml"], capsys)
+    assert code == 0, err
+    assert f"{len(files)}/{len(files)} images used" in out
+
+
+def test_a_rerun_replaces_its_own_outputs_and_nothing_else(few_left, tmp_path, capsys):
+    base = ["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang"]
+    cal, js, html = tmp_path / "c.yaml", tmp_path / "c.json", tmp_path / "r.html"
+    assert run([*base, "--output", cal, "--json", js, "--report", html], capsys)[0] == 0
+    assert run([*base, "--output", cal, "--json", js, "--report", html], capsys)[0] == 0  # a re-run
+    assert js.read_text().startswith("{") and html.read_text().lstrip().lower().startswith("<!doctype html")
+    # a file of another format, or one uwcalib did not write, is never replaced
+    photo = tmp_path / "photo.png"
+    shutil.copy(sorted(few_left.glob("*.jpg"))[0], photo)
+    mine = tmp_path / "notes.yaml"
+    mine.write_text("my: notes\n")
+    for option, victim in (("--report", js), ("--json", html), ("--output", photo), ("--output", mine)):
+        before = victim.read_bytes()
+        code, _, err = run([*base, "--output", tmp_path / "other.yaml", option, victim] if option != "--output"
+                           else [*base, "--output", victim], capsys)
+        one_line_exit_2(code, err)
+        assert "exists" in err and str(victim) in err and victim.read_bytes() == before
+    # --json writes JSON whatever the suffix
+    assert run([*base, "--output", tmp_path / "d.yaml", "--json", tmp_path / "calib.dat"], capsys)[0] == 0
+    assert json.loads((tmp_path / "calib.dat").read_text())["camera_model"] == "opencv5"
+
+
+def test_a_plot_replaces_only_a_plot(few_left, tmp_path, capsys):
+    cal = tmp_path / "c.yaml"
+    assert run(["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang",
+                "--output", cal], capsys)[0] == 0
+    plot = tmp_path / "u.png"
+    assert run(["uncertainty", cal, "--plot", plot], capsys)[0] == 0
+    assert run(["uncertainty", cal, "--plot", plot], capsys)[0] == 0
+    keep = tmp_path / "keep.yaml"
+    shutil.copy(cal, keep)
+    code, _, err = run(["uncertainty", cal, "--plot", keep], capsys)
+    one_line_exit_2(code, err)
+    assert keep.read_bytes() == cal.read_bytes()
+
+
+def test_synth_and_save_frames_refuse_a_folder_with_files(tmp_path, capsys):
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / "view00.png").write_bytes(b"old")
+    code, _, err = run(["synth", "--out", out, "--views", "3", "--holdout-views", "0", "-q"], capsys)
+    one_line_exit_2(code, err)
+    assert "not empty" in err and (out / "view00.png").read_bytes() == b"old"
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    (frames / "frames.csv").write_text("mine\n")
+    code, _, err = run(["calibrate", tmp_path / "missing.mp4", "--save-frames", frames], capsys)
+    assert code == 2 and (frames / "frames.csv").read_text() == "mine\n"
+
+
+def test_board_files_beside_outputs_are_not_swapped(tmp_path, capsys):
+    png = tmp_path / "b.png"
+    assert run(["board", "--out", png], capsys)[0] == 0
+    assert run(["board", "--out", png], capsys)[0] == 0  # the same board again: fine
+    side = (tmp_path / "b.yaml").read_text()
+    code, _, err = run(["board", "--out", tmp_path / "b.pdf", "--board", "charuco", "--squares", "10x7", "--square",
+                        "30", "--marker", "22"], capsys)
+    one_line_exit_2(code, err)
+    assert "another board" in err and (tmp_path / "b.yaml").read_text() == side
+    pdf = tmp_path / "c.pdf"
+    assert run(["board", "--out", pdf, "--board", "charuco", "--squares", "10x7", "--square", "30", "--marker",
+                "22"], capsys)[0] == 0
+    assert run(["board", "--out", pdf, "--board", "charuco", "--squares", "10x7", "--square", "30", "--marker",
+                "22"], capsys)[0] == 0  # uwcalib's own PDF is recognised (its Creator is UTF-16)
+    for args in (["--margin", "nan"], ["--pattern", "200x200", "--square", "1000", "--dpi", "1200"],
+                 ["--board", "charuco", "--squares", "10x7", "--marker", "22", "--pattern", "9x6"]):
+        code, _, err = run(["board", "--out", tmp_path / "x.png", *args], capsys)
+        one_line_exit_2(code, err)
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_undistort_replaces_nothing_and_leaves_no_folder(left_dir, tmp_path, capsys):
+    cal = tmp_path / "c.yaml"
+    image = sorted(left_dir.glob("*.jpg"))[0]
+    assert run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang",
+                "--output", cal], capsys)[0] == 0
+    out = tmp_path / "u"
+    assert run(["undistort", cal, image, "--out", out, "-q"], capsys)[0] == 0
+    before = (out / image.name).read_bytes()
+    code, _, err = run(["undistort", cal, image, "--out", out, "-q"], capsys)
+    one_line_exit_2(code, err)
+    assert image.name in err and (out / image.name).read_bytes() == before
+    junk = tmp_path / "junk.png"
+    junk.write_text("not an image")
+    code, _, err = run(["undistort", cal, junk, "--out", tmp_path / "u2", "-q"], capsys)
+    assert code == 2 and not (tmp_path / "u2").exists()
+    for distance in ("nan", "500"):  # not a number; a depth for a central camera, which has none
+        code, _, err = run(["undistort", cal, image, "--out", tmp_path / "u3", "--distance", distance], capsys)
+        one_line_exit_2(code, err)
+        assert "--distance" in err
+
+
+def test_housing_options_out_of_range_or_of_the_other_port(few_left, tmp_path, capsys):
+    args = ["calibrate", few_left, "--pattern", "9x6", "--square", "30", "-q", "--output", tmp_path / "h.yaml"]
+    for extra, word in ((["--housing", "dome", "--free", "d"], "dome port"),
+                        (["--housing", "flat", "--free", "offset"], "flat port"),
+                        (["--housing", "flat", "--n-water", "1e9"], "refractive index"),
+                        (["--housing", "flat", "--working-distance", "nan"], "--working-distance")):
+        code, _, err = run([*args, *extra], capsys)
+        one_line_exit_2(code, err)
+        assert word in err, err
+
+
+def test_api_misuse_is_an_input_error(synthetic_obs):
+    from uwcalib import optim
+    from uwcalib.models import Camera, get_model
+
+    synthetic_obs = synthetic_obs[0]
+    with pytest.raises(InputError, match="bogus"):
+        optim.make("orsma", bogus=1)
+    with pytest.raises(InputError, match="refine"):
+        uwcalib.calibrate(synthetic_obs, refine="no")
+    with pytest.raises(InputError, match="port"):
+        uwcalib.calibrate(synthetic_obs, housing="flat", port="abc")
+    with pytest.raises(InputError, match="population"):
+        uwcalib.calibrate(synthetic_obs, population=10**11)
+    with pytest.raises(InputError, match="image_size"):
+        uwcalib.Observations(synthetic_obs.object_points, synthetic_obs.image_points, (640, 480, 3))
+    with pytest.raises(InputError, match="images"):
+        uwcalib.detect(5, (9, 6), 30.0)
+    camera = Camera(get_model("opencv5"), [500.0, 500, 320, 240, 0, 0, 0, 0, 0], (640, 480))
+    with pytest.raises(InputError, match="shape"):
+        camera.unproject(np.zeros((5, 3)))
+
+
+def test_a_video_that_is_not_one_is_one_line_naming_it(few_left, tmp_path, capfd):
+    fake = tmp_path / "fake.mp4"
+    fake.write_text("not a video")
+    still = tmp_path / "still.mp4"  # FFmpeg reads a picture as a video of one frame
+    shutil.copy(sorted(few_left.glob("*.jpg"))[0], still)
+    for video in (fake, still):  # capfd: FFmpeg and OpenCV write to the process's stderr, not Python's
+        code, _, err = run(["calibrate", video, "--pattern", "9x6", "--square", "1", "-q", "--output",
+                            tmp_path / "c.yaml"], capfd)
+        one_line_exit_2(code, err)
+        assert str(video) in err and "WARN" not in err
+    code, _, err = run(["calibrate", fake, *sorted(few_left.glob("*.jpg"))[:3], "--pattern", "9x6", "--square",
+                        "1", "-q", "--output", tmp_path / "c.yaml"], capfd)
+    one_line_exit_2(code, err)
+    assert "video" in err

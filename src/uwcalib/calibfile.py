@@ -394,7 +394,8 @@ def ros_camera_info(result, camera_name: str = "camera") -> str:
         data = ", ".join(repr(float(v)) for v in np.asarray(values, float).ravel())
         return f"{name}:\n  rows: {rows}\n  cols: {cols}\n  data: [{data}]\n"
 
-    return (f"image_width: {int(result.image_size[0])}\nimage_height: {int(result.image_size[1])}\n"
+    return (f"# ROS camera_info, written by uwcalib {_version()}\n"
+            f"image_width: {int(result.image_size[0])}\nimage_height: {int(result.image_size[1])}\n"
             f"camera_name: {camera_name}\n" + matrix("camera_matrix", 3, 3, K)
             + f"distortion_model: {model.ros}\n"
             + matrix("distortion_coefficients", 1, len(result.dist_coeffs), result.dist_coeffs)

@@ -18,7 +18,7 @@ import numpy as np
 from . import __version__
 from .pipeline import DEFAULT_COORDINATES, OPTIMIZERS, calibrate as run_calibration
 from .calibfile import atomic_write
-from .safety import check_outputs
+from .safety import check_new_folder, check_outputs
 from .verdict import verdict_of
 from .detection import DETECTORS, check_square, detect, parse_pattern
 from .frames import DEFAULT_MAX_FRAMES
@@ -91,6 +91,17 @@ def _target_options(f):
     return f
 
 
+def _check_board_options(board, pattern, square, squares, marker) -> None:
+    """The target options that ``--board`` makes meaningless, refused when given."""
+    ignored = ([("--pattern", pattern)] if board == "charuco" else
+               [("--pattern", pattern), ("--square", square), ("--squares", squares), ("--marker", marker)]
+               if board not in (None, "chessboard") else [("--squares", squares), ("--marker", marker)])
+    for option, value in ignored:
+        if value is not None:
+            raise InputError(f"{option}: not used with {'--board ' + board if board else 'a chessboard'} "
+                             f"({'the board file gives the geometry' if board not in (None, 'chessboard', 'charuco') else 'see --help'})")
+
+
 def _target(pattern, square, board, squares, marker, dictionary):
     """The target of the options (chessboard, ChArUco or a board file); --pattern auto stays auto."""
     from .detection import AUTO_PATTERN
@@ -122,7 +133,7 @@ def _target(pattern, square, board, squares, marker, dictionary):
                    "Default: orsma; none with --housing.")
 @click.option("--iterations", default=500, show_default=True, type=click.IntRange(min=1))
 @click.option("--max-evaluations", type=click.IntRange(min=1), help="Evaluation budget (whichever comes first).")
-@click.option("--population", default=30, show_default=True, type=click.IntRange(min=2))
+@click.option("--population", default=30, show_default=True, type=click.IntRange(min=2, max=100_000))
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
 @click.option("--metric", default="mean", show_default=True, type=click.Choice(METRICS), help="Fitness to minimise.")
 @click.option("--housing", type=click.Choice(("flat", "dome")),
@@ -186,13 +197,7 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
     from .detection import list_images
     from .frames import FrameOptions, Video, is_video
 
-    ignored = ([("--pattern", pattern)] if board == "charuco" else
-               [("--pattern", pattern), ("--square", square), ("--squares", squares), ("--marker", marker)]
-               if board not in (None, "chessboard") else [("--squares", squares), ("--marker", marker)])
-    for option, value in ignored:
-        if value is not None:
-            raise InputError(f"{option}: not used with {'--board ' + board if board else 'a chessboard'} "
-                             f"({'the board file gives the geometry' if board not in (None, 'chessboard', 'charuco') else 'see --help'})")
+    _check_board_options(board, pattern, square, squares, marker)
     target = _target(pattern, square, board, squares, marker, dictionary)
     if validate is not None and validate != "loo" and not validate.startswith("kfold:"):
         raise InputError(f"--validate {validate!r}: give loo or kfold:K")
@@ -220,15 +225,16 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
         inputs.append(Path(bounds_text))
     if board not in (None, "charuco"):
         inputs.append(Path(board))
-    check_outputs([("--output", output), ("--json", json_path), ("--ros", ros_path), ("--report", report_path)],
+    check_outputs([("--output", output, "json" if output.suffix.lower() == ".json" else "yaml"),
+                   ("--json", json_path, "json"), ("--ros", ros_path, "yaml"), ("--report", report_path, "html")],
                   inputs)
-    if save_frames is not None:  # the frames, frames.csv and board.yaml go there: never onto an input
-        written = [Path(save_frames) / name for name in ("board.yaml", "frames.csv")]
-        for path in inputs:
-            if any(Path(path).resolve() == w.resolve() for w in written) or Path(path).resolve() == Path(save_frames).resolve():
-                raise InputError(f"--save-frames {save_frames}: would overwrite the input {path}")
+    if save_frames is not None:  # the frames, frames.csv and board.yaml: into a new or empty folder
+        check_new_folder(save_frames, "--save-frames")
+        if not save_frames.absolute().parent.is_dir():
+            raise InputError(f"--save-frames {save_frames}: folder {save_frames.absolute().parent} does not exist")
     port = _port_options(housing, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass,
                          n_water)
+    _check_working_distance(working_distance)
     if (free_port or air_images is not None or jackknife or working_distance) and housing is None:
         raise InputError("--free, --air, --jackknife and --working-distance need --housing flat or dome")
     free_names = tuple(n.strip() for n in free_port.split(",") if n.strip()) if free_port else ()
@@ -239,6 +245,36 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
                                 objective=objective_name, bounds=bounds)
     frames = FrameOptions(max_frames=max_frames, every=every, start=start, stop=stop) if video else None
     cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
+    staging = None  # the frames are saved here first, and moved to --save-frames only when all went well
+    if save_frames is not None:
+        import tempfile
+
+        staging = Path(tempfile.mkdtemp(prefix=".uwcalib-frames-", dir=save_frames.absolute().parent))
+    try:
+        _detect_calibrate_write(
+            source, target, detector, cache_dir, quiet, force, frames, None if staging is None else staging / "frames",
+            air_images, housing, port, jackknife, free_names, video,
+            dict(optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
+                 bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
+                 include_start=not random_start, callback=_progress_callback(iterations, quiet),
+                 model=model, fix=tuple(n.strip() for n in fix.split(",") if n.strip()) if fix else (),
+                 objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale,
+                 weights=weights, reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged),
+            working_distance, output, json_path, ros_path, report_path)
+        if staging is not None:
+            os.replace(staging / "frames", save_frames)
+            click.echo(f"wrote the chosen frames, frames.csv and board.yaml to {save_frames}")
+    finally:
+        if staging is not None:
+            import shutil
+
+            shutil.rmtree(staging, ignore_errors=True)
+
+
+def _detect_calibrate_write(source, target, detector, cache_dir, quiet, force, frames, save_frames, air_images,
+                            housing, port, jackknife, free_names, video, options, working_distance, output, json_path,
+                            ros_path, report_path) -> None:
+    """``calibrate`` once its options are checked: detect, calibrate, judge, print, write."""
     obs = detect(source, board=target, detector=detector, cache_dir=cache_dir, quiet=quiet,
                  board_check="record" if force else "raise", frames=frames, save_frames=save_frames)
     air = None
@@ -248,15 +284,8 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
     housing_options = {} if housing is None else {
         "housing": housing, "port": port, "air": air, "jackknife": jackknife, "free": free_names}
     truth = (_ground_truth(source, target, detector, cache_dir, video=True) if video else
-             _ground_truth(source if len(images) == 1 else None, target, detector, cache_dir))
-    result = run_calibration(
-        obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
-        bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
-        include_start=not random_start, callback=_progress_callback(iterations, quiet), ground_truth=truth,
-        model=model, fix=tuple(n.strip() for n in fix.split(",") if n.strip()) if fix else (),
-        objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale, weights=weights,
-        reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged, **housing_options,
-    )
+             _ground_truth(None if isinstance(source, list) else source, target, detector, cache_dir))
+    result = run_calibration(obs, ground_truth=truth, **options, **housing_options)
     found = sum(r.status == "found" for r in obs.report)
     verdict = verdict_of(result)
     if not verdict.ok and not force:
@@ -272,7 +301,7 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
     record["verdict_ok"] = int(verdict.ok)
     contents = [(output, _render(record, output))]
     if json_path is not None:
-        contents.append((json_path, _render(record, json_path)))
+        contents.append((json_path, _render(record, json_path, "json")))
     if ros_path is not None:
         contents.append((ros_path, ros_camera_info(result)))
     if report_path is not None:
@@ -329,16 +358,46 @@ def _port_options(housing, port_distance, glass_thickness, port_tilt, dome_radii
     return port
 
 
-def _render(record: dict, path: Path) -> str:
+def _render(record: dict, path: Path, fmt: str | None = None) -> str:
+    """The calibration file's text: JSON for ``fmt`` json or a .json path, else OpenCV YAML."""
     from .calibfile import to_yaml
 
-    return json.dumps(record, indent=2) + "\n" if path.suffix.lower() == ".json" else to_yaml(record)
+    json_file = fmt == "json" or (fmt is None and path.suffix.lower() == ".json")
+    return json.dumps(record, indent=2) + "\n" if json_file else to_yaml(record)
 
 
 #: --square above this is refused (its square overflows the objective's arithmetic long before)
 MAX_SQUARE = 1e6
 #: a --bounds value beyond this magnitude is refused (a ±1e300 box scores every candidate inf)
 MAX_BOUND = 1e9
+
+
+#: ``board --out``: the largest image drawn, px
+MAX_BOARD_PIXELS = 400_000_000
+
+
+def check_board_file_beside(path: Path, target, option: str) -> None:
+    """A board file about to be written beside an output (``board --out``, ``synth --video``):
+    an existing one must describe the same board — images sharing a folder share its board file."""
+    from .targets import board_file_text
+
+    if path.is_file() and path.read_text(errors="replace") != board_file_text(target):
+        raise InputError(f"{option}: {path} exists and describes another board; write into another folder "
+                         "(or remove it)")
+
+
+def _check_working_distance(value: float | None) -> None:
+    if value is not None and not math.isfinite(value):  # click's FloatRange lets nan and inf through
+        raise InputError(f"--working-distance {value}: give the distance, a positive number")
+
+
+def _given_options() -> set[str]:
+    """The options of the running command given on its command line (not defaults): ``--name`` each."""
+    from click.core import ParameterSource
+
+    context = click.get_current_context()
+    return {"--" + name.replace("_", "-") for name in context.params
+            if context.get_parameter_source(name) == ParameterSource.COMMANDLINE}
 
 
 def _check_square_limit(square: float) -> float:
@@ -350,6 +409,8 @@ def _check_square_limit(square: float) -> float:
 def _ground_truth(folder, target, detector, cache_dir, video: bool = False):
     """GroundTruth.of_folder (or of_video: ``synth --video``'s ``<video>.json``), a broken ground
     truth file an input error naming it."""
+    if folder is None:  # a list of image files: no folder holding a ground truth
+        return None
     where = Path(folder).with_suffix(".json") if video else Path(folder) / "ground_truth.json"
     try:
         if video:
@@ -368,7 +429,7 @@ def _ground_truth(folder, target, detector, cache_dir, video: bool = False):
 @click.option("--runs", default=10, show_default=True, type=click.IntRange(min=1))
 @click.option("--iterations", multiple=True, type=click.IntRange(min=1), help="Budgets, e.g. --iterations 500 1000 (default).")
 @click.option("--optimizers", multiple=True, type=click.Choice(ALGORITHMS), help="Default: pso soa sma orsma.")
-@click.option("--population", default=30, show_default=True, type=click.IntRange(min=2))
+@click.option("--population", default=30, show_default=True, type=click.IntRange(min=2, max=100_000))
 @click.option("--metric", default="mean", show_default=True, type=click.Choice(METRICS), help="Fitness and reported error.")
 @click.option("--bounds", default="paper", show_default=True, type=click.Choice(BOUNDS_PRESETS))
 @click.option("--budget", default="both", show_default=True, type=click.Choice(BUDGETS),
@@ -471,6 +532,12 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
 
     image_size = _parse_size(size)
     params = None
+    given = _given_options()
+    for names, used, why in ((("--size", "--model", "--fov"), camera_file is not None, "--camera (the file gives the camera)"),
+                             (("--views", "--holdout-views"), video is not None, "--video (it has --duration and --fps)")):
+        ignored = [name for name in names if name in given] if used else []
+        if ignored:
+            raise InputError(f"{ignored[0]}: not used with {why}")
     if camera_file is not None:
         record = load(camera_file)
         model, params = record["camera_model"], tuple(record["params"])
@@ -482,9 +549,11 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
         raise InputError(f"--fov {fov:g}: a pinhole model cannot see 170 degrees or more; use --model kb4 or ds")
     flat = None
     if port != "none":
+        from .models.housing import MAX_REFRACTIVE_INDEX
+
         for name, value in (("--n-glass", n_glass), ("--n-water", n_water)):
-            if not value >= 1.0:
-                raise InputError(f"{name} {value:g}: a refractive index is at least 1")
+            if not 1.0 <= value <= MAX_REFRACTIVE_INDEX:
+                raise InputError(f"{name} {value:g}: a refractive index is between 1 and {MAX_REFRACTIVE_INDEX:g}")
     if port == "flat":
         for name, value in (("--port-distance", port_distance), ("--glass-thickness", glass_thickness)):
             if not value > 0:
@@ -509,12 +578,14 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
     if video is not None:
         from .synth.video import synthesize_video
 
-        check_outputs([("--video", video), ("--video", video.with_suffix(".json")),
-                       ("--video", video.parent / "board.yaml")], [] if camera_file is None else [camera_file])
+        check_outputs([("--video", video, "video"), ("--video", video.with_suffix(".json"), "json"),
+                       ("--video", video.parent / "board.yaml", "yaml")], [] if camera_file is None else [camera_file])
+        check_board_file_beside(video.parent / "board.yaml", spec.target, "--video")
         truth = synthesize_video(video, spec, duration, fps, quiet=quiet or not sys.stderr.isatty())
         click.echo(f"wrote {video} ({len(truth['frames'])} frames, {spec.image_size[0]}x{spec.image_size[1]}, "
                    f"{spec.target.describe()}), {video.with_suffix('.json')} and {video.parent / 'board.yaml'}")
         return
+    check_new_folder(out, "--out")  # old views would mix with the new ones
     synthesize(out, spec, quiet=quiet or not sys.stderr.isatty())  # per-view progress on a terminal only
     click.echo(f"wrote {views} views, {holdout_views} held-out views, ground_truth.json and board.yaml "
                f"({spec.target.describe()}) to {out}")
@@ -535,23 +606,33 @@ def board_command(out, pattern, square, board, squares, marker, dictionary, dpi,
     suffix = out.suffix.lower()
     if suffix not in (".png", ".pdf"):
         raise InputError(f"--out {out}: give a .png or .pdf file")
-    check_outputs([("--out", out), ("--out", out.with_suffix(".yaml"))],
+    if not math.isfinite(margin):
+        raise InputError(f"--margin {margin}: not a number of squares")
+    _check_board_options(board, pattern, "--square" in _given_options() and square or None, squares, marker)
+    board_file = out.with_suffix(".yaml")
+    check_outputs([("--out", out, suffix[1:]), ("--out", board_file, "yaml")],
                   [Path(board)] if board not in (None, "charuco") else [])
     target = _target(pattern or ("9x6" if board is None else None), square, board, squares, marker, dictionary)
+    check_board_file_beside(board_file, target, "--out")
     px_per_square = int(round(target.square / 25.4 * dpi))
     if px_per_square < 8:
         raise InputError(f"--dpi {dpi}: {px_per_square} px per {target.square:g} mm square, too few to print (at least 8)")
+    pad = int(round(margin * px_per_square))
+    width, height = (n * px_per_square + 2 * pad for n in target.squares)
+    if width * height > MAX_BOARD_PIXELS:  # before drawing it
+        raise InputError(f"--dpi {dpi}: a {width}x{height} px image is too large (at most {MAX_BOARD_PIXELS:,} px)")
     image = board_image(target, px_per_square, margin)
-    if image.size > 400_000_000:
-        raise InputError(f"--dpi {dpi}: a {image.shape[1]}x{image.shape[0]} px image is too large")
     from io import BytesIO
 
-    from PIL import Image
+    from PIL import Image, PngImagePlugin
 
     buffer = BytesIO()
-    Image.fromarray(image).save(buffer, format="PDF" if suffix == ".pdf" else "PNG", resolution=float(dpi),
-                                dpi=(dpi, dpi))
-    board_file = out.with_suffix(".yaml")
+    if suffix == ".pdf":
+        Image.fromarray(image).save(buffer, format="PDF", resolution=float(dpi), creator="uwcalib")
+    else:
+        info = PngImagePlugin.PngInfo()
+        info.add_text("Software", "uwcalib")  # safety.replaceable: a re-run may replace it
+        Image.fromarray(image).save(buffer, format="PNG", dpi=(dpi, dpi), pnginfo=info)
     atomic_write(out, buffer.getvalue())
     save_board(board_file, target)
     width_mm, height_mm = (v / dpi * 25.4 for v in image.shape[::-1])
@@ -584,7 +665,7 @@ def report_command(calibration, out) -> None:
     """Write the self-contained HTML report of a saved calibration (YAML or JSON from calibrate)."""
     from .report.calibration import report_from_file
 
-    check_outputs([("--out", out)], [calibration])  # never onto the calibration it reads
+    check_outputs([("--out", out, "html")], [calibration])  # never onto the calibration it reads
     report_from_file(calibration, out)
     click.echo(f"wrote {out}")
 
@@ -600,7 +681,10 @@ def convert(calibration, out, n_water, working_distance) -> None:
     depth, without recalibrating."""
     from .refraction import converted_record
 
-    check_outputs([("--out", out)], [calibration])
+    if n_water is None and working_distance is None:
+        raise InputError("convert: give --n-water and/or --working-distance (nothing to change)")
+    _check_working_distance(working_distance)
+    check_outputs([("--out", out, "json" if out.suffix.lower() == ".json" else "yaml")], [calibration])
     record = converted_record(calibration, n_water, working_distance)
     atomic_write(out, _render(record, out))
     click.echo(f"{record['converted_from']}\n{record['opencv_approximation']}\nwrote {out}")
@@ -678,7 +762,7 @@ def uncertainty(calibration, distances, vs_at, cols, plot, jackknife) -> None:
     from . import uncertainty as U
 
     vs_plot = None if plot is None or not vs_at else plot.with_name(plot.stem + "-vs-distance.png")
-    check_outputs([("--plot", plot), ("--plot", vs_plot)], [calibration])
+    check_outputs([("--plot", plot, "png"), ("--plot", vs_plot, "png")], [calibration])
     loaded = _loaded_with_covariance(calibration)
     camera = loaded.camera
     pixel = _pixel(vs_at, camera, "--vs-distance-at") if vs_at else None
@@ -734,7 +818,7 @@ def compare_command(first, second, distances, cols, plot) -> None:
     from .difference import format_difference, projection_difference
     from .uncertainty import load_calibration
 
-    check_outputs([("--plot", plot)], [first, second])
+    check_outputs([("--plot", plot, "png")], [first, second])
     a, b = load_calibration(first), load_calibration(second)
     values = _distances(distances) if distances else [float("inf")]
     result = projection_difference(a.camera, b.camera, values, a.covariance, b.covariance, cols)
@@ -759,7 +843,7 @@ def advise(calibration, top, distance, plot) -> None:
     from .advise import advise as run_advise, format_advice
     from .uncertainty import load_calibration
 
-    check_outputs([("--plot", plot)], [calibration])
+    check_outputs([("--plot", plot, "png")], [calibration])
     loaded = load_calibration(calibration)
     if loaded.obs is None:
         raise InputError(f"{calibration}: holds no corners and poses (calibrate again with this uwcalib)")

@@ -9,6 +9,8 @@ the pipeline (:mod:`uwcalib.pipeline`). Every re-run the pipeline does — the s
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -24,6 +26,10 @@ LOSSES = ("linear", "soft_l1", "huber", "cauchy")
 #: ``"none"``: every corner counts the same (OpenCV); ``"detector"``: weighted by the detector's
 #: per-corner σ (:func:`uwcalib.refine.corner_weights`)
 WEIGHTS = ("none", "detector")
+
+
+#: the largest population (each member costs a scoring of every corner per iteration)
+MAX_POPULATION = 100_000
 
 
 @dataclass(frozen=True)
@@ -91,6 +97,8 @@ class CalibrationConfig:
                 value = options[name]
                 options[name] = tuple([value] if isinstance(value, str) else (value or ()))
         if "port" in options:
+            if options["port"] is not None and not isinstance(options["port"], (Mapping, tuple, list)):
+                raise InputError(f"port {options['port']!r}: expected a mapping of port parameter names to values")
             options["port"] = tuple(sorted(dict(options["port"] or {}).items()))
         config = replace(base or cls(), **options)
         config.check()
@@ -101,6 +109,10 @@ class CalibrationConfig:
 
     def check(self) -> None:
         from . import optim
+
+        for name in ("include_start", "refine", "never_worse", "reject_outliers", "drop_flagged", "jackknife"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise InputError(f"{name} {getattr(self, name)!r}: give True or False")
 
         if "+" in str(self.model):
             lens, _, port = str(self.model).partition("+")
@@ -129,8 +141,8 @@ class CalibrationConfig:
             value = getattr(self, name)
             if value is not None and (not isinstance(value, (int, np.integer)) or value < 1):
                 raise InputError(f"{name} {value!r}: a positive integer, or None")
-        if not isinstance(self.population, (int, np.integer)) or self.population < 2:
-            raise InputError(f"population {self.population!r}: an integer of at least 2")
+        if not isinstance(self.population, (int, np.integer)) or not 2 <= self.population <= MAX_POPULATION:
+            raise InputError(f"population {self.population!r}: an integer from 2 to {MAX_POPULATION:,}")
         if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise InputError(f"seed {self.seed!r}: a non-negative integer")
         if not (np.isfinite(self.loss_scale) and self.loss_scale > 0):
@@ -152,7 +164,7 @@ class CalibrationConfig:
 
     def _check_housing(self) -> None:
         from .models import HOUSINGS
-        from .models.housing import ALIASES, NAMES, port_vector
+        from .models.housing import ALIASES, MAX_REFRACTIVE_INDEX, NAMES, port_vector
         from .observations import Observations
 
         if self.housing is None:
@@ -174,12 +186,15 @@ class CalibrationConfig:
         if ignored:
             raise InputError(f"{ignored[0]}: not an option of a housing calibration (it starts from OpenCV's fit, "
                              "searches the tight box with the refit objective when asked, and always refines)")
-        port = dict(zip(NAMES[self.housing], port_vector(self.housing, dict(self.port))))  # names checked there
+        try:
+            port = dict(zip(NAMES[self.housing], port_vector(self.housing, dict(self.port))))  # names checked there
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"port: every value must be a number ({exc})") from None
         for name, value in port.items():
             if not np.isfinite(value):
-                raise InputError(f"port {name} {value!r}: not a finite number")
-            if name.startswith("n_") and not value >= 1.0:
-                raise InputError(f"port {name} {value:g}: a refractive index is at least 1")
+                raise InputError(f"port {name} {value:g}: not a finite number")
+            if name.startswith("n_") and not 1.0 <= value <= MAX_REFRACTIVE_INDEX:
+                raise InputError(f"port {name} {value:g}: a refractive index is between 1 and {MAX_REFRACTIVE_INDEX:g}")
             if (name.startswith("r_") or name in ("port_distance", "glass_thickness")) and not value > 0:
                 raise InputError(f"port {name} {value:g}: must be positive")
         if self.housing == "flat" and port["port_tilt_x"] ** 2 + port["port_tilt_y"] ** 2 >= 1.0:
@@ -190,10 +205,11 @@ class CalibrationConfig:
                 raise InputError(f"port r_outer {port['r_outer']:g}: must exceed r_inner {port['r_inner']:g}")
             if np.hypot(port["dome_x"], np.hypot(port["dome_y"], port["dome_z"])) >= port["r_inner"]:
                 raise InputError("port dome centre: the camera must be inside the dome (|centre| < r_inner)")
+        own_aliases = [a for a, names in ALIASES.items() if set(names) <= set(NAMES[self.housing])]
         for name in self.free:
-            if name not in ALIASES and name not in NAMES[self.housing]:
+            if name not in NAMES[self.housing] and not (name in ALIASES and name in own_aliases):
                 raise InputError(f"free {name!r}: not a parameter of the {self.housing} port "
-                                 f"({', '.join(NAMES[self.housing])}; or {', '.join(ALIASES)})")
+                                 f"({', '.join(NAMES[self.housing])}; or {', '.join(own_aliases)})")
         if self.air is not None and not isinstance(self.air, Observations):
             raise InputError(f"air: expected uwcalib.Observations, got {type(self.air).__name__}")
 

@@ -97,12 +97,19 @@ def list_images(images: str | os.PathLike | Iterable[str | os.PathLike]) -> list
         if not files:
             raise InputError(f"{folder}: no images ({', '.join(IMAGE_EXTENSIONS)}) in this folder")
         return files
-    files = [Path(p) for p in images]
+    try:
+        files = [Path(p) for p in images]
+    except TypeError:
+        raise InputError(f"images {images!r}: give a folder, an image file or a list of image files") from None
     if not files:
         raise InputError("no image files given")
+    from .frames import is_video
+
     for p in files:
         if not p.is_file():
             raise InputError(f"{p}: no such file" if not p.exists() else f"{p}: not a regular file")
+        if is_video(p):
+            raise InputError(f"{p}: a video among image files; give a video on its own")
     return files
 
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,6 +101,24 @@ def is_video(path) -> bool:
     return Path(path).suffix.lower() in VIDEO_EXTENSIONS
 
 
+def _capture(path: Path):
+    """``cv2.VideoCapture`` of ``path`` by FFmpeg, quietly: what FFmpeg and OpenCV print about a
+    file they cannot read becomes uwcalib's one-line error instead."""
+    import cv2
+
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET; read when FFmpeg first opens a file
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    try:
+        return cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+
+
+#: a "video" of fewer frames is refused (a still image read by FFmpeg is a 1-frame video)
+MIN_VIDEO_FRAMES = 3
+
+
 class Video:
     """Frames of a video file, in order, as grayscale arrays (OpenCV's FFmpeg backend)."""
 
@@ -109,7 +128,7 @@ class Video:
         self.path = Path(path)
         if not self.path.is_file():
             raise InputError(f"{self.path}: no such file" if not self.path.exists() else f"{self.path}: not a regular file")
-        capture = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+        capture = _capture(self.path)
         ok = capture.isOpened()
         self.fps = float(capture.get(cv2.CAP_PROP_FPS)) if ok else 0.0
         self.n_frames = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) if ok else 0
@@ -118,6 +137,9 @@ class Video:
         capture.release()
         if first is None:
             raise InputError(f"{self.path}: not a readable video (OpenCV's FFmpeg backend cannot decode it)")
+        if 0 < self.n_frames < MIN_VIDEO_FRAMES:
+            raise InputError(f"{self.path}: {self.n_frames} frame(s), not a video to calibrate from (at least "
+                             f"{MIN_VIDEO_FRAMES}: a picture is given as an image file or folder)")
         if not (self.fps > 0 and math.isfinite(self.fps)):
             self.fps = 25.0
 
@@ -126,7 +148,7 @@ class Video:
         ``wanted`` (a set) are decoded when given."""
         import cv2
 
-        capture = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+        capture = _capture(self.path)
         first, last = int(math.ceil(start * self.fps - 1e-9)), (math.inf if stop is None else stop * self.fps)
         index = 0
         try:
@@ -514,6 +536,9 @@ def detect_video(path, target, *, detector: str = "auto", options: FrameOptions 
             counts[key] = counts.get(key, 0) + 1
         print(f"uwcalib: {path}: {len(screened)} frames screened: " + ", ".join(f"{v} {k}" for k, v in counts.items()),
               file=sys.stderr)
+    if obs.n_views < 3:  # named here: the video, what became of its frames
+        raise InputError(f"{path}: only {obs.n_views} usable view(s) among {len(screened)} frames screened "
+                         f"({len(detected)} detected); calibration needs at least 3")
     if save_frames is not None:
         write_frames(save_frames, frames_out, obs.report, target)
     return obs
@@ -525,9 +550,10 @@ def write_frames(folder, frames: dict[int, np.ndarray], report, target) -> None:
     import cv2
 
     from .calibfile import atomic_write, ensure_folder
+    from .safety import check_new_folder
     from .targets import board_file_text
 
-    folder = ensure_folder(folder)
+    folder = ensure_folder(check_new_folder(folder, "--save-frames"), "--save-frames")
     for index, gray in frames.items():
         ok, data = cv2.imencode(".png", gray)
         atomic_write(folder / f"{label(index)}.png", data.tobytes())

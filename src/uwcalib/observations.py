@@ -60,8 +60,12 @@ class Observations:
     corner_ids: list[np.ndarray] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        self.object_points = [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 3) for p in self.object_points]
-        self.image_points = [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 2) for p in self.image_points]
+        for name, columns in (("object_points", 3), ("image_points", 2)):
+            try:
+                setattr(self, name, [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, columns)
+                                     for p in getattr(self, name)])
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"{name}: expected a list of (N, {columns}) arrays, one per view ({exc})") from None
         if len(self.object_points) != len(self.image_points):
             raise InputError(
                 f"object_points has {len(self.object_points)} views but image_points has {len(self.image_points)}"
@@ -71,7 +75,10 @@ class Observations:
                 raise InputError(f"view {i}: board or image points that are not finite numbers (NaN or inf)")
             if obj.shape[0] != img.shape[0]:
                 raise InputError(f"view {i}: {obj.shape[0]} object points but {img.shape[0]} image points")
-        width, height = (int(v) for v in self.image_size)
+        try:
+            width, height = (int(v) for v in self.image_size)
+        except (TypeError, ValueError, OverflowError):
+            raise InputError(f"image_size must be (width, height) in pixels, got {self.image_size!r}") from None
         if width <= 0 or height <= 0:
             raise InputError(f"image_size must be positive (width, height), got {self.image_size}")
         self.image_size = (width, height)

@@ -207,8 +207,10 @@ def with_water(camera: Camera, n_water: float) -> Camera:
     model = camera.model
     if model.housing is None:
         raise InputError(f"--n-water: the camera ({model.name}) has no port model; calibrate with --housing")
-    if not (np.isfinite(n_water) and n_water >= 1.0):
-        raise InputError(f"--n-water {n_water!r}: a refractive index is at least 1")
+    from .models.housing import MAX_REFRACTIVE_INDEX
+
+    if not (np.isfinite(n_water) and 1.0 <= n_water <= MAX_REFRACTIVE_INDEX):
+        raise InputError(f"--n-water {n_water!r}: a refractive index is between 1 and {MAX_REFRACTIVE_INDEX:g}")
     params = camera.params.copy()
     params[model.param_names.index("n_water")] = n_water
     return Camera(model, params, camera.image_size, camera.free)

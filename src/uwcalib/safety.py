@@ -2,7 +2,10 @@
 
 :func:`check_outputs` refuses (``InputError``, exit 2) to write onto an input file, onto
 anything that is not a regular file or absent (a device such as ``/dev/null``, a FIFO, a folder),
-the same path twice in one command, or into a folder that is missing or not writable.
+onto an existing file that uwcalib did not write in the same format (:func:`replaceable`: a
+re-run replaces its own calibration, report or plot, never a photo, a user's file, or a JSON
+with HTML), the same path twice in one command, or into a folder that is missing or not writable.
+Folders are written only when new or empty (:func:`check_new_folder`).
 """
 
 from __future__ import annotations
@@ -46,26 +49,91 @@ def check_writable_folder(folder: Path, option: str) -> None:
         pass
 
 
-def check_output_file(path, option: str = "--output") -> Path:
-    """An output file: absent or a regular file, not a folder, its folder existing and writable."""
+#: the bytes read from each end of an existing file to tell what it is and who wrote it
+SNIFF_BYTES = 65536
+#: what each output format is called in a refusal
+FORMATS = {"video": "a video", "yaml": "a YAML file", "json": "a JSON file", "html": "an HTML report",
+           "png": "a PNG image", "pdf": "a PDF file", "text": "a text file"}
+#: the format an output of this suffix is written in, where the option does not fix it
+_SUFFIX_FORMATS = {".json": "json", ".yaml": "yaml", ".yml": "yaml", ".html": "html", ".htm": "html",
+                   ".png": "png", ".pdf": "pdf"}
+
+
+#: uwcalib's name as it appears in its outputs (a PDF's info strings are UTF-16)
+_MARKS = (b"uwcalib", "uwcalib".encode("utf-16-be"))
+
+
+def format_of(head: bytes) -> str:
+    """The format of a file from its first bytes: png, pdf, html, json, or yaml for other text."""
+    start = head.lstrip()[:15].lower()
+    if head.startswith(b"\x89PNG"):
+        return "png"
+    if head.startswith(b"%PDF"):
+        return "pdf"
+    if start.startswith((b"<!doctype html", b"<html")):
+        return "html"
+    if start.startswith((b"{", b"[")):
+        return "json"
+    return "yaml" if b"\0" not in head else "binary"
+
+
+def replaceable(path: Path, fmt: str) -> bool:
+    """Whether existing file ``path`` is one uwcalib wrote in format ``fmt`` (every uwcalib output
+    names uwcalib near its start or, for a PDF, its end: a version node, a comment, a PNG's
+    Software text, a PDF's Creator)."""
+    if fmt == "video":  # no tag inside a video: uwcalib's (synth --video) has its ground truth beside it
+        return replaceable(path.with_suffix(".json"), "json")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(SNIFF_BYTES)
+            size = fh.seek(0, os.SEEK_END)
+            fh.seek(max(size - SNIFF_BYTES, len(head)))
+            tail = fh.read(SNIFF_BYTES)
+    except OSError:
+        return False
+    written = format_of(head)
+    same = written == fmt or (fmt == "text" and written == "yaml")
+    return same and any(mark in part for mark in _MARKS for part in (head, tail))
+
+
+def check_output_file(path, option: str = "--output", fmt: str | None = None) -> Path:
+    """An output file: absent, or a regular file uwcalib wrote in the same format (``fmt``; by
+    default from the suffix), not a folder, its folder existing and writable."""
     from .calibfile import check_output_path
 
     path = check_output_path(path, option)
+    fmt = fmt or _SUFFIX_FORMATS.get(path.suffix.lower(), "text")
+    if path.is_file() and not replaceable(path, fmt):
+        raise InputError(f"{option} {path}: exists and is not {FORMATS.get(fmt, fmt)} uwcalib wrote; refusing to "
+                         "replace it (remove it or choose another name)")
     check_writable_folder(path.parent, option)
     return path
 
 
-def check_outputs(outputs: Iterable[tuple[str, Path | None]], inputs: Iterable[Path] = ()) -> None:
-    """Every ``(option, path)`` output (``None`` skipped) is writable, not an input and not given twice."""
+def check_new_folder(folder, option: str) -> Path:
+    """A folder to fill: absent (its parent existing) or empty — never a folder with files in it,
+    whose old files would mix with the new ones."""
+    folder = Path(folder)
+    if folder.is_dir() and any(folder.iterdir()):
+        raise InputError(f"{option} {folder}: the folder exists and is not empty; give a new or empty folder")
+    if os.path.lexists(folder) and not folder.is_dir():
+        raise InputError(f"{option} {folder}: exists and is not a folder")
+    return folder
+
+
+def check_outputs(outputs: Iterable[tuple], inputs: Iterable[Path] = ()) -> None:
+    """Every ``(option, path)`` or ``(option, path, format)`` output (``None`` skipped) is
+    writable (:func:`check_output_file`), not an input and not given twice."""
     inputs = [Path(p) for p in inputs]
     seen: list[tuple[str, Path]] = []
-    for option, path in outputs:
+    for option, path, *fmt in outputs:
         if path is None:
             continue
-        path = check_output_file(path, option)
-        for source in inputs:
+        path = Path(path)
+        for source in inputs:  # the more telling refusal first
             if _same_file(path, source):
                 raise InputError(f"{option} {path}: is an input file; refusing to overwrite it")
+        path = check_output_file(path, option, *fmt)
         for other_option, other in seen:
             if _same_file(path, other):
                 raise InputError(f"{option} {path}: the same file as {other_option}; give different paths")

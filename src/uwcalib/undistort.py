@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -82,8 +84,6 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
     than the calibration's, or unreadable, are skipped with a warning. distance: the scene depth a
     camera behind a port is undistorted for (default: the file's ``working_distance``).
     """
-    import cv2
-
     if not 0.0 <= float(alpha) <= 1.0:
         raise InputError(f"--alpha {alpha}: must be between 0 and 1")
     record = load(calibration)  # refuses NaN / infinite parameters (all-black images otherwise)
@@ -95,6 +95,11 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
         camera = camera_from_record(record, calibration)
     elif record["camera_model"] not in ("opencv5", "opencv8"):
         raise InputError(f"{calibration}: a {record['camera_model']} calibration needs image_width / image_height")
+    if distance is not None and not (np.isfinite(distance) and distance > 0):
+        raise InputError(f"--distance {distance}: give the scene depth, a positive number")
+    if distance is not None and (camera is None or camera.model.central):
+        raise InputError(f"--distance: {calibration} is a central camera, undistorted for every depth at once "
+                         "(the option is for a camera behind a port)")
     if distance is None and record.get("working_distance") is not None:
         distance = float(record["working_distance"])
     if camera is not None and not camera.model.central and not (distance and distance > 0):
@@ -104,7 +109,25 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
     folders = [Path(images)] if isinstance(images, (str, Path)) else [Path(p) for p in images if Path(p).is_dir()]
     check_output_folder(out, inputs=[*files, Path(calibration)], input_folders=folders)
     targets = _output_names(files)
+    for name in targets:  # undistorted images carry no mark of uwcalib: none is replaced
+        if os.path.lexists(Path(out) / name):
+            raise InputError(f"--out {out}: {name} exists there; refusing to replace it (give a new or empty folder)")
+    created = not Path(out).exists()
     out = ensure_folder(out)
+    try:
+        return _undistort_into(out, files, targets, record, K, dist, alpha, camera, distance, quiet)
+    except BaseException:  # nothing written: what this run wrote goes (none of it existed before)
+        for name in targets:
+            (out / name).unlink(missing_ok=True)
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
+def _undistort_into(out: Path, files, targets, record, K, dist, alpha, camera, distance, quiet) -> list[Path]:
+    """Undistort ``files`` into ``out`` as ``targets`` (the loop of :func:`undistort_images`)."""
+    import cv2
+
     check_writable_folder(out, "--out")
     maps: dict[tuple[int, int], tuple] = {}
     written = []

@@ -302,7 +302,10 @@ class Camera:
         """``(origins (N, 3), directions (N, 3))`` of the rays of pixels (N, 2) where they meet the
         scene: a central camera's origins are all 0, a housing's on the port's outer surface;
         directions are unit vectors (both NaN where the pixel has no ray)."""
-        pixels = np.asarray(pixels, dtype=float).reshape(-1, 2)
+        pixels = np.asarray(pixels, dtype=float)
+        if pixels.shape[-1:] != (2,) or pixels.ndim > 2:
+            raise InputError(f"pixels must have shape (N, 2), got {pixels.shape}")
+        pixels = pixels.reshape(-1, 2)
         if self.model.central:
             directions, ok = self.model.unproject(self.params, pixels)
             origins = np.zeros_like(directions)

@@ -281,6 +281,8 @@ DEFAULTS = {
 #: the port keeps the geometry the user gives; with views in air anchoring the lens, a dome's centre
 DEFAULT_FREE = {"flat": (), "dome": ()}
 DEFAULT_FREE_WITH_AIR = {"flat": ("port_distance",), "dome": ("dome_x", "dome_y", "dome_z")}
+#: refractive indices are refused outside [1, this] (water 1.33, acrylic 1.49, glass 1.5–1.9, diamond 2.42)
+MAX_REFRACTIVE_INDEX = 3.0
 #: shorthand accepted by ``--free``
 ALIASES = {"d": ("port_distance",), "distance": ("port_distance",), "tilt": ("port_tilt_x", "port_tilt_y"),
            "thickness": ("glass_thickness",), "offset": ("dome_x", "dome_y", "dome_z"),

@@ -25,7 +25,14 @@ def make(name: str, **options) -> Optimizer:
         cls = ALGORITHMS[name]
     except KeyError:
         raise InputError(f"optimizer {name!r}: choose one of {', '.join(ALGORITHMS)}") from None
-    return cls(**options)
+    try:
+        return cls(**options)
+    except TypeError as exc:  # an option the class does not take
+        if "unexpected keyword argument" not in str(exc):
+            raise
+        option = str(exc).rsplit(" ", 1)[-1]
+        raise InputError(f"optimizer {name}: unknown option {option} (its hyper-parameters: the docstring of "
+                         f"{cls.__module__}.{cls.__name__})") from None
 
 
 def minimize(name: str, f, lb, ub, *, options: dict | None = None, **budget) -> OptimizeResult:

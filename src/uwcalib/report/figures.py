@@ -37,7 +37,7 @@ def _save(fig, path: Path) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=120, format="png")
+        fig.savefig(tmp, dpi=120, format="png", metadata={"Software": "uwcalib"})
         from ..calibfile import _umask
 
         os.chmod(tmp, 0o666 & ~_umask())

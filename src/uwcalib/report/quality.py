@@ -218,7 +218,7 @@ def png_bytes(fig, dpi: int = 100) -> bytes:
     import io
 
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
+    fig.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight", metadata={"Software": "uwcalib"})  # safety.replaceable
     _pyplot().close(fig)
     return buffer.getvalue()
 
