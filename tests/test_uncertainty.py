@@ -294,3 +294,49 @@ def test_a_fixed_parameter_has_no_variance_also_when_recomputed_from_a_file(cali
     (tmp_path / "old.json").write_text(json.dumps(record))
     np.testing.assert_allclose(U.load_calibration(tmp_path / "old.json").covariance, fixed.covariance["covariance"],
                                rtol=1e-6, atol=1e-12)
+
+
+def test_double_sphere_at_xi_zero_leaves_its_undetermined_combination_out(calibrated, capsys, tmp_path):
+    """At ξ = 0 (fx, fy, ξ, α) move together without changing a projection: the covariance must
+    stay positive semi-definite (no NaN from negative round-off variances) and say which
+    parameters it leaves out; a file carrying such a broken covariance is recomputed or refused."""
+    camera = Camera(get_model("ds"), [500.0, 500.0, 640.0, 360.0, 0.0, 0.58], (1280, 720))
+    rng = np.random.default_rng(5)
+    poses = sample_poses(8, camera, (1280, 720), (9, 6), 30.0, 30.0, rng)
+    R, t = np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses])
+    obs = _noisy(camera, R, t, rng, 0.02)
+    r0 = rvecs_from_rotations(R)
+    cov = U.calibration_covariance(obs, camera, r0, t)
+    assert U.is_covariance(cov["covariance"]) and {"fx", "xi"} <= set(cov["undetermined"])
+    for distance in (700.0, np.inf):
+        sigma = U.uncertainty_map(camera, cov["covariance"], distance, 12)["sigma"]
+        assert np.isfinite(sigma).all() and (sigma < 1).all()
+    assert U.undetermined_parameters(obs, camera, r0, t) == cov["undetermined"]
+    assert "fx" in U.undetermined_note(cov["undetermined"]) and U.undetermined_note([]) == ""
+    # a covariance that is not positive semi-definite (what an older uwcalib stored for this case)
+    res, _, folder = calibrated
+    record = json.loads((folder / "c.json").read_text())
+    broken = np.array(record["uncertainty_covariance"])
+    broken[-1, -1] = -abs(broken[-1, -1])
+    record["uncertainty_covariance"] = broken.tolist()
+    (tmp_path / "broken.json").write_text(json.dumps(record))
+    loaded = U.load_calibration(tmp_path / "broken.json")
+    assert "recomputed" in loaded.source and U.is_covariance(loaded.covariance)
+    assert main(["uncertainty", str(tmp_path / "broken.json"), "--cols", "8"]) == 0
+    assert "nan" not in capsys.readouterr().out
+    for key in ("image_points", "rvecs", "tvecs"):  # no corners to recompute it from: refused
+        record.pop(key, None)
+    (tmp_path / "bare.json").write_text(json.dumps(record))
+    assert main(["uncertainty", str(tmp_path / "bare.json")]) == 2
+    err = capsys.readouterr().err
+    assert "bare.json: uncertainty_covariance: not a covariance" in err and len(err.strip().splitlines()) == 1
+
+
+def test_format_map_never_prints_nan():
+    grid = {"u": np.linspace(0, 99, 4), "v": np.linspace(0, 49, 2), "distance": np.inf,
+            "sigma": np.array([[0.1, np.nan, 0.2, np.nan], [np.nan, np.nan, 0.3, 0.4]])}
+    text = U.format_map(grid)
+    assert "nan" not in text and " - " in text.replace("-*", "- ")
+    grid["sigma"] = np.full((2, 4), np.nan)
+    assert "nan" not in U.format_map(grid) and "no pixel" in U.format_map(grid)
+    assert U.worst_direction_stdev(np.array([[-1e-18, 0.0], [0.0, -1e-18]])) == 0.0

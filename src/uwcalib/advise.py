@@ -21,7 +21,8 @@ import numpy as np
 from .diagnostics import coverage
 from .geometry import rotations, rvecs_from_rotations
 from .observations import Observations
-from .uncertainty import calibration_covariance, combine_blocks, typical_distance, uncertainty_map, view_blocks
+from .uncertainty import (calibration_covariance, combine_blocks, typical_distance, uncertainty_map, undetermined_note,
+                          view_blocks)
 
 #: board distances tried, as multiples of the calibration's median corner distance
 DISTANCE_FACTORS = (0.7, 1.0, 1.5)
@@ -132,7 +133,8 @@ def advise(obs, camera, rvecs, tvecs, distance=None, top: int = 3, cells=(6, 4),
     tilts = view_tilts(rvecs)
     return {"distance": distance, "sigma_px": sigma_px, "worst_px": worst_now,
             "empty_cells": coverage(obs, cells)["empty_cells"], "cells": tuple(cells), "tilts": tilts,
-            "missing_tilts": missing_tilts(tilts), "suggestions": suggestions, "board": board}
+            "missing_tilts": missing_tilts(tilts), "suggestions": suggestions, "board": board,
+            "undetermined": base["undetermined"]}
 
 
 def missing_tilts(tilts, threshold_deg: float = 20.0) -> list[str]:
@@ -158,6 +160,8 @@ def format_advice(advice: dict) -> str:
     where = "infinity" if np.isinf(d) else f"distance {d:.4g}"
     lines = [f"worst 1-sigma projection uncertainty now: {advice['worst_px']:.3g} px (worst direction, over the image, "
              f"at {where}; corner noise sigma {advice['sigma_px']:.3g} px)"]
+    if advice.get("undetermined"):
+        lines.append(undetermined_note(advice["undetermined"]))
     cols, rows = advice["cells"]
     if advice["empty_cells"]:
         names = ", ".join(f"({c},{r}) {region_name(c, r, advice['cells'])}" for c, r in advice["empty_cells"])

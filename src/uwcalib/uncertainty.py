@@ -47,6 +47,12 @@ FRAME_NAMES = ("frame_wx", "frame_wy", "frame_wz", "frame_tx", "frame_ty", "fram
 FAR = 1e9
 #: the method recorded in the calibration files
 METHOD = "mrcal mean-frames, poses marginalised (Schur complement)"
+#: a direction of the (column-scaled) lens parameters whose singular value is below this fraction
+#: of the largest is not determined by the corners: its variance (> 1/RANK_TOL² times the best
+#: determined one) would swamp every other term in double precision (~√eps), so it is left out
+#: (a pseudo-inverse) and reported by name (:func:`undetermined_parameters`). The double sphere at
+#: ξ = 0 is such a case: there (fx, fy, ξ, α) move together without changing any projection.
+RANK_TOL = 1e-8
 
 
 def _skew(v) -> np.ndarray:
@@ -153,7 +159,7 @@ def combine_blocks(blocks, camera, sigma_px: float) -> dict:
     in the same ``lens_scale``), at corner noise ``sigma_px``."""
     R = np.vstack([b.R for b in blocks])
     _, sv, Vt = np.linalg.svd(R, full_matrices=False)
-    keep = sv > sv[0] * 1e-12
+    keep = sv > sv[0] * RANK_TOL
     S_inv = (Vt[keep].T / sv[keep] ** 2) @ Vt[keep]  # scaled lens covariance / σ²
     V = sum(b.n_views for b in blocks)
     E = sum(b.LK for b in blocks).T / V  # Σ_i B_i C_i⁻¹ L_iᵀ with the mean's 1/V  (n, 6)
@@ -172,7 +178,33 @@ def combine_blocks(blocks, camera, sigma_px: float) -> dict:
     sigma2 = float(sigma_px) ** 2
     full *= sigma2
     return {"covariance": full, "names": [*model.param_names, *FRAME_NAMES], "sigma_px": float(np.sqrt(sigma2)),
-            "intrinsic": full[:D, :D].copy(), "method": METHOD}
+            "intrinsic": full[:D, :D].copy(), "method": METHOD,
+            "undetermined": _undetermined_names(Vt[~keep], free, model.param_names)}
+
+
+def _undetermined_names(null_rows, free, names) -> list[str]:
+    """The parameter names taking part (weight > 5 %) in the left-out directions ``null_rows``
+    (k, n_free) of the scaled lens parameters, in the model's order."""
+    if len(null_rows) == 0:
+        return []
+    weight = (np.asarray(null_rows) ** 2).sum(axis=0)
+    return [names[free[j]] for j in range(len(free)) if weight[j] > 0.05]
+
+
+def undetermined_parameters(obs, camera, rvecs, tvecs, air=None, sqrt_weight=None) -> list[str]:
+    """The lens parameters the corners do not determine (a combination of them can move without
+    changing the fit, :data:`RANK_TOL`), left out of the covariance; [] when all are determined."""
+    blocks = view_blocks(obs, camera, rvecs, tvecs, air=air, sqrt_weight=sqrt_weight)
+    _, sv, Vt = np.linalg.svd(blocks.R, full_matrices=False)
+    return _undetermined_names(Vt[sv <= sv[0] * RANK_TOL], np.flatnonzero(camera.free), camera.model.param_names)
+
+
+def undetermined_note(names) -> str:
+    """One line saying which parameters are not determined (empty for none)."""
+    if not names:
+        return ""
+    return (f"warning: the corners do not determine {', '.join(names)} (a combination of them changes no "
+            "projection); the uncertainty leaves that combination out")
 
 
 def check_covariance(covariance, camera, where: str = "covariance") -> np.ndarray:
@@ -185,7 +217,28 @@ def check_covariance(covariance, camera, where: str = "covariance") -> np.ndarra
     if cov.shape != (size, size) or not np.isfinite(cov).all():
         raise InputError(f"{where}: expected a finite {size}x{size} matrix for {camera.model.name} "
                          f"({camera.model.n_params} parameters + 6 frame-shift terms), got shape {cov.shape}")
+    if not is_covariance(cov):
+        raise InputError(f"{where}: not a covariance (not symmetric positive semi-definite: a negative variance "
+                         "or round-off from a parameter the calibration does not determine)")
     return cov
+
+
+def is_covariance(cov, tol: float = 1e-6) -> bool:
+    """Whether ``cov`` is symmetric positive semi-definite up to round-off (relative ``tol``, in
+    the scale of its own standard deviations; a zero row — a fixed parameter — is allowed)."""
+    cov = np.asarray(cov, dtype=float)
+    d = np.diag(cov)
+    if (d < 0).any():
+        return False
+    sd = np.sqrt(d)
+    sd_safe = np.where(sd > 0, sd, 1.0)
+    corr = cov / np.outer(sd_safe, sd_safe)
+    if not np.allclose(corr, corr.T, rtol=0, atol=tol):
+        return False
+    zero = sd == 0
+    if np.abs(corr[zero]).max(initial=0.0) > tol:  # a zero variance with non-zero covariances
+        return False
+    return bool(np.linalg.eigvalsh((corr + corr.T) / 2).min() >= -tol * max(1, len(d)))
 
 
 def ray_points(camera, pixels, distance) -> np.ndarray:
@@ -231,7 +284,7 @@ def worst_direction_stdev(var) -> np.ndarray:
     var = np.asarray(var, dtype=float)
     a, b, c = var[..., 0, 0], var[..., 0, 1], var[..., 1, 1]
     half_trace = (a + c) / 2
-    return np.sqrt(half_trace + np.sqrt(np.maximum(((a - c) / 2) ** 2 + b * b, 0.0)))
+    return np.sqrt(np.maximum(half_trace + np.sqrt(np.maximum(((a - c) / 2) ** 2 + b * b, 0.0)), 0.0))
 
 
 def image_grid(image_size, cols: int = 48) -> tuple[np.ndarray, np.ndarray]:
@@ -331,15 +384,39 @@ def load_calibration(path):
     sqrt_weight = None if obs is None else weights_of(record_weighting(full), obs)
     covariance, sigma, source = None, None, "none"
     stored = None if full is None else full.get("uncertainty_covariance")
+    undetermined = []
     if stored is not None:
-        covariance = check_covariance(stored, camera, f"{path}: uncertainty_covariance")
-        sigma = float(full.get("uncertainty_sigma_px", float("nan")))
-        source = "the file's uncertainty_covariance"
-    elif obs is not None:
+        try:
+            covariance = check_covariance(stored, camera, f"{path}: uncertainty_covariance")
+            sigma = float(full.get("uncertainty_sigma_px", float("nan")))
+            source = "the file's uncertainty_covariance"
+        except InputError:
+            if obs is None or not is_covariance_shaped(stored, camera):
+                raise
+            # an older uwcalib stored round-off of an undetermined direction (negative variances)
+            source = "recomputed from the file's corners (its uncertainty_covariance is not positive semi-definite)"
+    if obs is not None and (covariance is None):
         computed = calibration_covariance(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
-        covariance, sigma, source = computed["covariance"], computed["sigma_px"], "recomputed from the file's corners"
+        covariance, sigma = computed["covariance"], computed["sigma_px"]
+        undetermined = computed["undetermined"]
+        if source == "none":
+            source = "recomputed from the file's corners"
+    elif obs is not None:
+        undetermined = undetermined_parameters(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
+    note = undetermined_note(undetermined)
     return SimpleNamespace(camera=camera, covariance=covariance, sigma_px=sigma, obs=obs, rvecs=rvecs, tvecs=tvecs,
-                           source=source, path=path, sqrt_weight=sqrt_weight)
+                           source=source + (f"; {note}" if note else ""), path=path, sqrt_weight=sqrt_weight,
+                           undetermined=undetermined)
+
+
+def is_covariance_shaped(covariance, camera) -> bool:
+    """Whether ``covariance`` is a finite (D+6)² matrix of numbers for ``camera`` (PSD or not)."""
+    try:
+        cov = np.asarray(covariance, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    size = camera.model.n_params + 6
+    return cov.shape == (size, size) and bool(np.isfinite(cov).all())
 
 
 def cell_summary(grid: dict, cells=(6, 4)) -> np.ndarray:
@@ -363,13 +440,23 @@ def format_map(grid: dict, cells=(6, 4), empty_cells=()) -> str:
     (``*`` marks a coverage cell with no corner)."""
     sigma = grid["sigma"]
     d = grid["distance"]
+    at = f"at {'infinity' if np.isinf(d) else f'distance {d:.4g}'}"
+    if not np.isfinite(sigma).any():
+        return f"{at}: no pixel of the grid has a ray the model projects back (no uncertainty to show)"
     where = np.unravel_index(np.nanargmax(sigma), sigma.shape)
     centre = sigma[sigma.shape[0] // 2, sigma.shape[1] // 2]
-    lines = [f"at {'infinity' if np.isinf(d) else f'distance {d:.4g}'}: 1-sigma projection uncertainty (worst direction, px) "
-             f"median {np.nanmedian(sigma):.3g}, centre {centre:.3g}, max {np.nanmax(sigma):.3g} at pixel "
+    lines = [f"{at}: 1-sigma projection uncertainty (worst direction, px) "
+             f"median {np.nanmedian(sigma):.3g}, centre {_figure(centre)}, max {np.nanmax(sigma):.3g} at pixel "
              f"({grid['u'][where[1]]:.0f}, {grid['v'][where[0]]:.0f})",
-             f"  max per cell of a {cells[0]}x{cells[1]} grid (rows top to bottom; * = no corner in the cell):"]
+             f"  max per cell of a {cells[0]}x{cells[1]} grid (rows top to bottom; * = no corner in the cell; "
+             "- = no ray):"]
     empty = {tuple(c) for c in empty_cells}
     for r, row in enumerate(cell_summary(grid, cells)):
-        lines.append(("   " + " ".join(f"{v:7.3g}{'*' if (c, r) in empty else ' '}" for c, v in enumerate(row))).rstrip())
+        lines.append(("   " + " ".join(f"{_figure(v):>7}{'*' if (c, r) in empty else ' '}"
+                                       for c, v in enumerate(row))).rstrip())
     return "\n".join(lines)
+
+
+def _figure(value) -> str:
+    """A 1-σ for the text: 3 significant digits, ``-`` where there is none (no ray)."""
+    return f"{value:.3g}" if np.isfinite(value) else "-"

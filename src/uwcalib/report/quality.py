@@ -239,7 +239,8 @@ def quality_section(obs, camera, rvecs, tvecs, covariance=None, sqrt_weight=None
 
     from ..advise import advise, region_name
     from ..diagnostics import coverage
-    from ..uncertainty import calibration_covariance, typical_distance, uncertainty_map, uncertainty_vs_distance
+    from ..uncertainty import (calibration_covariance, typical_distance, uncertainty_map, uncertainty_vs_distance,
+                               undetermined_note)
 
     def uri(fig):
         return "data:image/png;base64," + base64.b64encode(png_bytes(fig)).decode()
@@ -271,10 +272,12 @@ def quality_section(obs, camera, rvecs, tvecs, covariance=None, sqrt_weight=None
         f"{html.escape(s['tilt'])}: worst 1-σ {s['worst_px']:.3g} px (gain {s['gain_px']:.3g} px)</li>"
         for s in advice["suggestions"])
     empty = ", ".join(f"({c},{r}) {region_name(c, r)}" for c, r in cover["empty_cells"]) or "none"
+    note = f"<p><b>{html.escape(undetermined_note(advice['undetermined']))}</b></p>" if advice["undetermined"] else ""
     text = f"""<h2>How good is it: projection uncertainty</h2>
 <p>1-σ uncertainty of projecting a world point (worst direction, px), from the covariance at the solution
 with the poses marginalised and the reference-frame shift included (mrcal's method), corner noise
 σ = {covariance['sigma_px']:.3g} px (from the residuals). It covers noise only, not a model that does not fit.</p>
+{note}
 <table><tr><th>points at</th><th>median over the image (px)</th><th>max (px)</th></tr>{rows}</table>
 <h2>Next views</h2>
 <p>Empty coverage cells: {empty}. {html.escape('; '.join(advice['missing_tilts']) or 'Tilts: both ways about both axes.')}
