@@ -41,6 +41,46 @@ def test_bad_board_files_name_the_culprit(tmp_path, text, culprit):
         load_board(path)
 
 
+@pytest.mark.parametrize("text, culprit", [
+    ("type: chessboard\npattern: [9, 6]\n", "needs 'square'"),  # no silent square of 1.0
+    ("type: chessboard\npattern: [9, 6.5]\nsquare: 30\n", "pattern [9, 6.5]"),  # not truncated to 6
+    ("type: chessboard\npattern: [9, 6, 2]\nsquare: 30\n", "pattern [9, 6, 2]"),
+    ("type: chessboard\npattern: [9, 6]\nsquare: 30\nbogus: 1\n", "unknown key(s) 'bogus'"),
+    ("type: chessboard\npattern: [9, 6]\nsquare: 30\nmarker: 22\n", "unknown key(s) 'marker'"),
+    ("type: chessboard\npattern: [9, 6]\nsquare: 30\nunit: parsecs\n", "unit 'parsecs'"),
+    ("type: chessboard\npattern: [9, 6]\nsquare: true\n", "square True"),
+    ("type: charuco\nsquares: [10, 7.5]\nsquare: 30\nmarker: 22\n", "squares [10, 7.5]"),
+    ("pattern: [9, 6]\nsquare: 30\n", "needs 'type'"),
+])
+def test_board_file_nonsense_is_refused_naming_the_key(tmp_path, text, culprit):
+    path = tmp_path / "board.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError) as info:
+        load_board(path)
+    assert culprit in str(info.value) and str(info.value).startswith(f"--board {path}: ")
+
+
+def test_board_file_errors_name_the_file_once(tmp_path, capsys):
+    path = tmp_path / "neg.yaml"
+    path.write_text("type: chessboard\npattern: [9, 6]\nsquare: -30\n")
+    assert main(["calibrate", str(tmp_path), "--board", str(path), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.count(f"--board {path}") == 1 and "square -30" in err and len(err.strip().splitlines()) == 1
+
+
+def test_every_board_file_uwcalib_writes_reads_back(tmp_path, capsys):
+    from uwcalib.targets import board_file_text
+
+    for target in (Charuco((10, 7), 30.0, 22.0, "DICT_5X5_100"), Chessboard((9, 6), 25.0), Chessboard((7, 5), 0.5)):
+        for unit in ("mm", "m", "in"):
+            (tmp_path / "t.yaml").write_text(board_file_text(target, unit))
+            assert load_board(tmp_path / "t.yaml") == target
+    (tmp_path / "w.yaml").write_text("type: chessboard\npattern: [9.0, 6]\nsquare: 30\nunit: Millimetres\n")
+    assert load_board(tmp_path / "w.yaml") == Chessboard((9, 6), 30.0)  # valid input is still taken
+    assert main(["board", "--out", str(tmp_path / "c.png"), "--pattern", "9x6", "--square", "25", "--dpi", "72"]) == 0
+    assert load_board(tmp_path / "c.yaml") == Chessboard((9, 6), 25.0)
+
+
 def test_charuco_corners_are_found_by_id_in_partial_views(charuco_partial):
     folder, truth = charuco_partial
     obs = uwcalib.detect(folder, board=folder / "board.yaml", quiet=True)

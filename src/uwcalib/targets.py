@@ -42,6 +42,8 @@ MAX_BOARD_FILE_BYTES = 64 * 1024
 def _positive(value, name: str) -> float:
     from .detection import check_square
 
+    if isinstance(value, bool):
+        raise InputError(f"{name} {value!r} is not a number")
     return check_square(value, name)
 
 
@@ -150,29 +152,60 @@ def parse_size(text, option: str) -> tuple[int, int]:
     return cols, rows
 
 
+#: the keys a board file may hold, by type (``unit`` is recorded, not used: lengths are in it)
+BOARD_KEYS = {"chessboard": ("type", "pattern", "square", "unit"),
+              "charuco": ("type", "squares", "square", "marker", "dictionary", "unit")}
+#: the length units a board file may name
+UNITS = ("mm", "cm", "m", "um", "µm", "in", "inch", "inches", "ft", "millimetre", "millimetres", "millimeter",
+         "millimeters", "centimetre", "centimetres", "centimeter", "centimeters", "metre", "metres", "meter", "meters")
+
+
+def _whole_pair(value, key: str) -> tuple[int, int]:
+    """``[cols, rows]`` of whole numbers (an integral float such as 6.0 allowed, 6.5 not)."""
+    ok = isinstance(value, (list, tuple)) and len(value) == 2
+    if ok:
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not float(v).is_integer():
+                ok = False
+    if not ok:
+        raise InputError(f"{key} {value!r}: expected [cols, rows], two whole numbers")
+    return int(value[0]), int(value[1])
+
+
 def target_from_dict(data: dict, where: str = "board") -> Target:
-    """A target from its description (a board file's content)."""
+    """A target from its description (a board file's content): every key checked, none missing,
+    none unknown; the errors name ``where`` and the key."""
     from .detection import check_pattern
 
     if not isinstance(data, dict):
         raise InputError(f"{where}: expected a mapping with a 'type' (chessboard or charuco)")
     kind = data.get("type")
+    if "type" not in data:
+        raise InputError(f"{where}: needs 'type' (chessboard or charuco)")
+    if not isinstance(kind, str) or kind not in BOARD_KEYS:
+        raise InputError(f"{where}: type {kind!r}: choose chessboard or charuco")
+    allowed = BOARD_KEYS[kind]
+    unknown = [str(k) for k in data if k not in allowed]
+    if unknown:
+        raise InputError(f"{where}: unknown key(s) {', '.join(repr(k) for k in unknown)} for a {kind} board "
+                         f"(the keys: {', '.join(allowed)})")
+    missing = [k for k in allowed if k not in ("unit", "dictionary") and k not in data]
+    if missing:
+        raise InputError(f"{where}: a {kind} board needs {', '.join(repr(k) for k in missing)}")
+    if "unit" in data and (not isinstance(data["unit"], str) or data["unit"].strip().lower() not in UNITS):
+        raise InputError(f"{where}: unit {data['unit']!r}: a length unit such as mm, cm, m or in")
     try:
         if kind == "chessboard":
-            return Chessboard(check_pattern(data["pattern"]), _positive(data.get("square", 1.0), f"{where}: square"))
-        if kind == "charuco":
-            squares = tuple(int(v) for v in data["squares"])
-            if len(squares) != 2:
-                raise InputError(f"{where}: squares must be [cols, rows]")
-            return Charuco(squares, _positive(data["square"], f"{where}: square"),
-                           _positive(data["marker"], f"{where}: marker"), str(data.get("dictionary", "DICT_5X5_100")))
+            return Chessboard(check_pattern(_whole_pair(data["pattern"], "pattern")), _positive(data["square"], "square"))
+        dictionary = data.get("dictionary", "DICT_5X5_100")
+        if not isinstance(dictionary, str):
+            raise InputError(f"dictionary {dictionary!r}: choose one of {', '.join(DICTIONARIES)}")
+        return Charuco(_whole_pair(data["squares"], "squares"), _positive(data["square"], "square"),
+                       _positive(data["marker"], "marker"), dictionary)
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
-    except KeyError as exc:
-        raise InputError(f"{where}: a {kind} board needs {exc.args[0]!r}") from None
     except (TypeError, ValueError):
         raise InputError(f"{where}: malformed {kind} board description") from None
-    raise InputError(f"{where}: type {kind!r}: choose chessboard or charuco")
 
 
 def load_board(path) -> Target:
