@@ -289,6 +289,58 @@ def test_report_on_a_ros_file_exit_2(tmp_path, capsys):
     assert calibfile.load(cal)["camera_matrix"][0, 0] == 500.0  # still readable where it is usable
 
 
+@pytest.fixture(scope="module")
+def saved_calibration(tmp_path_factory):
+    """A complete uwcalib calibration (corners, poses, covariance) as YAML and JSON, from exact views."""
+    folder = tmp_path_factory.mktemp("saved")
+    res = uwcalib.calibrate(synthetic_views(8, 0.4, np.random.default_rng(4)), optimizer="zhang")
+    res.save(folder / "c.yaml")
+    res.save(folder / "c.json")
+    return folder
+
+
+@pytest.mark.parametrize("name, change", [
+    ("nan.yaml", None),  # parameters: fx: .nan, the theta node intact
+    ("neg.json", {"fx": -500.0}),
+    ("wide.json", {"image_width": 1e12}),
+    ("zero.json", {"image_width": 0}),
+    ("bogus.json", {"camera_model": "bogus"}),
+])
+def test_report_checks_a_calibration_as_strictly_as_uncertainty(saved_calibration, tmp_path, capsys, name, change):
+    cal = tmp_path / name
+    if change is None:
+        text = (saved_calibration / "c.yaml").read_text()
+        cal.write_text("\n".join(("   fx: .nan" if line.startswith("   fx: ") else line) for line in text.splitlines()))
+    else:
+        record = json.loads((saved_calibration / "c.json").read_text())
+        for key, value in change.items():
+            (record["parameters"] if key in record["parameters"] else record)[key] = value
+        cal.write_text(json.dumps(record))
+    for args in (["report", cal, "--out", tmp_path / "r.html"], ["uncertainty", cal]):
+        code, _, err = run(args, capsys)
+        one_line_exit_2(code, err)
+        assert err.startswith(f"uwcalib: error: {cal}: "), err
+    assert not (tmp_path / "r.html").exists()
+
+
+def test_report_on_an_opencv_file_without_corners_does_not_call_it_ros(saved_calibration, tmp_path, capsys):
+    stereo = tmp_path / "stereo.xml"
+    stereo.write_text('<?xml version="1.0"?>\n<opencv_storage>\n<M1 type_id="opencv-matrix"><rows>3</rows><cols>3</cols>'
+                      "<dt>d</dt><data>500 0 320 0 500 240 0 0 1</data></M1>\n</opencv_storage>\n")
+    plain = tmp_path / "plain.json"
+    record = json.loads((saved_calibration / "c.json").read_text())
+    plain.write_text(json.dumps({k: record[k] for k in ("camera_matrix", "distortion_coefficients", "image_width",
+                                                        "image_height")}))
+    for cal, says in ((stereo, "missing camera_matrix"), (plain, "holds no corners")):
+        code, _, err = run(["report", cal, "--out", tmp_path / "r.html"], capsys)
+        one_line_exit_2(code, err)
+        assert str(cal) in err and says in err and "ROS" not in err, err
+    # the valid files still make a report, with the parameters the file's checked node holds
+    for source in ("c.yaml", "c.json"):
+        code, out, err = run(["report", saved_calibration / source, "--out", tmp_path / f"{source}.html"], capsys)
+        assert code == 0 and not err, err
+
+
 def test_bad_options_exit_2(few_left, tmp_path, capsys):
     huge = tmp_path / "huge.json"
     huge.write_text(json.dumps({"lb": [-1e300] * 9, "ub": [1e300] * 9}))

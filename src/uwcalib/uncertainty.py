@@ -361,13 +361,19 @@ def load_calibration(path):
     the file holds no corners), ``.source`` (how the covariance was obtained). The covariance is
     the file's ``uncertainty_covariance`` node; a file without it (an older uwcalib) but with its
     corners and poses gets it recomputed from them; a file with neither has ``covariance=None``.
-    ``.sqrt_weight``: the corner weights of a ``--weights detector`` calibration, else None."""
+    ``.sqrt_weight``: the corner weights of a ``--weights detector`` calibration, else None.
+    ``.undetermined``: the parameters the corners do not determine (when the file holds them);
+    ``.record``: every node of a uwcalib file (None for a ROS camera_info file). Every
+    :class:`InputError` names the file."""
     from types import SimpleNamespace
 
     from .calibfile import camera_from_record, load, record_observations, record_weighting
 
-    record = load(path)
-    camera = camera_from_record(record, path)
+    try:
+        record = load(path)
+        camera = camera_from_record(record, path)
+    except InputError as exc:  # every message names the file (a model's own check does not)
+        raise InputError(str(exc) if str(exc).startswith(str(path)) else f"{path}: {exc}") from None
     full = None if record.get("format") == "ros" else record  # load() keeps every node of a uwcalib file
     obs = rvecs = tvecs = None
     try:
@@ -406,7 +412,7 @@ def load_calibration(path):
     note = undetermined_note(undetermined)
     return SimpleNamespace(camera=camera, covariance=covariance, sigma_px=sigma, obs=obs, rvecs=rvecs, tvecs=tvecs,
                            source=source + (f"; {note}" if note else ""), path=path, sqrt_weight=sqrt_weight,
-                           undetermined=undetermined)
+                           undetermined=undetermined, record=full)
 
 
 def is_covariance_shaped(covariance, camera) -> bool:

@@ -178,7 +178,8 @@ def _convergence_figure(result):
     ax.set_xlabel("iteration")
     ax.set_ylabel(f"best fitness, `{result.metric}` (px)")
     ax.set_title(f"Convergence of {result.optimizer}", fontsize=10)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:  # no OpenCV line to name (a model OpenCV lacks): no legend
+        ax.legend(fontsize=8)
     fig.tight_layout()
     return _png(fig)
 
@@ -186,38 +187,40 @@ def _convergence_figure(result):
 def report_from_file(path, out) -> None:
     """Redraw the report of a saved calibration (``uwcalib report``): the file holds the corners,
     poses and history; the diagnostics are recomputed from them."""
-    from pathlib import Path
     from types import SimpleNamespace
 
-    from ..calibfile import free_mask, load_full, record_observations, record_weighting
+    from ..calibfile import record_observations, record_weighting
     from ..diagnostics import coverage, intrinsic_uncertainty, view_diagnostics
     from ..errors import InputError
     from ..objective import ReprojectionObjective
     from ..observations import ImageRecord
     from ..refine import flag_outliers
+    from ..uncertainty import load_calibration
 
-    head = Path(path).read_bytes()[:4096] if Path(path).is_file() else b""
-    if Path(path).suffix.lower() != ".json" and head and not head.lstrip().startswith(b"%YAML"):
+    # the reader uncertainty / advise use: parameters, focal lengths, image size and model checked,
+    # the file named in every error
+    loaded = load_calibration(path)
+    record = loaded.record
+    if record is None:
         raise InputError(f"{path}: a ROS camera_info file holds no corners to report on; "
                          "run calibrate --report instead")
-    record = load_full(path)
-    if not record.get("image_points"):
-        raise InputError(f"{path}: holds no corners (written by an older uwcalib?); run calibrate --report instead")
+    if loaded.obs is None:
+        raise InputError(f"{path}: holds no corners and poses (not a uwcalib calibrate file, or one from an older "
+                         "uwcalib); run calibrate --report instead")
+    camera = loaded.camera
     try:
-        size = (int(record["image_width"]), int(record["image_height"]))
+        size = camera.image_size
         names = list(record.get("view_names") or [])
         report = [ImageRecord(d["name"], d["status"], d.get("method", ""), d.get("detail", ""),
                               float(d.get("sharpness", "nan") or "nan")) for d in record.get("detection", [])]
         obs = record_observations(record, size, names, report)
-        theta = np.asarray(record["theta"], float).ravel()
-        model = get_model(record.get("camera_model") or "opencv5")
-        rvecs = np.asarray(record["rvecs"], float).reshape(-1, 3)
-        tvecs = np.asarray(record["tvecs"], float).reshape(-1, 3)
+        theta = np.asarray(camera.params, float)  # the validated parameters (not a second copy, "theta")
+        model = camera.model
+        rvecs, tvecs = loaded.rvecs, loaded.tvecs
         metric = record.get("metric", "mean")
         errors = ReprojectionObjective(obs, rvecs, tvecs, metric, model)
         residuals = errors.residuals(theta)
         flagged, sigma = flag_outliers(residuals)
-        camera = Camera(model, theta, size, free_mask(record, model))
         history = np.asarray(record.get("history") if record.get("history") is not None else [], float).ravel()
         weighting = record_weighting(record)
         folds = record.get("validation_folds")
