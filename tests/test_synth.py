@@ -71,6 +71,20 @@ def test_same_seed_byte_identical_pngs(tmp_path):
     assert (tmp_path / "a" / "view00.png").read_bytes() != (tmp_path / "c" / "view00.png").read_bytes()
 
 
+@pytest.mark.parametrize("size", [(640, 480), (320, 240), (1000, 1000), (480, 640), (1280, 720), (640, 360)])
+def test_synth_pixels_are_square_at_any_aspect_ratio(size):
+    """The default camera scaled to any --size keeps its pixel aspect (fy/fx = 1.002, as at
+    1280x720) and its horizontal field of view; the principal point keeps its place in the image."""
+    from uwcalib.synth.dataset import DEFAULT_SIZE, DEFAULT_THETA, _camera
+
+    K = _camera(SynthSpec(image_size=size)).camera_matrix
+    width, height = size
+    assert K[1, 1] / K[0, 0] == pytest.approx(DEFAULT_THETA[1] / DEFAULT_THETA[0], rel=1e-12)
+    assert K[0, 0] == pytest.approx(DEFAULT_THETA[0] * width / DEFAULT_SIZE[0], rel=1e-12)
+    assert K[0, 2] / width == pytest.approx(DEFAULT_THETA[2] / DEFAULT_SIZE[0])
+    assert K[1, 2] / height == pytest.approx(DEFAULT_THETA[3] / DEFAULT_SIZE[1])
+
+
 def test_exact_inverse_of_the_lens_model():
     theta = np.array([1000.0, 1002.0, 646.5, 356.0, -0.28, 0.09, -0.01, 0.0012, -0.0008])
     K, dist = uwcalib.theta_to_opencv(theta)

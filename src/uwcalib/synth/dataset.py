@@ -101,10 +101,14 @@ def _camera(spec: SynthSpec) -> Camera:
         return Camera(model, model.from_opencv(spec.camera_matrix, spec.dist_coeffs), spec.image_size)
     if model.opencv == "pinhole":
         K, dist = theta_to_opencv(DEFAULT_THETA)
+        # square pixels and the default's horizontal field of view at any aspect ratio: both
+        # focal lengths scale with the width; the principal point moves with the image's centre
         sx, sy = width / DEFAULT_SIZE[0], height / DEFAULT_SIZE[1]
         K = K.copy()
-        K[0] *= sx
-        K[1] *= sy
+        K[0, 0] *= sx
+        K[1, 1] *= sx
+        K[0, 2] *= sx
+        K[1, 2] *= sy
         if spec.fov is not None:
             K[0, 0] = K[1, 1] = width / (2.0 * np.tan(np.deg2rad(min(spec.fov, 170.0)) / 2.0))
         params = model.from_opencv(K, dist)
