@@ -156,3 +156,43 @@ def test_calibrate_reports_ground_truth_errors(tmp_path, capsys):
     fs = cv2.FileStorage(str(tmp_path / "c.yaml"), cv2.FILE_STORAGE_READ)
     assert fs.getNode("ground_truth_fx_error_pct").real() < 0.2
     fs.release()
+
+
+@pytest.mark.parametrize("args, culprit", [
+    (["--size", "100000x100000"], "--size 100000x100000"),  # was a MemoryError
+    (["--size", "20000x100"], "--size 20000x100"),
+    (["--fov", "nan"], "--fov nan"),  # was "could not place the board"
+])
+def test_synth_refuses_what_it_cannot_render_and_leaves_no_folder(tmp_path, capsys, args, culprit):
+    out = tmp_path / "new" / "s"
+    code = main(["synth", "--out", str(out), "--views", "3", "--holdout-views", "1", *args, "-q"])
+    err = capsys.readouterr().err
+    assert code == 2 and culprit in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "new").exists()
+
+
+def test_a_synth_that_fails_midway_removes_what_it_made(tmp_path, monkeypatch):
+    from uwcalib.synth import dataset
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("could not place the board")
+
+    monkeypatch.setattr(dataset, "sample_poses", broken)
+    with pytest.raises(RuntimeError):
+        synthesize(tmp_path / "a" / "b", SynthSpec(views=3, holdout_views=1, image_size=(320, 180)))
+    assert not (tmp_path / "a").exists()  # the folders it created, parents included
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "mine.txt").write_text("x")
+    with pytest.raises(RuntimeError):
+        synthesize(kept, SynthSpec(views=3, holdout_views=1, image_size=(320, 180)))
+    assert sorted(p.name for p in kept.iterdir()) == ["mine.txt"]  # an existing folder keeps what it had
+
+
+def test_synth_size_limits_take_valid_sizes():
+    from uwcalib.synth.dataset import SUPERSAMPLE, check_render_size
+
+    for size in ((64, 64), (1920, 1080), (3840, 2160)):
+        check_render_size(SynthSpec(image_size=size), SUPERSAMPLE)
+    with pytest.raises(uwcalib.InputError, match="--size 63x480"):
+        check_render_size(SynthSpec(image_size=(63, 480)), SUPERSAMPLE)

@@ -205,6 +205,47 @@ def test_every_partial_view_hides_at_least_a_fifth_of_the_board(charuco_partial)
     assert min(hidden) >= 0.2, hidden
 
 
+@pytest.mark.parametrize("args, culprit", [
+    (["--fps", "1", "--duration", "0.5"], "gives no frame"),  # was a 0-frame unreadable video, rc 0
+    (["--duration", "0"], "--duration 0"), (["--duration", "-2"], "--duration -2"),
+    (["--duration", "nan"], "--duration nan"), (["--duration", "inf"], "--duration inf"),
+    (["--fps", "0"], "--fps 0"), (["--fps", "-5"], "--fps -5"), (["--fps", "nan"], "--fps nan"),
+    (["--fps", "inf"], "--fps inf"), (["--size", "100000x100000"], "--size"), (["--fov", "nan"], "--fov nan"),
+])
+def test_synth_video_refuses_timing_that_gives_no_video(tmp_path, capsys, args, culprit):
+    video = tmp_path / "z.mp4"
+    assert main(["synth", "--video", str(video), "--size", "320x180", *args, "-q"]) == 2
+    err = capsys.readouterr().err
+    assert culprit in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_synth_video_timing_counts_frames():
+    from uwcalib.synth.video import check_video_timing
+
+    assert check_video_timing(0.4, 10) == 4 and check_video_timing(1, 1) == 1 and check_video_timing(3600, 240) > 0
+    with pytest.raises(InputError, match="gives no frame"):
+        check_video_timing(0.4, 1)
+
+
+@pytest.mark.parametrize("args, culprit", [
+    (["--pattern", "200x200", "--square", "1000", "--dpi", "1200"], "--dpi"),  # was 656 TiB, MemoryError
+    (["--margin", "nan"], "--margin nan"),  # was a ValueError
+])
+def test_board_command_refuses_what_it_cannot_draw(tmp_path, capsys, args, culprit):
+    out = tmp_path / "b.png"
+    assert main(["board", "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert culprit in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_board_image_is_the_checker_at_any_margin():
+    image = board_image(Chessboard((4, 3), 10.0), 8, 0.5)
+    assert image.shape == (4 * 8 + 8, 5 * 8 + 8) and image[2, 2] == 255 and image[4, 4] == 0 and image[11, 11] == 0
+    assert image[4, 12] == 255 and image[12, 4] == 255 and image[12, 12] == 0 and image[-3, -3] == 255
+
+
 def test_synth_video_renders_a_moving_board_with_truth_per_frame(tmp_path, capsys):
     import cv2
 

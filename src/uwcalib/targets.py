@@ -259,17 +259,37 @@ def make_target(board: str | None, *, pattern=None, square=None, squares=None, m
     return load_board(board)
 
 
+#: the largest board image drawn (a 400 Mpx gray image is 400 MB), each side at most (OpenCV's
+#: images and PNG's encoders are limited to 2^31 bytes a row, PIL's PDF likewise)
+MAX_BOARD_PIXELS = 400_000_000
+MAX_BOARD_SIDE = 100_000
+#: the widest quiet zone, squares
+MAX_MARGIN_SQUARES = 5.0
+
+
 def board_image(target: Target, px_per_square: int = 100, margin_squares: float = 0.5) -> np.ndarray:
     """The target drawn for printing, uint8 gray (H, W): ``px_per_square`` pixels per square, a
     white quiet zone of ``margin_squares`` squares around it."""
     import cv2
 
     px = int(px_per_square)
+    if px < 1:
+        raise InputError(f"--dpi: {px_per_square} px per square, at least 1")
+    try:
+        margin = float(margin_squares)
+    except (TypeError, ValueError):
+        raise InputError(f"--margin {margin_squares!r}: a number of squares") from None
+    if not 0.0 <= margin <= MAX_MARGIN_SQUARES:  # NaN too
+        raise InputError(f"--margin {margin_squares}: 0 to {MAX_MARGIN_SQUARES:g} squares")
     cols, rows = target.squares
+    pad = int(round(margin * px))
+    width, height = cols * px + 2 * pad, rows * px + 2 * pad
+    if width * height > MAX_BOARD_PIXELS or max(width, height) > MAX_BOARD_SIDE:
+        raise InputError(f"--dpi: the {target.describe()} board is {width}x{height} px at {px} px per square, above "
+                         f"{MAX_BOARD_PIXELS / 1e6:.0f} Mpx (or {MAX_BOARD_SIDE} px a side); lower --dpi or --square")
     if isinstance(target, Charuco):
         inner = target.opencv_board().generateImage((cols * px, rows * px), marginSize=0, borderBits=1)
-    else:
-        j, i = np.meshgrid(np.arange(cols * px) // px, np.arange(rows * px) // px)
-        inner = np.where((i + j) % 2 == 0, 0, 255).astype(np.uint8)
-    pad = int(round(margin_squares * px))
+    else:  # the checker of the squares, enlarged: no pixel-sized index arrays
+        cells = np.where((np.add.outer(np.arange(rows), np.arange(cols)) % 2) == 0, 0, 255).astype(np.uint8)
+        inner = np.repeat(np.repeat(cells, px, axis=0), px, axis=1)
     return cv2.copyMakeBorder(inner, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)

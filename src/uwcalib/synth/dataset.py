@@ -91,10 +91,54 @@ DEFAULT_KB4 = (0.02, -0.01, 0.003, -0.0005)
 DEFAULT_DS = (0.6, 0.6)
 
 
+#: the largest image ``synth`` renders: each side, and in all (8K UHD, 7680x4320)
+MAX_SIDE = 16384
+MAX_PIXELS = 7680 * 4320
+#: the memory the rendering's ray buffers may take at most, bytes (a fraction of the machine's
+#: memory where it is known, and never more than this)
+MAX_RAY_BYTES = 8 * 1024**3
+
+
+def check_render_size(spec: SynthSpec, supersample: int) -> None:
+    """:class:`InputError` naming ``--size`` unless the image can be rendered: 64 to
+    :data:`MAX_SIDE` px a side, at most :data:`MAX_PIXELS`, and its ray buffers (``supersample``²
+    rays a pixel: directions, validity, origins behind a port) within memory."""
+    width, height = spec.image_size
+    text = f"--size {width}x{height}"
+    if min(width, height) < 64:
+        raise InputError(f"{text}: at least 64x64")
+    if max(width, height) > MAX_SIDE or width * height > MAX_PIXELS:
+        raise InputError(f"{text}: at most {MAX_SIDE} px a side and {MAX_PIXELS / 1e6:.1f} Mpx in all (8K is 7680x4320)")
+    per_ray = 13 + (12 if spec.port is not None else 0)
+    needed = width * height * supersample * supersample * per_ray + width * height * 24 * 2
+    limit = MAX_RAY_BYTES
+    try:
+        limit = min(limit, int(0.5 * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")))
+    except (AttributeError, ValueError, OSError):
+        pass
+    if needed > limit:
+        raise InputError(f"{text}: rendering it needs ~{needed / 1024**3:.1f} GiB, above the {limit / 1024**3:.1f} GiB "
+                         "allowed here; give a smaller size")
+
+
+def check_fov(fov) -> float | None:
+    """``--fov`` as a number of degrees (10 to 240), or :class:`InputError`; None stays None."""
+    if fov is None:
+        return None
+    try:
+        value = float(fov)
+    except (TypeError, ValueError):
+        raise InputError(f"--fov {fov!r}: a number of degrees") from None
+    if not 10.0 <= value <= 240.0:  # also NaN and inf
+        raise InputError(f"--fov {fov}: a horizontal field of view of 10 to 240 degrees")
+    return value
+
+
 def _camera(spec: SynthSpec) -> Camera:
     """The camera to render: given whole, from OpenCV's K and dist, or the model's default."""
     model = get_model(spec.model)
     width, height = spec.image_size
+    check_fov(spec.fov)
     if spec.params is not None:
         return Camera(model, np.asarray(spec.params, float), spec.image_size)
     if spec.camera_matrix is not None:
@@ -167,22 +211,53 @@ def render_views(poses, rays, spec: SynthSpec, water: Water, rngs, occluders=Non
 
 
 def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
-    """Render the data set into folder ``out`` (created); returns the ground-truth record."""
-    import cv2
-
+    """Render the data set into folder ``out`` (created); returns the ground-truth record. On
+    failure nothing is left behind (a folder it created is removed, so are the files it wrote)."""
     if spec.water not in WATER:
         raise InputError(f"--water {spec.water!r}: choose one of {', '.join(WATER)}")
     if spec.views < 3:
         raise InputError(f"--views {spec.views}: calibration needs at least 3")
     if spec.holdout_views < 0:
         raise InputError(f"--holdout-views {spec.holdout_views}: must be ≥ 0")
-    if min(spec.image_size) < 64:
-        raise InputError(f"--size {spec.image_size[0]}x{spec.image_size[1]}: at least 64x64")
+    check_render_size(spec, SUPERSAMPLE)
+    check_fov(spec.fov)
     if not 0.0 <= spec.occlusion <= 1.0:
         raise InputError(f"--occlusion {spec.occlusion:g}: a fraction of the views, 0 to 1")
     target = spec.target
+    out = Path(out)
+    created = _first_missing(out)
+    holdout_created = not (out / HOLDOUT_DIR).exists()
+    written: list[Path] = []
     out = ensure_folder(out)
-    ensure_folder(out / HOLDOUT_DIR)
+    try:
+        ensure_folder(out / HOLDOUT_DIR)
+        return _synthesize_into(out, spec, target, quiet, written)
+    except BaseException:  # a synth that fails leaves nothing behind: its folders, the files it wrote
+        if created is not None:
+            shutil.rmtree(created, ignore_errors=True)
+        else:
+            for path in written:
+                path.unlink(missing_ok=True)
+            if holdout_created:
+                shutil.rmtree(out / HOLDOUT_DIR, ignore_errors=True)
+        raise
+
+
+def _first_missing(path: Path) -> Path | None:
+    """The outermost folder of ``path`` (itself or a parent) that does not exist yet, or None."""
+    path = Path(os.path.abspath(path))
+    missing = None
+    while not path.exists():
+        missing, path = path, path.parent
+        if path == missing:
+            break
+    return missing
+
+
+def _synthesize_into(out: Path, spec: SynthSpec, target, quiet: bool, written: list) -> dict:
+    """The body of :func:`synthesize` (folders made; every file written is appended to ``written``)."""
+    import cv2
+
     water = WATER[spec.water]
     camera = _camera(spec)
     margin = spec.board_margin
@@ -202,6 +277,7 @@ def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
         name = f"holdout{i - spec.views:02d}.png" if holdout else f"view{i:02d}.png"
         relative = f"{HOLDOUT_DIR}/{name}" if holdout else name
         atomic_write(out / relative, _encode_png(image))
+        written.append(out / relative)
         rvec = cv2.Rodrigues(R)[0].ravel()
         corners = project_points(board @ R.T + t, camera, spec.port)
         visible = visible_corners(corners, board, occluder, spec)
@@ -237,6 +313,7 @@ def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
         "views": records,
     }
     save_board(out / BOARD_FILE, target)
+    written.append(out / BOARD_FILE)
     atomic_write(out / GROUND_TRUTH, json.dumps(truth, indent=1) + "\n")
     return truth
 

@@ -29,7 +29,8 @@ import numpy as np
 from .. import __version__
 from ..errors import InputError
 from ..targets import save_board
-from .dataset import SynthSpec, _camera, board_points, board_texture, partial_views, visible_corners
+from .dataset import (SynthSpec, _camera, board_points, board_texture, check_fov, check_render_size, partial_views,
+                      visible_corners)
 from .rays import camera_rays
 from .render import render_radiance
 from .scene import project_points, sample_poses
@@ -96,6 +97,30 @@ def trajectory(n_holds: int, camera, spec: SynthSpec, rng: np.random.Generator,
     return pose, float(starts[-1] + holds[-1]), lambda time: occluders[hold_of(time)]
 
 
+#: the fewest frames a video is rendered with (one: a readable video; calibrate says whether its
+#: frames are enough views)
+MIN_FRAMES = 1
+
+
+def check_video_timing(duration, fps) -> int:
+    """The number of frames of ``duration`` s at ``fps``, or :class:`InputError` naming the option:
+    ``--duration`` more than 0 and at most 3600 s, ``--fps`` 1 to 240 (NaN and inf refused), and
+    together at least :data:`MIN_FRAMES` frame."""
+    for name, value, low, high, what in (("--duration", duration, 0.0, 3600.0, "seconds, more than 0 and at most 3600"),
+                                         ("--fps", fps, 1.0, 240.0, "frames per second, 1 to 240")):
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise InputError(f"{name} {value!r}: {what}") from None
+        if not (low <= number <= high) or (name == "--duration" and number == 0):  # NaN fails both
+            raise InputError(f"{name} {value:g}: {what}" if isinstance(value, (int, float)) else f"{name} {value!r}: {what}")
+    n_frames = int(round(float(duration) * float(fps)))
+    if n_frames < MIN_FRAMES:
+        raise InputError(f"--duration {duration:g} x --fps {fps:g} gives no frame (at least {MIN_FRAMES}): "
+                         "a longer --duration or a higher --fps")
+    return n_frames
+
+
 def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float = 25.0, quiet: bool = True) -> dict:
     """Render the video ``path`` (``.mp4``/``.avi``) of ``duration`` s; returns the ground truth."""
     import cv2
@@ -105,10 +130,9 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
     path = Path(path)
     if path.suffix.lower() not in (".mp4", ".avi", ".mov", ".mkv"):
         raise InputError(f"--video {path}: give a .mp4, .avi, .mov or .mkv file")
-    if not (0 < duration <= 3600):
-        raise InputError(f"--duration {duration:g}: seconds, more than 0 and at most 3600")
-    if not (1 <= fps <= 240):
-        raise InputError(f"--fps {fps:g}: 1 to 240")
+    check_video_timing(duration, fps)
+    check_render_size(spec, VIDEO_SUPERSAMPLE)
+    check_fov(spec.fov)
     if spec.water not in WATER:
         raise InputError(f"--water {spec.water!r}: choose one of {', '.join(WATER)}")
     target = spec.target
@@ -124,7 +148,7 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
     rays = camera_rays(camera, spec.image_size, VIDEO_SUPERSAMPLE, spec.port)
     texture = board_texture(target)
     board = board_points(spec.pattern, spec.square)
-    n_frames = int(round(duration * fps))
+    n_frames = check_video_timing(duration, fps)
     exposure = EXPOSURE_FRACTION / fps
     width, height = spec.image_size
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
