@@ -315,6 +315,11 @@ def test_double_sphere_at_xi_zero_leaves_its_undetermined_combination_out(calibr
     assert "fx" in U.undetermined_note(cov["undetermined"]) and U.undetermined_note([]) == ""
     # a covariance that is not positive semi-definite (what an older uwcalib stored for this case)
     res, _, folder = calibrated
+    import dataclasses
+
+    assert "do not determine" not in res.summary()
+    flagged = dataclasses.replace(res, covariance={**res.covariance, "undetermined": ["fx", "xi"]})
+    assert "warning: the corners do not determine fx, xi" in flagged.summary()  # calibrate says it too
     record = json.loads((folder / "c.json").read_text())
     broken = np.array(record["uncertainty_covariance"])
     broken[-1, -1] = -abs(broken[-1, -1])

@@ -222,6 +222,11 @@ class CalibrationResult:
             lines.append(f"  evaluations {self.nfev}, iterations {self.nit} (stopped: {self.stop_reason})")
         if self.std_theta is not None:
             lines.append("  std dev: " + "  ".join(f"{n}={v:.3g}" for n, v in zip(self.param_names, self.std_theta)))
+        undetermined = (getattr(self, "covariance", None) or {}).get("undetermined")
+        if undetermined:  # the std devs above and the covariance leave that combination out
+            from .uncertainty import undetermined_note
+
+            lines.append(f"  {undetermined_note(undetermined)} (and so do the std devs)")
         if self.housing is not None:
             h = self.housing
             if h.get("std_jackknife") is not None:
