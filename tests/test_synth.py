@@ -71,6 +71,20 @@ def test_same_seed_byte_identical_pngs(tmp_path):
     assert (tmp_path / "a" / "view00.png").read_bytes() != (tmp_path / "c" / "view00.png").read_bytes()
 
 
+@pytest.mark.parametrize("size", [(640, 480), (320, 240), (1000, 1000), (480, 640), (1280, 720), (640, 360)])
+def test_synth_pixels_are_square_at_any_aspect_ratio(size):
+    """The default camera scaled to any --size keeps its pixel aspect (fy/fx = 1.002, as at
+    1280x720) and its horizontal field of view; the principal point keeps its place in the image."""
+    from uwcalib.synth.dataset import DEFAULT_SIZE, DEFAULT_THETA, _camera
+
+    K = _camera(SynthSpec(image_size=size)).camera_matrix
+    width, height = size
+    assert K[1, 1] / K[0, 0] == pytest.approx(DEFAULT_THETA[1] / DEFAULT_THETA[0], rel=1e-12)
+    assert K[0, 0] == pytest.approx(DEFAULT_THETA[0] * width / DEFAULT_SIZE[0], rel=1e-12)
+    assert K[0, 2] / width == pytest.approx(DEFAULT_THETA[2] / DEFAULT_SIZE[0])
+    assert K[1, 2] / height == pytest.approx(DEFAULT_THETA[3] / DEFAULT_SIZE[1])
+
+
 def test_exact_inverse_of_the_lens_model():
     theta = np.array([1000.0, 1002.0, 646.5, 356.0, -0.28, 0.09, -0.01, 0.0012, -0.0008])
     K, dist = uwcalib.theta_to_opencv(theta)
@@ -142,3 +156,43 @@ def test_calibrate_reports_ground_truth_errors(tmp_path, capsys):
     fs = cv2.FileStorage(str(tmp_path / "c.yaml"), cv2.FILE_STORAGE_READ)
     assert fs.getNode("ground_truth_fx_error_pct").real() < 0.2
     fs.release()
+
+
+@pytest.mark.parametrize("args, culprit", [
+    (["--size", "100000x100000"], "--size 100000x100000"),  # was a MemoryError
+    (["--size", "20000x100"], "--size 20000x100"),
+    (["--fov", "nan"], "--fov nan"),  # was "could not place the board"
+])
+def test_synth_refuses_what_it_cannot_render_and_leaves_no_folder(tmp_path, capsys, args, culprit):
+    out = tmp_path / "new" / "s"
+    code = main(["synth", "--out", str(out), "--views", "3", "--holdout-views", "1", *args, "-q"])
+    err = capsys.readouterr().err
+    assert code == 2 and culprit in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "new").exists()
+
+
+def test_a_synth_that_fails_midway_removes_what_it_made(tmp_path, monkeypatch):
+    from uwcalib.synth import dataset
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("could not place the board")
+
+    monkeypatch.setattr(dataset, "sample_poses", broken)
+    with pytest.raises(RuntimeError):
+        synthesize(tmp_path / "a" / "b", SynthSpec(views=3, holdout_views=1, image_size=(320, 180)))
+    assert not (tmp_path / "a").exists()  # the folders it created, parents included
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "mine.txt").write_text("x")
+    with pytest.raises(RuntimeError):
+        synthesize(kept, SynthSpec(views=3, holdout_views=1, image_size=(320, 180)))
+    assert sorted(p.name for p in kept.iterdir()) == ["mine.txt"]  # an existing folder keeps what it had
+
+
+def test_synth_size_limits_take_valid_sizes():
+    from uwcalib.synth.dataset import SUPERSAMPLE, check_render_size
+
+    for size in ((64, 64), (1920, 1080), (3840, 2160)):
+        check_render_size(SynthSpec(image_size=size), SUPERSAMPLE)
+    with pytest.raises(uwcalib.InputError, match="--size 63x480"):
+        check_render_size(SynthSpec(image_size=(63, 480)), SUPERSAMPLE)

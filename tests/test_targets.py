@@ -41,6 +41,46 @@ def test_bad_board_files_name_the_culprit(tmp_path, text, culprit):
         load_board(path)
 
 
+@pytest.mark.parametrize("text, culprit", [
+    ("type: chessboard\npattern: [9, 6]\n", "needs 'square'"),  # no silent square of 1.0
+    ("type: chessboard\npattern: [9, 6.5]\nsquare: 30\n", "pattern [9, 6.5]"),  # not truncated to 6
+    ("type: chessboard\npattern: [9, 6, 2]\nsquare: 30\n", "pattern [9, 6, 2]"),
+    ("type: chessboard\npattern: [9, 6]\nsquare: 30\nbogus: 1\n", "unknown key(s) 'bogus'"),
+    ("type: chessboard\npattern: [9, 6]\nsquare: 30\nmarker: 22\n", "unknown key(s) 'marker'"),
+    ("type: chessboard\npattern: [9, 6]\nsquare: 30\nunit: parsecs\n", "unit 'parsecs'"),
+    ("type: chessboard\npattern: [9, 6]\nsquare: true\n", "square True"),
+    ("type: charuco\nsquares: [10, 7.5]\nsquare: 30\nmarker: 22\n", "squares [10, 7.5]"),
+    ("pattern: [9, 6]\nsquare: 30\n", "needs 'type'"),
+])
+def test_board_file_nonsense_is_refused_naming_the_key(tmp_path, text, culprit):
+    path = tmp_path / "board.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError) as info:
+        load_board(path)
+    assert culprit in str(info.value) and str(info.value).startswith(f"--board {path}: ")
+
+
+def test_board_file_errors_name_the_file_once(tmp_path, capsys):
+    path = tmp_path / "neg.yaml"
+    path.write_text("type: chessboard\npattern: [9, 6]\nsquare: -30\n")
+    assert main(["calibrate", str(tmp_path), "--board", str(path), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.count(f"--board {path}") == 1 and "square -30" in err and len(err.strip().splitlines()) == 1
+
+
+def test_every_board_file_uwcalib_writes_reads_back(tmp_path, capsys):
+    from uwcalib.targets import board_file_text
+
+    for target in (Charuco((10, 7), 30.0, 22.0, "DICT_5X5_100"), Chessboard((9, 6), 25.0), Chessboard((7, 5), 0.5)):
+        for unit in ("mm", "m", "in"):
+            (tmp_path / "t.yaml").write_text(board_file_text(target, unit))
+            assert load_board(tmp_path / "t.yaml") == target
+    (tmp_path / "w.yaml").write_text("type: chessboard\npattern: [9.0, 6]\nsquare: 30\nunit: Millimetres\n")
+    assert load_board(tmp_path / "w.yaml") == Chessboard((9, 6), 30.0)  # valid input is still taken
+    assert main(["board", "--out", str(tmp_path / "c.png"), "--pattern", "9x6", "--square", "25", "--dpi", "72"]) == 0
+    assert load_board(tmp_path / "c.yaml") == Chessboard((9, 6), 25.0)
+
+
 def test_charuco_corners_are_found_by_id_in_partial_views(charuco_partial):
     folder, truth = charuco_partial
     obs = uwcalib.detect(folder, board=folder / "board.yaml", quiet=True)
@@ -163,6 +203,47 @@ def test_every_partial_view_hides_at_least_a_fifth_of_the_board(charuco_partial)
     _, truth = charuco_partial
     hidden = [1 - len(v["visible"]) / len(v["corners"]) for v in truth["views"]]
     assert min(hidden) >= 0.2, hidden
+
+
+@pytest.mark.parametrize("args, culprit", [
+    (["--fps", "1", "--duration", "0.5"], "gives no frame"),  # was a 0-frame unreadable video, rc 0
+    (["--duration", "0"], "--duration 0"), (["--duration", "-2"], "--duration -2"),
+    (["--duration", "nan"], "--duration nan"), (["--duration", "inf"], "--duration inf"),
+    (["--fps", "0"], "--fps 0"), (["--fps", "-5"], "--fps -5"), (["--fps", "nan"], "--fps nan"),
+    (["--fps", "inf"], "--fps inf"), (["--size", "100000x100000"], "--size"), (["--fov", "nan"], "--fov nan"),
+])
+def test_synth_video_refuses_timing_that_gives_no_video(tmp_path, capsys, args, culprit):
+    video = tmp_path / "z.mp4"
+    assert main(["synth", "--video", str(video), "--size", "320x180", *args, "-q"]) == 2
+    err = capsys.readouterr().err
+    assert culprit in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_synth_video_timing_counts_frames():
+    from uwcalib.synth.video import check_video_timing
+
+    assert check_video_timing(0.4, 10) == 4 and check_video_timing(1, 1) == 1 and check_video_timing(3600, 240) > 0
+    with pytest.raises(InputError, match="gives no frame"):
+        check_video_timing(0.4, 1)
+
+
+@pytest.mark.parametrize("args, culprit", [
+    (["--pattern", "200x200", "--square", "1000", "--dpi", "1200"], "--dpi"),  # was 656 TiB, MemoryError
+    (["--margin", "nan"], "--margin nan"),  # was a ValueError
+])
+def test_board_command_refuses_what_it_cannot_draw(tmp_path, capsys, args, culprit):
+    out = tmp_path / "b.png"
+    assert main(["board", "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert culprit in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_board_image_is_the_checker_at_any_margin():
+    image = board_image(Chessboard((4, 3), 10.0), 8, 0.5)
+    assert image.shape == (4 * 8 + 8, 5 * 8 + 8) and image[2, 2] == 255 and image[4, 4] == 0 and image[11, 11] == 0
+    assert image[4, 12] == 255 and image[12, 4] == 255 and image[12, 12] == 0 and image[-3, -3] == 255
 
 
 def test_synth_video_renders_a_moving_board_with_truth_per_frame(tmp_path, capsys):

@@ -42,6 +42,8 @@ MAX_BOARD_FILE_BYTES = 64 * 1024
 def _positive(value, name: str) -> float:
     from .detection import check_square
 
+    if isinstance(value, bool):
+        raise InputError(f"{name} {value!r} is not a number")
     return check_square(value, name)
 
 
@@ -150,29 +152,60 @@ def parse_size(text, option: str) -> tuple[int, int]:
     return cols, rows
 
 
+#: the keys a board file may hold, by type (``unit`` is recorded, not used: lengths are in it)
+BOARD_KEYS = {"chessboard": ("type", "pattern", "square", "unit"),
+              "charuco": ("type", "squares", "square", "marker", "dictionary", "unit")}
+#: the length units a board file may name
+UNITS = ("mm", "cm", "m", "um", "µm", "in", "inch", "inches", "ft", "millimetre", "millimetres", "millimeter",
+         "millimeters", "centimetre", "centimetres", "centimeter", "centimeters", "metre", "metres", "meter", "meters")
+
+
+def _whole_pair(value, key: str) -> tuple[int, int]:
+    """``[cols, rows]`` of whole numbers (an integral float such as 6.0 allowed, 6.5 not)."""
+    ok = isinstance(value, (list, tuple)) and len(value) == 2
+    if ok:
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not float(v).is_integer():
+                ok = False
+    if not ok:
+        raise InputError(f"{key} {value!r}: expected [cols, rows], two whole numbers")
+    return int(value[0]), int(value[1])
+
+
 def target_from_dict(data: dict, where: str = "board") -> Target:
-    """A target from its description (a board file's content)."""
+    """A target from its description (a board file's content): every key checked, none missing,
+    none unknown; the errors name ``where`` and the key."""
     from .detection import check_pattern
 
     if not isinstance(data, dict):
         raise InputError(f"{where}: expected a mapping with a 'type' (chessboard or charuco)")
     kind = data.get("type")
+    if "type" not in data:
+        raise InputError(f"{where}: needs 'type' (chessboard or charuco)")
+    if not isinstance(kind, str) or kind not in BOARD_KEYS:
+        raise InputError(f"{where}: type {kind!r}: choose chessboard or charuco")
+    allowed = BOARD_KEYS[kind]
+    unknown = [str(k) for k in data if k not in allowed]
+    if unknown:
+        raise InputError(f"{where}: unknown key(s) {', '.join(repr(k) for k in unknown)} for a {kind} board "
+                         f"(the keys: {', '.join(allowed)})")
+    missing = [k for k in allowed if k not in ("unit", "dictionary") and k not in data]
+    if missing:
+        raise InputError(f"{where}: a {kind} board needs {', '.join(repr(k) for k in missing)}")
+    if "unit" in data and (not isinstance(data["unit"], str) or data["unit"].strip().lower() not in UNITS):
+        raise InputError(f"{where}: unit {data['unit']!r}: a length unit such as mm, cm, m or in")
     try:
         if kind == "chessboard":
-            return Chessboard(check_pattern(data["pattern"]), _positive(data.get("square", 1.0), f"{where}: square"))
-        if kind == "charuco":
-            squares = tuple(int(v) for v in data["squares"])
-            if len(squares) != 2:
-                raise InputError(f"{where}: squares must be [cols, rows]")
-            return Charuco(squares, _positive(data["square"], f"{where}: square"),
-                           _positive(data["marker"], f"{where}: marker"), str(data.get("dictionary", "DICT_5X5_100")))
+            return Chessboard(check_pattern(_whole_pair(data["pattern"], "pattern")), _positive(data["square"], "square"))
+        dictionary = data.get("dictionary", "DICT_5X5_100")
+        if not isinstance(dictionary, str):
+            raise InputError(f"dictionary {dictionary!r}: choose one of {', '.join(DICTIONARIES)}")
+        return Charuco(_whole_pair(data["squares"], "squares"), _positive(data["square"], "square"),
+                       _positive(data["marker"], "marker"), dictionary)
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
-    except KeyError as exc:
-        raise InputError(f"{where}: a {kind} board needs {exc.args[0]!r}") from None
     except (TypeError, ValueError):
         raise InputError(f"{where}: malformed {kind} board description") from None
-    raise InputError(f"{where}: type {kind!r}: choose chessboard or charuco")
 
 
 def load_board(path) -> Target:
@@ -226,17 +259,37 @@ def make_target(board: str | None, *, pattern=None, square=None, squares=None, m
     return load_board(board)
 
 
+#: the largest board image drawn (a 400 Mpx gray image is 400 MB), each side at most (OpenCV's
+#: images and PNG's encoders are limited to 2^31 bytes a row, PIL's PDF likewise)
+MAX_BOARD_PIXELS = 400_000_000
+MAX_BOARD_SIDE = 100_000
+#: the widest quiet zone, squares
+MAX_MARGIN_SQUARES = 5.0
+
+
 def board_image(target: Target, px_per_square: int = 100, margin_squares: float = 0.5) -> np.ndarray:
     """The target drawn for printing, uint8 gray (H, W): ``px_per_square`` pixels per square, a
     white quiet zone of ``margin_squares`` squares around it."""
     import cv2
 
     px = int(px_per_square)
+    if px < 1:
+        raise InputError(f"--dpi: {px_per_square} px per square, at least 1")
+    try:
+        margin = float(margin_squares)
+    except (TypeError, ValueError):
+        raise InputError(f"--margin {margin_squares!r}: a number of squares") from None
+    if not 0.0 <= margin <= MAX_MARGIN_SQUARES:  # NaN too
+        raise InputError(f"--margin {margin_squares}: 0 to {MAX_MARGIN_SQUARES:g} squares")
     cols, rows = target.squares
+    pad = int(round(margin * px))
+    width, height = cols * px + 2 * pad, rows * px + 2 * pad
+    if width * height > MAX_BOARD_PIXELS or max(width, height) > MAX_BOARD_SIDE:
+        raise InputError(f"--dpi: the {target.describe()} board is {width}x{height} px at {px} px per square, above "
+                         f"{MAX_BOARD_PIXELS / 1e6:.0f} Mpx (or {MAX_BOARD_SIDE} px a side); lower --dpi or --square")
     if isinstance(target, Charuco):
         inner = target.opencv_board().generateImage((cols * px, rows * px), marginSize=0, borderBits=1)
-    else:
-        j, i = np.meshgrid(np.arange(cols * px) // px, np.arange(rows * px) // px)
-        inner = np.where((i + j) % 2 == 0, 0, 255).astype(np.uint8)
-    pad = int(round(margin_squares * px))
+    else:  # the checker of the squares, enlarged: no pixel-sized index arrays
+        cells = np.where((np.add.outer(np.arange(rows), np.arange(cols)) % 2) == 0, 0, 255).astype(np.uint8)
+        inner = np.repeat(np.repeat(cells, px, axis=0), px, axis=1)
     return cv2.copyMakeBorder(inner, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
