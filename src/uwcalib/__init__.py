@@ -10,6 +10,12 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+import os as _os
+
+# FFmpeg (inside OpenCV) reads its log level once, when it first opens a file: quiet, so that an
+# unreadable video is uwcalib's one-line error, not FFmpeg's chatter (a user's own setting wins)
+_os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
 from .safety import drop_stale_kernel_caches, ensure_numba_cache
 
 ensure_numba_cache()  # before any numba kernel is compiled (a read-only install)

@@ -462,8 +462,8 @@ def load(path) -> dict:
         name = "opencv8" if flat.size > 5 and np.any(flat[5:] != 0) else "opencv5"
     try:
         model = get_model(name)
-    except InputError:
-        raise
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
     except (KeyError, TypeError, ValueError, AttributeError):
         raise InputError(f"{path}: camera_model {name!r} is not a model uwcalib knows") from None
     parameters = record.get("parameters")

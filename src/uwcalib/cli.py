@@ -372,10 +372,6 @@ MAX_SQUARE = 1e6
 MAX_BOUND = 1e9
 
 
-#: ``board --out``: the largest image drawn, px
-MAX_BOARD_PIXELS = 400_000_000
-
-
 def check_board_file_beside(path: Path, target, option: str) -> None:
     """A board file about to be written beside an output (``board --out``, ``synth --video``):
     an existing one must describe the same board — images sharing a folder share its board file."""
@@ -606,8 +602,6 @@ def board_command(out, pattern, square, board, squares, marker, dictionary, dpi,
     suffix = out.suffix.lower()
     if suffix not in (".png", ".pdf"):
         raise InputError(f"--out {out}: give a .png or .pdf file")
-    if not math.isfinite(margin):
-        raise InputError(f"--margin {margin}: not a number of squares")
     _check_board_options(board, pattern, "--square" in _given_options() and square or None, squares, marker)
     board_file = out.with_suffix(".yaml")
     check_outputs([("--out", out, suffix[1:]), ("--out", board_file, "yaml")],
@@ -617,11 +611,7 @@ def board_command(out, pattern, square, board, squares, marker, dictionary, dpi,
     px_per_square = int(round(target.square / 25.4 * dpi))
     if px_per_square < 8:
         raise InputError(f"--dpi {dpi}: {px_per_square} px per {target.square:g} mm square, too few to print (at least 8)")
-    pad = int(round(margin * px_per_square))
-    width, height = (n * px_per_square + 2 * pad for n in target.squares)
-    if width * height > MAX_BOARD_PIXELS:  # before drawing it
-        raise InputError(f"--dpi {dpi}: a {width}x{height} px image is too large (at most {MAX_BOARD_PIXELS:,} px)")
-    image = board_image(target, px_per_square, margin)
+    image = board_image(target, px_per_square, margin)  # its size checked before it is drawn
     from io import BytesIO
 
     from PIL import Image, PngImagePlugin
@@ -771,6 +761,8 @@ def uncertainty(calibration, distances, vs_at, cols, plot, jackknife) -> None:
     empty = coverage(loaded.obs)["empty_cells"] if loaded.obs is not None else []
     click.echo(f"{calibration}: model {camera.model.name}, covariance {loaded.source}, corner noise sigma "
                f"{loaded.sigma_px:.3g} px" + ("" if board is None else f", median corner distance {board:.4g}"))
+    if loaded.undetermined:
+        click.echo(U.undetermined_note(loaded.undetermined))
     grids = [U.uncertainty_map(camera, loaded.covariance, d, cols) for d in values]
     for grid in grids:
         click.echo(U.format_map(grid, empty_cells=empty))

@@ -37,7 +37,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -102,11 +101,10 @@ def is_video(path) -> bool:
 
 
 def _capture(path: Path):
-    """``cv2.VideoCapture`` of ``path`` by FFmpeg, quietly: what FFmpeg and OpenCV print about a
-    file they cannot read becomes uwcalib's one-line error instead."""
+    """``cv2.VideoCapture`` of ``path`` by FFmpeg, quietly: what OpenCV prints about a file it
+    cannot read becomes uwcalib's one-line error instead (FFmpeg's own log: ``uwcalib/__init__``)."""
     import cv2
 
-    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET; read when FFmpeg first opens a file
     level = cv2.utils.logging.getLogLevel()
     cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
     try:

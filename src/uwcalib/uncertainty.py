@@ -409,10 +409,8 @@ def load_calibration(path):
             source = "recomputed from the file's corners"
     elif obs is not None:
         undetermined = undetermined_parameters(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
-    note = undetermined_note(undetermined)
     return SimpleNamespace(camera=camera, covariance=covariance, sigma_px=sigma, obs=obs, rvecs=rvecs, tvecs=tvecs,
-                           source=source + (f"; {note}" if note else ""), path=path, sqrt_weight=sqrt_weight,
-                           undetermined=undetermined, record=full)
+                           source=source, path=path, sqrt_weight=sqrt_weight, undetermined=undetermined, record=full)
 
 
 def is_covariance_shaped(covariance, camera) -> bool:
