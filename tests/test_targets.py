@@ -241,13 +241,43 @@ def test_turbid_charuco_markers_are_decoded_on_the_board_lattice():
     assert np.linalg.norm(corners - truth[ids], axis=1).max() < 2.0
 
 
-def test_another_board_of_the_same_dictionary_is_not_taken_for_ours():
+@pytest.mark.parametrize("px", [36, 48])
+def test_another_board_of_the_same_dictionary_is_not_taken_for_ours(px):
     from uwcalib.charuco import find_charuco
 
     target = Charuco((10, 7), 30.0, 22.0)
-    gray, _ = _blurred_board(target, 36, seed=0, ids=np.arange(35, 70))  # markers 35–69: valid codes, not ours
+    gray, _ = _blurred_board(target, px, seed=0, ids=np.arange(35, 70))  # markers 35–69: valid codes, not ours
     corners, ids, detail, _ = find_charuco(gray, target)
     assert corners is None and "no sure placement" in detail
+    if px == 48:  # its squares are found as a chessboard, and their markers read there fit no placement either
+        assert "chessboard under blur" in detail.split("on the squares")[1]
+        assert "no sure placement" in detail.split("on the squares")[1]
+
+
+def test_a_far_turbid_board_is_decoded_on_the_lattice_of_its_squares(tmp_path):
+    """Far boards in turbid water (25–29 px squares): not even the markers' outlines are found, so
+    decoding on their lattice fails; the board's squares, found as a chessboard under blur, carry
+    the lattice instead, and every corner lands at its own id's place."""
+    import cv2
+
+    from uwcalib.charuco import decode_markers, find_charuco
+    from uwcalib.synth import SynthSpec, synthesize
+
+    synthesize(tmp_path, SynthSpec(seed=1, views=4, holdout_views=0, image_size=(960, 540), board="charuco",
+                                   water="turbid"))
+    truth = {v["name"]: np.asarray(v["corners"]) for v in json.loads((tmp_path / "ground_truth.json").read_text())["views"]}
+    target = Charuco((10, 7), 30.0, 22.0)
+    for name in ("view00.png", "view02.png"):
+        gray = cv2.imread(str(tmp_path / name), cv2.IMREAD_GRAYSCALE)
+        square = np.median(np.linalg.norm(np.diff(truth[name].reshape(6, 9, 2), axis=1), axis=2))
+        assert square < 30
+        assert decode_markers(gray, target)[0] is None  # the markers' own lattice: nothing sure
+        corners, ids, detail, sigma = find_charuco(gray, target)
+        assert corners is not None, detail
+        assert "board decoding on the squares" in detail and len(ids) >= 30
+        # every corner at its own id's place: a wrong id would be a square (≥ 24 px) away
+        error = np.linalg.norm(corners - truth[name][ids], axis=1)
+        assert error.max() < square / 4 and np.sqrt(np.mean(error**2)) < 1.0
 
 
 def test_decoded_turbid_renders_have_no_wrong_ids(tmp_path):

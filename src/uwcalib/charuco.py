@@ -75,15 +75,20 @@ def find_charuco(gray: np.ndarray, target: Charuco, detector=None):
         details.append(attempt(detector.detectBoard(_clahe(gray)), "CLAHE: "))
     if not attempts or max(a[-1] for a in attempts) < total:
         # turbid water: the markers decoded together, on the board's lattice
-        marker_corners, marker_ids, why = decode_markers(gray, target)
-        if marker_corners is None:
-            details.append(f"board decoding: {why}")
-        else:
+        # and where that leaves corners missing, on the lattice of the board's squares (a far board)
+        layout = BoardLayout(target)
+        for how, decode in (("board decoding", decode_markers), ("board decoding on the squares", decode_on_chessboard)):
+            if attempts and max(a[-1] for a in attempts) >= total:
+                break
+            marker_corners, marker_ids, why = decode(gray, target, layout)
+            if marker_corners is None:
+                details.append(f"{how}: {why}")
+                continue
             marker_corners, marker_ids = _with_agreeing(marker_corners, marker_ids, first[2], first[3], target)
             found = detector.detectBoard(gray, None, None, [m.reshape(1, 4, 2).astype(np.float32) for m in marker_corners],
                                          marker_ids.reshape(-1, 1).astype(np.int32))
             corners, ids, grown = _with_square_corners(found[0], found[1], marker_corners, marker_ids, target)
-            details.append(attempt((corners, ids, marker_corners, marker_ids), f"board decoding ({why}): ", grown))
+            details.append(attempt((corners, ids, marker_corners, marker_ids), f"{how} ({why}): ", grown))
     if not attempts:
         return None, None, "; ".join(details), None
     corners, ids, sigma, detail, _ = max(attempts, key=lambda a: a[-1])
@@ -169,22 +174,13 @@ def markers_masked(gray, corners, grid_index, target: Charuco, clear: float):
     fit = fit_xjunctions(gray, corners, normals, np.clip(clear * steps["spacing"], _MIN_RADIUS, _MAX_RADIUS))
     blur = float(np.nanmedian(fit["blur"])) if np.isfinite(fit["blur"]).any() else 1.0
     layout = BoardLayout(target)
-    index = layout.corners / layout.square - 1.0  # (K, 4, 2) the markers' corners in grid-index units
     gap = (layout.square - layout.marker) / 2 / layout.square  # the white gap, × the square
     mask = np.zeros(gray.shape[:2], np.uint8)
     placed = 0
-    for quad in index:
-        centre = quad.mean(axis=0)
-        for reach in (1.5, 2.5):
-            near = np.abs(grid_index - centre).max(axis=1) <= reach
-            if near.sum() >= 4 and not _on_one_line(grid_index[near]):
-                break
-        else:
+    # the markers' corners in grid-index units
+    for outline in _outlines(corners, grid_index, layout.corners / layout.square - 1.0):
+        if outline is None:
             continue
-        H, _ = cv2.findHomography(grid_index[near].astype(float), corners[near], 0)
-        if H is None:
-            continue
-        outline = cv2.perspectiveTransform(quad.reshape(-1, 1, 2), H).reshape(4, 2)
         middle = outline.mean(axis=0)
         half_side = 0.5 * float(np.linalg.norm(outline - np.roll(outline, 1, axis=0), axis=1).mean())
         square_px = half_side * 2 / (layout.marker / layout.square)
@@ -197,6 +193,27 @@ def markers_masked(gray, corners, grid_index, target: Charuco, clear: float):
     image = gray.astype(np.float64)
     image[mask.astype(bool)] = np.nan
     return image
+
+
+def _outlines(corners, grid_index, quads):
+    """The quads (K, 4, 2), given in grid-index units (inner corner (i, j) at (i, j)), in pixels:
+    each by a homography (grid index → px) fitted to the corners within 1.5 squares of its centre
+    (2.5 when fewer than 4 are, or not on one line); None for a quad with too few corners near."""
+    import cv2
+
+    corners, grid_index = np.asarray(corners, float), np.asarray(grid_index, float)
+    outlines = []
+    for quad in quads:
+        centre = quad.mean(axis=0)
+        for reach in (1.5, 2.5):
+            near = np.abs(grid_index - centre).max(axis=1) <= reach
+            if near.sum() >= 4 and not _on_one_line(grid_index[near]):
+                H, _ = cv2.findHomography(grid_index[near], corners[near], 0)
+                break
+        else:
+            H = None
+        outlines.append(None if H is None else cv2.perspectiveTransform(quad.reshape(-1, 1, 2), H).reshape(4, 2))
+    return outlines
 
 
 def _with_square_corners(corners, ids, marker_corners, marker_ids, target: Charuco):
@@ -516,7 +533,15 @@ def decode_markers(gray: np.ndarray, target: Charuco, layout: BoardLayout | None
                 lattices.append((linked, scale))
     if not lattices:
         return None, None, f"{len(quads)} marker candidates, fewer than {DECODE_MIN_MARKERS} on any lattice"
-    n_markers = len(layout.ids)
+    return _decode_lattices(gray, quads, lattices, layout, f"{len(quads)} marker candidates")
+
+
+def _decode_lattices(gray, quads: np.ndarray, lattices, layout: BoardLayout, what: str, extend: bool = True):
+    """``(marker corners (K, 4, 2) in each marker's own order, ids (K,), detail)`` of the surest
+    placement (:func:`_place`) of any of the lattices, or ``(None, None, why)`` when none is sure
+    (:data:`DECODE_MIN_Z`). lattices: ``(linked, scale)`` pairs, linked as :func:`_link` gives it,
+    of the quads (N, 4, 2); extend: read the unlinked cells around a lattice too
+    (:func:`_unlinked_cells`). what: the evidence, for the detail."""
     # orders[rho][i]: the lattice corner that is the marker's corner i when the lattice is turned by rho
     orders = [np.array([int(np.argmin(np.linalg.norm(layout.canonical @ R.T - c, axis=1))) for c in layout.canonical])
               for R in _ROTATIONS]
@@ -533,7 +558,7 @@ def decode_markers(gray: np.ndarray, target: Charuco, layout: BoardLayout | None
         cells = np.array(list(linked))
         score = np.array([[correlations(j, (order + shift) % 4) for order in orders] for j, shift in linked.values()])
         placed = _place(cells, score, layout)
-        if placed is not None and placed[0] >= EXTEND_MIN_Z:
+        if extend and placed is not None and placed[0] >= EXTEND_MIN_Z:
             # more evidence: the lattice cells around the linked ones, read where the lattice puts them
             # (markers whose outline was not found; off the board in some placements, adding nothing there)
             extra_cells, extra_score = _unlinked_cells(gray, quads, linked, scale, layout, orders)
@@ -547,9 +572,64 @@ def decode_markers(gray: np.ndarray, target: Charuco, layout: BoardLayout | None
             ordered = np.array([quads[j][(orders[rho] + shift) % 4] for j, shift in linked.values()])
             best = (z, ordered[keep], layout.ids[np.asarray(ks[:len(cells)])[keep]], len(linked))
     if best is None:
-        return None, None, f"{len(quads)} marker candidates, no lattice fits on the board"
+        return None, None, f"{what}, no lattice fits on the board"
     z, marker_corners, marker_ids, n_linked = best
     if z < DECODE_MIN_Z:
-        return None, None, (f"{len(quads)} marker candidates, {len(lattices)} lattices, no sure placement "
-                            f"(best {z:.1f} σ < {DECODE_MIN_Z:g})")
+        return None, None, f"{what}, {len(lattices)} lattices, no sure placement (best {z:.1f} σ < {DECODE_MIN_Z:g})"
     return marker_corners, marker_ids, f"{len(marker_ids)} of {n_linked} linked markers decoded on the board ({z:.0f} σ)"
+
+
+#: the blurs (σ, px) under which the board's squares are looked for as a chessboard
+#: (:func:`decode_on_chessboard`): enough to wash out a far board's marker bits
+CHESSBOARD_BLURS = (2.0, 3.0)
+
+
+def decode_on_chessboard(gray: np.ndarray, target: Charuco, layout: BoardLayout | None = None):
+    """Board-level decoding on the lattice of the board's squares, for views where not even the
+    markers' outlines are found (a far board in turbid water): ``(marker corners (K, 4, 2), ids
+    (K,), detail)`` as :func:`decode_markers` gives them, or ``(None, None, why)``.
+
+    Blurred (:data:`CHESSBOARD_BLURS`) until the markers are grey blobs, a ChArUco board is a
+    chessboard of its inner corners, which ``cv2.findChessboardCorners`` finds whole (its black
+    squares are solid and ~1.4 × a marker's side). Its corners give every square's marker outline
+    (:func:`_outlines`); the squares of each colour are one lattice, read and placed on the board
+    like linked candidates (:func:`_decode_lattices`): the wrong colour (black squares) and the
+    wrong one of the two 180° turns of the grid correlate with no code, so only the board's own
+    markers read in place reach :data:`DECODE_MIN_Z`."""
+    import cv2
+
+    layout = BoardLayout(target) if layout is None else layout
+    cols, rows = target.inner_corners
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    for sigma in CHESSBOARD_BLURS:
+        blurred = cv2.GaussianBlur(gray, (0, 0), sigma)
+        ok, corners = cv2.findChessboardCorners(blurred, (cols, rows), flags)
+        if ok:
+            break
+    else:
+        return None, None, f"no {cols}x{rows} chessboard under blur"
+    corners = cv2.cornerSubPix(blurred, corners.astype(np.float32), (3, 3), (-1, -1),
+                               (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)).reshape(-1, 2)
+    grid_index = np.array([(i, j) for j in range(rows) for i in range(cols)], float)
+    (ax, ay), (bx, by) = corners[1] - corners[0], corners[cols] - corners[0]
+    if ax * by - ay * bx < 0:
+        # a grid found mirrored: a board's printed face is seen unmirrored, its rows running
+        # clockwise from its columns in the image as in the board's frame
+        corners = corners.reshape(rows, cols, 2)[::-1].reshape(-1, 2)
+    # the squares (u, v), u = 0..cols, between inner corners (u - 1, v - 1) and (u, v); a marker's
+    # outline in the square's middle, in the lattice's corner order (layout.canonical)
+    cells = np.array([(u, v) for v in range(rows + 1) for u in range(cols + 1)])
+    outlines = _outlines(corners, grid_index, layout.canonical[None] / layout.square + (cells - 0.5)[:, None])
+    height, width = gray.shape[:2]
+    inside = [q is not None and q.min() >= 2 and (q[:, 0] <= width - 3).all() and (q[:, 1] <= height - 3).all()
+              for q in outlines]
+    quads = np.array([q if ok else np.zeros((4, 2)) for q, ok in zip(outlines, inside)])
+    lattices = []
+    for parity in (0, 1):
+        linked = {(int(u), int(v)): (k, 0) for k, (u, v) in enumerate(cells) if (u + v) % 2 == parity and inside[k]}
+        if len(linked) >= DECODE_MIN_MARKERS:
+            lattices.append((linked, 1.0))
+    if not lattices:
+        return None, None, "a chessboard under blur, but its squares are out of the image"
+    return _decode_lattices(gray, quads, lattices, layout, f"a {cols}x{rows} chessboard under blur (σ {sigma:g} px)",
+                            extend=False)
