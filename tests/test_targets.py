@@ -275,9 +275,27 @@ def test_a_far_turbid_board_is_decoded_on_the_lattice_of_its_squares(tmp_path):
         corners, ids, detail, sigma = find_charuco(gray, target)
         assert corners is not None, detail
         assert "board decoding on the squares" in detail and len(ids) >= 30
-        # every corner at its own id's place: a wrong id would be a square (≥ 24 px) away
+        # every corner at its own id's place: a wrong id would be a square (≥ 24 px) away; and
+        # close to it (the board-model fit: 0.85 px rms on view02 with the X-junction fits alone)
         error = np.linalg.norm(corners - truth[name][ids], axis=1)
-        assert error.max() < square / 4 and np.sqrt(np.mean(error**2)) < 1.0
+        assert error.max() < square / 4 and np.sqrt(np.mean(error**2)) < 0.45
+
+
+def test_the_board_model_fit_finds_far_blurred_corners():
+    """board_model_fit: on a far (24 px squares), blurred, noisy board, corners started 0.6 px rms
+    off come within 0.3 px rms of the truth, and their 1-σ is of the size of their error."""
+    from uwcalib.charuco import board_model_fit
+
+    target = Charuco((10, 7), 30.0, 22.0)
+    gray, truth = _blurred_board(target, 24, seed=0)
+    ids = np.arange(54)
+    start = truth + np.random.default_rng(1).normal(0, 0.5, truth.shape)
+    fitted, sigma = board_model_fit(gray, start, np.c_[ids % 9, ids // 9], target)
+    error = np.linalg.norm(fitted - truth, axis=1)
+    assert np.isfinite(sigma).all()
+    rms = np.sqrt(np.mean(error**2))
+    assert rms < 0.3 < np.sqrt(np.mean(np.linalg.norm(start - truth, axis=1) ** 2))
+    assert 0.3 < np.median(sigma) / (rms / np.sqrt(2)) < 3
 
 
 def test_decoded_turbid_renders_have_no_wrong_ids(tmp_path):

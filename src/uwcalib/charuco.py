@@ -7,16 +7,21 @@ occluded or leave the frame). Where that does not give every corner it is tried 
 CLAHE-enhanced image (hazy water; as the chessboard detector's ``auto`` does), and then the
 markers are decoded together on the board's lattice (:func:`decode_markers`: turbid water, where
 single markers cannot be read; the corners of every decoded marker's square are then predicted
-and kept if they refine to X-junctions). The attempt keeping the most corners wins.
+and kept if they refine to X-junctions) — on the markers' outlines, or where not even those are
+found (a far board), on the board's squares found as a chessboard under blur
+(:func:`decode_on_chessboard`). The attempt keeping the most corners wins.
 
 Each corner's id gives its place on the grid, which is what :func:`uwcalib.corners.refine_partial`
 needs to refine it like a chessboard corner: first in a disc that stays clear of the markers
 (:func:`clear_radius`), then over the whole X-junction disc with the markers masked out of the
-fit (:func:`markers_masked`), keeping per corner the fit with the smaller 1-σ. Doubtful corners
-are dropped (:func:`_checked`).
+fit (:func:`markers_masked`), keeping per corner the fit with the smaller 1-σ; where that is
+still above :data:`MODEL_FIT_BIAS_PX`, by fitting the board's own picture, markers and all
+(:func:`board_model_fit`). Doubtful corners are dropped (:func:`_checked`).
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
@@ -132,6 +137,17 @@ def _checked(gray, target: Charuco, corners, ids, detail: str, grown=None):
                     > DISAGREE_SIGMAS * np.sqrt(sigma**2 + wide_sigma**2) + DISAGREE_MIN_PX)
         better = wide_sigma < sigma
         refined, sigma = np.where(better[:, None], wide, refined), np.where(better, wide_sigma, sigma)
+    # where those are uncertain (far, blurred boards), against the board's own picture around each
+    # corner, markers and all: taken wherever it succeeds and agrees with them (in turbid water
+    # the X-junction fits err more than their 1-σ says: 0.34 px rms against 0.2 px on a tilted
+    # view, so the smaller 1-σ does not choose); where the two disagree the picture is not the
+    # board's there (an occluder across the patch) and the X-junction fit is kept
+    model, model_sigma = board_model_fit(gray, refined, grid_index, target,
+                                         (sigma > MODEL_FIT_BIAS_PX) & _neighbours_found(grid_index, target))
+    better = np.isfinite(model_sigma) & (np.linalg.norm(model - refined, axis=1)
+                                         <= DISAGREE_SIGMAS * np.hypot(sigma, model_sigma) + DISAGREE_MIN_PX)
+    refined = np.where(better[:, None], model, refined)
+    sigma = np.where(better, np.hypot(model_sigma, MODEL_FIT_BIAS_PX), sigma)
     # a view may show any part of the board, so a doubtful corner is dropped, not kept: one whose
     # fit leaves it uncertain (a far or steeply foreshortened board, where markers crowd the fit
     # disc), one whose two fits disagree, one predicted from a marker that is no X-junction, then
@@ -155,6 +171,156 @@ def _checked(gray, target: Charuco, corners, ids, detail: str, grown=None):
     if keep.sum() < MIN_CORNERS or _on_one_line(grid_index[keep]):
         return None, None, None, detail + " (too few, or on one line)"
     return refined[keep], ids[keep], sigma[keep], detail
+
+
+def _neighbours_found(grid_index: np.ndarray, target: Charuco) -> np.ndarray:
+    """(N,) bool: the corners whose 8 grid neighbours on the board were all found — the square
+    around each (:func:`board_model_fit`'s patch) is then neither hidden by an occluder nor out
+    of the image, as far as the corners tell."""
+    cols, rows = target.inner_corners
+    found = {(int(i), int(j)) for i, j in grid_index}
+    return np.array([all((i + di, j + dj) in found for di in (-1, 0, 1) for dj in (-1, 0, 1)
+                         if 0 <= i + di < cols and 0 <= j + dj < rows) for i, j in grid_index.astype(int).tolist()], bool)
+
+
+#: the board-model fit is run only on corners whose X-junction fits leave them more uncertain
+#: than this (px), and this is added (in quadrature) to its own 1-σ: its error beyond its 1-σ on
+#: near boards (coastal renders, from the exact corners: 0.01–0.06 px rms against 0.005–0.03 px)
+MODEL_FIT_BIAS_PX = 0.03
+#: the model's board picture: pixels per square, and the supersampling of each image pixel
+MODEL_TEXTURE_PX = 120
+MODEL_SUPERSAMPLE = 4
+#: at most this many samples along the patch's side (a near board's patch is sampled less finely)
+MODEL_MAX_SAMPLES = 160
+#: the prior (px) on each term of the model's displacement beyond the shift, over the patch
+MODEL_WARP_PRIOR_PX = 0.1
+#: the model's picture is drawn this much (px) beyond its patch before it is blurred (a blur of
+#: up to a third of it is then whole inside the patch)
+MODEL_PAD_PX = 12
+
+
+@functools.lru_cache(maxsize=4)
+def _board_texture(target: Charuco) -> np.ndarray:
+    """(H, W) float32 reflectance in [0, 1] of the board's squares, MODEL_TEXTURE_PX per square."""
+    from .targets import board_image
+
+    return board_image(target, MODEL_TEXTURE_PX, margin_squares=0).astype(np.float32) / 255.0
+
+
+def board_model_fit(gray, corners, grid_index, target: Charuco, which=None, iters: int = 6):
+    """``(corners (N, 2), sigma (N,))``: each corner (of those ``which`` selects, (N,) bool;
+    default all) refined by fitting the board's own picture (:func:`_board_texture`: its squares
+    and its markers' bits, known once the ids are) to the image within one square of it —
+    Lucas & Kanade's image alignment (1981) against a rendered template, as Datta, Kim & Kanade
+    (2009, "Accurate camera calibration using iterative refinement of control points") refine a
+    pattern's control points. Where the X-junction fit sees only the white gap between a corner
+    and its markers, this uses every edge of the markers too.
+
+    The picture is mapped into the image by the homography (grid index → px) of the corners
+    within 2 grid steps, then warped by a displacement quadratic over the patch: the shift at
+    the corner, which is the answer, and 10 terms more, each held to MODEL_WARP_PRIOR_PX by a
+    prior (with the shift alone the fit was biased towards the board's middle by 1–5 × 10⁻⁴ of
+    the distance on the benchmark's renders, from the exact corners; the prior keeps the
+    image's noise out of the shift, and leaves 1–3 × 10⁻⁴ of that bias in turbid renders, ~0 in
+    coastal ones). It is integrated over each pixel (MODEL_SUPERSAMPLE² samples, fewer on a
+    large patch), blurred by a Gaussian, and fitted as ``(gain + gain gradient) · picture +
+    offset + illumination gradient`` by Gauss–Newton in all of these and the blur. sigma: 1-σ
+    px per axis from the fit's covariance (residual variance, inflated by the residuals' lag-1
+    correlation); ``inf`` where the fit failed or was not run (the corner is then unchanged)."""
+    import cv2
+
+    from .corners import _correlation_factor
+
+    texture = _board_texture(target)
+    image = np.asarray(gray, np.float64)
+    height, width = image.shape[:2]
+    corners = np.asarray(corners, float).reshape(-1, 2)
+    grid_index = np.asarray(grid_index, float).reshape(-1, 2)
+    which = np.ones(len(corners), bool) if which is None else np.asarray(which, bool)
+    # texture pixel (x, y) → grid index: the inner corner (i, j) lies at (i + 1, j + 1) squares
+    p = float(MODEL_TEXTURE_PX)
+    to_index = np.array([[1 / p, 0.0, 0.5 / p - 1.0], [0.0, 1 / p, 0.5 / p - 1.0], [0.0, 0.0, 1.0]])
+    out, sigma = corners.copy(), np.full(len(corners), np.inf)
+    for k in np.flatnonzero(which):
+        near = np.abs(grid_index - grid_index[k]).max(axis=1) <= 2
+        if near.sum() < 5 or _on_one_line(grid_index[near]):
+            continue
+        H, _ = cv2.findHomography(grid_index[near], corners[near], 0)
+        if H is None:
+            continue
+        probe = cv2.perspectiveTransform((grid_index[k] + np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]))
+                                         .reshape(-1, 1, 2), H).reshape(3, 2)
+        centre, step = probe[0], float(np.linalg.norm(probe[1:] - probe[0], axis=1).min())
+        if not (np.isfinite(probe).all() and 4.0 <= step <= 0.5 * min(width, height)):
+            continue
+        R = int(np.ceil(step))
+        x0, y0, n = int(round(centre[0])) - R, int(round(centre[1])) - R, 2 * R + 1
+        if x0 < 0 or y0 < 0 or x0 + n > width or y0 + n > height:
+            continue
+        patch = image[y0:y0 + n, x0:x0 + n].ravel()
+        # the picture is drawn MODEL_PAD_PX wider on each side, so that its blur is whole in the patch
+        pad = MODEL_PAD_PX
+        wide = n + 2 * pad
+        ss = int(np.clip(MODEL_MAX_SAMPLES // wide, 1, MODEL_SUPERSAMPLE))
+        sub = (np.arange(wide * ss) + 0.5) / ss - 0.5 - pad  # the samples' offsets (px) from the patch's first pixel
+        X, Y = np.meshgrid(x0 + sub, y0 + sub)
+        v, u = np.mgrid[-R:R + 1, -R:R + 1] / R
+        terms = [np.ones_like(u), u, v, u * u, u * v, v * v]  # of the displacement, per pixel
+        U, V = (X - centre[0]) / R, (Y - centre[1]) / R
+        sample_terms = np.stack([np.ones_like(U), U, V, U * U, U * V, V * V])  # and per sample
+        Hinv = np.linalg.inv(H @ to_index)
+        shift = np.zeros((2, len(terms)))  # the displacement's coefficients in x and y
+        blur, photometric, ok = 1.5, None, True
+        for _ in range(iters):
+            # the picture at x − displacement(x), supersampled, each pixel's samples averaged
+            sx = X - np.tensordot(shift[0], sample_terms, 1)
+            sy = Y - np.tensordot(shift[1], sample_terms, 1)
+            w = Hinv[2, 0] * sx + Hinv[2, 1] * sy + Hinv[2, 2]
+            if not (np.abs(w) > 1e-12).all():  # the patch reaches the board's horizon
+                ok = False
+                break
+            map_x = ((Hinv[0, 0] * sx + Hinv[0, 1] * sy + Hinv[0, 2]) / w).astype(np.float32)
+            map_y = ((Hinv[1, 0] * sx + Hinv[1, 1] * sy + Hinv[1, 2]) / w).astype(np.float32)
+            sharp = cv2.resize(cv2.remap(texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                                         borderValue=1.0), (wide, wide), interpolation=cv2.INTER_AREA).astype(np.float64)
+            inner = (slice(pad, pad + n), slice(pad, pad + n))
+            picture = cv2.GaussianBlur(sharp, (0, 0), blur)[inner]
+            basis = np.c_[picture.ravel(), np.ones(n * n), u.ravel(), v.ravel(), (picture * u).ravel(), (picture * v).ravel()]
+            if photometric is None:
+                photometric = np.linalg.solve(basis.T @ basis + 1e-9 * np.eye(basis.shape[1]), basis.T @ patch)
+            gy, gx = np.gradient(picture)
+            wider = cv2.GaussianBlur(sharp, (0, 0), blur + 0.05)[inner]
+            a = photometric[0]
+            J = np.c_[tuple([-a * gx.ravel() * f.ravel() for f in terms] + [-a * gy.ravel() * f.ravel() for f in terms]
+                            + [a * (wider - picture).ravel() / 0.05]) + (basis,)]
+            residual = patch - basis @ photometric
+            m = len(terms)
+            # Gauss–Newton, the displacement's terms beyond the shift held to MODEL_WARP_PRIOR_PX
+            # (a prior: with the image's noise they would otherwise add it to the shift)
+            normal, gradient = J.T @ J, J.T @ residual
+            noise = float(residual @ residual) / (n * n)
+            for axis in (0, 1):
+                rows = np.arange(axis * m + 1, axis * m + m)
+                normal[rows, rows] += noise / MODEL_WARP_PRIOR_PX**2
+                gradient[rows] -= noise / MODEL_WARP_PRIOR_PX**2 * shift[axis, 1:]
+            delta = np.linalg.solve(normal + 1e-9 * np.eye(len(normal)), gradient)
+            shift += delta[:2 * m].reshape(2, m)
+            blur = float(np.clip(blur + delta[2 * m], 0.3, min(0.5 * R, pad / 3)))
+            photometric = photometric + delta[2 * m + 1:]
+            if not np.isfinite(shift).all() or np.abs(shift[:, 0]).max() > 0.25 * step:
+                ok = False
+                break
+            if np.abs(delta[[0, m]]).max() < 0.005:
+                break
+        if not ok or photometric[0] <= 0:
+            continue
+        residual = (patch - basis @ photometric).reshape(n, n)
+        power = float((residual**2).sum()) + 1e-12
+        cov = np.linalg.pinv(normal) * power / (n * n - J.shape[1])
+        rho = 0.5 * ((residual[:, 1:] * residual[:, :-1]).sum() + (residual[1:] * residual[:-1]).sum()) / power
+        out[k] = centre + shift[:, 0]
+        sigma[k] = float(np.sqrt(max(0.5 * (cov[0, 0] + cov[m, m]), 0.0)) * _correlation_factor(np.array(rho)))
+    return out, sigma
 
 
 def markers_masked(gray, corners, grid_index, target: Charuco, clear: float):
