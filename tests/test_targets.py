@@ -453,3 +453,14 @@ def test_synth_video_with_occlusion_hides_part_of_the_board(tmp_path):
         nx, ny, c = frame["occluder"]
         board = Chessboard((9, 6), 30.0).object_points()[frame["visible"]]
         assert np.all(board[:, 0] * nx + board[:, 1] * ny < c)
+
+
+def test_pattern_auto_on_a_charuco_board_says_to_give_the_board():
+    from uwcalib.board_size import find_pattern
+
+    charuco = board_image(Charuco((10, 7), 30.0, 22.0, "DICT_5X5_100"), 60)
+    with pytest.raises(InputError, match="ChArUco.*--board") as caught:
+        find_pattern([charuco, charuco])
+    assert "DICT_5X5" in str(caught.value)
+    chessboard = board_image(Chessboard((9, 6), 30.0), 60)
+    assert find_pattern([chessboard, chessboard])[0] == (9, 6)  # a chessboard shows no markers

@@ -12,6 +12,9 @@
    at least :data:`MIN_CONFIRMED_FRACTION` of the images (and two of them) is the board: the
    largest grid consistent across views.
 
+Images that show ArUco markers (a ChArUco board: its chessboard corners between the markers would
+otherwise be counted as a small grid) are refused with what to give instead (:func:`marker_family`).
+
 The size is given larger side first (``9x6``, not ``6x9``): a board seen turned by 90° is the same
 board, and OpenCV finds it either way.
 """
@@ -67,6 +70,29 @@ def _classic(gray: np.ndarray, pattern: tuple[int, int]) -> bool:
         return False
 
 
+#: the dictionary families looked for in a chessboard's images (each holds the smaller ones:
+#: DICT_5X5_1000 begins with DICT_5X5_50/100/250's markers)
+MARKER_FAMILIES = ("DICT_4X4_1000", "DICT_5X5_1000", "DICT_6X6_1000", "DICT_7X7_1000", "DICT_ARUCO_ORIGINAL",
+                   "DICT_APRILTAG_36h11")
+#: an image showing this many markers of one family shows a marker board, not a chessboard
+MIN_MARKERS = 4
+
+
+def marker_family(grays: Sequence[np.ndarray]) -> str | None:
+    """The ArUco dictionary family of which the first two images show the most markers, at least
+    :data:`MIN_MARKERS` in one image (a ChArUco board's images given to ``--pattern auto``), or None.
+    (A marker of one family is now and then read as one of another: the most markers decide.)"""
+    import cv2
+
+    best, most = None, MIN_MARKERS - 1
+    for family in MARKER_FAMILIES:
+        detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, family)))
+        count = max(len(ids) if ids is not None else 0 for ids in (detector.detectMarkers(g)[1] for g in grays[:2]))
+        if count > most:
+            best, most = family, count
+    return best
+
+
 def find_pattern(grays: Sequence[np.ndarray]) -> tuple[tuple[int, int] | None, dict]:
     """``(pattern or None, evidence)`` from grayscale images (a few are enough; see the module
     doc). evidence: ``sb_sizes`` the grid SB grew per image, ``confirmed`` {candidate: images where the
@@ -74,6 +100,11 @@ def find_pattern(grays: Sequence[np.ndarray]) -> tuple[tuple[int, int] | None, d
     from .detection import MAX_PATTERN_SIDE, MIN_PATTERN_SIDE
 
     grays = [_shrink(g) for g in grays]
+    family = marker_family(grays)
+    if family is not None:
+        raise InputError(f"--pattern auto: the images show ArUco markers ({family.rsplit('_', 1)[0]} family), a ChArUco "
+                         "board: give --board charuco --squares COLSxROWS --square S --marker M --dictionary D, "
+                         "or --board board.yaml")
     sb_sizes = [sb_grid_size(g) for g in grays]
     seen = [s for s in sb_sizes if s is not None]
     evidence = {"images": len(grays), "sb_sizes": sb_sizes, "confirmed": {}}
