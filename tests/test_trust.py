@@ -484,18 +484,25 @@ def test_a_plot_replaces_only_a_plot(few_left, tmp_path, capsys):
     assert keep.read_bytes() == cal.read_bytes()
 
 
-def test_synth_and_save_frames_refuse_a_folder_with_files(tmp_path, capsys):
+def test_synth_and_save_frames_refuse_a_folder_with_files(few_left, tmp_path, capsys):
     out = tmp_path / "s"
     out.mkdir()
     (out / "view00.png").write_bytes(b"old")
     code, _, err = run(["synth", "--out", out, "--views", "3", "--holdout-views", "0", "-q"], capsys)
     one_line_exit_2(code, err)
     assert "not empty" in err and (out / "view00.png").read_bytes() == b"old"
+    video = tmp_path / "dive.mp4"  # a readable video, so that the refusal is the folder's
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 5, (640, 480))
+    for path in sorted(few_left.glob("*.jpg")):
+        writer.write(cv2.imread(str(path)))
+    writer.release()
     frames = tmp_path / "frames"
     frames.mkdir()
     (frames / "frames.csv").write_text("mine\n")
-    code, _, err = run(["calibrate", tmp_path / "missing.mp4", "--save-frames", frames], capsys)
-    assert code == 2 and (frames / "frames.csv").read_text() == "mine\n"
+    code, _, err = run(["calibrate", video, "--pattern", "9x6", "--square", "1", "--save-frames", frames,
+                        "--output", tmp_path / "c.yaml"], capsys)
+    one_line_exit_2(code, err)
+    assert "--save-frames" in err and "not empty" in err and (frames / "frames.csv").read_text() == "mine\n"
 
 
 def test_board_files_beside_outputs_are_not_swapped(tmp_path, capsys):

@@ -6,6 +6,7 @@ traceback); 1 an internal error. Set ``UWCALIB_DEBUG=1`` to see the traceback of
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -245,73 +246,51 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
                                 objective=objective_name, bounds=bounds)
     frames = FrameOptions(max_frames=max_frames, every=every, start=start, stop=stop) if video else None
     cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
-    staging = None  # the frames are saved here first, and moved to --save-frames only when all went well
-    if save_frames is not None:
-        import tempfile
+    with _staged_folder(save_frames, "the chosen frames, frames.csv and board.yaml") as staging:
+        obs = detect(source, board=target, detector=detector, cache_dir=cache_dir, quiet=quiet,
+                     board_check="record" if force else "raise", frames=frames, save_frames=staging)
+        air = None
+        if air_images is not None:
+            air = detect(air_images, board=target, detector=detector, cache_dir=cache_dir, quiet=quiet,
+                         board_check="record" if force else "raise")
+        housing_options = {} if housing is None else {
+            "housing": housing, "port": port, "air": air, "jackknife": jackknife, "free": free_names}
+        truth = (_ground_truth(source, target, detector, cache_dir, video=True) if video else
+                 _ground_truth(None if isinstance(source, list) else source, target, detector, cache_dir))
+        result = run_calibration(
+            obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
+            bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
+            include_start=not random_start, callback=_progress_callback(iterations, quiet), ground_truth=truth,
+            model=model, fix=tuple(n.strip() for n in fix.split(",") if n.strip()) if fix else (),
+            objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale, weights=weights,
+            reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged, **housing_options,
+        )
+        found = sum(r.status == "found" for r in obs.report)
+        verdict = verdict_of(result)
+        if not verdict.ok and not force:
+            raise InputError(f"calibration not trusted, nothing written: {verdict} (--force writes it anyway)")
+        click.echo(f"{found}/{len(obs.report)} images used, {obs.n_points} corners")
+        click.echo(result.summary())
+        click.echo(f"verdict: {verdict}")
+        # every output rendered first, then written: a failure while rendering writes nothing
+        from .calibfile import result_record, ros_camera_info
 
-        staging = Path(tempfile.mkdtemp(prefix=".uwcalib-frames-", dir=save_frames.absolute().parent))
-    try:
-        _detect_calibrate_write(
-            source, target, detector, cache_dir, quiet, force, frames, None if staging is None else staging / "frames",
-            air_images, housing, port, jackknife, free_names, video,
-            dict(optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
-                 bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
-                 include_start=not random_start, callback=_progress_callback(iterations, quiet),
-                 model=model, fix=tuple(n.strip() for n in fix.split(",") if n.strip()) if fix else (),
-                 objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale,
-                 weights=weights, reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged),
-            working_distance, output, json_path, ros_path, report_path)
-        if staging is not None:
-            os.replace(staging / "frames", save_frames)
-            click.echo(f"wrote the chosen frames, frames.csv and board.yaml to {save_frames}")
-    finally:
-        if staging is not None:
-            import shutil
+        record = result_record(result, working_distance)
+        record["verdict"] = str(verdict)
+        record["verdict_ok"] = int(verdict.ok)
+        contents = [(output, _render(record, output))]
+        if json_path is not None:
+            contents.append((json_path, _render(record, json_path, "json")))
+        if ros_path is not None:
+            contents.append((ros_path, ros_camera_info(result)))
+        if report_path is not None:
+            from .report.calibration import calibration_report_html
 
-            shutil.rmtree(staging, ignore_errors=True)
-
-
-def _detect_calibrate_write(source, target, detector, cache_dir, quiet, force, frames, save_frames, air_images,
-                            housing, port, jackknife, free_names, video, options, working_distance, output, json_path,
-                            ros_path, report_path) -> None:
-    """``calibrate`` once its options are checked: detect, calibrate, judge, print, write."""
-    obs = detect(source, board=target, detector=detector, cache_dir=cache_dir, quiet=quiet,
-                 board_check="record" if force else "raise", frames=frames, save_frames=save_frames)
-    air = None
-    if air_images is not None:
-        air = detect(air_images, board=target, detector=detector, cache_dir=cache_dir, quiet=quiet,
-                     board_check="record" if force else "raise")
-    housing_options = {} if housing is None else {
-        "housing": housing, "port": port, "air": air, "jackknife": jackknife, "free": free_names}
-    truth = (_ground_truth(source, target, detector, cache_dir, video=True) if video else
-             _ground_truth(None if isinstance(source, list) else source, target, detector, cache_dir))
-    result = run_calibration(obs, ground_truth=truth, **options, **housing_options)
-    found = sum(r.status == "found" for r in obs.report)
-    verdict = verdict_of(result)
-    if not verdict.ok and not force:
-        raise InputError(f"calibration not trusted, nothing written: {verdict} (--force writes it anyway)")
-    click.echo(f"{found}/{len(obs.report)} images used, {obs.n_points} corners")
-    click.echo(result.summary())
-    click.echo(f"verdict: {verdict}")
-    # every output rendered first, then written: a failure while rendering writes nothing
-    from .calibfile import result_record, ros_camera_info
-
-    record = result_record(result, working_distance)
-    record["verdict"] = str(verdict)
-    record["verdict_ok"] = int(verdict.ok)
-    contents = [(output, _render(record, output))]
-    if json_path is not None:
-        contents.append((json_path, _render(record, json_path, "json")))
-    if ros_path is not None:
-        contents.append((ros_path, ros_camera_info(result)))
-    if report_path is not None:
-        from .report.calibration import calibration_report_html
-
-        used = obs.subset([obs.names.index(n) for n in result.view_names]) if result.dropped_views else obs
-        contents.append((report_path, calibration_report_html(result, used)))
-    for path, text in contents:
-        atomic_write(path, text)
-        click.echo(f"wrote {path}")
+            used = obs.subset([obs.names.index(n) for n in result.view_names]) if result.dropped_views else obs
+            contents.append((report_path, calibration_report_html(result, used)))
+        for path, text in contents:
+            atomic_write(path, text)
+            click.echo(f"wrote {path}")
 
 
 def _numbers(text: str | None, option: str, count: int) -> list[float] | None:
@@ -380,6 +359,25 @@ def check_board_file_beside(path: Path, target, option: str) -> None:
     if path.is_file() and path.read_text(errors="replace") != board_file_text(target):
         raise InputError(f"{option}: {path} exists and describes another board; write into another folder "
                          "(or remove it)")
+
+
+@contextlib.contextmanager
+def _staged_folder(folder: Path | None, what: str):
+    """A new folder to be filled (None: no folder): yields a staging path beside it, moved to
+    ``folder`` when the block succeeds and removed when it fails — nothing is left of a failed run."""
+    if folder is None:
+        yield None
+        return
+    import shutil
+    import tempfile
+
+    staging = Path(tempfile.mkdtemp(prefix=".uwcalib-staging-", dir=folder.absolute().parent))
+    try:
+        yield staging / "folder"
+        os.replace(staging / "folder", folder)
+        click.echo(f"wrote {what} to {folder}")
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def _check_working_distance(value: float | None) -> None:
@@ -602,7 +600,7 @@ def board_command(out, pattern, square, board, squares, marker, dictionary, dpi,
     suffix = out.suffix.lower()
     if suffix not in (".png", ".pdf"):
         raise InputError(f"--out {out}: give a .png or .pdf file")
-    _check_board_options(board, pattern, "--square" in _given_options() and square or None, squares, marker)
+    _check_board_options(board, pattern, square if "--square" in _given_options() else None, squares, marker)
     board_file = out.with_suffix(".yaml")
     check_outputs([("--out", out, suffix[1:]), ("--out", board_file, "yaml")],
                   [Path(board)] if board not in (None, "charuco") else [])

@@ -527,14 +527,15 @@ def detect(
     found_kept = 0
 
     def read_and_detect(path):
-        """(gray or None, why unreadable, detection or None): an image whose size differs from
-        the headers' majority is not detected (the main loop skips it)."""
+        """(gray or None, its file's bytes where not detected, why unreadable, detection or None):
+        an image whose size differs from the headers' majority is not detected here (the main
+        loop skips it, or detects it when the size was not known yet)."""
         gray, data, why = read_image(path)
         if gray is None or (image_size is not None and (gray.shape[1], gray.shape[0]) != image_size):
-            return gray, why, None
-        return gray, why, _cached_detection(cache, data, gray, target, detector)
+            return gray, data, why, None
+        return gray, None, why, _cached_detection(cache, data, gray, target, detector)
 
-    for index, (path, label, (gray, why, found)) in enumerate(
+    for index, (path, label, (gray, data, why, found)) in enumerate(
             zip(files, labels, in_order(read_and_detect, files, workers))):
         if gray is None:
             views.append((label, None, ImageRecord(label, "unreadable", detail=why), None))
@@ -550,7 +551,7 @@ def detect(
                   " (the most common size), skipped", quiet)
             continue
         if found is None:  # read before the size was known (no header understood)
-            found = _cached_detection(cache, path.read_bytes(), gray, target, detector)
+            found = _cached_detection(cache, data, gray, target, detector)
         keep = index in sampled or (found.corners is not None and found_kept < BOARD_CHECK_VIEWS)
         found_kept += int(keep and found.corners is not None)
         views.append((label, gray if keep else None, None, found))

@@ -130,7 +130,7 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
     path = Path(path)
     if path.suffix.lower() not in (".mp4", ".avi", ".mov", ".mkv"):
         raise InputError(f"--video {path}: give a .mp4, .avi, .mov or .mkv file")
-    check_video_timing(duration, fps)
+    n_frames = check_video_timing(duration, fps)
     check_render_size(spec, VIDEO_SUPERSAMPLE)
     check_fov(spec.fov)
     if spec.water not in WATER:
@@ -148,7 +148,6 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
     rays = camera_rays(camera, spec.image_size, VIDEO_SUPERSAMPLE, spec.port)
     texture = board_texture(target)
     board = board_points(spec.pattern, spec.square)
-    n_frames = check_video_timing(duration, fps)
     exposure = EXPOSURE_FRACTION / fps
     width, height = spec.image_size
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
