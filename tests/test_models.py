@@ -239,11 +239,44 @@ def test_rendered_kb4_fisheye_calibrates_to_its_ground_truth(tmp_path):
 @pytest.mark.slow
 def test_ds_from_no_start_reaches_one_optimum_on_fisheye1():
     """The wide model from the image size alone, 10 seeds: one optimum on the real fisheye1 set.
-    (On the 175° synthetic Kannala–Brandt set above the double sphere has two minima 0.06 % apart
-    in rms, ξ 1.39 and 0.31: its fx, ξ and α trade off; ``benchmarks/bench_models.py --seeds-only``.)"""
+    The double sphere has three minima there (ξ ≈ 1.97, 0.027, −0.028, within 4e-5 in rms: one
+    valley of the unified model's curve, :func:`uwcalib.models.ds.other_basins`); the refinement
+    tries them all, so neither the seed nor the machine's rounding chooses."""
     obs = _fisheye_obs("fisheye1")
-    rms = np.array([uwcalib.calibrate(obs, model="ds", iterations=50, seed=seed).rms for seed in range(10)])
+    results = [uwcalib.calibrate(obs, model="ds", iterations=50, seed=seed) for seed in range(10)]
+    rms = np.array([r.rms for r in results])
     assert rms.max() - rms.min() <= 1e-6 * rms.min(), rms
+    xi = np.array([r.camera.params[4] for r in results])
+    assert xi.max() - xi.min() < 0.01, xi  # one basin, not several of nearly the same rms
+
+
+def test_ds_lands_in_the_lowest_basin_from_any_of_them():
+    """Machine-independent: the joint LM started in each of the double sphere's basins on fisheye1
+    (no search, so no seed or rounding decides), then :func:`uwcalib.pipeline.lowest_basin`: every
+    one ends at the same, lowest minimum."""
+    from uwcalib.models import DS
+    from uwcalib.objective import ReprojectionObjective
+    from uwcalib.pipeline import lowest_basin
+    from uwcalib.pose_refit import RefitObjective
+    from uwcalib.refine import least_squares_refine
+
+    obs = _fisheye_obs("fisheye1")
+    free = np.ones(6, bool)
+    w, h = obs.image_size
+    basins = [(1000.0, 1.97, 0.002), (346.0, 0.027, 0.673), (327.0, -0.028, 0.655)]  # (f, ξ, α) measured
+    local, final = [], []
+    for f, xi, alpha in basins:
+        start = np.array([f, f, w / 2, h / 2, xi, alpha])
+        rvecs, tvecs = RefitObjective(obs, None, None, metric="rms", model=DS).poses(start)
+        p, r, t = least_squares_refine(obs, DS, start, rvecs, tvecs, free=free)
+        local.append(ReprojectionObjective(obs, r, t, "rms", DS).metrics(p)["rms"])
+        final.append(lowest_basin(obs, DS, p, r, t, free, local[-1]))
+    local = np.array(local)
+    assert local.max() - local.min() > 1e-6 * local.min(), local  # distinct minima to choose from
+    for p, _, _, rms, note in final:
+        assert abs(rms - local.min()) <= 1e-7 * local.min(), (rms, local)
+        assert "basins" in note
+        assert abs(p[4] - final[0][0][4]) < 0.01  # the same ξ: the same camera
 
 
 def test_fixed_parameters_stay_fixed_and_bad_combinations_are_refused(synthetic_obs):

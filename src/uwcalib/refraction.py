@@ -167,6 +167,15 @@ def calibrate_housing(obs: Observations, config, callback=None):
     all_t = np.concatenate([tvecs, air_poses[1]]) if air is not None else tvecs
     params, all_r, all_t = least_squares_refine(joined, model, params, all_r, all_t, free=free, air=air_mask,
                                                 method="normal")
+    if air is None and model.lens.other_basins is not None:  # the lens's known other minima (the double sphere's)
+        from .pipeline import lowest_basin
+
+        rms = ReprojectionObjective(obs, all_r, all_t, "rms", model).metrics(params)["rms"]
+        params, all_r, all_t, _, basin_note = lowest_basin(
+            obs, model, params, all_r, all_t, free, rms,
+            refine=lambda p, r, t: least_squares_refine(obs, model, p, r, t, free=free, method="normal"))
+        if basin_note:
+            notes.append(basin_note.lstrip("; "))
     if config.loss != "linear":
         params, all_r, all_t = least_squares_refine(joined, model, params, all_r, all_t, config.loss,
                                                     config.loss_scale, free=free, air=air_mask)

@@ -35,7 +35,7 @@ KB4 = CameraModel(
 DS = CameraModel(
     "ds", kernels.DS, ds.NAMES, opencv=None, n_dist=0, ros=None, max_fov_deg=359.0,
     description="double sphere (closed-form inverse, beyond 180 degrees)",
-    reference="Usenko, Demmel & Cremers 2018")
+    reference="Usenko, Demmel & Cremers 2018", other_basins=ds.other_basins)
 
 MODELS: dict[str, CameraModel] = {m.name: m for m in (OPENCV5, OPENCV8, KB4, DS)}
 #: the names ``calibrate(model=...)`` accepts

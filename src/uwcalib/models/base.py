@@ -8,6 +8,7 @@ undistortion, the renderer) asks the model, never a hard-wired pinhole.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -43,6 +44,10 @@ class CameraModel:
     #: a housing's: the lens it wraps (``lens``) and the port (``"flat"``, ``"dome"``)
     lens_model: "CameraModel | None" = None
     housing: str | None = None
+    #: ``other_basins(params (D,), max_angle) -> [(D,) starts]``: where the model's parameters are
+    #: known to trade off into several local minima (:func:`.ds.other_basins`), the starts in the
+    #: other basins the joint refinement also tries; None where the model has no such family
+    other_basins: "Callable | None" = None
 
     @property
     def lens(self) -> "CameraModel":
@@ -88,6 +93,17 @@ class CameraModel:
         return params
 
     # --- starts and boxes ---------------------------------------------------------------------
+    def basin_starts(self, params, max_angle: float) -> list[np.ndarray]:
+        """Starts in the other local minima of the lens's known parameter trade-offs
+        (``lens.other_basins``) for ``params`` whose data reach ``max_angle`` (rad) off the axis;
+        a housing's port parameters kept. [] for a model without any."""
+        params = np.asarray(params, dtype=float)
+        lens = self.lens
+        if lens.other_basins is None:
+            return []
+        starts = lens.other_basins(params[:lens.n_params], max_angle)
+        return [np.concatenate([start, params[lens.n_params:]]) for start in starts]
+
     def focal_for_fov(self, image_size, fov_deg: float) -> float:
         """The focal length (px) with which the image width spans ``fov_deg`` horizontally,
         without distortion (pinhole: tan; fisheye models: the equidistant θ)."""

@@ -91,3 +91,55 @@ def unproject_point(k, u, v):  # pragma: no cover - compiled
     if not n > 0.0 or not math.isfinite(n):
         return 0.0, 0.0, 1.0, False
     return X / n, Y / n, Z / n, True
+
+
+
+#: ξ of the starts :func:`other_basins` gives besides the unified model's own (α = 0): either side
+#: of ξ = 0, where the valley's rms is even in ξ to first order (a ridge between two minima)
+BASIN_XI = (-0.1, 0.1)
+
+
+def other_basins(params, max_angle: float) -> list:
+    """Starts in the double sphere's other basins: ``[(D,) parameter vectors]``.
+
+    On a unit sphere (d1 = 1, Z = cos θ) the model's image radius is
+    ``r(θ) = f sin θ / (α d2 + (1 − α)(ξ + cos θ))``, ``d2 = √(1 + 2ξ cos θ + ξ²)`` (Usenko et al.,
+    Eq. 40–43). To first order in ξ the denominator is ``(α + ξ(1 − α)) + cos θ ((1 − α) + αξ)``:
+    ξ and α describe the same curve, the unified model ``r = F sin θ / (Ξ + cos θ)`` (Mei & Rives
+    2007), along a valley from (ξ = Ξ, α = 0) to (ξ = 0, α = Ξ / (1 + Ξ)); the second-order term
+    ``α ξ² sin² θ / 2`` is even in ξ, so ξ = 0 is a ridge with a minimum either side. Measured on the
+    real fisheye1 set: three minima, ξ = 1.97 / 0.027 / −0.028 at rms 0.3742986 / 0.3742886 /
+    0.3742855, and which one a search from no calibration ends in depends on its seed and on the
+    machine's rounding. This fits f and α for each ξ of ``(Ξ, *BASIN_XI)`` to ``params``' r(θ) over
+    0 < θ ≤ ``max_angle`` (rad; the data's reach) — linear: ``sin θ / r = (ξ + cos θ)/f +
+    (α/f)(d2 − ξ − cos θ)`` — and returns those starts (fy scaled as fx, the principal point kept)
+    for the joint refinement, which keeps the lowest."""
+    import numpy as np
+
+    params = np.asarray(params, dtype=float)
+    fx, fy, xi, alpha = params[0], params[1], params[4], params[5]
+    theta = np.linspace(1e-3, max(min(max_angle, np.pi - 1e-3), 0.1), 64)
+    c, s = np.cos(theta), np.sin(theta)
+
+    def d2_of(x):
+        return np.sqrt(1.0 + 2.0 * x * c + x * x)
+
+    den = alpha * d2_of(xi) + (1.0 - alpha) * (xi + c)
+    ok = den > 0
+    if ok.sum() < 8:
+        return []
+    c, s, target = c[ok], s[ok], s[ok] / (fx * s[ok] / den[ok])  # sin θ / r(θ)
+    # the unified curve: (Ξ + cos θ)/F = sin θ / r, linear in (1/F, Ξ/F)
+    inv_f, xi_over_f = np.linalg.lstsq(np.column_stack([c, np.ones_like(c)]), target, rcond=None)[0]
+    if not (np.isfinite(inv_f) and inv_f > 0):
+        return []
+    starts = []
+    for x in (xi_over_f / inv_f, *BASIN_XI):
+        d2 = np.sqrt(1.0 + 2.0 * x * c + x * x)
+        a, b = np.linalg.lstsq(np.column_stack([x + c, d2 - x - c]), target, rcond=None)[0]  # 1/f, α/f
+        if not (np.isfinite(a) and a > 0 and 0.0 <= b / a < 1.0):
+            continue
+        start = params.copy()
+        start[[0, 1, 4, 5]] = 1.0 / a, (fy / fx) / a, x, b / a
+        starts.append(start)
+    return starts
