@@ -14,9 +14,9 @@ LEFT = DATA / "opencv-samples-chessboard-9x6" / "left"
 def left_problem(metric: str = "mean"):
     """The calibration objective on OpenCV's 13-view left set, with Zhang's poses and tight box."""
     import uwcalib
-    from uwcalib.objective import ReprojectionObjective
-    from uwcalib.search_space import preset_bounds
-    from uwcalib.zhang import zhang_calibrate
+    from uwcalib.calib.objective import ReprojectionObjective
+    from uwcalib.calib.search_space import preset_bounds
+    from uwcalib.calib.zhang import zhang_calibrate
 
     if not LEFT.is_dir():
         raise SystemExit(f"benchmark needs {LEFT} (set UWCALIB_DATA)")

@@ -21,7 +21,7 @@ from _common import LEFT
 
 def main() -> int:
     import uwcalib
-    from uwcalib.search_space import COORDINATES
+    from uwcalib.calib.search_space import COORDINATES
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5)

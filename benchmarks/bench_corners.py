@@ -61,7 +61,7 @@ def raw(key):
     if f.exists():
         return pickle.load(open(f, "rb"))
     p, pat, _ = {**SETS, **SYN}[key]
-    from uwcalib import detection
+    from uwcalib.detection import images as detection
 
     out = []
     for path in detection.list_images(p):
@@ -272,7 +272,7 @@ def subpix11(gray, corners, pattern, method):
 
 
 def new(gray, corners, pattern, method):
-    from uwcalib.corners import refine_corners
+    from uwcalib.detection.corners import refine_corners
 
     return refine_corners(gray, corners, pattern)[0]
 
@@ -302,7 +302,7 @@ def evaluate_sb(key):
 
 def finder(gray, pattern):
     """The auto detector's coarse corners (as raw()), or None."""
-    from uwcalib import detection
+    from uwcalib.detection import images as detection
 
     for fn, enhance in ((detection._find_classic, False), (detection._find_classic, True),
                         (detection._find_sb, False), (detection._find_sb, True)):
@@ -313,7 +313,7 @@ def finder(gray, pattern):
 
 
 def timing(busy=False):
-    from uwcalib.detection import in_order
+    from uwcalib.detection.images import in_order
 
     hog = None
     if busy:
@@ -324,7 +324,7 @@ def timing(busy=False):
               f"{'new, 2 threads':>15s} {'ratio':>6s}")
         for key in list(SETS) + list(SYN):
             folder, pattern, _ = {**SETS, **SYN}[key]
-            from uwcalib.detection import list_images
+            from uwcalib.detection.images import list_images
 
             grays = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in list_images(folder)]
 
@@ -350,9 +350,9 @@ def timing(busy=False):
 
 def weights_part(seeds=5):
     import uwcalib
-    from uwcalib.detection import detect
-    from uwcalib.diagnostics import cross_validate
-    from uwcalib.scoring import GroundTruth
+    from uwcalib.detection.images import detect
+    from uwcalib.calib.diagnostics import cross_validate
+    from uwcalib.calib.scoring import GroundTruth
 
     cache = SYNTH / "detections"
     print("\n== corner weights: 4-fold held-out rms px (unweighted figure) on the real sets ==")

@@ -34,8 +34,8 @@ def _poses_error(camera, obs, true_poses):
     """(held-out rms px, median 3-D corner error mm) of views posed by PnP through ``camera``."""
     import cv2
 
-    from uwcalib.objective import ReprojectionObjective
-    from uwcalib.scoring import pnp_poses
+    from uwcalib.calib.objective import ReprojectionObjective
+    from uwcalib.calib.scoring import pnp_poses
 
     poses = pnp_poses(camera, obs)
     rms = ReprojectionObjective(obs, *poses, "rms", camera.model).metrics(camera.params)["rms"]
@@ -65,7 +65,7 @@ def _flat_sets(fx, d, seed, n_water_test=1.333, noise_px=0.3, pattern=(9, 6), sq
 
 def part_flat(seeds, water_change=False, noise_px=0.3, pattern=(9, 6), square=40.0):
     import uwcalib
-    from uwcalib.refraction import with_water
+    from uwcalib.calib.housings import with_water
     from uwcalib.synth import housed
 
     label = "water change (test in n 1.345)" if water_change else "flat port, train 0.5–1.5 m, test 2–4 m"
@@ -160,7 +160,7 @@ def part_dome():
 def part_starts(n_starts, seeds):
     """LM from random starts against ORSMA + LM."""
     import uwcalib
-    from uwcalib.refine import JointProblem, least_squares_refine
+    from uwcalib.calib.refine import JointProblem, least_squares_refine
 
     print(f"\n== LM from {n_starts} random starts vs ORSMA (refit objective) + LM ==")
     _, _, _, train, _, _ = _flat_sets(1000.0, 30.0, 0)
@@ -178,7 +178,7 @@ def part_starts(n_starts, seeds):
         free = reference.camera.free
         lb, ub = model.tight_box(reference.start, obs.image_size)
         rng = np.random.default_rng(0)
-        from uwcalib.refraction import _joined, housing_start
+        from uwcalib.calib.housings import _joined, housing_start
 
         joined, mask = _joined(obs, air_obs)
         port_free = free.copy()
@@ -220,7 +220,7 @@ def part_speed():
     from uwcalib.models import Camera, get_model
     from uwcalib.models.housing import port_vector
     from uwcalib.models.kernels import score_kernels
-    from uwcalib.objective import ReprojectionObjective
+    from uwcalib.calib.objective import ReprojectionObjective
 
     print("\n== speed (one core, serial kernels) ==")
     rng = np.random.default_rng(0)

@@ -36,7 +36,7 @@ SCENARIOS = {
 
 def make_views(theta, n_views, rng, noise=0.3, outliers=0.0):
     import uwcalib
-    from uwcalib.detection import board_points
+    from uwcalib.detection.images import board_points
     from uwcalib.synth.scene import project_points, sample_poses
 
     camera = uwcalib.Camera(uwcalib.get_model("opencv5"), np.asarray(theta, float), (1280, 720))
@@ -55,8 +55,8 @@ def make_views(theta, n_views, rng, noise=0.3, outliers=0.0):
 
 def main() -> int:
     import uwcalib
-    from uwcalib.scoring import holdout_rms
-    from uwcalib.zhang import zhang_calibrate
+    from uwcalib.calib.scoring import holdout_rms
+    from uwcalib.calib.zhang import zhang_calibrate
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20)

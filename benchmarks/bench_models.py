@@ -37,8 +37,8 @@ MODELS = ("opencv5", "opencv8", "kb4", "ds")
 
 def accuracy_table() -> None:
     import uwcalib
-    from uwcalib.diagnostics import cross_validate
-    from uwcalib.zhang import fisheye_calibrate, zhang_calibrate
+    from uwcalib.calib.diagnostics import cross_validate
+    from uwcalib.calib.zhang import fisheye_calibrate, zhang_calibrate
 
     print("(a) rms px (OpenCV's own fit of the model to the same corners in brackets); "
           "4-fold held-out rms px; seconds of the uwcalib calibration")
@@ -78,9 +78,9 @@ def kernel_speed(loaded: bool) -> None:
     from uwcalib import optim
     from uwcalib.models import get_model
     from uwcalib.models.kernels import score_kernels
-    from uwcalib.objective import ReprojectionObjective, metric_code
-    from uwcalib.pose_refit import RefitObjective
-    from uwcalib.zhang import fisheye_calibrate
+    from uwcalib.calib.objective import ReprojectionObjective, metric_code
+    from uwcalib.calib.pose_refit import RefitObjective
+    from uwcalib.calib.zhang import fisheye_calibrate
 
     obs = uwcalib.detect(DATA / "urban-ocamcalib-fisheye-6x8/fisheye1", (6, 8), 32.5, quiet=True)
     fe, _ = fisheye_calibrate(obs)
@@ -136,7 +136,7 @@ def kernel_speed(loaded: bool) -> None:
 def seeds_from_no_start() -> None:
     import uwcalib
     from uwcalib.models import KB4, Camera
-    from uwcalib.scoring import projection_difference
+    from uwcalib.calib.scoring import projection_difference
     from uwcalib.synth.scene import corner_observations
 
     truth = Camera(KB4, np.array([330.0, 330.5, 645.0, 355.0, 0.02, -0.01, 0.003, -0.0005]), (1280, 720))

@@ -40,7 +40,7 @@ THETAS = {"opencv5": None,  # uwcalib.synth.dataset.DEFAULT_THETA
 
 
 def _grid(camera, cols):
-    from uwcalib.uncertainty import image_grid
+    from uwcalib.calib.uncertainty import image_grid
 
     uu, vv = np.meshgrid(*image_grid(camera.image_size, cols))
     return np.column_stack([uu.ravel(), vv.ravel()])
@@ -53,11 +53,11 @@ def _within(ratio, tolerance: float = 0.2) -> float:
 
 def synthetic(realisations: int, rng) -> None:
     import uwcalib
-    from uwcalib import uncertainty as U
-    from uwcalib.detection import board_points
-    from uwcalib.geometry import rvecs_from_rotations
+    from uwcalib.calib import uncertainty as U
+    from uwcalib.detection.images import board_points
+    from uwcalib.core.geometry import rvecs_from_rotations
     from uwcalib.models import Camera, get_model
-    from uwcalib.refine import least_squares_refine
+    from uwcalib.calib.refine import least_squares_refine
     from uwcalib.synth.dataset import DEFAULT_THETA
     from uwcalib.synth.scene import project_points, sample_poses
 
@@ -113,11 +113,11 @@ def synthetic(realisations: int, rng) -> None:
 
 def advise_underwater(rng, seeds: int = 20) -> None:
     import uwcalib
-    from uwcalib import uncertainty as U
-    from uwcalib.advise import advise, format_advice, worst_uncertainty
-    from uwcalib.geometry import rvecs_from_rotations
+    from uwcalib.calib import uncertainty as U
+    from uwcalib.outputs.advise import advise, format_advice, worst_uncertainty
+    from uwcalib.core.geometry import rvecs_from_rotations
     from uwcalib.models import Camera
-    from uwcalib.refine import least_squares_refine
+    from uwcalib.calib.refine import least_squares_refine
 
     if not UNDERWATER.is_dir():
         print(f"== advise: skipped, {UNDERWATER} not found (set UWCALIB_DATA)")
@@ -178,8 +178,8 @@ def advise_underwater(rng, seeds: int = 20) -> None:
 
 def split_half() -> None:
     import uwcalib
-    from uwcalib import uncertainty as U
-    from uwcalib.difference import format_difference, projection_difference
+    from uwcalib.calib import uncertainty as U
+    from uwcalib.outputs.difference import format_difference, projection_difference
 
     if not LEFT.is_dir():
         print(f"== split: skipped, {LEFT} not found (set UWCALIB_DATA)")
@@ -205,11 +205,11 @@ PORTS = {"flat": {"port_distance": 25.0, "port_tilt_x": 0.03, "port_tilt_y": -0.
 def housing(realisations: int, rng) -> None:
     import uwcalib
     from uwcalib import models
-    from uwcalib import uncertainty as U
-    from uwcalib.detection import board_points
-    from uwcalib.difference import projection_difference
-    from uwcalib.geometry import rvecs_from_rotations
-    from uwcalib.refine import least_squares_refine
+    from uwcalib.calib import uncertainty as U
+    from uwcalib.detection.images import board_points
+    from uwcalib.outputs.difference import projection_difference
+    from uwcalib.core.geometry import rvecs_from_rotations
+    from uwcalib.calib.refine import least_squares_refine
     from uwcalib.synth.scene import sample_poses
 
     if not hasattr(models, "housing_model"):

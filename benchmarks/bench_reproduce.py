@@ -28,7 +28,7 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--skip-mealpy", action="store_true")
     args = parser.parse_args()
-    from uwcalib.reproduce import reproduce
+    from uwcalib.experiment.reproduce import reproduce
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "grid"
@@ -52,9 +52,9 @@ def main() -> int:
     except ImportError:
         print("mealpy not installed (make bench installs it): no comparison")
         return 0
-    from uwcalib.objective import ReprojectionObjective
-    from uwcalib.search_space import preset_bounds
-    from uwcalib.zhang import zhang_calibrate
+    from uwcalib.calib.objective import ReprojectionObjective
+    from uwcalib.calib.search_space import preset_bounds
+    from uwcalib.calib.zhang import zhang_calibrate
 
     import uwcalib
 

@@ -34,7 +34,7 @@ SETS = {
 
 def main() -> int:
     import uwcalib
-    from uwcalib.zhang import zhang_calibrate
+    from uwcalib.calib.zhang import zhang_calibrate
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=50)

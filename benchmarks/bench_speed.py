@@ -38,7 +38,7 @@ class Timed:
 
 
 def objective_throughput(objective, lb, ub) -> None:
-    from uwcalib.camera import distort_normalised
+    from uwcalib.models.paper import distort_normalised
 
     rng = np.random.default_rng(0)
     thetas = rng.uniform(lb, ub, (P, 9))

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 import uwcalib
-from uwcalib.errors import InputError
-from uwcalib.scoring import GroundTruth
+from uwcalib.core.errors import InputError
+from uwcalib.calib.scoring import GroundTruth
 from uwcalib.synth import SynthSpec, synthesize
 
 REPO = Path(__file__).resolve().parents[1]
@@ -96,8 +96,8 @@ def part_b(root: Path, seeds) -> None:
 
 
 def part_c() -> None:
-    from uwcalib.board_size import pattern_of_images
-    from uwcalib.detection import list_images
+    from uwcalib.detection.board_size import pattern_of_images
+    from uwcalib.detection.images import list_images
 
     data = Path(os.environ.get("UWCALIB_DATA") or REPO.parent / "shared" / "data")
     print(f"(c) --pattern auto on the real sets in {data}")

@@ -18,12 +18,12 @@ import numpy as np
 
 def main() -> int:
     import uwcalib
-    from uwcalib.camera import PARAM_NAMES
-    from uwcalib.detection import board_points
-    from uwcalib.diagnostics import intrinsic_uncertainty
+    from uwcalib.models.paper import PARAM_NAMES
+    from uwcalib.detection.images import board_points
+    from uwcalib.calib.diagnostics import intrinsic_uncertainty
     from uwcalib.synth.dataset import DEFAULT_THETA
     from uwcalib.synth.scene import project_points, sample_poses
-    from uwcalib.zhang import zhang_calibrate
+    from uwcalib.calib.zhang import zhang_calibrate
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--realisations", type=int, default=200)

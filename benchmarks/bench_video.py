@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import uwcalib
-from uwcalib.frames import FrameOptions
+from uwcalib.detection.frames import FrameOptions
 from uwcalib.models import Camera, get_model
 from uwcalib.synth import SynthSpec
 from uwcalib.synth.video import synthesize_video
@@ -41,7 +41,7 @@ from uwcalib.synth.video import synthesize_video
 
 def score(obs, truth_camera) -> tuple[float, float, float, float]:
     """(fx error %, pp error px, projection difference px, OpenCV's rms px) of a calibration of obs."""
-    from uwcalib.scoring import projection_difference
+    from uwcalib.calib.scoring import projection_difference
 
     theta = truth_camera.params
     res = uwcalib.calibrate(obs, iterations=100, seed=0)

@@ -76,7 +76,7 @@ def synthetic_obs():
     import numpy as np
 
     import uwcalib
-    from uwcalib.detection import board_points
+    from uwcalib.detection.images import board_points
 
     rng = np.random.default_rng(7)
     theta = np.array([1000.0, 1005.0, 645.0, 355.0, -0.28, 0.09, -0.01, 0.0012, -0.0008])

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib import calibfile
-from uwcalib.errors import InputError
+from uwcalib.outputs import calibfile
+from uwcalib.core.errors import InputError
 
 
 @pytest.fixture(scope="module")

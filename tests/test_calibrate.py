@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib.search_space import COORDINATES
+from uwcalib.calib.search_space import COORDINATES
 
 
 @pytest.mark.parametrize("coordinates", COORDINATES)

@@ -2,7 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
-from uwcalib.camera import PARAM_NAMES, project, theta_from_opencv, theta_to_opencv, to_camera_frame
+from uwcalib.models.paper import PARAM_NAMES, project, theta_from_opencv, theta_to_opencv, to_camera_frame
 
 
 def random_camera(rng):

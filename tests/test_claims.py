@@ -3,11 +3,11 @@ out as the paper states it (except the one the paper's arithmetic gets wrong).""
 
 import numpy as np
 
-from uwcalib.camera import PARAM_NAMES
+from uwcalib.models.paper import PARAM_NAMES
 from uwcalib.experiment.grid import ExperimentConfig
-from uwcalib.objective import METRICS
-from uwcalib.report.claims import claim_rows
-from uwcalib.report.data import ExperimentResults
+from uwcalib.calib.objective import METRICS
+from uwcalib.experiment.report.claims import claim_rows
+from uwcalib.experiment.report.data import ExperimentResults
 
 PAPER_TABLE4 = {  # Du et al. 2022, Table 4
     (500, "soa"): 0.48638793, (500, "pso"): 0.05919811, (500, "sma"): 0.01477718, (500, "orsma"): 0.00891584,
@@ -55,7 +55,7 @@ def test_claims_fail_when_the_numbers_say_otherwise():
 
 
 def test_percentage_verdicts():
-    from uwcalib.report.claims import _pct_verdict
+    from uwcalib.experiment.report.claims import _pct_verdict
 
     assert _pct_verdict(46.13, 40.0) == "holds"          # within 9.2 pp
     assert _pct_verdict(5.34, 0.043) == "direction only"  # right sign, a hundredth of the size

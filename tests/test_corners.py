@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib import corners as C
-from uwcalib.errors import InputError
+from uwcalib.detection import corners as C
+from uwcalib.core.errors import InputError
 
 PATTERN = (7, 5)
 
@@ -105,7 +105,7 @@ def test_detection_is_the_same_on_one_thread_and_on_two(left_dir):
 
 
 def test_corner_weights_recover_the_noise_floor():
-    from uwcalib.refine import corner_weights
+    from uwcalib.calib.refine import corner_weights
 
     rng = np.random.default_rng(3)
     detector = rng.uniform(0.02, 0.5, 4000)
@@ -159,8 +159,8 @@ def test_weights_need_the_detector_sigma_and_a_lens_model(left_obs):
 
 @pytest.mark.parametrize("suffix", [".yaml", ".json"])
 def test_a_weighted_calibration_file_keeps_the_corner_sigma_for_its_report(left_obs, tmp_path, suffix):
-    from uwcalib.calibfile import load_full, save
-    from uwcalib.report.calibration import report_from_file
+    from uwcalib.outputs.calibfile import load_full, save
+    from uwcalib.outputs.html_report import report_from_file
 
     result = uwcalib.calibrate(left_obs, optimizer="zhang", weights="detector")
     path = tmp_path / f"calib{suffix}"
@@ -209,9 +209,9 @@ def test_too_few_corners_for_the_noise_floor_is_a_clear_error_not_a_crash():
 
 
 def test_weighted_uncertainty_and_advice_agree(left_obs):
-    from uwcalib.advise import advise
-    from uwcalib.refine import weights_of
-    from uwcalib.uncertainty import uncertainty_map
+    from uwcalib.outputs.advise import advise
+    from uwcalib.calib.refine import weights_of
+    from uwcalib.calib.uncertainty import uncertainty_map
 
     result = uwcalib.calibrate(left_obs, optimizer="zhang", weights="detector", loss="huber")
     assert "robust least squares (huber" in result.refine_note  # the loss is not dropped on this path
@@ -227,7 +227,7 @@ def test_in_order_runs_on_the_threads_asked_and_keeps_the_order():
     import threading
     import time
 
-    from uwcalib.detection import in_order
+    from uwcalib.detection.images import in_order
 
     def work(i):
         time.sleep(0.01 * (i % 3))  # later items can finish first

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib import detection
-from uwcalib.errors import InputError
+from uwcalib.detection import images as detection
+from uwcalib.core.errors import InputError
 
 
 def test_classic_finds_13_of_13_on_left(left_dir):

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib import calibfile
+from uwcalib.outputs import calibfile
 from uwcalib.cli import main
-from uwcalib.diagnostics import intrinsic_uncertainty
-from uwcalib.zhang import zhang_calibrate
+from uwcalib.calib.diagnostics import intrinsic_uncertainty
+from uwcalib.calib.zhang import zhang_calibrate
 
 from conftest import data_set
 

@@ -9,10 +9,10 @@ import uwcalib
 from uwcalib.cli import main
 from uwcalib.models import Camera, get_model, housing_model
 from uwcalib.models.housing import port_vector
-from uwcalib.objective import ReprojectionObjective
-from uwcalib.refine import JointProblem
-from uwcalib.refraction import pinhole_approximation, with_water
-from uwcalib.scoring import holdout_rms, pnp_poses
+from uwcalib.calib.objective import ReprojectionObjective
+from uwcalib.calib.refine import JointProblem
+from uwcalib.calib.housings import pinhole_approximation, with_water
+from uwcalib.calib.scoring import holdout_rms, pnp_poses
 from uwcalib.synth import DomePort, FlatPort, housed
 from uwcalib.synth.rays import camera_rays
 from uwcalib.synth.scene import corner_views
@@ -234,7 +234,7 @@ def test_housing_file_round_trip(tmp_path):
     assert fs.getNode("camera_model").string() == "opencv5+flat"
     K = fs.getNode("camera_matrix").mat()  # the pinhole approximation, for OpenCV-only readers
     assert K[0, 0] == pytest.approx(res.theta[0] * 1.333, rel=0.05)
-    from uwcalib.calibfile import camera_from_record, load
+    from uwcalib.outputs.calibfile import camera_from_record, load
 
     back = camera_from_record(load(tmp_path / "calib.yaml"))
     assert back.model.name == "opencv5+flat" and np.allclose(back.params, res.theta)
@@ -278,7 +278,7 @@ def test_real_dome_joint_air_and_water(underwater_dir):
 
 
 def test_convert_and_undistort_a_housing_calibration(tmp_path, capsys):
-    from uwcalib.calibfile import camera_from_record, load
+    from uwcalib.outputs.calibfile import camera_from_record, load
 
     _, _, obs = _flat_set(4, views=8)
     res = uwcalib.calibrate(obs, housing="flat", port=GEOMETRY)
@@ -292,14 +292,14 @@ def test_convert_and_undistort_a_housing_calibration(tmp_path, capsys):
     assert main(["undistort", str(tmp_path / "calib.yaml"), str(tmp_path / "a.png"), "--out", str(tmp_path / "u")]) == 0
     assert (tmp_path / "u" / "a.png").exists()  # at the file's working distance
     capsys.readouterr()
-    from uwcalib.undistort import undistortion_maps
+    from uwcalib.outputs.undistort import undistortion_maps
 
     with pytest.raises(uwcalib.InputError, match="--distance"):
         undistortion_maps(None, None, SIZE, camera=res.camera)
 
 
 def test_the_report_of_a_housing_calibration():
-    from uwcalib.report.calibration import calibration_report_html
+    from uwcalib.outputs.html_report import calibration_report_html
 
     _, _, obs = _flat_set(5, views=6)
     res = uwcalib.calibrate(obs, housing="flat", port=GEOMETRY)
@@ -317,7 +317,7 @@ def test_a_metaheuristic_can_search_a_housing_model():
 
 
 def test_the_normal_equation_lm_reaches_minpacks_optimum():
-    from uwcalib.refine import least_squares_refine
+    from uwcalib.calib.refine import least_squares_refine
 
     lens, port, obs = _flat_set(7, views=6)
     truth = housed(lens, port)

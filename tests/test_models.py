@@ -8,7 +8,7 @@ import pytest
 
 import uwcalib
 from uwcalib.models import KB4, MODELS, OPENCV5, OPENCV8, Camera
-from uwcalib.zhang import fisheye_calibrate, zhang_calibrate
+from uwcalib.calib.zhang import fisheye_calibrate, zhang_calibrate
 
 from conftest import data_set
 
@@ -91,7 +91,7 @@ def test_fisheye_models_see_beyond_90_degrees_and_pinholes_do_not():
 
 
 def test_joint_problem_sparse_jacobian_matches_finite_differences(synthetic_obs):
-    from uwcalib.refine import JointProblem
+    from uwcalib.calib.refine import JointProblem
 
     obs = synthetic_obs[0].subset(range(4))
     zhang = zhang_calibrate(obs)
@@ -160,7 +160,7 @@ def test_kb4_from_no_start_reaches_one_optimum_where_cv2_fisheye_fails():
 
 
 def test_files_round_trip_every_model(tmp_path, synthetic_obs):
-    from uwcalib import calibfile
+    from uwcalib.outputs import calibfile
 
     obs = synthetic_obs[0]
     for name in ("opencv8", "kb4", "ds"):
@@ -225,7 +225,7 @@ def test_undistorting_a_kb4_calibration_straightens_the_fisheye2_rows(tmp_path):
 @pytest.mark.slow
 def test_rendered_kb4_fisheye_calibrates_to_its_ground_truth(tmp_path):
     """synth --model kb4 --fov 170 (small, 10 views), then calibrate --model kb4 with its defaults."""
-    from uwcalib.scoring import GroundTruth
+    from uwcalib.calib.scoring import GroundTruth
     from uwcalib.synth import SynthSpec, synthesize
 
     synthesize(tmp_path, SynthSpec(seed=1, views=10, holdout_views=0, water="none", model="kb4", fov=170.0,

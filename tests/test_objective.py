@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib.errors import InputError
-from uwcalib.objective import ReprojectionObjective, report_metrics
-from uwcalib.zhang import zhang_calibrate
+from uwcalib.core.errors import InputError
+from uwcalib.calib.objective import ReprojectionObjective, report_metrics
+from uwcalib.calib.zhang import zhang_calibrate
 
 
 def tiny_case():

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib.errors import InputError
-from uwcalib.pose_refit import RefitObjective, point_residual_jacobian
-from uwcalib.zhang import zhang_calibrate
+from uwcalib.core.errors import InputError
+from uwcalib.calib.pose_refit import RefitObjective, point_residual_jacobian
+from uwcalib.calib.zhang import zhang_calibrate
 
 
 def test_refit_at_zhang_equals_zhang_rms(left_obs):

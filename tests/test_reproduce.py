@@ -12,12 +12,12 @@ import time
 import numpy as np
 import pytest
 
-from uwcalib.camera import PARAM_NAMES
-from uwcalib.errors import InputError
+from uwcalib.models.paper import PARAM_NAMES
+from uwcalib.core.errors import InputError
 from uwcalib.experiment.grid import ExperimentConfig, run_seed, run_specs
-from uwcalib.objective import METRICS
-from uwcalib.report.stats import holm
-from uwcalib.reproduce import reproduce
+from uwcalib.calib.objective import METRICS
+from uwcalib.experiment.report.stats import holm
+from uwcalib.experiment.reproduce import reproduce
 
 SMALL = dict(optimizers=("sma", "orsma"), iterations=(15, 30), runs=2, population=10, budget="both")
 EXPECTED_FILES = [

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from uwcalib.errors import InputError
-from uwcalib.search_space import SearchSpace, check_bounds, preset_bounds
+from uwcalib.core.errors import InputError
+from uwcalib.calib.search_space import SearchSpace, check_bounds, preset_bounds
 
 START = np.array([1000.0, 990.0, 640.0, 360.0, -0.2, 0.1, 0.0, 0.001, -0.001])
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib import detection
+from uwcalib.detection import images as detection
 from uwcalib.cli import main
-from uwcalib.detection import board_points
+from uwcalib.detection.images import board_points
 from uwcalib.synth import FlatPort, SynthSpec, default_dataset, load_ground_truth, synthesize
 from uwcalib.synth.rays import camera_rays, undistort_exact
 from uwcalib.synth.scene import project_points

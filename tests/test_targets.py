@@ -9,8 +9,8 @@ import pytest
 
 import uwcalib
 from uwcalib.cli import main
-from uwcalib.errors import InputError
-from uwcalib.targets import Charuco, Chessboard, board_image, load_board, save_board
+from uwcalib.core.errors import InputError
+from uwcalib.core.targets import Charuco, Chessboard, board_image, load_board, save_board
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +69,7 @@ def test_board_file_errors_name_the_file_once(tmp_path, capsys):
 
 
 def test_every_board_file_uwcalib_writes_reads_back(tmp_path, capsys):
-    from uwcalib.targets import board_file_text
+    from uwcalib.core.targets import board_file_text
 
     for target in (Charuco((10, 7), 30.0, 22.0, "DICT_5X5_100"), Chessboard((9, 6), 25.0), Chessboard((7, 5), 0.5)):
         for unit in ("mm", "m", "in"):
@@ -105,7 +105,7 @@ def test_partial_views_calibrate_to_the_ground_truth(charuco_partial):
     theta = np.asarray(truth["camera"]["theta"])
     assert abs(res.theta[0] - theta[0]) / theta[0] < 0.005
     assert np.hypot(*(res.theta[2:4] - theta[2:4])) < 2.0
-    from uwcalib.report.calibration import calibration_report_html
+    from uwcalib.outputs.html_report import calibration_report_html
 
     assert f"{obs.n_points} corners" in calibration_report_html(res, obs)
 
@@ -167,7 +167,7 @@ def test_a_wrong_pattern_is_named_with_the_one_the_images_show(left_dir):
 def test_video_frame_selection_skips_duplicates_and_saves_frames(charuco_partial, tmp_path):
     import cv2
 
-    from uwcalib.frames import FrameOptions
+    from uwcalib.detection.frames import FrameOptions
 
     folder, truth = charuco_partial
     video = tmp_path / "dive.mp4"
@@ -260,7 +260,7 @@ def test_synth_video_renders_a_moving_board_with_truth_per_frame(tmp_path, capsy
 
 
 def test_choose_skips_blurred_and_duplicate_frames_and_prefers_new_coverage():
-    from uwcalib.frames import Screened, choose
+    from uwcalib.detection.frames import Screened, choose
 
     def frame(index, x, y, width=1.5, tilt=(0.0, 0.0)):
         corners = np.array([[x + 20 * i, y + 20 * j] for j in range(3) for i in range(3)], float)
@@ -278,7 +278,7 @@ def test_choose_skips_blurred_and_duplicate_frames_and_prefers_new_coverage():
 
 
 def test_choose_skips_frames_where_the_board_moves():
-    from uwcalib.frames import Screened, choose
+    from uwcalib.detection.frames import Screened, choose
 
     def frame(index, x):
         corners = np.array([[x + 20 * i, 100 + 20 * j] for j in range(3) for i in range(3)], float)
@@ -311,7 +311,7 @@ def _blurred_board(target, px: int, seed: int, ids=None):
 
 
 def test_turbid_charuco_markers_are_decoded_on_the_board_lattice():
-    from uwcalib.charuco import detector_for, find_charuco
+    from uwcalib.detection.charuco import detector_for, find_charuco
 
     target = Charuco((10, 7), 30.0, 22.0)
     gray, truth = _blurred_board(target, 36, seed=0)
@@ -324,7 +324,7 @@ def test_turbid_charuco_markers_are_decoded_on_the_board_lattice():
 
 @pytest.mark.parametrize("px", [36, 48])
 def test_another_board_of_the_same_dictionary_is_not_taken_for_ours(px):
-    from uwcalib.charuco import find_charuco
+    from uwcalib.detection.charuco import find_charuco
 
     target = Charuco((10, 7), 30.0, 22.0)
     gray, _ = _blurred_board(target, px, seed=0, ids=np.arange(35, 70))  # markers 35–69: valid codes, not ours
@@ -341,7 +341,7 @@ def test_a_far_turbid_board_is_decoded_on_the_lattice_of_its_squares(tmp_path):
     the lattice instead, and every corner lands at its own id's place."""
     import cv2
 
-    from uwcalib.charuco import decode_markers, find_charuco
+    from uwcalib.detection.charuco import decode_markers, find_charuco
     from uwcalib.synth import SynthSpec, synthesize
 
     synthesize(tmp_path, SynthSpec(seed=1, views=4, holdout_views=0, image_size=(960, 540), board="charuco",
@@ -365,7 +365,7 @@ def test_a_far_turbid_board_is_decoded_on_the_lattice_of_its_squares(tmp_path):
 def test_the_board_model_fit_finds_far_blurred_corners():
     """board_model_fit: on a far (24 px squares), blurred, noisy board, corners started 0.6 px rms
     off come within 0.3 px rms of the truth, and their 1-σ is of the size of their error."""
-    from uwcalib.charuco import board_model_fit
+    from uwcalib.detection.charuco import board_model_fit
 
     target = Charuco((10, 7), 30.0, 22.0)
     gray, truth = _blurred_board(target, 24, seed=0)
@@ -396,7 +396,7 @@ def test_information_selection_chooses_more_information_than_coverage():
     intrinsics (log det, at the true camera) exceeds that of the coverage rule's choice."""
     import cv2
 
-    from uwcalib.frames import Screened, choose, frame_information
+    from uwcalib.detection.frames import Screened, choose, frame_information
 
     obj = Chessboard((9, 6), 20.0).object_points()
     K, dist = np.array([[500.0, 0, 320], [0, 500, 180], [0, 0, 1]]), np.array([-0.2, 0.05, 0, 0, 0])
@@ -456,7 +456,7 @@ def test_synth_video_with_occlusion_hides_part_of_the_board(tmp_path):
 
 
 def test_pattern_auto_on_a_charuco_board_says_to_give_the_board():
-    from uwcalib.board_size import find_pattern
+    from uwcalib.detection.board_size import find_pattern
 
     charuco = board_image(Charuco((10, 7), 30.0, 22.0, "DICT_5X5_100"), 60)
     with pytest.raises(InputError, match="ChArUco.*--board") as caught:

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib import calibfile
+from uwcalib.outputs import calibfile
 from uwcalib.cli import main
-from uwcalib.detection import board_points, detect, read_image
-from uwcalib.errors import InputError
-from uwcalib.verdict import Verdict, assess
+from uwcalib.detection.images import board_points, detect, read_image
+from uwcalib.core.errors import InputError
+from uwcalib.calib.verdict import Verdict, assess
 
 
 def run(args, capsys):
@@ -428,7 +428,7 @@ def test_majority_size_wins_and_duplicate_names_are_unique(left_dir, tmp_path):
 
 
 def test_mathtext_in_a_name_does_not_break_the_report(tmp_path):
-    from uwcalib.report.figures import _pyplot
+    from uwcalib.experiment.report.figures import _pyplot
 
     plt = _pyplot()
     fig, ax = plt.subplots()

@@ -7,16 +7,16 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib import calibfile
-from uwcalib import uncertainty as U
-from uwcalib.advise import advise, place_board, worst_uncertainty
+from uwcalib.outputs import calibfile
+from uwcalib.calib import uncertainty as U
+from uwcalib.outputs.advise import advise, place_board, worst_uncertainty
 from uwcalib.cli import main
-from uwcalib.detection import board_points
-from uwcalib.diagnostics import intrinsic_uncertainty, jacobian
-from uwcalib.difference import projection_difference
-from uwcalib.geometry import rotations, rvecs_from_rotations
+from uwcalib.detection.images import board_points
+from uwcalib.calib.diagnostics import intrinsic_uncertainty, jacobian
+from uwcalib.outputs.difference import projection_difference
+from uwcalib.core.geometry import rotations, rvecs_from_rotations
 from uwcalib.models import Camera, get_model
-from uwcalib.refine import least_squares_refine
+from uwcalib.calib.refine import least_squares_refine
 from uwcalib.synth.scene import project_points, sample_poses
 
 THETA = {"opencv5": [1000.0, 1005.0, 645.0, 355.0, -0.28, 0.09, -0.01, 0.0012, -0.0008],

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib.zhang import zhang_calibrate
+from uwcalib.calib.zhang import zhang_calibrate
 
 
 def test_zhang_equals_cv2_calibrate_camera(left_obs):

@@ -16,18 +16,21 @@ import os as _os
 # unreadable video is uwcalib's one-line error, not FFmpeg's chatter (a user's own setting wins)
 _os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
-from .safety import drop_stale_kernel_caches, ensure_numba_cache
+from . import _old_paths
+
+_old_paths.install()  # uwcalib.pipeline, uwcalib.uncertainty ... answered by the modules at their new paths
+from .core.safety import drop_stale_kernel_caches, ensure_numba_cache
 
 ensure_numba_cache()  # before any numba kernel is compiled (a read-only install)
 drop_stale_kernel_caches()  # kernels compiled from sources that have changed since
-from .camera import PARAM_NAMES, project, theta_from_opencv, theta_to_opencv
-from .config import CalibrationConfig
+from .models.paper import PARAM_NAMES, project, theta_from_opencv, theta_to_opencv
+from .calib.config import CalibrationConfig
 from .models import MODEL_NAMES, MODELS, Camera, CameraModel, get_model
-from .pipeline import OPTIMIZERS, CalibrationResult, calibrate
-from .detection import detect
-from .errors import InputError
-from .objective import METRICS, ReprojectionObjective
-from .observations import ImageRecord, Observations
+from .calib.pipeline import OPTIMIZERS, CalibrationResult, calibrate
+from .detection.images import detect
+from .core.errors import InputError
+from .calib.objective import METRICS, ReprojectionObjective
+from .core.observations import ImageRecord, Observations
 
 __all__ = [
     "METRICS", "MODELS", "MODEL_NAMES", "OPTIMIZERS", "PARAM_NAMES", "CalibrationConfig", "CalibrationResult",

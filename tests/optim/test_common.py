@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from uwcalib import optim
-from uwcalib.errors import InputError
+from uwcalib.core.errors import InputError
 
 D = 10
 SHIFT = np.random.default_rng(123).uniform(-0.8, 0.8, D)  # optimum away from the origin

@@ -18,10 +18,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..errors import InputError
-from ..objective import METRICS
+from ..core.errors import InputError
+from ..calib.objective import METRICS
 from ..optim import ALGORITHMS, make
-from ..search_space import BOUNDS_PRESETS, COORDINATES
+from ..calib.search_space import BOUNDS_PRESETS, COORDINATES
 
 ARMS = ("iterations", "evaluations")
 BUDGETS = ("iterations", "evaluations", "both")

@@ -19,9 +19,9 @@ from typing import Callable, Iterable
 import numpy as np
 
 from .. import optim
-from ..objective import METRICS, ReprojectionObjective
-from ..observations import Observations
-from ..search_space import SearchSpace
+from ..calib.objective import METRICS, ReprojectionObjective
+from ..core.observations import Observations
+from ..calib.search_space import SearchSpace
 from .grid import ExperimentConfig, RunSpec
 from .store import ResultStore
 
@@ -58,7 +58,7 @@ class CalibrationProblem:
         cached = getattr(self, "_objective", None)
         if cached is None:
             if self.objective_name == "refit":
-                from ..pose_refit import RefitObjective
+                from ..calib.pose_refit import RefitObjective
 
                 cached = RefitObjective(self.obs, self.rvecs, self.tvecs, self.metric, model=self.model)
             else:
@@ -90,11 +90,11 @@ def held_out_rms(problem: CalibrationProblem, spec: RunSpec) -> float:
     left out with PnP poses: OpenCV-style RMS over all held-out corners."""
     from types import SimpleNamespace
 
-    from ..diagnostics import cross_validate
-    from ..errors import InputError
+    from ..calib.diagnostics import cross_validate
+    from ..core.errors import InputError
     from ..models import Camera, get_model
-    from ..pose_refit import RefitObjective
-    from ..zhang import opencv_calibration
+    from ..calib.pose_refit import RefitObjective
+    from ..calib.zhang import opencv_calibration
 
     model = get_model(problem.model)
 
@@ -219,7 +219,7 @@ def _run_dask(problem, todo, scheduler, record) -> None:
     try:
         from dask.distributed import Client, as_completed
     except ImportError:  # pragma: no cover - depends on the environment
-        from ..errors import InputError
+        from ..core.errors import InputError
 
         raise InputError("--executor dask needs dask.distributed: pip install 'uwcalib[dask]'") from None
     own = not isinstance(scheduler, Client)

@@ -17,9 +17,9 @@ import json
 import os
 from pathlib import Path
 
-from ..calibfile import atomic_write
-from ..camera import PARAM_NAMES
-from ..objective import METRICS
+from ..outputs.calibfile import atomic_write
+from ..models.paper import PARAM_NAMES
+from ..calib.objective import METRICS
 
 def columns(param_names=PARAM_NAMES) -> list[str]:
     """The columns of results.csv for a model with ``param_names``."""

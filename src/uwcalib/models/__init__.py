@@ -16,7 +16,7 @@ A housing (:mod:`.housing`: ``flat``, ``dome``) wraps any of them: ``get_model("
 
 from __future__ import annotations
 
-from ..errors import InputError
+from ..core.errors import InputError
 from . import ds, housing, kb4, kernels, opencv
 from .base import Camera, CameraModel
 

@@ -292,7 +292,7 @@ ALIASES = {"d": ("port_distance",), "distance": ("port_distance",), "tilt": ("po
 
 def port_vector(kind: str, values: dict | None = None) -> np.ndarray:
     """The port's parameter vector from :data:`DEFAULTS` updated by ``values`` (name → value)."""
-    from ..errors import InputError
+    from ..core.errors import InputError
 
     merged = dict(DEFAULTS[kind])
     for name, value in (values or {}).items():

@@ -172,13 +172,13 @@ def from_opencv(camera_matrix, dist_coeffs, n_dist: int) -> np.ndarray:
     camera_matrix = np.asarray(camera_matrix, dtype=float).reshape(3, 3)
     flat = np.asarray(dist_coeffs, dtype=float).ravel()
     if flat.size > n_dist and np.any(flat[n_dist:] != 0):
-        from ..errors import InputError
+        from ..core.errors import InputError
 
         raise InputError(f"{flat.size} distortion coefficients, with non-zero ones beyond the model's {n_dist}")
     dist = np.zeros(8)
     dist[: min(flat.size, 8)] = flat[:8]
     if abs(camera_matrix[0, 1]) > 0:
-        from ..errors import InputError
+        from ..core.errors import InputError
 
         raise InputError("camera matrices with skew are not supported")
     intrinsics = [camera_matrix[0, 0], camera_matrix[1, 1], camera_matrix[0, 2], camera_matrix[1, 2]]

@@ -12,7 +12,7 @@ from .orsma import ORSMA, SMAWithOBL, SMAWithONP
 from .pso import PSO, PSOLDW
 from .sma import SMA
 from .soa import SOA, SOACode
-from ..errors import InputError
+from ..core.errors import InputError
 
 ALGORITHMS: dict[str, type[Optimizer]] = {
     cls.name: cls for cls in (SMA, ORSMA, SMAWithONP, SMAWithOBL, SOA, SOACode, PSO, PSOLDW)

@@ -27,7 +27,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from ..errors import InputError
+from ..core.errors import InputError
 
 BatchObjective = Callable[[np.ndarray], np.ndarray]
 

@@ -44,7 +44,7 @@ from typing import Iterator
 
 import numpy as np
 
-from ..errors import InputError
+from ..core.errors import InputError
 from .base import Optimizer, Run
 
 _EPS = np.finfo(float).eps  # MATLAB's eps

@@ -20,12 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..calibfile import atomic_write, ensure_folder
-from ..camera import theta_to_opencv
+from ..outputs.calibfile import atomic_write, ensure_folder
+from ..models.paper import theta_to_opencv
 from ..models import Camera, get_model
-from ..detection import board_points
-from ..errors import InputError
-from ..targets import save_board
+from ..detection.images import board_points
+from ..core.errors import InputError
+from ..core.targets import save_board
 from .rays import FlatPort, camera_rays, housed
 from .render import render_radiance
 from .scene import project_points, sample_poses
@@ -76,7 +76,7 @@ class SynthSpec:
     @property
     def target(self):
         """The :mod:`uwcalib.targets` target rendered."""
-        from ..targets import Charuco, Chessboard
+        from ..core.targets import Charuco, Chessboard
 
         if self.board == "charuco":
             marker = self.square * 22.0 / 30.0 if self.marker is None else self.marker
@@ -186,7 +186,7 @@ TEXTURE_PX_PER_SQUARE = 120
 def board_texture(target) -> np.ndarray | None:
     """(Ht, Wt) reflectance in [0, 1] over the squares of a ChArUco board; None for a chessboard
     (the renderer draws its checker exactly)."""
-    from ..targets import board_image
+    from ..core.targets import board_image
 
     if target.kind == "chessboard":
         return None

@@ -114,8 +114,8 @@ def corner_views(camera, n_views: int, rng: np.random.Generator, *, pattern=(9, 
     """Corners without images: ``n_views`` poses of :func:`sample_poses` (``port``, ``distance``
     as there), each board corner projected exactly through ``camera`` (and the port) plus Gaussian
     noise of ``noise_px`` per axis → (:class:`uwcalib.Observations`, the true poses [(R, t)])."""
-    from ..detection import board_points
-    from ..observations import Observations
+    from ..detection.images import board_points
+    from ..core.observations import Observations
 
     board = board_points(pattern, square)
     poses = sample_poses(n_views, camera, camera.image_size, pattern, square, square, rng, port=port,

@@ -1,0 +1,5 @@
+"""``python -m uwcalib.cli``: the command line."""
+
+from . import _entry
+
+_entry()

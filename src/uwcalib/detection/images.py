@@ -1,0 +1,826 @@
+"""Chessboard corner detection from image files, with validation and an on-disk cache.
+
+Detectors (``detector=``):
+
+- ``classic`` — ``cv2.findChessboardCorners`` (adaptive threshold, normalised image) refined with
+  ``cv2.cornerSubPix``;
+- ``sb`` — ``cv2.findChessboardCornersSB`` (exhaustive, accuracy);
+- ``auto`` — classic, then classic on a CLAHE-enhanced image (hazy, low-contrast underwater
+  pictures), then SB, then SB on the enhanced image; the first acceptable detection wins. A
+  classic detection is accepted as found (its quad-linking either finds the whole board or
+  nothing); an SB detection only when it passes :func:`validate_grid`.
+
+Validation (SB candidates in ``auto``). A chessboard inner corner is an X-junction: the patch around it is
+point-symmetric, so it correlates strongly with its own 180° rotation, whatever the perspective.
+A grid placed partly on the board's outer border (a failure of SB on boards mounted on a dark
+panel, seen on the underwater dome-port set, where such grids sit ~24 px off) has T- or
+L-junctions along a whole row or column; :func:`validate_grid` rejects those.
+
+Each image gets an :class:`~uwcalib.observations.ImageRecord` (found / not found / unreadable /
+wrong size); none is dropped silently. Results are cached per image content and settings, so a
+re-run with the same images does not detect again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from ..core.errors import InputError
+from ..core.observations import ImageRecord, Observations
+from ..core.targets import Charuco, Chessboard, Target, board_points
+from ..calib.verdict import LARGER_BOARD_MARKER
+
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp")
+DETECTORS = ("auto", "classic", "sb")
+#: a corner whose patch correlates with its 180° rotation below this is not an X-junction
+XCORNER_MIN_SCORE = 0.5
+_CACHE_VERSION = "7"  # 4: X-junction model refinement (uwcalib.corners), per-corner sigma; 6: targets, ids; 7: faster fit
+
+
+#: inner corners per side: OpenCV's detectors need more than 2; more than 200 is no real board
+MIN_PATTERN_SIDE, MAX_PATTERN_SIDE = 3, 200
+
+
+def parse_pattern(text: str) -> tuple[int, int]:
+    """``"9x6"`` → ``(9, 6)`` inner corners (cols, rows); both at least 2 and not both 2."""
+    parts = str(text).lower().split("x")
+    try:
+        cols, rows = (int(p) for p in parts)
+    except ValueError:
+        raise InputError(f"--pattern {text!r}: expected COLSxROWS inner corners, e.g. 9x6") from None
+    if cols < MIN_PATTERN_SIDE or rows < MIN_PATTERN_SIDE:
+        raise InputError(f"--pattern {text!r}: OpenCV needs at least {MIN_PATTERN_SIDE}x{MIN_PATTERN_SIDE} inner corners")
+    if cols > MAX_PATTERN_SIDE or rows > MAX_PATTERN_SIDE:
+        raise InputError(f"--pattern {text!r}: at most {MAX_PATTERN_SIDE} inner corners per side")
+    return cols, rows
+
+
+def check_pattern(pattern: Sequence[int]) -> tuple[int, int]:
+    try:
+        cols, rows = (int(v) for v in pattern)
+    except (TypeError, ValueError):
+        raise InputError(f"pattern {pattern!r}: expected (cols, rows) inner corners") from None
+    if not (MIN_PATTERN_SIDE <= cols <= MAX_PATTERN_SIDE and MIN_PATTERN_SIDE <= rows <= MAX_PATTERN_SIDE):
+        raise InputError(f"pattern {cols}x{rows}: between {MIN_PATTERN_SIDE} and {MAX_PATTERN_SIDE} inner corners per side")
+    return cols, rows
+
+
+def check_square(square: float, name: str = "square size") -> float:
+    try:
+        value = float(square)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} {square!r} is not a number") from None
+    if not np.isfinite(value) or value <= 0:
+        raise InputError(f"{name} {square:g}: must be a positive number")
+    return value
+
+
+def list_images(images: str | os.PathLike | Iterable[str | os.PathLike]) -> list[Path]:
+    """A folder (its image files, sorted by name) or an explicit list of files."""
+    if isinstance(images, (str, os.PathLike)):
+        folder = Path(images)
+        if not folder.exists():
+            raise InputError(f"{folder}: no such file or folder")
+        if folder.is_file():
+            return [folder]
+        if not folder.is_dir():
+            raise InputError(f"{folder}: not a regular file or folder (a FIFO or device?)")
+        files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_EXTENSIONS and p.is_file())
+        if not files:
+            raise InputError(f"{folder}: no images ({', '.join(IMAGE_EXTENSIONS)}) in this folder")
+        return files
+    try:
+        files = [Path(p) for p in images]
+    except TypeError:
+        raise InputError(f"images {images!r}: give a folder, an image file or a list of image files") from None
+    if not files:
+        raise InputError("no image files given")
+    from .frames import is_video
+
+    for p in files:
+        if not p.is_file():
+            raise InputError(f"{p}: no such file" if not p.exists() else f"{p}: not a regular file")
+        if is_video(p):
+            raise InputError(f"{p}: a video among image files; give a video on its own")
+    return files
+
+
+#: images with more pixels than this are skipped before decoding (their header is read first);
+#: ``UWCALIB_MAX_IMAGE_PIXELS`` overrides it
+MAX_IMAGE_PIXELS = 64_000_000
+#: image files larger than this are skipped unread; ``UWCALIB_MAX_IMAGE_BYTES`` overrides it
+MAX_IMAGE_BYTES = 256 * 1024 * 1024
+
+
+def _limit(name: str, default: int) -> int:
+    try:
+        return max(1, int(os.environ.get(name, default)))
+    except ValueError:
+        return default
+
+
+def image_header_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from an image file's header, without decoding its pixels (EXIF rotations
+    applied, as ``cv2.imdecode`` applies them); ``None`` when the header is not understood."""
+    import io
+    import warnings
+
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24 and data[12:16] == b"IHDR":
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    try:
+        from PIL import Image
+    except ImportError:  # pragma: no cover - matplotlib requires Pillow
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            saved, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None  # we apply our own limit
+            try:
+                with Image.open(io.BytesIO(data)) as im:
+                    width, height = im.size
+                    try:
+                        orientation = int(im.getexif().get(0x0112, 1) or 1)
+                    except Exception:
+                        orientation = 1
+            finally:
+                Image.MAX_IMAGE_PIXELS = saved
+    except Exception:  # any unidentifiable or broken header
+        return None
+    return (height, width) if orientation in (5, 6, 7, 8) else (width, height)
+
+
+def read_image(path: Path, flags: int | None = None):
+    """``(image or None, bytes, why)``: decode ``path`` unless it is unreadable, larger than
+    :data:`MAX_IMAGE_BYTES` or declares more than :data:`MAX_IMAGE_PIXELS` pixels (``why`` says
+    which). Never raises for a bad image file."""
+    import cv2
+
+    flags = cv2.IMREAD_GRAYSCALE if flags is None else flags
+    max_bytes, max_pixels = _limit("UWCALIB_MAX_IMAGE_BYTES", MAX_IMAGE_BYTES), _limit("UWCALIB_MAX_IMAGE_PIXELS", MAX_IMAGE_PIXELS)
+    try:
+        size = path.stat().st_size
+        if size > max_bytes:
+            return None, b"", f"file of {size} bytes is above the limit of {max_bytes} (UWCALIB_MAX_IMAGE_BYTES)"
+        data = path.read_bytes()
+    except OSError as exc:
+        return None, b"", f"cannot read ({exc.strerror or exc})"
+    if not data:
+        return None, data, "empty file"
+    header = image_header_size(data)
+    if header is not None and header[0] * header[1] > max_pixels:
+        return None, data, (f"{header[0]}x{header[1]} is above the limit of {max_pixels} pixels "
+                            "(UWCALIB_MAX_IMAGE_PIXELS)")
+    try:
+        image = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+    except (cv2.error, MemoryError):
+        image = None
+    if image is None or image.size == 0:
+        return None, data, "not a readable image"
+    if image.shape[0] * image.shape[1] > max_pixels:
+        return None, data, f"{image.shape[1]}x{image.shape[0]} is above the limit of {max_pixels} pixels"
+    return image, data, ""
+
+
+def view_names(files: Sequence[Path]) -> list[str]:
+    """One unique label per file: its name, or where two share a name, the path relative to the
+    files' common folder (``a/left01.jpg``, ``b/left01.jpg``)."""
+    base = [p.name for p in files]
+    if len(set(base)) == len(base):
+        return base
+    resolved = [p.resolve() for p in files]
+    try:
+        root = Path(os.path.commonpath([str(p.parent) for p in resolved]))
+    except ValueError:
+        root = None
+    names = []
+    for p, r in zip(files, resolved):
+        names.append(p.name if base.count(p.name) == 1 else (str(r.relative_to(root)) if root else str(r)))
+    seen: dict[str, int] = {}
+    unique = []
+    for name in names:  # the same file given twice
+        seen[name] = seen.get(name, 0) + 1
+        unique.append(name if seen[name] == 1 else f"{name}#{seen[name]}")
+    return unique
+
+
+def _clahe(gray: np.ndarray) -> np.ndarray:
+    import cv2
+
+    tiles = max(2, min(gray.shape) // 128)
+    return cv2.createCLAHE(clipLimit=3.0, tileGridSize=(tiles, tiles)).apply(gray)
+
+
+def xcorner_scores(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Correlation of each corner's patch with its own 180° rotation, (N,).
+
+    An X-junction is point-symmetric under any local affine distortion, so it scores near +1; a
+    point on a straight edge scores near −1, a T- or L-junction near 0. corners: (N, 2) pixels;
+    each patch's radius is 0.3 × the distance to that corner's nearest neighbour (3–15 px).
+    """
+    import cv2
+
+    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
+    gaps = np.linalg.norm(corners[:, None] - corners[None], axis=-1)
+    np.fill_diagonal(gaps, np.inf)
+    radii = np.clip(np.round(0.3 * gaps.min(axis=1)), 3, 15).astype(int)
+    gray32 = gray.astype(np.float32)
+    scores = np.empty(len(corners))
+    for i, ((x, y), radius) in enumerate(zip(corners, radii)):
+        side = 2 * int(radius) + 1
+        patch = cv2.getRectSubPix(gray32, (side, side), (float(x), float(y))).astype(np.float64)
+        patch -= patch.mean()
+        turned = patch[::-1, ::-1]
+        denom = np.sqrt((patch * patch).sum() * (turned * turned).sum())
+        scores[i] = (patch * turned).sum() / denom if denom > 0 else 0.0
+    return scores
+
+
+def validate_grid(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, int]) -> str:
+    """Why a detected grid is not a real set of inner corners, or ``""`` when it is.
+
+    Rejects a grid in which more than half of any grid row or column, or more than a quarter of
+    all corners, are not X-junctions (:func:`xcorner_scores` below ``XCORNER_MIN_SCORE``): the
+    signature of a grid shifted onto the board's border. Isolated poor corners (glare, a lens
+    border) are tolerated.
+    """
+    cols, rows = pattern
+    bad = (xcorner_scores(gray, corners) < XCORNER_MIN_SCORE).reshape(rows, cols)
+    worst_row, worst_col = bad.mean(axis=1).max(), bad.mean(axis=0).max()
+    if worst_row > 0.5 or worst_col > 0.5 or bad.mean() > 0.25:
+        return (
+            f"{int(bad.sum())}/{bad.size} corners are not X-junctions "
+            f"(worst row {worst_row:.0%}, worst column {worst_col:.0%})"
+        )
+    return ""
+
+
+def _refine_with_sigma(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, int]):
+    """Sub-pixel corners (N, 2) and their 1-σ uncertainty (N,) px per axis: :mod:`uwcalib.corners`."""
+    from .corners import refine_corners
+
+    return refine_corners(gray, corners, pattern)
+
+
+def _refine(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
+    """Sub-pixel corners (N, 2) of a (cols, rows) board."""
+    return _refine_with_sigma(gray, corners, pattern)[0]
+
+
+def _find_classic(gray, pattern):
+    import cv2
+
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    ok, corners = cv2.findChessboardCorners(gray, pattern, flags)
+    return corners.reshape(-1, 2) if ok else None
+
+
+def _find_sb(gray, pattern):
+    import cv2
+
+    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+    ok, corners = cv2.findChessboardCornersSB(gray, pattern, flags)
+    return corners.reshape(-1, 2) if ok else None
+
+
+def detect_corners(gray: np.ndarray, pattern: tuple[int, int], detector: str = "auto", *, with_sigma: bool = False):
+    """Find the inner corners in one grayscale image.
+
+    Returns ``(corners (N, 2) float64 or None, method, detail)``; ``method`` names the step that
+    succeeded, ``detail`` why candidates were rejected. Whatever the detector, the corners are
+    refined by :func:`uwcalib.corners.refine_corners`; ``with_sigma`` appends their 1-σ
+    uncertainty (N,) px per axis (or None) to the tuple.
+    """
+    if detector not in DETECTORS:
+        raise InputError(f"detector {detector!r}: choose one of {', '.join(DETECTORS)}")
+    steps = {
+        "classic": [("classic", _find_classic, False)],
+        "sb": [("sb", _find_sb, False)],
+        "auto": [
+            ("classic", _find_classic, False),
+            ("classic+clahe", _find_classic, True),
+            ("sb", _find_sb, False),
+            ("sb+clahe", _find_sb, True),
+        ],
+    }[detector]
+    rejected = []
+    enhanced = None
+    for method, finder, use_clahe in steps:
+        if use_clahe and enhanced is None:
+            enhanced = _clahe(gray)
+        corners = finder(enhanced if use_clahe else gray, pattern)
+        if corners is None:
+            continue
+        if detector == "auto" and finder is _find_sb:
+            why = validate_grid(gray, corners, pattern)
+            if why:
+                rejected.append(f"{method} rejected: {why}")
+                continue
+        corners, sigma = _refine_with_sigma(gray, corners, pattern)
+        found = (corners.astype(np.float64), method, "; ".join(rejected))
+        return found + (sigma,) if with_sigma else found
+    return (None, "", "; ".join(rejected)) + ((None,) if with_sigma else ())
+
+
+def board_sharpness(gray: np.ndarray, pattern: tuple[int, int], corners: np.ndarray) -> float:
+    """Average edge width (px) of the board's squares, ``cv2.estimateChessboardSharpness``."""
+    import cv2
+
+    try:
+        values, _ = cv2.estimateChessboardSharpness(gray, pattern, corners.reshape(-1, 1, 2).astype(np.float32))
+    except cv2.error:
+        return float("nan")
+    return float(values[0])
+
+
+def default_workers() -> int:
+    """Threads for per-image work: one per core this process may use, at most 8."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(8, cores))
+
+
+def in_order(fn, items, workers: int | None = None):
+    """``map(fn, items)`` on a pool of ``workers`` threads (default :func:`default_workers`),
+    yielding results in order with at most 2 × workers in flight (so a large set's images are
+    not all held at once). OpenCV's detectors and uwcalib's corner kernel release the GIL."""
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    if workers is None:
+        workers = default_workers()
+    elif isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise InputError(f"workers {workers!r}: a whole number of threads, at least 1")
+    if workers == 1:
+        yield from map(fn, items)
+        return
+    pending: deque = deque()
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for item in items:
+            pending.append(pool.submit(fn, item))
+            if len(pending) >= 2 * workers:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+
+def _cache_key(data: bytes, target: Target, detector: str) -> str:
+    import cv2
+
+    h = hashlib.sha256(data)
+    h.update(f"|{sorted(target.as_dict().items())}|{detector}|{_CACHE_VERSION}|{cv2.__version__}".encode())
+    return h.hexdigest()[:32]
+
+
+def _warn(message: str, quiet: bool) -> None:
+    if not quiet:
+        print(f"uwcalib: {message}", file=sys.stderr)
+
+
+def resolve_target(pattern, square, board) -> Target:
+    """The target to detect: ``board`` (a :class:`~uwcalib.targets.Chessboard` or
+    :class:`~uwcalib.targets.Charuco`, a board file, or a description dict) when given, else a
+    chessboard of ``pattern`` (``"auto"`` resolved later, from the images) and ``square``."""
+    from ..core.targets import load_board, target_from_dict
+
+    if board is not None:
+        if isinstance(board, (Chessboard, Charuco)):
+            return board
+        if isinstance(board, dict):
+            return target_from_dict(board)
+        return load_board(board)
+    square = check_square(square)
+    if isinstance(pattern, str) and pattern.strip().lower() == "auto":
+        return Chessboard(AUTO_PATTERN, square)
+    return Chessboard(parse_pattern(pattern) if isinstance(pattern, str) else check_pattern(pattern), square)
+
+
+#: the pattern of a chessboard whose size is to be found from the images (``--pattern auto``)
+AUTO_PATTERN = (0, 0)
+
+
+@dataclass(frozen=True)
+class ViewDetection:
+    """What detection found in one image: corners (N, 2) px, their ids on the target (N,) (the
+    index into ``target.object_points()``), their 1-σ sigma (N,) px, or all None when not found."""
+
+    corners: np.ndarray | None
+    ids: np.ndarray | None
+    method: str
+    detail: str
+    sharpness: float
+    sigma: np.ndarray | None
+
+
+def detect_view(gray: np.ndarray, target: Target, detector: str = "auto", charuco_detector=None) -> ViewDetection:
+    """Find ``target`` in one grayscale image (chessboards: :func:`detect_corners`; ChArUco:
+    :func:`uwcalib.charuco.find_charuco`)."""
+    if isinstance(target, Charuco):
+        from .charuco import find_charuco
+
+        corners, ids, detail, sigma = find_charuco(gray, target, charuco_detector)
+        return ViewDetection(corners, ids, "charuco" if corners is not None else "", detail,
+                             image_sharpness(gray, corners) if corners is not None else float("nan"), sigma)
+    corners, method, detail, sharpness, sigma = _detect_and_measure(gray, target.pattern, detector)
+    ids = None if corners is None else np.arange(len(corners))
+    return ViewDetection(corners, ids, method, detail, sharpness, sigma)
+
+
+def image_sharpness(gray: np.ndarray, corners: np.ndarray) -> float:
+    """Edge width (px) of the board around its corners, for any target (``cv2.estimateChessboardSharpness``
+    needs a whole grid): per corner, the gray-level range of the 13 × 13 patch around it over the
+    steepest slope in it — a blurred step's 10–90 % rise width (2.56 σ for a Gaussian blur of σ;
+    the range over the peak slope is √(2π) σ = 2.51 σ) —, the median over the corners."""
+    import cv2
+
+    gray32 = gray.astype(np.float32)
+    # the 3x3 Sobel kernel gives 8 × the slope per pixel
+    slope = cv2.magnitude(cv2.Sobel(gray32, cv2.CV_32F, 1, 0, ksize=3),
+                          cv2.Sobel(gray32, cv2.CV_32F, 0, 1, ksize=3)) / 8.0
+    height, width = gray.shape[:2]
+    widths = []
+    for x, y in np.asarray(corners).reshape(-1, 2):
+        x0, y0 = int(round(x)) - 6, int(round(y)) - 6
+        if x0 < 0 or y0 < 0 or x0 + 13 > width or y0 + 13 > height:
+            continue
+        peak = float(slope[y0:y0 + 13, x0:x0 + 13].max())
+        if peak > 0:
+            widths.append(float(np.ptp(gray32[y0:y0 + 13, x0:x0 + 13])) / peak)
+    return float(np.median(widths)) if widths else float("nan")
+
+
+def detect(
+    images,
+    pattern: tuple[int, int] | str = (9, 6),
+    square: float = 1.0,
+    *,
+    board=None,
+    detector: str = "auto",
+    cache_dir: str | os.PathLike | None = None,
+    quiet: bool = False,
+    board_check: str = "raise",
+    frames=None,
+    save_frames: str | os.PathLike | None = None,
+    workers: int | None = None,
+) -> Observations:
+    """Detect a target in a folder or list of images, or in a video.
+
+    pattern: a chessboard's ``(cols, rows)`` inner corners, ``"9x6"``, or ``"auto"`` (found from
+    the images: :mod:`uwcalib.board_size`). square: square side, in the unit the calibration
+    should use for translations. board: instead of pattern and square, a target
+    (:class:`~uwcalib.targets.Chessboard`, :class:`~uwcalib.targets.Charuco`) or a board file
+    (``board.yaml``): ChArUco views may show any part of the board, each corner identified by
+    its id. cache_dir: folder for per-image detection results (created if needed); ``None``
+    disables caching. The per-image report is printed on stderr (unless ``quiet``) and kept in
+    ``Observations.report``.
+
+    images may be a video file (``.mp4``, ``.avi``, ``.mov``, ``.mkv``, … anything OpenCV's FFmpeg
+    backend reads): frames are chosen by :func:`uwcalib.frames.select_frames` (``frames``: a
+    :class:`~uwcalib.frames.FrameOptions`), and written to ``save_frames`` when given.
+
+    Raises :class:`InputError` when no image exists, or when the board is found in none.
+
+    board_check (chessboards): on a few views where the board is found, look for a grid one corner larger
+    (:func:`larger_pattern`): the board is then larger than ``pattern`` and a sub-grid was found.
+    ``"raise"`` (default) raises :class:`InputError` naming the larger pattern; ``"record"``
+    notes it in that view's report detail (``larger board: 9x6 found``; the verdict then fails);
+    ``"off"`` skips the check. Images are skipped, with the reason, when unreadable, above
+    :data:`MAX_IMAGE_PIXELS` (read from the header, before decoding) or not of the most common size.
+
+    workers: images read and detected at once, on threads (default: one per core); the result
+    does not depend on it.
+    """
+    from .frames import is_video
+
+    target = resolve_target(pattern, square, board)
+    if detector not in DETECTORS:
+        raise InputError(f"--detector {detector!r}: choose one of {', '.join(DETECTORS)}")
+    if board_check not in ("raise", "record", "off"):
+        raise InputError(f"board_check {board_check!r}: choose raise, record or off")
+    if isinstance(images, (str, os.PathLike)) and is_video(images):
+        from .frames import detect_video
+
+        return detect_video(images, target, detector=detector, options=frames, save_frames=save_frames,
+                            quiet=quiet, board_check=board_check)
+    files = list_images(images)
+    where = str(images) if isinstance(images, (str, os.PathLike)) else f"{files[0].parent}/*"
+    if target.kind == "chessboard" and target.pattern == AUTO_PATTERN:
+        from .board_size import pattern_of_images
+
+        target = Chessboard(pattern_of_images(files, where), target.square)
+        _warn(f"--pattern auto: {target.pattern[0]}x{target.pattern[1]} inner corners", quiet)
+    cache = Path(cache_dir) if cache_dir is not None else None
+    labels = view_names(files)
+    image_size = _majority_size(files)  # of the headers: the first file's size must not win
+    views = []
+    # the gray images kept until the end: the first found views (the board-size check) and an even
+    # sample (the "nothing found" hint) — not every image of a large set
+    from .board_size import sample_evenly
+
+    sampled = set(sample_evenly(list(range(len(files)))))
+    found_kept = 0
+
+    def read_and_detect(path):
+        """(gray or None, its file's bytes where not detected, why unreadable, detection or None):
+        an image whose size differs from the headers' majority is not detected here (the main
+        loop skips it, or detects it when the size was not known yet)."""
+        gray, data, why = read_image(path)
+        if gray is None or (image_size is not None and (gray.shape[1], gray.shape[0]) != image_size):
+            return gray, data, why, None
+        return gray, None, why, _cached_detection(cache, data, gray, target, detector)
+
+    for index, (path, label, (gray, data, why, found)) in enumerate(
+            zip(files, labels, in_order(read_and_detect, files, workers))):
+        if gray is None:
+            views.append((label, None, ImageRecord(label, "unreadable", detail=why), None))
+            _warn(f"{path}: unreadable or corrupt image, skipped ({why})" if why != "not a readable image"
+                  else f"{path}: unreadable or corrupt image, skipped", quiet)
+            continue
+        size = (gray.shape[1], gray.shape[0])
+        if image_size is None:  # no header understood: the first readable image's size
+            image_size = size
+        if size != image_size:
+            views.append((label, None, ImageRecord(label, "wrong size", detail=f"{size[0]}x{size[1]}"), None))
+            _warn(f"{path}: {size[0]}x{size[1]} differs from {image_size[0]}x{image_size[1]}"
+                  " (the most common size), skipped", quiet)
+            continue
+        if found is None:  # read before the size was known (no header understood)
+            found = _cached_detection(cache, data, gray, target, detector)
+        keep = index in sampled or (found.corners is not None and found_kept < BOARD_CHECK_VIEWS)
+        found_kept += int(keep and found.corners is not None)
+        views.append((label, gray if keep else None, None, found))
+    if image_size is None:
+        raise InputError(f"{where}: none of the {len(files)} image(s) could be read")
+    return assemble(views, target, image_size, where, quiet=quiet, board_check=board_check)
+
+
+def assemble(views, target: Target, image_size, where: str, *, quiet: bool = False,
+             board_check: str = "raise") -> Observations:
+    """Observations from per-image results: ``views`` a list of (label, gray or None, ImageRecord
+    when the image was not usable else None, ViewDetection or None); the report printed unless quiet."""
+    records: list[ImageRecord] = []
+    object_points, image_points, names, corner_sigma, corner_ids = [], [], [], [], []
+    template = target.object_points()
+    checked: list[tuple[int, str, np.ndarray, np.ndarray]] = []  # (record index, label, gray, corners)
+    for label, gray, record, found in views:
+        if record is not None:
+            records.append(record)
+            continue
+        if found.corners is None:
+            records.append(ImageRecord(label, "not found", detail=found.detail))
+            continue
+        records.append(ImageRecord(label, "found", method=found.method, detail=found.detail,
+                                   sharpness=found.sharpness))
+        object_points.append(template[found.ids])
+        image_points.append(found.corners)
+        corner_sigma.append(found.sigma)
+        corner_ids.append(found.ids)
+        names.append(label)
+        if target.kind == "chessboard" and board_check != "off" and len(checked) < BOARD_CHECK_VIEWS:
+            checked.append((len(records) - 1, label, gray, found.corners))
+    if checked:
+        _check_board_size(checked, records, target.pattern, board_check, quiet)
+    if not quiet:
+        for rec in records:
+            extra = f" ({rec.method})" if rec.method else ""
+            print(f"  {rec.name}: {rec.status}{extra}", file=sys.stderr)
+    if not image_points:
+        raise InputError(_nothing_found(views, target, where))
+    return Observations(object_points, image_points, image_size, names, records, corner_sigma=corner_sigma,
+                        corner_ids=corner_ids)
+
+
+def _nothing_found(views, target: Target, where: str) -> str:
+    """The message when the target is in no image; for a chessboard, the size the images show."""
+    n = len(views)
+    if target.kind == "charuco":
+        return (f"{where}: no {target.describe()} found in any of {n} image(s) (check --squares, --marker and "
+                "--dictionary; markers found: " + "; ".join(sorted({v[3].detail for v in views if v[3]}))[:200] + ")")
+    from .board_size import find_pattern, sample_evenly
+
+    grays = sample_evenly([v[1] for v in views if v[1] is not None])
+    found, _ = find_pattern(grays) if grays else (None, None)
+    hint = f"; the images show a {found[0]}x{found[1]} board (--pattern {found[0]}x{found[1]}, or --pattern auto)" \
+        if found is not None and set(found) != set(target.pattern) else " (check --pattern: inner corners, cols x rows)"
+    return f"{where}: no {target.pattern[0]}x{target.pattern[1]} chessboard found in any of {n} image(s){hint}"
+
+
+def _check_board_size(checked, records, pattern, board_check: str, quiet: bool) -> None:
+    """:func:`larger_pattern` on the ``checked`` views: raise or record a board larger than ``pattern``."""
+    larger = {}
+    for index, label, gray, corners in checked:
+        size = larger_pattern(gray, corners, pattern)
+        if size is not None:
+            larger[index] = (label, size)
+    if not (2 * len(larger) >= len(checked)):  # most checked views: a sub-grid of a larger board
+        return
+    # each view shows the board continuing at least this far (SB's sub-grids can be bent, so
+    # one view alone may stop short): the union, confirmed by the classic detector if it can
+    best = (max(size[0] for _, size in larger.values()), max(size[1] for _, size in larger.values()))
+    grays = {i: g for i, _, g, _ in checked}
+    index, label = next(iter(larger)), next(iter(larger.values()))[0]
+    for i, (name, _) in larger.items():
+        if _classic_finds(grays[i], best):
+            index, label = i, name
+            break
+    found = f"{best[0]}x{best[1]}"
+    if board_check == "raise":
+        raise InputError(
+            f"--pattern {pattern[0]}x{pattern[1]}: the board in {label} has more inner corners "
+            f"({found} found); --pattern {found}? (--force calibrates the {pattern[0]}x{pattern[1]} sub-grid)")
+    rec = records[index]
+    note = f"{LARGER_BOARD_MARKER}{found} found"
+    records[index] = ImageRecord(rec.name, rec.status, rec.method, f"{rec.detail}; {note}" if rec.detail else note,
+                                 rec.sharpness)
+    _warn(f"{label}: the board has more inner corners than --pattern ({found} found)", quiet)
+
+
+#: how many found views :func:`detect` checks for a board larger than the pattern
+BOARD_CHECK_VIEWS = 5
+#: the most inner corners the check grows a pattern by, per side
+_BOARD_CHECK_STEPS = 40
+
+
+def _side_scores(gray: np.ndarray, grid: np.ndarray, side: str):
+    """Extrapolate ``grid`` (rows, cols, 2) one step beyond ``side``; (points (n, 2), their
+    X-junction scores) after snapping them with cornerSubPix, or None when they leave the image."""
+
+    if side == "right":
+        edge, inner = grid[:, -1], grid[:, -2]
+    elif side == "left":
+        edge, inner = grid[:, 0], grid[:, 1]
+    elif side == "bottom":
+        edge, inner = grid[-1], grid[-2]
+    else:
+        edge, inner = grid[0], grid[1]
+    step = edge - inner
+    predicted = edge + step
+    spacing = float(np.median(np.linalg.norm(step, axis=1)))
+    height, width = gray.shape[:2]
+    margin = max(4.0, 0.5 * spacing)
+    if spacing < 4 or (predicted < margin).any() or (predicted[:, 0] > width - 1 - margin).any() \
+            or (predicted[:, 1] > height - 1 - margin).any():
+        return None
+    snapped = _snap(gray, predicted, spacing)
+    moved = np.linalg.norm(snapped - predicted, axis=1)
+    scores = xcorner_scores(gray, np.vstack([snapped, grid.reshape(-1, 2)]))[: len(snapped)]
+    scores[moved > 0.35 * spacing] = -1.0  # nothing there to snap to
+    return snapped, scores
+
+
+def _snap(gray: np.ndarray, points: np.ndarray, spacing: float) -> np.ndarray:
+    import cv2
+
+    half = int(np.clip(round(0.3 * spacing), 2, 11))
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.01)
+    return cv2.cornerSubPix(gray, np.asarray(points, np.float32).reshape(-1, 1, 2), (half, half), (-1, -1),
+                            criteria).reshape(-1, 2).astype(np.float64)
+
+
+def _repair_grid(gray: np.ndarray, grid: np.ndarray):
+    """(grid, X-junction mask): corners that are not X-junctions re-placed on the lattice of the
+    good ones (a homography of the grid indices) and snapped, kept where that makes them X-junctions."""
+    import cv2
+
+    rows, cols = grid.shape[:2]
+    flat = grid.reshape(-1, 2).copy()
+    good = xcorner_scores(gray, flat) >= XCORNER_MIN_SCORE
+    if good.all() or good.sum() < max(6, good.size // 2):
+        return grid, good.reshape(rows, cols)
+    index = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2).astype(np.float64)  # (col, row), row-major
+    H, _ = cv2.findHomography(index[good], flat[good], 0)
+    if H is None:
+        return grid, good.reshape(rows, cols)
+    predicted = cv2.perspectiveTransform(index[~good].reshape(-1, 1, 2), H).reshape(-1, 2)
+    step = np.diff(grid, axis=1).reshape(-1, 2)
+    spacing = float(np.median(np.linalg.norm(step, axis=1)))
+    height, width = gray.shape[:2]
+    inside = (predicted > 2).all(axis=1) & (predicted[:, 0] < width - 3) & (predicted[:, 1] < height - 3)
+    if inside.any() and spacing >= 4:
+        bad = np.flatnonzero(~good)[inside]
+        snapped = _snap(gray, predicted[inside], spacing)
+        trial = flat.copy()
+        trial[bad] = snapped
+        now = xcorner_scores(gray, trial)[bad] >= XCORNER_MIN_SCORE
+        flat[bad[now]] = snapped[now]
+        good[bad[now]] = True
+    return flat.reshape(rows, cols, 2), good.reshape(rows, cols)
+
+
+def larger_pattern(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, int]) -> tuple[int, int] | None:
+    """The board's size in inner corners when it is larger than ``pattern``, else ``None``.
+
+    Outer rows and columns of the found grid that are mostly not X-junctions are trimmed first
+    (SB can run a sub-grid onto the board's border). Then each side is extrapolated one corner at a time while the new row or
+    column is made of X-junctions (:func:`xcorner_scores`, at least 75 % of it above
+    ``XCORNER_MIN_SCORE``): past the last inner corner of a board there are only L- and
+    T-junctions (the board's edge), so a grid that continues is a sub-grid of a larger board.
+    (Asking ``cv2.findChessboardCorners`` / SB for a grid one larger was tried and rejected: both
+    return grids larger than the real board on the OpenCV and underwater sets.)
+    """
+    cols, rows = pattern
+    grid = np.asarray(corners, float).reshape(rows, cols, 2)
+    gray = np.ascontiguousarray(gray)
+    # a sub-grid found by SB may be bent off the lattice or run onto the board's border: move
+    # its non-X-junction corners to the lattice of the good ones, then trim outer rows / columns
+    # that are still mostly not X-junctions, before extrapolating
+    grid, good = _repair_grid(gray, grid)
+    while min(good.shape) > 2:
+        fractions = {"top": good[0].mean(), "bottom": good[-1].mean(), "left": good[:, 0].mean(),
+                     "right": good[:, -1].mean()}
+        side = min(fractions, key=fractions.get)
+        if fractions[side] >= 0.5:
+            break
+        cut = {"top": (slice(1, None), slice(None)), "bottom": (slice(None, -1), slice(None)),
+               "left": (slice(None), slice(1, None)), "right": (slice(None), slice(None, -1))}[side]
+        grid, good = grid[cut], good[cut]
+    trimmed = grid.shape[:2]
+    for side in ("right", "left", "bottom", "top"):
+        for _ in range(_BOARD_CHECK_STEPS):
+            found = _side_scores(gray, grid, side)
+            if found is None or (found[1] >= XCORNER_MIN_SCORE).mean() < 0.75:
+                break
+            new = found[0]
+            if side == "right":
+                grid = np.concatenate([grid, new[:, None]], axis=1)
+            elif side == "left":
+                grid = np.concatenate([new[:, None], grid], axis=1)
+            elif side == "bottom":
+                grid = np.concatenate([grid, new[None]], axis=0)
+            else:
+                grid = np.concatenate([new[None], grid], axis=0)
+    if grid.shape[:2] == trimmed:  # nothing beyond the grid that was found (or kept)
+        return None
+    size = (grid.shape[1], grid.shape[0])
+    if size[0] <= cols and size[1] <= rows:
+        return None
+    if (size[0] > size[1]) != (cols > rows) and size[0] != size[1] and cols != rows:
+        size = (size[1], size[0])  # name it in the orientation the pattern was given in
+    return size
+
+
+def _classic_finds(gray: np.ndarray, pattern: tuple[int, int]) -> bool:
+    import cv2
+
+    try:
+        return bool(cv2.findChessboardCorners(gray, pattern, cv2.CALIB_CB_ADAPTIVE_THRESH
+                                              | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK)[0])
+    except cv2.error:
+        return False
+
+
+def _majority_size(files: Sequence[Path]) -> tuple[int, int] | None:
+    """The most common (width, height) among the files' headers (ties: the first seen)."""
+    counts: dict[tuple[int, int], int] = {}
+    for path in files:
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(1 << 20)
+        except OSError:
+            continue
+        size = image_header_size(head) if head else None
+        if size is not None:
+            counts[size] = counts.get(size, 0) + 1
+    return max(counts, key=counts.get) if counts else None
+
+
+def _detect_and_measure(gray, pattern, detector):
+    corners, method, detail, sigma = detect_corners(gray, pattern, detector, with_sigma=True)
+    sharpness = board_sharpness(gray, pattern, corners) if corners is not None else float("nan")
+    return corners, method, detail, sharpness, sigma
+
+
+def _cached_detection(cache: Path | None, data: bytes, gray, target: Target, detector: str) -> ViewDetection:
+    """:func:`detect_view` of one image, from the cache when it has this image and target."""
+    if cache is None:
+        return detect_view(gray, target, detector)
+    entry = cache / f"{_cache_key(data, target, detector)}.npz"
+    if entry.is_file():
+        try:
+            with np.load(entry, allow_pickle=False) as z:
+                found = bool(z["found"])
+                return ViewDetection(z["corners"] if found else None, z["ids"] if found else None, str(z["method"]),
+                                     str(z["detail"]), float(z["sharpness"]), z["sigma"] if found else None)
+        except (OSError, KeyError, ValueError):
+            pass  # a damaged cache entry is recomputed
+    view = detect_view(gray, target, detector)
+    tmp = entry.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}.npz")  # the same image twice, on two threads
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        found = view.corners is not None
+        np.savez(tmp, found=found, corners=view.corners if found else np.zeros((0, 2)),
+                 ids=view.ids if found else np.zeros(0, np.int64), method=view.method, detail=view.detail,
+                 sharpness=view.sharpness, sigma=view.sigma if found else np.zeros(0))
+        os.replace(tmp, entry)
+    except OSError:  # a full or read-only disk: no cache entry (and no empty temporary file left)
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+    return view

@@ -1,0 +1,224 @@
+"""``reproduce``: the paper's experiment (Du et al. 2022, Section 6) from one call.
+
+Zhang's calibration (Table 1), then every optimiser for each iteration budget, repeated; the
+tables, statistics, figures and the paper's claims checked, written to one folder. The grid is
+resumable: re-running with the same ``out`` skips the runs already in ``results.csv``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..outputs.calibfile import atomic_write, ensure_folder
+from ..detection.images import detect
+from ..core.errors import InputError
+from .grid import ExperimentConfig, run_specs
+from .runner import CalibrationProblem, default_jobs, run_grid
+from .store import ResultStore
+from ..calib.objective import METRICS, ReprojectionObjective
+from ..core.observations import Observations
+from ..calib.refine import fixed_pose_optimum
+from .report import ExperimentResults, OutputPaths
+from .report.claims import write_claims
+from .report.figures import write_figures
+from .report.stats import write_stats
+from .report.tables import write_params_tables, write_table1, write_table4
+from ..calib.scoring import GroundTruth
+from ..calib.search_space import COORDINATES, preset_bounds
+from ..models import Camera, get_model
+from ..calib.zhang import opencv_calibration
+
+
+def corners_fingerprint(obs: Observations) -> str:
+    """sha256 of what the experiment depends on: image size, view names, board and image points."""
+    h = hashlib.sha256(f"{obs.image_size}".encode())
+    for name, obj, img in zip(obs.names, obs.object_points, obs.image_points):
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(obj, dtype=np.float64).tobytes())
+        h.update(np.ascontiguousarray(img, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def _versions() -> dict:
+    import cv2
+    import matplotlib
+    import numba
+    import scipy
+
+    return {"uwcalib": __version__, "python": platform.python_version(), "numpy": np.__version__,
+            "scipy": scipy.__version__, "opencv": cv2.__version__, "numba": numba.__version__,
+            "matplotlib": matplotlib.__version__}
+
+
+def reproduce(
+    images=None,
+    *,
+    pattern=None,
+    square=None,
+    obs: Observations | None = None,
+    out="results",
+    optimizers=("pso", "soa", "sma", "orsma"),
+    iterations=(500, 1000),
+    runs: int = 10,
+    population: int = 30,
+    metric: str = "mean",
+    bounds: str = "paper",
+    budget: str = "both",
+    coordinates="raw",
+    seed: int = 0,
+    start: str = "random",
+    objective: str = "fixed",
+    validate: str | None = None,
+    model: str = "opencv5",
+    jobs: int | None = None,
+    executor: str = "local",
+    scheduler=None,
+    detector: str = "auto",
+    quiet: bool = True,
+    progress=None,
+    command: str | None = None,
+    dataset_label: str | None = None,
+) -> ExperimentResults:
+    """Run (or resume) the experiment and write every output into ``out``.
+
+    images + pattern + square, or obs: the data. coordinates: ``"raw"`` (the paper's), ``"unit"``,
+    ``"centred"``, ``"all"`` or a sequence of them. budget: ``"iterations"`` (the paper's equal
+    iterations), ``"evaluations"`` (equal evaluations: ORSMA's (2N + 1)·T for everyone) or
+    ``"both"``. jobs: local worker processes (default: the cores). executor: ``"local"`` or
+    ``"dask"`` (``scheduler``: an address or a ``dask.distributed.Client``). objective: ``"fixed"``
+    (poses at Zhang's, the paper's implementation), ``"refit"`` (poses re-solved per candidate) or
+    ``"both"`` (``out/fixed`` and ``out/refit``; returns a dict of the two). validate:
+    ``"kfold:K"`` or ``"loo"`` — every run is also repeated without each fold and scored on it by
+    PnP (the ``held_out_rms`` column; K times the work). start: ``"random"``
+    (the initial population drawn in the box, as the paper's SOA results imply) or ``"zhang"``
+    (Zhang's solution is one of the initial individuals).
+    """
+    if start not in ("random", "zhang"):
+        raise InputError(f"--start {start!r}: choose random or zhang")
+    if objective == "both":  # each objective in its own folder: out/fixed, out/refit
+        arguments = dict(locals())
+        for name in ("objective", "out"):
+            arguments.pop(name)
+        images_arg = arguments.pop("images")
+        return {name: reproduce(images_arg, out=Path(out) / name, objective=name, **arguments)
+                for name in ("fixed", "refit")}
+    coords = COORDINATES if coordinates == "all" else (coordinates,) if isinstance(coordinates, str) else tuple(coordinates)
+    config = ExperimentConfig(
+        optimizers=tuple(optimizers), iterations=tuple(int(t) for t in iterations), runs=int(runs),
+        population=int(population), metric=metric, bounds=bounds, budget=budget, coordinates=tuple(coords),
+        seed=int(seed), include_start=(start == "zhang"), objective=objective, model=model,
+    )
+    if executor not in ("local", "dask"):
+        raise InputError(f"--executor {executor!r}: choose local or dask")
+    if executor == "dask" and scheduler is None:
+        raise InputError("--executor dask needs --scheduler tcp://HOST:PORT")
+    jobs = default_jobs() if jobs is None else int(jobs)
+    if jobs < 1:
+        raise InputError(f"--jobs {jobs}: must be at least 1")
+    out = ensure_folder(out)
+    paths = OutputPaths(out)
+
+    truth = None
+    if obs is None:
+        if images is None:  # the embedded default: rendered once, cached
+            from ..synth import default_dataset
+
+            images, pattern, square = default_dataset(quiet=quiet), (9, 6), 30.0
+            dataset_label = dataset_label or "default synthetic set"
+        if pattern is None or square is None:
+            raise InputError("IMAGES_DIR needs --pattern and --square")
+        obs = detect(images, pattern, square, detector=detector, cache_dir=out / ".uwcalib-cache", quiet=quiet)
+        truth = GroundTruth.of_folder(images, pattern, square, detector, out / ".uwcalib-cache")
+        label = dataset_label or Path(images).name if isinstance(images, (str, os.PathLike)) else "images"
+    else:
+        label = dataset_label or "observations"
+    obs.require_views(3)
+    if validate:
+        from ..calib.diagnostics import parse_validation
+
+        folds = parse_validation(validate, obs.n_views)
+        if obs.n_views - int(np.ceil(obs.n_views / folds)) < 3:
+            raise InputError(f"--validate {validate}: leaves fewer than 3 training views")
+        config = dataclasses.replace(config, validate_folds=folds)
+
+    lens = get_model(model)
+    zhang, why = opencv_calibration(obs, lens)
+    if zhang is None:
+        raise InputError(f"--model {lens.name}: the experiment starts from OpenCV's calibration, which failed "
+                         f"here ({why})")
+    lb, ub = preset_bounds(bounds, zhang.theta, obs.image_size) if bounds == "paper" else \
+        lens.tight_box(zhang.theta, obs.image_size)
+    reference_objective = ReprojectionObjective(obs, zhang.rvecs, zhang.tvecs, metric, lens)
+    reference_theta = fixed_pose_optimum(reference_objective, zhang.theta, metric, lb, ub)
+    fingerprint = corners_fingerprint(obs)
+
+    manifest = {
+        "command": command or " ".join(sys.argv),
+        "config": config.as_dict(),
+        "dataset": {"label": label, "images": None if images is None else str(images), "n_views": obs.n_views,
+                    "n_points": obs.n_points, "image_size": list(obs.image_size), "views": list(obs.names),
+                    "corners_sha256": fingerprint,
+                    "detection": [r.as_dict() for r in obs.report]},
+        "seeds": {"master": config.seed, "per_run": "column `seed` of results.csv; "
+                  "uwcalib.experiment.grid.run_seed(master, optimizer, arm, budget, run)"},
+        "zhang": {"theta": zhang.theta.tolist(), "rms_opencv": zhang.rms},
+        "versions": _versions(),
+        "machine": {"platform": platform.platform(), "machine": platform.machine(), "cpus": os.cpu_count()},
+    }
+    if paths.manifest.is_file():
+        try:
+            previous = json.loads(paths.manifest.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError):
+            previous = None
+        if not isinstance(previous, dict):
+            raise InputError(f"{paths.manifest}: a corrupt manifest (not a JSON object); delete it or choose "
+                             "another --out")
+        if previous.get("config") != manifest["config"] or previous.get("dataset", {}).get("corners_sha256") != fingerprint:
+            raise InputError(f"--out {out}: holds results of a different experiment (other settings or data); "
+                             "choose another --out or delete it")
+    manifest["status"] = "running"
+    atomic_write(paths.manifest, json.dumps(manifest, indent=2) + "\n")
+
+    problem = CalibrationProblem(obs, zhang.theta, zhang.rvecs, zhang.tvecs, lb, ub, metric, config.population,
+                                 include_start=config.include_start, objective_name=config.objective,
+                                 validate_folds=config.validate_folds, model=lens.name)
+    specs = run_specs(config)
+    store = ResultStore(paths.results_csv, paths.histories, lens.param_names)
+    t0 = time.perf_counter()
+    rows = run_grid(config, problem, specs, store, jobs=jobs, executor=executor, scheduler=scheduler,
+                    progress=progress)
+    store.finalise([s.key for s in specs])
+
+    results = ExperimentResults(
+        config=config, rows=[rows[s.key] for s in specs], histories=store.histories(),
+        zhang_theta=zhang.theta, zhang_errors=reference_objective.metrics(zhang.theta),
+        reference_theta=reference_theta, reference_errors=reference_objective.metrics(reference_theta),
+        dataset=label,
+    )
+    if truth is not None:
+        results.truth = {row["key"]: truth.score(Camera(lens, results.theta(row), obs.image_size))
+                         for row in results.rows}
+        results.truth_zhang = truth.score(Camera(lens, zhang.theta, obs.image_size))
+    write_table1(results, paths)
+    write_params_tables(results, paths)
+    write_table4(results, paths)
+    write_stats(results, paths)
+    write_claims(results, paths)
+    write_figures(results, paths)
+    manifest["status"] = "complete"
+    manifest["runs"] = len(specs)
+    manifest["grid_seconds_this_session"] = round(time.perf_counter() - t0, 3)
+    manifest["reference"] = {"metric": metric, "theta": reference_theta.tolist(),
+                             "errors": {m: results.reference_errors[m] for m in METRICS}}
+    atomic_write(paths.manifest, json.dumps(manifest, indent=2) + "\n")
+    return results

@@ -1,0 +1,528 @@
+"""Calibration files: OpenCV FileStorage YAML (read back by ``cv2.FileStorage``) and JSON.
+
+Nodes (both formats): ``camera_model`` (``opencv5``, ``opencv8``, ``kb4``, ``ds``) and
+``parameters`` (the model's named parameters, a map), ``image_width``, ``image_height``,
+``camera_matrix`` (3×3), ``distortion_coefficients`` where the model is OpenCV's (1×5, OpenCV order
+k1, k2, p1, p2, k3 for opencv5; 1×8 for opencv8; ``cv2.fisheye``'s 1×4 for kb4), ``rms`` (OpenCV's
+metric), the
+provenance ``optimizer``, ``metric`` (the fitness the optimiser minimised), ``iterations``,
+``seed``, ``uwcalib_version``, and more: ``theta`` (paper order), the error under every metric
+(``error_sum``, ``error_mean``, ``error_rms``, ``error_tutorial``), Zhang's, the evaluations used,
+the search box and coordinates, per-view RMS with the view names, and the detection report; for the
+projection uncertainty (``uwcalib uncertainty``): ``uncertainty_covariance`` ((D+6)² — the lens
+parameters with the poses marginalised, then the 6 frame-shift terms; :mod:`uwcalib.uncertainty`),
+``uncertainty_names``, ``uncertainty_sigma_px`` (the corner noise σ in it) and ``uncertainty_method``.
+
+Files are written whole or not at all: to a temporary file in the same folder, then renamed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..core.errors import InputError
+from ..calib.objective import METRICS
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
+def check_output_path(path, option: str | None = None) -> Path:
+    """An output file: absent or a regular file, not a folder, in a folder that exists (else
+    :class:`InputError`, naming ``option`` when given)."""
+    path = Path(path)
+    name = f"{option} {path}" if option else f"{path}"
+    if path.is_dir():
+        raise InputError(f"{name}: is a folder, expected a file name")
+    if os.path.lexists(path) and not path.is_file():
+        raise InputError(f"{name}: exists and is not a regular file (a device, FIFO or broken link); "
+                         "refusing to replace it")
+    if not path.parent.is_dir():
+        raise InputError(f"{name}: folder {path.parent} does not exist")
+    return path
+
+
+def ensure_folder(path, option: str = "--out") -> Path:
+    """Create folder ``path`` (and its parents) or raise :class:`InputError` naming ``option``."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{option} {path}: exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{option} {path}: cannot create the folder ({exc.strerror})") from None
+    return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write(path, data: str | bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
+    path = check_output_path(path)  # refuses a device, FIFO or folder: os.replace would replace it
+    mode = "wb" if isinstance(data, bytes) else "w"
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write in {path.parent} ({exc.strerror or exc})") from None
+    try:
+        with os.fdopen(fd, mode) as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())  # a full disk fails here, before the rename
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a written file gets the usual mode
+        os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise InputError(f"{path}: cannot write ({exc.strerror or exc}); nothing written") from None
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def result_record(result, working_distance: float | None = None) -> dict:
+    """Plain-Python description of a :class:`~uwcalib.pipeline.CalibrationResult`.
+
+    A housing's exact model is ``camera_model`` + ``parameters``; its ``camera_matrix`` and
+    ``distortion_coefficients`` are OpenCV's pinhole fitted to it at ``working_distance`` (default:
+    the boards' median depth), for tools that read only those (``opencv_approximation`` says so)."""
+    record = {
+        "camera_model": result.model,
+        "parameters": {name: float(v) for name, v in zip(result.param_names, result.theta)},
+        "image_width": int(result.image_size[0]),
+        "image_height": int(result.image_size[1]),
+        "camera_matrix": result.camera_matrix.tolist(),
+    }
+    if result.dist_coeffs is not None:
+        record["distortion_coefficients"] = result.dist_coeffs.tolist()
+    if result.housing is not None:
+        from ..calib.housings import working_distance as median_distance
+
+        record.update(approximation_nodes(result.camera, float(working_distance) if working_distance
+                                          else median_distance(result)))
+        record["housing"] = result.housing["kind"]
+        record["pinhole_rms_same_views"] = float(result.housing["pinhole_rms"])
+        record["air_views"] = int(result.housing["air_views"])
+        if "air_rms" in result.housing:
+            record["air_rms"] = float(result.housing["air_rms"])
+        if result.housing.get("std_jackknife") is not None:
+            record["std_jackknife"] = np.asarray(result.housing["std_jackknife"]).tolist()
+        record["not_identifiable"] = list(result.housing["not_identifiable"])
+    record.update({
+        "rms": float(result.rms),
+        "optimizer": result.optimizer,
+        "metric": result.metric,
+        "iterations": -1 if result.iterations is None else int(result.iterations),
+        "seed": -1 if result.seed is None else int(result.seed),
+        "uwcalib_version": _version(),
+        "theta_names": list(result.param_names),
+        "theta": result.theta.tolist(),
+        "free_parameters": [n for n, f in zip(result.param_names, result.camera.free) if f],
+    })
+    for m in METRICS:
+        record[f"error_{m}"] = float(result.metrics[m])
+    if result.zhang is not None:
+        for m in METRICS:
+            record[f"zhang_error_{m}"] = float(result.zhang_metrics[m])
+        record["zhang_theta"] = result.zhang.theta.tolist()
+        record["zhang_method"] = result.zhang.method
+    if result.model_warnings:
+        record["model_warnings"] = list(result.model_warnings)
+    if result.model_selection:
+        record["model_selection"] = [f"{r['model']}: held-out rms {r['held_out_rms']:.6g} px, rms {r['rms']:.6g} px"
+                                     for r in result.model_selection]
+    record.update(
+        nfev=int(result.nfev),
+        nit=int(result.nit),
+        max_evaluations=-1 if result.max_evaluations is None else int(result.max_evaluations),
+        population=-1 if result.population is None else int(result.population),
+        coordinates=result.coordinates or "",
+        bounds=result.bounds_name or "",
+        stop_reason=result.stop_reason,
+        objective=result.objective,
+        init=result.init,
+        refined=int(result.refined),
+        robust_sigma=float(result.robust_sigma),
+        n_outliers=len(result.outliers),
+        n_rejected=len(result.rejected),
+    )
+    if result.bounds is not None:
+        record["lower_bounds"] = np.asarray(result.bounds[0]).tolist()
+        record["upper_bounds"] = np.asarray(result.bounds[1]).tolist()
+    if result.ground_truth is not None:
+        for key, value in result.ground_truth.items():
+            record[f"ground_truth_{key}"] = float("nan") if value is None else float(value)
+    if result.std_theta is not None:
+        record["std_theta"] = np.asarray(result.std_theta).tolist()
+    covariance = getattr(result, "covariance", None)
+    if covariance is not None:  # the projection uncertainty's inputs (uwcalib.uncertainty)
+        record["uncertainty_covariance"] = np.asarray(covariance["covariance"], float).tolist()
+        record["uncertainty_names"] = list(covariance["names"])
+        record["uncertainty_sigma_px"] = float(covariance["sigma_px"])
+        record["uncertainty_method"] = covariance["method"]
+    record["view_flags"] = [" / ".join(v["flags"]) for v in result.views]
+    record["view_sharpness_px"] = [float(v["sharpness_px"]) for v in result.views]
+    record["view_corner_sigma_px"] = [float(v.get("corner_sigma_px", float("nan"))) for v in result.views]
+    record["coverage_empty_cells"] = len(result.coverage.get("empty_cells", []))
+    record["coverage_fraction"] = float(result.coverage.get("covered_fraction", float("nan")))
+    if result.validation is not None:
+        record["validation_folds"] = int(result.validation["folds"])
+        record["validation_held_out_rms"] = float(result.validation["held_out_rms"])
+    if result.dropped_views:
+        record["dropped_views"] = [v["name"] for v in result.dropped_views]
+        record["rms_before_drop"] = float(result.before_drop["rms"])
+    record["refine_note"] = result.refine_note
+    if getattr(result, "weighting", None) is not None:
+        record["corner_weights"] = result.weighting["weights"]
+        record["corner_weights_floor_px"] = float(result.weighting["floor_px"])
+    record["view_names"] = list(result.view_names)
+    record["per_view_rms"] = np.asarray(result.per_view_rms).tolist()
+    record["detection"] = [r.as_dict() for r in result.detection]
+    # enough to redraw the report later (uwcalib report): the history, poses and corners
+    record["history"] = np.asarray(result.history, dtype=float).tolist()
+    record["rvecs"] = np.asarray(result.rvecs, dtype=float).tolist()
+    record["tvecs"] = np.asarray(result.tvecs, dtype=float).tolist()
+    if getattr(result, "object_points", None) is not None:
+        record["object_points"] = [np.asarray(p, float).tolist() for p in result.object_points]
+        record["image_points"] = [np.asarray(p, float).tolist() for p in result.image_points]
+        if getattr(result, "corner_sigma", None):
+            record["corner_sigma"] = [np.asarray(s, float).tolist() for s in result.corner_sigma]
+    return record
+
+
+def to_yaml(record: dict) -> str:
+    """OpenCV FileStorage YAML text of a :func:`result_record`."""
+    import cv2
+
+    fs = cv2.FileStorage("calib.yaml", cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY | cv2.FILE_STORAGE_FORMAT_YAML)
+    for key, value in record.items():
+        if key == "camera_matrix":
+            fs.write(key, np.asarray(value, dtype=np.float64).reshape(3, 3))
+        elif key == "parameters":
+            fs.startWriteStruct(key, cv2.FileNode_MAP)
+            for name, v in value.items():
+                fs.write(name, float(v))
+            fs.endWriteStruct()
+        elif key == "distortion_coefficients":
+            fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
+        elif key in ("theta", "zhang_theta", "lower_bounds", "upper_bounds", "per_view_rms", "std_theta",
+                     "view_sharpness_px", "view_corner_sigma_px"):
+            fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
+        elif key == "uncertainty_covariance":
+            fs.write(key, np.asarray(value, dtype=np.float64))
+        elif key in ("rvecs", "tvecs"):
+            fs.write(key, np.asarray(value, dtype=np.float64).reshape(-1, 3))
+        elif key == "history":
+            fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1) if len(value) else np.zeros((1, 0)))
+        elif key in ("object_points", "image_points", "corner_sigma"):
+            fs.startWriteStruct(key, cv2.FileNode_SEQ)
+            for points in value:
+                fs.write("", np.asarray(points, dtype=np.float64).reshape(len(points), -1))
+            fs.endWriteStruct()
+        elif key in ("theta_names", "view_names", "view_flags", "dropped_views", "free_parameters", "model_warnings",
+                     "model_selection", "uncertainty_names"):
+            fs.startWriteStruct(key, cv2.FileNode_SEQ)
+            for name in value:
+                fs.write("", str(name))
+            fs.endWriteStruct()
+        elif key == "detection":
+            fs.startWriteStruct(key, cv2.FileNode_SEQ)
+            for entry in value:
+                fs.startWriteStruct("", cv2.FileNode_MAP)
+                for k, v in entry.items():
+                    fs.write(k, str(v))
+                fs.endWriteStruct()
+            fs.endWriteStruct()
+        elif isinstance(value, (bool, np.bool_)):
+            fs.write(key, int(value))
+        elif isinstance(value, (int, np.integer)):
+            value = int(value)
+            if -2**31 <= value < 2**31:  # FileStorage integers are 32-bit
+                fs.write(key, value)
+            elif abs(value) <= 2**53:  # exact as a double (a bigger int would be written as `true`)
+                fs.write(key, float(value))
+            else:
+                fs.write(key, str(value))
+        elif isinstance(value, float):
+            fs.write(key, float(value))
+        else:
+            fs.write(key, str(value))
+    return fs.releaseAndGetString()
+
+
+def approximation_nodes(camera, distance: float) -> dict:
+    """The nodes a housing's file carries for OpenCV-only readers: ``camera_matrix`` and
+    ``distortion_coefficients`` of the opencv5 pinhole fitted to ``camera`` at depth ``distance``."""
+    from ..calib.housings import pinhole_approximation
+
+    approx, approx_rms = pinhole_approximation(camera, distance)
+    K, dist = approx.to_opencv()
+    return {"camera_matrix": K.tolist(), "distortion_coefficients": dist.tolist(), "working_distance": float(distance),
+            "opencv_approximation": (
+                f"camera_matrix and distortion_coefficients are an opencv5 pinhole fitted to this {camera.model.name} "
+                f"camera at depth {distance:.6g} (rms {approx_rms:.3g} px over the image); exact only there. The exact "
+                "model: camera_model and parameters")}
+
+
+def save(result, path) -> None:
+    """Write ``result`` to ``path``: JSON if it ends in ``.json``, else OpenCV YAML."""
+    path = check_output_path(path)
+    record = result_record(result)
+    if path.suffix.lower() == ".json":
+        atomic_write(path, json.dumps(record, indent=2) + "\n")
+    else:
+        atomic_write(path, to_yaml(record))
+
+
+def load_full(path) -> dict:
+    """Every node of a uwcalib calibration file (YAML or JSON) as Python values / arrays."""
+    path = _check_calibration_file(path)
+    if path.suffix.lower() == ".json":
+        try:
+            data = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
+            raise InputError(f"{path}: not a JSON calibration file") from None
+        if not isinstance(data, dict):
+            raise InputError(f"{path}: a JSON calibration file is an object, got {type(data).__name__}")
+        return data
+    try:
+        return _read_filestorage(path)
+    except InputError:
+        raise
+    except Exception:  # cv2 raises cv2.error, SystemError or worse on truncated / garbage files
+        raise InputError(f"{path}: a corrupt or truncated OpenCV FileStorage file") from None
+
+
+#: calibration files larger than this are refused unread (a uwcalib file with every corner of
+#: 100 views is ~2 MB)
+MAX_CALIBRATION_BYTES = 64 * 1024 * 1024
+
+
+def record_observations(record: dict, image_size, names=(), report=()):
+    """The :class:`~uwcalib.observations.Observations` a calibration record keeps (its
+    ``object_points``, ``image_points`` and, where written, the detector's ``corner_sigma``)."""
+    from ..core.observations import Observations
+
+    sigma = record.get("corner_sigma") or []
+    return Observations([np.asarray(p, float).reshape(-1, 3) for p in record["object_points"]],
+                        [np.asarray(p, float).reshape(-1, 2) for p in record["image_points"]], tuple(image_size),
+                        list(names), list(report), corner_sigma=[np.asarray(v, float).reshape(-1) for v in sigma])
+
+
+def record_weighting(record: dict) -> dict | None:
+    """A record's corner weighting (``{"weights", "floor_px"}``, as ``CalibrationResult.weighting``), or None."""
+    if not record.get("corner_weights"):
+        return None
+    return {"weights": str(record["corner_weights"]), "floor_px": float(record.get("corner_weights_floor_px", 0.0))}
+
+
+def _check_calibration_file(path) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such calibration file" if not path.exists() else
+                         f"{path}: not a regular file")
+    size = path.stat().st_size
+    if size == 0:
+        raise InputError(f"{path}: an empty file, not a calibration")
+    if size > MAX_CALIBRATION_BYTES:
+        raise InputError(f"{path}: {size} bytes, above the {MAX_CALIBRATION_BYTES} byte limit of a calibration file")
+    return path
+
+
+def _read_filestorage(path: Path) -> dict:
+    import cv2
+
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    if not fs.isOpened():
+        raise InputError(f"{path}: not an OpenCV FileStorage file")
+    out = {}
+    root = fs.root()
+    for key in root.keys():
+        node = fs.getNode(key)
+        if key == "parameters" and node.isMap():  # the model's named parameters
+            out[key] = {name: node.getNode(name).real() for name in node.keys()}
+            continue
+        if node.isMap():  # an !!opencv-matrix is a map
+            mat = node.mat()
+            if mat is not None:
+                out[key] = mat
+            continue
+        if node.isSeq():
+            items = [node.at(i) for i in range(node.size())]
+            if key == "detection":
+                out[key] = [{k: item.getNode(k).string() for k in item.keys()} for item in items]
+            elif items and items[0].isString():
+                out[key] = [item.string() for item in items]
+            else:
+                out[key] = [item.mat() for item in items]
+        elif node.isString():
+            out[key] = node.string()
+        elif node.isInt() or node.isReal():
+            out[key] = node.real()
+        else:
+            mat = node.mat()
+            out[key] = None if mat is None else mat
+    fs.release()
+    return out
+
+
+def ros_camera_info(result, camera_name: str = "camera") -> str:
+    """ROS ``camera_info`` YAML (the ``ost.yaml`` layout of camera_calibration): the model's
+    ``distortion_model`` (opencv5 ``plumb_bob``, opencv8 ``rational_polynomial``, kb4
+    ``equidistant``), identity rectification, projection matrix = [K | 0] (a monocular camera)."""
+    from ..models import get_model
+
+    model = get_model(getattr(result, "model", "opencv5"))
+    if model.ros is None:
+        raise InputError(f"--ros: ROS camera_info has no {model.name} distortion model "
+                         "(use opencv5, opencv8 or kb4)")
+    K = np.asarray(result.camera_matrix, float)
+    P = np.hstack([K, np.zeros((3, 1))])
+
+    def matrix(name, rows, cols, values):
+        data = ", ".join(repr(float(v)) for v in np.asarray(values, float).ravel())
+        return f"{name}:\n  rows: {rows}\n  cols: {cols}\n  data: [{data}]\n"
+
+    return (f"# ROS camera_info, written by uwcalib {_version()}\n"
+            f"image_width: {int(result.image_size[0])}\nimage_height: {int(result.image_size[1])}\n"
+            f"camera_name: {camera_name}\n" + matrix("camera_matrix", 3, 3, K)
+            + f"distortion_model: {model.ros}\n"
+            + matrix("distortion_coefficients", 1, len(result.dist_coeffs), result.dist_coeffs)
+            + matrix("rectification_matrix", 3, 3, np.eye(3)) + matrix("projection_matrix", 3, 4, P))
+
+
+def save_ros(result, path, camera_name: str = "camera") -> None:
+    atomic_write(check_output_path(path), ros_camera_info(result, camera_name))
+
+
+def _load_ros(text: str, path: Path) -> dict | None:
+    """A ROS camera_info YAML → the :func:`load` record, or None when it is not one."""
+    import yaml
+
+    try:
+        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
+                # an alias bomb of a few hundred bytes expands to gigabytes: camera_info files have none
+                raise InputError(f"{path}: YAML anchors / aliases are not accepted in a calibration file")
+        data = yaml.safe_load(text)
+    except (yaml.YAMLError, RecursionError):
+        return None
+    if not isinstance(data, dict) or "camera_matrix" not in data or not isinstance(data["camera_matrix"], dict):
+        return None
+    try:
+        K = np.asarray(data["camera_matrix"]["data"], float).reshape(3, 3)
+        dist = np.asarray(data["distortion_coefficients"]["data"], float).ravel()
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{path}: a camera_info file without a valid camera_matrix / distortion_coefficients") from None
+    ros_model = data.get("distortion_model", "plumb_bob")
+    if ros_model not in ("plumb_bob", "rational_polynomial", "equidistant"):
+        raise InputError(f"{path}: distortion_model {ros_model!r}: uwcalib reads plumb_bob, rational_polynomial "
+                         "and equidistant")
+    return {"camera_matrix": K, "distortion_coefficients": dist, "image_width": data.get("image_width"),
+            "image_height": data.get("image_height"), "rms": None, "camera_name": data.get("camera_name"),
+            "format": "ros", "camera_model": "kb4" if ros_model == "equidistant" else None}
+
+
+def load(path) -> dict:
+    """Read a calibration file (OpenCV YAML, JSON or ROS camera_info) → dict with at least
+    ``camera_model``, ``params`` (the model's vector), ``camera_matrix`` (3, 3),
+    ``distortion_coefficients`` (OpenCV's, or None for a model OpenCV lacks), ``image_width``,
+    ``image_height``, ``rms``. Files without a ``camera_model`` node (uwcalib before the
+    model-generic core, other tools) are opencv5 (opencv8 with 8 non-zero coefficients)."""
+    path = _check_calibration_file(path)
+    record = None
+    if path.suffix.lower() != ".json":
+        text = path.read_text(errors="replace")
+        if not text.lstrip().startswith("%YAML"):
+            record = _load_ros(text, path)
+    if record is None:
+        record = load_full(path)
+    from ..models import get_model
+
+    for key in ("image_width", "image_height", "rms"):
+        record.setdefault(key, None)
+    name = record.get("camera_model")
+    if name is None:
+        dist = record.get("distortion_coefficients")
+        try:
+            flat = np.asarray(dist, float).ravel() if dist is not None else np.zeros(0)
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: distortion_coefficients must be a list of numbers") from None
+        name = "opencv8" if flat.size > 5 and np.any(flat[5:] != 0) else "opencv5"
+    try:
+        model = get_model(name)
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise InputError(f"{path}: camera_model {name!r} is not a model uwcalib knows") from None
+    parameters = record.get("parameters")
+    if isinstance(parameters, dict) and parameters:
+        try:
+            params = np.array([float(parameters[n]) for n in model.param_names])
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"{path}: parameters of {model.name} must be {', '.join(model.param_names)}") from None
+    else:
+        if record.get("camera_matrix") is None or record.get("distortion_coefficients") is None:
+            raise InputError(f"{path}: missing camera_matrix or distortion_coefficients")
+        try:
+            params = model.from_opencv(np.asarray(record["camera_matrix"], float).reshape(3, 3),
+                                       np.asarray(record["distortion_coefficients"], float).ravel())
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: camera_matrix must be 3x3 numbers") from None
+    record["camera_model"] = model.name
+    record["params"] = params
+    record["camera_matrix"] = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1.0]])
+    record["distortion_coefficients"] = model.to_opencv(params)[1] if model.opencv else None
+    _check_loaded(record, path)
+    return record
+
+
+def _check_loaded(record: dict, path) -> None:
+    """A calibration that can be used: finite parameters, positive focal lengths, a sane size."""
+    params = np.asarray(record.get("params", []), dtype=float)
+    if not np.isfinite(params).all() or not np.isfinite(record["camera_matrix"]).all():
+        raise InputError(f"{path}: the calibration holds NaN or infinite parameters")
+    if record["camera_matrix"][0, 0] <= 0 or record["camera_matrix"][1, 1] <= 0:
+        raise InputError(f"{path}: focal lengths must be positive")
+    for key in ("image_width", "image_height"):
+        value = record.get(key)
+        if value is None:
+            continue
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: {key} {value!r} is not a number") from None
+        if not (np.isfinite(number) and number == int(number) and 0 < number <= 1_000_000):
+            raise InputError(f"{path}: {key} {value!r} must be a positive whole number of pixels")
+        record[key] = int(number)
+
+
+def camera_from_record(record: dict, path=None):
+    """The :class:`~uwcalib.models.Camera` of a :func:`load` record (its image size required)."""
+    from ..models import Camera, get_model
+
+    if not (record.get("image_width") and record.get("image_height")):
+        raise InputError(f"{path or 'calibration'}: no image_width / image_height")
+    model = get_model(record["camera_model"])
+    return Camera(model, record["params"], (int(record["image_width"]), int(record["image_height"])),
+                  free_mask(record, model))
+
+
+def free_mask(record: dict, model):
+    """(D,) bool: the parameters the calibration estimated (its ``free_parameters`` node), or None
+    (all) for a file without it."""
+    names = record.get("free_parameters")
+    if not isinstance(names, list) or not names:
+        return None
+    return [name in names for name in model.param_names]
