@@ -9,6 +9,7 @@ import pytest
 import uwcalib
 from uwcalib.outputs import calibfile
 from uwcalib.calib import uncertainty as U
+from uwcalib.outputs.loading import load_calibration
 from uwcalib.outputs.advise import advise, place_board, worst_uncertainty
 from uwcalib.cli import main
 from uwcalib.detection.images import board_points
@@ -219,7 +220,7 @@ def test_files_carry_the_covariance_readable_by_opencv(calibrated):
     fs.release()
     np.testing.assert_allclose(stored, res.covariance["covariance"], rtol=1e-12)
     for name in ("c.yaml", "c.json"):
-        loaded = U.load_calibration(folder / name)
+        loaded = load_calibration(folder / name)
         assert loaded.source == "the file's uncertainty_covariance"
         np.testing.assert_allclose(loaded.covariance, res.covariance["covariance"], rtol=1e-9)
     # a file from before this issue (no node) gets it recomputed from its corners, the same
@@ -227,7 +228,7 @@ def test_files_carry_the_covariance_readable_by_opencv(calibrated):
     for key in ("uncertainty_covariance", "uncertainty_names", "uncertainty_sigma_px", "uncertainty_method"):
         record.pop(key)
     (folder / "old.json").write_text(json.dumps(record))
-    old = U.load_calibration(folder / "old.json")
+    old = load_calibration(folder / "old.json")
     assert old.source == "recomputed from the file's corners"
     np.testing.assert_allclose(old.covariance, res.covariance["covariance"], rtol=1e-6, atol=1e-12)
 
@@ -292,7 +293,7 @@ def test_a_fixed_parameter_has_no_variance_also_when_recomputed_from_a_file(cali
     record = json.loads((tmp_path / "f.json").read_text())
     record.pop("uncertainty_covariance")
     (tmp_path / "old.json").write_text(json.dumps(record))
-    np.testing.assert_allclose(U.load_calibration(tmp_path / "old.json").covariance, fixed.covariance["covariance"],
+    np.testing.assert_allclose(load_calibration(tmp_path / "old.json").covariance, fixed.covariance["covariance"],
                                rtol=1e-6, atol=1e-12)
 
 
@@ -325,7 +326,7 @@ def test_double_sphere_at_xi_zero_leaves_its_undetermined_combination_out(calibr
     broken[-1, -1] = -abs(broken[-1, -1])
     record["uncertainty_covariance"] = broken.tolist()
     (tmp_path / "broken.json").write_text(json.dumps(record))
-    loaded = U.load_calibration(tmp_path / "broken.json")
+    loaded = load_calibration(tmp_path / "broken.json")
     assert "recomputed" in loaded.source and U.is_covariance(loaded.covariance)
     assert main(["uncertainty", str(tmp_path / "broken.json"), "--cols", "8"]) == 0
     assert "nan" not in capsys.readouterr().out

@@ -8,7 +8,7 @@ distortion with a metaheuristic (:func:`calibrate`) — the method of Du, Zhu, W
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from .core.version import __version__
 
 import os as _os
 
@@ -26,11 +26,13 @@ drop_stale_kernel_caches()  # kernels compiled from sources that have changed si
 from .models.paper import PARAM_NAMES, project, theta_from_opencv, theta_to_opencv
 from .calib.config import CalibrationConfig
 from .models import MODEL_NAMES, MODELS, Camera, CameraModel, get_model
-from .calib.pipeline import OPTIMIZERS, CalibrationResult, calibrate
-from .detection.images import detect
+from .calib.pipeline import OPTIMIZERS, calibrate
+from .calib.result import CalibrationResult
+from .detection.observe import detect
 from .core.errors import InputError
 from .calib.objective import METRICS, ReprojectionObjective
 from .core.observations import ImageRecord, Observations
+from .outputs import calibfile as _calibfile  # installs CalibrationResult.save's writer
 
 __all__ = [
     "METRICS", "MODELS", "MODEL_NAMES", "OPTIMIZERS", "PARAM_NAMES", "CalibrationConfig", "CalibrationResult",

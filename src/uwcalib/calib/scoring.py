@@ -21,6 +21,10 @@ import numpy as np
 from ..models import Camera, OPENCV5, get_model
 from ..core.observations import Observations
 
+#: a synthetic set's ground truth (written by :mod:`uwcalib.synth.dataset`) and its hold-out views' folder
+GROUND_TRUTH = "ground_truth.json"
+HOLDOUT_DIR = "holdout"
+
 GRID_STEP_PX = 16
 
 
@@ -132,16 +136,13 @@ class GroundTruth:
     @classmethod
     def of_folder(cls, folder, pattern, square, detector: str = "auto", cache_dir=None,
                   board=None) -> "GroundTruth | None":
-        from ..synth.dataset import load_ground_truth
-
         if folder is None or not Path(folder).is_dir():
             return None
         record = load_ground_truth(folder)
         return None if record is None else cls(folder, record, pattern, square, detector, cache_dir, board)
 
     def holdout(self) -> Observations | None:
-        from ..detection.images import detect
-        from ..synth.dataset import HOLDOUT_DIR
+        from ..detection.observe import detect
 
         folder = self.folder / HOLDOUT_DIR
         if self._holdout is None and self._holdout_allowed and folder.is_dir() and any(folder.iterdir()):
@@ -178,3 +179,14 @@ class GroundTruth:
 GROUND_TRUTH_FIELDS = ("fx_error_pct", "fy_error_pct", "pp_error_px", "projection_diff_px", "holdout_rms_px")
 GROUND_TRUTH_LABELS = {"fx_error_pct": "fx error %", "fy_error_pct": "fy error %", "pp_error_px": "pp error px",
                        "projection_diff_px": "projection diff px", "holdout_rms_px": "held-out rms px"}
+
+
+def load_ground_truth(folder) -> dict | None:
+    """The ground truth of a folder made by ``synth`` (or ``None``)."""
+    path = Path(folder) / GROUND_TRUTH
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise InputError(f"{path}: not a valid ground-truth file") from None

@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.observations import LARGER_BOARD_MARKER  # moved; still importable from here
+
 #: at least this many views must differ (mean corner displacement ≥ DUPLICATE_PX)
 MIN_DISTINCT_VIEWS = 3
 DUPLICATE_PX = 1.0
@@ -49,8 +51,6 @@ OUTSIDE_PX = 2.0
 MAX_OUTSIDE_FRACTION = 0.01
 #: a parameter within this fraction of its box width from a bound is on the edge
 EDGE_FRACTION = 1e-6
-#: ImageRecord.detail marker written by detection when a larger board was found
-LARGER_BOARD_MARKER = "larger board: "
 
 
 @dataclass

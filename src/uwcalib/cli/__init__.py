@@ -16,12 +16,14 @@ from pathlib import Path
 import click
 import numpy as np
 
-from .. import __version__
+from ..core.version import __version__
 from ..calib.pipeline import DEFAULT_COORDINATES, OPTIMIZERS, calibrate as run_calibration
-from ..outputs.calibfile import atomic_write
+from ..core.files import atomic_write
 from ..core.safety import check_new_folder, check_outputs
 from ..calib.verdict import verdict_of
-from ..detection.images import DETECTORS, check_square, detect, parse_pattern
+from ..detection.images import DETECTORS
+from ..detection.observe import detect
+from ..core.targets import check_square, parse_pattern
 from ..detection.frames import DEFAULT_MAX_FRAMES
 from ..core.targets import DICTIONARIES, Chessboard, board_image, make_target
 from ..core.errors import InputError
@@ -196,7 +198,8 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
               quiet) -> None:
     """Calibrate from pictures of a chessboard or ChArUco board (IMAGES: a folder, image files or a video)."""
     from ..detection.images import list_images
-    from ..detection.frames import FrameOptions, Video, is_video
+    from ..detection.frames import FrameOptions, Video
+    from ..detection.images import is_video
 
     _check_board_options(board, pattern, square, squares, marker)
     target = _target(pattern, square, board, squares, marker, dictionary)
@@ -667,7 +670,7 @@ def report_command(calibration, out) -> None:
 def convert(calibration, out, n_water, working_distance) -> None:
     """A housing calibration in other water, or with its OpenCV pinhole approximation at another
     depth, without recalibrating."""
-    from ..calib.housings import converted_record
+    from ..outputs.convert import converted_record
 
     if n_water is None and working_distance is None:
         raise InputError("convert: give --n-water and/or --working-distance (nothing to change)")
@@ -722,7 +725,7 @@ def _pixel(text: str, camera, option: str) -> tuple[float, float]:
 
 
 def _loaded_with_covariance(path):
-    from ..calib.uncertainty import load_calibration
+    from ..outputs.loading import load_calibration
 
     loaded = load_calibration(path)
     if loaded.covariance is None:
@@ -806,7 +809,7 @@ def compare_command(first, second, distances, cols, plot) -> None:
     """Projection difference of two calibrations of one camera (mrcal's projection_diff: the best-fit
     rotation removed), set against their combined 1-sigma uncertainty when both carry it."""
     from ..outputs.difference import format_difference, projection_difference
-    from ..calib.uncertainty import load_calibration
+    from ..outputs.loading import load_calibration
 
     check_outputs([("--plot", plot, "png")], [first, second])
     a, b = load_calibration(first), load_calibration(second)
@@ -831,7 +834,7 @@ def advise(calibration, top, distance, plot) -> None:
     """Which board placements (image region, distance, tilt) would lower the worst projection
     uncertainty most, from the calibration's own views."""
     from ..outputs.advise import advise as run_advise, format_advice
-    from ..calib.uncertainty import load_calibration
+    from ..outputs.loading import load_calibration
 
     check_outputs([("--plot", plot, "png")], [calibration])
     loaded = load_calibration(calibration)

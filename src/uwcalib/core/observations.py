@@ -126,3 +126,7 @@ class Observations:
             raise InputError(
                 f"only {self.n_views} usable view(s); calibration needs at least {minimum}"
             )
+
+
+#: ImageRecord.detail marker written by detection when a larger board was found
+LARGER_BOARD_MARKER = "larger board: "

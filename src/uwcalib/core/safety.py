@@ -99,7 +99,7 @@ def replaceable(path: Path, fmt: str) -> bool:
 def check_output_file(path, option: str = "--output", fmt: str | None = None) -> Path:
     """An output file: absent, or a regular file uwcalib wrote in the same format (``fmt``; by
     default from the suffix), not a folder, its folder existing and writable."""
-    from ..outputs.calibfile import check_output_path
+    from .files import check_output_path
 
     path = check_output_path(path, option)
     fmt = fmt or _SUFFIX_FORMATS.get(path.suffix.lower(), "text")

@@ -24,6 +24,7 @@ A board file (``board.yaml``, written by ``synth`` and :func:`save_board`) descr
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -35,13 +36,15 @@ DICTIONARIES = ("DICT_4X4_50", "DICT_4X4_100", "DICT_4X4_250", "DICT_4X4_1000", 
                 "DICT_5X5_250", "DICT_5X5_1000", "DICT_6X6_50", "DICT_6X6_100", "DICT_6X6_250", "DICT_6X6_1000",
                 "DICT_7X7_50", "DICT_7X7_100", "DICT_7X7_250", "DICT_7X7_1000", "DICT_ARUCO_ORIGINAL",
                 "DICT_APRILTAG_16h5", "DICT_APRILTAG_25h9", "DICT_APRILTAG_36h10", "DICT_APRILTAG_36h11")
+#: inner corners per side: OpenCV's detectors need more than 2; more than 200 is no real board
+MIN_PATTERN_SIDE, MAX_PATTERN_SIDE = 3, 200
+
+
 #: a board file larger than this is not a board file
 MAX_BOARD_FILE_BYTES = 64 * 1024
 
 
 def _positive(value, name: str) -> float:
-    from ..detection.images import check_square
-
     if isinstance(value, bool):
         raise InputError(f"{name} {value!r} is not a number")
     return check_square(value, name)
@@ -175,8 +178,6 @@ def _whole_pair(value, key: str) -> tuple[int, int]:
 def target_from_dict(data: dict, where: str = "board") -> Target:
     """A target from its description (a board file's content): every key checked, none missing,
     none unknown; the errors name ``where`` and the key."""
-    from ..detection.images import check_pattern
-
     if not isinstance(data, dict):
         raise InputError(f"{where}: expected a mapping with a 'type' (chessboard or charuco)")
     kind = data.get("type")
@@ -233,7 +234,7 @@ def board_file_text(target: Target, unit: str = "mm") -> str:
 
 def save_board(path, target: Target, unit: str = "mm") -> None:
     """Write the board file of ``target`` (whole or not at all)."""
-    from ..outputs.calibfile import atomic_write
+    from .files import atomic_write
 
     atomic_write(Path(path), board_file_text(target, unit))
 
@@ -242,8 +243,6 @@ def make_target(board: str | None, *, pattern=None, square=None, squares=None, m
                 dictionary: str | None = None) -> Target:
     """The target of the command-line options: ``board`` ``None``/``"chessboard"`` (``pattern``,
     ``square``), ``"charuco"`` (``squares``, ``square``, ``marker``, ``dictionary``) or a board file."""
-    from ..detection.images import parse_pattern
-
     if board in (None, "chessboard"):
         if pattern is None:
             raise InputError("--pattern is needed for a chessboard (e.g. --pattern 9x6, or --pattern auto)")
@@ -293,3 +292,37 @@ def board_image(target: Target, px_per_square: int = 100, margin_squares: float 
         cells = np.where((np.add.outer(np.arange(rows), np.arange(cols)) % 2) == 0, 0, 255).astype(np.uint8)
         inner = np.repeat(np.repeat(cells, px, axis=0), px, axis=1)
     return cv2.copyMakeBorder(inner, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
+
+
+def parse_pattern(text: str) -> tuple[int, int]:
+    """``"9x6"`` → ``(9, 6)`` inner corners (cols, rows); both at least 2 and not both 2."""
+    parts = str(text).lower().split("x")
+    try:
+        cols, rows = (int(p) for p in parts)
+    except ValueError:
+        raise InputError(f"--pattern {text!r}: expected COLSxROWS inner corners, e.g. 9x6") from None
+    if cols < MIN_PATTERN_SIDE or rows < MIN_PATTERN_SIDE:
+        raise InputError(f"--pattern {text!r}: OpenCV needs at least {MIN_PATTERN_SIDE}x{MIN_PATTERN_SIDE} inner corners")
+    if cols > MAX_PATTERN_SIDE or rows > MAX_PATTERN_SIDE:
+        raise InputError(f"--pattern {text!r}: at most {MAX_PATTERN_SIDE} inner corners per side")
+    return cols, rows
+
+
+def check_pattern(pattern: Sequence[int]) -> tuple[int, int]:
+    try:
+        cols, rows = (int(v) for v in pattern)
+    except (TypeError, ValueError):
+        raise InputError(f"pattern {pattern!r}: expected (cols, rows) inner corners") from None
+    if not (MIN_PATTERN_SIDE <= cols <= MAX_PATTERN_SIDE and MIN_PATTERN_SIDE <= rows <= MAX_PATTERN_SIDE):
+        raise InputError(f"pattern {cols}x{rows}: between {MIN_PATTERN_SIDE} and {MAX_PATTERN_SIDE} inner corners per side")
+    return cols, rows
+
+
+def check_square(square: float, name: str = "square size") -> float:
+    try:
+        value = float(square)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} {square!r} is not a number") from None
+    if not np.isfinite(value) or value <= 0:
+        raise InputError(f"{name} {square:g}: must be a positive number")
+    return value

@@ -97,7 +97,7 @@ def find_pattern(grays: Sequence[np.ndarray]) -> tuple[tuple[int, int] | None, d
     """``(pattern or None, evidence)`` from grayscale images (a few are enough; see the module
     doc). evidence: ``sb_sizes`` the grid SB grew per image, ``confirmed`` {candidate: images where the
     classic detector found it}, ``images`` how many were looked at."""
-    from .images import MAX_PATTERN_SIDE, MIN_PATTERN_SIDE
+    from ..core.targets import MAX_PATTERN_SIDE, MIN_PATTERN_SIDE
 
     grays = [_shrink(g) for g in grays]
     family = marker_family(grays)

@@ -45,8 +45,8 @@ import numpy as np
 
 from ..core.errors import InputError
 from ..core.observations import ImageRecord
+from .images import VIDEO_EXTENSIONS, is_video  # moved; still importable from here
 
-VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".webm", ".wmv", ".ts", ".mts", ".mjpeg")
 #: screening resolution (px, the longer side at most)
 SCREEN_WIDTH = 800
 #: frames whose edge width is above this × the median of the frames with a board are blurred
@@ -94,10 +94,6 @@ class FrameOptions:
             raise InputError(f"--start {self.start:g}: seconds from the beginning, at least 0")
         if self.stop is not None and not self.stop > self.start:
             raise InputError(f"--stop {self.stop:g}: must be after --start ({self.start:g} s)")
-
-
-def is_video(path) -> bool:
-    return Path(path).suffix.lower() in VIDEO_EXTENSIONS
 
 
 def _capture(path: Path):
@@ -474,7 +470,8 @@ def label(index: int) -> str:
 def detect_video(path, target, *, detector: str = "auto", options: FrameOptions | None = None,
                  save_frames=None, quiet: bool = False, board_check: str = "raise"):
     """:class:`~uwcalib.observations.Observations` from the frames of a video (module doc)."""
-    from .images import AUTO_PATTERN, assemble, detect_view, in_order
+    from .images import AUTO_PATTERN, in_order
+    from .views import assemble, detect_view
     from ..core.targets import Chessboard
 
     options = options or FrameOptions()
@@ -547,7 +544,7 @@ def write_frames(folder, frames: dict[int, np.ndarray], report, target) -> None:
     ``board.yaml`` into ``folder`` (each file whole or not at all)."""
     import cv2
 
-    from ..outputs.calibfile import atomic_write, ensure_folder
+    from ..core.files import atomic_write, ensure_folder
     from ..core.safety import check_new_folder
     from ..core.targets import board_file_text
 

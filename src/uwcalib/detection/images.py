@@ -26,7 +26,6 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -34,53 +33,15 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from ..core.errors import InputError
-from ..core.observations import ImageRecord, Observations
+from ..core.observations import ImageRecord
 from ..core.targets import Charuco, Chessboard, Target, board_points
-from ..calib.verdict import LARGER_BOARD_MARKER
+from ..core.targets import MAX_PATTERN_SIDE, MIN_PATTERN_SIDE, check_pattern, check_square, parse_pattern  # moved; still importable from here
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp")
 DETECTORS = ("auto", "classic", "sb")
 #: a corner whose patch correlates with its 180° rotation below this is not an X-junction
 XCORNER_MIN_SCORE = 0.5
 _CACHE_VERSION = "7"  # 4: X-junction model refinement (uwcalib.corners), per-corner sigma; 6: targets, ids; 7: faster fit
-
-
-#: inner corners per side: OpenCV's detectors need more than 2; more than 200 is no real board
-MIN_PATTERN_SIDE, MAX_PATTERN_SIDE = 3, 200
-
-
-def parse_pattern(text: str) -> tuple[int, int]:
-    """``"9x6"`` → ``(9, 6)`` inner corners (cols, rows); both at least 2 and not both 2."""
-    parts = str(text).lower().split("x")
-    try:
-        cols, rows = (int(p) for p in parts)
-    except ValueError:
-        raise InputError(f"--pattern {text!r}: expected COLSxROWS inner corners, e.g. 9x6") from None
-    if cols < MIN_PATTERN_SIDE or rows < MIN_PATTERN_SIDE:
-        raise InputError(f"--pattern {text!r}: OpenCV needs at least {MIN_PATTERN_SIDE}x{MIN_PATTERN_SIDE} inner corners")
-    if cols > MAX_PATTERN_SIDE or rows > MAX_PATTERN_SIDE:
-        raise InputError(f"--pattern {text!r}: at most {MAX_PATTERN_SIDE} inner corners per side")
-    return cols, rows
-
-
-def check_pattern(pattern: Sequence[int]) -> tuple[int, int]:
-    try:
-        cols, rows = (int(v) for v in pattern)
-    except (TypeError, ValueError):
-        raise InputError(f"pattern {pattern!r}: expected (cols, rows) inner corners") from None
-    if not (MIN_PATTERN_SIDE <= cols <= MAX_PATTERN_SIDE and MIN_PATTERN_SIDE <= rows <= MAX_PATTERN_SIDE):
-        raise InputError(f"pattern {cols}x{rows}: between {MIN_PATTERN_SIDE} and {MAX_PATTERN_SIDE} inner corners per side")
-    return cols, rows
-
-
-def check_square(square: float, name: str = "square size") -> float:
-    try:
-        value = float(square)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} {square!r} is not a number") from None
-    if not np.isfinite(value) or value <= 0:
-        raise InputError(f"{name} {square:g}: must be a positive number")
-    return value
 
 
 def list_images(images: str | os.PathLike | Iterable[str | os.PathLike]) -> list[Path]:
@@ -103,8 +64,6 @@ def list_images(images: str | os.PathLike | Iterable[str | os.PathLike]) -> list
         raise InputError(f"images {images!r}: give a folder, an image file or a list of image files") from None
     if not files:
         raise InputError("no image files given")
-    from .frames import is_video
-
     for p in files:
         if not p.is_file():
             raise InputError(f"{p}: no such file" if not p.exists() else f"{p}: not a regular file")
@@ -405,33 +364,6 @@ def resolve_target(pattern, square, board) -> Target:
 AUTO_PATTERN = (0, 0)
 
 
-@dataclass(frozen=True)
-class ViewDetection:
-    """What detection found in one image: corners (N, 2) px, their ids on the target (N,) (the
-    index into ``target.object_points()``), their 1-σ sigma (N,) px, or all None when not found."""
-
-    corners: np.ndarray | None
-    ids: np.ndarray | None
-    method: str
-    detail: str
-    sharpness: float
-    sigma: np.ndarray | None
-
-
-def detect_view(gray: np.ndarray, target: Target, detector: str = "auto", charuco_detector=None) -> ViewDetection:
-    """Find ``target`` in one grayscale image (chessboards: :func:`detect_corners`; ChArUco:
-    :func:`uwcalib.charuco.find_charuco`)."""
-    if isinstance(target, Charuco):
-        from .charuco import find_charuco
-
-        corners, ids, detail, sigma = find_charuco(gray, target, charuco_detector)
-        return ViewDetection(corners, ids, "charuco" if corners is not None else "", detail,
-                             image_sharpness(gray, corners) if corners is not None else float("nan"), sigma)
-    corners, method, detail, sharpness, sigma = _detect_and_measure(gray, target.pattern, detector)
-    ids = None if corners is None else np.arange(len(corners))
-    return ViewDetection(corners, ids, method, detail, sharpness, sigma)
-
-
 def image_sharpness(gray: np.ndarray, corners: np.ndarray) -> float:
     """Edge width (px) of the board around its corners, for any target (``cv2.estimateChessboardSharpness``
     needs a whole grid): per corner, the gray-level range of the 13 × 13 patch around it over the
@@ -455,194 +387,6 @@ def image_sharpness(gray: np.ndarray, corners: np.ndarray) -> float:
     return float(np.median(widths)) if widths else float("nan")
 
 
-def detect(
-    images,
-    pattern: tuple[int, int] | str = (9, 6),
-    square: float = 1.0,
-    *,
-    board=None,
-    detector: str = "auto",
-    cache_dir: str | os.PathLike | None = None,
-    quiet: bool = False,
-    board_check: str = "raise",
-    frames=None,
-    save_frames: str | os.PathLike | None = None,
-    workers: int | None = None,
-) -> Observations:
-    """Detect a target in a folder or list of images, or in a video.
-
-    pattern: a chessboard's ``(cols, rows)`` inner corners, ``"9x6"``, or ``"auto"`` (found from
-    the images: :mod:`uwcalib.board_size`). square: square side, in the unit the calibration
-    should use for translations. board: instead of pattern and square, a target
-    (:class:`~uwcalib.targets.Chessboard`, :class:`~uwcalib.targets.Charuco`) or a board file
-    (``board.yaml``): ChArUco views may show any part of the board, each corner identified by
-    its id. cache_dir: folder for per-image detection results (created if needed); ``None``
-    disables caching. The per-image report is printed on stderr (unless ``quiet``) and kept in
-    ``Observations.report``.
-
-    images may be a video file (``.mp4``, ``.avi``, ``.mov``, ``.mkv``, … anything OpenCV's FFmpeg
-    backend reads): frames are chosen by :func:`uwcalib.frames.select_frames` (``frames``: a
-    :class:`~uwcalib.frames.FrameOptions`), and written to ``save_frames`` when given.
-
-    Raises :class:`InputError` when no image exists, or when the board is found in none.
-
-    board_check (chessboards): on a few views where the board is found, look for a grid one corner larger
-    (:func:`larger_pattern`): the board is then larger than ``pattern`` and a sub-grid was found.
-    ``"raise"`` (default) raises :class:`InputError` naming the larger pattern; ``"record"``
-    notes it in that view's report detail (``larger board: 9x6 found``; the verdict then fails);
-    ``"off"`` skips the check. Images are skipped, with the reason, when unreadable, above
-    :data:`MAX_IMAGE_PIXELS` (read from the header, before decoding) or not of the most common size.
-
-    workers: images read and detected at once, on threads (default: one per core); the result
-    does not depend on it.
-    """
-    from .frames import is_video
-
-    target = resolve_target(pattern, square, board)
-    if detector not in DETECTORS:
-        raise InputError(f"--detector {detector!r}: choose one of {', '.join(DETECTORS)}")
-    if board_check not in ("raise", "record", "off"):
-        raise InputError(f"board_check {board_check!r}: choose raise, record or off")
-    if isinstance(images, (str, os.PathLike)) and is_video(images):
-        from .frames import detect_video
-
-        return detect_video(images, target, detector=detector, options=frames, save_frames=save_frames,
-                            quiet=quiet, board_check=board_check)
-    files = list_images(images)
-    where = str(images) if isinstance(images, (str, os.PathLike)) else f"{files[0].parent}/*"
-    if target.kind == "chessboard" and target.pattern == AUTO_PATTERN:
-        from .board_size import pattern_of_images
-
-        target = Chessboard(pattern_of_images(files, where), target.square)
-        _warn(f"--pattern auto: {target.pattern[0]}x{target.pattern[1]} inner corners", quiet)
-    cache = Path(cache_dir) if cache_dir is not None else None
-    labels = view_names(files)
-    image_size = _majority_size(files)  # of the headers: the first file's size must not win
-    views = []
-    # the gray images kept until the end: the first found views (the board-size check) and an even
-    # sample (the "nothing found" hint) — not every image of a large set
-    from .board_size import sample_evenly
-
-    sampled = set(sample_evenly(list(range(len(files)))))
-    found_kept = 0
-
-    def read_and_detect(path):
-        """(gray or None, its file's bytes where not detected, why unreadable, detection or None):
-        an image whose size differs from the headers' majority is not detected here (the main
-        loop skips it, or detects it when the size was not known yet)."""
-        gray, data, why = read_image(path)
-        if gray is None or (image_size is not None and (gray.shape[1], gray.shape[0]) != image_size):
-            return gray, data, why, None
-        return gray, None, why, _cached_detection(cache, data, gray, target, detector)
-
-    for index, (path, label, (gray, data, why, found)) in enumerate(
-            zip(files, labels, in_order(read_and_detect, files, workers))):
-        if gray is None:
-            views.append((label, None, ImageRecord(label, "unreadable", detail=why), None))
-            _warn(f"{path}: unreadable or corrupt image, skipped ({why})" if why != "not a readable image"
-                  else f"{path}: unreadable or corrupt image, skipped", quiet)
-            continue
-        size = (gray.shape[1], gray.shape[0])
-        if image_size is None:  # no header understood: the first readable image's size
-            image_size = size
-        if size != image_size:
-            views.append((label, None, ImageRecord(label, "wrong size", detail=f"{size[0]}x{size[1]}"), None))
-            _warn(f"{path}: {size[0]}x{size[1]} differs from {image_size[0]}x{image_size[1]}"
-                  " (the most common size), skipped", quiet)
-            continue
-        if found is None:  # read before the size was known (no header understood)
-            found = _cached_detection(cache, data, gray, target, detector)
-        keep = index in sampled or (found.corners is not None and found_kept < BOARD_CHECK_VIEWS)
-        found_kept += int(keep and found.corners is not None)
-        views.append((label, gray if keep else None, None, found))
-    if image_size is None:
-        raise InputError(f"{where}: none of the {len(files)} image(s) could be read")
-    return assemble(views, target, image_size, where, quiet=quiet, board_check=board_check)
-
-
-def assemble(views, target: Target, image_size, where: str, *, quiet: bool = False,
-             board_check: str = "raise") -> Observations:
-    """Observations from per-image results: ``views`` a list of (label, gray or None, ImageRecord
-    when the image was not usable else None, ViewDetection or None); the report printed unless quiet."""
-    records: list[ImageRecord] = []
-    object_points, image_points, names, corner_sigma, corner_ids = [], [], [], [], []
-    template = target.object_points()
-    checked: list[tuple[int, str, np.ndarray, np.ndarray]] = []  # (record index, label, gray, corners)
-    for label, gray, record, found in views:
-        if record is not None:
-            records.append(record)
-            continue
-        if found.corners is None:
-            records.append(ImageRecord(label, "not found", detail=found.detail))
-            continue
-        records.append(ImageRecord(label, "found", method=found.method, detail=found.detail,
-                                   sharpness=found.sharpness))
-        object_points.append(template[found.ids])
-        image_points.append(found.corners)
-        corner_sigma.append(found.sigma)
-        corner_ids.append(found.ids)
-        names.append(label)
-        if target.kind == "chessboard" and board_check != "off" and len(checked) < BOARD_CHECK_VIEWS:
-            checked.append((len(records) - 1, label, gray, found.corners))
-    if checked:
-        _check_board_size(checked, records, target.pattern, board_check, quiet)
-    if not quiet:
-        for rec in records:
-            extra = f" ({rec.method})" if rec.method else ""
-            print(f"  {rec.name}: {rec.status}{extra}", file=sys.stderr)
-    if not image_points:
-        raise InputError(_nothing_found(views, target, where))
-    return Observations(object_points, image_points, image_size, names, records, corner_sigma=corner_sigma,
-                        corner_ids=corner_ids)
-
-
-def _nothing_found(views, target: Target, where: str) -> str:
-    """The message when the target is in no image; for a chessboard, the size the images show."""
-    n = len(views)
-    if target.kind == "charuco":
-        return (f"{where}: no {target.describe()} found in any of {n} image(s) (check --squares, --marker and "
-                "--dictionary; markers found: " + "; ".join(sorted({v[3].detail for v in views if v[3]}))[:200] + ")")
-    from .board_size import find_pattern, sample_evenly
-
-    grays = sample_evenly([v[1] for v in views if v[1] is not None])
-    found, _ = find_pattern(grays) if grays else (None, None)
-    hint = f"; the images show a {found[0]}x{found[1]} board (--pattern {found[0]}x{found[1]}, or --pattern auto)" \
-        if found is not None and set(found) != set(target.pattern) else " (check --pattern: inner corners, cols x rows)"
-    return f"{where}: no {target.pattern[0]}x{target.pattern[1]} chessboard found in any of {n} image(s){hint}"
-
-
-def _check_board_size(checked, records, pattern, board_check: str, quiet: bool) -> None:
-    """:func:`larger_pattern` on the ``checked`` views: raise or record a board larger than ``pattern``."""
-    larger = {}
-    for index, label, gray, corners in checked:
-        size = larger_pattern(gray, corners, pattern)
-        if size is not None:
-            larger[index] = (label, size)
-    if not (2 * len(larger) >= len(checked)):  # most checked views: a sub-grid of a larger board
-        return
-    # each view shows the board continuing at least this far (SB's sub-grids can be bent, so
-    # one view alone may stop short): the union, confirmed by the classic detector if it can
-    best = (max(size[0] for _, size in larger.values()), max(size[1] for _, size in larger.values()))
-    grays = {i: g for i, _, g, _ in checked}
-    index, label = next(iter(larger)), next(iter(larger.values()))[0]
-    for i, (name, _) in larger.items():
-        if _classic_finds(grays[i], best):
-            index, label = i, name
-            break
-    found = f"{best[0]}x{best[1]}"
-    if board_check == "raise":
-        raise InputError(
-            f"--pattern {pattern[0]}x{pattern[1]}: the board in {label} has more inner corners "
-            f"({found} found); --pattern {found}? (--force calibrates the {pattern[0]}x{pattern[1]} sub-grid)")
-    rec = records[index]
-    note = f"{LARGER_BOARD_MARKER}{found} found"
-    records[index] = ImageRecord(rec.name, rec.status, rec.method, f"{rec.detail}; {note}" if rec.detail else note,
-                                 rec.sharpness)
-    _warn(f"{label}: the board has more inner corners than --pattern ({found} found)", quiet)
-
-
-#: how many found views :func:`detect` checks for a board larger than the pattern
-BOARD_CHECK_VIEWS = 5
 #: the most inner corners the check grows a pattern by, per side
 _BOARD_CHECK_STEPS = 40
 
@@ -796,31 +540,8 @@ def _detect_and_measure(gray, pattern, detector):
     return corners, method, detail, sharpness, sigma
 
 
-def _cached_detection(cache: Path | None, data: bytes, gray, target: Target, detector: str) -> ViewDetection:
-    """:func:`detect_view` of one image, from the cache when it has this image and target."""
-    if cache is None:
-        return detect_view(gray, target, detector)
-    entry = cache / f"{_cache_key(data, target, detector)}.npz"
-    if entry.is_file():
-        try:
-            with np.load(entry, allow_pickle=False) as z:
-                found = bool(z["found"])
-                return ViewDetection(z["corners"] if found else None, z["ids"] if found else None, str(z["method"]),
-                                     str(z["detail"]), float(z["sharpness"]), z["sigma"] if found else None)
-        except (OSError, KeyError, ValueError):
-            pass  # a damaged cache entry is recomputed
-    view = detect_view(gray, target, detector)
-    tmp = entry.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}.npz")  # the same image twice, on two threads
-    try:
-        cache.mkdir(parents=True, exist_ok=True)
-        found = view.corners is not None
-        np.savez(tmp, found=found, corners=view.corners if found else np.zeros((0, 2)),
-                 ids=view.ids if found else np.zeros(0, np.int64), method=view.method, detail=view.detail,
-                 sharpness=view.sharpness, sigma=view.sigma if found else np.zeros(0))
-        os.replace(tmp, entry)
-    except OSError:  # a full or read-only disk: no cache entry (and no empty temporary file left)
-        try:
-            tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
-    return view
+VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".webm", ".wmv", ".ts", ".mts", ".mjpeg")
+
+
+def is_video(path) -> bool:
+    return Path(path).suffix.lower() in VIDEO_EXTENSIONS

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..outputs.calibfile import atomic_write, ensure_folder
-from ..detection.images import detect
+from ..core.version import __version__
+from ..core.files import atomic_write, ensure_folder
+from ..detection.observe import detect
 from ..core.errors import InputError
 from .grid import ExperimentConfig, run_specs
 from .runner import CalibrationProblem, default_jobs, run_grid

@@ -17,7 +17,7 @@ import json
 import os
 from pathlib import Path
 
-from ..outputs.calibfile import atomic_write
+from ..core.files import atomic_write
 from ..models.paper import PARAM_NAMES
 from ..calib.objective import METRICS
 

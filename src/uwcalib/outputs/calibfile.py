@@ -20,75 +20,19 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..core.errors import InputError
 from ..calib.objective import METRICS
+from ..core.files import _umask, atomic_write, check_output_path, ensure_folder  # moved; still importable from here
 
 
 def _version() -> str:
-    from .. import __version__
+    from ..core.version import __version__
 
     return __version__
-
-
-def check_output_path(path, option: str | None = None) -> Path:
-    """An output file: absent or a regular file, not a folder, in a folder that exists (else
-    :class:`InputError`, naming ``option`` when given)."""
-    path = Path(path)
-    name = f"{option} {path}" if option else f"{path}"
-    if path.is_dir():
-        raise InputError(f"{name}: is a folder, expected a file name")
-    if os.path.lexists(path) and not path.is_file():
-        raise InputError(f"{name}: exists and is not a regular file (a device, FIFO or broken link); "
-                         "refusing to replace it")
-    if not path.parent.is_dir():
-        raise InputError(f"{name}: folder {path.parent} does not exist")
-    return path
-
-
-def ensure_folder(path, option: str = "--out") -> Path:
-    """Create folder ``path`` (and its parents) or raise :class:`InputError` naming ``option``."""
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise InputError(f"{option} {path}: exists and is not a folder")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{option} {path}: cannot create the folder ({exc.strerror})") from None
-    return path
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def atomic_write(path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
-    path = check_output_path(path)  # refuses a device, FIFO or folder: os.replace would replace it
-    mode = "wb" if isinstance(data, bytes) else "w"
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot write in {path.parent} ({exc.strerror or exc})") from None
-    try:
-        with os.fdopen(fd, mode) as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())  # a full disk fails here, before the rename
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a written file gets the usual mode
-        os.replace(tmp, path)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise InputError(f"{path}: cannot write ({exc.strerror or exc}); nothing written") from None
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def result_record(result, working_distance: float | None = None) -> dict:
@@ -526,3 +470,12 @@ def free_mask(record: dict, model):
     if not isinstance(names, list) or not names:
         return None
     return [name in names for name in model.param_names]
+
+
+def _install_writer() -> None:
+    from ..calib import result
+
+    result._FILE_WRITER["save"] = save  # CalibrationResult.save writes through it
+
+
+_install_writer()

@@ -15,11 +15,11 @@ import io
 
 import numpy as np
 
-from .calibfile import atomic_write
+from ..core.files import atomic_write
 from ..models import Camera, get_model
 from ..calib.objective import METRICS
 from ..calib.refine import weights_of
-from ..experiment.report.figures import _pyplot
+from .plotting import _pyplot
 
 
 def _png(fig) -> str:
@@ -195,7 +195,7 @@ def report_from_file(path, out) -> None:
     from ..calib.objective import ReprojectionObjective
     from ..core.observations import ImageRecord
     from ..calib.refine import flag_outliers
-    from ..calib.uncertainty import load_calibration
+    from .loading import load_calibration
 
     # the reader uncertainty / advise use: parameters, focal lengths, image size and model checked,
     # the file named in every error

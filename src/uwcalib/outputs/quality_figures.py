@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..experiment.report.figures import _pyplot
+from .plotting import _pyplot
 
 #: contour levels (px) drawn over the uncertainty and difference maps, where in range
 LEVELS = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0)
@@ -225,7 +225,7 @@ def png_bytes(fig, dpi: int = 100) -> bytes:
 
 def save_figure(fig, path) -> None:
     """Write ``fig`` as a PNG to ``path`` whole or not at all."""
-    from .calibfile import atomic_write
+    from ..core.files import atomic_write
 
     atomic_write(path, png_bytes(fig, 110))
 

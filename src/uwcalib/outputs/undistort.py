@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .calibfile import atomic_write, ensure_folder, load
+from .calibfile import load
+from ..core.files import atomic_write, ensure_folder
 from ..detection.images import list_images, read_image, view_names
 from ..core.errors import InputError
 from ..core.safety import check_output_folder, check_writable_folder

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..outputs.calibfile import atomic_write, ensure_folder
+from ..core.version import __version__
+from ..core.files import atomic_write, ensure_folder
 from ..models.paper import theta_to_opencv
 from ..models import Camera, get_model
 from ..detection.images import board_points
@@ -30,9 +30,8 @@ from .rays import FlatPort, camera_rays, housed
 from .render import render_radiance
 from .scene import project_points, sample_poses
 from .water import WATER, Water, finish, illumination_field
+from ..calib.scoring import GROUND_TRUTH, HOLDOUT_DIR, load_ground_truth  # moved; still importable from here
 
-GROUND_TRUTH = "ground_truth.json"
-HOLDOUT_DIR = "holdout"
 #: the default camera: 1280x720, ~65° horizontal field of view, moderate barrel distortion
 DEFAULT_THETA = np.array([1000.0, 1002.0, 646.5, 356.0, -0.28, 0.09, -0.01, 0.0012, -0.0008])
 DEFAULT_SIZE = (1280, 720)
@@ -376,17 +375,6 @@ def visible_corners(corners: np.ndarray, board: np.ndarray, occluder, spec: Synt
         nx, ny, c = occluder
         inside &= board[:, 0] * nx + board[:, 1] * ny < c - 0.5 * spec.square
     return inside
-
-
-def load_ground_truth(folder) -> dict | None:
-    """The ground truth of a folder made by ``synth`` (or ``None``)."""
-    path = Path(folder) / GROUND_TRUTH
-    if not path.is_file():
-        return None
-    try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise InputError(f"{path}: not a valid ground-truth file") from None
 
 
 def cache_root() -> Path:

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from ..core.version import __version__
 from ..core.errors import InputError
 from ..core.targets import save_board
 from .dataset import (SynthSpec, _camera, board_points, board_texture, check_fov, check_render_size, partial_views,
@@ -125,7 +125,7 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
     """Render the video ``path`` (``.mp4``/``.avi``) of ``duration`` s; returns the ground truth."""
     import cv2
 
-    from ..outputs.calibfile import atomic_write
+    from ..core.files import atomic_write
 
     path = Path(path)
     if path.suffix.lower() not in (".mp4", ".avi", ".mov", ".mkv"):

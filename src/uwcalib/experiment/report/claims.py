@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import mannwhitneyu
 
-from ...outputs.calibfile import atomic_write
+from ...core.files import atomic_write
 from .data import ExperimentResults
 from .paths import OutputPaths
 from .stats import reduction

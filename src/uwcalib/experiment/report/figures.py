@@ -14,6 +14,7 @@ import numpy as np
 
 from .data import ExperimentResults
 from .paths import OutputPaths
+from ...outputs.plotting import _pyplot  # moved; still importable from here
 
 COLOURS = {
     "pso": "#e6b400", "soa": "#1f77b4", "sma": "#2ca02c", "orsma": "#d62728",
@@ -22,23 +23,12 @@ COLOURS = {
 LABELS = {"pso": "PSO", "soa": "SOA", "sma": "SMA", "orsma": "ORSMA"}
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    # file names and labels are text, never mathtext: a `$...$` in a name must not be parsed
-    matplotlib.rcParams["text.parse_math"] = False
-    return plt
-
-
 def _save(fig, path: Path) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=120, format="png", metadata={"Software": "uwcalib"})
-        from ...outputs.calibfile import _umask
+        from ...core.files import _umask
 
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)

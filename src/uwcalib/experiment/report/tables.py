@@ -7,7 +7,7 @@ import io
 
 import numpy as np
 
-from ...outputs.calibfile import atomic_write
+from ...core.files import atomic_write
 from ...calib.objective import METRICS
 from .data import ExperimentResults
 from .paths import OutputPaths
