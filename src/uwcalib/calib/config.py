@@ -16,7 +16,8 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from ..core.errors import InputError
-from ..models import MODEL_NAMES, get_model
+from .. import models
+from ..models import get_model
 from .objective import METRICS
 from .search_space import COORDINATES
 
@@ -117,8 +118,8 @@ class CalibrationConfig:
         if "+" in str(self.model):
             lens, _, port = str(self.model).partition("+")
             raise InputError(f"model {self.model!r}: give the lens and the port apart (model={lens!r}, housing={port!r})")
-        if self.model not in MODEL_NAMES:
-            raise InputError(f"model {self.model!r}: choose one of {', '.join(MODEL_NAMES)}")
+        if self.model not in models.MODEL_NAMES:  # read here: register() adds names
+            raise InputError(f"model {self.model!r}: choose one of {', '.join(models.MODEL_NAMES)}")
         if self.optimizer is not None and self.optimizer not in ("zhang", "none", *optim.ALGORITHMS):
             raise InputError(f"optimizer {self.optimizer!r}: choose one of zhang, none, {', '.join(optim.ALGORITHMS)}")
         if self.metric not in METRICS:

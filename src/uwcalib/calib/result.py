@@ -353,7 +353,7 @@ def model_fit_warnings(result: CalibrationResult, residuals: np.ndarray, errors:
     share = float((radial ** 2).sum() / max((residuals ** 2).sum(), 1e-30))
     if share < MODEL_CHECK_RADIAL_SHARE:
         return []
-    wider = {"opencv5": "kb4 (or opencv8)", "opencv8": "kb4", "kb4": "ds", "ds": "kb4"}[result.model]
+    wider = result.camera.model.lens.wider
     return [f"rms {result.rms:.3g} px with radially structured residuals ({100 * share:.0f} % of the residual "
             f"power along the radius): the {result.model} model does not fit this lens; try --model {wider} "
             f"(or --model auto)"]

@@ -29,7 +29,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.errors import InputError
 from ..core.observations import LARGER_BOARD_MARKER  # moved; still importable from here
+from ..models import get_model
 
 #: at least this many views must differ (mean corner displacement ≥ DUPLICATE_PX)
 MIN_DISTINCT_VIEWS = 3
@@ -218,6 +220,15 @@ def _check_camera(result, size, reasons):
                        "add views covering the image, check --bounds")
 
 
+def _focal_coupled(name) -> bool:
+    """Whether the model called ``name`` has a focal length that trades off with another
+    parameter (:attr:`CameraModel.focal_coupled`: the double sphere's)."""
+    try:
+        return get_model(name).lens.focal_coupled
+    except InputError:
+        return False
+
+
 def _check_conditioning(result, reasons):
     theta = _array(_get(result, "theta"))
     std = _array(_get(result, "std_theta"))
@@ -225,7 +236,7 @@ def _check_conditioning(result, reasons):
     if theta is None or std is None or std.shape != theta.shape:
         return
     names = _names(result, theta.size)
-    if _get(result, "model") == "ds":
+    if _focal_coupled(_get(result, "model")):
         # the double sphere's fx and ξ trade off (near the axis only fx / (1 + ξ) is seen): their
         # individual spreads say nothing about how well the camera is determined
         return

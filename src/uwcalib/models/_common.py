@@ -15,6 +15,10 @@ FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 #: milliseconds against microseconds of work (measured: ``benchmarks/bench_speed.py``)
 SERIAL_BELOW = 1 << 19
 
+#: horizontal field-of-view range of the no-calibration boxes (``fov_box``), degrees
+FOV_RANGE_PINHOLE = (30.0, 150.0)
+FOV_RANGE_FISHEYE = (90.0, 240.0)
+
 
 def _clone(py_func, suffix: str, constants: dict | None = None):
     """A copy of ``py_func`` under another qualified name (numba's cache tells compiled variants

@@ -8,6 +8,7 @@ undistortion, the renderer) asks the model, never a hard-wired pinhole.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -43,6 +44,19 @@ class CameraModel:
     #: a housing's: the lens it wraps (``lens``) and the port (``"flat"``, ``"dome"``)
     lens_model: "CameraModel | None" = None
     housing: str | None = None
+    #: the model's own data, from its module (a lens's; a housing asks its lens):
+    #: the tight box's half-widths of the parameters after fx fy cx cy
+    tight_distortion: tuple[float, ...] = ()
+    #: the box from the image size alone: ``fov_box_rule(model, image_size) -> (lb, ub, start)``
+    fov_box_rule: Callable | None = None
+    #: the start from no calibration, adjusted: ``nominal_rule(params (D,), f) -> params``
+    nominal_rule: Callable | None = None
+    #: (fx, fy) of the pinhole it matches on its axis: ``central_focal_rule(params) -> (2,)`` (default fx, fy)
+    central_focal_rule: Callable | None = None
+    #: the model to suggest when this one does not fit a lens
+    wider: str | None = None
+    #: fx and another parameter trade off: their individual spreads say nothing (the verdict skips them)
+    focal_coupled: bool = False
 
     @property
     def lens(self) -> "CameraModel":
@@ -107,9 +121,8 @@ class CameraModel:
             return np.concatenate([self.lens.nominal(image_size, fov_deg), _port_defaults(self.housing)])
         params = np.zeros(self.n_params)
         params[:4] = f, f, width / 2.0, height / 2.0
-        if self.name == "ds":  # ξ = 0, α = ½: a pinhole; a wide start sits mid-way instead
-            params[0] = params[1] = f * 1.5
-            params[4:] = 0.5, 0.6
+        if self.nominal_rule is not None:  # ds: ξ = 0, α = ½ is a pinhole; a wide start sits mid-way
+            params = self.nominal_rule(params, f)
         return params
 
     def central_focal(self, params) -> np.ndarray:
@@ -118,8 +131,9 @@ class CameraModel:
         params = np.asarray(params, dtype=float)
         if self.housing is not None:
             return self.lens.central_focal(params[:self.n_lens])
-        scale = 1.0 / (1.0 + params[4]) if self.name == "ds" else 1.0
-        return params[:2] * scale
+        if self.central_focal_rule is not None:  # ds: fx / (1 + ξ)
+            return self.central_focal_rule(params)
+        return params[:2].copy()
 
     def fov_box(self, image_size) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(lb, ub, start)`` that needs no calibration to set, from the image size alone (a
@@ -129,7 +143,7 @@ class CameraModel:
             port = _port_defaults(self.housing)
             plb, pub = port_box(self.housing, port)
             return np.concatenate([lb, plb]), np.concatenate([ub, pub]), np.concatenate([start, port])
-        return _FOV_BOXES[self.name](self, image_size)
+        return self.fov_box_rule(self, image_size)
 
     def tight_box(self, start: np.ndarray, image_size) -> tuple[np.ndarray, np.ndarray]:
         """A box around a converged start: focal ± 10 %, principal point ± 5 % of the image, the
@@ -142,7 +156,7 @@ class CameraModel:
         width, height = image_size
         half = np.empty(self.n_params)
         half[:4] = 0.1 * abs(start[0]), 0.1 * abs(start[1]), 0.05 * width, 0.05 * height
-        half[4:] = _TIGHT_DISTORTION[self.name]
+        half[4:] = self.tight_distortion
         return start - half, start + half
 
     # --- OpenCV's form ------------------------------------------------------------------------
@@ -213,60 +227,6 @@ def _points(points_cam) -> np.ndarray:
     if points_cam.ndim != 2 or points_cam.shape[1] != 3:
         raise InputError(f"points must have shape (M, 3), got {points_cam.shape}")
     return points_cam
-
-
-# distortion half-widths of the tight box, per model
-_TIGHT_DISTORTION = {
-    "opencv5": np.array([1, 1, 1, 0.05, 0.05], float),
-    "opencv8": np.array([1, 1, 1, 0.05, 0.05, 1, 1, 1], float),
-    "kb4": np.array([0.1, 0.1, 0.1, 0.1], float),
-    "ds": np.array([0.2, 0.1], float),
-}
-
-#: horizontal field-of-view range of the no-calibration boxes, degrees
-FOV_RANGE_PINHOLE = (30.0, 150.0)
-FOV_RANGE_FISHEYE = (90.0, 240.0)
-
-
-def _pinhole_box(model: CameraModel, image_size):
-    """fx, fy: a horizontal field of view of 30–150°; principal point: the centre ± 5 %;
-    k1 ∈ [−0.6, 0.2], k2, k3 ∈ [−0.5, 0.5], p1, p2 ∈ ±0.01 (opencv8: k4–k6 ∈ ±0.5)."""
-    width, height = image_size
-    f_lo = model.focal_for_fov(image_size, FOV_RANGE_PINHOLE[1])
-    f_hi = model.focal_for_fov(image_size, FOV_RANGE_PINHOLE[0])
-    lb = [f_lo, f_lo, 0.45 * width, 0.45 * height, -0.6, -0.5, -0.5, -0.01, -0.01]
-    ub = [f_hi, f_hi, 0.55 * width, 0.55 * height, 0.2, 0.5, 0.5, 0.01, 0.01]
-    if model.name == "opencv8":
-        lb += [-0.5, -0.5, -0.5]
-        ub += [0.5, 0.5, 0.5]
-    start = np.zeros(model.n_params)
-    start[:4] = width / 2.0, width / 2.0, width / 2.0, height / 2.0  # 90°, centred, no distortion
-    return np.array(lb), np.array(ub), start
-
-
-def _kb4_box(model: CameraModel, image_size):
-    """fx, fy: an equidistant horizontal field of view of 90–240°; the centre ± 5 %;
-    k1 ∈ [−0.3, 0.3], k2 ∈ [−0.1, 0.1], k3, k4 ∈ [−0.05, 0.05]."""
-    width, height = image_size
-    f_lo = model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[1])
-    f_hi = model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[0])
-    lb = np.array([f_lo, f_lo, 0.45 * width, 0.45 * height, -0.3, -0.1, -0.05, -0.05])
-    ub = np.array([f_hi, f_hi, 0.55 * width, 0.55 * height, 0.3, 0.1, 0.05, 0.05])
-    return lb, ub, np.clip(model.nominal(image_size), lb, ub)
-
-
-def _ds_box(model: CameraModel, image_size):
-    """fx, fy: 0.5–3 × the equidistant focal of a 90–240° field of view; the centre ± 5 %;
-    ξ ∈ [−0.5, 1], α ∈ [0.2, 0.8]."""
-    width, height = image_size
-    f_lo = 0.5 * model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[1])
-    f_hi = 3.0 * model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[0])
-    lb = np.array([f_lo, f_lo, 0.45 * width, 0.45 * height, -0.5, 0.2])
-    ub = np.array([f_hi, f_hi, 0.55 * width, 0.55 * height, 1.0, 0.8])
-    return lb, ub, np.clip(model.nominal(image_size), lb, ub)
-
-
-_FOV_BOXES = {"opencv5": _pinhole_box, "opencv8": _pinhole_box, "kb4": _kb4_box, "ds": _ds_box}
 
 
 @dataclass(frozen=True)

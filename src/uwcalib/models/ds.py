@@ -22,8 +22,9 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
-from ._common import FASTMATH
+from ._common import FASTMATH, FOV_RANGE_FISHEYE
 
 NAMES = ("fx", "fy", "cx", "cy", "xi", "alpha")
 
@@ -91,3 +92,35 @@ def unproject_point(k, u, v):  # pragma: no cover - compiled
     if not n > 0.0 or not math.isfinite(n):
         return 0.0, 0.0, 1.0, False
     return X / n, Y / n, Z / n, True
+
+
+# --- the model's data, read through its CameraModel (models/__init__.py) --------------------------
+#: half-widths of the tight box: xi alpha
+TIGHT_DISTORTION = (0.2, 0.1)
+#: the model to try when this one does not fit
+WIDER = "kb4"
+#: fx and xi trade off (near the axis only fx / (1 + xi) is seen): their own spreads say nothing
+FOCAL_COUPLED = True
+
+
+def nominal(params, f):
+    """The start from no calibration: ξ = 0, α = ½ is a pinhole; a wide start sits mid-way instead."""
+    params[0] = params[1] = f * 1.5
+    params[4:] = 0.5, 0.6
+    return params
+
+
+def central_focal(params):
+    """(fx, fy) of the pinhole this lens matches on its axis: fx / (1 + ξ)."""
+    return params[:2] * (1.0 / (1.0 + params[4]))
+
+
+def _ds_box(model: CameraModel, image_size):
+    """fx, fy: 0.5–3 × the equidistant focal of a 90–240° field of view; the centre ± 5 %;
+    ξ ∈ [−0.5, 1], α ∈ [0.2, 0.8]."""
+    width, height = image_size
+    f_lo = 0.5 * model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[1])
+    f_hi = 3.0 * model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[0])
+    lb = np.array([f_lo, f_lo, 0.45 * width, 0.45 * height, -0.5, 0.2])
+    ub = np.array([f_hi, f_hi, 0.55 * width, 0.55 * height, 1.0, 0.8])
+    return lb, ub, np.clip(model.nominal(image_size), lb, ub)

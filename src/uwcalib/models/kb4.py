@@ -20,7 +20,7 @@ import math
 import numba
 import numpy as np
 
-from ._common import FASTMATH
+from ._common import FASTMATH, FOV_RANGE_FISHEYE
 
 NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
 _AXIS = 1e-12  # r/|Z| below which the pinhole limit of the map is used
@@ -163,3 +163,21 @@ def from_opencv(camera_matrix, dist_coeffs) -> np.ndarray:
     flat = np.asarray(dist_coeffs, dtype=float).ravel()[:4]
     D[: flat.size] = flat
     return np.concatenate([[camera_matrix[0, 0], camera_matrix[1, 1], camera_matrix[0, 2], camera_matrix[1, 2]], D])
+
+
+# --- the model's data, read through its CameraModel (models/__init__.py) --------------------------
+#: distortion half-widths of the tight box: k1 k2 k3 k4
+TIGHT_DISTORTION = (0.1, 0.1, 0.1, 0.1)
+#: the model to try when this one does not fit
+WIDER = "ds"
+
+
+def _kb4_box(model: CameraModel, image_size):
+    """fx, fy: an equidistant horizontal field of view of 90–240°; the centre ± 5 %;
+    k1 ∈ [−0.3, 0.3], k2 ∈ [−0.1, 0.1], k3, k4 ∈ [−0.05, 0.05]."""
+    width, height = image_size
+    f_lo = model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[1])
+    f_hi = model.focal_for_fov(image_size, FOV_RANGE_FISHEYE[0])
+    lb = np.array([f_lo, f_lo, 0.45 * width, 0.45 * height, -0.3, -0.1, -0.05, -0.05])
+    ub = np.array([f_hi, f_hi, 0.55 * width, 0.55 * height, 0.3, 0.1, 0.05, 0.05])
+    return lb, ub, np.clip(model.nominal(image_size), lb, ub)

@@ -26,7 +26,7 @@ import math
 import numba
 import numpy as np
 
-from ._common import FASTMATH
+from ._common import FASTMATH, FOV_RANGE_PINHOLE
 
 
 @numba.njit(inline="always", fastmath=FASTMATH)
@@ -183,3 +183,27 @@ def from_opencv(camera_matrix, dist_coeffs, n_dist: int) -> np.ndarray:
         raise InputError("camera matrices with skew are not supported")
     intrinsics = [camera_matrix[0, 0], camera_matrix[1, 1], camera_matrix[0, 2], camera_matrix[1, 2]]
     return np.concatenate([intrinsics, dist[_OURS_FROM_OPENCV][:n_dist]])
+
+
+# --- the models' data, read through their CameraModel (models/__init__.py) ------------------------
+#: distortion half-widths of the tight box: k1 k2 k3 p1 p2 (opencv8: then k4 k5 k6)
+TIGHT_DISTORTION5 = (1.0, 1.0, 1.0, 0.05, 0.05)
+TIGHT_DISTORTION8 = TIGHT_DISTORTION5 + (1.0, 1.0, 1.0)
+#: the model to try when this one does not fit (radially structured residuals)
+WIDER5, WIDER8 = "kb4 (or opencv8)", "kb4"
+
+
+def _pinhole_box(model: CameraModel, image_size):
+    """fx, fy: a horizontal field of view of 30–150°; principal point: the centre ± 5 %;
+    k1 ∈ [−0.6, 0.2], k2, k3 ∈ [−0.5, 0.5], p1, p2 ∈ ±0.01 (opencv8: k4–k6 ∈ ±0.5)."""
+    width, height = image_size
+    f_lo = model.focal_for_fov(image_size, FOV_RANGE_PINHOLE[1])
+    f_hi = model.focal_for_fov(image_size, FOV_RANGE_PINHOLE[0])
+    lb = [f_lo, f_lo, 0.45 * width, 0.45 * height, -0.6, -0.5, -0.5, -0.01, -0.01]
+    ub = [f_hi, f_hi, 0.55 * width, 0.55 * height, 0.2, 0.5, 0.5, 0.01, 0.01]
+    if model.name == "opencv8":
+        lb += [-0.5, -0.5, -0.5]
+        ub += [0.5, 0.5, 0.5]
+    start = np.zeros(model.n_params)
+    start[:4] = width / 2.0, width / 2.0, width / 2.0, height / 2.0  # 90°, centred, no distortion
+    return np.array(lb), np.array(ub), start
