@@ -350,7 +350,7 @@ def timing(busy=False):
 
 def weights_part(seeds=5):
     import uwcalib
-    from uwcalib.detection.images import detect
+    from uwcalib.detection.observe import detect
     from uwcalib.calib.diagnostics import cross_validate
     from uwcalib.calib.scoring import GroundTruth
 

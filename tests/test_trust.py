@@ -14,7 +14,8 @@ import pytest
 import uwcalib
 from uwcalib.outputs import calibfile
 from uwcalib.cli import main
-from uwcalib.detection.images import board_points, detect, read_image
+from uwcalib.detection.images import board_points, read_image
+from uwcalib.detection.observe import detect
 from uwcalib.core.errors import InputError
 from uwcalib.calib.verdict import Verdict, assess
 
@@ -428,7 +429,7 @@ def test_majority_size_wins_and_duplicate_names_are_unique(left_dir, tmp_path):
 
 
 def test_mathtext_in_a_name_does_not_break_the_report(tmp_path):
-    from uwcalib.experiment.report.figures import _pyplot
+    from uwcalib.outputs.plotting import _pyplot
 
     plt = _pyplot()
     fig, ax = plt.subplots()
@@ -594,3 +595,4 @@ def test_a_video_that_is_not_one_is_one_line_naming_it(few_left, tmp_path, capfd
                         "1", "-q", "--output", tmp_path / "c.yaml"], capfd)
     one_line_exit_2(code, err)
     assert "video" in err
+
