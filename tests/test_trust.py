@@ -596,3 +596,14 @@ def test_a_video_that_is_not_one_is_one_line_naming_it(few_left, tmp_path, capfd
     one_line_exit_2(code, err)
     assert "video" in err
 
+
+def test_the_larger_board_is_a_typed_field_the_verdict_reads():
+    from uwcalib.core.observations import ImageRecord
+
+    record = ImageRecord("a.png", "found", "classic", "larger board: 9x6 found", 1.5, larger_board=(9, 6))
+    assert ImageRecord.from_dict(record.as_dict()) == record
+    assert "--pattern 9x6?" in str(assess(fake_result(detection=[record])))
+    # a typed record: the field decides, not the words; a file written before the field: its words
+    assert assess(fake_result(detection=[ImageRecord("a.png", "found", detail="larger board: 9x6 found")])).ok
+    old_file_entry = {"name": "a.png", "status": "found", "detail": "larger board: 9x6 found"}
+    assert "--pattern 9x6?" in str(assess(fake_result(detection=[old_file_entry])))

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.errors import InputError
-from ..core.observations import LARGER_BOARD_MARKER  # moved; still importable from here
+from ..core.observations import LARGER_BOARD_MARKER, ImageRecord  # the marker: moved; still importable from here
 from ..models import get_model
 
 #: at least this many views must differ (mean corner displacement ≥ DUPLICATE_PX)
@@ -113,12 +113,11 @@ def _check_finite(result, reasons):
 
 def _check_board(result, reasons):
     for record in _get(result, "detection") or []:
-        detail = getattr(record, "detail", None)
-        if detail is None and isinstance(record, dict):
-            detail = record.get("detail")
-        if detail and LARGER_BOARD_MARKER in str(detail):
-            found = str(detail).split(LARGER_BOARD_MARKER, 1)[1].split()[0].rstrip(";,")
-            name = getattr(record, "name", None) or (record.get("name") if isinstance(record, dict) else "")
+        if not isinstance(record, ImageRecord):  # a calibration file's entry, or a record-like object
+            record = ImageRecord.from_dict(record if isinstance(record, dict) else getattr(record, "__dict__", {}))
+        if record.larger_board is not None:
+            found = f"{record.larger_board[0]}x{record.larger_board[1]}"
+            name = record.name
             reasons.append(f"the board has more inner corners than the pattern ({found} found in {name}): "
                            f"--pattern {found}?")
             return

@@ -24,10 +24,38 @@ class ImageRecord:
     #: cv2.estimateChessboardSharpness: the average edge width in px (lower is sharper; OpenCV
     #: suggests < 3 px for calibration); NaN where the board was not found
     sharpness: float = float("nan")
+    #: (cols, rows): the board in this image has more inner corners than the pattern (detection's
+    #: check; the verdict reads it), else None. ``detail`` says it in words for the report.
+    larger_board: tuple[int, int] | None = None
 
     def as_dict(self) -> dict:
-        return {"name": self.name, "status": self.status, "method": self.method, "detail": self.detail,
-                "sharpness": self.sharpness}
+        record = {"name": self.name, "status": self.status, "method": self.method, "detail": self.detail,
+                  "sharpness": self.sharpness}
+        if self.larger_board is not None:
+            record["larger_board"] = f"{self.larger_board[0]}x{self.larger_board[1]}"
+        return record
+
+    @classmethod
+    def from_dict(cls, record: dict) -> "ImageRecord":
+        """The record of :meth:`as_dict` (a calibration file's ``detection`` entry). A file
+        written before ``larger_board`` existed says it only in ``detail``: read from there."""
+        larger = record.get("larger_board")
+        detail = str(record.get("detail", "") or "")
+        if larger is None and LARGER_BOARD_MARKER in detail:
+            larger = detail.split(LARGER_BOARD_MARKER, 1)[1].split()[0].rstrip(";,")
+        size = None
+        if larger is not None:
+            try:
+                size = tuple(int(v) for v in str(larger).lower().split("x"))
+            except ValueError:
+                size = None
+            size = size if size is not None and len(size) == 2 else None
+        try:
+            sharpness = float(record.get("sharpness"))
+        except (TypeError, ValueError):
+            sharpness = float("nan")
+        return cls(str(record.get("name", "")), str(record.get("status", "")), str(record.get("method", "") or ""),
+                   detail, sharpness, size)
 
 
 @dataclass

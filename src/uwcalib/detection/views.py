@@ -122,7 +122,7 @@ def _check_board_size(checked, records, pattern, board_check: str, quiet: bool) 
     rec = records[index]
     note = f"{LARGER_BOARD_MARKER}{found} found"
     records[index] = ImageRecord(rec.name, rec.status, rec.method, f"{rec.detail}; {note}" if rec.detail else note,
-                                 rec.sharpness)
+                                 rec.sharpness, larger_board=(int(best[0]), int(best[1])))
     _warn(f"{label}: the board has more inner corners than --pattern ({found} found)", quiet)
 
 
