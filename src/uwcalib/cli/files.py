@@ -1,0 +1,62 @@
+"""``uwcalib report``, ``uwcalib convert`` and ``uwcalib undistort``: what a calibration file becomes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..core.files import atomic_write
+from ..core.safety import check_outputs
+from ..core.errors import InputError
+from ._shared import _check_working_distance, _render, cli
+
+
+@cli.command("report")
+@click.argument("calibration", type=click.Path(path_type=Path))
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="The HTML file to write.")
+def report_command(calibration, out) -> None:
+    """Write the self-contained HTML report of a saved calibration (YAML or JSON from calibrate)."""
+    from ..outputs.html_report import report_from_file
+
+    check_outputs([("--out", out, "html")], [calibration])  # never onto the calibration it reads
+    report_from_file(calibration, out)
+    click.echo(f"wrote {out}")
+
+
+@cli.command()
+@click.argument("calibration", type=click.Path(path_type=Path))
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="The calibration file to write (.yaml/.json).")
+@click.option("--n-water", type=float, help="Re-evaluate the housing in water of this index (fresh 1.333, sea 1.34).")
+@click.option("--working-distance", type=click.FloatRange(min=0, min_open=True),
+              help="Fit the file's OpenCV pinhole approximation at this depth (unit of the square size).")
+def convert(calibration, out, n_water, working_distance) -> None:
+    """A housing calibration in other water, or with its OpenCV pinhole approximation at another
+    depth, without recalibrating."""
+    from ..outputs.convert import converted_record
+
+    if n_water is None and working_distance is None:
+        raise InputError("convert: give --n-water and/or --working-distance (nothing to change)")
+    _check_working_distance(working_distance)
+    check_outputs([("--out", out, "json" if out.suffix.lower() == ".json" else "yaml")], [calibration])
+    record = converted_record(calibration, n_water, working_distance)
+    atomic_write(out, _render(record, out))
+    click.echo(f"{record['converted_from']}\n{record['opencv_approximation']}\nwrote {out}")
+
+
+@cli.command()
+@click.argument("calibration", type=click.Path(path_type=Path))
+@click.argument("images", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="Folder for the undistorted images.")
+@click.option("--alpha", default=0.0, show_default=True, type=float,
+              help="0: crop to valid pixels; 1: keep every source pixel (cv2.getOptimalNewCameraMatrix).")
+@click.option("--distance", type=click.FloatRange(min=0, min_open=True),
+              help="Behind a port: the scene depth to undistort for (default: the file's working_distance).")
+@click.option("--quiet", "-q", is_flag=True)
+def undistort(calibration, images, out, alpha, distance, quiet) -> None:
+    """Undistort images with a calibration file (OpenCV YAML, JSON or ROS camera_info)."""
+    from ..outputs.undistort import undistort_images
+
+    written = undistort_images(calibration, images[0] if len(images) == 1 else list(images), out, alpha, quiet,
+                               distance)
+    click.echo(f"wrote {len(written)} undistorted image(s) to {out}")

@@ -1,0 +1,165 @@
+"""``uwcalib synth`` (a synthetic set or video with ground truth) and ``uwcalib board`` (a board to print)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ..core.files import atomic_write
+from ..core.safety import check_new_folder, check_outputs
+from ..core.targets import check_square, parse_pattern
+from ..core.targets import DICTIONARIES, board_image
+from ..core.errors import InputError
+from ..models import MODEL_NAMES
+from ._shared import (_check_board_options, _given_options, _numbers, _parse_size, _target, _target_options,
+                      check_board_file_beside, cli)
+
+
+@cli.command()
+@click.option("--out", type=click.Path(path_type=Path), help="Folder to write (created); not with --video.")
+@click.option("--video", "video", type=click.Path(path_type=Path),
+              help="Render a video instead (.mp4/.avi): a hand-held board, motion blur; VIDEO.json beside it.")
+@click.option("--duration", default=60.0, show_default=True, type=float, help="With --video: seconds.")
+@click.option("--fps", default=25.0, show_default=True, type=float, help="With --video: frames per second.")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+@click.option("--views", default=14, show_default=True, type=click.IntRange(min=3))
+@click.option("--holdout-views", default=6, show_default=True, type=click.IntRange(min=0),
+              help="Extra views in OUT/holdout/ for held-out scoring.")
+@click.option("--size", default="1280x720", show_default=True, help="WIDTHxHEIGHT.")
+@click.option("--pattern", default="9x6", show_default=True, help="Inner corners COLSxROWS.")
+@click.option("--square", default=30.0, show_default=True, type=float, help="Square side, mm.")
+@click.option("--camera", "camera_file", type=click.Path(path_type=Path), help="Calibration file (YAML/JSON) to use as the camera.")
+@click.option("--model", default="opencv5", show_default=True, type=click.Choice(tuple(m for m in MODEL_NAMES if m != "auto")),
+              help="Lens model of the rendered camera (ignored with --camera, whose model is used).")
+@click.option("--fov", type=click.FloatRange(min=10, max=240), help="Horizontal field of view, degrees (default: 65 "
+              "for the pinhole models, 170 for kb4 and ds).")
+@click.option("--water", default="clear", show_default=True, type=click.Choice(("none", "clear", "coastal", "turbid")))
+@click.option("--port", default="none", show_default=True, type=click.Choice(("none", "flat", "dome")),
+              help="Render through a port (the housing model's own maths, as calibrate --housing uses).")
+@click.option("--port-distance", default=10.0, show_default=True, type=float, help="flat: lens to glass, mm.")
+@click.option("--glass-thickness", default=10.0, show_default=True, type=float, help="flat: mm.")
+@click.option("--port-tilt", default="0,0", show_default=True, help="flat: the normal's x,y components.")
+@click.option("--dome-radii", default="43.552,47.302", show_default=True, help="dome: inner,outer radius, mm.")
+@click.option("--dome-centre", default="0,0,0", show_default=True, help="dome: centre x,y,z in the camera frame, mm.")
+@click.option("--n-glass", default=1.49, show_default=True, type=float, help="Acrylic 1.49, glass 1.52.")
+@click.option("--n-water", default=1.34, show_default=True, type=float, help="Sea water 1.34, fresh 1.33.")
+@click.option("--board", "board", default="chessboard", show_default=True, type=click.Choice(("chessboard", "charuco")),
+              help="The target: a chessboard of --pattern, or a ChArUco board of --pattern + 1 squares per side.")
+@click.option("--marker", type=float, help="ChArUco marker side, mm (default 22/30 of --square).")
+@click.option("--dictionary", default="DICT_5X5_100", show_default=True, type=click.Choice(DICTIONARIES))
+@click.option("--occlusion", default=0.0, show_default=True, type=click.FloatRange(0.0, 1.0),
+              help="Fraction of the views (with --video: of the holds) with 20-50 % of the board hidden (an occluder, "
+                   "or partly out of frame).")
+@click.option("--quiet", "-q", is_flag=True)
+def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, square, camera_file, model, fov, water,
+          port, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water, board, marker,
+          dictionary, occlusion, quiet) -> None:
+    """Render calibration images of a known camera, with ground_truth.json and board.yaml."""
+    from ..outputs.calibfile import load
+    from ..synth import DomePort, FlatPort, SynthSpec, synthesize
+
+    image_size = _parse_size(size)
+    params = None
+    given = _given_options()
+    for names, used, why in ((("--size", "--model", "--fov"), camera_file is not None, "--camera (the file gives the camera)"),
+                             (("--views", "--holdout-views"), video is not None, "--video (it has --duration and --fps)")):
+        ignored = [name for name in names if name in given] if used else []
+        if ignored:
+            raise InputError(f"{ignored[0]}: not used with {why}")
+    if camera_file is not None:
+        record = load(camera_file)
+        model, params = record["camera_model"], tuple(record["params"])
+        if record.get("image_width") and record.get("image_height"):
+            image_size = (int(record["image_width"]), int(record["image_height"]))
+        if "+" in model and port != "none":
+            raise InputError(f"--port: {camera_file} is already a camera behind a port ({model})")
+    elif fov is not None and model in ("opencv5", "opencv8") and fov >= 170:
+        raise InputError(f"--fov {fov:g}: a pinhole model cannot see 170 degrees or more; use --model kb4 or ds")
+    flat = None
+    if port != "none":
+        from ..models.housing import MAX_REFRACTIVE_INDEX
+
+        for name, value in (("--n-glass", n_glass), ("--n-water", n_water)):
+            if not 1.0 <= value <= MAX_REFRACTIVE_INDEX:
+                raise InputError(f"{name} {value:g}: a refractive index is between 1 and {MAX_REFRACTIVE_INDEX:g}")
+    if port == "flat":
+        for name, value in (("--port-distance", port_distance), ("--glass-thickness", glass_thickness)):
+            if not value > 0:
+                raise InputError(f"{name} {value:g}: must be positive")
+        flat = FlatPort(port_distance, glass_thickness, 1.0, n_glass, n_water,
+                        tilt=tuple(_numbers(port_tilt, "--port-tilt", 2)))
+    elif port == "dome":
+        radii = _numbers(dome_radii, "--dome-radii", 2)
+        centre = _numbers(dome_centre, "--dome-centre", 3)
+        if not 0 < radii[0] < radii[1]:
+            raise InputError(f"--dome-radii {dome_radii}: give inner,outer with 0 < inner < outer")
+        if np.linalg.norm(centre) >= radii[0]:
+            raise InputError(f"--dome-centre {dome_centre}: the camera must be inside the dome (|centre| < inner radius)")
+        flat = DomePort(radii[0], radii[1], n_glass, n_water, tuple(centre))
+    spec = SynthSpec(seed=seed, views=views, holdout_views=holdout_views, image_size=image_size,
+                     pattern=parse_pattern(pattern), square=check_square(square, "--square"), water=water, port=flat,
+                     model=model, fov=fov, params=params, board=board, marker=marker, dictionary=dictionary,
+                     occlusion=occlusion)
+    spec.target  # a bad board fails before any rendering
+    if (out is None) == (video is None):
+        raise InputError("synth: give --out DIR (still images) or --video FILE (a video), one of them")
+    if video is not None:
+        from ..synth.video import synthesize_video
+
+        check_outputs([("--video", video, "video"), ("--video", video.with_suffix(".json"), "json"),
+                       ("--video", video.parent / "board.yaml", "yaml")], [] if camera_file is None else [camera_file])
+        check_board_file_beside(video.parent / "board.yaml", spec.target, "--video")
+        truth = synthesize_video(video, spec, duration, fps, quiet=quiet or not sys.stderr.isatty())
+        click.echo(f"wrote {video} ({len(truth['frames'])} frames, {spec.image_size[0]}x{spec.image_size[1]}, "
+                   f"{spec.target.describe()}), {video.with_suffix('.json')} and {video.parent / 'board.yaml'}")
+        return
+    check_new_folder(out, "--out")  # old views would mix with the new ones
+    synthesize(out, spec, quiet=quiet or not sys.stderr.isatty())  # per-view progress on a terminal only
+    click.echo(f"wrote {views} views, {holdout_views} held-out views, ground_truth.json and board.yaml "
+               f"({spec.target.describe()}) to {out}")
+
+
+@cli.command("board")
+@click.option("--out", required=True, type=click.Path(path_type=Path), help="The image to write: .png or .pdf.")
+@click.option("--pattern", help="Chessboard inner corners COLSxROWS (default 9x6 without --board).")
+@click.option("--square", type=float, default=30.0, show_default=True, help="Square side, mm (the printed size).")
+@_target_options
+@click.option("--dpi", default=300, show_default=True, type=click.IntRange(72, 1200), help="Print resolution.")
+@click.option("--margin", default=0.5, show_default=True, type=click.FloatRange(0.0, 5.0),
+              help="White quiet zone around the board, in squares.")
+def board_command(out, pattern, square, board, squares, marker, dictionary, dpi, margin) -> None:
+    """Draw a chessboard or ChArUco board to print at its true size (and its board file beside it)."""
+    from ..core.targets import save_board
+
+    suffix = out.suffix.lower()
+    if suffix not in (".png", ".pdf"):
+        raise InputError(f"--out {out}: give a .png or .pdf file")
+    _check_board_options(board, pattern, square if "--square" in _given_options() else None, squares, marker)
+    board_file = out.with_suffix(".yaml")
+    check_outputs([("--out", out, suffix[1:]), ("--out", board_file, "yaml")],
+                  [Path(board)] if board not in (None, "charuco") else [])
+    target = _target(pattern or ("9x6" if board is None else None), square, board, squares, marker, dictionary)
+    check_board_file_beside(board_file, target, "--out")
+    px_per_square = int(round(target.square / 25.4 * dpi))
+    if px_per_square < 8:
+        raise InputError(f"--dpi {dpi}: {px_per_square} px per {target.square:g} mm square, too few to print (at least 8)")
+    image = board_image(target, px_per_square, margin)  # its size checked before it is drawn
+    from io import BytesIO
+
+    from PIL import Image, PngImagePlugin
+
+    buffer = BytesIO()
+    if suffix == ".pdf":
+        Image.fromarray(image).save(buffer, format="PDF", resolution=float(dpi), creator="uwcalib")
+    else:
+        info = PngImagePlugin.PngInfo()
+        info.add_text("Software", "uwcalib")  # safety.replaceable: a re-run may replace it
+        Image.fromarray(image).save(buffer, format="PNG", dpi=(dpi, dpi), pnginfo=info)
+    atomic_write(out, buffer.getvalue())
+    save_board(board_file, target)
+    width_mm, height_mm = (v / dpi * 25.4 for v in image.shape[::-1])
+    click.echo(f"wrote {out} ({target.describe()}; {width_mm:.0f} x {height_mm:.0f} mm at {dpi} dpi: print at 100 %) "
+               f"and {board_file}")
