@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 
 import uwcalib
-from uwcalib import calibfile
+from uwcalib.outputs import calibfile
 from uwcalib.cli import main
-from uwcalib.detection import board_points, detect, read_image
-from uwcalib.errors import InputError
-from uwcalib.verdict import Verdict, assess
+from uwcalib.detection.images import board_points, read_image
+from uwcalib.detection.observe import detect
+from uwcalib.core.errors import InputError
+from uwcalib.calib.verdict import Verdict, assess
 
 
 def run(args, capsys):
@@ -428,7 +429,7 @@ def test_majority_size_wins_and_duplicate_names_are_unique(left_dir, tmp_path):
 
 
 def test_mathtext_in_a_name_does_not_break_the_report(tmp_path):
-    from uwcalib.report.figures import _pyplot
+    from uwcalib.outputs.plotting import _pyplot
 
     plt = _pyplot()
     fig, ax = plt.subplots()
@@ -594,3 +595,15 @@ def test_a_video_that_is_not_one_is_one_line_naming_it(few_left, tmp_path, capfd
                         "1", "-q", "--output", tmp_path / "c.yaml"], capfd)
     one_line_exit_2(code, err)
     assert "video" in err
+
+
+def test_the_larger_board_is_a_typed_field_the_verdict_reads():
+    from uwcalib.core.observations import ImageRecord
+
+    record = ImageRecord("a.png", "found", "classic", "larger board: 9x6 found", 1.5, larger_board=(9, 6))
+    assert ImageRecord.from_dict(record.as_dict()) == record
+    assert "--pattern 9x6?" in str(assess(fake_result(detection=[record])))
+    # a typed record: the field decides, not the words; a file written before the field: its words
+    assert assess(fake_result(detection=[ImageRecord("a.png", "found", detail="larger board: 9x6 found")])).ok
+    old_file_entry = {"name": "a.png", "status": "found", "detail": "larger board: 9x6 found"}
+    assert "--pattern 9x6?" in str(assess(fake_result(detection=[old_file_entry])))

@@ -8,7 +8,7 @@ distortion with a metaheuristic (:func:`calibrate`) — the method of Du, Zhu, W
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from .core.version import __version__
 
 import os as _os
 
@@ -16,18 +16,23 @@ import os as _os
 # unreadable video is uwcalib's one-line error, not FFmpeg's chatter (a user's own setting wins)
 _os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
-from .safety import drop_stale_kernel_caches, ensure_numba_cache
+from . import _old_paths
+
+_old_paths.install()  # uwcalib.pipeline, uwcalib.uncertainty ... answered by the modules at their new paths
+from .core.safety import drop_stale_kernel_caches, ensure_numba_cache
 
 ensure_numba_cache()  # before any numba kernel is compiled (a read-only install)
 drop_stale_kernel_caches()  # kernels compiled from sources that have changed since
-from .camera import PARAM_NAMES, project, theta_from_opencv, theta_to_opencv
-from .config import CalibrationConfig
+from .models.paper import PARAM_NAMES, project, theta_from_opencv, theta_to_opencv
+from .calib.config import CalibrationConfig
 from .models import MODEL_NAMES, MODELS, Camera, CameraModel, get_model
-from .pipeline import OPTIMIZERS, CalibrationResult, calibrate
-from .detection import detect
-from .errors import InputError
-from .objective import METRICS, ReprojectionObjective
-from .observations import ImageRecord, Observations
+from .calib.pipeline import OPTIMIZERS, calibrate
+from .calib.result import CalibrationResult
+from .detection.observe import detect
+from .core.errors import InputError
+from .calib.objective import METRICS, ReprojectionObjective
+from .core.observations import ImageRecord, Observations
+from .outputs import calibfile as _calibfile  # installs CalibrationResult.save's writer
 
 __all__ = [
     "METRICS", "MODELS", "MODEL_NAMES", "OPTIMIZERS", "PARAM_NAMES", "CalibrationConfig", "CalibrationResult",
