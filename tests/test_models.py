@@ -252,11 +252,11 @@ def test_ds_from_no_start_reaches_one_optimum_on_fisheye1():
 
 def test_ds_lands_in_the_lowest_basin_from_any_of_them():
     """Machine-independent: the joint LM started in each of the double sphere's basins on fisheye1
-    (no search, so no seed or rounding decides), then :func:`uwcalib.pipeline.lowest_basin`: every
+    (no search, so no seed or rounding decides), then :func:`uwcalib.calib.refine.lowest_basin`: every
     one ends at the same, lowest minimum."""
     from uwcalib.models import DS
     from uwcalib.objective import ReprojectionObjective
-    from uwcalib.pipeline import lowest_basin
+    from uwcalib.calib.refine import lowest_basin
     from uwcalib.pose_refit import RefitObjective
     from uwcalib.refine import least_squares_refine
 

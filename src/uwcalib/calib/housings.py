@@ -32,7 +32,7 @@ from ..models.housing import port_vector
 from .objective import ReprojectionObjective
 from ..core.observations import Observations
 from .pose_refit import RefitObjective
-from .refine import least_squares_refine
+from .refine import least_squares_refine, lowest_basin
 from .zhang import opencv_calibration
 
 #: |correlation| beyond which two parameters are reported as trading against each other
@@ -169,8 +169,6 @@ def calibrate_housing(obs: Observations, config, callback=None):
     params, all_r, all_t = least_squares_refine(joined, model, params, all_r, all_t, free=free, air=air_mask,
                                                 method="normal")
     if air is None and model.lens.other_basins is not None:  # the lens's known other minima (the double sphere's)
-        from .pipeline import lowest_basin
-
         rms = ReprojectionObjective(obs, all_r, all_t, "rms", model).metrics(params)["rms"]
         params, all_r, all_t, _, basin_note = lowest_basin(
             obs, model, params, all_r, all_t, free, rms,

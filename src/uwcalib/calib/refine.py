@@ -22,6 +22,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..core.geometry import rotations_and_jacobians
+from ..core.errors import InputError
 from ..models import get_model
 from .objective import ReprojectionObjective
 
@@ -360,3 +361,47 @@ def flag_outliers(residuals: np.ndarray, threshold: float = 3.0) -> tuple[np.nda
     residuals = np.asarray(residuals, dtype=float).reshape(-1, 2)
     sigma = float(median_abs_deviation(residuals.ravel(), scale="normal"))
     return np.abs(residuals).max(axis=1) > threshold * max(sigma, 1e-12), sigma
+
+
+#: relative RMS difference within which two refined results (ours and OpenCV's, two basins) are the same optimum
+SAME_OPTIMUM = 1e-6
+
+
+def lowest_basin(obs, model, params, rvecs, tvecs, free, rms, refine=None):
+    """The joint LM also from the starts in the model's other known basins
+    (:meth:`~uwcalib.models.CameraModel.basin_starts`: the double sphere's two ends of one curve,
+    whose minima a search from no calibration lands in by chance), keeping the lowest rms. The
+    candidates are always the same two or three for a given result, so which minimum a calibration
+    ends in no longer depends on the search's seed or the machine's rounding.
+    refine: ``(start params, rvecs, tvecs) -> (params, rvecs, tvecs)`` (the joint LM of the
+    lens; a housing's caller gives its own). → (params, rvecs, tvecs, rms, a note or "")."""
+    lens = model.lens
+    pixels = np.concatenate(obs.image_points)
+    directions, ok = lens.unproject(params[:lens.n_params], pixels)
+    if not ok.any():
+        return params, rvecs, tvecs, rms, ""
+    max_angle = float(np.nanmax(np.arccos(np.clip(directions[ok, 2], -1.0, 1.0))))
+    if refine is None:
+        def refine(start, rvecs, tvecs):
+            return least_squares_refine(obs, model, start, rvecs, tvecs, free=free)
+    tried = 0
+    best = (params, rvecs, tvecs, rms)
+    for start in model.basin_starts(params, max_angle):
+        if not np.array_equal(start[~free], params[~free]):  # a held parameter would move: not this basin
+            continue
+        tried += 1
+        try:
+            p, r, t = refine(start, rvecs, tvecs)
+        except InputError:
+            continue
+        value = ReprojectionObjective(obs, r, t, "rms", model).metrics(p)["rms"]
+        if np.isfinite(value) and value < best[3] * (1.0 - SAME_OPTIMUM):
+            best = (p, r, t, value)
+    if not tried:
+        return params, rvecs, tvecs, rms, ""
+    if best[3] < rms:
+        note = (f"; from {tried} start(s) in the model's other basins (its parameters' known trade-off) "
+                f"a lower minimum, rms {best[3]:.9g} against {rms:.9g}: kept")
+    else:
+        note = f"; the lowest of {tried + 1} basins (the model's known trade-off tried from {tried} other start(s))"
+    return (*best, note)
