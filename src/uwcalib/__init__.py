@@ -28,10 +28,11 @@ from .detection import detect
 from .errors import InputError
 from .objective import METRICS, ReprojectionObjective
 from .observations import ImageRecord, Observations
+from .rig import Rig, calibrate_rig
 
 __all__ = [
     "METRICS", "MODELS", "MODEL_NAMES", "OPTIMIZERS", "PARAM_NAMES", "CalibrationConfig", "CalibrationResult",
     "Camera", "CameraModel", "get_model", "ImageRecord", "InputError",
-    "Observations", "ReprojectionObjective", "calibrate", "detect", "project", "theta_from_opencv",
+    "Observations", "ReprojectionObjective", "Rig", "calibrate", "calibrate_rig", "detect", "project", "theta_from_opencv",
     "theta_to_opencv", "__version__",
 ]

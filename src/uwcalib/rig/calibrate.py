@@ -1,0 +1,360 @@
+"""``calibrate_rig``: board captures seen by any subset of several cameras → a calibrated :class:`Rig`.
+
+1. **start** — each camera calibrated alone (:func:`uwcalib.calibrate`, its own views: OpenCV's
+   calibration where OpenCV has the model, then uwcalib's refinement), the rig transforms from the
+   captures two cameras both saw (a robust average of the per-capture relative poses, chained
+   through the cameras when one shares no capture with the first), every capture's board pose from
+   a camera that saw it;
+2. **joint adjustment** — one Levenberg–Marquardt over every camera's lens parameters, every
+   non-reference camera's (R, t) relative to the first and every capture's board pose in the first
+   camera's frame (:class:`.problem.RigProblem`), over *all* captures, those seen by one camera
+   included (mrcal's multi-camera solve; OpenCV's ``stereoCalibrate`` uses the joint captures
+   only); then, on request, a robust loss, and outlier flags as for one camera;
+3. **describe** — rms (OpenCV's definition, over every corner of every camera) and per camera,
+   the covariance σ² (JᵀJ)⁻¹ with σ² the residual variance (OpenCV's and mrcal's formula), the
+   baseline's and the relative rotation's σ, the verdict.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+
+#: a camera needs this many views of its own to be calibrated alone (the start)
+MIN_VIEWS = 3
+
+
+@dataclass
+class CameraInput:
+    """One camera's part of the input: its name, lists over every capture (None where it missed)."""
+
+    name: str
+    object_points: list
+    image_points: list
+    image_size: tuple[int, int]
+    model: str
+    housing: str | None
+    port: dict | None
+
+    @property
+    def seen(self) -> list[int]:
+        return [i for i, p in enumerate(self.image_points) if p is not None]
+
+
+def _per_camera(value, names, what: str, default=None):
+    """``value`` for every camera: a dict keyed by camera names (a camera left out gets
+    ``default``), or one value for all (a ``port`` dict is per camera only when keyed by names)."""
+    keyed = isinstance(value, dict) and bool(value)
+    if what == "port":
+        keyed = keyed and set(value) <= set(names)
+    if not keyed:
+        return {n: (default if isinstance(value, dict) else value) for n in names}
+    unknown = sorted(set(value) - set(names))
+    if unknown:
+        raise InputError(f"{what}: no camera called {unknown[0]!r} (cameras: {', '.join(names)})")
+    return {n: value.get(n, default) for n in names}
+
+
+def parse_captures(captures, image_size, model="opencv5", housing=None, port=None) -> list[CameraInput]:
+    """Check the input of :func:`calibrate_rig` (every error names the camera and the capture)."""
+    if not isinstance(captures, dict) or len(captures) < 2:
+        raise InputError("calibrate_rig: give a dict of at least two cameras, "
+                         "{name: (object_points, image_points)}")
+    names = [str(n) for n in captures]
+    sizes = _per_camera(image_size, names, "image_size")
+    models = _per_camera(model, names, "model", "opencv5")
+    housings = _per_camera(housing, names, "housing")
+    ports = _per_camera(port, names, "port")
+    cameras, first = [], None
+    for name, value in captures.items():
+        name = str(name)
+        try:
+            obj, img = value
+            obj, img = list(obj), list(img)
+        except (TypeError, ValueError):
+            raise InputError(f"camera {name}: expected (object_points, image_points), two lists with one entry "
+                             "per capture") from None
+        if len(obj) != len(img):
+            raise InputError(f"camera {name}: {len(obj)} object-point entries but {len(img)} image-point entries")
+        if first is None:
+            first = (name, len(img))
+        elif len(img) != first[1]:
+            raise InputError(f"camera {name} has {len(img)} captures but {first[0]} has {first[1]}: every camera's "
+                             "lists have one entry per capture (None where it missed the board)")
+        size = sizes[name]
+        try:
+            width, height = (int(v) for v in size)
+        except (TypeError, ValueError):
+            raise InputError(f"camera {name}: image_size must be (width, height), got {size!r}") from None
+        if width <= 0 or height <= 0:
+            raise InputError(f"camera {name}: image_size must be positive, got {size!r}")
+        checked_obj, checked_img = [], []
+        for i, (o, p) in enumerate(zip(obj, img)):
+            if (o is None) != (p is None):
+                raise InputError(f"camera {name}, capture {i}: object points and image points must both be None "
+                                 "(board not seen) or both arrays")
+            if o is None:
+                checked_obj.append(None)
+                checked_img.append(None)
+                continue
+            try:
+                o = np.asarray(o, float).reshape(-1, 3)
+                p = np.asarray(p, float).reshape(-1, 2)
+            except (TypeError, ValueError):
+                raise InputError(f"camera {name}, capture {i}: expected (N, 3) object points and (N, 2) image "
+                                 "points") from None
+            if len(o) != len(p):
+                raise InputError(f"camera {name}, capture {i}: {len(o)} object points but {len(p)} image points")
+            if not (np.isfinite(o).all() and np.isfinite(p).all()):
+                raise InputError(f"camera {name}, capture {i}: points that are not finite numbers")
+            if len(o) == 0:  # an empty view is a missed board
+                checked_obj.append(None)
+                checked_img.append(None)
+                continue
+            checked_obj.append(o)
+            checked_img.append(p)
+        cam = CameraInput(name, checked_obj, checked_img, (width, height), models[name], housings[name],
+                          ports[name])
+        if len(cam.seen) < MIN_VIEWS:
+            raise InputError(f"camera {name} sees the board in {len(cam.seen) or 'no'} capture(s): a camera needs at "
+                             f"least {MIN_VIEWS} views of its own to be calibrated")
+        cameras.append(cam)
+    if len(set(names)) != len(names):
+        raise InputError("calibrate_rig: two cameras with the same name")
+    return cameras
+
+
+def _connect(cameras) -> list[tuple[int, int, list[int]]]:
+    """The order in which rig transforms are started: (camera, from camera, shared captures), a
+    spanning tree from the first camera over the captures two cameras share (most shared first)."""
+    seen = [set(c.seen) for c in cameras]
+    known, order = {0}, []
+    while len(known) < len(cameras):
+        best = None
+        for c in range(len(cameras)):
+            if c in known:
+                continue
+            for k in known:
+                shared = sorted(seen[c] & seen[k])
+                if shared and (best is None or len(shared) > len(best[2])):
+                    best = (c, k, shared)
+        if best is None:
+            lonely = [cameras[c].name for c in range(len(cameras)) if c not in known]
+            linked = ", ".join(cameras[k].name for k in sorted(known))
+            raise InputError(f"camera {lonely[0]} shares no capture with {linked}: its place in the rig is "
+                             "undetermined (it needs captures where another camera saw the board too)")
+        known.add(best[0])
+        order.append(best)
+    return order
+
+
+def _invert(R, t):
+    return R.T, -R.T @ t
+
+
+def average_pose(Rs: np.ndarray, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A robust average of relative poses (R (K, 3, 3), t (K, 3)): the medoid (the pose with the
+    least summed distance to the others, rotation angle and translation each scaled by their
+    median spread), then the mean of the poses within 3 median spreads of it (the rotation's
+    chordal L2 mean, projected back onto SO(3) by SVD; Hartley et al. 2013, "Rotation averaging",
+    §5.1). → (R (3, 3), t (3,), inlier mask (K,))."""
+    K = len(Rs)
+    if K == 1:
+        return Rs[0], ts[0], np.ones(1, bool)
+    cos = (np.einsum("aij,bij->ab", Rs, Rs) - 1.0) / 2.0
+    angle = np.arccos(np.clip(cos, -1.0, 1.0))  # (K, K)
+    dist = np.linalg.norm(ts[:, None, :] - ts[None, :, :], axis=2)
+    scale_a = max(float(np.median(angle[np.triu_indices(K, 1)])), 1e-9)
+    scale_t = max(float(np.median(dist[np.triu_indices(K, 1)])), 1e-12)
+    medoid = int(np.argmin((angle / scale_a + dist / scale_t).sum(axis=1)))
+    inliers = (angle[medoid] <= 3 * scale_a) & (dist[medoid] <= 3 * scale_t)
+    U, _, Vt = np.linalg.svd(Rs[inliers].mean(axis=0))
+    R = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    return R, ts[inliers].mean(axis=0), inliers
+
+
+def calibrate_rig(captures, image_size, model="opencv5", housing=None, port=None, *, loss: str = "linear",
+                  loss_scale: float = 1.0, outlier_threshold: float = 3.0, reject_outliers: bool = False,
+                  optimizer=None, seed: int = 0, capture_names=None):
+    """Calibrate a rig of cameras from board captures (see the module docstring for the stages).
+
+    captures: ``{name: (object_points, image_points)}``, the first camera the reference; each list
+    has one entry per capture: (N_i, 3) board points and (N_i, 2) pixels as that camera saw them,
+    or None where it missed the board (partial views of the board are fine).
+    image_size: (w, h), or per camera ``{name: (w, h)}``. model, housing, port: one for every
+    camera, or per camera ``{name: ...}`` (model: ``opencv5``, ``opencv8``, ``kb4``, ``ds``,
+    ``auto``; housing ``flat``/``dome`` with ``port`` its known geometry, as :func:`uwcalib.calibrate`).
+    loss, loss_scale: after the least-squares fit, a robust loss (``soft_l1``, ``huber``,
+    ``cauchy``) turning at ``loss_scale`` px. reject_outliers: drop the corners beyond
+    ``outlier_threshold`` robust σ (:func:`uwcalib.refine.flag_outliers`, per camera) and adjust
+    once more. optimizer: of the per-camera starts (default: ``"zhang"``, OpenCV's calibration,
+    where OpenCV has the model; else :func:`uwcalib.calibrate`'s default). seed: theirs.
+    capture_names: one label per capture (the image names), for the outliers and the summary.
+    → :class:`uwcalib.rig.Rig`.
+    """
+    from ..pipeline import single_threaded_blas
+    from ..refine import LOSSES
+
+    if loss not in LOSSES:
+        raise InputError(f"loss {loss!r}: choose one of {', '.join(LOSSES)}")
+    cameras = parse_captures(captures, image_size, model, housing, port)
+    n_captures = len(cameras[0].image_points)
+    if capture_names is None:
+        capture_names = [f"capture{i:03d}" for i in range(n_captures)]
+    elif len(capture_names) != n_captures:
+        raise InputError(f"capture_names: {len(capture_names)} names for {n_captures} captures")
+    with single_threaded_blas():
+        starts = [_calibrate_alone(cam, optimizer, seed) for cam in cameras]
+        order = _connect(cameras)
+        rig_R, rig_t = _start_rig(cameras, starts, order)
+        used, poses = _start_poses(cameras, starts, rig_R, rig_t)
+        fit = _adjust(cameras, starts, rig_R, rig_t, used, poses, loss, loss_scale, outlier_threshold, reject_outliers)
+    from .result import describe
+
+    return describe(cameras, starts, fit, used, list(capture_names), loss, loss_scale)
+
+
+def _calibrate_alone(cam: CameraInput, optimizer, seed):
+    """The camera's own calibration over the captures it saw (:func:`uwcalib.calibrate`)."""
+    from ..models import get_model
+    from ..observations import Observations
+    from ..pipeline import calibrate
+
+    seen = cam.seen
+    obs = Observations([cam.object_points[i] for i in seen], [cam.image_points[i] for i in seen], cam.image_size,
+                       [f"capture{i:03d}" for i in seen])
+    if optimizer is None and cam.housing is None and (cam.model == "auto" or get_model(cam.model).opencv):
+        optimizer = "zhang"
+    options = {"model": cam.model, "seed": seed}
+    if optimizer is not None:
+        options["optimizer"] = optimizer
+    if cam.housing is not None:
+        options.update(housing=cam.housing, port=dict(cam.port or {}))
+    elif cam.port:
+        raise InputError(f"camera {cam.name}: port without a housing")
+    try:
+        return calibrate(obs, **options)
+    except InputError as exc:
+        raise InputError(f"camera {cam.name}: {exc}") from None
+
+
+def _view_pose(start, cam, capture):
+    """(R (3, 3), t (3,)): board → camera, of ``capture`` in ``cam``'s own calibration."""
+    import cv2
+
+    k = cam.seen.index(capture)
+    return cv2.Rodrigues(np.asarray(start.rvecs[k], float).reshape(3, 1))[0], np.asarray(start.tvecs[k], float)
+
+
+def _start_rig(cameras, starts, order):
+    """Every camera's (R, t) relative to the first (x_c = R x_0 + t): per shared capture
+    R_c R_k⁻¹ composed along the spanning tree, robustly averaged (:func:`average_pose`)."""
+    rig_R, rig_t = [np.eye(3)] + [None] * (len(cameras) - 1), [np.zeros(3)] + [None] * (len(cameras) - 1)
+    for c, k, shared in order:
+        Rs, ts = [], []
+        for i in shared:
+            Rc, tc = _view_pose(starts[c], cameras[c], i)
+            Rk, tk = _view_pose(starts[k], cameras[k], i)
+            R = Rc @ Rk.T  # camera k → camera c
+            Rs.append(R)
+            ts.append(tc - R @ tk)
+        R_ck, t_ck, _ = average_pose(np.array(Rs), np.array(ts))
+        rig_R[c] = R_ck @ rig_R[k]
+        rig_t[c] = R_ck @ rig_t[k] + t_ck
+    return rig_R, rig_t
+
+
+def _start_poses(cameras, starts, rig_R, rig_t):
+    """(the captures some camera saw (V,), their board poses in the first camera's frame
+    (R (V, 3, 3), t (V, 3))), each from the first camera (by index) that saw it."""
+    n = len(cameras[0].image_points)
+    used, Rs, ts = [], [], []
+    for i in range(n):
+        for c, cam in enumerate(cameras):
+            if cam.image_points[i] is not None:
+                Rc, tc = _view_pose(starts[c], cam, i)
+                Ri, ti = _invert(rig_R[c], rig_t[c])  # camera c → camera 0
+                used.append(i)
+                Rs.append(Ri @ Rc)
+                ts.append(Ri @ tc + ti)
+                break
+    return np.array(used), (np.array(Rs), np.array(ts))
+
+
+@dataclass
+class Fit:
+    """The joint adjustment's solution: the problem, x, and the corners kept (per camera, per
+    capture, a bool mask over that view's points; None: all)."""
+
+    problem: object
+    x: np.ndarray
+    corner_index: list  # per camera: (M_c, 2) int (capture, index of the corner in its view)
+    rejected: list  # (camera name, capture, corner index, |e| px) removed before the final fit
+
+
+def build_problem(cameras, models, params, free, used, keep=None):
+    """The :class:`RigProblem` of the captures ``used`` (V,), each camera's corners (those in
+    ``keep[c][capture]`` masks where given) → (problem, corner_index per camera)."""
+    from .problem import RigProblem
+
+    pose_index = {int(i): v for v, i in enumerate(used)}
+    board, observed, pose_of, index = [], [], [], []
+    for c, cam in enumerate(cameras):
+        b, o, p, ix = [], [], [], []
+        for i in cam.seen:
+            mask = np.ones(len(cam.image_points[i]), bool) if keep is None else keep[c][i]
+            b.append(cam.object_points[i][mask])
+            o.append(cam.image_points[i][mask])
+            p.append(np.full(int(mask.sum()), pose_index[i]))
+            ix.append(np.column_stack([np.full(int(mask.sum()), i), np.flatnonzero(mask)]))
+        board.append(np.concatenate(b))
+        observed.append(np.concatenate(o))
+        pose_of.append(np.concatenate(p))
+        index.append(np.concatenate(ix).astype(int))
+    return RigProblem(models, params, free, board, observed, pose_of, len(used)), index
+
+
+def _solve(problem, x0, loss, loss_scale):
+    """Least squares by LM on the normal equations (:func:`uwcalib.refine.normal_equations_lm`),
+    then the robust ``loss`` by scipy's trust region from there."""
+    from scipy.optimize import least_squares
+
+    from ..refine import normal_equations_lm
+
+    if 2 * (problem.n_rows // 2) < problem.n_unknowns:
+        raise InputError(f"{problem.n_rows} residuals for {problem.n_unknowns} unknowns: too few corners")
+    x = normal_equations_lm(problem, x0, max_iterations=200)
+    if loss != "linear":
+        x = least_squares(problem.residuals, x, jac=problem.jacobian, loss=loss, f_scale=float(loss_scale),
+                          method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200).x
+    return x
+
+
+def _adjust(cameras, starts, rig_R, rig_t, used, poses, loss, loss_scale, outlier_threshold, reject_outliers) -> Fit:
+    from ..geometry import rvecs_from_rotations
+    from ..refine import flag_outliers
+
+    models = [s.camera.model for s in starts]
+    params = [s.camera.params for s in starts]
+    free = [s.camera.free for s in starts]
+    problem, index = build_problem(cameras, models, params, free, used)
+    rig_rvecs = rvecs_from_rotations(np.array(rig_R[1:]))
+    x0 = problem.pack(params, rig_rvecs, np.array(rig_t[1:]), rvecs_from_rotations(poses[0]), poses[1])
+    x = _solve(problem, x0, loss, loss_scale)
+    rejected = []
+    if reject_outliers:
+        keep = [{i: np.ones(len(cam.image_points[i]), bool) for i in cam.seen} for cam in cameras]
+        for c, r in enumerate(problem.camera_residuals(x)):
+            flagged, _ = flag_outliers(r, outlier_threshold)
+            for m in np.flatnonzero(flagged):
+                capture, corner = index[c][m]
+                keep[c][capture][corner] = False
+                rejected.append((cameras[c].name, int(capture), int(corner), float(np.linalg.norm(r[m]))))
+        if rejected:
+            p_fit, rig, pose = problem.unpack(x)
+            problem, index = build_problem(cameras, models, p_fit, free, used, keep)
+            x = _solve(problem, problem.pack(p_fit, rig[:, :3], rig[:, 3:], pose[:, :3], pose[:, 3:]), loss, loss_scale)
+    return Fit(problem, x, index, rejected)

@@ -1,0 +1,251 @@
+"""The calibrated rig (:class:`Rig`) and what the joint adjustment says about itself: the rms
+(OpenCV's definition over every corner of every camera), per camera and per capture, the
+covariance of the lens parameters and rig transforms (board poses marginalised), the baseline's
+and the relative rotation's σ, outliers, and the verdict."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+
+import numpy as np
+
+from ..errors import InputError
+from ..models import Camera
+from ..verdict import Verdict
+
+#: the rig checks of the verdict: fewer captures than this shared with another camera, the rig
+#: transform rests on too little
+MIN_SHARED_CAPTURES = 5
+#: σ(baseline) / baseline above this: the baseline is not determined
+MAX_REL_STD_BASELINE = 0.02
+#: σ of the relative rotation above this (degrees): not determined
+MAX_STD_ROTATION_DEG = 0.5
+
+
+@dataclass
+class Rig:
+    """Cameras with their poses relative to the first.
+
+    names: the cameras, the first the reference. cameras[name]: a :class:`~uwcalib.models.Camera`
+    (project / unproject in its own frame). extrinsics[name]: (R (3, 3), t (3,)) with
+    ``x_name = R @ x_first + t`` (the first camera: (I, 0)); lengths in the board's unit.
+    rms: OpenCV's figure, sqrt(Σ‖e‖² / corners) over every corner of every camera (px);
+    per_camera_rms[name]; per_capture_rms[name]: (n_captures,), NaN where it missed the board.
+    covariance: ``{"matrix" (P, P), "names" (P,), "sigma_px"}`` over every camera's free lens
+    parameters then each non-reference camera's (rvec, t) (the order of :class:`.problem.RigProblem`),
+    board poses marginalised: σ² (JᵀJ)⁻¹ with σ² the residual variance per pixel coordinate; None
+    when not estimable. sigma_baseline[name] (board unit), sigma_rotation_deg[name]: sqrt(trace of
+    the rotation vector's covariance), the rms angle of the relative rotation's error.
+    """
+
+    names: list[str]
+    cameras: dict[str, Camera]
+    extrinsics: dict[str, tuple[np.ndarray, np.ndarray]]
+    rms: float
+    per_camera_rms: dict[str, float] = field(default_factory=dict)
+    per_capture_rms: dict[str, np.ndarray] = field(default_factory=dict)
+    covariance: dict | None = None
+    sigma_baseline: dict[str, float] = field(default_factory=dict)
+    sigma_rotation_deg: dict[str, float] = field(default_factory=dict)
+    std_params: dict[str, np.ndarray] = field(default_factory=dict)
+    verdict: Verdict | None = None
+    #: captures seen by the camera and at least one other
+    shared_captures: dict[str, int] = field(default_factory=dict)
+    views: dict[str, int] = field(default_factory=dict)
+    capture_names: list[str] = field(default_factory=list)
+    #: board poses in the first camera's frame, (n_captures, 3) each; NaN where no camera saw it
+    board_rvecs: np.ndarray | None = None
+    board_tvecs: np.ndarray | None = None
+    #: corners flagged as outliers: (camera, capture name, corner index in its view, |e| px); robust σ per camera
+    outliers: list = field(default_factory=list)
+    robust_sigma: dict[str, float] = field(default_factory=dict)
+    rejected: list = field(default_factory=list)
+    loss: str = "linear"
+    loss_scale: float = 1.0
+    #: each camera's own calibration (the start), rms over its own views
+    start_rms: dict[str, float] = field(default_factory=dict)
+    undetermined: list = field(default_factory=list)
+
+    @property
+    def reference(self) -> str:
+        return self.names[0]
+
+    def baseline(self, name: str) -> float:
+        """The distance between the first camera's centre and ``name``'s (the board's unit)."""
+        return float(np.linalg.norm(self.extrinsics[name][1]))
+
+    def rotation_deg(self, name: str) -> float:
+        """The angle of ``name``'s rotation relative to the first camera, degrees."""
+        R = self.extrinsics[name][0]
+        return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+
+    def triangulate(self, pixels: dict, sigma_px: float | None = None, calibration: bool = True):
+        """3-D points (N, 3) in the first camera's frame from their pixels in two or more cameras
+        (:func:`uwcalib.rig.triangulate.triangulate`); ``.covariance`` (N, 3, 3)."""
+        from .triangulate import triangulate
+
+        return triangulate(self, pixels, sigma_px=sigma_px, calibration=calibration)
+
+    def save(self, path) -> None:
+        """OpenCV FileStorage YAML (or JSON for ``.json``): :mod:`uwcalib.rig.files`."""
+        from .files import save_rig
+
+        save_rig(self, path)
+
+    def summary(self) -> str:
+        lines = [f"rig of {len(self.names)} cameras ({', '.join(self.names)}; reference {self.reference}): "
+                 f"rms {self.rms:.6g} px over every corner of every camera"
+                 + ("" if self.loss == "linear" else f" (robust loss {self.loss}, scale {self.loss_scale:g} px)")]
+        for name in self.names:
+            cam = self.cameras[name]
+            line = (f"  {name}: {cam.model.name}, {self.views.get(name, 0)} views ({self.shared_captures.get(name, 0)} "
+                    f"shared with another camera), rms {self.per_camera_rms[name]:.6g} px")
+            if name in self.start_rms:
+                line += f" (alone: {self.start_rms[name]:.6g} px)"
+            lines.append(line)
+            lines.append("    " + "  ".join(f"{n}={v:.6g}" for n, v in zip(cam.param_names, cam.params)))
+            if name != self.reference:
+                R, t = self.extrinsics[name]
+                sb, sr = self.sigma_baseline.get(name, np.nan), self.sigma_rotation_deg.get(name, np.nan)
+                lines.append(f"    baseline {self.baseline(name):.6g} ± {sb:.3g} (1σ, board units), rotation "
+                             f"{self.rotation_deg(name):.4g}° ± {sr:.3g}°; t = ({', '.join(f'{v:.6g}' for v in t)})")
+        lines.append(f"  outlier corners: {len(self.outliers)} beyond the threshold"
+                     + (f"; {len(self.rejected)} rejected before this fit" if self.rejected else ""))
+        lines.append(f"  verdict: {self.verdict}")
+        return "\n".join(lines)
+
+
+def _names_of(problem, names) -> list[str]:
+    out = []
+    for c, model in enumerate(problem.models):
+        out += [f"{names[c]}.{n}" for n, f in zip(model.param_names, problem.free[c]) if f]
+    for c in range(1, problem.n_cameras):
+        out += [f"{names[c]}.{n}" for n in ("rig_rx", "rig_ry", "rig_rz", "rig_tx", "rig_ty", "rig_tz")]
+    return out
+
+
+#: relative eigenvalue of the scaled normal matrix below which a direction is undetermined
+_RANK_TOL = 1e-12
+
+
+def parameter_covariance(problem, x):
+    """(the covariance of every unknown (n, n): s² (JᵀJ)⁻¹ with s² = Σr² / (rows − n), s, the
+    undetermined directions' count); a pseudo-inverse over the determined directions."""
+    r = problem.residuals(x)
+    J = problem.jacobian(x)
+    H = (J.T @ J).toarray()
+    dof = problem.n_rows - problem.n_unknowns
+    s2 = float(r @ r) / dof
+    d = np.sqrt(np.maximum(np.diag(H), 1e-300))
+    Hn = H / np.outer(d, d)
+    w, V = np.linalg.eigh(Hn)
+    good = w > _RANK_TOL * w.max()
+    inv = (V[:, good] / w[good]) @ V[:, good].T
+    return s2 * inv / np.outer(d, d), float(np.sqrt(s2)), int((~good).sum())
+
+
+def describe(cameras, starts, fit, used, capture_names, loss, loss_scale) -> Rig:
+    """The :class:`Rig` of a joint adjustment (:func:`uwcalib.rig.calibrate.calibrate_rig`)."""
+    import cv2
+
+    from ..geometry import rotations
+    from ..refine import flag_outliers
+    from ..verdict import assess
+
+    problem, x = fit.problem, fit.x
+    names = [c.name for c in cameras]
+    params, rig, poses = problem.unpack(x)
+    residuals = problem.camera_residuals(x)
+    if not all(np.all(np.abs(r) < 1e3) for r in residuals):
+        bad = next(n for n, r in zip(names, residuals) if not np.all(np.abs(r) < 1e3))
+        raise InputError(f"camera {bad}: some corners fall outside the calibrated model's domain after the joint "
+                         "adjustment (a degenerate fit); check the captures' pairing and the pattern")
+    cams = {n: Camera(problem.models[c], params[c], cameras[c].image_size, problem.free[c]) for c, n in enumerate(names)}
+    extrinsics = {names[0]: (np.eye(3), np.zeros(3))}
+    for c in range(1, len(names)):
+        extrinsics[names[c]] = (cv2.Rodrigues(rig[c - 1, :3].reshape(3, 1))[0], rig[c - 1, 3:].copy())
+    total = sum(float((r ** 2).sum()) for r in residuals)
+    rms = float(np.sqrt(total / sum(len(r) for r in residuals)))
+    n_captures = len(capture_names)
+    rig_out = Rig(names=names, cameras=cams, extrinsics=extrinsics, rms=rms, capture_names=capture_names,
+                  loss=loss, loss_scale=float(loss_scale), rejected=list(fit.rejected))
+    board_rvecs, board_tvecs = np.full((n_captures, 3), np.nan), np.full((n_captures, 3), np.nan)
+    board_rvecs[used], board_tvecs[used] = poses[:, :3], poses[:, 3:]
+    rig_out.board_rvecs, rig_out.board_tvecs = board_rvecs, board_tvecs
+    seen = [set(c.seen) for c in cameras]
+    for c, n in enumerate(names):
+        r = residuals[c]
+        rig_out.per_camera_rms[n] = float(np.sqrt((r ** 2).sum(axis=1).mean()))
+        capture_of = fit.corner_index[c][:, 0]
+        sq = np.bincount(capture_of, (r ** 2).sum(axis=1), n_captures)
+        count = np.bincount(capture_of, minlength=n_captures)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rig_out.per_capture_rms[n] = np.where(count > 0, np.sqrt(sq / np.maximum(count, 1)), np.nan)
+        others = set().union(*(seen[k] for k in range(len(names)) if k != c))
+        rig_out.shared_captures[n] = len(seen[c] & others)
+        rig_out.views[n] = len(seen[c])
+        rig_out.start_rms[n] = float(starts[c].rms)
+        flagged, sigma = flag_outliers(r, 3.0)
+        rig_out.robust_sigma[n] = sigma
+        for m in np.flatnonzero(flagged):
+            capture, corner = fit.corner_index[c][m]
+            rig_out.outliers.append((n, capture_names[capture], int(corner), float(np.linalg.norm(r[m]))))
+    # covariance (board poses marginalised: the calibration block of the full inverse)
+    try:
+        full, s, n_undetermined = parameter_covariance(problem, x)
+    except (np.linalg.LinAlgError, ZeroDivisionError, ValueError):
+        full, s, n_undetermined = None, float("nan"), 0
+    if full is not None:
+        P = problem.n_calibration
+        rig_out.covariance = {"matrix": full[:P, :P], "names": _names_of(problem, names), "sigma_px": s}
+        if n_undetermined:
+            rig_out.undetermined.append(f"{n_undetermined} direction(s) of the parameters not determined by the "
+                                        "captures (left out of the covariance)")
+        for c, n in enumerate(names):
+            std = np.zeros(problem.models[c].n_params)
+            sl = slice(problem.intrinsic_start[c], problem.intrinsic_start[c + 1])
+            std[problem.free[c]] = np.sqrt(np.maximum(np.diag(full)[sl], 0.0))
+            rig_out.std_params[n] = std
+            if c == 0:
+                continue
+            base = problem.rig_start + 6 * (c - 1)
+            cov_r = full[base:base + 3, base:base + 3]
+            cov_t = full[base + 3:base + 6, base + 3:base + 6]
+            t = extrinsics[n][1]
+            g = t / max(np.linalg.norm(t), 1e-300)
+            rig_out.sigma_baseline[n] = float(np.sqrt(max(g @ cov_t @ g, 0.0)))
+            rig_out.sigma_rotation_deg[n] = float(np.degrees(np.sqrt(max(np.trace(cov_r), 0.0))))
+    # verdict: the single-camera checks per camera, then the rig's
+    reasons = []
+    R_pose = rotations(np.nan_to_num(board_rvecs))
+    for c, n in enumerate(names):
+        view_list = sorted(seen[c])
+        Rc = extrinsics[n][0]
+        board_in_cam = np.array([cv2.Rodrigues(Rc @ R_pose[i])[0].ravel() for i in view_list])
+        summary = SimpleNamespace(
+            theta=cams[n].params, param_names=cams[n].param_names, std_theta=rig_out.std_params.get(n),
+            camera_matrix=cams[n].camera_matrix, rms=rig_out.per_camera_rms[n],
+            per_view_rms=rig_out.per_capture_rms[n][view_list], rvecs=board_in_cam, image_size=cams[n].image_size,
+            image_points=[cameras[c].image_points[i] for i in view_list], camera=cams[n], model=cams[n].model.name,
+            bounds=None, detection=[], housing=getattr(starts[c], "housing", None))
+        reasons += [f"camera {n}: {reason}" for reason in assess(summary).reasons]
+    for c, n in enumerate(names[1:], start=1):
+        if rig_out.shared_captures[n] < MIN_SHARED_CAPTURES:
+            reasons.append(f"camera {n}: only {rig_out.shared_captures[n]} capture(s) shared with another camera "
+                           f"(at least {MIN_SHARED_CAPTURES} advised): its place in the rig rests on too little; take more "
+                           "captures with the board in view of both")
+        baseline = rig_out.baseline(n)
+        sb = rig_out.sigma_baseline.get(n)
+        if baseline <= 0 or sb is None or not np.isfinite(sb) or sb > MAX_REL_STD_BASELINE * baseline:
+            figure = "unknown" if sb is None or not np.isfinite(sb) else f"{sb:.3g} ({sb / max(baseline, 1e-300):.1%})"
+            reasons.append(f"camera {n}: the baseline {baseline:.4g} is undetermined (1σ {figure}, limit "
+                           f"{MAX_REL_STD_BASELINE:.0%}): add shared captures nearer the cameras and across the overlap")
+        sr = rig_out.sigma_rotation_deg.get(n)
+        if sr is not None and np.isfinite(sr) and sr > MAX_STD_ROTATION_DEG:
+            reasons.append(f"camera {n}: the relative rotation is undetermined (1σ {sr:.3g}°, limit {MAX_STD_ROTATION_DEG:g}°): "
+                           "add shared captures across the overlap")
+    if rig_out.covariance is None:
+        reasons.append("the rig's covariance could not be computed (no degrees of freedom)")
+    rig_out.verdict = Verdict(not reasons, reasons)
+    return rig_out

@@ -1,0 +1,152 @@
+"""Simulated rigs for tests and benchmarks: board corners projected through known cameras (no
+rendering), with Gaussian corner noise, captures seen by one camera or several.
+
+The default rig is the one of issue 24: two 1280×960 cameras 300 mm apart, converging by 4.6°
+(each turned 2.3° towards the other), a 9×6 board of 40 mm squares at 0.8–3 m, tilted up to
+40°, 0.25 px noise per coordinate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..models import Camera, get_model
+
+
+@dataclass
+class SimulatedRig:
+    """names; cameras[name] (the truth); extrinsics[name] (R, t), x_name = R x_first + t;
+    captures: the ``calibrate_rig`` input (noisy pixels); clean: the same without noise;
+    board_poses: (R (3, 3), t (3,)) per capture, board → first camera."""
+
+    names: list[str]
+    cameras: dict
+    extrinsics: dict
+    captures: dict
+    clean: dict
+    board_poses: list = field(default_factory=list)
+
+    def seen_by(self) -> list[tuple[str, ...]]:
+        """Per capture, the cameras that saw the board."""
+        n = len(self.board_poses)
+        return [tuple(name for name in self.names if self.captures[name][1][i] is not None) for i in range(n)]
+
+
+def board_points(pattern=(9, 6), square=40.0) -> np.ndarray:
+    """(cols·rows, 3) inner corners of a chessboard, OpenCV's order, Z = 0."""
+    cols, rows = pattern
+    grid = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * float(square)
+    return np.column_stack([grid, np.zeros(len(grid))])
+
+
+def _rotation(axis_angle) -> np.ndarray:
+    import cv2
+
+    return cv2.Rodrigues(np.asarray(axis_angle, float).reshape(3, 1))[0]
+
+
+def default_cameras(model="opencv5", housing=None, port=None, image_size=(1280, 960), rng=None):
+    """Two cameras of the default rig (left, right): the model's parameters with a 60°-ish
+    horizontal field of view and mild distortion, a little different per camera (from ``rng``)."""
+    rng = np.random.default_rng(0) if rng is None else rng
+    model = get_model(model if housing is None else f"{model}+{housing}")
+    w, h = image_size
+    out = {}
+    for name in ("left", "right"):
+        f = 1100.0 * (1 + 0.02 * rng.standard_normal())
+        lens = model.lens
+        p = np.zeros(lens.n_params)
+        p[:4] = f, f * (1 + 0.002 * rng.standard_normal()), w / 2 + 8 * rng.standard_normal(), h / 2 + 8 * rng.standard_normal()
+        if lens.name in ("opencv5", "opencv8"):
+            p[4:9] = -0.12 + 0.02 * rng.standard_normal(), 0.08, 0.0, 2e-4 * rng.standard_normal(), 2e-4 * rng.standard_normal()
+        elif lens.name == "kb4":
+            p[4:8] = 0.02, -0.01, 0.0, 0.0
+        elif lens.name == "ds":
+            p[4:6] = 0.1, 0.55
+        if housing is not None:
+            from ..models.housing import port_vector
+
+            p = np.concatenate([p, port_vector(housing, port or {})])
+        out[name] = Camera(model, p, image_size)
+    return out
+
+
+def simulate_rig(rng: np.random.Generator, cameras: dict | None = None, extrinsics: dict | None = None,
+                 n_captures: int = 26, both_fraction: float = 0.5, noise_px: float = 0.25, pattern=(9, 6),
+                 square: float = 40.0, distance=(800.0, 3000.0), max_tilt_deg: float = 40.0, baseline: float = 300.0,
+                 converge_deg: float = 4.6, margin_px: float = 10.0) -> SimulatedRig:
+    """A rig and ``n_captures`` captures of the board, ``both_fraction`` of them seen by every
+    camera and the rest by one camera only (drawn in turn), each with the whole board inside the
+    image by ``margin_px``. cameras / extrinsics: the truth (default: :func:`default_cameras` and
+    a two-camera rig ``baseline`` apart along x converging by ``converge_deg``)."""
+    if cameras is None:
+        cameras = default_cameras(rng=rng)
+    names = list(cameras)
+    if extrinsics is None:
+        # the right camera's axis turned towards the left one's by converge_deg (about y): Rᵀ e_z = (−sin, 0, cos)
+        R = _rotation([0.0, np.radians(converge_deg), 0.0])
+        centre = np.array([baseline, 0.0, 0.0])  # the right camera's centre in the left's frame
+        extrinsics = {names[0]: (np.eye(3), np.zeros(3)), names[1]: (R, -R @ centre)}
+    X = board_points(pattern, square)
+    board_centre = X.mean(axis=0)
+    # where each camera looks, in the first camera's frame
+    axes = {n: extrinsics[n][0].T @ np.array([0.0, 0.0, 1.0]) for n in names}
+    centres = {n: -extrinsics[n][0].T @ extrinsics[n][1] for n in names}
+    n_both = int(round(both_fraction * n_captures))
+    wanted = [tuple(names)] * n_both + [(names[(k % len(names))],) for k in range(n_captures - n_both)]
+    captures = {n: ([], []) for n in names}
+    clean = {n: ([], []) for n in names}
+    poses = []
+    for target in wanted:
+        for _ in range(10_000):
+            depth = rng.uniform(*distance)
+            if len(target) == len(names):  # in front of the rig, between the cameras
+                origin = np.mean([centres[n] for n in names], axis=0)
+                axis = np.mean([axes[n] for n in names], axis=0)
+                spread = 0.35
+            else:  # in front of one camera, off to its outer side
+                origin, axis = centres[target[0]], axes[target[0]]
+                spread = 0.5
+            axis = axis / np.linalg.norm(axis)
+            lateral = rng.uniform(-spread, spread, 2) * depth * np.array([1.0, 0.75])
+            centre = origin + depth * axis + np.array([lateral[0], lateral[1], 0.0])
+            tilt = np.radians(max_tilt_deg) * rng.uniform(-1, 1, 2)
+            R_board = _rotation([tilt[0], tilt[1], rng.uniform(-0.3, 0.3)])
+            t_board = centre - R_board @ board_centre
+            seen = {}
+            for n in names:
+                R, t = extrinsics[n]
+                p = (X @ R_board.T + t_board) @ R.T + t
+                uv = cameras[n].project(p)
+                w, h = cameras[n].image_size
+                inside = (np.isfinite(uv).all() and (p[:, 2] > 0).all() and uv[:, 0].min() > margin_px
+                          and uv[:, 1].min() > margin_px and uv[:, 0].max() < w - 1 - margin_px
+                          and uv[:, 1].max() < h - 1 - margin_px)
+                seen[n] = uv if inside else None
+            if tuple(n for n in names if seen[n] is not None) == target:
+                break
+        else:  # pragma: no cover - the default geometry always finds one
+            raise RuntimeError(f"no board pose seen by exactly {target}")
+        poses.append((R_board, t_board))
+        for n in names:
+            uv = seen[n]
+            captures[n][0].append(None if uv is None else X.copy())
+            clean[n][0].append(None if uv is None else X.copy())
+            clean[n][1].append(uv)
+            captures[n][1].append(None if uv is None else uv + noise_px * rng.standard_normal(uv.shape))
+    return SimulatedRig(names, dict(cameras), dict(extrinsics), captures, clean, poses)
+
+
+def scale_bars(rng: np.random.Generator, n: int = 40, length: float = 1000.0, distance=(1000.0, 4000.0),
+               cameras_centre=None, spread: float = 0.25):
+    """``n`` bars of ``length`` (ends (n, 2, 3) in the first camera's frame) at depths drawn in
+    ``distance``, randomly oriented, within ``spread`` × depth of the axis through ``cameras_centre``."""
+    centre0 = np.zeros(3) if cameras_centre is None else np.asarray(cameras_centre, float)
+    depth = rng.uniform(*distance, n)
+    mid = centre0 + np.column_stack([rng.uniform(-spread, spread, (n, 2)) * depth[:, None], depth])
+    direction = rng.standard_normal((n, 3))
+    direction[:, 2] *= 0.3  # mostly across the view, as a fish or a bar held up
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    return np.stack([mid - 0.5 * length * direction, mid + 0.5 * length * direction], axis=1)
