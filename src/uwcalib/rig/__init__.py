@@ -10,6 +10,7 @@ triangulation with covariance, rig files (OpenCV's stereo nodes) and pairing ima
 """
 
 from .calibrate import calibrate_rig
+from .files import load_rig
 from .result import Rig
 
-__all__ = ["Rig", "calibrate_rig"]
+__all__ = ["Rig", "calibrate_rig", "load_rig"]
