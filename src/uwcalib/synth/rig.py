@@ -78,7 +78,7 @@ def simulate_rig(rng: np.random.Generator, cameras: dict | None = None, extrinsi
                  square: float = 40.0, distance=(800.0, 3000.0), max_tilt_deg: float = 40.0, baseline: float = 300.0,
                  converge_deg: float = 4.6, margin_px: float = 10.0) -> SimulatedRig:
     """A rig and ``n_captures`` captures of the board, ``both_fraction`` of them seen by every
-    camera and the rest by one camera only (drawn in turn), each with the whole board inside the
+    camera and the rest by one camera (drawn in turn) and not by all (two cameras: by that one only), each with the whole board inside the
     image by ``margin_px``. cameras / extrinsics: the truth (default: :func:`default_cameras` and
     a two-camera rig ``baseline`` apart along x converging by ``converge_deg``)."""
     if cameras is None:
@@ -125,10 +125,11 @@ def simulate_rig(rng: np.random.Generator, cameras: dict | None = None, extrinsi
                           and uv[:, 1].min() > margin_px and uv[:, 0].max() < w - 1 - margin_px
                           and uv[:, 1].max() < h - 1 - margin_px)
                 seen[n] = uv if inside else None
-            if tuple(n for n in names if seen[n] is not None) == target:
+            seen_by = tuple(n for n in names if seen[n] is not None)
+            if seen_by == target or (len(target) == 1 and target[0] in seen_by and len(seen_by) < len(names)):
                 break
         else:  # pragma: no cover - the default geometry always finds one
-            raise RuntimeError(f"no board pose seen by exactly {target}")
+            raise RuntimeError(f"no board pose seen by {target}")
         poses.append((R_board, t_board))
         for n in names:
             uv = seen[n]

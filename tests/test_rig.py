@@ -1,0 +1,225 @@
+"""Rigs (issue 24): calibrate_rig on corners projected through known simulated rigs (no
+rendering), triangulation, rig files, bad input. Every problem here is small (≤ 20 captures)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+import uwcalib
+from uwcalib import InputError
+from uwcalib.models import Camera, get_model
+from uwcalib.rig import Rig, calibrate_rig, load_rig
+from uwcalib.synth.rig import default_cameras, simulate_rig
+
+SIZE = (1280, 960)
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return simulate_rig(np.random.default_rng(11), n_captures=18, both_fraction=0.5)
+
+
+@pytest.fixture(scope="module")
+def rig(sim):
+    return uwcalib.calibrate_rig(sim.captures, image_size=SIZE, model="opencv5")
+
+
+def _rig_error(rig, truth_extrinsics, name):
+    """(rvec of R_est R_trueᵀ, t_est − t_true): the rig transform's error, in the order of the covariance."""
+    R, t = rig.extrinsics[name]
+    R0, t0 = truth_extrinsics[name]
+    return np.concatenate([cv2.Rodrigues(R @ R0.T)[0].ravel(), t - t0])
+
+
+def test_recovers_the_truth_within_its_sigma(sim, rig):
+    assert rig.names == ["left", "right"]
+    assert rig.verdict.ok, str(rig.verdict)
+    # rms over every corner of both cameras: OpenCV's definition, √2 · σ for 0.25 px per coordinate
+    assert rig.rms == pytest.approx(np.sqrt(2) * 0.25, rel=0.1)
+    residual_sq = sum(rig.per_camera_rms[n] ** 2 * sum(p is not None for p in sim.captures[n][1]) * 54
+                      for n in rig.names)
+    assert rig.rms == pytest.approx(np.sqrt(residual_sq / sum(rig.views[n] * 54 for n in rig.names)), rel=1e-9)
+    for name in rig.names:
+        z = (rig.cameras[name].params - sim.cameras[name].params) / rig.std_params[name]
+        assert np.abs(z).max() < 4.0, (name, z)
+    base = rig.covariance["names"].index("right.rig_rx")
+    sigma = np.sqrt(np.diag(rig.covariance["matrix"])[base:base + 6])
+    z = _rig_error(rig, sim.extrinsics, "right") / sigma
+    assert np.abs(z).max() < 4.0, z
+    true_baseline = np.linalg.norm(sim.extrinsics["right"][1])
+    assert abs(rig.baseline("right") - true_baseline) < 4 * rig.sigma_baseline["right"]
+    assert 0 < rig.sigma_baseline["right"] < 0.01 * true_baseline
+    assert 0 < rig.sigma_rotation_deg["right"] < 0.5
+    assert rig.rotation_deg("right") == pytest.approx(4.6, abs=0.5)
+    assert rig.extrinsics["left"][0] is not None and np.array_equal(rig.extrinsics["left"][0], np.eye(3))
+
+
+def test_captures_seen_by_one_camera_help(sim, rig):
+    """The same rig from the joint captures only: larger σ of every camera's focal length and of the
+    baseline (the single-camera captures carry information on the lenses, hence on the rig)."""
+    joint = [i for i, seen in enumerate(sim.seen_by()) if len(seen) == 2]
+    captures = {n: ([sim.captures[n][0][i] for i in joint], [sim.captures[n][1][i] for i in joint]) for n in sim.names}
+    joint_only = calibrate_rig(captures, SIZE)
+    assert len(joint) < len(sim.seen_by())
+    for name in rig.names:
+        assert rig.std_params[name][0] < joint_only.std_params[name][0]
+        assert rig.views[name] > joint_only.views[name]
+    assert rig.sigma_baseline["right"] < joint_only.sigma_baseline["right"]
+
+
+def test_three_cameras_one_of_them_fisheye():
+    rng = np.random.default_rng(3)
+    pair = default_cameras(rng=rng)
+    kb4 = get_model("kb4")
+    top = Camera(kb4, np.array([700.0, 700.0, 640.0, 480.0, 0.03, -0.01, 0.002, 0.0]), SIZE)
+    cameras = {"left": pair["left"], "right": pair["right"], "top": top}
+    R = cv2.Rodrigues(np.array([0.0, np.radians(4.6), 0.0]))[0]
+    extrinsics = {"left": (np.eye(3), np.zeros(3)), "right": (R, -R @ np.array([300.0, 0.0, 0.0])),
+                  "top": (np.eye(3), -np.array([150.0, -200.0, 0.0]))}
+    sim = simulate_rig(rng, cameras, extrinsics, n_captures=18, both_fraction=0.5, distance=(800.0, 2500.0))
+    rig = calibrate_rig(sim.captures, SIZE, model={"top": "kb4"})
+    assert rig.cameras["top"].model.name == "kb4" and rig.cameras["right"].model.name == "opencv5"
+    for name in ("right", "top"):
+        base = rig.covariance["names"].index(f"{name}.rig_rx")
+        sigma = np.sqrt(np.diag(rig.covariance["matrix"])[base:base + 6])
+        assert np.abs(_rig_error(rig, sim.extrinsics, name) / sigma).max() < 4.0, name
+    # measure with the fisheye and one pinhole: a point 2 m away, from clean pixels
+    point = np.array([[100.0, 50.0, 2000.0]])
+    px = {n: sim.cameras[n].project(point @ sim.extrinsics[n][0].T + sim.extrinsics[n][1]) for n in ("left", "top")}
+    X = rig.triangulate(px)
+    error = X[0] - point[0]
+    assert np.linalg.norm(error) < 20.0  # mm at 2 m
+    assert error @ np.linalg.solve(X.covariance[0], error) < 16.0  # within 4σ
+
+
+def _true_rig(sim) -> Rig:
+    return Rig(names=list(sim.names), cameras=dict(sim.cameras), extrinsics=dict(sim.extrinsics), rms=0.0)
+
+
+def test_triangulation_of_known_points(sim, rig):
+    rng = np.random.default_rng(5)
+    points = np.column_stack([rng.uniform(-800, 800, 50), rng.uniform(-500, 500, 50), rng.uniform(1000, 4000, 50)])
+    clean = {n: sim.cameras[n].project(points @ sim.extrinsics[n][0].T + sim.extrinsics[n][1]) for n in sim.names}
+    # the true rig gives back the points themselves (the algorithm: midpoint, then Gauss-Newton)
+    exact = _true_rig(sim).triangulate(clean, sigma_px=0.25)
+    assert np.abs(exact - points).max() < 1e-6
+    assert exact.covariance.shape == (50, 3, 3) and np.all(exact.rms_px < 1e-6)
+    # the calibrated rig: its errors within the predicted covariance (calibration and pixel noise)
+    X = rig.triangulate(clean)
+    error = X - points
+    d2 = np.einsum("ni,nij,nj->n", error, np.linalg.inv(X.covariance), error)
+    assert np.sqrt(d2).max() < 5.0, np.sqrt(d2).max()
+    # without the calibration's covariance the points look more certain than they are
+    assert np.all(np.linalg.det(rig.triangulate(clean, calibration=False).covariance) < np.linalg.det(X.covariance))
+
+
+def test_triangulation_covariance_matches_the_pixel_noise_spread(sim):
+    """Monte Carlo: one point, 400 noisy pixel pairs (σ = 0.5 px): the spread of the triangulated
+    points is the predicted covariance (the calibration held exact)."""
+    rng = np.random.default_rng(7)
+    point = np.array([200.0, -100.0, 2500.0])
+    truth = _true_rig(sim)
+    px = {n: np.repeat(sim.cameras[n].project((sim.extrinsics[n][0] @ point + sim.extrinsics[n][1])[None]), 400, axis=0)
+          + 0.5 * rng.standard_normal((400, 2)) for n in sim.names}
+    X = truth.triangulate(px, sigma_px=0.5)
+    empirical = np.cov(X.T)
+    predicted = X.covariance.mean(axis=0)
+    assert np.sqrt(empirical[2, 2]) == pytest.approx(np.sqrt(predicted[2, 2]), rel=0.1)
+    assert np.sqrt(np.trace(empirical)) == pytest.approx(np.sqrt(np.trace(predicted)), rel=0.1)
+
+
+@pytest.mark.parametrize("suffix", [".yaml", ".json"])
+def test_rig_file_round_trip(rig, tmp_path, suffix):
+    path = tmp_path / f"rig{suffix}"
+    rig.save(path)
+    back = load_rig(path)
+    assert back.names == rig.names and back.rms == pytest.approx(rig.rms, rel=1e-12)
+    for name in rig.names:
+        assert back.cameras[name].model.name == rig.cameras[name].model.name
+        np.testing.assert_allclose(back.cameras[name].params, rig.cameras[name].params, rtol=1e-14)
+        for a, b in zip(back.extrinsics[name], rig.extrinsics[name]):
+            np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14)
+    assert back.covariance["names"] == rig.covariance["names"]
+    np.testing.assert_allclose(back.covariance["matrix"], rig.covariance["matrix"], rtol=1e-12)
+    px = {"left": np.array([[600.0, 480.0]]), "right": np.array([[540.0, 482.0]])}
+    np.testing.assert_allclose(back.triangulate(px).covariance, rig.triangulate(px).covariance, rtol=1e-9)
+    assert str(back.verdict) == str(rig.verdict)
+
+
+def test_opencv_stereo_nodes_read_by_filestorage(sim, rig, tmp_path):
+    path = tmp_path / "rig.yaml"
+    rig.save(path)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    M1, D1, M2, D2 = (fs.getNode(k).mat() for k in ("M1", "D1", "M2", "D2"))
+    R, T, E, F = (fs.getNode(k).mat() for k in ("R", "T", "E", "F"))
+    R1, R2, P1, P2, Q = (fs.getNode(k).mat() for k in ("R1", "R2", "P1", "P2", "Q"))
+    assert fs.getNode("rig_reference").string() == "left"
+    fs.release()
+    K, dist = rig.cameras["left"].to_opencv()
+    np.testing.assert_allclose(M1, K)
+    np.testing.assert_allclose(D1.ravel(), dist)
+    np.testing.assert_allclose(M2, rig.cameras["right"].camera_matrix)
+    np.testing.assert_allclose(R, rig.extrinsics["right"][0])
+    np.testing.assert_allclose(T.ravel(), rig.extrinsics["right"][1])
+    # the epipolar constraint: x2ᵀ E x1 = 0 for a point's rays, u2ᵀ F u1 = 0 for its undistorted pixels
+    p1 = np.array([150.0, -80.0, 1800.0])
+    p2 = R @ p1 + T.ravel()
+    assert abs((p2 / p2[2]) @ E @ (p1 / p1[2])) < 1e-12 * np.abs(E).max()
+    u1, u2 = M1 @ (p1 / p1[2]), M2 @ (p2 / p2[2])
+    assert abs(u2 @ F @ u1) < 1e-9 * np.linalg.norm(F) * np.linalg.norm(u1) * np.linalg.norm(u2)
+    assert R1.shape == R2.shape == (3, 3) and P1.shape == P2.shape == (3, 4) and Q.shape == (4, 4)
+    # rectified: both cameras' rectified rays of the point share a row
+    y1 = (P1 @ np.append(R1 @ p1, 1.0))
+    y2 = (P2 @ np.append(R2 @ p2, 1.0))
+    assert y1[1] / y1[2] == pytest.approx(y2[1] / y2[2], abs=1e-6)
+
+
+def test_too_few_shared_captures_is_in_the_verdict():
+    sim = simulate_rig(np.random.default_rng(2), n_captures=12, both_fraction=3 / 12)
+    rig = calibrate_rig(sim.captures, SIZE)
+    assert not rig.verdict.ok
+    assert any("camera right: only 3 capture(s) shared" in r for r in rig.verdict.reasons), rig.verdict.reasons
+
+
+def _captures(sim, **changes):
+    captures = {n: (list(sim.captures[n][0]), list(sim.captures[n][1])) for n in sim.names}
+    captures.update(changes)
+    return captures
+
+
+def test_bad_input_names_the_culprit(sim):
+    obj, img = sim.captures["right"]
+    with pytest.raises(InputError, match=r"camera right has 17 captures but left has 18"):
+        calibrate_rig(_captures(sim, right=(obj[:-1], img[:-1])), SIZE)
+    with pytest.raises(InputError, match=r"camera right sees the board in no capture"):
+        calibrate_rig(_captures(sim, right=([None] * len(obj), [None] * len(img))), SIZE)
+    # no capture seen by both: the right camera's place is undetermined
+    left_only = [i for i, seen in enumerate(sim.seen_by()) if seen == ("left",)]
+    right_only = [i for i, seen in enumerate(sim.seen_by()) if seen == ("right",)]
+    keep = left_only + right_only
+    apart = {n: ([sim.captures[n][0][i] for i in keep], [sim.captures[n][1][i] for i in keep]) for n in sim.names}
+    with pytest.raises(InputError, match=r"camera right shares no capture with left"):
+        calibrate_rig(apart, SIZE)
+    with pytest.raises(InputError, match=r"camera right, capture 0: 54 object points but 53 image points"):
+        bad = list(img)
+        bad[0] = img[0][:-1]
+        calibrate_rig(_captures(sim, right=(obj, bad)), SIZE)
+    with pytest.raises(InputError, match=r"model: no camera called 'middle'"):
+        calibrate_rig(sim.captures, SIZE, model={"middle": "kb4"})
+    with pytest.raises(InputError, match=r"at least two cameras"):
+        calibrate_rig({"left": sim.captures["left"]}, SIZE)
+    with pytest.raises(InputError, match=r"triangulate: no camera called 'centre'"):
+        _true_rig(sim).triangulate({"left": [[1.0, 2.0]], "centre": [[1.0, 2.0]]})
+    with pytest.raises(InputError, match=r"point 0 is seen by 1 camera"):
+        _true_rig(sim).triangulate({"left": [[1.0, 2.0]], "right": [[np.nan, np.nan]]})
+
+
+def test_rig_file_errors(tmp_path):
+    single = tmp_path / "calib.yaml"
+    single.write_text("%YAML:1.0\n---\nrms: 0.3\n")
+    with pytest.raises(InputError, match=r"not a rig file"):
+        load_rig(single)
+    with pytest.raises(InputError, match=r"no such rig file"):
+        load_rig(tmp_path / "missing.yaml")
