@@ -87,6 +87,12 @@ class Rig:
 
         return triangulate(self, pixels, sigma_px=sigma_px, calibration=calibration)
 
+    def lengths(self, pixels_a: dict, pixels_b: dict, sigma_px: float | None = None):
+        """Distances between point pairs with their 1-σ (:func:`uwcalib.rig.triangulate.lengths`)."""
+        from .triangulate import lengths
+
+        return lengths(self, pixels_a, pixels_b, sigma_px=sigma_px)
+
     def save(self, path) -> None:
         """OpenCV FileStorage YAML (or JSON for ``.json``): :mod:`uwcalib.rig.files`."""
         from .files import save_rig

@@ -21,14 +21,19 @@ from ..errors import InputError
 
 class Points(np.ndarray):
     """(N, 3) points in the first camera's frame with ``.covariance`` (N, 3, 3) (board unit²),
-    ``.rms_px`` (N,) their reprojection rms, ``.n_cameras`` (N,) how many cameras saw each."""
+    ``.rms_px`` (N,) their reprojection rms, ``.n_cameras`` (N,) how many cameras saw each;
+    ``.pixel_covariance`` (N, 3, 3), the pixel noise's part alone, and ``.calibration_jacobian``
+    (N, 3, P) = dX/dθ over the rig's calibration parameters (None without the rig's covariance):
+    what correlates two points through the calibration (:func:`lengths`)."""
 
     covariance: np.ndarray
+    pixel_covariance: np.ndarray
+    calibration_jacobian: np.ndarray | None
     rms_px: np.ndarray
     n_cameras: np.ndarray
 
     def __array_finalize__(self, obj):
-        for name in ("covariance", "rms_px", "n_cameras"):
+        for name in ("covariance", "pixel_covariance", "calibration_jacobian", "rms_px", "n_cameras"):
             if not hasattr(self, name):
                 setattr(self, name, getattr(obj, name, None))
 
@@ -63,7 +68,8 @@ def _check_pixels(rig, pixels) -> tuple[list[str], np.ndarray]:
 
 def triangulate(rig, pixels: dict, sigma_px: float | None = None, calibration: bool = True) -> Points:
     """``pixels``: {camera name: (N, 2)} (a row of NaN where that camera did not see the point);
-    every point needs two cameras. sigma_px: the pixel noise per coordinate (default: the rig's
+    every point needs two cameras. A point whose pixels fall outside a model's domain in all but
+    one camera comes back NaN (its covariance too). sigma_px: the pixel noise per coordinate (default: the rig's
     residual σ). calibration: add the rig's parameter covariance to the points'. → :class:`Points`."""
     names, px = _check_pixels(rig, pixels)
     K, N = px.shape[:2]
@@ -73,25 +79,32 @@ def triangulate(rig, pixels: dict, sigma_px: float | None = None, calibration: b
         raise InputError(f"triangulate: point {int(np.argmin(counts))} is seen by {int(counts.min())} camera(s); "
                          "it needs two")
     X = _midpoint(rig, names, px, seen)
+    good = np.isfinite(X).all(axis=1)  # the rays met (not NaN: pixels inside every model's domain)
     for _ in range(_GAUSS_NEWTON_STEPS):
-        r, A, _ = _linearise(rig, names, px, seen, X, want_b=False)
-        H = np.einsum("nri,nrj->nij", A, A)
-        g = np.einsum("nri,nr->ni", A, r)
-        step = -np.linalg.solve(H + 1e-12 * np.eye(3) * np.trace(H, axis1=1, axis2=2)[:, None, None], g[..., None])[..., 0]
-        X = X + step
-        if np.all(np.abs(step) <= 1e-10 * (1.0 + np.abs(X))):
+        r, A, _, used = _linearise(rig, names, px, seen, np.where(good[:, None], X, 0.0), want_b=False)
+        good &= used >= 2
+        H = np.einsum("nri,nrj->nij", A, A)[good]
+        g = np.einsum("nri,nr->ni", A, r)[good]
+        step = -np.linalg.solve(H, g[..., None])[..., 0]
+        X[good] = X[good] + step
+        if np.all(np.abs(step) <= 1e-10 * (1.0 + np.abs(X[good]))):
             break
-    r, A, B = _linearise(rig, names, px, seen, X, want_b=calibration and rig.covariance is not None)
-    H_inv = np.linalg.inv(np.einsum("nri,nrj->nij", A, A))
+    X[~good] = np.nan
+    r, A, B, used = _linearise(rig, names, px, seen, np.where(good[:, None], X, 0.0),
+                               want_b=calibration and rig.covariance is not None)
+    H_inv = np.full((N, 3, 3), np.nan)
+    H_inv[good] = np.linalg.inv(np.einsum("nri,nrj->nij", A[good], A[good]))
     if sigma_px is None:
         sigma_px = rig.covariance["sigma_px"] if rig.covariance is not None else rig.rms / np.sqrt(2.0)
-    cov = float(sigma_px) ** 2 * H_inv
+    pixel_cov = float(sigma_px) ** 2 * H_inv
+    cov, G = pixel_cov, None
     if B is not None:
         G = -np.einsum("nij,nrj,nrp->nip", H_inv, A, B)  # (N, 3, P)
         cov = cov + np.einsum("nip,pq,njq->nij", G, rig.covariance["matrix"], G)
     out = X.view(Points)
     out.covariance = cov
-    used = seen.T.sum(axis=1)
+    out.pixel_covariance = pixel_cov
+    out.calibration_jacobian = G
     out.rms_px = np.sqrt((r ** 2).sum(axis=1) / np.maximum(used, 1))
     out.n_cameras = used
     return out
@@ -120,9 +133,10 @@ def _midpoint(rig, names, px, seen) -> np.ndarray:
 
 
 def _linearise(rig, names, px, seen, X, want_b: bool):
-    """Residuals r (N, 2K), their Jacobian A = ∂r/∂X (N, 2K, 3), and B = ∂r/∂θ (N, 2K, P) over the
-    rig's calibration parameters (the order of its covariance), or None; rows of a camera that
-    did not see the point are zero."""
+    """Residuals r (N, 2K), their Jacobian A = ∂r/∂X (N, 2K, 3), B = ∂r/∂θ (N, 2K, P) over the
+    rig's calibration parameters (the order of its covariance) or None, and how many cameras each
+    point's rows use (N,); rows of a camera that did not see the point (or whose model's domain
+    it is outside) are zero."""
     import cv2
 
     N, K = X.shape[0], len(names)
@@ -130,12 +144,14 @@ def _linearise(rig, names, px, seen, X, want_b: bool):
     P = len(rig.covariance["names"]) if want_b else 0
     B = np.zeros((N, 2 * K, P)) if want_b else None
     columns = calibration_columns(rig) if want_b else None
+    used = np.zeros(N, int)
     for k, name in enumerate(names):
         cam = rig.cameras[name]
         R, t = rig.extrinsics[name]
         p = X @ R.T + t
         uv, J_point, J_params, ok = cam.model.jacobians(cam.params, p)
         use = seen[k] & ok & np.isfinite(uv).all(axis=1)
+        used += use
         rows = slice(2 * k, 2 * k + 2)
         r[use, rows] = uv[use] - px[k, use]
         A[use, rows] = J_point[use] @ R
@@ -149,7 +165,7 @@ def _linearise(rig, names, px, seen, X, want_b: bool):
                 d_p_d_rvec = np.einsum("kij,nj->nik", dR, X)
                 B[np.ix_(use, np.arange(2 * k, 2 * k + 2), rig_cols[:3])] = (J_point @ d_p_d_rvec)[use]
                 B[np.ix_(use, np.arange(2 * k, 2 * k + 2), rig_cols[3:])] = J_point[use]
-    return r, A, B
+    return r, A, B, used
 
 
 def calibration_columns(rig) -> dict:
@@ -165,3 +181,23 @@ def calibration_columns(rig) -> dict:
             rig_cols = np.array([index[f"{name}.rig_{a}"] for a in ("rx", "ry", "rz", "tx", "ty", "tz")], int)
         out[name] = (intr, rig_cols)
     return out
+
+
+def lengths(rig, pixels_a: dict, pixels_b: dict, sigma_px: float | None = None):
+    """Distances between point pairs (a fish's head and tail) → (lengths (N,), 1-σ (N,)), board unit.
+
+    pixels_a, pixels_b: {camera: (N, 2)} of the pairs' ends. The σ propagates both ends' pixel
+    noise (independent) and the rig's calibration covariance Σ_θ, which moves both ends together:
+    σ² = uᵀ(Σ_a + Σ_b)u + (uᵀ(G_a − G_b)) Σ_θ (uᵀ(G_a − G_b))ᵀ with u the unit vector a − b and
+    G = dX/dθ (:class:`Points`); adding the ends' full covariances instead would ignore that the
+    calibration's error is mostly a common shift and overstate σ several times."""
+    a = triangulate(rig, pixels_a, sigma_px=sigma_px)
+    b = triangulate(rig, pixels_b, sigma_px=sigma_px)
+    d = np.asarray(a) - np.asarray(b)
+    length = np.linalg.norm(d, axis=1)
+    u = d / np.maximum(length, 1e-300)[:, None]
+    var = np.einsum("ni,nij,nj->n", u, a.pixel_covariance + b.pixel_covariance, u)
+    if a.calibration_jacobian is not None:
+        g = np.einsum("ni,nip->np", u, a.calibration_jacobian - b.calibration_jacobian)
+        var = var + np.einsum("np,pq,nq->n", g, rig.covariance["matrix"], g)
+    return length, np.sqrt(var)
