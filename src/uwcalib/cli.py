@@ -851,6 +851,26 @@ def advise(calibration, top, distance, plot) -> None:
 _NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
 
 
+@cli.command("rig")
+@click.argument("cameras", nargs=-1, required=True)
+@click.option("--pattern", default="9x6", show_default=True, help="Chessboard inner corners COLSxROWS.")
+@click.option("--square", required=True, type=float, help="Square side (the unit of the rig's translations).")
+@click.option("--model", "models", multiple=True,
+              help="Lens model of every camera (opencv5, opencv8, kb4, ds, auto), or per camera NAME=MODEL (repeatable).")
+@click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
+@click.option("--output", default="rig.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
+@click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the rig as JSON.")
+@click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
+def rig_command(cameras, pattern, square, models, detector, output, json_path, quiet) -> None:
+    """Calibrate a stereo or multi-camera rig: NAME=FOLDER per camera (the first the reference),
+    images paired by the number in their file names (or by order when the counts match)."""
+    from .rig.command import rig_from_folders
+
+    rig, how = rig_from_folders(cameras, pattern, _check_square_limit(check_square(square, "--square")), models,
+                                detector, output, json_path, quiet=quiet)
+    click.echo(f"{how}\n{rig.summary()}\nwrote {output}" + (f" and {json_path}" if json_path else ""))
+
+
 def _is_number(text: str) -> bool:
     try:
         float(text)

@@ -1,0 +1,62 @@
+"""What ``uwcalib rig`` does, as a library call: camera folders → detection, pairing, the rig's
+calibration, its files (the CLI only parses the options)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..errors import InputError
+
+
+def parse_assignments(tokens, what: str) -> dict[str, str]:
+    """``["left=DIR", "right=DIR"]`` → {"left": "DIR", "right": "DIR"} (``what`` names the argument)."""
+    out = {}
+    for token in tokens:
+        name, sep, value = str(token).partition("=")
+        if not sep or not name or not value:
+            raise InputError(f"{what} {token!r}: expected NAME=VALUE (e.g. left=LEFT_DIR)")
+        if name in out:
+            raise InputError(f"{what}: camera {name!r} given twice")
+        out[name] = value
+    return out
+
+
+def parse_models(values, cameras) -> str | dict:
+    """``--model kb4`` (every camera) or ``--model left=kb4`` (repeatable; the others opencv5)."""
+    values = list(values or ())
+    if not values:
+        return "opencv5"
+    if len(values) == 1 and "=" not in values[0]:
+        return values[0]
+    per = parse_assignments(values, "--model")
+    unknown = sorted(set(per) - set(cameras))
+    if unknown:
+        raise InputError(f"--model {unknown[0]}=...: no camera called {unknown[0]!r} (cameras: {', '.join(cameras)})")
+    return per
+
+
+def rig_from_folders(folder_args, pattern, square: float, models=(), detector: str = "auto", output=None,
+                     json_path=None, quiet: bool = True, cache_dir=None):
+    """``uwcalib rig``: → (the rig, the pairing's line). Writes ``output`` / ``json_path`` when given."""
+    from ..detection import parse_pattern
+    from ..safety import check_outputs
+    from .calibrate import calibrate_rig
+    from .pairing import captures_from_folders
+
+    folders = parse_assignments(folder_args, "camera")
+    if len(folders) < 2:
+        raise InputError("uwcalib rig: give at least two cameras, NAME=FOLDER each (e.g. left=LEFT_DIR right=RIGHT_DIR)")
+    for name, folder in folders.items():
+        if not Path(folder).is_dir():
+            raise InputError(f"camera {name}: {folder} is not a folder")
+    inputs = [Path(f) for f in folders.values()]
+    check_outputs([("--output", output, "yaml"), ("--json", json_path, "json")], inputs)
+    model = parse_models(models, list(folders))
+    captures, sizes, labels, pairing = captures_from_folders(
+        {n: Path(f) for n, f in folders.items()}, parse_pattern(pattern) if isinstance(pattern, str) else pattern,
+        square, detector=detector, quiet=quiet, cache_dir=cache_dir)
+    rig = calibrate_rig(captures, sizes, model=model, capture_names=labels)
+    for path in (output, json_path):
+        if path is not None:
+            rig.save(path)
+    return rig, pairing.how
