@@ -223,3 +223,47 @@ def test_rig_file_errors(tmp_path):
         load_rig(single)
     with pytest.raises(InputError, match=r"no such rig file"):
         load_rig(tmp_path / "missing.yaml")
+
+
+# --- pairing and the command line ---------------------------------------------------------------
+
+def test_pairing_by_number_and_by_order():
+    from uwcalib.rig.pairing import pair_names
+
+    pairing = pair_names({"left": ["left01.jpg", "left02.jpg", "left04.jpg"],
+                          "right": ["right02.jpg", "right01.jpg", "right03.jpg"]})
+    assert pairing.keys == ["1", "2", "3", "4"]
+    assert pairing.table["left"] == ["left01.jpg", "left02.jpg", None, "left04.jpg"]
+    assert pairing.table["right"] == ["right01.jpg", "right02.jpg", "right03.jpg", None]
+    assert "by the number in the file names: 4 captures, 2 with an image from every camera" in pairing.how
+    by_order = pair_names({"a": ["x.png", "y.png"], "b": ["p.png", "q.png"]})
+    assert by_order.table == {"a": ["x.png", "y.png"], "b": ["p.png", "q.png"]} and "by order" in by_order.how
+    with pytest.raises(InputError, match=r"counts differ \(a 2, b 1\)"):
+        pair_names({"a": ["x.png", "y.png"], "b": ["p.png"]})
+
+
+def test_cli_rig_on_opencv_pairs(tmp_path, capsys):
+    from conftest import data_set
+
+    from uwcalib.cli import main
+
+    pairs = data_set("opencv-samples-chessboard-9x6")
+    out, js = tmp_path / "rig.yaml", tmp_path / "rig.json"
+    code = main(["rig", f"left={pairs / 'left'}", f"right={pairs / 'right'}", "--pattern", "9x6", "--square", "25",
+                 "--output", str(out), "--json", str(js), "-q"])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "paired by the number in the file names: 13 captures, 13 with an image from every camera" in text
+    rig = load_rig(out)
+    assert rig.names == ["left", "right"] and 0.1 < rig.rms < 0.3
+    assert rig.baseline("right") == pytest.approx(83.2, abs=1.0)  # mm: the sample rig's baseline at 25 mm squares
+    assert load_rig(js).rms == pytest.approx(rig.rms, rel=1e-12)
+    # bad input: exit 2, one line naming the culprit, nothing written
+    missing = tmp_path / "nowhere"
+    code = main(["rig", f"left={pairs / 'left'}", f"right={missing}", "--square", "25", "--output",
+                 str(tmp_path / "other.yaml"), "-q"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and f"camera right: {missing} is not a folder" in err
+    assert not (tmp_path / "other.yaml").exists()
+    code = main(["rig", f"left={pairs / 'left'}", "--square", "25", "-q"])
+    assert code == 2 and "at least two cameras" in capsys.readouterr().err

@@ -860,14 +860,16 @@ _NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
 @click.option("--output", default="rig.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
 @click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the rig as JSON.")
+@click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
-def rig_command(cameras, pattern, square, models, detector, output, json_path, quiet) -> None:
+def rig_command(cameras, pattern, square, models, detector, output, json_path, no_cache, quiet) -> None:
     """Calibrate a stereo or multi-camera rig: NAME=FOLDER per camera (the first the reference),
     images paired by the number in their file names (or by order when the counts match)."""
     from .rig.command import rig_from_folders
 
     rig, how = rig_from_folders(cameras, pattern, _check_square_limit(check_square(square, "--square")), models,
-                                detector, output, json_path, quiet=quiet)
+                                detector, output, json_path, quiet=quiet,
+                                cache_dir=None if no_cache else output.parent / ".uwcalib-cache")
     click.echo(f"{how}\n{rig.summary()}\nwrote {output}" + (f" and {json_path}" if json_path else ""))
 
 
