@@ -200,8 +200,16 @@ def simulated(n_rigs: int, water: bool, seed: int):
         pred = f"{np.median(rows[:, 4]):10.3f}" if np.isfinite(rows[:, 4]).all() else f"{'-':>10s}"
         print(f"  {name:<44s} {np.median(rows[:, 0]):13.4f} {np.median(np.abs(rows[:, 1])):15.4f} "
               f"{np.median(rows[:, 2]):12.4f} {medians[name]:8.3f} (med) {per_rig:<40s} {pred}")
-    better = min(v for n, v in medians.items() if n != "uwcalib.calibrate_rig")
-    print(f"  median length error: uwcalib / OpenCV's better recipe = {medians['uwcalib.calibrate_rig'] / better:.3f}")
+    ours = np.array(table["uwcalib.calibrate_rig"])[:, 3]
+    opencv = {n: np.array(rows)[:, 3] for n, rows in table.items() if n != "uwcalib.calibrate_rig"}
+    better_name = min(opencv, key=lambda n: medians[n])
+    ratio = ours / opencv[better_name]
+    print(f"  length error, uwcalib / OpenCV's better recipe ({better_name}): medians {medians['uwcalib.calibrate_rig'] / medians[better_name]:.3f}; "
+          f"per rig {' '.join(f'{r:.2f}' for r in ratio)} (median {np.median(ratio):.3f}, uwcalib lower on "
+          f"{int((ratio < 1).sum())} of {len(ratio)}); worst rig {ours.max():.3f} % vs {opencv[better_name].max():.3f} %")
+    predicted = np.array(table["uwcalib.calibrate_rig"])[:, 4]
+    print(f"  uwcalib's predicted 1σ length (rms over rigs) {np.sqrt(np.mean(predicted ** 2)):.3f} % vs the empirical "
+          f"length error (rms over rigs) {np.sqrt(np.mean(ours ** 2)):.3f} %")
     return table
 
 

@@ -267,3 +267,46 @@ def test_cli_rig_on_opencv_pairs(tmp_path, capsys):
     assert not (tmp_path / "other.yaml").exists()
     code = main(["rig", f"left={pairs / 'left'}", "--square", "25", "-q"])
     assert code == 2 and "at least two cameras" in capsys.readouterr().err
+
+
+def test_measure_lengths_from_a_file_read_back(sim, rig, tmp_path):
+    from uwcalib.cli import main
+    from uwcalib.rig.measure import measure_pairs
+
+    rng = np.random.default_rng(9)
+    mid = np.column_stack([rng.uniform(-300, 300, 6), rng.uniform(-200, 200, 6), rng.uniform(1500, 3000, 6)])
+    ends = np.stack([mid - [250.0, 0.0, 0.0], mid + [250.0, 0.0, 0.0]], axis=1)  # 500 mm bars
+    px = {n: sim.cameras[n].project(ends.reshape(-1, 3) @ sim.extrinsics[n][0].T + sim.extrinsics[n][1])
+          for n in sim.names}
+    header = ",".join(["label"] + [f"{n}_{e}" for n in sim.names for e in ("x1", "y1", "x2", "y2")])
+    lines = [header] + [",".join([f"bar{i}"] + [f"{v:.6f}" for n in sim.names
+                                                 for v in (*px[n][2 * i], *px[n][2 * i + 1])]) for i in range(6)]
+    (tmp_path / "pairs.csv").write_text("\n".join(lines) + "\n")
+    rig.save(tmp_path / "rig.yaml")
+    rows = measure_pairs(load_rig(tmp_path / "rig.yaml"), tmp_path / "pairs.csv")
+    lengths = np.array([r["length"] for r in rows])
+    sigma = np.array([r["sigma"] for r in rows])
+    assert np.all(np.abs(lengths - 500.0) < 4 * sigma) and np.all((sigma > 0) & (sigma < 5.0))
+    assert [r["label"] for r in rows] == [f"bar{i}" for i in range(6)]
+    assert main(["measure", str(tmp_path / "rig.yaml"), "--pairs", str(tmp_path / "pairs.csv")]) == 0
+    (tmp_path / "bad.csv").write_text("label,left_x1,left_y1,left_x2,left_y2\nb,1,2,3,4\n")
+    assert main(["measure", str(tmp_path / "rig.yaml"), "--pairs", str(tmp_path / "bad.csv")]) == 2
+
+
+def test_robust_loss_and_outlier_flags(sim, rig):
+    """Five corners of one capture moved by 8 px: flagged (camera, capture, corner), and a robust
+    loss or their rejection brings the rig back near the clean fit."""
+    obj, img = sim.captures["right"]
+    capture = next(i for i, p in enumerate(img) if p is not None)
+    bad = [p if p is None else p.copy() for p in img]
+    bad[capture][:5] += 8.0
+    captures = _captures(sim, right=(obj, bad))
+    plain = calibrate_rig(captures, SIZE)
+    flagged = {(c, name, k) for c, name, k, _ in plain.outliers}
+    assert {("right", f"capture{capture:03d}", k) for k in range(5)} <= flagged
+    clean = rig  # the same captures without the moved corners
+    robust = calibrate_rig(captures, SIZE, loss="cauchy", loss_scale=1.0)
+    rejected = calibrate_rig(captures, SIZE, reject_outliers=True)
+    assert len(rejected.rejected) >= 5
+    error = lambda r: np.linalg.norm(r.extrinsics["right"][1] - clean.extrinsics["right"][1])  # noqa: E731
+    assert error(robust) < 0.5 * error(plain) and error(rejected) < 0.5 * error(plain)

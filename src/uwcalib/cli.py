@@ -873,6 +873,19 @@ def rig_command(cameras, pattern, square, models, detector, output, json_path, n
     click.echo(f"{how}\n{rig.summary()}\nwrote {output}" + (f" and {json_path}" if json_path else ""))
 
 
+@cli.command("measure")
+@click.argument("rig_file", type=click.Path(path_type=Path))
+@click.option("--pairs", required=True, type=click.Path(path_type=Path),
+              help="CSV: NAME_x1,NAME_y1,NAME_x2,NAME_y2 per camera (the ends' pixels), optional label.")
+def measure_command(rig_file, pairs) -> None:
+    """Lengths between point pairs seen by a rig's cameras, with their 1-sigma (the rig's
+    calibration covariance and pixel noise), in the unit of the rig's --square."""
+    from .rig import load_rig
+    from .rig.measure import format_rows, measure_pairs
+
+    click.echo(format_rows(measure_pairs(load_rig(rig_file), pairs)))
+
+
 def _is_number(text: str) -> bool:
     try:
         float(text)

@@ -319,17 +319,22 @@ def build_problem(cameras, models, params, free, used, keep=None):
 
 def _solve(problem, x0, loss, loss_scale):
     """Least squares by LM on the normal equations (:func:`uwcalib.refine.normal_equations_lm`),
-    then the robust ``loss`` by scipy's trust region from there."""
+    then the robust ``loss`` by scipy's trust region from there — with the exact (dense) subproblem
+    solver up to :data:`uwcalib.refine.DENSE_BELOW` unknowns: the iterative one (lsmr) stops short
+    of the robust optimum (measured on a rig with 5 corners moved by 8 px: 200 evaluations without
+    converging, the principal point left 15 px off, against 15 evaluations to the optimum)."""
     from scipy.optimize import least_squares
 
-    from ..refine import normal_equations_lm
+    from ..refine import DENSE_BELOW, normal_equations_lm
 
-    if 2 * (problem.n_rows // 2) < problem.n_unknowns:
+    if problem.n_rows < problem.n_unknowns:
         raise InputError(f"{problem.n_rows} residuals for {problem.n_unknowns} unknowns: too few corners")
     x = normal_equations_lm(problem, x0, max_iterations=200)
     if loss != "linear":
-        x = least_squares(problem.residuals, x, jac=problem.jacobian, loss=loss, f_scale=float(loss_scale),
-                          method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200).x
+        dense = problem.n_unknowns <= DENSE_BELOW
+        x = least_squares(problem.residuals, x, jac=(lambda x: problem.jacobian(x).toarray()) if dense else problem.jacobian,
+                          loss=loss, f_scale=float(loss_scale), method="trf", tr_solver="exact" if dense else "lsmr",
+                          x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200).x
     return x
 
 
