@@ -212,9 +212,9 @@ def calibrate_rig(captures, image_size, model="opencv5", housing=None, port=None
         rig_R, rig_t = _start_rig(cameras, starts, order)
         used, poses = _start_poses(cameras, starts, rig_R, rig_t)
         fit = _adjust(cameras, starts, rig_R, rig_t, used, poses, loss, loss_scale, outlier_threshold, reject_outliers)
-    from .result import describe
+        from .result import describe
 
-    return describe(cameras, starts, fit, used, list(capture_names), loss, loss_scale)
+        return describe(cameras, starts, fit, used, list(capture_names), loss, loss_scale, outlier_threshold)
 
 
 def _calibrate_alone(cam: CameraInput, optimizer, seed):

@@ -151,7 +151,7 @@ def parameter_covariance(problem, x):
     return s2 * inv / np.outer(d, d), float(np.sqrt(s2)), int((~good).sum())
 
 
-def describe(cameras, starts, fit, used, capture_names, loss, loss_scale) -> Rig:
+def describe(cameras, starts, fit, used, capture_names, loss, loss_scale, outlier_threshold: float = 3.0) -> Rig:
     """The :class:`Rig` of a joint adjustment (:func:`uwcalib.rig.calibrate.calibrate_rig`)."""
     import cv2
 
@@ -192,7 +192,7 @@ def describe(cameras, starts, fit, used, capture_names, loss, loss_scale) -> Rig
         rig_out.shared_captures[n] = len(seen[c] & others)
         rig_out.views[n] = len(seen[c])
         rig_out.start_rms[n] = float(starts[c].rms)
-        flagged, sigma = flag_outliers(r, 3.0)
+        flagged, sigma = flag_outliers(r, outlier_threshold)
         rig_out.robust_sigma[n] = sigma
         for m in np.flatnonzero(flagged):
             capture, corner = fit.corner_index[c][m]

@@ -1,0 +1,93 @@
+"""``uwcalib rig-check``: the board's known lengths re-measured by a calibrated rig in captures not
+used to calibrate it — the fisheries validation (Harvey & Shortis 1998; Shortis 2015, §5: a
+known length measured throughout the volume, error in % against distance).
+
+In every capture that two or more cameras saw, the corners both saw are triangulated
+(:meth:`Rig.triangulate`) and every distance between two of them at least half the board's
+largest is compared with the board's: per capture the rms and mean error (%), the range
+(the first camera's centre to the board's centre) and the predicted 1-σ (%) of those lengths
+(:meth:`Rig.lengths`).
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+
+from ..errors import InputError
+
+#: lengths shorter than this share of the board's largest are left out (their % error is noise)
+MIN_SHARE = 0.5
+
+
+def _common_corners(captures, names, i):
+    """(board points (K, 3), {camera: pixels (K, 2), NaN where it missed that corner}) of the
+    corners capture ``i`` shows in at least two cameras."""
+    points = {}
+    for name in names:
+        obj, img = captures[name][0][i], captures[name][1][i]
+        if obj is None:
+            continue
+        for X, u in zip(obj, img):
+            points.setdefault(tuple(np.round(X, 9)), {})[name] = u
+    keys = [k for k, seen in points.items() if len(seen) >= 2]
+    board = np.array(keys, float).reshape(-1, 3)
+    pixels = {n: np.array([points[k].get(n, (np.nan, np.nan)) for k in keys], float).reshape(-1, 2) for n in names}
+    return board, pixels
+
+
+def check_captures(rig, captures, labels) -> list[dict]:
+    """Rows ``{capture, range, lengths, rms_pct, mean_pct, predicted_pct}`` for every capture with
+    corners seen by two of the rig's cameras (captures: as :func:`uwcalib.calibrate_rig` takes them)."""
+    names = [n for n in rig.names if n in captures]
+    rows = []
+    for i, label in enumerate(labels):
+        board, pixels = _common_corners(captures, names, i)
+        if len(board) < 2:
+            continue
+        pairs = list(combinations(range(len(board)), 2))
+        known = np.array([np.linalg.norm(board[a] - board[b]) for a, b in pairs])
+        keep = known >= MIN_SHARE * known.max()
+        a_idx = np.array([p[0] for p, k in zip(pairs, keep) if k])
+        b_idx = np.array([p[1] for p, k in zip(pairs, keep) if k])
+        length, sigma = rig.lengths({n: px[a_idx] for n, px in pixels.items()},
+                                    {n: px[b_idx] for n, px in pixels.items()})
+        error = 100.0 * (length / known[keep] - 1.0)
+        X = rig.triangulate(pixels)
+        rows.append({"capture": label, "range": float(np.linalg.norm(np.nanmean(np.asarray(X), axis=0))),
+                     "lengths": int(keep.sum()), "rms_pct": float(np.sqrt(np.nanmean(error ** 2))),
+                     "mean_pct": float(np.nanmean(error)),
+                     "predicted_pct": float(100.0 * np.sqrt(np.nanmean((sigma / known[keep]) ** 2)))})
+    if not rows:
+        raise InputError("rig-check: no capture shows the board in two of the rig's cameras")
+    return rows
+
+
+def rig_check(rig, folders: dict, pattern, square: float, *, detector: str = "auto", quiet: bool = True,
+              cache_dir=None):
+    """Detect and pair the images of ``folders`` ({camera: folder}, the rig's names) and
+    :func:`check_captures` them → (rows, the pairing's line)."""
+    from .pairing import captures_from_folders
+
+    unknown = [n for n in folders if n not in rig.cameras]
+    if unknown:
+        raise InputError(f"rig-check: no camera called {unknown[0]!r} in the rig ({', '.join(rig.names)})")
+    captures, sizes, labels, pairing = captures_from_folders(folders, pattern, square, detector=detector, quiet=quiet,
+                                                             cache_dir=cache_dir)
+    for name, size in sizes.items():
+        if tuple(size) != tuple(rig.cameras[name].image_size):
+            raise InputError(f"rig-check: camera {name}'s images are {size[0]}x{size[1]}, the rig's "
+                             f"{rig.cameras[name].image_size[0]}x{rig.cameras[name].image_size[1]}")
+    return check_captures(rig, captures, labels), pairing.how
+
+
+def format_rows(rows) -> str:
+    lines = [f"{'capture':<28s} {'range':>10s} {'lengths':>8s} {'error rms %':>12s} {'mean %':>9s} "
+             f"{'predicted 1σ %':>15s}"]
+    for r in sorted(rows, key=lambda r: r["range"]):
+        lines.append(f"{r['capture']:<28s} {r['range']:10.1f} {r['lengths']:8d} {r['rms_pct']:12.4f} "
+                     f"{r['mean_pct']:9.4f} {r['predicted_pct']:15.4f}")
+    errors = np.array([r["rms_pct"] for r in rows])
+    lines.append(f"all {len(rows)} captures: length error rms {np.sqrt(np.mean(errors ** 2)):.4f} %")
+    return "\n".join(lines)
