@@ -313,8 +313,9 @@ def test_robust_loss_and_outlier_flags(sim, rig):
 
 
 def test_rig_check_on_captures_not_used_for_calibration(sim, rig, tmp_path):
-    """Fresh captures of the same (true) rig: the board's lengths re-measured within a fraction of a
-    per cent, the error within a few predicted σ; on a file read back."""
+    """Fresh captures of the same (true) rig, 0.9–2.6 m away: the board's lengths re-measured with
+    the error spread the predicted 1σ announces (pixel noise and calibration), no bias beyond it;
+    on a file read back."""
     from uwcalib.rig.check import check_captures, format_rows
 
     fresh = simulate_rig(np.random.default_rng(12), dict(sim.cameras), dict(sim.extrinsics), n_captures=6,
@@ -323,5 +324,5 @@ def test_rig_check_on_captures_not_used_for_calibration(sim, rig, tmp_path):
     rows = check_captures(load_rig(tmp_path / "rig.json"), fresh.captures, [f"c{i}" for i in range(6)])
     assert len(rows) == 6 and all(r["lengths"] > 100 for r in rows)
     for r in rows:
-        assert r["rms_pct"] < 0.5 and abs(r["mean_pct"]) < 4 * r["predicted_pct"] + 0.05, r
+        assert 0.6 < r["rms_pct"] / r["predicted_pct"] < 1.5 and abs(r["mean_pct"]) < r["predicted_pct"], r
     assert "all 6 captures: length error rms" in format_rows(rows)
