@@ -326,3 +326,19 @@ def test_rig_check_on_captures_not_used_for_calibration(sim, rig, tmp_path):
     for r in rows:
         assert 0.6 < r["rms_pct"] / r["predicted_pct"] < 1.5 and abs(r["mean_pct"]) < r["predicted_pct"], r
     assert "all 6 captures: length error rms" in format_rows(rows)
+
+
+def test_a_view_numbered_from_the_other_end_is_separated(sim, rig):
+    """One capture's corners in the right camera listed from the other end (a chessboard seen as
+    turned by 180°): reported, adjusted as a board pose of its own, and the rig is unharmed."""
+    joint = [i for i, seen in enumerate(sim.seen_by()) if len(seen) == 2]
+    obj, img = sim.captures["right"]
+    turned = list(img)
+    turned[joint[2]] = img[joint[2]][::-1].copy()
+    flipped = calibrate_rig(_captures(sim, right=(obj, turned)), SIZE)
+    assert [(c, name, other) for c, name, other, *_ in flipped.separated] == [("right", f"capture{joint[2]:03d}", "left")]
+    assert flipped.separated[0][3] > 170.0  # degrees
+    assert not flipped.verdict.ok and any("numbered from the other end" in r for r in flipped.verdict.reasons)
+    assert flipped.rms == pytest.approx(rig.rms, rel=0.05)
+    assert np.linalg.norm(flipped.extrinsics["right"][1] - rig.extrinsics["right"][1]) < 2 * rig.sigma_baseline["right"]
+    assert rig.separated == []

@@ -209,12 +209,22 @@ def calibrate_rig(captures, image_size, model="opencv5", housing=None, port=None
     with single_threaded_blas():
         starts = [_calibrate_alone(cam, optimizer, seed) for cam in cameras]
         order = _connect(cameras)
-        rig_R, rig_t = _start_rig(cameras, starts, order)
-        used, poses = _start_poses(cameras, starts, rig_R, rig_t)
-        fit = _adjust(cameras, starts, rig_R, rig_t, used, poses, loss, loss_scale, outlier_threshold, reject_outliers)
+        rig_R, rig_t, separated = _start_rig(cameras, starts, order)
+        pose_of, poses = _start_poses(cameras, starts, rig_R, rig_t, separated)
+        fit = _adjust(cameras, starts, rig_R, rig_t, pose_of, poses, loss, loss_scale, outlier_threshold,
+                      reject_outliers)
         from .result import describe
 
-        return describe(cameras, starts, fit, used, list(capture_names), loss, loss_scale, outlier_threshold)
+        rig = describe(cameras, starts, fit, pose_of, list(capture_names), loss, loss_scale, outlier_threshold)
+        rig.separated = [(cameras[c].name, capture_names[i], cameras[k].name, angle, distance)
+                         for c, i, k, angle, distance in separated]
+        if separated:
+            rig.verdict.reasons += [
+                f"capture {capture_names[i]}: camera {cameras[c].name}'s board pose disagrees with camera "
+                f"{cameras[k].name}'s by {angle:.3g}° / {distance:.4g} (a wrong pairing, or the board's corners "
+                "numbered from the other end): adjusted as separate views" for c, i, k, angle, distance in separated]
+            rig.verdict.ok = False
+        return rig
 
 
 def _calibrate_alone(cam: CameraInput, optimizer, seed):
@@ -249,10 +259,23 @@ def _view_pose(start, cam, capture):
     return cv2.Rodrigues(np.asarray(start.rvecs[k], float).reshape(3, 1))[0], np.asarray(start.tvecs[k], float)
 
 
+#: a view whose relative pose departs from the robust average by more than this many median
+#: spreads, and by more than the floors below, is not the same board pose (see :func:`_start_rig`)
+SEPARATE_SPREADS = 5.0
+SEPARATE_MIN_DEG = 2.0
+SEPARATE_MIN_BASELINE_SHARE = 0.25
+
+
 def _start_rig(cameras, starts, order):
     """Every camera's (R, t) relative to the first (x_c = R x_0 + t): per shared capture
-    R_c R_k⁻¹ composed along the spanning tree, robustly averaged (:func:`average_pose`)."""
-    rig_R, rig_t = [np.eye(3)] + [None] * (len(cameras) - 1), [np.zeros(3)] + [None] * (len(cameras) - 1)
+    R_c R_k⁻¹ composed along the spanning tree, robustly averaged (:func:`average_pose`); and the
+    views whose relative pose departs from that average by more than :data:`SEPARATE_SPREADS`
+    median spreads and 2° or a quarter of the baseline — not the same board pose in both cameras
+    (a wrong pairing, or a chessboard's corners numbered from the other end in one of them): those
+    are adjusted as separate board poses, [(camera, capture, other camera, angle °, distance)]."""
+    n = len(cameras)
+    rig_R, rig_t = [np.eye(3)] + [None] * (n - 1), [np.zeros(3)] + [None] * (n - 1)
+    separated = []
     for c, k, shared in order:
         Rs, ts = [], []
         for i in shared:
@@ -261,27 +284,44 @@ def _start_rig(cameras, starts, order):
             R = Rc @ Rk.T  # camera k → camera c
             Rs.append(R)
             ts.append(tc - R @ tk)
-        R_ck, t_ck, _ = average_pose(np.array(Rs), np.array(ts))
+        Rs, ts = np.array(Rs), np.array(ts)
+        R_ck, t_ck, _ = average_pose(Rs, ts)
+        angle = np.degrees(np.arccos(np.clip((np.einsum("aij,ij->a", Rs, R_ck) - 1.0) / 2.0, -1.0, 1.0)))
+        distance = np.linalg.norm(ts - t_ck, axis=1)
+        if len(shared) >= 3:
+            far = ((angle > max(SEPARATE_SPREADS * np.median(angle), SEPARATE_MIN_DEG))
+                   | (distance > max(SEPARATE_SPREADS * np.median(distance),
+                                     SEPARATE_MIN_BASELINE_SHARE * np.linalg.norm(t_ck))))
+            separated += [(c, shared[j], k, float(angle[j]), float(distance[j])) for j in np.flatnonzero(far)]
         rig_R[c] = R_ck @ rig_R[k]
         rig_t[c] = R_ck @ rig_t[k] + t_ck
-    return rig_R, rig_t
+    return rig_R, rig_t, separated
 
 
-def _start_poses(cameras, starts, rig_R, rig_t):
-    """(the captures some camera saw (V,), their board poses in the first camera's frame
-    (R (V, 3, 3), t (V, 3))), each from the first camera (by index) that saw it."""
+def _start_poses(cameras, starts, rig_R, rig_t, separated=()):
+    """(pose_of: {(camera, capture): board pose index}, the poses in the first camera's frame
+    (R (V, 3, 3), t (V, 3))): one pose per capture, from the first camera (by index) that saw it,
+    and one of its own for each ``separated`` view."""
+    alone = {(c, i) for c, i, *_ in separated}
     n = len(cameras[0].image_points)
-    used, Rs, ts = [], [], []
+    pose_of, Rs, ts = {}, [], []
+
+    def add(c, i):
+        Rc, tc = _view_pose(starts[c], cameras[c], i)
+        Ri, ti = _invert(rig_R[c], rig_t[c])  # camera c → camera 0
+        Rs.append(Ri @ Rc)
+        ts.append(Ri @ tc + ti)
+        return len(Rs) - 1
+
     for i in range(n):
-        for c, cam in enumerate(cameras):
-            if cam.image_points[i] is not None:
-                Rc, tc = _view_pose(starts[c], cam, i)
-                Ri, ti = _invert(rig_R[c], rig_t[c])  # camera c → camera 0
-                used.append(i)
-                Rs.append(Ri @ Rc)
-                ts.append(Ri @ tc + ti)
-                break
-    return np.array(used), (np.array(Rs), np.array(ts))
+        group = [c for c, cam in enumerate(cameras) if cam.image_points[i] is not None and (c, i) not in alone]
+        if group:
+            v = add(group[0], i)
+            pose_of.update({(c, i): v for c in group})
+        for c in range(len(cameras)):
+            if (c, i) in alone:
+                pose_of[(c, i)] = add(c, i)
+    return pose_of, (np.array(Rs), np.array(ts))
 
 
 @dataclass
@@ -295,26 +335,26 @@ class Fit:
     rejected: list  # (camera name, capture, corner index, |e| px) removed before the final fit
 
 
-def build_problem(cameras, models, params, free, used, keep=None):
-    """The :class:`RigProblem` of the captures ``used`` (V,), each camera's corners (those in
-    ``keep[c][capture]`` masks where given) → (problem, corner_index per camera)."""
+def build_problem(cameras, models, params, free, pose_of, keep=None):
+    """The :class:`RigProblem` of every camera's corners (those in ``keep[c][capture]`` masks where
+    given), each view's on its board pose ``pose_of[(camera, capture)]`` → (problem, corner_index
+    per camera: (M_c, 2) capture and corner index in its view)."""
     from .problem import RigProblem
 
-    pose_index = {int(i): v for v, i in enumerate(used)}
-    board, observed, pose_of, index = [], [], [], []
+    board, observed, pose_index, index = [], [], [], []
     for c, cam in enumerate(cameras):
         b, o, p, ix = [], [], [], []
         for i in cam.seen:
             mask = np.ones(len(cam.image_points[i]), bool) if keep is None else keep[c][i]
             b.append(cam.object_points[i][mask])
             o.append(cam.image_points[i][mask])
-            p.append(np.full(int(mask.sum()), pose_index[i]))
+            p.append(np.full(int(mask.sum()), pose_of[(c, i)]))
             ix.append(np.column_stack([np.full(int(mask.sum()), i), np.flatnonzero(mask)]))
         board.append(np.concatenate(b))
         observed.append(np.concatenate(o))
-        pose_of.append(np.concatenate(p))
+        pose_index.append(np.concatenate(p))
         index.append(np.concatenate(ix).astype(int))
-    return RigProblem(models, params, free, board, observed, pose_of, len(used)), index
+    return RigProblem(models, params, free, board, observed, pose_index, len(set(pose_of.values()))), index
 
 
 def _solve(problem, x0, loss, loss_scale):
@@ -338,14 +378,14 @@ def _solve(problem, x0, loss, loss_scale):
     return x
 
 
-def _adjust(cameras, starts, rig_R, rig_t, used, poses, loss, loss_scale, outlier_threshold, reject_outliers) -> Fit:
+def _adjust(cameras, starts, rig_R, rig_t, pose_of, poses, loss, loss_scale, outlier_threshold, reject_outliers) -> Fit:
     from ..geometry import rvecs_from_rotations
     from ..refine import flag_outliers
 
     models = [s.camera.model for s in starts]
     params = [s.camera.params for s in starts]
     free = [s.camera.free for s in starts]
-    problem, index = build_problem(cameras, models, params, free, used)
+    problem, index = build_problem(cameras, models, params, free, pose_of)
     rig_rvecs = rvecs_from_rotations(np.array(rig_R[1:]))
     x0 = problem.pack(params, rig_rvecs, np.array(rig_t[1:]), rvecs_from_rotations(poses[0]), poses[1])
     x = _solve(problem, x0, loss, loss_scale)
@@ -360,6 +400,6 @@ def _adjust(cameras, starts, rig_R, rig_t, used, poses, loss, loss_scale, outlie
                 rejected.append((cameras[c].name, int(capture), int(corner), float(np.linalg.norm(r[m]))))
         if rejected:
             p_fit, rig, pose = problem.unpack(x)
-            problem, index = build_problem(cameras, models, p_fit, free, used, keep)
+            problem, index = build_problem(cameras, models, p_fit, free, pose_of, keep)
             x = _solve(problem, problem.pack(p_fit, rig[:, :3], rig[:, 3:], pose[:, :3], pose[:, 3:]), loss, loss_scale)
     return Fit(problem, x, index, rejected)

@@ -66,6 +66,9 @@ class Rig:
     #: each camera's own calibration (the start), rms over its own views
     start_rms: dict[str, float] = field(default_factory=dict)
     undetermined: list = field(default_factory=list)
+    #: views adjusted as board poses of their own (camera, capture, other camera, angle °, distance):
+    #: their pose disagreed with the other camera's (:func:`uwcalib.rig.calibrate._start_rig`)
+    separated: list = field(default_factory=list)
 
     @property
     def reference(self) -> str:
@@ -151,7 +154,7 @@ def parameter_covariance(problem, x):
     return s2 * inv / np.outer(d, d), float(np.sqrt(s2)), int((~good).sum())
 
 
-def describe(cameras, starts, fit, used, capture_names, loss, loss_scale, outlier_threshold: float = 3.0) -> Rig:
+def describe(cameras, starts, fit, pose_of, capture_names, loss, loss_scale, outlier_threshold: float = 3.0) -> Rig:
     """The :class:`Rig` of a joint adjustment (:func:`uwcalib.rig.calibrate.calibrate_rig`)."""
     import cv2
 
@@ -177,7 +180,9 @@ def describe(cameras, starts, fit, used, capture_names, loss, loss_scale, outlie
     rig_out = Rig(names=names, cameras=cams, extrinsics=extrinsics, rms=rms, capture_names=capture_names,
                   loss=loss, loss_scale=float(loss_scale), rejected=list(fit.rejected))
     board_rvecs, board_tvecs = np.full((n_captures, 3), np.nan), np.full((n_captures, 3), np.nan)
-    board_rvecs[used], board_tvecs[used] = poses[:, :3], poses[:, 3:]
+    for c in reversed(range(len(cameras))):  # each capture's pose as the first camera that saw it has it
+        for i in cameras[c].seen:
+            board_rvecs[i], board_tvecs[i] = poses[pose_of[(c, i)], :3], poses[pose_of[(c, i)], 3:]
     rig_out.board_rvecs, rig_out.board_tvecs = board_rvecs, board_tvecs
     seen = [set(c.seen) for c in cameras]
     for c, n in enumerate(names):
@@ -224,11 +229,11 @@ def describe(cameras, starts, fit, used, capture_names, loss, loss_scale, outlie
             rig_out.sigma_rotation_deg[n] = float(np.degrees(np.sqrt(max(np.trace(cov_r), 0.0))))
     # verdict: the single-camera checks per camera, then the rig's
     reasons = []
-    R_pose = rotations(np.nan_to_num(board_rvecs))
+    R_pose = rotations(poses[:, :3])
     for c, n in enumerate(names):
         view_list = sorted(seen[c])
         Rc = extrinsics[n][0]
-        board_in_cam = np.array([cv2.Rodrigues(Rc @ R_pose[i])[0].ravel() for i in view_list])
+        board_in_cam = np.array([cv2.Rodrigues(Rc @ R_pose[pose_of[(c, i)]])[0].ravel() for i in view_list])
         summary = SimpleNamespace(
             theta=cams[n].params, param_names=cams[n].param_names, std_theta=rig_out.std_params.get(n),
             camera_matrix=cams[n].camera_matrix, rms=rig_out.per_camera_rms[n],
