@@ -336,8 +336,8 @@ def test_a_view_numbered_from_the_other_end_is_separated(sim, rig):
     turned = list(img)
     turned[joint[2]] = img[joint[2]][::-1].copy()
     flipped = calibrate_rig(_captures(sim, right=(obj, turned)), SIZE)
-    assert [(c, name, other) for c, name, other, *_ in flipped.separated] == [("right", f"capture{joint[2]:03d}", "left")]
-    assert flipped.separated[0][3] > 170.0  # degrees
+    assert [(c, name) for c, name, _ in flipped.separated] == [("right", f"capture{joint[2]:03d}")]
+    assert flipped.separated[0][2] > 20.0  # px: its rms when it shared the left camera's board pose
     assert not flipped.verdict.ok and any("numbered from the other end" in r for r in flipped.verdict.reasons)
     assert flipped.rms == pytest.approx(rig.rms, rel=0.05)
     assert np.linalg.norm(flipped.extrinsics["right"][1] - rig.extrinsics["right"][1]) < 2 * rig.sigma_baseline["right"]

@@ -209,20 +209,17 @@ def calibrate_rig(captures, image_size, model="opencv5", housing=None, port=None
     with single_threaded_blas():
         starts = [_calibrate_alone(cam, optimizer, seed) for cam in cameras]
         order = _connect(cameras)
-        rig_R, rig_t, separated = _start_rig(cameras, starts, order)
-        pose_of, poses = _start_poses(cameras, starts, rig_R, rig_t, separated)
-        fit = _adjust(cameras, starts, rig_R, rig_t, pose_of, poses, loss, loss_scale, outlier_threshold,
-                      reject_outliers)
+        rig_R, rig_t = _start_rig(cameras, starts, order)
+        fit = _adjust(cameras, starts, rig_R, rig_t, loss, loss_scale, outlier_threshold, reject_outliers)
         from .result import describe
 
-        rig = describe(cameras, starts, fit, pose_of, list(capture_names), loss, loss_scale, outlier_threshold)
-        rig.separated = [(cameras[c].name, capture_names[i], cameras[k].name, angle, distance)
-                         for c, i, k, angle, distance in separated]
-        if separated:
+        rig = describe(cameras, starts, fit, list(capture_names), loss, loss_scale, outlier_threshold)
+        rig.separated = [(cameras[c].name, capture_names[i], rms) for c, i, rms in fit.separated]
+        if fit.separated:
             rig.verdict.reasons += [
-                f"capture {capture_names[i]}: camera {cameras[c].name}'s board pose disagrees with camera "
-                f"{cameras[k].name}'s by {angle:.3g}° / {distance:.4g} (a wrong pairing, or the board's corners "
-                "numbered from the other end): adjusted as separate views" for c, i, k, angle, distance in separated]
+                f"capture {capture_names[i]}: camera {cameras[c].name}'s view does not fit the board pose the other "
+                f"camera(s) saw (rms {rms:.3g} px in the joint fit; a wrong pairing, or the board's corners numbered "
+                "from the other end): adjusted as a separate view" for c, i, rms in fit.separated]
             rig.verdict.ok = False
         return rig
 
@@ -259,23 +256,11 @@ def _view_pose(start, cam, capture):
     return cv2.Rodrigues(np.asarray(start.rvecs[k], float).reshape(3, 1))[0], np.asarray(start.tvecs[k], float)
 
 
-#: a view whose relative pose departs from the robust average by more than this many median
-#: spreads, and by more than the floors below, is not the same board pose (see :func:`_start_rig`)
-SEPARATE_SPREADS = 5.0
-SEPARATE_MIN_DEG = 2.0
-SEPARATE_MIN_BASELINE_SHARE = 0.25
-
-
 def _start_rig(cameras, starts, order):
     """Every camera's (R, t) relative to the first (x_c = R x_0 + t): per shared capture
-    R_c R_k⁻¹ composed along the spanning tree, robustly averaged (:func:`average_pose`); and the
-    views whose relative pose departs from that average by more than :data:`SEPARATE_SPREADS`
-    median spreads and 2° or a quarter of the baseline — not the same board pose in both cameras
-    (a wrong pairing, or a chessboard's corners numbered from the other end in one of them): those
-    are adjusted as separate board poses, [(camera, capture, other camera, angle °, distance)]."""
+    R_c R_k⁻¹ composed along the spanning tree, robustly averaged (:func:`average_pose`)."""
     n = len(cameras)
     rig_R, rig_t = [np.eye(3)] + [None] * (n - 1), [np.zeros(3)] + [None] * (n - 1)
-    separated = []
     for c, k, shared in order:
         Rs, ts = [], []
         for i in shared:
@@ -284,25 +269,17 @@ def _start_rig(cameras, starts, order):
             R = Rc @ Rk.T  # camera k → camera c
             Rs.append(R)
             ts.append(tc - R @ tk)
-        Rs, ts = np.array(Rs), np.array(ts)
-        R_ck, t_ck, _ = average_pose(Rs, ts)
-        angle = np.degrees(np.arccos(np.clip((np.einsum("aij,ij->a", Rs, R_ck) - 1.0) / 2.0, -1.0, 1.0)))
-        distance = np.linalg.norm(ts - t_ck, axis=1)
-        if len(shared) >= 3:
-            far = ((angle > max(SEPARATE_SPREADS * np.median(angle), SEPARATE_MIN_DEG))
-                   | (distance > max(SEPARATE_SPREADS * np.median(distance),
-                                     SEPARATE_MIN_BASELINE_SHARE * np.linalg.norm(t_ck))))
-            separated += [(c, shared[j], k, float(angle[j]), float(distance[j])) for j in np.flatnonzero(far)]
+        R_ck, t_ck, _ = average_pose(np.array(Rs), np.array(ts))
         rig_R[c] = R_ck @ rig_R[k]
         rig_t[c] = R_ck @ rig_t[k] + t_ck
-    return rig_R, rig_t, separated
+    return rig_R, rig_t
 
 
 def _start_poses(cameras, starts, rig_R, rig_t, separated=()):
     """(pose_of: {(camera, capture): board pose index}, the poses in the first camera's frame
     (R (V, 3, 3), t (V, 3))): one pose per capture, from the first camera (by index) that saw it,
-    and one of its own for each ``separated`` view."""
-    alone = {(c, i) for c, i, *_ in separated}
+    and one of its own for each ``separated`` (camera, capture) view."""
+    alone = set(separated)
     n = len(cameras[0].image_points)
     pose_of, Rs, ts = {}, [], []
 
@@ -333,6 +310,8 @@ class Fit:
     x: np.ndarray
     corner_index: list  # per camera: (M_c, 2) int (capture, index of the corner in its view)
     rejected: list  # (camera name, capture, corner index, |e| px) removed before the final fit
+    pose_of: dict  # (camera, capture) → board pose index
+    separated: list  # (camera, capture, its view's rms px when it shared the pose) adjusted on a pose of its own
 
 
 def build_problem(cameras, models, params, free, pose_of, keep=None):
@@ -378,17 +357,63 @@ def _solve(problem, x0, loss, loss_scale):
     return x
 
 
-def _adjust(cameras, starts, rig_R, rig_t, pose_of, poses, loss, loss_scale, outlier_threshold, reject_outliers) -> Fit:
+#: a view sharing its capture's board pose with rms above both of these is not the same board
+#: pose in every camera (:func:`_separate`)
+SEPARATE_MIN_PX = 5.0
+SEPARATE_MEDIANS = 10.0
+
+
+def _view_rms(problem, index, x) -> dict:
+    """{(camera, capture): rms px of that view} of a solution."""
+    out = {}
+    for c, r in enumerate(problem.camera_residuals(x)):
+        capture = index[c][:, 0]
+        sq = np.bincount(capture, (r ** 2).sum(axis=1))
+        count = np.bincount(capture)
+        out.update({(c, int(i)): float(np.sqrt(sq[i] / count[i])) for i in np.flatnonzero(count)})
+    return out
+
+
+def _separate(cameras, problem, index, x, pose_of, separated):
+    """The views to give a board pose of their own: in each capture seen by several cameras whose
+    worst view's rms exceeds :data:`SEPARATE_MIN_PX` and :data:`SEPARATE_MEDIANS` × the median
+    view's, that worst view (a wrong pairing, or a chessboard's corners numbered from the other end
+    in one camera: the shared pose cannot fit both). A far board's noisy single-camera pose does not
+    trip it, unlike a test on the starts' relative poses (measured: 2.3° / 107 mm off at 3 m)."""
+    rms = _view_rms(problem, index, x)
+    median = float(np.median(list(rms.values())))
+    found = []
+    for i in range(len(cameras[0].image_points)):
+        sharing = [c for c in range(len(cameras)) if (c, i) in rms and (c, i) not in separated
+                   and sum(pose_of.get((k, i)) == pose_of[(c, i)] for k in range(len(cameras))) > 1]
+        if len(sharing) < 2:
+            continue
+        worst = max(sharing, key=lambda c: rms[(c, i)])
+        if rms[(worst, i)] > max(SEPARATE_MIN_PX, SEPARATE_MEDIANS * median):
+            found.append((worst, i, rms[(worst, i)]))
+    return found
+
+
+def _adjust(cameras, starts, rig_R, rig_t, loss, loss_scale, outlier_threshold, reject_outliers) -> Fit:
     from ..geometry import rvecs_from_rotations
     from ..refine import flag_outliers
 
     models = [s.camera.model for s in starts]
     params = [s.camera.params for s in starts]
     free = [s.camera.free for s in starts]
-    problem, index = build_problem(cameras, models, params, free, pose_of)
-    rig_rvecs = rvecs_from_rotations(np.array(rig_R[1:]))
-    x0 = problem.pack(params, rig_rvecs, np.array(rig_t[1:]), rvecs_from_rotations(poses[0]), poses[1])
-    x = _solve(problem, x0, loss, loss_scale)
+    separated = []  # (camera, capture, rms)
+    for _ in range(4):  # separating a view changes the others' fit a little: look again, a few times
+        pose_of, poses = _start_poses(cameras, starts, rig_R, rig_t, [(c, i) for c, i, _ in separated])
+        problem, index = build_problem(cameras, models, params, free, pose_of)
+        x0 = problem.pack(params, rvecs_from_rotations(np.array(rig_R[1:])), np.array(rig_t[1:]),
+                          rvecs_from_rotations(poses[0]), poses[1])
+        x = _solve(problem, x0, "linear", loss_scale)
+        more = _separate(cameras, problem, index, x, pose_of, {(c, i) for c, i, _ in separated})
+        if not more:
+            break
+        separated += more
+    if loss != "linear":
+        x = _solve(problem, x, loss, loss_scale)
     rejected = []
     if reject_outliers:
         keep = [{i: np.ones(len(cam.image_points[i]), bool) for i in cam.seen} for cam in cameras]
@@ -402,4 +427,4 @@ def _adjust(cameras, starts, rig_R, rig_t, pose_of, poses, loss, loss_scale, out
             p_fit, rig, pose = problem.unpack(x)
             problem, index = build_problem(cameras, models, p_fit, free, pose_of, keep)
             x = _solve(problem, problem.pack(p_fit, rig[:, :3], rig[:, 3:], pose[:, :3], pose[:, 3:]), loss, loss_scale)
-    return Fit(problem, x, index, rejected)
+    return Fit(problem, x, index, rejected, pose_of, separated)

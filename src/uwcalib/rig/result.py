@@ -66,8 +66,8 @@ class Rig:
     #: each camera's own calibration (the start), rms over its own views
     start_rms: dict[str, float] = field(default_factory=dict)
     undetermined: list = field(default_factory=list)
-    #: views adjusted as board poses of their own (camera, capture, other camera, angle °, distance):
-    #: their pose disagreed with the other camera's (:func:`uwcalib.rig.calibrate._start_rig`)
+    #: views adjusted on board poses of their own (camera, capture, rms px when sharing the pose):
+    #: they did not fit the pose the other cameras saw (:func:`uwcalib.rig.calibrate._separate`)
     separated: list = field(default_factory=list)
 
     @property
@@ -119,6 +119,9 @@ class Rig:
                 sb, sr = self.sigma_baseline.get(name, np.nan), self.sigma_rotation_deg.get(name, np.nan)
                 lines.append(f"    baseline {self.baseline(name):.6g} ± {sb:.3g} (1σ, board units), rotation "
                              f"{self.rotation_deg(name):.4g}° ± {sr:.3g}°; t = ({', '.join(f'{v:.6g}' for v in t)})")
+        for name, capture, rms in self.separated:
+            lines.append(f"  capture {capture}: {name}'s view does not fit the others' board pose (rms {rms:.3g} px): "
+                         "adjusted as a separate view")
         lines.append(f"  outlier corners: {len(self.outliers)} beyond the threshold"
                      + (f"; {len(self.rejected)} rejected before this fit" if self.rejected else ""))
         lines.append(f"  verdict: {self.verdict}")
@@ -154,7 +157,7 @@ def parameter_covariance(problem, x):
     return s2 * inv / np.outer(d, d), float(np.sqrt(s2)), int((~good).sum())
 
 
-def describe(cameras, starts, fit, pose_of, capture_names, loss, loss_scale, outlier_threshold: float = 3.0) -> Rig:
+def describe(cameras, starts, fit, capture_names, loss, loss_scale, outlier_threshold: float = 3.0) -> Rig:
     """The :class:`Rig` of a joint adjustment (:func:`uwcalib.rig.calibrate.calibrate_rig`)."""
     import cv2
 
@@ -162,7 +165,7 @@ def describe(cameras, starts, fit, pose_of, capture_names, loss, loss_scale, out
     from ..refine import flag_outliers
     from ..verdict import assess
 
-    problem, x = fit.problem, fit.x
+    problem, x, pose_of = fit.problem, fit.x, fit.pose_of
     names = [c.name for c in cameras]
     params, rig, poses = problem.unpack(x)
     residuals = problem.camera_residuals(x)
