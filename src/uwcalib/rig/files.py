@@ -10,7 +10,7 @@ where the model is OpenCV's, ``rms``, ``free_parameters``, ``std_parameters``) a
 ``rig_covariance_names`` (the lens parameters and rig transforms, board poses marginalised: what
 :meth:`Rig.triangulate` propagates).
 
-For two cameras of OpenCV models (no housing), OpenCV's stereo nodes as ``stereo_calib.cpp``
+For two cameras of OpenCV models of one family (both pinhole, or both kb4; no housing), OpenCV's stereo nodes as ``stereo_calib.cpp``
 writes them (``intrinsics.yml``, ``extrinsics.yml``): ``M1 D1 M2 D2 R T E F``, E = [T]× R,
 F = M2⁻ᵀ E M1⁻¹ (Hartley & Zisserman 2004, Eq. 9.18); for two pinhole cameras of one image size
 also ``R1 R2 P1 P2 Q`` from ``cv2.stereoRectify`` (``alpha`` −1, ``CALIB_ZERO_DISPARITY``).
@@ -39,11 +39,14 @@ def skew(t) -> np.ndarray:
 
 
 def stereo_nodes(rig) -> dict:
-    """OpenCV's stereo nodes of a two-camera rig of OpenCV models, else {}."""
+    """OpenCV's stereo nodes of a two-camera rig of OpenCV models of one family (pinhole, or
+    ``cv2.fisheye``'s kb4), else {}."""
     if len(rig.names) != 2:
         return {}
     first, second = (rig.cameras[n] for n in rig.names)
     if any(c.model.opencv is None or c.model.housing is not None for c in (first, second)):
+        return {}
+    if first.model.opencv != second.model.opencv:  # a pinhole and a cv2.fisheye camera: no OpenCV reader takes both
         return {}
     M1, D1 = first.to_opencv()
     M2, D2 = second.to_opencv()
