@@ -267,6 +267,9 @@ def test_cli_rig_on_opencv_pairs(tmp_path, capsys):
     assert not (tmp_path / "other.yaml").exists()
     code = main(["rig", f"left={pairs / 'left'}", "--square", "25", "-q"])
     assert code == 2 and "at least two cameras" in capsys.readouterr().err
+    code = main(["rig", f"left={pairs / 'left'}", f"right={pairs / 'right'}", "--square", "25", "--port",
+                 "port_distance=20", "--output", str(tmp_path / "other.yaml"), "-q"])
+    assert code == 2 and "--port: only with --housing" in capsys.readouterr().err
 
 
 def test_measure_lengths_from_a_file_read_back(sim, rig, tmp_path):
@@ -342,3 +345,27 @@ def test_a_view_numbered_from_the_other_end_is_separated(sim, rig):
     assert flipped.rms == pytest.approx(rig.rms, rel=0.05)
     assert np.linalg.norm(flipped.extrinsics["right"][1] - rig.extrinsics["right"][1]) < 2 * rig.sigma_baseline["right"]
     assert rig.separated == []
+
+
+def test_flat_ports_in_water(tmp_path):
+    """Both cameras behind flat ports of known geometry (8 mm acrylic at 20 mm), only the right one
+    housed in the model of a second fit: the housed rig recovers the truth within its σ and its file
+    reads back; no OpenCV stereo nodes for housings."""
+    port = {"port_distance": 20.0, "glass_thickness": 8.0, "n_glass": 1.49, "n_water": 1.333}
+    rng = np.random.default_rng(4)
+    sim = simulate_rig(rng, default_cameras(housing="flat", port=port, rng=rng), n_captures=14)
+    rig = calibrate_rig(sim.captures, SIZE, housing="flat", port=port)
+    assert rig.cameras["right"].model.name == "opencv5+flat"
+    base = rig.covariance["names"].index("right.rig_rx")
+    sigma = np.sqrt(np.diag(rig.covariance["matrix"])[base:base + 6])
+    assert np.abs(_rig_error(rig, sim.extrinsics, "right") / sigma).max() < 4.0
+    np.testing.assert_allclose(rig.cameras["left"].params[9:], sim.cameras["left"].params[9:])  # the port held
+    rig.save(tmp_path / "rig.yaml")
+    back = load_rig(tmp_path / "rig.yaml")
+    np.testing.assert_allclose(back.cameras["right"].params, rig.cameras["right"].params, rtol=1e-14)
+    fs = cv2.FileStorage(str(tmp_path / "rig.yaml"), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("M1").empty() and not fs.getNode("rig_cameras").empty()
+    fs.release()
+    one = calibrate_rig(sim.captures, SIZE, housing={"right": "flat"}, port=port)
+    assert one.cameras["left"].model.name == "opencv5" and one.cameras["right"].model.name == "opencv5+flat"
+    np.testing.assert_allclose(one.cameras["right"].params[9:], sim.cameras["right"].params[9:])

@@ -857,19 +857,24 @@ _NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
 @click.option("--square", required=True, type=float, help="Square side (the unit of the rig's translations).")
 @click.option("--model", "models", multiple=True,
               help="Lens model of every camera (opencv5, opencv8, kb4, ds, auto), or per camera NAME=MODEL (repeatable).")
+@click.option("--housing", "housings", multiple=True,
+              help="A port around every camera's lens (flat, dome), or per camera NAME=flat (repeatable).")
+@click.option("--port", multiple=True, help="The port's known geometry NAME=VALUE (repeatable; e.g. port_distance=20 "
+              "glass_thickness=8 n_glass=1.49 n_water=1.333; lengths in the unit of --square).")
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
 @click.option("--output", default="rig.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
 @click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the rig as JSON.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
-def rig_command(cameras, pattern, square, models, detector, output, json_path, no_cache, quiet) -> None:
+def rig_command(cameras, pattern, square, models, housings, port, detector, output, json_path, no_cache, quiet) -> None:
     """Calibrate a stereo or multi-camera rig: NAME=FOLDER per camera (the first the reference),
     images paired by the number in their file names (or by order when the counts match)."""
     from .rig.command import rig_from_folders
 
     rig, how = rig_from_folders(cameras, pattern, _check_square_limit(check_square(square, "--square")), models,
                                 detector, output, json_path, quiet=quiet,
-                                cache_dir=None if no_cache else output.parent / ".uwcalib-cache")
+                                cache_dir=None if no_cache else output.parent / ".uwcalib-cache", housings=housings,
+                                port=port)
     click.echo(f"{how}\n{rig.summary()}\nwrote {output}" + (f" and {json_path}" if json_path else ""))
 
 

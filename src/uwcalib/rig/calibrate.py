@@ -50,8 +50,8 @@ def _per_camera(value, names, what: str, default=None):
     keyed = isinstance(value, dict) and bool(value)
     if what == "port":
         keyed = keyed and set(value) <= set(names)
-    if not keyed:
-        return {n: (default if isinstance(value, dict) else value) for n in names}
+    if not keyed:  # one value for all (an empty dict: the default; a port's geometry: shared)
+        return {n: (default if isinstance(value, dict) and not value else value) for n in names}
     unknown = sorted(set(value) - set(names))
     if unknown:
         raise InputError(f"{what}: no camera called {unknown[0]!r} (cameras: {', '.join(names)})")
@@ -68,6 +68,8 @@ def parse_captures(captures, image_size, model="opencv5", housing=None, port=Non
     models = _per_camera(model, names, "model", "opencv5")
     housings = _per_camera(housing, names, "housing")
     ports = _per_camera(port, names, "port")
+    if not (isinstance(port, dict) and port and set(port) <= set(names)):  # one geometry: for the housed cameras
+        ports = {n: (ports[n] if housings[n] is not None else None) for n in names}
     cameras, first = [], None
     for name, value in captures.items():
         name = str(name)

@@ -21,22 +21,33 @@ def parse_assignments(tokens, what: str) -> dict[str, str]:
     return out
 
 
-def parse_models(values, cameras) -> str | dict:
-    """``--model kb4`` (every camera) or ``--model left=kb4`` (repeatable; the others opencv5)."""
+def parse_per_camera(values, cameras, option: str = "--model", default=None):
+    """``--model kb4`` (every camera) or ``--model left=kb4`` (repeatable; the others ``default``)."""
     values = list(values or ())
     if not values:
-        return "opencv5"
+        return default
     if len(values) == 1 and "=" not in values[0]:
         return values[0]
-    per = parse_assignments(values, "--model")
+    per = parse_assignments(values, option)
     unknown = sorted(set(per) - set(cameras))
     if unknown:
-        raise InputError(f"--model {unknown[0]}=...: no camera called {unknown[0]!r} (cameras: {', '.join(cameras)})")
+        raise InputError(f"{option} {unknown[0]}=...: no camera called {unknown[0]!r} (cameras: {', '.join(cameras)})")
     return per
 
 
+def parse_port(values) -> dict:
+    """``--port port_distance=20 --port glass_thickness=8`` → {name: value} (names checked by the housing)."""
+    port = {}
+    for name, text in parse_assignments(values or (), "--port").items():
+        try:
+            port[name] = float(text)
+        except ValueError:
+            raise InputError(f"--port {name}={text}: not a number") from None
+    return port
+
+
 def rig_from_folders(folder_args, pattern, square: float, models=(), detector: str = "auto", output=None,
-                     json_path=None, quiet: bool = True, cache_dir=None):
+                     json_path=None, quiet: bool = True, cache_dir=None, housings=(), port=()):
     """``uwcalib rig``: → (the rig, the pairing's line). Writes ``output`` / ``json_path`` when given."""
     from ..detection import parse_pattern
     from ..safety import check_outputs
@@ -51,11 +62,15 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
             raise InputError(f"camera {name}: {folder} is not a folder")
     inputs = [Path(f) for f in folders.values()]
     check_outputs([("--output", output, "yaml"), ("--json", json_path, "json")], inputs)
-    model = parse_models(models, list(folders))
+    model = parse_per_camera(models, list(folders), "--model", "opencv5")
+    housing = parse_per_camera(housings, list(folders), "--housing")
+    port_values = parse_port(port)
+    if port_values and housing is None:
+        raise InputError("--port: only with --housing flat or dome")
     captures, sizes, labels, pairing = captures_from_folders(
         {n: Path(f) for n, f in folders.items()}, parse_pattern(pattern) if isinstance(pattern, str) else pattern,
         square, detector=detector, quiet=quiet, cache_dir=cache_dir)
-    rig = calibrate_rig(captures, sizes, model=model, capture_names=labels)
+    rig = calibrate_rig(captures, sizes, model=model, housing=housing, port=port_values or None, capture_names=labels)
     for path in (output, json_path):
         if path is not None:
             rig.save(path)
