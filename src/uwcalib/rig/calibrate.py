@@ -9,7 +9,9 @@
    non-reference camera's (R, t) relative to the first and every capture's board pose in the first
    camera's frame (:class:`.problem.RigProblem`), over *all* captures, those seen by one camera
    included (mrcal's multi-camera solve; OpenCV's ``stereoCalibrate`` uses the joint captures
-   only); then, on request, a robust loss, and outlier flags as for one camera;
+   only); a view that does not fit its capture's shared pose (a wrong pairing, a board numbered
+   from the other end) is given a pose of its own and the adjustment repeated; then, on request,
+   a robust loss, and outlier flags as for one camera;
 3. **describe** — rms (OpenCV's definition, over every corner of every camera) and per camera,
    the covariance σ² (JᵀJ)⁻¹ with σ² the residual variance (OpenCV's and mrcal's formula), the
    baseline's and the relative rotation's σ, the verdict.
@@ -208,22 +210,14 @@ def calibrate_rig(captures, image_size, model="opencv5", housing=None, port=None
         capture_names = [f"capture{i:03d}" for i in range(n_captures)]
     elif len(capture_names) != n_captures:
         raise InputError(f"capture_names: {len(capture_names)} names for {n_captures} captures")
+    order = _connect(cameras)  # before any work: a camera placed by nothing is bad input
     with single_threaded_blas():
         starts = [_calibrate_alone(cam, optimizer, seed) for cam in cameras]
-        order = _connect(cameras)
         rig_R, rig_t = _start_rig(cameras, starts, order)
         fit = _adjust(cameras, starts, rig_R, rig_t, loss, loss_scale, outlier_threshold, reject_outliers)
         from .result import describe
 
-        rig = describe(cameras, starts, fit, list(capture_names), loss, loss_scale, outlier_threshold)
-        rig.separated = [(cameras[c].name, capture_names[i], rms) for c, i, rms in fit.separated]
-        if fit.separated:
-            rig.verdict.reasons += [
-                f"capture {capture_names[i]}: camera {cameras[c].name}'s view does not fit the board pose the other "
-                f"camera(s) saw (rms {rms:.3g} px in the joint fit; a wrong pairing, or the board's corners numbered "
-                "from the other end): adjusted as a separate view" for c, i, rms in fit.separated]
-            rig.verdict.ok = False
-        return rig
+        return describe(cameras, starts, fit, list(capture_names), loss, loss_scale, outlier_threshold)
 
 
 def _calibrate_alone(cam: CameraInput, optimizer, seed):

@@ -259,6 +259,10 @@ def describe(cameras, starts, fit, capture_names, loss, loss_scale, outlier_thre
         if sr is not None and np.isfinite(sr) and sr > MAX_STD_ROTATION_DEG:
             reasons.append(f"camera {n}: the relative rotation is undetermined (1σ {sr:.3g}°, limit {MAX_STD_ROTATION_DEG:g}°): "
                            "add shared captures across the overlap")
+    rig_out.separated = [(names[c], capture_names[i], rms) for c, i, rms in fit.separated]
+    reasons += [f"capture {capture_names[i]}: camera {names[c]}'s view does not fit the board pose the other camera(s) "
+                f"saw (rms {rms:.3g} px in the joint fit; a wrong pairing, or the board's corners numbered from the "
+                "other end): adjusted as a separate view" for c, i, rms in fit.separated]
     if rig_out.covariance is None:
         reasons.append("the rig's covariance could not be computed (no degrees of freedom)")
     rig_out.verdict = Verdict(not reasons, reasons)
