@@ -329,6 +329,10 @@ def test_rig_check_on_captures_not_used_for_calibration(sim, rig, tmp_path):
     for r in rows:
         assert 0.6 < r["rms_pct"] / r["predicted_pct"] < 1.5 and abs(r["mean_pct"]) < r["predicted_pct"], r
     assert "all 6 captures: length error rms" in format_rows(rows)
+    from uwcalib.rig.check import plot_rows
+
+    fig = plot_rows(rows, tmp_path / "check.png", unit="mm")
+    assert (tmp_path / "check.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and len(fig.axes[0].lines) >= 3
 
 
 def test_a_view_numbered_from_the_other_end_is_separated(sim, rig):

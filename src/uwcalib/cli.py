@@ -897,20 +897,24 @@ def measure_command(rig_file, pairs) -> None:
 @click.option("--pattern", default="9x6", show_default=True, help="Chessboard inner corners COLSxROWS.")
 @click.option("--square", required=True, type=float, help="Square side (the unit of the rig).")
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
+@click.option("--plot", "plot_path", type=click.Path(path_type=Path), help="Also draw error against range (PNG).")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
-def rig_check_command(rig_file, cameras, pattern, square, detector, quiet) -> None:
+def rig_check_command(rig_file, cameras, pattern, square, detector, plot_path, quiet) -> None:
     """The board's known lengths re-measured by a rig in captures not used to calibrate it
     (NAME=FOLDER per camera, or two folders for the rig's two cameras): error in % against distance."""
     from .rig import load_rig
-    from .rig.check import format_rows, rig_check
+    from .rig.check import format_rows, plot_rows, rig_check
     from .rig.command import parse_assignments
 
+    check_outputs([("--plot", plot_path, "png")], [rig_file])
     rig = load_rig(rig_file)
     if all("=" not in c for c in cameras) and len(cameras) == len(rig.names):
         cameras = [f"{n}={c}" for n, c in zip(rig.names, cameras)]
     rows, how = rig_check(rig, parse_assignments(cameras, "camera"), parse_pattern(pattern),
                           _check_square_limit(check_square(square, "--square")), detector=detector, quiet=quiet)
-    click.echo(f"{how}\n{format_rows(rows)}")
+    if plot_path:
+        plot_rows(rows, plot_path)
+    click.echo(f"{how}\n{format_rows(rows)}" + (f"\nwrote {plot_path}" if plot_path else ""))
 
 
 def _is_number(text: str) -> bool:

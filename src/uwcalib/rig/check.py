@@ -91,3 +91,28 @@ def format_rows(rows) -> str:
     errors = np.array([r["rms_pct"] for r in rows])
     lines.append(f"all {len(rows)} captures: length error rms {np.sqrt(np.mean(errors ** 2)):.4f} %")
     return "\n".join(lines)
+
+
+def plot_rows(rows, path=None, unit: str = ""):
+    """Error (%) against range: each capture's rms and mean length error, and the predicted 1σ;
+    written to ``path`` (PNG, whole or not at all) when given. → the matplotlib figure."""
+    from ..report.figures import _pyplot, _save
+
+    plt = _pyplot()
+    rows = sorted(rows, key=lambda r: r["range"])
+    x = [r["range"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.plot(x, [r["rms_pct"] for r in rows], "o", label="length error rms")
+    ax.plot(x, [r["mean_pct"] for r in rows], "x", label="mean (bias)")
+    ax.plot(x, [r["predicted_pct"] for r in rows], "-", color="grey", label="predicted 1σ")
+    ax.axhline(0.0, color="black", linewidth=0.5)
+    ax.set_xlabel(f"range{f' ({unit})' if unit else ' (board unit)'}")
+    ax.set_ylabel("length error (%)")
+    ax.set_title("board lengths re-measured by the rig")
+    ax.legend()
+    fig.tight_layout()
+    if path is not None:
+        from pathlib import Path
+
+        _save(fig, Path(path))
+    return fig
