@@ -17,7 +17,8 @@
    40 scale bars of 1 m at 1–4 m, triangulated from clean pixels (so the error is the
    calibration's), each rig's bars by the same triangulation (:meth:`uwcalib.rig.Rig.triangulate`).
    OpenCV's recipes use each camera's views for ``calibrateCamera`` and the joint captures for
-   ``stereoCalibrate``; uwcalib every capture in one adjustment.
+   ``stereoCalibrate``; uwcalib every capture in one adjustment (and, to see what the captures of
+   one camera bring, the joint captures alone).
 
     .venv/bin/python benchmarks/bench_rig.py [--rigs 5] [--water/--no-water] [--seed 0]
 """
@@ -188,6 +189,9 @@ def simulated(n_rigs: int, water: bool, seed: int):
         joint_sq = sum(np.nansum(rig.per_capture_rms[n][joint] ** 2) * 54 for n in rig.names)
         joint_rms = float(np.sqrt(joint_sq / (2 * 54 * len(joint))))
         table.setdefault("uwcalib.calibrate_rig", []).append((joint_rms, *_rig_errors(rig, sim, bars)))
+        only = {n: ([sim.captures[n][0][i] for i in joint], [sim.captures[n][1][i] for i in joint]) for n in sim.names}
+        rig_joint = calibrate_rig(only, sizes, housing="flat" if water else None, port=PORT if water else None)
+        table.setdefault("uwcalib, joint captures only", []).append((rig_joint.rms, *_rig_errors(rig_joint, sim, bars)))
         print(f"  rig {k}: {n_captures} captures, {len(joint)} joint; calibrate_rig {seconds:.1f} s, rms over all "
               f"corners {rig.rms:.4f} px; verdict: {rig.verdict}")
     print(f"  {'method':<44s} {'rms(joint) px':>13s} {'|Δbaseline| mm':>15s} {'Δrotation °':>12s} "
@@ -201,7 +205,7 @@ def simulated(n_rigs: int, water: bool, seed: int):
         print(f"  {name:<44s} {np.median(rows[:, 0]):13.4f} {np.median(np.abs(rows[:, 1])):15.4f} "
               f"{np.median(rows[:, 2]):12.4f} {medians[name]:8.3f} (med) {per_rig:<40s} {pred}")
     ours = np.array(table["uwcalib.calibrate_rig"])[:, 3]
-    opencv = {n: np.array(rows)[:, 3] for n, rows in table.items() if n != "uwcalib.calibrate_rig"}
+    opencv = {n: np.array(rows)[:, 3] for n, rows in table.items() if not n.startswith("uwcalib")}
     better_name = min(opencv, key=lambda n: medians[n])
     ratio = ours / opencv[better_name]
     print(f"  length error, uwcalib / OpenCV's better recipe ({better_name}): medians {medians['uwcalib.calibrate_rig'] / medians[better_name]:.3f}; "
