@@ -357,6 +357,8 @@ def _solve(problem, x0, loss, loss_scale):
 #: pose in every camera (:func:`_separate`)
 SEPARATE_MIN_PX = 5.0
 SEPARATE_MEDIANS = 10.0
+#: at most this many adjustments looking for such views
+SEPARATE_ROUNDS = 4
 
 
 def _view_rms(problem, index, x) -> dict:
@@ -398,14 +400,14 @@ def _adjust(cameras, starts, rig_R, rig_t, loss, loss_scale, outlier_threshold, 
     params = [s.camera.params for s in starts]
     free = [s.camera.free for s in starts]
     separated = []  # (camera, capture, rms)
-    for _ in range(4):  # separating a view changes the others' fit a little: look again, a few times
+    for round_ in range(SEPARATE_ROUNDS):  # separating a view changes the others' fit a little: look again
         pose_of, poses = _start_poses(cameras, starts, rig_R, rig_t, [(c, i) for c, i, _ in separated])
         problem, index = build_problem(cameras, models, params, free, pose_of)
         x0 = problem.pack(params, rvecs_from_rotations(np.array(rig_R[1:])), np.array(rig_t[1:]),
                           rvecs_from_rotations(poses[0]), poses[1])
         x = _solve(problem, x0, "linear", loss_scale)
         more = _separate(cameras, problem, index, x, pose_of, {(c, i) for c, i, _ in separated})
-        if not more:
+        if not more or round_ == SEPARATE_ROUNDS - 1:  # the last round's finds would need one more fit
             break
         separated += more
     if loss != "linear":
