@@ -29,6 +29,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("detection",),
     ("calib",),
     ("outputs",),
+    ("rig",),
     ("synth",),
     ("experiment",),
     ("cli",),

@@ -33,10 +33,11 @@ from .core.errors import InputError
 from .calib.objective import METRICS, ReprojectionObjective
 from .core.observations import ImageRecord, Observations
 from .outputs import calibfile as _calibfile  # installs CalibrationResult.save's writer
+from .rig import Rig, calibrate_rig
 
 __all__ = [
     "METRICS", "MODELS", "MODEL_NAMES", "OPTIMIZERS", "PARAM_NAMES", "CalibrationConfig", "CalibrationResult",
     "Camera", "CameraModel", "get_model", "ImageRecord", "InputError",
-    "Observations", "ReprojectionObjective", "calibrate", "detect", "project", "theta_from_opencv",
+    "Observations", "ReprojectionObjective", "Rig", "calibrate", "calibrate_rig", "detect", "project", "theta_from_opencv",
     "theta_to_opencv", "__version__",
 ]

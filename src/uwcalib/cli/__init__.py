@@ -15,12 +15,13 @@ from ..core.errors import InputError
 from ..optim import ALGORITHMS
 from ._shared import cli
 # the commands, one module per group, registered on the group when imported
-from . import calibration, experiments, files, quality, synthetic  # noqa: F401
+from . import calibration, experiments, files, quality, rigs, synthetic  # noqa: F401
 from .calibration import calibrate
 from .experiments import demo, reproduce
 from .files import convert, report_command, undistort
 from .quality import advise, compare_command, uncertainty
 from .synthetic import board_command, synth
+from .rigs import measure_command, rig_check_command, rig_command
 
 
 _NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())

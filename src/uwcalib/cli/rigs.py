@@ -1,0 +1,78 @@
+"""``uwcalib rig``, ``measure``, ``rig-check``: stereo and multi-camera rigs (:mod:`uwcalib.rig`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..core.safety import check_outputs
+from ..core.targets import check_square, parse_pattern
+from ..detection.images import DETECTORS
+from ._shared import _check_square_limit, cli
+
+
+@cli.command("rig")
+@click.argument("cameras", nargs=-1, required=True)
+@click.option("--pattern", default="9x6", show_default=True, help="Chessboard inner corners COLSxROWS.")
+@click.option("--square", required=True, type=float, help="Square side (the unit of the rig's translations).")
+@click.option("--model", "models", multiple=True,
+              help="Lens model of every camera (opencv5, opencv8, kb4, ds, auto), or per camera NAME=MODEL (repeatable).")
+@click.option("--housing", "housings", multiple=True,
+              help="A port around every camera's lens (flat, dome), or per camera NAME=flat (repeatable).")
+@click.option("--port", multiple=True, help="The port's known geometry NAME=VALUE (repeatable; e.g. port_distance=20 "
+              "glass_thickness=8 n_glass=1.49 n_water=1.333; lengths in the unit of --square).")
+@click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
+@click.option("--output", default="rig.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
+@click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the rig as JSON.")
+@click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
+@click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
+def rig_command(cameras, pattern, square, models, housings, port, detector, output, json_path, no_cache, quiet) -> None:
+    """Calibrate a stereo or multi-camera rig: NAME=FOLDER per camera (the first the reference),
+    images paired by the number in their file names (or by order when the counts match)."""
+    from ..rig.command import rig_from_folders
+
+    rig, how = rig_from_folders(cameras, pattern, _check_square_limit(check_square(square, "--square")), models,
+                                detector, output, json_path, quiet=quiet,
+                                cache_dir=None if no_cache else output.parent / ".uwcalib-cache", housings=housings,
+                                port=port)
+    click.echo(f"{how}\n{rig.summary()}\nwrote {output}" + (f" and {json_path}" if json_path else ""))
+
+
+@cli.command("measure")
+@click.argument("rig_file", type=click.Path(path_type=Path))
+@click.option("--pairs", required=True, type=click.Path(path_type=Path),
+              help="CSV: NAME_x1,NAME_y1,NAME_x2,NAME_y2 per camera (the ends' pixels), optional label.")
+def measure_command(rig_file, pairs) -> None:
+    """Lengths between point pairs seen by a rig's cameras, with their 1-sigma (the rig's
+    calibration covariance and pixel noise), in the unit of the rig's --square."""
+    from ..rig import load_rig
+    from ..rig.measure import format_rows, measure_pairs
+
+    click.echo(format_rows(measure_pairs(load_rig(rig_file), pairs)))
+
+
+@cli.command("rig-check")
+@click.argument("rig_file", type=click.Path(path_type=Path))
+@click.argument("cameras", nargs=-1, required=True)
+@click.option("--pattern", default="9x6", show_default=True, help="Chessboard inner corners COLSxROWS.")
+@click.option("--square", required=True, type=float, help="Square side (the unit of the rig).")
+@click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
+@click.option("--plot", "plot_path", type=click.Path(path_type=Path), help="Also draw error against range (PNG).")
+@click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
+def rig_check_command(rig_file, cameras, pattern, square, detector, plot_path, quiet) -> None:
+    """The board's known lengths re-measured by a rig in captures not used to calibrate it
+    (NAME=FOLDER per camera, or two folders for the rig's two cameras): error in % against distance."""
+    from ..rig import load_rig
+    from ..rig.check import format_rows, plot_rows, rig_check
+    from ..rig.command import parse_assignments
+
+    check_outputs([("--plot", plot_path, "png")], [rig_file])
+    rig = load_rig(rig_file)
+    if all("=" not in c for c in cameras) and len(cameras) == len(rig.names):
+        cameras = [f"{n}={c}" for n, c in zip(rig.names, cameras)]
+    rows, how = rig_check(rig, parse_assignments(cameras, "camera"), parse_pattern(pattern),
+                          _check_square_limit(check_square(square, "--square")), detector=detector, quiet=quiet)
+    if plot_path:
+        plot_rows(rows, plot_path)
+    click.echo(f"{how}\n{format_rows(rows)}" + (f"\nwrote {plot_path}" if plot_path else ""))
