@@ -129,3 +129,27 @@ def test_console_script_exit_status_without_traceback(tmp_path):
     )
     assert proc.returncode == 2
     assert proc.stderr.startswith("uwcalib: error: --pattern") and "Traceback" not in proc.stderr
+
+
+_HEAVY = ("numba", "scipy.optimize", "matplotlib")
+_LOADED = "import sys; print(' '.join(m for m in {heavy!r} if m in sys.modules))"
+
+
+def _heavy_modules_after(code: str) -> set[str]:
+    """The modules of ``_HEAVY`` a fresh interpreter has loaded after running ``code``."""
+    proc = subprocess.run([sys.executable, "-c", code + "\n" + _LOADED.format(heavy=_HEAVY)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return set(proc.stdout.split())
+
+
+def test_help_and_version_import_no_numba_scipy_optimize_or_matplotlib():
+    """``uwcalib --help`` / ``--version`` stay fast (issue 21: 1.4 s when they imported numba and
+    scipy.optimize): the CLI and the package read their heavy modules on first use only."""
+    help_and_version = ("from click.testing import CliRunner\nfrom uwcalib.cli import cli\n"
+                        "for args in (['--help'], ['--version']):\n"
+                        "    result = CliRunner().invoke(cli, args, prog_name='uwcalib')\n"
+                        "    assert result.exit_code == 0 and 'uwcalib' in result.output, result.output\n")
+    assert _heavy_modules_after(help_and_version) == set()
+    # the same probe sees them once a public name that needs them is read (it can fail)
+    assert {"numba", "scipy.optimize"} <= _heavy_modules_after("import uwcalib\nuwcalib.calibrate")

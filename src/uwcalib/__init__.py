@@ -20,14 +20,35 @@ from .safety import drop_stale_kernel_caches, ensure_numba_cache
 
 ensure_numba_cache()  # before any numba kernel is compiled (a read-only install)
 drop_stale_kernel_caches()  # kernels compiled from sources that have changed since
-from .camera import PARAM_NAMES, project, theta_from_opencv, theta_to_opencv
-from .config import CalibrationConfig
-from .models import MODEL_NAMES, MODELS, Camera, CameraModel, get_model
-from .pipeline import OPTIMIZERS, CalibrationResult, calibrate
-from .detection import detect
-from .errors import InputError
-from .objective import METRICS, ReprojectionObjective
-from .observations import ImageRecord, Observations
+# The public names, imported on first use (PEP 562): ``import uwcalib`` and ``uwcalib --help`` stay
+# free of numba, scipy.optimize and matplotlib (issue 21: --help took 1.4 s); ``uwcalib.calibrate``
+# and ``from uwcalib import calibrate`` work as before.
+_LAZY = {
+    "PARAM_NAMES": "camera", "project": "camera", "theta_from_opencv": "camera", "theta_to_opencv": "camera",
+    "CalibrationConfig": "config",
+    "MODEL_NAMES": "models", "MODELS": "models", "Camera": "models", "CameraModel": "models", "get_model": "models",
+    "OPTIMIZERS": "pipeline", "CalibrationResult": "pipeline", "calibrate": "pipeline",
+    "detect": "detection",
+    "InputError": "errors",
+    "METRICS": "objective", "ReprojectionObjective": "objective",
+    "ImageRecord": "observations", "Observations": "observations",
+}
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'uwcalib' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value  # once: later look-ups are plain attribute reads
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
 
 __all__ = [
     "METRICS", "MODELS", "MODEL_NAMES", "OPTIMIZERS", "PARAM_NAMES", "CalibrationConfig", "CalibrationResult",

@@ -7,6 +7,7 @@ traceback); 1 an internal error. Set ``UWCALIB_DEBUG=1`` to see the traceback of
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import os
@@ -17,20 +18,48 @@ import click
 import numpy as np
 
 from . import __version__
-from .pipeline import DEFAULT_COORDINATES, OPTIMIZERS, calibrate as run_calibration
-from .calibfile import atomic_write
 from .safety import check_new_folder, check_outputs
 from .verdict import verdict_of
 from .detection import DETECTORS, check_square, detect, parse_pattern
 from .frames import DEFAULT_MAX_FRAMES
 from .targets import DICTIONARIES, Chessboard, board_image, make_target
 from .errors import InputError
-from .models import MODEL_NAMES
-from .objective import METRICS
-from .experiment.grid import BUDGETS
 from .optim import ALGORITHMS
-from .scoring import GroundTruth
-from .search_space import BOUNDS_PRESETS, COORDINATES
+
+
+# Only light modules above: ``uwcalib --help`` and ``--version`` import no numba, scipy.optimize or
+# matplotlib (issue 21; tests/test_cli.py checks). The heavy ones are imported where a command runs;
+# the choices and defaults they define are read when a command parses or shows its own --help.
+def _lazy(module: str, name: str):
+    """``uwcalib.<module>.<name>``, imported now."""
+    import importlib
+
+    return getattr(importlib.import_module(f"uwcalib.{module}"), name)
+
+
+class _LazyChoice(click.Choice):
+    """A ``click.Choice`` of ``uwcalib.<module>.<name>`` (plus ``extra``, less ``exclude``), read
+    on first use, not when the CLI is imported."""
+
+    def __init__(self, module: str, name: str, extra: tuple = (), exclude: tuple = ()):
+        self._source = (module, name, tuple(extra), tuple(exclude))
+        self.case_sensitive = True
+
+    @functools.cached_property
+    def choices(self) -> tuple:
+        module, name, extra, exclude = self._source
+        return tuple(c for c in (*_lazy(module, name), *extra) if c not in exclude)
+
+
+class _LazyDefaultOption(click.Option):
+    """An option whose default is ``uwcalib.<module>.<name>`` (``lazy_default``), read on first use."""
+
+    def __init__(self, *args, lazy_default: tuple[str, str], **kwargs):
+        self._lazy_default = lazy_default
+        super().__init__(*args, **kwargs)
+
+    def get_default(self, ctx, call: bool = True):
+        return _lazy(*self._lazy_default)
 
 
 def _progress_callback(total: int | None, quiet: bool):
@@ -52,6 +81,7 @@ def _progress_callback(total: int | None, quiet: bool):
 
 
 def _read_bounds(text: str):
+    BOUNDS_PRESETS = _lazy("search_space", "BOUNDS_PRESETS")
     if text in BOUNDS_PRESETS:
         return text
     path = Path(text)
@@ -129,14 +159,14 @@ def _target(pattern, square, board, squares, marker, dictionary):
 @click.option("--start", type=float, default=0.0, show_default=True, help="Video: from this time, s.")
 @click.option("--stop", type=float, help="Video: up to this time, s.")
 @click.option("--save-frames", type=click.Path(path_type=Path), help="Video: write the chosen frames, frames.csv and board.yaml here.")
-@click.option("--optimizer", default=None, type=click.Choice((*OPTIMIZERS, "none")),
+@click.option("--optimizer", default=None, type=_LazyChoice("pipeline", "OPTIMIZERS", extra=("none",)),
               help="The search: a metaheuristic, zhang (OpenCV alone) or none (the start refined by LM). "
                    "Default: orsma; none with --housing.")
 @click.option("--iterations", default=500, show_default=True, type=click.IntRange(min=1))
 @click.option("--max-evaluations", type=click.IntRange(min=1), help="Evaluation budget (whichever comes first).")
 @click.option("--population", default=30, show_default=True, type=click.IntRange(min=2, max=100_000))
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
-@click.option("--metric", default="mean", show_default=True, type=click.Choice(METRICS), help="Fitness to minimise.")
+@click.option("--metric", default="mean", show_default=True, type=_LazyChoice("objective", "METRICS"), help="Fitness to minimise.")
 @click.option("--housing", type=click.Choice(("flat", "dome")),
               help="A refractive port around the --model lens (lengths below in the unit of --square).")
 @click.option("--port-distance", type=float, help="flat: centre of projection to the glass's inner face (default 10).")
@@ -155,9 +185,10 @@ def _target(pattern, square, board, squares, marker, dictionary):
               help="Housing: the distance (unit of --square) of the OpenCV pinhole approximation written as "
                    "camera_matrix/distortion_coefficients (default: the boards' median distance).")
 @click.option("--bounds", default="tight", show_default=True, help="tight, paper, or a JSON file {lb: [9], ub: [9]}.")
-@click.option("--coordinates", default=DEFAULT_COORDINATES, show_default=True, type=click.Choice(COORDINATES))
+@click.option("--coordinates", cls=_LazyDefaultOption, lazy_default=("pipeline", "DEFAULT_COORDINATES"), show_default=True,
+              type=_LazyChoice("search_space", "COORDINATES"))
 @click.option("--random-start", is_flag=True, help="Do not put Zhang's solution in the initial population (the paper's way).")
-@click.option("--model", default="opencv5", show_default=True, type=click.Choice(MODEL_NAMES),
+@click.option("--model", default="opencv5", show_default=True, type=_LazyChoice("models", "MODEL_NAMES"),
               help="Lens model: opencv5 (the paper's), opencv8 (rational), kb4 (fisheye), ds (double sphere, >180 deg), "
                    "auto (pick by held-out error).")
 @click.option("--fix", "fix", help="Parameters held at the start, comma-separated (e.g. k3 or p1,p2).")
@@ -195,7 +226,9 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
               reject_outliers, detector, output, json_path, ros_path, validate, drop_flagged, report_path, no_cache, force,
               quiet) -> None:
     """Calibrate from pictures of a chessboard or ChArUco board (IMAGES: a folder, image files or a video)."""
+    from .calibfile import atomic_write
     from .detection import list_images
+    from .pipeline import calibrate as run_calibration
     from .frames import FrameOptions, Video, is_video
 
     _check_board_options(board, pattern, square, squares, marker)
@@ -403,6 +436,8 @@ def _check_square_limit(square: float) -> float:
 def _ground_truth(folder, target, detector, cache_dir, video: bool = False):
     """GroundTruth.of_folder (or of_video: ``synth --video``'s ``<video>.json``), a broken ground
     truth file an input error naming it."""
+    from .scoring import GroundTruth
+
     if folder is None:  # a list of image files: no folder holding a ground truth
         return None
     where = Path(folder).with_suffix(".json") if video else Path(folder) / "ground_truth.json"
@@ -424,11 +459,11 @@ def _ground_truth(folder, target, detector, cache_dir, video: bool = False):
 @click.option("--iterations", multiple=True, type=click.IntRange(min=1), help="Budgets, e.g. --iterations 500 1000 (default).")
 @click.option("--optimizers", multiple=True, type=click.Choice(ALGORITHMS), help="Default: pso soa sma orsma.")
 @click.option("--population", default=30, show_default=True, type=click.IntRange(min=2, max=100_000))
-@click.option("--metric", default="mean", show_default=True, type=click.Choice(METRICS), help="Fitness and reported error.")
-@click.option("--bounds", default="paper", show_default=True, type=click.Choice(BOUNDS_PRESETS))
-@click.option("--budget", default="both", show_default=True, type=click.Choice(BUDGETS),
+@click.option("--metric", default="mean", show_default=True, type=_LazyChoice("objective", "METRICS"), help="Fitness and reported error.")
+@click.option("--bounds", default="paper", show_default=True, type=_LazyChoice("search_space", "BOUNDS_PRESETS"))
+@click.option("--budget", default="both", show_default=True, type=_LazyChoice("experiment.grid", "BUDGETS"),
               help="Equal iterations (the paper's), equal evaluations, or both.")
-@click.option("--coordinates", default="raw", show_default=True, type=click.Choice((*COORDINATES, "all")))
+@click.option("--coordinates", default="raw", show_default=True, type=_LazyChoice("search_space", "COORDINATES", extra=("all",)))
 @click.option("--start", default="random", show_default=True, type=click.Choice(("random", "zhang")),
               help="Initial population: random in the box, or with Zhang's solution in it.")
 @click.option("--objective", "objective_name", default="fixed", show_default=True,
@@ -495,7 +530,7 @@ def _parse_size(text: str) -> tuple[int, int]:
 @click.option("--pattern", default="9x6", show_default=True, help="Inner corners COLSxROWS.")
 @click.option("--square", default=30.0, show_default=True, type=float, help="Square side, mm.")
 @click.option("--camera", "camera_file", type=click.Path(path_type=Path), help="Calibration file (YAML/JSON) to use as the camera.")
-@click.option("--model", default="opencv5", show_default=True, type=click.Choice(tuple(m for m in MODEL_NAMES if m != "auto")),
+@click.option("--model", default="opencv5", show_default=True, type=_LazyChoice("models", "MODEL_NAMES", exclude=("auto",)),
               help="Lens model of the rendered camera (ignored with --camera, whose model is used).")
 @click.option("--fov", type=click.FloatRange(min=10, max=240), help="Horizontal field of view, degrees (default: 65 "
               "for the pinhole models, 170 for kb4 and ds).")
@@ -595,6 +630,7 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
               help="White quiet zone around the board, in squares.")
 def board_command(out, pattern, square, board, squares, marker, dictionary, dpi, margin) -> None:
     """Draw a chessboard or ChArUco board to print at its true size (and its board file beside it)."""
+    from .calibfile import atomic_write
     from .targets import save_board
 
     suffix = out.suffix.lower()
@@ -635,6 +671,7 @@ def board_command(out, pattern, square, board, squares, marker, dictionary, dpi,
 def demo(iterations, seed, quiet) -> None:
     """Calibrate the embedded synthetic data set with every optimiser; compare with ground truth."""
     from .compare import compare, format_table
+    from .scoring import GroundTruth
     from .synth import default_dataset
 
     folder = default_dataset(quiet=quiet)
@@ -667,6 +704,7 @@ def report_command(calibration, out) -> None:
 def convert(calibration, out, n_water, working_distance) -> None:
     """A housing calibration in other water, or with its OpenCV pinhole approximation at another
     depth, without recalibrating."""
+    from .calibfile import atomic_write
     from .refraction import converted_record
 
     if n_water is None and working_distance is None:
