@@ -29,8 +29,8 @@ import numpy as np
 
 from .geometry import rotations, rvecs_from_rotations
 from .models import OPENCV5, get_model
-from .models._common import compile_pair, pick
-from .models.kernels import point, reduce_metric, unproject_point
+from .models._common import _clone, compile_pair, pick
+from .models.kernels import model_functions, point, reduce_metric, unproject_point
 from .objective import METRICS, check_metric, metric_code
 from .observations import Observations
 
@@ -289,7 +289,21 @@ def _score_refit(code, params, board, observed, view_start, R0, t0, homographies
     return out
 
 
-_SCORE_REFIT = compile_pair(_score_refit)
+_REFIT_KERNELS: dict[int, tuple] = {}
+
+
+def refit_kernels(code: int):
+    """The (parallel, serial) refit scoring kernels of model ``code``, with that model's maps in
+    place of the dispatch over every model (:func:`.models.kernels.model_functions`: a run
+    compiles only its own model); compiled on first use, cached on disk."""
+    if code not in _REFIT_KERNELS:
+        functions, suffix = model_functions(code), f"_model{code}"
+        residual = numba.njit(inline="always")(_clone(_point.py_func, suffix, {"point": functions["point"]}))
+        ray_pose = numba.njit(cache=True)(
+            _clone(_ray_homography_pose.py_func, suffix, {"unproject_point": functions["unproject_point"]}))
+        _REFIT_KERNELS[code] = compile_pair(_score_refit, constants={"_point": residual, "_ray_homography_pose": ray_pose},
+                                            suffix=suffix)
+    return _REFIT_KERNELS[code]
 
 
 def view_homographies(obs: Observations) -> np.ndarray:
@@ -366,7 +380,7 @@ class RefitObjective:
         out_R, out_t = np.zeros(shape + (3, 3)), np.zeros(shape + (3,))
         # a Gauss–Newton step costs about 18 point projections per corner (measured, opencv5)
         work = batch.shape[0] * self.n_points * (self.steps + 1) * 18
-        values = pick(_SCORE_REFIT, work)(
+        values = pick(refit_kernels(self.model.code), work)(
             self.model.code, batch, self.board, self.observed, self.view_start, self.R0, self.t0,
             self.homographies, self.board_norm, self.start_mode, self.steps, metric_code(metric), out_R, out_t,
             keep_poses)

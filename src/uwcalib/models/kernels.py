@@ -10,7 +10,12 @@ entry points below loop over candidates and points without temporaries:
 - :func:`score` — a metric of the reprojection error of P candidates (the fixed-pose fitness).
 
 Each has a parallel (over candidates) and a serial variant; :func:`.._common.pick` chooses by the
-amount of work (:data:`._common.SERIAL_BELOW`).
+amount of work (:data:`._common.SERIAL_BELOW`). Each is compiled per model, on first use, with the
+model's own forward map and inverse in place of the dispatch over every model
+(:func:`model_functions`): numba types and lowers every branch a kernel inlines, so one kernel
+over all the models (four lenses, each also behind two ports) took 15 times longer to compile
+than one model's (measured on a loaded machine: 203 s against 13 s for :func:`project`); a run
+now compiles only the model it uses (issue 21).
 """
 
 from __future__ import annotations
@@ -20,8 +25,8 @@ import math
 import numba
 import numpy as np
 
-from . import housing
-from ._common import FASTMATH, compile_pair, pick
+from . import ds, housing, kb4, opencv
+from ._common import FASTMATH, _clone, compile_pair, pick
 
 from .lenses import DS, KB4, OPENCV5, OPENCV8, lens_point, lens_unproject_point
 
@@ -101,7 +106,7 @@ def reduce_metric(metric, total_dist, total_sq, tutorial, n_points, n_views):  #
     return tutorial / n_views
 
 
-MODEL_CODE = -1  # replaced by each model's code in its compiled copy of _score
+MODEL_CODE = -1  # replaced by each model's code in its compiled copies (model_functions)
 
 
 def _score(code, params, X, Y, Z, U, V, view_start, metric):  # pragma: no cover - compiled
@@ -111,8 +116,8 @@ def _score(code, params, X, Y, Z, U, V, view_start, metric):  # pragma: no cover
 
     metric: 0 sum, 1 mean, 2 rms, 3 tutorial (:data:`uwcalib.objective.METRICS`). A candidate
     under which a corner leaves the model's domain, or whose error overflows, scores inf.
-    Compiled once per model with ``MODEL_CODE`` a constant (``code`` is then ignored), so the
-    model dispatch folds away; one loop per metric, nothing else branching inside it."""
+    Compiled once per model (:func:`model_kernels`: ``point`` is that model's map, ``MODEL_CODE``
+    its code; the argument ``code`` is ignored); one loop per metric, nothing else branching inside it."""
     code = MODEL_CODE
     n_candidates = params.shape[0]
     n_points = X.shape[0]
@@ -154,20 +159,111 @@ def _score(code, params, X, Y, Z, U, V, view_start, metric):  # pragma: no cover
     return out
 
 
-_PROJECT = compile_pair(_project, fastmath=FASTMATH)
-_JACOBIANS = compile_pair(_jacobians, fastmath=FASTMATH)
-_UNPROJECT = compile_pair(_unproject)
-_UNPROJECT_RAYS = compile_pair(_unproject_rays)
-_SCORES: dict[int, tuple] = {}
+# --- per-model variants: one model's maps in place of the dispatch (the same arithmetic) ---------
+
+@numba.njit(inline="always", fastmath=FASTMATH)
+def _opencv5_point(code, k, X, Y, Z, J, want):  # pragma: no cover - compiled
+    return opencv.point(k, X, Y, Z, J, want, False)
+
+
+@numba.njit(inline="always", fastmath=FASTMATH)
+def _opencv8_point(code, k, X, Y, Z, J, want):  # pragma: no cover - compiled
+    return opencv.point(k, X, Y, Z, J, want, True)
+
+
+@numba.njit(inline="always", fastmath=FASTMATH)
+def _kb4_point(code, k, X, Y, Z, J, want):  # pragma: no cover - compiled
+    return kb4.point(k, X, Y, Z, J, want)
+
+
+@numba.njit(inline="always", fastmath=FASTMATH)
+def _ds_point(code, k, X, Y, Z, J, want):  # pragma: no cover - compiled
+    return ds.point(k, X, Y, Z, J, want)
+
+
+HOUSING_POINT = None  # replaced by each housing's compiled housing.housing_point (model_functions)
+
+
+def _housed_point(code, k, X, Y, Z, J, want):  # pragma: no cover - compiled
+    return HOUSING_POINT(code, k, X, Y, Z, J, want)  # not inlined: compiled once per housing
+
+
+@numba.njit(inline="always")
+def _opencv5_unproject(code, k, u, v):  # pragma: no cover - compiled
+    return opencv.unproject_point(k, u, v, False)
+
+
+@numba.njit(inline="always")
+def _opencv8_unproject(code, k, u, v):  # pragma: no cover - compiled
+    return opencv.unproject_point(k, u, v, True)
+
+
+@numba.njit(inline="always")
+def _kb4_unproject(code, k, u, v):  # pragma: no cover - compiled
+    return kb4.unproject_point(k, u, v)
+
+
+@numba.njit(inline="always")
+def _ds_unproject(code, k, u, v):  # pragma: no cover - compiled
+    return ds.unproject_point(k, u, v)
+
+
+_LENS_POINT = {OPENCV5: _opencv5_point, OPENCV8: _opencv8_point, KB4: _kb4_point, DS: _ds_point}
+_LENS_UNPROJECT = {OPENCV5: _opencv5_unproject, OPENCV8: _opencv8_unproject, KB4: _kb4_unproject, DS: _ds_unproject}
+_MODEL_FUNCTIONS: dict[int, dict] = {}
+
+
+def model_functions(code: int) -> dict:
+    """The inline functions ``point``, ``unproject_point``, ``unproject_ray`` of model ``code``
+    alone (signatures as the dispatching ones above): a kernel cloned with these as its globals
+    (:func:`.._common.compile_pair`'s ``constants``) compiles that model only."""
+    if code not in _MODEL_FUNCTIONS:
+        lens = code % housing.STRIDE
+        ray = numba.njit(inline="always")(_clone(
+            _unproject_ray_of, f"_model{code}", {"unproject_point": _LENS_UNPROJECT[lens], "HOUSED": code >= housing.STRIDE}))
+        point = _LENS_POINT[lens]
+        if code >= housing.STRIDE:  # the port's ray, then this lens alone
+            through_port = numba.njit(cache=True, fastmath=FASTMATH)(
+                _clone(housing.housing_point.py_func, f"_model{code}", {"lens_point": point}))
+            point = numba.njit(inline="always", fastmath=FASTMATH)(
+                _clone(_housed_point, f"_model{code}", {"HOUSING_POINT": through_port}))
+        _MODEL_FUNCTIONS[code] = {"point": point,
+                                  "unproject_point": _LENS_UNPROJECT[lens], "unproject_ray": ray, "MODEL_CODE": code}
+    return _MODEL_FUNCTIONS[code]
+
+
+HOUSED = False  # replaced in each model's copy of _unproject_ray_of
+
+
+def _unproject_ray_of(code, k, u, v):  # pragma: no cover - compiled
+    """:func:`unproject_ray` of one model (``unproject_point`` and ``HOUSED`` its constants)."""
+    X, Y, Z, ok = unproject_point(code, k, u, v)
+    n = math.sqrt(X * X + Y * Y + Z * Z)
+    X, Y, Z = X / n, Y / n, Z / n
+    if not HOUSED:
+        return 0.0, 0.0, 0.0, X, Y, Z, ok
+    ox, oy, oz, dx, dy, dz, traced = housing.trace(code, k, X, Y, Z)
+    return ox, oy, oz, dx, dy, dz, ok and traced
+
+
+_OPTIONS = {_project: {"fastmath": FASTMATH}, _jacobians: {"fastmath": FASTMATH}, _unproject: {}, _unproject_rays: {},
+            _score: {"fastmath": FASTMATH}}
+_PAIRS: dict[tuple[str, int], tuple] = {}
+
+
+def model_kernels(kernel, code: int):
+    """The (parallel, serial) variants of ``kernel`` (one of this module's batched loops) for
+    model ``code``: compiled on first use (each variant on its first call), cached on disk."""
+    key = (kernel.__name__, code)
+    if key not in _PAIRS:
+        _PAIRS[key] = compile_pair(kernel, constants=model_functions(code), suffix=f"_model{code}", **_OPTIONS[kernel])
+    return _PAIRS[key]
 
 
 def score_kernels(code: int):
     """The (parallel, serial) fixed-pose scoring kernels of model ``code`` (compiled on first use,
     cached on disk)."""
-    if code not in _SCORES:
-        _SCORES[code] = compile_pair(_score, constants={"MODEL_CODE": code}, suffix=f"_model{code}",
-                                     fastmath=FASTMATH)
-    return _SCORES[code]
+    return model_kernels(_score, code)
 
 
 def project(code: int, params: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -177,7 +273,7 @@ def project(code: int, params: np.ndarray, points: np.ndarray) -> tuple[np.ndarr
     points = np.ascontiguousarray(points, dtype=np.float64)
     out = np.empty((params.shape[0], points.shape[0], 2))
     ok = np.empty((params.shape[0], points.shape[0]), dtype=np.bool_)
-    pick(_PROJECT, params.shape[0] * points.shape[0])(code, params, points, out, ok)
+    pick(model_kernels(_project, code), params.shape[0] * points.shape[0])(code, params, points, out, ok)
     return out, ok
 
 
@@ -189,7 +285,7 @@ def jacobians(code: int, params: np.ndarray, points: np.ndarray):
     out = np.empty((points.shape[0], 2))
     J = np.zeros((points.shape[0], 2, 3 + params.shape[0]))
     ok = np.empty(points.shape[0], dtype=np.bool_)
-    pick(_JACOBIANS, 4 * points.shape[0])(code, params, points, out, J, ok)
+    pick(model_kernels(_jacobians, code), 4 * points.shape[0])(code, params, points, out, J, ok)
     return out, J, ok
 
 
@@ -200,7 +296,7 @@ def unproject_rays(code: int, params: np.ndarray, pixels: np.ndarray) -> tuple[n
     pixels = np.ascontiguousarray(np.asarray(pixels, dtype=np.float64).reshape(-1, 2))
     out = np.empty((pixels.shape[0], 6))
     ok = np.empty(pixels.shape[0], dtype=np.bool_)
-    pick(_UNPROJECT_RAYS, 30 * pixels.shape[0])(code, params, pixels, out, ok)
+    pick(model_kernels(_unproject_rays, code), 30 * pixels.shape[0])(code, params, pixels, out, ok)
     return out[:, :3], out[:, 3:], ok
 
 
@@ -211,5 +307,5 @@ def unproject(code: int, params: np.ndarray, pixels: np.ndarray) -> tuple[np.nda
     pixels = np.ascontiguousarray(np.asarray(pixels, dtype=np.float64).reshape(-1, 2))
     out = np.empty((pixels.shape[0], 3))
     ok = np.empty(pixels.shape[0], dtype=np.bool_)
-    pick(_UNPROJECT, 8 * pixels.shape[0])(code, params, pixels, out, ok)
+    pick(model_kernels(_unproject, code), 8 * pixels.shape[0])(code, params, pixels, out, ok)
     return out, ok

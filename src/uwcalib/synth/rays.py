@@ -17,10 +17,10 @@ import numba
 import numpy as np
 
 from ..models import kernels
+from ..models._common import _clone
 from ..models.kernels import unproject_point, unproject_ray
 
 
-@numba.njit(parallel=True, cache=True)
 def _pixel_rays(code, k, width, height, s, directions, valid):  # pragma: no cover
     """Ray directions of every sub-pixel sample, row-major, in place (the model's inverse map)."""
     row = width * s
@@ -120,7 +120,6 @@ def pixel_samples(image_size: tuple[int, int], supersample: int) -> np.ndarray:
     return np.stack([uu, vv], axis=-1)
 
 
-@numba.njit(parallel=True, cache=True)
 def _pixel_port_rays(code, k, width, height, s, origins, directions, valid):  # pragma: no cover
     """Rays (origin, direction) of every sub-pixel sample through a housing, row-major, in place."""
     row = width * s
@@ -146,9 +145,23 @@ def camera_rays(camera, image_size: tuple[int, int], supersample: int, port=None
     directions = np.empty((n, 3), dtype=np.float32)
     valid = np.empty(n, dtype=np.bool_)
     k = np.ascontiguousarray(camera.params, dtype=np.float64)
+    code = camera.model.code
     if camera.model.central:
-        _pixel_rays(camera.model.code, k, width, height, supersample, directions, valid)
+        _model_kernel(_pixel_rays, code)(code, k, width, height, supersample, directions, valid)
         return None, directions, valid
     origins = np.empty_like(directions)
-    _pixel_port_rays(camera.model.code, k, width, height, supersample, origins, directions, valid)
+    _model_kernel(_pixel_port_rays, code)(code, k, width, height, supersample, origins, directions, valid)
     return origins, directions, valid
+
+
+_MODEL_KERNELS: dict[tuple[str, int], object] = {}
+
+
+def _model_kernel(kernel, code: int):
+    """``kernel`` (``_pixel_rays``, ``_pixel_port_rays``) compiled for model ``code`` alone (its inverse in place of the dispatch over every
+    model, :func:`uwcalib.models.kernels.model_functions`): on first use, cached on disk."""
+    key = (kernel.__name__, code)
+    if key not in _MODEL_KERNELS:
+        _MODEL_KERNELS[key] = numba.njit(parallel=True, cache=True)(
+            _clone(kernel, f"_model{code}", kernels.model_functions(code)))
+    return _MODEL_KERNELS[key]
