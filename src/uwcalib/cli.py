@@ -102,10 +102,19 @@ def _read_bounds(text: str):
     return lb, ub
 
 
+#: set by :func:`main`: print numba's compilation progress (a terminal, no --quiet)
+_SHOW_COMPILING = False
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="uwcalib")
-def cli() -> None:
+@click.pass_context
+def cli(ctx) -> None:
     """Underwater camera calibration: Zhang's method refined by metaheuristics (Du et al. 2022)."""
+    if _SHOW_COMPILING:  # here, not at import: only a command that runs imports numba
+        from .models._common import compile_progress
+
+        ctx.with_resource(compile_progress(lambda line: click.echo(line, err=True)))
 
 
 def _target_options(f):
@@ -680,7 +689,8 @@ def demo(iterations, seed, quiet) -> None:
     found = sum(r.status == "found" for r in obs.report)
     click.echo(f"default synthetic set {folder}: {found}/{len(obs.report)} views, {obs.n_points} corners; "
                f"{iterations} iterations, seed {seed}, fitness mean, centred coordinates, tight box")
-    click.echo(format_table(compare(obs, iterations=iterations, seed=seed, ground_truth=truth)))
+    progress = None if quiet else (lambda line: click.echo(line, err=True))
+    click.echo(format_table(compare(obs, iterations=iterations, seed=seed, ground_truth=truth, progress=progress)))
 
 
 @cli.command("report")
@@ -924,6 +934,8 @@ def _expand_multi_value(argv: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point: runs the CLI and maps errors to exit statuses (2 bad input, 1 internal)."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    global _SHOW_COMPILING
+    _SHOW_COMPILING = sys.stderr.isatty() and not {"-q", "--quiet"} & set(argv)
     try:
         cli.main(args=_expand_multi_value(argv), prog_name="uwcalib", standalone_mode=False)
     except _NO_ARGS_IS_HELP as exc:  # `uwcalib` alone: the help, as a successful run

@@ -1,7 +1,11 @@
-"""What the compiled lens kernels share: fast-math flags and serial/parallel variants."""
+"""What the compiled lens kernels share: fast-math flags, serial/parallel variants, and the progress
+lines a first run prints while numba compiles."""
 
 from __future__ import annotations
 
+import contextlib
+import threading
+import time
 import types
 
 import numba
@@ -43,3 +47,57 @@ def compile_pair(py_func, constants: dict | None = None, suffix: str = "", **opt
 def pick(pair, work: int):
     """The variant of ``pair`` for ``work`` point projections."""
     return pair[1] if work < SERIAL_BELOW else pair[0]
+
+
+@contextlib.contextmanager
+def compile_progress(report, every: float = 3.0):
+    """While inside, ``report(line)`` is told when numba compiles a kernel (a cache miss: the first
+    run after an install or an edit), then every ``every`` seconds while it still compiles, and
+    the total at the end — so a first run is not a silent wait (issue 21). Kernels loaded from
+    numba's cache report nothing."""
+    from numba.core import event
+
+    state = {"depth": 0, "since": 0.0, "total": 0.0, "last": 0.0, "kernels": 0}
+    lock = threading.Lock()
+    done = threading.Event()
+
+    class _Listener(event.Listener):
+        def on_start(self, ev) -> None:
+            with lock:
+                state["depth"] += 1
+                if state["depth"] > 1:
+                    return
+                state["since"] = state["last"] = time.perf_counter()
+                first = state["kernels"] == 0
+                state["kernels"] += 1
+            if first:
+                report("compiling kernels, once (cached for the next runs): ~20-60 s on a fresh install")
+
+        def on_end(self, ev) -> None:
+            with lock:
+                state["depth"] -= 1
+                if state["depth"] == 0:
+                    state["total"] += time.perf_counter() - state["since"]
+
+    def tick() -> None:
+        while not done.wait(0.25):
+            with lock:
+                now = time.perf_counter()
+                busy = state["depth"] > 0 and now - state["last"] >= every
+                if busy:
+                    state["last"] = now
+                    elapsed = state["total"] + now - state["since"]
+            if busy:
+                report(f"  compiling kernels: {elapsed:.0f} s")
+
+    ticker = threading.Thread(target=tick, name="uwcalib-compile-progress", daemon=True)
+    listener = _Listener()
+    ticker.start()
+    try:
+        with event.install_listener("numba:compile", listener):
+            yield
+    finally:
+        done.set()
+        ticker.join()
+        if state["kernels"]:
+            report(f"compiled {state['kernels']} kernel(s) in {state['total']:.0f} s (cached: not again)")

@@ -423,7 +423,7 @@ def default_dataset(quiet: bool = True) -> Path:
     try:
         if not quiet:
             print(f"uwcalib: rendering the default synthetic data set into {folder} (once)", file=sys.stderr, flush=True)
-        synthesize(tmp, DEFAULT_SPEC)
+        synthesize(tmp, DEFAULT_SPEC, quiet=quiet)  # a line per view: rendering takes seconds
         try:
             os.replace(tmp, folder)
         except OSError:  # another process made it first
