@@ -37,6 +37,45 @@ DATA = Path(os.environ.get("UWCALIB_DATA") or _default_data())
 # the embedded default data set is rendered once per checkout for the tests (shared by workers)
 os.environ.setdefault("UWCALIB_CACHE", str(REPO / ".pytest_cache" / "uwcalib-cache"))
 
+
+def _share_kernel_compilation(lock_path: Path) -> None:
+    """Compile each numba kernel once for all the xdist workers (``make test`` runs two), not once
+    per worker: every compilation holds an inter-process lock, and a worker that waited for it
+    first looks in numba's on-disk cache, which the other worker has just filled (numba's cache is
+    safe to share between processes using the same cache folder). On a fresh clone this halves
+    the compiling (measured: benchmarks/bench_first_run.py, docs/performance.md). What a kernel
+    computes does not depend on it: a kernel loaded from the cache is the compiled one."""
+    import fcntl
+    import threading
+
+    from numba.core import dispatcher
+
+    lock_path.parent.mkdir(parents=True, exist_ok=True)
+    handle = open(lock_path, "a")  # noqa: SIM115 - held for the session
+    depth = threading.local()
+    compile_once = dispatcher.Dispatcher.compile
+
+    def compile_shared(self, sig):
+        outer = getattr(depth, "n", 0) == 0
+        depth.n = getattr(depth, "n", 0) + 1
+        try:
+            if outer:
+                fcntl.flock(handle, fcntl.LOCK_EX)
+            return compile_once(self, sig)  # numba: in memory, else the disk cache, else compile
+        finally:
+            depth.n -= 1
+            if outer:
+                fcntl.flock(handle, fcntl.LOCK_UN)
+
+    dispatcher.Dispatcher.compile = compile_shared
+
+
+def pytest_configure(config) -> None:
+    if os.environ.get("PYTEST_XDIST_WORKER") and os.name == "posix":
+        cache = os.environ.get("NUMBA_CACHE_DIR") or str(REPO / "src" / "uwcalib" / "__pycache__")
+        _share_kernel_compilation(Path(cache) / "uwcalib-compile.lock")
+
+
 LEFT = "opencv-samples-chessboard-9x6/left"
 UNDERWATER = "sixer51-underwater-dome-8x6/underwater"
 
