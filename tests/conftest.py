@@ -38,34 +38,35 @@ DATA = Path(os.environ.get("UWCALIB_DATA") or _default_data())
 os.environ.setdefault("UWCALIB_CACHE", str(REPO / ".pytest_cache" / "uwcalib-cache"))
 
 
-def _share_kernel_compilation(lock_path: Path) -> None:
+def _share_kernel_compilation(lock_dir: Path) -> None:
     """Compile each numba kernel once for all the xdist workers (``make test`` runs two), not once
-    per worker: every compilation holds an inter-process lock, and a worker that waited for it
-    first looks in numba's on-disk cache, which the other worker has just filled (numba's cache is
-    safe to share between processes using the same cache folder). On a fresh clone this halves
-    the compiling (measured: benchmarks/bench_first_run.py, docs/performance.md). What a kernel
-    computes does not depend on it: a kernel loaded from the cache is the compiled one."""
+    per worker: compiling a kernel for a signature holds an inter-process lock of that kernel and
+    signature, and a worker that waited for it first looks in numba's on-disk cache, which the
+    other worker has just filled (numba's cache is safe to share between processes using one cache
+    folder); different kernels still compile side by side. What a kernel computes does not depend
+    on it: a kernel loaded from the cache is the compiled one."""
     import fcntl
+    import hashlib
     import threading
 
     from numba.core import dispatcher
 
-    lock_path.parent.mkdir(parents=True, exist_ok=True)
-    handle = open(lock_path, "a")  # noqa: SIM115 - held for the session
+    lock_dir.mkdir(parents=True, exist_ok=True)
     depth = threading.local()
-    compile_once = dispatcher.Dispatcher.compile
+    compile_here = dispatcher.Dispatcher.compile
 
     def compile_shared(self, sig):
-        outer = getattr(depth, "n", 0) == 0
-        depth.n = getattr(depth, "n", 0) + 1
+        if getattr(depth, "n", 0):  # inside another kernel's compilation: under its lock
+            return compile_here(self, sig)
+        name = f"{self.py_func.__module__}.{self.py_func.__qualname__}{sig}"
+        lock = lock_dir / (hashlib.sha1(name.encode()).hexdigest()[:20] + ".lock")
+        depth.n = 1
         try:
-            if outer:
-                fcntl.flock(handle, fcntl.LOCK_EX)
-            return compile_once(self, sig)  # numba: in memory, else the disk cache, else compile
+            with open(lock, "a") as handle:
+                fcntl.flock(handle, fcntl.LOCK_EX)  # released when closed
+                return compile_here(self, sig)  # numba: in memory, else the disk cache, else compile
         finally:
-            depth.n -= 1
-            if outer:
-                fcntl.flock(handle, fcntl.LOCK_UN)
+            depth.n = 0
 
     dispatcher.Dispatcher.compile = compile_shared
 
@@ -73,7 +74,7 @@ def _share_kernel_compilation(lock_path: Path) -> None:
 def pytest_configure(config) -> None:
     if os.environ.get("PYTEST_XDIST_WORKER") and os.name == "posix":
         cache = os.environ.get("NUMBA_CACHE_DIR") or str(REPO / "src" / "uwcalib" / "__pycache__")
-        _share_kernel_compilation(Path(cache) / "uwcalib-compile.lock")
+        _share_kernel_compilation(Path(cache) / "uwcalib-compile-locks")
 
 
 LEFT = "opencv-samples-chessboard-9x6/left"
