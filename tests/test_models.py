@@ -185,7 +185,12 @@ def test_files_round_trip_every_model(tmp_path, synthetic_obs):
 
 def test_model_auto_picks_by_held_out_error(synthetic_obs):
     obs = synthetic_obs[0]
-    res = uwcalib.calibrate(obs, model="auto", iterations=20, auto_models=("opencv5", "kb4"))
+    progress = []
+    res = uwcalib.calibrate(obs, model="auto", iterations=20, auto_models=("opencv5", "kb4"), progress=progress.append)
+    folds = int(uwcalib.CalibrationConfig().auto_validate.split(":")[1])
+    assert progress == [line for i, name in enumerate(("opencv5", "kb4"), 1)  # each candidate and fold, labelled
+                        for line in [f"model auto: candidate {i}/2 {name}, all {obs.n_views} views"]
+                        + [f"model auto: candidate {i}/2 {name}, held-out fold {f}/{folds}" for f in range(1, folds + 1)]]
     rows = {r["model"]: r for r in res.model_selection}
     assert set(rows) == {"opencv5", "kb4"} and all(np.isfinite(r["held_out_rms"]) for r in rows.values())
     best = min(rows.values(), key=lambda r: r["held_out_rms"])["held_out_rms"]

@@ -303,6 +303,7 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
             obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
             bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
             include_start=not random_start, callback=_progress_callback(iterations, quiet), ground_truth=truth,
+            progress=None if quiet else (lambda line: click.echo(line, err=True)),
             model=model, fix=tuple(n.strip() for n in fix.split(",") if n.strip()) if fix else (),
             objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale, weights=weights,
             reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged, **housing_options,

@@ -18,6 +18,7 @@ dropping flagged views, cross-validation folds, ``model="auto"``) replay the sam
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -277,7 +278,7 @@ class CalibrationResult:
 
 def calibrate(obs: Observations | None = None, object_points=None, image_points=None, image_size=None, *,
               config: CalibrationConfig | None = None, callback: Callable | None = None, ground_truth=None,
-              **options) -> CalibrationResult:
+              progress: Callable[[str], None] | None = None, **options) -> CalibrationResult:
     """Calibrate a camera from chessboard observations.
 
     obs: :class:`Observations` — or ``object_points, image_points, image_size`` (keywords, or
@@ -310,6 +311,7 @@ def calibrate(obs: Observations | None = None, object_points=None, image_points=
     validate: ``"kfold:K"`` or ``"loo"``: held-out error, each fold running this same pipeline.
 
     callback(state): after each optimiser iteration (returning True stops the run).
+    progress(line): told what a long run is doing (``model="auto"``: each candidate and fold).
     ground_truth: a :class:`uwcalib.scoring.GroundTruth` (synthetic data): the result is scored
     against it (``result.ground_truth``).
     """
@@ -325,7 +327,7 @@ def calibrate(obs: Observations | None = None, object_points=None, image_points=
                          f"got {type(obs).__name__}")
     config = CalibrationConfig.build(config, **options)
     with single_threaded_blas():
-        result = _calibrate(obs, config, callback)
+        result = _calibrate(obs, config, callback, progress)
     if ground_truth is not None:
         result.ground_truth = ground_truth.score(result.camera)
     from .verdict import assess
@@ -344,9 +346,9 @@ def single_threaded_blas():
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def _calibrate(obs: Observations, config: CalibrationConfig, callback=None) -> CalibrationResult:
+def _calibrate(obs: Observations, config: CalibrationConfig, callback=None, progress=None) -> CalibrationResult:
     if config.model == "auto":
-        result = select_model(obs, config, callback)
+        result = select_model(obs, config, callback, progress)
     else:
         result = _fit(obs, config, callback)
         if config.validate:
@@ -704,18 +706,27 @@ def model_fit_warnings(result: CalibrationResult, residuals: np.ndarray, errors:
 AUTO_TIE = 0.01
 
 
-def select_model(obs: Observations, config: CalibrationConfig, callback=None) -> CalibrationResult:
+def select_model(obs: Observations, config: CalibrationConfig, callback=None, progress=None) -> CalibrationResult:
     """Calibrate with each of ``config.auto_models``, score each by k-fold held-out error
     (``config.validate`` if given, else ``config.auto_validate``), return the best one's result
-    with the table it was chosen from (``result.model_selection``)."""
+    with the table it was chosen from (``result.model_selection``). ``progress(line)`` is told
+    each candidate and fold as it starts."""
     validate = config.validate or config.auto_validate
     folds = parse_validation(validate, obs.n_views)
     rows, results = [], {}
-    for name in config.auto_models:
+    say = progress if progress is not None else (lambda line: None)
+    for i, name in enumerate(config.auto_models, 1):
         candidate = config.replace(model=name, validate=None, fix=())
+        label = f"model auto: candidate {i}/{len(config.auto_models)} {name}"
+
+        def fit_fold(fold, c=candidate, label=label, fold_number=itertools.count(1)):
+            say(f"{label}, held-out fold {next(fold_number)}/{folds}")
+            return _fit(fold, c)
+
         try:
+            say(f"{label}, all {obs.n_views} views")
             res = _fit(obs, candidate, callback)
-            validation = cross_validate(obs, folds, lambda fold, c=candidate: _fit(fold, c))
+            validation = cross_validate(obs, folds, fit_fold)
         except InputError as exc:
             rows.append({"model": name, "n_params": get_model(name).n_params, "rms": float("nan"),
                          "held_out_rms": float("nan"), "note": str(exc)})
