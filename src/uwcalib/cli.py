@@ -15,20 +15,14 @@ import sys
 from pathlib import Path
 
 import click
-import numpy as np
 
 from . import __version__
 from .safety import check_new_folder, check_outputs
-from .verdict import verdict_of
-from .detection import DETECTORS, check_square, detect, parse_pattern
-from .frames import DEFAULT_MAX_FRAMES
-from .targets import DICTIONARIES, Chessboard, board_image, make_target
 from .errors import InputError
-from .optim import ALGORITHMS
 
 
-# Only light modules above: ``uwcalib --help`` and ``--version`` import no numba, scipy.optimize or
-# matplotlib (issue 21; tests/test_cli.py checks). The heavy ones are imported where a command runs;
+# Only light modules above (not even numpy): ``uwcalib --help`` and ``--version`` import no numba,
+# scipy.optimize or matplotlib (issue 21; tests/test_cli.py checks). The heavy ones are imported where a command runs;
 # the choices and defaults they define are read when a command parses or shows its own --help.
 def _lazy(module: str, name: str):
     """``uwcalib.<module>.<name>``, imported now."""
@@ -124,7 +118,7 @@ def _target_options(f):
                      "file (board.yaml, as synth writes); default: a chessboard of --pattern."),
         click.option("--squares", help="ChArUco squares COLSxROWS, e.g. 10x7."),
         click.option("--marker", type=float, help="ChArUco marker side, the unit of --square."),
-        click.option("--dictionary", default="DICT_5X5_100", show_default=True, type=click.Choice(DICTIONARIES),
+        click.option("--dictionary", default="DICT_5X5_100", show_default=True, type=_LazyChoice("targets", "DICTIONARIES"),
                      help="ChArUco markers' ArUco dictionary."),
     ]):
         f = option(f)
@@ -144,7 +138,8 @@ def _check_board_options(board, pattern, square, squares, marker) -> None:
 
 def _target(pattern, square, board, squares, marker, dictionary):
     """The target of the options (chessboard, ChArUco or a board file); --pattern auto stays auto."""
-    from .detection import AUTO_PATTERN
+    from .detection import AUTO_PATTERN, check_square
+    from .targets import Chessboard, make_target
 
     if board is None and pattern is not None and pattern.strip().lower() == "auto":
         if square is None:
@@ -162,7 +157,8 @@ def _target(pattern, square, board, squares, marker, dictionary):
 @click.option("--pattern", help="Chessboard inner corners COLSxROWS, e.g. 9x6, or auto (found from the images).")
 @click.option("--square", type=float, help="Square side (the unit of translations).")
 @_target_options
-@click.option("--max-frames", type=click.IntRange(min=3), default=DEFAULT_MAX_FRAMES, show_default=True,
+@click.option("--max-frames", type=click.IntRange(min=3), cls=_LazyDefaultOption, lazy_default=("frames", "DEFAULT_MAX_FRAMES"),
+              show_default=True,
               help="Video: at most this many frames.")
 @click.option("--every", type=click.IntRange(min=1), help="Video: every N-th frame (plain sampling, no selection).")
 @click.option("--start", type=float, default=0.0, show_default=True, help="Video: from this time, s.")
@@ -217,7 +213,7 @@ def _target(pattern, square, board, squares, marker, dictionary):
               help="detector: weight each corner by the detector's sigma (and a floor estimated from the residuals) "
                    "in the joint LM; helps in turbid water. none: every corner the same (OpenCV).")
 @click.option("--reject-outliers", is_flag=True, help="Drop corners beyond 3 robust sigmas and calibrate once more.")
-@click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
+@click.option("--detector", default="auto", show_default=True, type=_LazyChoice("detection", "DETECTORS"))
 @click.option("--output", default="calib.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
 @click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the calibration as JSON.")
 @click.option("--ros", "ros_path", type=click.Path(path_type=Path), help="Also write a ROS camera_info YAML (ost.yaml layout).")
@@ -236,8 +232,10 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
               quiet) -> None:
     """Calibrate from pictures of a chessboard or ChArUco board (IMAGES: a folder, image files or a video)."""
     from .calibfile import atomic_write
-    from .detection import list_images
+    from .detection import detect, list_images
+    from .frames import DEFAULT_MAX_FRAMES
     from .pipeline import calibrate as run_calibration
+    from .verdict import verdict_of
     from .frames import FrameOptions, Video, is_video
 
     _check_board_options(board, pattern, square, squares, marker)
@@ -467,7 +465,7 @@ def _ground_truth(folder, target, detector, cache_dir, video: bool = False):
 @click.option("--square", type=float, help="Square side (with IMAGES).")
 @click.option("--runs", default=10, show_default=True, type=click.IntRange(min=1))
 @click.option("--iterations", multiple=True, type=click.IntRange(min=1), help="Budgets, e.g. --iterations 500 1000 (default).")
-@click.option("--optimizers", multiple=True, type=click.Choice(ALGORITHMS), help="Default: pso soa sma orsma.")
+@click.option("--optimizers", multiple=True, type=_LazyChoice("optim", "ALGORITHMS"), help="Default: pso soa sma orsma.")
 @click.option("--population", default=30, show_default=True, type=click.IntRange(min=2, max=100_000))
 @click.option("--metric", default="mean", show_default=True, type=_LazyChoice("objective", "METRICS"), help="Fitness and reported error.")
 @click.option("--bounds", default="paper", show_default=True, type=_LazyChoice("search_space", "BOUNDS_PRESETS"))
@@ -487,13 +485,14 @@ def _ground_truth(folder, target, detector, cache_dir, video: bool = False):
 @click.option("--jobs", type=click.IntRange(min=1), help="Local worker processes (default: the cores).")
 @click.option("--executor", default="local", show_default=True, type=click.Choice(("local", "dask")))
 @click.option("--scheduler", help="Dask scheduler address tcp://HOST:PORT (with --executor dask).")
-@click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
+@click.option("--detector", default="auto", show_default=True, type=_LazyChoice("detection", "DETECTORS"))
 @click.option("--out", default="results", show_default=True, type=click.Path(path_type=Path))
 @click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
 def reproduce(images, pattern, square, runs, iterations, optimizers, population, metric, bounds, budget,
               coordinates, start, objective_name, validate, model, seed, jobs, executor, scheduler, detector, out,
               quiet) -> None:
     """The paper's experiment: Zhang, then each optimiser per budget, repeated; tables, figures, claims."""
+    from .detection import check_square, parse_pattern
     from .reproduce import reproduce as run_experiment
     from .experiment.runner import stderr_progress
 
@@ -557,7 +556,7 @@ def _parse_size(text: str) -> tuple[int, int]:
 @click.option("--board", "board", default="chessboard", show_default=True, type=click.Choice(("chessboard", "charuco")),
               help="The target: a chessboard of --pattern, or a ChArUco board of --pattern + 1 squares per side.")
 @click.option("--marker", type=float, help="ChArUco marker side, mm (default 22/30 of --square).")
-@click.option("--dictionary", default="DICT_5X5_100", show_default=True, type=click.Choice(DICTIONARIES))
+@click.option("--dictionary", default="DICT_5X5_100", show_default=True, type=_LazyChoice("targets", "DICTIONARIES"))
 @click.option("--occlusion", default=0.0, show_default=True, type=click.FloatRange(0.0, 1.0),
               help="Fraction of the views (with --video: of the holds) with 20-50 % of the board hidden (an occluder, "
                    "or partly out of frame).")
@@ -566,7 +565,10 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
           port, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water, board, marker,
           dictionary, occlusion, quiet) -> None:
     """Render calibration images of a known camera, with ground_truth.json and board.yaml."""
+    import numpy as np
+
     from .calibfile import load
+    from .detection import check_square, parse_pattern
     from .synth import DomePort, FlatPort, SynthSpec, synthesize
 
     image_size = _parse_size(size)
@@ -641,7 +643,7 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
 def board_command(out, pattern, square, board, squares, marker, dictionary, dpi, margin) -> None:
     """Draw a chessboard or ChArUco board to print at its true size (and its board file beside it)."""
     from .calibfile import atomic_write
-    from .targets import save_board
+    from .targets import board_image, save_board
 
     suffix = out.suffix.lower()
     if suffix not in (".png", ".pdf"):
@@ -681,6 +683,7 @@ def board_command(out, pattern, square, board, squares, marker, dictionary, dpi,
 def demo(iterations, seed, quiet) -> None:
     """Calibrate the embedded synthetic data set with every optimiser; compare with ground truth."""
     from .compare import compare, format_table
+    from .detection import detect
     from .scoring import GroundTruth
     from .synth import default_dataset
 
@@ -795,6 +798,8 @@ def _loaded_with_covariance(path):
 def uncertainty(calibration, distances, vs_at, cols, plot, jackknife) -> None:
     """1-sigma projection uncertainty of a calibration over the image (mrcal's method: the
     covariance at the solution, the poses marginalised, the reference-frame shift included)."""
+    import numpy as np
+
     from .diagnostics import coverage
     from . import uncertainty as U
 
@@ -879,6 +884,8 @@ def compare_command(first, second, distances, cols, plot) -> None:
 def advise(calibration, top, distance, plot) -> None:
     """Which board placements (image region, distance, tilt) would lower the worst projection
     uncertainty most, from the calibration's own views."""
+    import numpy as np
+
     from .advise import advise as run_advise, format_advice
     from .uncertainty import load_calibration
 
@@ -908,7 +915,7 @@ def _is_number(text: str) -> bool:
     return True
 
 
-_MULTI_VALUE = {"--iterations": str.isdigit, "--optimizers": lambda t: t in ALGORITHMS, "--distance": _is_number}
+_MULTI_VALUE = {"--iterations": str.isdigit, "--optimizers": lambda t: t in _lazy("optim", "ALGORITHMS"), "--distance": _is_number}
 #: the commands whose options above take several values
 _MULTI_COMMANDS = ("reproduce", "compare", "uncertainty")
 

@@ -11,7 +11,6 @@ Folders are written only when new or empty (:func:`check_new_folder`).
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Iterable
 
@@ -38,6 +37,8 @@ def _same_file(a: Path, b: Path) -> bool:
 def check_writable_folder(folder: Path, option: str) -> None:
     """Create and remove a temporary file in ``folder``: a read-only folder fails now, not after
     the whole computation."""
+    import tempfile  # here, not at the top: every ``import uwcalib`` reads this module
+
     try:
         fd, tmp = tempfile.mkstemp(prefix=".uwcalib-probe-", dir=folder)
     except OSError as exc:
@@ -164,6 +165,8 @@ def ensure_numba_cache() -> None:
     cache = package / "__pycache__"
     if os.access(cache if cache.is_dir() else package, os.W_OK):
         return
+    import tempfile
+
     uid = os.getuid() if hasattr(os, "getuid") else "user"
     folder = Path(tempfile.gettempdir()) / f"uwcalib-numba-cache-{uid}"
     try:
