@@ -104,15 +104,19 @@ def main() -> None:
     parser.add_argument("--busy", action="store_true", help="also the warm figures with one core kept busy")
     parser.add_argument("--make-test", action="store_true", help="also `make test` from a fresh clone (minutes)")
     parser.add_argument("--skip-auto", action="store_true", help="not --model auto (the slowest warm figure)")
+    parser.add_argument("--quick", action="store_true", help="not reproduce, synth --video nor --model auto")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="uwcalib-bench-first-run-"))
     out = work / "out"
     print(f"uwcalib bench_first_run: {load()}")
     rows: list[tuple[str, float, float | None, str, float | None]] = []  # what, s, target, gap, opencv s
 
-    def row(what, argv, target, env=None, opencv=None, cwd=None):
-        shutil.rmtree(out, ignore_errors=True)
-        seconds, gap, status, lines = on_terminal(argv, env=env, cwd=cwd)
+    def row(what, argv, target, env=None, opencv=None, cwd=None, repeat=1):
+        runs = []
+        for _ in range(repeat):  # the fastest of ``repeat`` runs
+            shutil.rmtree(out, ignore_errors=True)
+            runs.append(on_terminal(argv, env=env, cwd=cwd))
+        seconds, gap, status, lines = min(runs)
         if status != 0:
             print(f"  {what}: exit status {status}\n    " + "\n    ".join(lines[-5:]))
         rows.append((what, seconds, target, gap, opencv))
@@ -134,12 +138,13 @@ def main() -> None:
 
     def warm(suffix=""):
         print(f"warm{suffix}:")
-        figures = [row(f"uwcalib --help{suffix}", [*UWCALIB, "--help"], 0.3),
-                   row(f"uwcalib --version{suffix}", [*UWCALIB, "--version"], 0.3),
-                   row(f"cached calibrate, left set{suffix}", quickstart, 1.0, opencv=cv_left),
-                   row(f"reproduce, full protocol{suffix}", reproduce, 10),
-                   row(f"synth --video charuco 20 s{suffix}", video, 60)]
-        if not args.skip_auto and FISHEYE1.is_dir():
+        figures = [row(f"uwcalib --help{suffix}", [*UWCALIB, "--help"], 0.3, repeat=5),
+                   row(f"uwcalib --version{suffix}", [*UWCALIB, "--version"], 0.3, repeat=5),
+                   row(f"cached calibrate, left set{suffix}", quickstart, 1.0, opencv=cv_left)]
+        if not args.quick:
+            figures += [row(f"reproduce, full protocol{suffix}", reproduce, 10),
+                        row(f"synth --video charuco 20 s{suffix}", video, 60)]
+        if not (args.skip_auto or args.quick) and FISHEYE1.is_dir():
             figures.append(row(f"--model auto, fisheye1{suffix}", auto, 45,
                                opencv=opencv_calibrate_seconds(FISHEYE1, (6, 8), fisheye=True)))
         return figures
