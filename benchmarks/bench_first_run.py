@@ -115,6 +115,7 @@ def main() -> None:
         runs = []
         for _ in range(repeat):  # the fastest of ``repeat`` runs
             shutil.rmtree(out, ignore_errors=True)
+            out.mkdir(parents=True)
             runs.append(on_terminal(argv, env=env, cwd=cwd))
         seconds, gap, status, lines = min(runs)
         if status != 0:

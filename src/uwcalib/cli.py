@@ -689,7 +689,10 @@ def demo(iterations, seed, quiet) -> None:
 
     folder = default_dataset(quiet=quiet)
     truth = GroundTruth.of_folder(folder, (9, 6), 30.0, cache_dir=folder / ".uwcalib-cache")
-    obs = detect(folder, (9, 6), 30.0, cache_dir=folder / ".uwcalib-cache", quiet=True)
+    obs = detect(folder, (9, 6), 30.0, cache_dir=folder / ".uwcalib-cache", quiet=quiet)  # a line per view
+    if not quiet:
+        click.echo("detecting the held-out views (once: cached)", err=True)
+    truth.holdout()  # here, not silently inside the first calibration
     found = sum(r.status == "found" for r in obs.report)
     click.echo(f"default synthetic set {folder}: {found}/{len(obs.report)} views, {obs.n_points} corners; "
                f"{iterations} iterations, seed {seed}, fitness mean, centred coordinates, tight box")
