@@ -37,6 +37,46 @@ DATA = Path(os.environ.get("UWCALIB_DATA") or _default_data())
 # the embedded default data set is rendered once per checkout for the tests (shared by workers)
 os.environ.setdefault("UWCALIB_CACHE", str(REPO / ".pytest_cache" / "uwcalib-cache"))
 
+
+def _share_kernel_compilation(lock_dir: Path) -> None:
+    """Compile each numba kernel once for all the xdist workers (``make test`` runs two), not once
+    per worker: compiling a kernel for a signature holds an inter-process lock of that kernel and
+    signature, and a worker that waited for it first looks in numba's on-disk cache, which the
+    other worker has just filled (numba's cache is safe to share between processes using one cache
+    folder); different kernels still compile side by side. What a kernel computes does not depend
+    on it: a kernel loaded from the cache is the compiled one."""
+    import fcntl
+    import hashlib
+    import threading
+
+    from numba.core import dispatcher
+
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    depth = threading.local()
+    compile_here = dispatcher.Dispatcher.compile
+
+    def compile_shared(self, sig):
+        if getattr(depth, "n", 0):  # inside another kernel's compilation: under its lock
+            return compile_here(self, sig)
+        name = f"{self.py_func.__module__}.{self.py_func.__qualname__}{sig}"
+        lock = lock_dir / (hashlib.sha1(name.encode()).hexdigest()[:20] + ".lock")
+        depth.n = 1
+        try:
+            with open(lock, "a") as handle:
+                fcntl.flock(handle, fcntl.LOCK_EX)  # released when closed
+                return compile_here(self, sig)  # numba: in memory, else the disk cache, else compile
+        finally:
+            depth.n = 0
+
+    dispatcher.Dispatcher.compile = compile_shared
+
+
+def pytest_configure(config) -> None:
+    if os.environ.get("PYTEST_XDIST_WORKER") and os.name == "posix":
+        cache = os.environ.get("NUMBA_CACHE_DIR") or str(REPO / "src" / "uwcalib" / "__pycache__")
+        _share_kernel_compilation(Path(cache) / "uwcalib-compile-locks")
+
+
 LEFT = "opencv-samples-chessboard-9x6/left"
 UNDERWATER = "sixer51-underwater-dome-8x6/underwater"
 

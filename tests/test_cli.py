@@ -129,3 +129,24 @@ def test_console_script_exit_status_without_traceback(tmp_path):
     )
     assert proc.returncode == 2
     assert proc.stderr.startswith("uwcalib: error: --pattern") and "Traceback" not in proc.stderr
+
+
+_HEAVY = ("numba", "scipy.optimize", "matplotlib")
+_LOADED = "import sys; print(' '.join(m for m in {heavy!r} if m in sys.modules))"
+
+
+def _heavy_modules_after(code: str) -> set[str]:
+    """The modules of ``_HEAVY`` a fresh interpreter has loaded after running ``code``."""
+    proc = subprocess.run([sys.executable, "-c", code + "\n" + _LOADED.format(heavy=_HEAVY)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return set(proc.stdout.split())
+
+
+def test_import_uwcalib_loads_no_numba_scipy_optimize_or_matplotlib():
+    """``import uwcalib`` stays light (issue 21): the package reads its heavy modules on first use of
+    a public name. (The CLI's own lazy imports, which made ``uwcalib --help`` as light, were written
+    for the single-module cli.py and are not yet ported to the cli package.)"""
+    assert _heavy_modules_after("import uwcalib") == set()
+    # the same probe sees them once a public name that needs them is read (it can fail)
+    assert {"numba", "scipy.optimize"} <= _heavy_modules_after("import uwcalib\nuwcalib.calibrate")

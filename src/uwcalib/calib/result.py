@@ -19,7 +19,7 @@ from .uncertainty import calibration_covariance
 from .zhang import ZhangSolution
 
 #: the calibration-file writer ``save(result, path)``, installed by :mod:`uwcalib.outputs.calibfile`
-#: when it is imported (the package root imports it): the files are a layer above, so
+#: when it is imported (on first use of save()): the files are a layer above, so
 #: :meth:`CalibrationResult.save` calls it through this slot instead of importing it
 _FILE_WRITER: dict = {}
 
@@ -177,9 +177,11 @@ class CalibrationResult:
 
     def save(self, path) -> None:
         """Write the calibration: OpenCV FileStorage YAML, or JSON for a ``.json`` path."""
-        save = _FILE_WRITER["save"]
+        if "save" not in _FILE_WRITER:  # the files' layer not imported yet (``import uwcalib`` is lazy)
+            import importlib
 
-        save(self, path)
+            importlib.import_module("uwcalib.outputs.calibfile")
+        _FILE_WRITER["save"](self, path)
 
     def summary(self) -> str:
         """Human-readable lines: parameters, errors under every metric, evaluations, diagnostics."""

@@ -13,7 +13,7 @@ import click
 
 from ..core.errors import InputError
 from ..optim import ALGORITHMS
-from ._shared import cli
+from ._shared import SHOW_COMPILING, cli
 # the commands, one module per group, registered on the group when imported
 from . import calibration, experiments, files, quality, rigs, synthetic  # noqa: F401
 from .calibration import calibrate
@@ -64,6 +64,7 @@ def _expand_multi_value(argv: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point: runs the CLI and maps errors to exit statuses (2 bad input, 1 internal)."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    SHOW_COMPILING["on"] = sys.stderr.isatty() and not {"-q", "--quiet"} & set(argv)
     try:
         cli.main(args=_expand_multi_value(argv), prog_name="uwcalib", standalone_mode=False)
     except _NO_ARGS_IS_HELP as exc:  # `uwcalib` alone: the help, as a successful run

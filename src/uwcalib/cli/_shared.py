@@ -58,10 +58,19 @@ def _read_bounds(text: str):
     return lb, ub
 
 
+#: set by :func:`uwcalib.cli.main`: print numba's compilation progress (a terminal, no --quiet)
+SHOW_COMPILING = {"on": False}
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="uwcalib")
-def cli() -> None:
+@click.pass_context
+def cli(ctx) -> None:
     """Underwater camera calibration: Zhang's method refined by metaheuristics (Du et al. 2022)."""
+    if SHOW_COMPILING["on"]:  # here, not at import: only a command that runs imports numba
+        from ..models._common import compile_progress
+
+        ctx.with_resource(compile_progress(lambda line: click.echo(line, err=True)))
 
 
 def _target_options(f):
