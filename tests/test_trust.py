@@ -199,7 +199,7 @@ def test_undistort_never_overwrites_inputs_and_names_collisions_apart(left_dir, 
     code, out_text, err = run(["undistort", zhang, imgs / "a" / "left01.jpg", imgs / "b" / "left01.jpg",
                                "--out", out, "-q"], capsys)
     assert code == 0, err
-    assert "wrote 2" in out_text and len(list(out.iterdir())) == 2
+    assert "wrote 2" in out_text and len([p for p in out.iterdir() if not p.name.startswith(".")]) == 2
 
 
 def test_undistort_refuses_a_nan_calibration(left_dir, tmp_path, capsys):

@@ -69,26 +69,11 @@ def _umask() -> int:
 
 
 def atomic_write(path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
-    path = check_output_path(path)  # refuses a device, FIFO or folder: os.replace would replace it
-    mode = "wb" if isinstance(data, bytes) else "w"
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot write in {path.parent} ({exc.strerror or exc})") from None
-    try:
-        with os.fdopen(fd, mode) as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())  # a full disk fails here, before the rename
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a written file gets the usual mode
-        os.replace(tmp, path)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise InputError(f"{path}: cannot write ({exc.strerror or exc}); nothing written") from None
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``data`` to ``path`` whole or not at all, replacing only a file uwcalib wrote
+    (:func:`uwcalib.safety.write_files`: staged beside it, checked at the replace, recorded)."""
+    from .safety import write_files
+
+    write_files([(path, data)])
 
 
 def result_record(result, working_distance: float | None = None) -> dict:

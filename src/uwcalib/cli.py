@@ -288,8 +288,10 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
 
             used = obs.subset([obs.names.index(n) for n in result.view_names]) if result.dropped_views else obs
             contents.append((report_path, calibration_report_html(result, used)))
-        for path, text in contents:
-            atomic_write(path, text)
+        from .safety import write_files
+
+        write_files(contents)  # all or none, each replacing only a file uwcalib wrote
+        for path, _ in contents:
             click.echo(f"wrote {path}")
 
 

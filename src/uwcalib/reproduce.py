@@ -60,6 +60,20 @@ def _versions() -> dict:
             "matplotlib": matplotlib.__version__}
 
 
+def _check_experiment_folder(out: Path, images) -> None:
+    """``--out``: new, empty, or an experiment uwcalib wrote there (its ``manifest.json``, as
+    uwcalib wrote it) to resume — never a user's folder, whose ``stats.md`` or ``results.csv``
+    would be replaced, and never the images' folder."""
+    from .safety import RECORD, check_output_folder, owned
+
+    if isinstance(images, (str, os.PathLike)):
+        check_output_folder(out, input_folders=[Path(images)])
+    ours = (".uwcalib-cache", RECORD)  # a run stopped before its manifest leaves these
+    if out.is_dir() and any(p.name not in ours for p in out.iterdir()) and not owned(OutputPaths(out).manifest):
+        raise InputError(f"--out {out}: the folder holds files but no experiment uwcalib wrote (its manifest.json) "
+                         "to resume; give a new or empty folder")
+
+
 def reproduce(
     images=None,
     *,
@@ -125,6 +139,7 @@ def reproduce(
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"--jobs {jobs}: must be at least 1")
+    _check_experiment_folder(Path(out), images)
     out = ensure_folder(out)
     paths = OutputPaths(out)
 

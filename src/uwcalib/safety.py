@@ -59,10 +59,6 @@ _SUFFIX_FORMATS = {".json": "json", ".yaml": "yaml", ".yml": "yaml", ".html": "h
                    ".png": "png", ".pdf": "pdf"}
 
 
-#: uwcalib's name as it appears in its outputs (a PDF's info strings are UTF-16)
-_MARKS = (b"uwcalib", "uwcalib".encode("utf-16-be"))
-
-
 def format_of(head: bytes) -> str:
     """The format of a file from its first bytes: png, pdf, html, json, or yaml for other text."""
     start = head.lstrip()[:15].lower()
@@ -78,22 +74,322 @@ def format_of(head: bytes) -> str:
 
 
 def replaceable(path: Path, fmt: str) -> bool:
-    """Whether existing file ``path`` is one uwcalib wrote in format ``fmt`` (every uwcalib output
-    names uwcalib near its start or, for a PDF, its end: a version node, a comment, a PNG's
-    Software text, a PDF's Creator)."""
-    if fmt == "video":  # no tag inside a video: uwcalib's (synth --video) has its ground truth beside it
-        return replaceable(path.with_suffix(".json"), "json")
+    """Whether existing file ``path`` is one uwcalib wrote (:func:`owned`: its folder's record
+    holds this file's exact hash) and in format ``fmt`` (a re-run replaces its calibration, never
+    with an HTML report). Finding ``uwcalib`` in a file proves nothing: a user's ``run.sh`` that
+    calls uwcalib names it too."""
+    if not owned(path):
+        return False
+    if fmt == "video":
+        return True
     try:
         with open(path, "rb") as fh:
             head = fh.read(SNIFF_BYTES)
-            size = fh.seek(0, os.SEEK_END)
-            fh.seek(max(size - SNIFF_BYTES, len(head)))
-            tail = fh.read(SNIFF_BYTES)
     except OSError:
         return False
     written = format_of(head)
-    same = written == fmt or (fmt == "text" and written == "yaml")
-    return same and any(mark in part for mark in _MARKS for part in (head, tail))
+    return written == fmt or (fmt == "text" and written == "yaml")
+
+
+# --- ownership by record: what uwcalib wrote, and the replace that checks it at the last moment ---
+
+#: in every folder uwcalib writes a file into: the record of the files it wrote there (JSON: file
+#: name → sha256 and size of the bytes written). A file is uwcalib's only while its bytes still
+#: hash to the recorded value: a user's file, or uwcalib's file after a user edited it, is never
+#: replaced. Deleting the record makes uwcalib refuse to replace its old outputs (never the reverse).
+RECORD = ".uwcalib-written.json"
+_RECORD_KIND = "uwcalib written files"
+
+
+def _sha256_file(path: Path, limit: int | None = None) -> tuple[str, int] | None:
+    """(sha256, size) of the file's bytes (its first ``limit`` bytes), None when unreadable."""
+    import hashlib
+
+    digest, size = hashlib.sha256(), 0
+    try:
+        with open(path, "rb") as fh:
+            while block := fh.read(1 << 20 if limit is None else min(1 << 20, limit - size)):
+                digest.update(block)
+                size += len(block)
+    except OSError:
+        return None
+    return digest.hexdigest(), size
+
+
+def _read_record(folder: Path) -> dict:
+    import json
+
+    try:
+        data = json.loads((Path(folder) / RECORD).read_text())
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
+        return {}
+    files = data.get("files") if isinstance(data, dict) and data.get("kind") == _RECORD_KIND else None
+    return files if isinstance(files, dict) else {}
+
+
+def _owned_as(actual: Path, name: str, folder: Path) -> bool:
+    """Whether the regular file ``actual`` holds the bytes uwcalib recorded for ``name`` in ``folder``."""
+    if os.path.islink(actual) or not os.path.isfile(actual):
+        return False
+    entry = _read_record(folder).get(name)
+    if not isinstance(entry, dict):
+        return False
+    if entry.get("journal"):  # a file uwcalib appends to: ours while it starts with what it recorded
+        size = entry.get("size")
+        found = _sha256_file(actual, size) if isinstance(size, int) and size > 0 else None
+        return found is not None and list(found) == [entry.get("sha256"), size]
+    found = _sha256_file(actual)
+    return found is not None and [found[0], found[1]] == [entry.get("sha256"), entry.get("size")]
+
+
+def owned(path) -> bool:
+    """Whether uwcalib wrote existing file ``path``, as it is now (see :data:`RECORD`)."""
+    path = Path(path)
+    return _owned_as(path, path.name, path.parent)
+
+
+def _record_written(folder: Path, entries: dict) -> None:
+    """Add ``{name: (sha256, size)}`` to ``folder``'s record (rewritten in place under a lock, so
+    that two runs writing into one folder do not lose each other's entries; a record cut short by
+    a crash only makes uwcalib refuse to replace its old files)."""
+    import json
+
+    record_path = Path(folder) / RECORD
+    try:
+        fd = os.open(record_path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o666)
+    except OSError:
+        return  # a folder we could write a file into but not the record: the files stay unowned (safe)
+    with os.fdopen(fd, "r+b") as fh:
+        try:
+            import fcntl
+
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        except (ImportError, OSError):
+            pass
+        try:
+            data = json.loads(fh.read() or b"{}")
+        except (ValueError, UnicodeDecodeError, RecursionError):
+            data = {}
+        files = data.get("files") if isinstance(data, dict) and data.get("kind") == _RECORD_KIND else None
+        files = files if isinstance(files, dict) else {}
+        for name, (sha, size, *journal) in entries.items():
+            files[name] = {"sha256": sha, "size": size, **({"journal": True} if journal and journal[0] else {})}
+        fh.seek(0)
+        fh.truncate()
+        fh.write((json.dumps({"kind": _RECORD_KIND, "files": files}, indent=1, sort_keys=True) + "\n").encode())
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _renameat2_noreplace():
+    """libc's renameat2(…, RENAME_NOREPLACE) where there is one (Linux), else None."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        function = libc.renameat2
+    except (OSError, AttributeError, ImportError):
+        return None
+    function.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+
+    def rename(src: Path, dst: Path) -> None:
+        if function(-100, os.fsencode(src), -100, os.fsencode(dst), 1) != 0:  # AT_FDCWD, RENAME_NOREPLACE
+            err = ctypes.get_errno()
+            raise OSError(err, os.strerror(err), str(dst))
+
+    return rename
+
+
+def _move_noreplace(src: Path, dst: Path) -> None:
+    """Move file ``src`` to ``dst`` (same folder) unless ``dst`` exists — one system call that
+    fails with FileExistsError when anything appeared at ``dst`` meanwhile: link() (then unlink
+    ``src``), else renameat2(RENAME_NOREPLACE), else an exclusive create and a rename over it."""
+    import errno
+
+    try:
+        os.link(src, dst, follow_symlinks=False)
+    except FileExistsError:
+        raise
+    except OSError as exc:
+        if exc.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EMLINK, errno.ENOSYS, errno.EACCES):
+            raise
+        rename = _renameat2_noreplace()
+        try:
+            if rename is None:
+                raise OSError(errno.ENOSYS, "no renameat2")
+            rename(src, dst)
+            return
+        except FileExistsError:
+            raise
+        except OSError:
+            os.close(os.open(dst, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))  # ours now, or FileExistsError
+            os.replace(src, dst)
+            return
+    os.unlink(src)
+
+
+def _stage(path: Path, data: str | bytes) -> tuple[Path, str, int]:
+    """``data`` written and synced to a temporary file beside ``path``: (its path, sha256, size).
+    A full disk fails here, before anything is replaced."""
+    import hashlib
+
+    from .calibfile import _umask
+
+    raw = data.encode() if isinstance(data, str) else bytes(data)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write in {path.parent} ({exc.strerror or exc}); nothing written") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(raw)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a written file gets the usual mode
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise InputError(f"{path}: cannot write ({exc.strerror or exc}); nothing written") from None
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return Path(tmp), hashlib.sha256(raw).hexdigest(), len(raw)
+
+
+def _not_ours(path: Path) -> InputError:
+    return InputError(f"{path}: exists and is not a file uwcalib wrote (or it was changed since); refusing to "
+                      "replace it (remove it or choose another name)")
+
+
+def _swap_in(tmp: Path, path: Path) -> Path | None:
+    """Put finished file ``tmp`` at ``path``. An existing ``path`` is first moved aside (one
+    rename: exactly what is there at that moment) and checked there: not uwcalib's, it is moved
+    back and refused. Returns the aside copy of the replaced file (None: there was none), deleted by
+    the caller once every output of the command is in place."""
+    aside = None
+    if os.path.lexists(path):
+        aside = Path(tempfile.mktemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
+        try:
+            os.rename(path, aside)  # atomic: whatever is at path now, a link as a link
+        except FileNotFoundError:
+            aside = None  # removed meanwhile: nothing to replace
+        except OSError as exc:
+            raise InputError(f"{path}: cannot replace it ({exc.strerror or exc}); nothing written") from None
+        if aside is not None and not _owned_as(aside, path.name, path.parent):
+            _restore(aside, path)
+            raise _not_ours(path)
+    try:
+        _move_noreplace(tmp, path)
+    except FileExistsError:
+        if aside is not None:
+            raise InputError(f"{path}: a file appeared there during the run; it was left as it is, and the previous "
+                             f"uwcalib output kept as {aside}") from None
+        raise InputError(f"{path}: a file appeared there during the run; refusing to replace it, nothing "
+                         "written") from None
+    except BaseException as exc:  # an interruption included: the file that was there goes back
+        if aside is not None:
+            _restore(aside, path)
+        if isinstance(exc, OSError):
+            raise InputError(f"{path}: cannot write ({exc.strerror or exc}); nothing written") from None
+        raise
+    return aside
+
+
+def _restore(aside: Path, path: Path) -> None:
+    try:
+        _move_noreplace(aside, path)
+    except OSError:
+        raise InputError(f"{path}: a file appeared there during the run; the file that was there is kept as "
+                         f"{aside}") from None
+
+
+def write_files(items, option: str | None = None) -> None:
+    """Write every ``(path, data)`` of one command, all or none: each is staged (written and synced
+    beside its destination), then each is put in place replacing only a file uwcalib wrote
+    (:func:`owned`, checked at the replace itself, :func:`_swap_in`); when one cannot be placed,
+    those already placed are undone. The files are then added to their folders' records."""
+    from .calibfile import check_output_path
+
+    items = [(check_output_path(path, option), data) for path, data in items]
+    staged: list[tuple[Path, Path, str, int]] = []
+    try:
+        for path, data in items:
+            staged.append((path, *_stage(path, data)))
+    except BaseException:
+        for _, tmp, _, _ in staged:
+            tmp.unlink(missing_ok=True)
+        raise
+    placed: list[tuple[Path, Path | None]] = []
+    try:
+        for path, tmp, _, _ in staged:
+            placed.append((path, _swap_in(tmp, path)))
+    except BaseException:
+        for path, aside in reversed(placed):  # undo: our new file out, the old one (if any) back
+            try:
+                os.unlink(path)
+            except OSError:
+                pass
+            if aside is not None:
+                _restore(aside, path)
+        raise
+    finally:
+        for _, tmp, _, _ in staged:
+            tmp.unlink(missing_ok=True)
+    folders: dict[Path, dict] = {}
+    for path, tmp, sha, size in staged:
+        folders.setdefault(path.parent, {})[path.name] = (sha, size)
+    for folder, entries in folders.items():
+        _record_written(folder, entries)
+    for _, aside in placed:
+        if aside is not None:
+            aside.unlink(missing_ok=True)
+
+
+def append_journal(path, text: str) -> None:
+    """Append ``text`` to ``path``, a file uwcalib grows run by run (an experiment's
+    ``results.csv``): created when absent (never over a file that appeared meanwhile), appended to
+    only while it is uwcalib's (its record holds the hash of the bytes it had written, a prefix of
+    the file), the record moved on after each append — a kill between the two leaves a file that
+    still starts with the recorded bytes."""
+    path = Path(path)
+    data = text.encode()
+    if not os.path.lexists(path):
+        tmp, sha, size = _stage(path, data)
+        try:
+            _move_noreplace(tmp, path)
+        except FileExistsError:
+            raise _not_ours(path) from None
+        finally:
+            tmp.unlink(missing_ok=True)
+        _record_written(path.parent, {path.name: (sha, size, True)})
+        return
+    if not owned(path):
+        raise _not_ours(path)
+    try:
+        with open(path, "ab") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    found = _sha256_file(path)
+    if found is not None:
+        _record_written(path.parent, {path.name: (*found, True)})
+
+
+def place_file(tmp, path) -> None:
+    """A file another library wrote (matplotlib, OpenCV's VideoWriter) at temporary ``tmp`` beside
+    ``path``, moved in place through the same guard as :func:`write_files` and recorded."""
+    tmp, path = Path(tmp), Path(path)
+    found = _sha256_file(tmp)
+    if found is None:
+        raise InputError(f"{path}: cannot read back the file just written; nothing written")
+    try:
+        aside = _swap_in(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    _record_written(path.parent, {path.name: found})
+    if aside is not None:
+        aside.unlink(missing_ok=True)
 
 
 def check_output_file(path, option: str = "--output", fmt: str | None = None) -> Path:

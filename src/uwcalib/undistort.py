@@ -18,13 +18,18 @@ from .safety import check_output_folder, check_writable_folder
 def _output_names(files: list[Path]) -> list[str]:
     """One distinct output file name per input: its name, or where two inputs share a name, the
     path relative to their common folder with ``/`` turned into ``__`` (``a__left01.jpg``)."""
-    names = []
+    names: list[str] = []
     for name in view_names(files):
-        name, _, copy = name.partition("#")  # the same file given twice: left01_2.jpg
-        name = name.replace("/", "__").replace("\\", "__")
+        head, _, copy = name.rpartition("#")  # the same file given twice: left01_2.jpg
+        if not (head and copy.isdigit()):  # a '#' of the file's own name (a#b.jpg)
+            head, copy = name, ""
+        name = head.replace("/", "__").replace("\\", "__")
         if copy:
             name = f"{Path(name).stem}_{copy}{Path(name).suffix}"
-        names.append(name)
+        candidate, k = name, 2
+        while candidate in names:  # a#b.jpg given twice and a#b_2.jpg: never one output for two inputs
+            candidate, k = f"{Path(name).stem}_{k}{Path(name).suffix}", k + 1
+        names.append(candidate)
     return names
 
 
@@ -76,6 +81,26 @@ def undistortion_maps(camera_matrix, dist, image_size, alpha: float = 0.0, camer
     return map_x, map_y, new_K
 
 
+#: behind a port, an undistorted image of which less than this share sees the image is refused
+MIN_SEEN_FRACTION = 0.25
+
+
+def _check_seen(maps, size, camera, distance, record) -> None:
+    """A camera behind a port undistorted for depth ``distance``: refused when most output pixels
+    map outside the image (a depth at or in front of the port: black images)."""
+    if camera is None or camera.model.central:
+        return
+    map_x, map_y, _ = maps
+    width, height = size
+    seen = float(np.mean((map_x >= 0) & (map_y >= 0) & (map_x <= width - 1) & (map_y <= height - 1)))
+    if seen < MIN_SEEN_FRACTION:
+        recorded = record.get("working_distance")
+        hint = f" (the calibration's working_distance is {float(recorded):.6g})" if recorded else ""
+        raise InputError(f"--distance {distance:g}: at that depth only {seen:.0%} of the undistorted image sees the "
+                         f"scene (behind the port, or nearer than it){hint}; give the scene depth in the unit of the "
+                         "calibration's square size")
+
+
 def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool = False,
                      distance: float | None = None) -> list[Path]:
     """Undistort every image into folder ``out`` (same file names); returns the written paths.
@@ -114,23 +139,25 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
             raise InputError(f"--out {out}: {name} exists there; refusing to replace it (give a new or empty folder)")
     created = not Path(out).exists()
     out = ensure_folder(out)
+    written: list[Path] = []
     try:
-        return _undistort_into(out, files, targets, record, K, dist, alpha, camera, distance, quiet)
-    except BaseException:  # nothing written: what this run wrote goes (none of it existed before)
-        for name in targets:
-            (out / name).unlink(missing_ok=True)
+        return _undistort_into(out, files, targets, record, K, dist, alpha, camera, distance, quiet, written)
+    except BaseException:  # nothing written: what this run wrote goes, and only that
+        for path in written:
+            path.unlink(missing_ok=True)
         if created:
             shutil.rmtree(out, ignore_errors=True)
         raise
 
 
-def _undistort_into(out: Path, files, targets, record, K, dist, alpha, camera, distance, quiet) -> list[Path]:
-    """Undistort ``files`` into ``out`` as ``targets`` (the loop of :func:`undistort_images`)."""
+def _undistort_into(out: Path, files, targets, record, K, dist, alpha, camera, distance, quiet,
+                    written: list) -> list[Path]:
+    """Undistort ``files`` into ``out`` as ``targets`` (the loop of :func:`undistort_images`),
+    appending each file written to ``written``."""
     import cv2
 
     check_writable_folder(out, "--out")
     maps: dict[tuple[int, int], tuple] = {}
-    written = []
     for path, name in zip(files, targets):
         image, _, why = read_image(path, cv2.IMREAD_UNCHANGED)
         if image is None:
@@ -146,6 +173,7 @@ def _undistort_into(out: Path, files, targets, record, K, dist, alpha, camera, d
             continue
         if size not in maps:
             maps[size] = undistortion_maps(K, dist, size, alpha, camera, distance)
+            _check_seen(maps[size], size, camera, distance, record)
         map_x, map_y, _ = maps[size]
         result = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR)
         ok, data = cv2.imencode(path.suffix if path.suffix else ".png", result)

@@ -107,11 +107,10 @@ class ResultStore:
 
 def _append_line(path: Path, text: str) -> None:
     # a line cut short earlier (no newline at the end) would merge with this one: end it first
+    from ..safety import append_journal
+
     needs_newline = path.is_file() and path.stat().st_size > 0 and _last_byte(path) != b"\n"
-    with path.open("a") as fh:
-        fh.write(("\n" if needs_newline else "") + text)
-        fh.flush()
-        os.fsync(fh.fileno())
+    append_journal(path, ("\n" if needs_newline else "") + text)  # only to a file uwcalib wrote
 
 
 def _last_byte(path: Path) -> bytes:

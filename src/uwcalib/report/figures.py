@@ -41,7 +41,9 @@ def _save(fig, path: Path) -> None:
         from ..calibfile import _umask
 
         os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+        from ..safety import place_file
+
+        place_file(tmp, path)  # replaces only a plot uwcalib wrote
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -189,7 +189,9 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
         writer.release()
         if not quiet:
             sys.stderr.write("\n")
-        os.replace(tmp, path)
+        from ..safety import place_file
+
+        place_file(tmp, path)  # replaces only a video uwcalib wrote, checked at the move
     except BaseException:
         writer.release()
         tmp.unlink(missing_ok=True)

@@ -1,0 +1,229 @@
+"""Issue 23, "Trust, third round": every reproduction of the audit, as a test.
+
+The data-loss cases run in a scratch folder with files that are not uwcalib's (a user's
+``run.sh``, ``notes.txt``, a JSON config, an HTML notebook, an image, a video): each must be
+refused with exit 2 and a one-line reason, the file left byte for byte as it was. They use
+``--optimizer zhang`` on a few of OpenCV's left images, or the library's writers directly.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from uwcalib import InputError
+from uwcalib.calibfile import atomic_write
+from uwcalib.cli import main
+import uwcalib.safety as safety
+
+
+def run(args, capsys):
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_line_exit_2(code, err):
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+
+
+@pytest.fixture(scope="module")
+def calibrated(left_dir, tmp_path_factory):
+    """The 13 left images calibrated once (zhang): (folder with the images, calib.yaml, the result)."""
+    import uwcalib
+
+    folder = tmp_path_factory.mktemp("left")
+    for p in sorted(left_dir.glob("*.jpg")):
+        shutil.copy(p, folder / p.name)
+    obs = uwcalib.detect(folder, (9, 6), 1.0, detector="classic", quiet=True)
+    result = uwcalib.calibrate(obs, optimizer="zhang")
+    cal = folder.parent / "calib.yaml"
+    if not cal.exists():
+        result.save(cal)
+    return folder, cal, result
+
+
+def _users_files(folder):
+    """Files a user has, none written by uwcalib — each naming uwcalib, as the audit's did."""
+    files = {
+        "run.sh": b"#!/bin/sh\nuwcalib calibrate left --pattern 9x6 --square 1 --output run.sh\n",
+        "notes.txt": b"notes on uwcalib runs\n",
+        "config.json": b'{"tool": "uwcalib", "square": 30}\n',
+        "notebook.html": b"<!doctype html><html><title>uwcalib notebook</title></html>\n",
+        "notes.yaml": b"# uwcalib\nmy: notes\n",
+    }
+    for name, data in files.items():
+        (folder / name).write_bytes(data)
+    return {folder / name: data for name, data in files.items()}
+
+
+# --- 1. ownership by record, not by finding the text "uwcalib" -----------------------------
+
+
+def test_1_a_users_file_naming_uwcalib_is_never_replaced(calibrated, tmp_path, capsys):
+    folder, _, _ = calibrated
+    files = _users_files(tmp_path)
+    base = ["calibrate", folder, "--pattern", "9x6", "--square", "1", "--optimizer", "zhang", "-q"]
+    for victim, before in files.items():
+        option = "--json" if victim.suffix == ".json" else "--report" if victim.suffix == ".html" else "--output"
+        args = [*base, "--output", tmp_path / "c.yaml", option, victim] if option != "--output" else \
+            [*base, "--output", victim]
+        code, _, err = run(args, capsys)
+        one_line_exit_2(code, err)
+        assert str(victim) in err and victim.read_bytes() == before
+    # uwcalib's own outputs: replaced by a re-run, and only while unchanged since
+    assert run([*base, "--output", tmp_path / "c.yaml"], capsys)[0] == 0
+    assert run([*base, "--output", tmp_path / "c.yaml"], capsys)[0] == 0
+    edited = (tmp_path / "c.yaml").read_bytes() + b"# my edit\n"
+    (tmp_path / "c.yaml").write_bytes(edited)
+    code, _, err = run([*base, "--output", tmp_path / "c.yaml"], capsys)
+    one_line_exit_2(code, err)
+    assert (tmp_path / "c.yaml").read_bytes() == edited
+
+
+def test_1_the_record_names_the_hash_of_what_was_written(tmp_path):
+    path = tmp_path / "out.yaml"
+    atomic_write(path, "a: 1\n")
+    record = json.loads((tmp_path / safety.RECORD).read_text())
+    assert record["files"]["out.yaml"]["size"] == 5 and safety.owned(path)
+    path.write_text("a: 2\n")  # the same size, other bytes: a user's edit
+    assert not safety.owned(path)
+    with pytest.raises(InputError, match="not a file uwcalib wrote"):
+        atomic_write(path, "a: 3\n")
+    assert path.read_text() == "a: 2\n"
+
+
+# --- 2. reproduce --out ----------------------------------------------------------------------
+
+
+def test_2_reproduce_refuses_a_users_folder_and_the_input_folder(calibrated, tmp_path, capsys):
+    folder, _, _ = calibrated
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "stats.md").write_text("my stats\n")
+    (out / "results.csv").write_text("a,b\n1,2\n")
+    common = ["--pattern", "9x6", "--square", "1", "--optimizers", "pso", "--iterations", "2", "--runs", "1",
+              "--population", "4", "--jobs", "1", "-q"]
+    code, _, err = run(["reproduce", folder, *common, "--out", out], capsys)
+    one_line_exit_2(code, err)
+    assert "manifest" in err
+    assert (out / "stats.md").read_text() == "my stats\n" and (out / "results.csv").read_text() == "a,b\n1,2\n"
+    names = sorted(p.name for p in folder.iterdir())
+    code, _, err = run(["reproduce", folder, *common, "--out", folder], capsys)
+    one_line_exit_2(code, err)
+    assert "input folder" in err and sorted(p.name for p in folder.iterdir()) == names
+
+
+# --- 3. synth --video beside a uwcalib JSON ----------------------------------------------------
+
+
+def test_3_synth_video_does_not_replace_a_video_beside_a_uwcalib_json(calibrated, tmp_path, capsys):
+    _, cal, _ = calibrated
+    vid = tmp_path / "vid"
+    vid.mkdir()
+    video = vid / "dive.mp4"
+    video.write_bytes(b"\x00\x00\x00\x18ftypmp42 a real dive")
+    atomic_write(vid / "dive.json", json.dumps({"uwcalib_version": "x"}))  # a uwcalib JSON beside it
+    code, _, err = run(["synth", "--video", video, "-q"], capsys)
+    one_line_exit_2(code, err)
+    assert "uwcalib wrote" in err and str(video) in err
+    assert video.read_bytes() == b"\x00\x00\x00\x18ftypmp42 a real dive"
+
+
+# --- 4. res.save -------------------------------------------------------------------------------
+
+
+def test_4_save_never_replaces_the_image_it_calibrated_from(calibrated, tmp_path):
+    folder, _, result = calibrated
+    image = tmp_path / "left01.jpg"
+    shutil.copy(folder / "left01.jpg", image)
+    before = image.read_bytes()
+    for target in (image, tmp_path / "notes.yaml"):
+        if target.suffix == ".yaml":
+            target.write_text("uwcalib_version: 1\n")
+        keep = target.read_bytes()
+        with pytest.raises(InputError, match="not a file uwcalib wrote"):
+            result.save(target)
+        assert target.read_bytes() == keep
+    assert image.read_bytes() == before
+    result.save(tmp_path / "mine.yaml")
+    result.save(tmp_path / "mine.yaml")  # its own file: replaced
+
+
+# --- 5. the final check is at the replace ------------------------------------------------------
+
+
+def test_5_a_file_created_during_the_run_is_not_replaced(tmp_path, monkeypatch):
+    target = tmp_path / "calib.yaml"
+    real_stage = safety._stage
+
+    def stage_then_user_writes(path, data):
+        staged = real_stage(path, data)
+        path.write_text("the user's file, created while uwcalib computed\n")
+        return staged
+
+    monkeypatch.setattr(safety, "_stage", stage_then_user_writes)
+    with pytest.raises(InputError, match=str(target)):
+        atomic_write(target, "calibration\n")
+    assert target.read_text() == "the user's file, created while uwcalib computed\n"
+    assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_5_several_outputs_all_or_none(tmp_path, monkeypatch):
+    first, second = tmp_path / "a.yaml", tmp_path / "b.json"
+    safety.write_files([(first, "a: old\n"), (second, '{"old": 1}\n')])
+    real_swap = safety._swap_in
+
+    def swap_fails_second(tmp, path):
+        if path == second:
+            path.unlink()
+            path.write_text("user's\n")  # appears between the two replaces
+        return real_swap(tmp, path)
+
+    monkeypatch.setattr(safety, "_swap_in", swap_fails_second)
+    with pytest.raises(InputError):
+        safety.write_files([(first, "a: new\n"), (second, '{"new": 1}\n')])
+    assert first.read_text() == "a: old\n" and second.read_text() == "user's\n"
+    assert not [p for p in tmp_path.iterdir() if p.suffix in (".tmp", ".old")]
+
+
+# --- 21. a full disk between --output and --json -----------------------------------------------
+
+
+def test_21_disk_full_on_the_second_output_writes_nothing(calibrated, tmp_path, capsys, monkeypatch):
+    folder, _, _ = calibrated
+    real_fsync = os.fsync
+
+    def full_on_the_json(fd):  # the disk fills up while the JSON is written, after the YAML
+        if ".c.json." in os.readlink(f"/proc/self/fd/{fd}"):
+            raise OSError(28, "No space left on device")
+        return real_fsync(fd)
+
+    if not os.path.isdir("/proc/self/fd"):
+        pytest.skip("needs /proc/self/fd")
+    monkeypatch.setattr(os, "fsync", full_on_the_json)
+    code, _, err = run(["calibrate", folder, "--pattern", "9x6", "--square", "1", "--optimizer", "zhang", "-q",
+                        "--output", tmp_path / "c.yaml", "--json", tmp_path / "c.json", "--no-cache"], capsys)
+    one_line_exit_2(code, err)
+    assert "nothing written" in err
+    assert not (tmp_path / "c.yaml").exists() and not (tmp_path / "c.json").exists()
+
+
+# --- 12. undistort name collisions -------------------------------------------------------------
+
+
+def test_12_undistort_names_apart_a_hash_and_an_underscore(calibrated, tmp_path, capsys):
+    folder, cal, _ = calibrated
+    src = tmp_path / "src"
+    src.mkdir()
+    shutil.copy(folder / "left01.jpg", src / "a#b.jpg")
+    shutil.copy(folder / "left02.jpg", src / "a_b.jpg")
+    code, out_text, err = run(["undistort", cal, src, "--out", tmp_path / "u", "-q"], capsys)
+    assert code == 0, err
+    written = sorted(p.name for p in (tmp_path / "u").iterdir() if not p.name.startswith("."))
+    assert "wrote 2" in out_text and written == ["a#b.jpg", "a_b.jpg"]
