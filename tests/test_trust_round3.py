@@ -227,3 +227,94 @@ def test_12_undistort_names_apart_a_hash_and_an_underscore(calibrated, tmp_path,
     assert code == 0, err
     written = sorted(p.name for p in (tmp_path / "u").iterdir() if not p.name.startswith("."))
     assert "wrote 2" in out_text and written == ["a#b.jpg", "a_b.jpg"]
+
+
+# --- 6-9. the verdict: unit-free, against the detector's noise, coverage and uncertainty inside --------
+
+
+def synthetic_views(cameras, n_views=16, seed=3, region=(0.0, 1.0, 0.0, 1.0), noise_px=0.03, square=1.0):
+    """Observations of a 9x6 board (``square`` units) through each (fx, k1) camera of ``cameras``
+    in turn (640x480, principal point at the centre), its centre kept inside ``region`` (fractions
+    of the image: x0, x1, y0, y1), corners with ``noise_px`` Gaussian noise and that detector σ."""
+    import cv2
+
+    import uwcalib
+    from uwcalib.detection import board_points
+
+    rng = np.random.default_rng(seed)
+    board = board_points((9, 6), square)
+    centre = board.mean(axis=0)
+    obj, img, sigma = [], [], []
+    x0, x1, y0, y1 = region
+    while len(img) < n_views:
+        fx, k1 = cameras[len(img) % len(cameras)]
+        K = np.array([[fx, 0, 320.0], [0, fx, 240.0], [0, 0, 1]])
+        dist = np.array([k1, 0, 0, 0, 0.0])
+        rvec = rng.uniform(-0.5, 0.5, 3)
+        depth = rng.uniform(9, 16) * square if region == (0.0, 1.0, 0.0, 1.0) else rng.uniform(14, 18) * square
+        at = np.array([rng.uniform(x0, x1) * 640, rng.uniform(y0, y1) * 480])
+        tvec = np.array([(at[0] - 320) / fx * depth, (at[1] - 240) / fx * depth, depth])
+        R, _ = cv2.Rodrigues(rvec)
+        pix, _ = cv2.projectPoints(board, rvec, tvec - R @ centre, K, dist)
+        pix = pix.reshape(-1, 2)
+        if pix.min() < 5 or pix[:, 0].max() > 635 or pix[:, 1].max() > 475:
+            continue
+        if region != (0.0, 1.0, 0.0, 1.0) and (pix[:, 0].max() > x1 * 640 or pix[:, 1].max() > y1 * 480):
+            continue
+        obj.append(board)
+        img.append(pix + rng.normal(0, noise_px, pix.shape))
+        sigma.append(np.full(len(pix), noise_px))
+    names = [f"view{i:02d}.png" for i in range(n_views)]
+    return uwcalib.Observations(obj, img, (640, 480), names, corner_sigma=sigma)
+
+
+def mixed_cameras():
+    """Item 8: half the views through fx 533.8, half through fx 667 (same image size)."""
+    return synthetic_views([(533.8, -0.28), (667.0, -0.05)])
+
+
+def one_quadrant(noise_px=0.03):
+    """Item 9: the board only ever in the image's upper-left quadrant."""
+    return synthetic_views([(533.8, -0.28)], region=(0.0, 0.5, 0.0, 0.5), noise_px=noise_px)
+
+
+def test_8_two_cameras_mixed_are_refused_against_the_detectors_noise():
+    import uwcalib
+    from uwcalib.verdict import assess
+
+    verdict = assess(uwcalib.calibrate(mixed_cameras(), optimizer="zhang"))
+    assert not verdict.ok and "detector's own corner noise" in str(verdict)
+    good = assess(uwcalib.calibrate(synthetic_views([(533.8, -0.28)]), optimizer="zhang"))
+    assert good.ok, str(good)
+
+
+def test_9_a_board_in_one_quadrant_is_refused():
+    import uwcalib
+    from uwcalib.verdict import assess
+
+    verdict = assess(uwcalib.calibrate(one_quadrant(), optimizer="zhang"))
+    assert not verdict.ok and "6 of 24 image cells" in str(verdict), str(verdict)
+    # noisier corners: the lens extrapolated over the image is also uncertain by more than a pixel
+    verdict = assess(uwcalib.calibrate(one_quadrant(1.5), optimizer="zhang"))
+    assert "projection uncertainty" in str(verdict), str(verdict)
+
+
+def test_6_conditioning_does_not_depend_on_the_unit_of_the_square():
+    import uwcalib
+
+    rel = []
+    for square in (30.0, 3e4, 3e5):
+        res = uwcalib.calibrate(synthetic_views([(800.0, 0.0)], n_views=6, square=square), optimizer="zhang")
+        rel.append(res.std_theta[0] / res.theta[0])
+    assert np.allclose(rel, rel[0], rtol=0.02), rel
+
+
+def test_6_left_at_square_1e6_is_not_accepted(calibrated, tmp_path, capsys):
+    folder, _, _ = calibrated
+    code, out, err = run(["calibrate", folder, "--pattern", "9x6", "--square", "1e6", "--optimizer", "zhang", "-q",
+                          "--output", tmp_path / "c.yaml"], capsys)
+    if code == 0:  # the correct result, or a refusal
+        assert "fx=533" in out.replace(" ", ""), out
+    else:
+        one_line_exit_2(code, err)
+        assert not (tmp_path / "c.yaml").exists()

@@ -108,7 +108,13 @@ def intrinsic_uncertainty(obs: Observations, theta, rvecs, tvecs, model=OPENCV5,
     if dof <= 0:
         raise InputError("too few corners to estimate uncertainties")
     sigma2 = float(r @ r) / dof
-    cov = sigma2 * np.linalg.pinv(J.T @ J)
+    # columns scaled to unit norm before the pseudo-inverse (Jacobi): its cut-off is then relative
+    # to each unknown's own scale, so σ/value does not depend on the unit of the square size (the
+    # translations' columns shrink as 1/unit; unscaled, their directions were cut at large units)
+    scale = np.linalg.norm(J, axis=0)
+    scale[scale == 0] = 1.0
+    Js = J / scale
+    cov = sigma2 * np.linalg.pinv(Js.T @ Js) / np.outer(scale, scale)
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
     V = obs.n_views
     n = int(free.sum())

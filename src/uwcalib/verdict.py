@@ -44,6 +44,19 @@ MAX_REL_STD_FOCAL = 0.05
 #: residuals: the detector's noise is ~0.1–0.5 px; a right model fits well below this
 MAX_RMS_PX = 2.0
 MAX_RMS_DIAGONAL = 1e-3
+#: residuals against the detector's own noise: rms / (median per-corner σ of the detector) above
+#: this fails — a second camera in the set, another board, a wrong model (measured on the real
+#: sets: 5.5–14.1, two cameras mixed 53, left at --square 1e6 38; docs/trust.md); only where
+#: the rms is also above MIN_RMS_FOR_SIGMA_CHECK_PX
+MAX_RMS_PER_SIGMA = 20.0
+MIN_RMS_FOR_SIGMA_CHECK_PX = 0.3
+#: image coverage: fewer of the coverage grid's cells (diagnostics.coverage, 6x4) holding a corner
+#: fails (the real sets: 17–23 of 24 cells)
+MIN_COVERED_FRACTION = 0.5
+#: projection uncertainty (mrcal's method, the boards' median distance): the median over the
+#: image of the worst-direction 1σ above this fails (the lens is extrapolated where no board was;
+#: the real sets: 0.05–0.34 px)
+MAX_PROJECTION_MEDIAN_PX = 1.0
 #: corners further outside the image than this (px) count as outside; more than this share fails
 OUTSIDE_PX = 2.0
 MAX_OUTSIDE_FRACTION = 0.01
@@ -282,6 +295,76 @@ def _check_residuals(result, size, reasons):
                        "check --pattern and --square, drop bad views (--drop-flagged), or the lens is not pinhole")
 
 
+def _detector_sigma(result) -> float:
+    """The detector's median per-corner σ (px) of the corners used, NaN when not recorded."""
+    sigma = _get(result, "corner_sigma")
+    try:
+        values = np.concatenate([np.asarray(v, float).ravel() for v in sigma]) if sigma else np.zeros(0)
+    except (TypeError, ValueError):
+        return float("nan")
+    values = values[np.isfinite(values) & (values > 0)]
+    return float(np.median(values)) if values.size else float("nan")
+
+
+def _projection_sigma(result) -> tuple[float, float]:
+    """(median, max) over the image of the worst-direction 1σ projection uncertainty (px) at the
+    boards' median distance; NaN when the result has no covariance."""
+    covariance = _get(result, "covariance")
+    camera = _get(result, "camera")
+    if not isinstance(covariance, dict) or camera is None or _get(result, "object_points") is None:
+        return float("nan"), float("nan")
+    try:
+        from .uncertainty import typical_distance, uncertainty_map
+
+        distance = typical_distance(result, result.rvecs, result.tvecs)
+        sigma = uncertainty_map(camera, covariance["covariance"], distance, cols=16)["sigma"]
+    except Exception:  # a covariance that cannot be evaluated: the conditioning check judges it
+        return float("nan"), float("nan")
+    sigma = np.asarray(sigma, float)
+    if not np.isfinite(sigma).any():
+        return float("inf"), float("inf")
+    return float(np.nanmedian(sigma)), float(np.nanmax(sigma))
+
+
+def evidence(result) -> dict:
+    """The figures the unit-free checks read: ``sigma_px`` (detector), ``rms_per_sigma``,
+    ``covered_cells`` of ``cells``, ``rel_std_fx``, ``projection_median_px`` / ``projection_max_px``."""
+    sigma = _detector_sigma(result)
+    try:
+        rms = float(_get(result, "rms"))
+    except (TypeError, ValueError):
+        rms = float("nan")
+    cover = _get(result, "coverage") or {}
+    cells = cover.get("cells") or [0, 0]
+    n_cells = int(cells[0]) * int(cells[1]) if len(cells) == 2 else 0
+    covered = n_cells - len(cover.get("empty_cells", [])) if n_cells else 0
+    theta, std = _array(_get(result, "theta")), _array(_get(result, "std_theta"))
+    rel = float(abs(std[0] / theta[0])) if theta is not None and std is not None and std.shape == theta.shape \
+        and theta.size and theta[0] else float("nan")
+    median, worst = _projection_sigma(result)
+    return {"sigma_px": sigma, "rms_per_sigma": rms / sigma if sigma > 0 else float("nan"), "cells": n_cells,
+            "covered_cells": covered, "rel_std_fx": rel, "projection_median_px": median, "projection_max_px": worst}
+
+
+def _check_evidence(result, reasons):
+    """The unit-free checks: residuals against the detector's σ, coverage, projection uncertainty."""
+    e = evidence(result)
+    rms = float(_get(result, "rms"))
+    if np.isfinite(e["rms_per_sigma"]) and e["rms_per_sigma"] > MAX_RMS_PER_SIGMA and rms > MIN_RMS_FOR_SIGMA_CHECK_PX:
+        reasons.append(f"residuals {e['rms_per_sigma']:.3g}x the detector's own corner noise (rms {rms:.3g} px, "
+                       f"detector sigma {e['sigma_px']:.3g} px; limit {MAX_RMS_PER_SIGMA:g}x): views of another camera "
+                       "or another board in the set, a wrong --pattern, or a model that does not fit; check the "
+                       "per-view rms (uwcalib report)")
+    if e["cells"] and e["covered_cells"] < MIN_COVERED_FRACTION * e["cells"]:
+        reasons.append(f"the board covered only {e['covered_cells']} of {e['cells']} image cells: the lens is "
+                       "extrapolated elsewhere; add views with the board near every edge and corner of the image")
+    if np.isfinite(e["projection_median_px"]) or e["projection_median_px"] == float("inf"):
+        if e["projection_median_px"] > MAX_PROJECTION_MEDIAN_PX:
+            reasons.append(f"projection uncertainty {e['projection_median_px']:.3g} px (median over the image, 1-sigma; "
+                           f"max {e['projection_max_px']:.3g} px; limit {MAX_PROJECTION_MEDIAN_PX:g} px): add views "
+                           "covering the image, tilted and closer")
+
+
 def _check_port(result, reasons):
     housing = _get(result, "housing")
     lines = housing.get("not_identifiable") if isinstance(housing, dict) else None
@@ -306,6 +389,7 @@ def assess(result) -> Verdict:
         _check_conditioning(result, reasons)
         _check_edges(result, reasons)
         _check_residuals(result, size, reasons)
+        _check_evidence(result, reasons)
         _check_port(result, reasons)
     return Verdict(not reasons, reasons)
 
