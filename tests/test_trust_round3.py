@@ -318,3 +318,31 @@ def test_6_left_at_square_1e6_is_not_accepted(calibrated, tmp_path, capsys):
     else:
         one_line_exit_2(code, err)
         assert not (tmp_path / "c.yaml").exists()
+
+
+# --- 10. a recorded verdict is read downstream; the report shows it first ---------------------------
+
+
+def test_10_a_calibration_recorded_as_not_trusted_is_refused_downstream(calibrated, tmp_path, capsys):
+    folder, _, result = calibrated
+    good = tmp_path / "good.json"
+    result.save(good)
+    record = json.loads(good.read_text())
+    record.update(verdict="ill-conditioned: std(fx)/fx = 9.0%", verdict_ok=0)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(record))
+    image = folder / "left01.jpg"
+    commands = [["undistort", bad, image, "--out", tmp_path / "u"], ["uncertainty", bad], ["advise", bad],
+                ["compare", good, bad], ["report", bad, "--out", tmp_path / "r.html"]]
+    for args in commands:
+        code, _, err = run(args, capsys)
+        one_line_exit_2(code, err)
+        assert "not trusted" in err and "--force" in err, args
+    assert not (tmp_path / "u").exists() and not (tmp_path / "r.html").exists()
+    for args in (commands[0], commands[-1]):  # (the others' work is costly; their check is the same call)
+        code, _, err = run([*args, "--force"], capsys)
+        assert code == 0 and "WARNING" in err and "not trusted" in err, (args, err)
+    page = (tmp_path / "r.html").read_text()
+    assert page.index("Verdict: NOT TRUSTED") < page.index("Model ") and "std(fx)/fx = 9.0%" in page
+    assert run(["report", good, "--out", tmp_path / "g.html"], capsys)[0] == 0
+    assert "Verdict: ok" in (tmp_path / "g.html").read_text()

@@ -362,6 +362,23 @@ def _read_filestorage(path: Path) -> dict:
     return out
 
 
+def recorded_verdict(path) -> tuple[bool, str] | None:
+    """(ok, text) of the verdict ``uwcalib calibrate`` recorded in a calibration file (its
+    ``verdict_ok`` and ``verdict`` nodes), None for a file without one (ROS, other tools)."""
+    path = Path(path)
+    try:
+        if path.suffix.lower() != ".json" and not path.read_bytes()[:5] == b"%YAML":
+            return None
+        record = load_full(path)
+    except (InputError, OSError):
+        return None  # the command's own reader names what is wrong with the file
+    ok = record.get("verdict_ok")
+    if ok is None:
+        return None
+    text = record.get("verdict")
+    return bool(isinstance(ok, (int, float)) and not isinstance(ok, bool) and ok == 1), str(text if text else "not ok")
+
+
 def ros_camera_info(result, camera_name: str = "camera") -> str:
     """ROS ``camera_info`` YAML (the ``ost.yaml`` layout of camera_calibration): the model's
     ``distortion_model`` (opencv5 ``plumb_bob``, opencv8 ``rational_polynomial``, kb4

@@ -295,6 +295,25 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
             click.echo(f"wrote {path}")
 
 
+#: downstream commands: a calibration calibrate recorded as not trusted is refused without this
+_force_option = click.option("--force", is_flag=True,
+                             help="Use a calibration recorded as not trusted (written by calibrate --force).")
+
+
+def _check_trusted(path, force: bool) -> None:
+    """Refuse a calibration file whose recorded verdict is not ok (calibrate --force wrote it);
+    with ``force``, warn on stderr and go on."""
+    from .calibfile import recorded_verdict
+
+    verdict = recorded_verdict(path)
+    if verdict is None or verdict[0]:
+        return
+    if not force:
+        raise InputError(f"{path}: not trusted when it was written (verdict: {verdict[1]}); give --force to use it "
+                         "anyway")
+    click.echo(f"uwcalib: WARNING: {path} is not trusted (verdict: {verdict[1]}); used because of --force", err=True)
+
+
 def _numbers(text: str | None, option: str, count: int) -> list[float] | None:
     if text is None:
         return None
@@ -651,11 +670,13 @@ def demo(iterations, seed, quiet) -> None:
 @cli.command("report")
 @click.argument("calibration", type=click.Path(path_type=Path))
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="The HTML file to write.")
-def report_command(calibration, out) -> None:
+@_force_option
+def report_command(calibration, out, force) -> None:
     """Write the self-contained HTML report of a saved calibration (YAML or JSON from calibrate)."""
     from .report.calibration import report_from_file
 
     check_outputs([("--out", out, "html")], [calibration])  # never onto the calibration it reads
+    _check_trusted(calibration, force)
     report_from_file(calibration, out)
     click.echo(f"wrote {out}")
 
@@ -666,7 +687,8 @@ def report_command(calibration, out) -> None:
 @click.option("--n-water", type=float, help="Re-evaluate the housing in water of this index (fresh 1.333, sea 1.34).")
 @click.option("--working-distance", type=click.FloatRange(min=0, min_open=True),
               help="Fit the file's OpenCV pinhole approximation at this depth (unit of the square size).")
-def convert(calibration, out, n_water, working_distance) -> None:
+@_force_option
+def convert(calibration, out, n_water, working_distance, force) -> None:
     """A housing calibration in other water, or with its OpenCV pinhole approximation at another
     depth, without recalibrating."""
     from .refraction import converted_record
@@ -675,6 +697,7 @@ def convert(calibration, out, n_water, working_distance) -> None:
         raise InputError("convert: give --n-water and/or --working-distance (nothing to change)")
     _check_working_distance(working_distance)
     check_outputs([("--out", out, "json" if out.suffix.lower() == ".json" else "yaml")], [calibration])
+    _check_trusted(calibration, force)
     record = converted_record(calibration, n_water, working_distance)
     atomic_write(out, _render(record, out))
     click.echo(f"{record['converted_from']}\n{record['opencv_approximation']}\nwrote {out}")
@@ -689,9 +712,12 @@ def convert(calibration, out, n_water, working_distance) -> None:
 @click.option("--distance", type=click.FloatRange(min=0, min_open=True),
               help="Behind a port: the scene depth to undistort for (default: the file's working_distance).")
 @click.option("--quiet", "-q", is_flag=True)
-def undistort(calibration, images, out, alpha, distance, quiet) -> None:
+@_force_option
+def undistort(calibration, images, out, alpha, distance, quiet, force) -> None:
     """Undistort images with a calibration file (OpenCV YAML, JSON or ROS camera_info)."""
     from .undistort import undistort_images
+
+    _check_trusted(calibration, force)
 
     written = undistort_images(calibration, images[0] if len(images) == 1 else list(images), out, alpha, quiet,
                                distance)
@@ -745,7 +771,8 @@ def _loaded_with_covariance(path):
               help="Write the heat map (first distance) as PNG; with --vs-distance-at also PLOT-vs-distance.png.")
 @click.option("--jackknife", is_flag=True, help="Cross-check: delete-one-view jackknife at the first distance "
                                                 "(re-solves once per view; needs the file's corners).")
-def uncertainty(calibration, distances, vs_at, cols, plot, jackknife) -> None:
+@_force_option
+def uncertainty(calibration, distances, vs_at, cols, plot, jackknife, force) -> None:
     """1-sigma projection uncertainty of a calibration over the image (mrcal's method: the
     covariance at the solution, the poses marginalised, the reference-frame shift included)."""
     from .diagnostics import coverage
@@ -753,6 +780,7 @@ def uncertainty(calibration, distances, vs_at, cols, plot, jackknife) -> None:
 
     vs_plot = None if plot is None or not vs_at else plot.with_name(plot.stem + "-vs-distance.png")
     check_outputs([("--plot", plot, "png"), ("--plot", vs_plot, "png")], [calibration])
+    _check_trusted(calibration, force)
     loaded = _loaded_with_covariance(calibration)
     camera = loaded.camera
     pixel = _pixel(vs_at, camera, "--vs-distance-at") if vs_at else None
@@ -804,13 +832,16 @@ def uncertainty(calibration, distances, vs_at, cols, plot, jackknife) -> None:
               help="Distance(s), the calibrations' length unit, or inf (default: inf); several allowed.")
 @click.option("--cols", default=48, show_default=True, type=click.IntRange(4, 400), help="Grid columns over the image.")
 @click.option("--plot", "plot", type=click.Path(path_type=Path), help="Write the difference maps as PNG.")
-def compare_command(first, second, distances, cols, plot) -> None:
+@_force_option
+def compare_command(first, second, distances, cols, plot, force) -> None:
     """Projection difference of two calibrations of one camera (mrcal's projection_diff: the best-fit
     rotation removed), set against their combined 1-sigma uncertainty when both carry it."""
     from .difference import format_difference, projection_difference
     from .uncertainty import load_calibration
 
     check_outputs([("--plot", plot, "png")], [first, second])
+    _check_trusted(first, force)
+    _check_trusted(second, force)
     a, b = load_calibration(first), load_calibration(second)
     values = _distances(distances) if distances else [float("inf")]
     result = projection_difference(a.camera, b.camera, values, a.covariance, b.covariance, cols)
@@ -829,13 +860,15 @@ def compare_command(first, second, distances, cols, plot) -> None:
 @click.option("--distance", "distance", help="Where the uncertainty is scored, the calibration's length unit, or inf "
                                             "(default: inf).")
 @click.option("--plot", "plot", type=click.Path(path_type=Path), help="Write the suggestions drawn on the image as PNG.")
-def advise(calibration, top, distance, plot) -> None:
+@_force_option
+def advise(calibration, top, distance, plot, force) -> None:
     """Which board placements (image region, distance, tilt) would lower the worst projection
     uncertainty most, from the calibration's own views."""
     from .advise import advise as run_advise, format_advice
     from .uncertainty import load_calibration
 
     check_outputs([("--plot", plot, "png")], [calibration])
+    _check_trusted(calibration, force)
     loaded = load_calibration(calibration)
     if loaded.obs is None:
         raise InputError(f"{calibration}: holds no corners and poses (calibrate again with this uwcalib)")

@@ -237,12 +237,36 @@ def report_from_file(path, out) -> None:
             zhang_metrics={m: float(record.get(f"zhang_error_{m}", float("nan"))) for m in METRICS},
             validation=None if not folds or folds < 0 else {"folds": int(folds),
                                                             "held_out_rms": float(record["validation_held_out_rms"])},
+            verdict=_recorded(record),
         )
     except InputError:
         raise
     except (KeyError, TypeError, ValueError, IndexError, AttributeError):
         raise InputError(f"{path}: not a complete uwcalib calibration file (a node is missing or of the wrong type)") from None
     write_calibration_report(result, obs, out)
+
+
+def _recorded(record):
+    """The :class:`~uwcalib.verdict.Verdict` calibrate recorded in a file, None when it holds none."""
+    from ..verdict import Verdict
+
+    ok = record.get("verdict_ok")
+    if ok is None:
+        return None
+    ok = isinstance(ok, (int, float)) and not isinstance(ok, bool) and ok == 1
+    return Verdict(ok, [] if ok else [str(record.get("verdict") or "not ok")])
+
+
+def _verdict_html(result) -> str:
+    """The verdict, first on the page: ok, or NOT TRUSTED with every reason."""
+    from ..verdict import verdict_of
+
+    verdict = verdict_of(result)
+    if verdict.ok:
+        return '<p style="font-size:1.3em;border:2px solid #2a2;padding:6px"><b>Verdict: ok</b></p>'
+    reasons = "".join(f"<li>{html.escape(r)}</li>" for r in verdict.reasons)
+    return ('<div style="font-size:1.3em;border:3px solid #c00;padding:6px;color:#900"><b>Verdict: NOT TRUSTED'
+            f"</b><ul>{reasons}</ul></div>")
 
 
 def write_calibration_report(result, obs, path) -> None:
@@ -283,6 +307,7 @@ def calibration_report_html(result, obs) -> str:
 td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}figure{{margin:1em 0}}img{{max-width:100%}}</style>
 </head><body>
 <h1>Calibration report</h1>
+{_verdict_html(result)}
 <p>Model <b>{html.escape(camera.model.name)}</b> ({html.escape(camera.model.description)}),
 optimizer <b>{html.escape(result.optimizer)}</b>, fitness <code>{html.escape(result.metric)}</code>,
 {obs.n_views} views, {obs.n_points} corners, image {result.image_size[0]}×{result.image_size[1]} px.
