@@ -346,3 +346,63 @@ def test_10_a_calibration_recorded_as_not_trusted_is_refused_downstream(calibrat
     assert page.index("Verdict: NOT TRUSTED") < page.index("Model ") and "std(fx)/fx = 9.0%" in page
     assert run(["report", good, "--out", tmp_path / "g.html"], capsys)[0] == 0
     assert "Verdict: ok" in (tmp_path / "g.html").read_text()
+
+
+# --- 7, 13. strict readers ---------------------------------------------------------------------
+
+
+def _edited_files(result, folder):
+    """A uwcalib YAML and JSON of ``result`` edited by hand, each a way the audit broke a file."""
+    import re
+
+    yaml_file, json_file = folder / "c.yaml", folder / "c.json"
+    result.save(yaml_file)
+    result.save(json_file)
+    text, record = yaml_file.read_text(), json.loads(json_file.read_text())
+    cases = {}
+
+    def yaml_case(name, edited):
+        assert edited != text
+        (folder / name).write_text(edited)
+        cases[name] = folder / name
+
+    def json_case(name, change):
+        data = json.loads(json.dumps(record))
+        change(data)
+        (folder / name).write_text(json.dumps(data))
+        cases[name] = folder / name
+
+    yaml_case("quoted.yaml", re.sub(r"(\n   fx: )([-0-9.e+]+)", r'\1"\2"', text, count=1))
+    yaml_case("huge.yaml", re.sub(r"(\n   fx: )([-0-9.e+]+)", r"\g<1>1e300", text, count=1))
+    json_case("bool.json", lambda d: d["parameters"].update(fx=True))
+    json_case("string.json", lambda d: d["parameters"].update(fx="533.754"))
+    json_case("matrix900.json", lambda d: d["camera_matrix"][0].__setitem__(0, 900.0))
+    json_case("matrixnan.json", lambda d: d["camera_matrix"][0].__setitem__(0, float("nan")))
+    json_case("dist.json", lambda d: d["distortion_coefficients"].__setitem__(0, 0.5))
+    opencv_only = {"camera_matrix": record["camera_matrix"], "distortion_coefficients": record["distortion_coefficients"],
+                   "image_width": 640, "image_height": 480}
+    for k22 in (2.0, -1.0):
+        data = json.loads(json.dumps(opencv_only))
+        data["camera_matrix"][2][2] = k22
+        (folder / f"k22_{k22:g}.json").write_text(json.dumps(data))
+        cases[f"k22_{k22:g}.json"] = folder / f"k22_{k22:g}.json"
+    return yaml_file, json_file, cases
+
+
+def test_7_13_a_number_is_a_number_and_one_copy_of_the_parameters(calibrated, tmp_path, capsys):
+    from uwcalib.calibfile import load
+
+    folder, _, result = calibrated
+    yaml_file, json_file, cases = _edited_files(result, tmp_path)
+    assert load(yaml_file)["camera_matrix"][0, 0] == pytest.approx(result.theta[0], rel=1e-12)
+    assert load(json_file)["camera_matrix"][0, 0] == pytest.approx(result.theta[0], rel=1e-12)
+    words = {"quoted.yaml": "parameters/fx", "huge.yaml": "fx", "bool.json": "parameters/fx",
+             "string.json": "parameters/fx", "matrix900.json": "camera_matrix", "matrixnan.json": "camera_matrix",
+             "dist.json": "distortion_coefficients", "k22_2.json": "K[2,2]", "k22_-1.json": "K[2,2]"}
+    for name, path in cases.items():
+        with pytest.raises(InputError) as caught:
+            load(path)
+        assert str(path) in str(caught.value) and words[name] in str(caught.value), (name, caught.value)
+    code, _, err = run(["undistort", cases["quoted.yaml"], folder / "left01.jpg", "--out", tmp_path / "u"], capsys)
+    one_line_exit_2(code, err)
+    assert "parameters/fx" in err and not (tmp_path / "u").exists()

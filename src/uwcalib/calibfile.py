@@ -335,8 +335,13 @@ def _read_filestorage(path: Path) -> dict:
     root = fs.root()
     for key in root.keys():
         node = fs.getNode(key)
-        if key == "parameters" and node.isMap():  # the model's named parameters
-            out[key] = {name: node.getNode(name).real() for name in node.keys()}
+        if key == "parameters" and node.isMap():  # the model's named parameters: numbers, nothing else
+            out[key] = {}
+            for name in node.keys():
+                item = node.getNode(name)
+                if not (item.isReal() or item.isInt()):  # .real() of a quoted "533.7" is 1.8e308
+                    raise InputError(f"{path}: parameters/{name} is not a number ({item.string()!r})")
+                out[key][name] = item.real()
             continue
         if node.isMap():  # an !!opencv-matrix is a map
             mat = node.mat()
@@ -470,24 +475,77 @@ def load(path) -> dict:
         raise InputError(f"{path}: camera_model {name!r} is not a model uwcalib knows") from None
     parameters = record.get("parameters")
     if isinstance(parameters, dict) and parameters:
-        try:
-            params = np.array([float(parameters[n]) for n in model.param_names])
-        except (KeyError, TypeError, ValueError):
-            raise InputError(f"{path}: parameters of {model.name} must be {', '.join(model.param_names)}") from None
+        for n in model.param_names:
+            value = parameters.get(n)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                if n not in parameters:
+                    raise InputError(f"{path}: parameters of {model.name} must be {', '.join(model.param_names)}")
+                raise InputError(f"{path}: parameters/{n} is not a number ({value!r})")
+        params = np.array([float(parameters[n]) for n in model.param_names])
+        for n, value in zip(model.param_names[:4], params[:4]):  # fx, fy, cx, cy: pixels
+            if np.isfinite(value) and abs(value) > MAX_PIXEL_PARAMETER:
+                raise InputError(f"{path}: parameters/{n} = {value:.4g} px is not a plausible value (at most "
+                                 f"{MAX_PIXEL_PARAMETER:g})")
+        _check_copies(record, model, params, path)
     else:
         if record.get("camera_matrix") is None or record.get("distortion_coefficients") is None:
             raise InputError(f"{path}: missing camera_matrix or distortion_coefficients")
         try:
-            params = model.from_opencv(np.asarray(record["camera_matrix"], float).reshape(3, 3),
-                                       np.asarray(record["distortion_coefficients"], float).ravel())
+            K = np.asarray(record["camera_matrix"], float).reshape(3, 3)
+            dist = np.asarray(record["distortion_coefficients"], float).ravel()
         except (TypeError, ValueError):
             raise InputError(f"{path}: camera_matrix must be 3x3 numbers") from None
+        K = _camera_matrix(K, path)
+        try:
+            params = model.from_opencv(K, dist)
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: distortion_coefficients do not fit the {model.name} model") from None
     record["camera_model"] = model.name
     record["params"] = params
     record["camera_matrix"] = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1.0]])
     record["distortion_coefficients"] = model.to_opencv(params)[1] if model.opencv else None
     _check_loaded(record, path)
     return record
+
+
+#: a focal length or principal point beyond this (px) is refused (1e300 gave black images)
+MAX_PIXEL_PARAMETER = 1e7
+
+
+def _camera_matrix(value, path) -> np.ndarray:
+    """A file's 3x3 camera_matrix, refused unless it is [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]:
+    a K[2,2] of 2 or -1 is not a normalised matrix, and would be read as if it were."""
+    K = np.asarray(value, float).reshape(3, 3)
+    expected_zero = [K[0, 1], K[1, 0], K[2, 0], K[2, 1]]
+    if K[2, 2] != 1.0 or any(v != 0.0 for v in expected_zero):
+        raise InputError(f"{path}: camera_matrix must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (got "
+                         f"K[2,2]={K[2, 2]:g}, skew/bottom row {[float(v) for v in expected_zero]})")
+    return K
+
+
+def _check_copies(record: dict, model, params, path) -> None:
+    """A file holding the parameters twice (``parameters`` and the OpenCV nodes, which OpenCV
+    reads): the two copies must agree — an edit of one is never silently ignored. A housing's
+    OpenCV nodes are an approximation (``opencv_approximation``) and are not compared."""
+    if record.get("opencv_approximation") or record.get("camera_matrix") is None:
+        return
+    try:
+        K = _camera_matrix(record["camera_matrix"], path)
+    except (TypeError, ValueError):
+        raise InputError(f"{path}: camera_matrix must be 3x3 numbers") from None
+    mine = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1.0]])
+    copies = [("camera_matrix", K, mine)]
+    dist = record.get("distortion_coefficients")
+    if model.opencv and dist is not None:
+        try:
+            copies.append(("distortion_coefficients", np.asarray(dist, float).ravel(),
+                           np.asarray(model.to_opencv(params)[1], float).ravel()))
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: distortion_coefficients must be a list of numbers") from None
+    for name, theirs, ours in copies:
+        if theirs.shape != ours.shape or not np.allclose(theirs, ours, rtol=1e-9, atol=1e-12, equal_nan=False):
+            raise InputError(f"{path}: {name} disagrees with the parameters node (two copies of the calibration, "
+                             "one edited?); make them agree or delete one")
 
 
 def _check_loaded(record: dict, path) -> None:
@@ -497,6 +555,11 @@ def _check_loaded(record: dict, path) -> None:
         raise InputError(f"{path}: the calibration holds NaN or infinite parameters")
     if record["camera_matrix"][0, 0] <= 0 or record["camera_matrix"][1, 1] <= 0:
         raise InputError(f"{path}: focal lengths must be positive")
+    K = record["camera_matrix"]
+    for name, value in (("fx", K[0, 0]), ("fy", K[1, 1]), ("cx", K[0, 2]), ("cy", K[1, 2])):
+        if abs(value) > MAX_PIXEL_PARAMETER:
+            raise InputError(f"{path}: {name} = {value:.4g} px is not a plausible value (at most "
+                             f"{MAX_PIXEL_PARAMETER:g})")
     for key in ("image_width", "image_height"):
         value = record.get(key)
         if value is None:
