@@ -406,3 +406,32 @@ def test_7_13_a_number_is_a_number_and_one_copy_of_the_parameters(calibrated, tm
     code, _, err = run(["undistort", cases["quoted.yaml"], folder / "left01.jpg", "--out", tmp_path / "u"], capsys)
     one_line_exit_2(code, err)
     assert "parameters/fx" in err and not (tmp_path / "u").exists()
+
+
+# --- 17, 19. a damaged corner cache; aliases in a board file ---------------------------------------
+
+
+def test_17_a_damaged_cache_entry_is_recomputed(left_dir, tmp_path):
+    import uwcalib
+
+    files = sorted(left_dir.glob("*.jpg"))[:2]
+    cache = tmp_path / "cache"
+    first = uwcalib.detect(files, (9, 6), 1.0, detector="classic", cache_dir=cache, quiet=True)
+    entries = sorted(cache.glob("*.npz"))
+    assert len(entries) == 2
+    entries[0].write_bytes(b"")  # zero bytes
+    entries[1].write_bytes(entries[1].read_bytes()[:100])  # cut short
+    again = uwcalib.detect(files, (9, 6), 1.0, detector="classic", cache_dir=cache, quiet=True)
+    np.testing.assert_array_equal(np.concatenate(again.image_points), np.concatenate(first.image_points))
+    assert all(p.stat().st_size > 100 for p in cache.glob("*.npz"))  # rewritten whole
+
+
+def test_19_aliases_in_a_board_file_are_refused(tmp_path):
+    from uwcalib.targets import load_board
+
+    bomb = tmp_path / "board.yaml"
+    bomb.write_text('type: chessboard\npattern: [9, 6]\nsquare: 30\na: &a ["x","x","x","x","x","x","x","x","x"]\nb: &b [*a,*a,*a,*a,*a,*a,*a,*a,*a]\n'
+                    'c: &c [*b,*b,*b,*b,*b,*b,*b,*b,*b]\nd: &d [*c,*c,*c,*c,*c,*c,*c,*c,*c]\n'
+                    'e: &e [*d,*d,*d,*d,*d,*d,*d,*d,*d]\nf: [*e,*e,*e,*e,*e,*e,*e,*e,*e]\n')
+    with pytest.raises(InputError, match="aliases"):
+        load_board(bomb)

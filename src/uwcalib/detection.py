@@ -807,8 +807,8 @@ def _cached_detection(cache: Path | None, data: bytes, gray, target: Target, det
                 found = bool(z["found"])
                 return ViewDetection(z["corners"] if found else None, z["ids"] if found else None, str(z["method"]),
                                      str(z["detail"]), float(z["sharpness"]), z["sigma"] if found else None)
-        except (OSError, KeyError, ValueError):
-            pass  # a damaged cache entry is recomputed
+        except Exception:  # a damaged entry (empty: EOFError, cut short: BadZipFile, ...) is recomputed
+            pass
     view = detect_view(gray, target, detector)
     tmp = entry.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}.npz")  # the same image twice, on two threads
     try:

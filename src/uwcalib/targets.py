@@ -218,8 +218,13 @@ def load_board(path) -> Target:
     if path.stat().st_size > MAX_BOARD_FILE_BYTES:
         raise InputError(f"--board {path}: larger than {MAX_BOARD_FILE_BYTES} bytes, not a board file")
     try:
-        data = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError):
+        text = path.read_text()
+        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
+                # a few hundred bytes of aliases expand without bound: board files have none
+                raise InputError(f"--board {path}: YAML anchors / aliases are not accepted in a board file")
+        data = yaml.safe_load(text)
+    except (yaml.YAMLError, UnicodeDecodeError, RecursionError):
         raise InputError(f"--board {path}: not a YAML board file") from None
     return target_from_dict(data, f"--board {path}")
 
