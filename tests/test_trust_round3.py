@@ -435,3 +435,18 @@ def test_19_aliases_in_a_board_file_are_refused(tmp_path):
                     'e: &e [*d,*d,*d,*d,*d,*d,*d,*d,*d]\nf: [*e,*e,*e,*e,*e,*e,*e,*e,*e]\n')
     with pytest.raises(InputError, match="aliases"):
         load_board(bomb)
+
+
+# --- 16. a file name that is not UTF-8 ------------------------------------------------------------
+
+
+def test_16_a_name_that_is_not_utf8_is_written(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("from uwcalib.calibfile import to_yaml; import os; "
+            "name = os.fsdecode(b'left\\xff01.jpg'); "
+            "text = to_yaml({'view_names': [name], 'detection': [{'name': name}], 'refine_note': name}); "
+            "assert 'xff01.jpg' in text, text; print('ok')")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", (done.returncode, done.stderr[-500:])

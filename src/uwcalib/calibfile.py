@@ -219,14 +219,14 @@ def to_yaml(record: dict) -> str:
                      "model_selection", "uncertainty_names"):
             fs.startWriteStruct(key, cv2.FileNode_SEQ)
             for name in value:
-                fs.write("", str(name))
+                fs.write("", _utf8(name))
             fs.endWriteStruct()
         elif key == "detection":
             fs.startWriteStruct(key, cv2.FileNode_SEQ)
             for entry in value:
                 fs.startWriteStruct("", cv2.FileNode_MAP)
                 for k, v in entry.items():
-                    fs.write(k, str(v))
+                    fs.write(k, _utf8(v))
                 fs.endWriteStruct()
             fs.endWriteStruct()
         elif isinstance(value, (bool, np.bool_)):
@@ -242,8 +242,14 @@ def to_yaml(record: dict) -> str:
         elif isinstance(value, float):
             fs.write(key, float(value))
         else:
-            fs.write(key, str(value))
+            fs.write(key, _utf8(value))
     return fs.releaseAndGetString()
+
+
+def _utf8(value) -> str:
+    """``str(value)`` as valid UTF-8: a file name that is not (its bytes decoded with
+    surrogateescape) gets its undecodable bytes as ``\\xff`` (FileStorage crashed on them)."""
+    return str(value).encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
 
 
 def approximation_nodes(camera, distance: float) -> dict:
