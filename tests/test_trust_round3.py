@@ -450,3 +450,26 @@ def test_16_a_name_that_is_not_utf8_is_written(tmp_path):
             "assert 'xff01.jpg' in text, text; print('ok')")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stdout.strip() == "ok", (done.returncode, done.stderr[-500:])
+
+
+# --- 11. a flat-port file undistorted for a depth at the port ---------------------------------------
+
+
+def test_11_undistort_refuses_a_depth_no_pixel_sees(left_dir, tmp_path, capsys):
+    params = {"fx": 800.0, "fy": 800.0, "u0": 320.0, "v0": 240.0, "k1": 0.0, "k2": 0.0, "k3": 0.0, "p1": 0.0,
+              "p2": 0.0, "port_distance": 10.0, "port_tilt_x": 0.0, "port_tilt_y": 0.0, "glass_thickness": 10.0,
+              "n_glass": 1.49, "n_water": 1.333}
+    cal = tmp_path / "flat.json"
+    cal.write_text(json.dumps({"camera_model": "opencv5+flat", "parameters": params, "image_width": 640,
+                               "image_height": 480, "working_distance": 1000.0}))
+    image = sorted(left_dir.glob("*.jpg"))[0]
+    for distance in ("5", "1e-9"):
+        code, _, err = run(["undistort", cal, image, "--out", tmp_path / f"u{distance}", "--distance", distance],
+                           capsys)
+        one_line_exit_2(code, err)
+        assert "--distance" in err and not (tmp_path / f"u{distance}").exists()
+    code, _, err = run(["undistort", cal, image, "--out", tmp_path / "ok", "--distance", "1000", "-q"], capsys)
+    assert code == 0, err
+    import cv2
+
+    assert cv2.imread(str(tmp_path / "ok" / image.name)).mean() > 20  # not black
