@@ -473,3 +473,18 @@ def test_11_undistort_refuses_a_depth_no_pixel_sees(left_dir, tmp_path, capsys):
     import cv2
 
     assert cv2.imread(str(tmp_path / "ok" / image.name)).mean() > 20  # not black
+
+
+# --- the messages and ignored options ------------------------------------------------------------
+
+
+def test_messages_zhang_refuses_the_options_it_would_ignore(calibrated, tmp_path, capsys):
+    folder, _, _ = calibrated
+    base = ["calibrate", folder, "--pattern", "9x6", "--square", "1", "--optimizer", "zhang", "-q",
+            "--output", tmp_path / "c.yaml"]
+    for extra in (["--iterations", "10"], ["--population", "8"], ["--seed", "3"], ["--bounds", "paper"],
+                  ["--random-start"], ["--no-refine"]):
+        code, _, err = run([*base, *extra], capsys)
+        one_line_exit_2(code, err)
+        assert extra[0] in err and "zhang" in err, err
+    assert not (tmp_path / "c.yaml").exists()

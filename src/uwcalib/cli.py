@@ -207,6 +207,13 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
     if ros_path is not None and housing is not None:
         raise InputError("--ros: ROS camera_info has no refractive port model (the YAML's camera_matrix and "
                          "distortion_coefficients hold an OpenCV pinhole approximation)")
+    if optimizer == "zhang":  # OpenCV's calibration alone: the search's options would be ignored silently
+        ignored = sorted(_given_options() & {"--iterations", "--population", "--seed", "--bounds", "--random-start",
+                                             "--refine", "--max-evaluations", "--coordinates"})
+        if ignored:
+            shown = "--refine/--no-refine" if ignored[0] == "--refine" else ignored[0]
+            raise InputError(f"{shown}: not used by --optimizer zhang (OpenCV's calibration alone); drop it, or "
+                             "choose a search optimizer")
     bounds_text, bounds = bounds, _read_bounds(bounds)
     source = images[0] if len(images) == 1 else list(images)
     video = len(images) == 1 and is_video(source)
