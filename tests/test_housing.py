@@ -202,7 +202,7 @@ def test_a_port_parameter_the_views_do_not_determine_is_reported_not_returned_as
 
 def test_joint_air_and_water_dome_fit_recovers_the_offset():
     lens = Camera(get_model("opencv5"), [1400.0, 1400.0, 640.0, 480.0, -0.1, 0.05, 0.0, 0.0, 0.0], SIZE)
-    port = DomePort(centre=(1.0, -1.5, 6.0))
+    port = DomePort(43.552, 47.302, 1.495, centre=(1.0, -1.5, 6.0))  # the sixer51 dome, as calibrated below
     rng = np.random.default_rng(3)
     water, _ = corner_views(lens, 12, rng, port=port, noise_px=0.1)
     air, _ = corner_views(lens, 8, rng, noise_px=0.1)

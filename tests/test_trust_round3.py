@@ -488,3 +488,25 @@ def test_messages_zhang_refuses_the_options_it_would_ignore(calibrated, tmp_path
         one_line_exit_2(code, err)
         assert extra[0] in err and "zhang" in err, err
     assert not (tmp_path / "c.yaml").exists()
+
+
+# --- 14. one default per physical constant -------------------------------------------------------
+
+
+def test_14_synth_renders_the_port_calibrate_assumes():
+    from uwcalib.cli import synth
+    from uwcalib.models.housing import DEFAULTS
+    from uwcalib.synth.rays import DomePort, FlatPort
+
+    flat, dome = FlatPort().values(), DomePort().values()
+    for name, value in DEFAULTS["flat"].items():
+        assert flat[name] == value, name
+    for name, value in DEFAULTS["dome"].items():
+        assert dome[name] == value, name
+    options = {p.name: p.default for p in synth.params}
+    assert options["n_water"] == DEFAULTS["flat"]["n_water"] == DEFAULTS["dome"]["n_water"]
+    assert options["n_glass"] == DEFAULTS["flat"]["n_glass"] == DEFAULTS["dome"]["n_glass"]
+    assert [float(v) for v in options["dome_radii"].split(",")] == [DEFAULTS["dome"]["r_inner"],
+                                                                     DEFAULTS["dome"]["r_outer"]]
+    assert options["port_distance"] == DEFAULTS["flat"]["port_distance"]
+    assert options["glass_thickness"] == DEFAULTS["flat"]["glass_thickness"]

@@ -26,6 +26,7 @@ from .frames import DEFAULT_MAX_FRAMES
 from .targets import DICTIONARIES, Chessboard, board_image, make_target
 from .errors import InputError
 from .models import MODEL_NAMES
+from .models.housing import DEFAULTS as _PORT  # the port's defaults: one for synth and calibrate
 from .objective import METRICS
 from .experiment.grid import BUDGETS
 from .optim import ALGORITHMS
@@ -530,13 +531,18 @@ def _parse_size(text: str) -> tuple[int, int]:
 @click.option("--water", default="clear", show_default=True, type=click.Choice(("none", "clear", "coastal", "turbid")))
 @click.option("--port", default="none", show_default=True, type=click.Choice(("none", "flat", "dome")),
               help="Render through a port (the housing model's own maths, as calibrate --housing uses).")
-@click.option("--port-distance", default=10.0, show_default=True, type=float, help="flat: lens to glass, mm.")
-@click.option("--glass-thickness", default=10.0, show_default=True, type=float, help="flat: mm.")
+@click.option("--port-distance", default=_PORT["flat"]["port_distance"], show_default=True, type=float,
+              help="flat: lens to glass, mm.")
+@click.option("--glass-thickness", default=_PORT["flat"]["glass_thickness"], show_default=True, type=float,
+              help="flat: mm.")
 @click.option("--port-tilt", default="0,0", show_default=True, help="flat: the normal's x,y components.")
-@click.option("--dome-radii", default="43.552,47.302", show_default=True, help="dome: inner,outer radius, mm.")
+@click.option("--dome-radii", default=f"{_PORT['dome']['r_inner']:g},{_PORT['dome']['r_outer']:g}", show_default=True,
+              help="dome: inner,outer radius, mm (calibrate's default).")
 @click.option("--dome-centre", default="0,0,0", show_default=True, help="dome: centre x,y,z in the camera frame, mm.")
-@click.option("--n-glass", default=1.49, show_default=True, type=float, help="Acrylic 1.49, glass 1.52.")
-@click.option("--n-water", default=1.34, show_default=True, type=float, help="Sea water 1.34, fresh 1.33.")
+@click.option("--n-glass", default=_PORT["flat"]["n_glass"], show_default=True, type=float,
+              help="Acrylic 1.49, glass 1.52.")
+@click.option("--n-water", default=_PORT["flat"]["n_water"], show_default=True, type=float,
+              help="Fresh water 1.333 (calibrate's default), sea 1.34.")
 @click.option("--board", "board", default="chessboard", show_default=True, type=click.Choice(("chessboard", "charuco")),
               help="The target: a chessboard of --pattern, or a ChArUco board of --pattern + 1 squares per side.")
 @click.option("--marker", type=float, help="ChArUco marker side, mm (default 22/30 of --square).")

@@ -17,6 +17,7 @@ import numba
 import numpy as np
 
 from ..models import kernels
+from ..models.housing import DEFAULTS as PORT_DEFAULTS  # one default per physical constant (issue 23)
 from ..models.kernels import unproject_point, unproject_ray
 
 
@@ -54,15 +55,16 @@ class FlatPort:
 
     Lengths in the unit of the board's squares (mm by default). The plate's inner face is
     ``distance`` in front of the centre of projection; ``tilt`` is its normal's (x, y) components.
-    Defaults: acrylic (n = 1.49), sea water (n = 1.34), 10 mm plate 10 mm in front of the lens.
+    Defaults: those ``calibrate`` assumes (:data:`uwcalib.models.housing.DEFAULTS`: acrylic
+    n = 1.49, fresh water n = 1.333, a 10 mm plate 10 mm in front of the lens).
     The maths is the ``flat`` housing model's (:mod:`uwcalib.models.housing`).
     """
 
-    distance: float = 10.0
-    thickness: float = 10.0
+    distance: float = PORT_DEFAULTS["flat"]["port_distance"]
+    thickness: float = PORT_DEFAULTS["flat"]["glass_thickness"]
     n_air: float = 1.0
-    n_glass: float = 1.49
-    n_water: float = 1.34
+    n_glass: float = PORT_DEFAULTS["flat"]["n_glass"]
+    n_water: float = PORT_DEFAULTS["flat"]["n_water"]
     tilt: tuple[float, float] = (0.0, 0.0)
     kind = "flat"
 
@@ -79,12 +81,13 @@ class FlatPort:
 @dataclass(frozen=True)
 class DomePort:
     """A dome port: spheres of radii ``r_inner`` < ``r_outer`` about ``centre`` (camera frame, the
-    unit of the board's squares). Defaults: the shared sixer51 set's dome, centred."""
+    unit of the board's squares). Defaults: those ``calibrate`` assumes
+    (:data:`uwcalib.models.housing.DEFAULTS`), centred."""
 
-    r_inner: float = 43.552
-    r_outer: float = 47.302
-    n_glass: float = 1.495
-    n_water: float = 1.333
+    r_inner: float = PORT_DEFAULTS["dome"]["r_inner"]
+    r_outer: float = PORT_DEFAULTS["dome"]["r_outer"]
+    n_glass: float = PORT_DEFAULTS["dome"]["n_glass"]
+    n_water: float = PORT_DEFAULTS["dome"]["n_water"]
     centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
     kind = "dome"
 
