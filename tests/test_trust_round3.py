@@ -510,3 +510,18 @@ def test_14_synth_renders_the_port_calibrate_assumes():
                                                                      DEFAULTS["dome"]["r_outer"]]
     assert options["port_distance"] == DEFAULTS["flat"]["port_distance"]
     assert options["glass_thickness"] == DEFAULTS["flat"]["glass_thickness"]
+
+
+# --- 15. no silent port geometry ------------------------------------------------------------------
+
+
+def test_15_a_ports_lengths_are_required_with_their_unit(calibrated, tmp_path, capsys):
+    folder, _, _ = calibrated
+    base = ["calibrate", folder, "--pattern", "9x6", "--square", "0.03", "-q", "--output", tmp_path / "c.yaml"]
+    for extra, missing in ((["--housing", "flat"], "--port-distance and --glass-thickness"),
+                           (["--housing", "flat", "--port-distance", "0.01"], "--glass-thickness"),
+                           (["--housing", "dome"], "--dome-radii")):
+        code, _, err = run([*base, *extra], capsys)
+        one_line_exit_2(code, err)
+        assert missing in err and "unit of --square" in err and "0.03" in err, err
+    assert not (tmp_path / "c.yaml").exists()

@@ -252,6 +252,12 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
 
         CalibrationConfig.build(model=model, housing=housing, port=port, free=free_names, refine=refine, init=init,
                                 objective=objective_name, bounds=bounds)
+        lengths = {"flat": (("--port-distance", "port_distance"), ("--glass-thickness", "glass_thickness")),
+                   "dome": (("--dome-radii", "r_inner"),)}[housing]
+        missing = [option for option, name in lengths if name not in port]
+        if missing:  # a default of 10 "in the unit of --square" is a 10 m port at --square 0.03
+            raise InputError(f"{' and '.join(missing)}: required with --housing {housing}, in the unit of --square "
+                             f"(here {square:g} per square): the port's lengths are not guessed")
     frames = FrameOptions(max_frames=max_frames, every=every, start=start, stop=stop) if video else None
     cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
     with _staged_folder(save_frames, "the chosen frames, frames.csv and board.yaml") as staging:
