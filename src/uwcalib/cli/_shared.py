@@ -281,3 +281,22 @@ def _loaded_with_covariance(path):
         raise InputError(f"{path}: holds neither an uncertainty_covariance nor the corners to compute one "
                          "(calibrate again with this uwcalib)")
     return loaded
+
+
+#: downstream commands: a calibration calibrate recorded as not trusted is refused without this
+_force_option = click.option("--force", is_flag=True,
+                             help="Use a calibration recorded as not trusted (written by calibrate --force).")
+
+
+def _check_trusted(path, force: bool) -> None:
+    """Refuse a calibration file whose recorded verdict is not ok (calibrate --force wrote it);
+    with ``force``, warn on stderr and go on."""
+    from ..outputs.calibfile import recorded_verdict
+
+    verdict = recorded_verdict(path)
+    if verdict is None or verdict[0]:
+        return
+    if not force:
+        raise InputError(f"{path}: not trusted when it was written (verdict: {verdict[1]}); give --force to use it "
+                         "anyway")
+    click.echo(f"uwcalib: WARNING: {path} is not trusted (verdict: {verdict[1]}); used because of --force", err=True)

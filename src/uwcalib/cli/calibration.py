@@ -111,6 +111,13 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
     if ros_path is not None and housing is not None:
         raise InputError("--ros: ROS camera_info has no refractive port model (the YAML's camera_matrix and "
                          "distortion_coefficients hold an OpenCV pinhole approximation)")
+    if optimizer == "zhang":  # OpenCV's calibration alone: the search's options would be ignored silently
+        ignored = sorted(_given_options() & {"--iterations", "--population", "--seed", "--bounds", "--random-start",
+                                             "--refine", "--max-evaluations", "--coordinates"})
+        if ignored:
+            shown = "--refine/--no-refine" if ignored[0] == "--refine" else ignored[0]
+            raise InputError(f"{shown}: not used by --optimizer zhang (OpenCV's calibration alone); drop it, or "
+                             "choose a search optimizer")
     bounds_text, bounds = bounds, _read_bounds(bounds)
     source = images[0] if len(images) == 1 else list(images)
     video = len(images) == 1 and is_video(source)
@@ -148,6 +155,12 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
 
         CalibrationConfig.build(model=model, housing=housing, port=port, free=free_names, refine=refine, init=init,
                                 objective=objective_name, bounds=bounds)
+        lengths = {"flat": (("--port-distance", "port_distance"), ("--glass-thickness", "glass_thickness")),
+                   "dome": (("--dome-radii", "r_inner"),)}[housing]
+        missing = [option for option, name in lengths if name not in port]
+        if missing:  # a default of 10 "in the unit of --square" is a 10 m port at --square 0.03
+            raise InputError(f"{' and '.join(missing)}: required with --housing {housing}, in the unit of --square "
+                             f"(here {square:g} per square): the port's lengths are not guessed")
     frames = FrameOptions(max_frames=max_frames, every=every, start=start, stop=stop) if video else None
     cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
     with _staged_folder(save_frames, "the chosen frames, frames.csv and board.yaml") as staging:
@@ -193,6 +206,8 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
 
             used = obs.subset([obs.names.index(n) for n in result.view_names]) if result.dropped_views else obs
             contents.append((report_path, calibration_report_html(result, used)))
-        for path, text in contents:
-            atomic_write(path, text)
+        from ..core.safety import write_files
+
+        write_files(contents)  # all or none, each replacing only a file uwcalib wrote
+        for path, _ in contents:
             click.echo(f"wrote {path}")

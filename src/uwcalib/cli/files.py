@@ -9,17 +9,19 @@ import click
 from ..core.files import atomic_write
 from ..core.safety import check_outputs
 from ..core.errors import InputError
-from ._shared import _check_working_distance, _render, cli
+from ._shared import _check_trusted, _check_working_distance, _force_option, _render, cli
 
 
 @cli.command("report")
 @click.argument("calibration", type=click.Path(path_type=Path))
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="The HTML file to write.")
-def report_command(calibration, out) -> None:
+@_force_option
+def report_command(calibration, out, force) -> None:
     """Write the self-contained HTML report of a saved calibration (YAML or JSON from calibrate)."""
     from ..outputs.html_report import report_from_file
 
     check_outputs([("--out", out, "html")], [calibration])  # never onto the calibration it reads
+    _check_trusted(calibration, force)
     report_from_file(calibration, out)
     click.echo(f"wrote {out}")
 
@@ -30,7 +32,8 @@ def report_command(calibration, out) -> None:
 @click.option("--n-water", type=float, help="Re-evaluate the housing in water of this index (fresh 1.333, sea 1.34).")
 @click.option("--working-distance", type=click.FloatRange(min=0, min_open=True),
               help="Fit the file's OpenCV pinhole approximation at this depth (unit of the square size).")
-def convert(calibration, out, n_water, working_distance) -> None:
+@_force_option
+def convert(calibration, out, n_water, working_distance, force) -> None:
     """A housing calibration in other water, or with its OpenCV pinhole approximation at another
     depth, without recalibrating."""
     from ..outputs.convert import converted_record
@@ -39,6 +42,7 @@ def convert(calibration, out, n_water, working_distance) -> None:
         raise InputError("convert: give --n-water and/or --working-distance (nothing to change)")
     _check_working_distance(working_distance)
     check_outputs([("--out", out, "json" if out.suffix.lower() == ".json" else "yaml")], [calibration])
+    _check_trusted(calibration, force)
     record = converted_record(calibration, n_water, working_distance)
     atomic_write(out, _render(record, out))
     click.echo(f"{record['converted_from']}\n{record['opencv_approximation']}\nwrote {out}")
@@ -53,9 +57,12 @@ def convert(calibration, out, n_water, working_distance) -> None:
 @click.option("--distance", type=click.FloatRange(min=0, min_open=True),
               help="Behind a port: the scene depth to undistort for (default: the file's working_distance).")
 @click.option("--quiet", "-q", is_flag=True)
-def undistort(calibration, images, out, alpha, distance, quiet) -> None:
+@_force_option
+def undistort(calibration, images, out, alpha, distance, quiet, force) -> None:
     """Undistort images with a calibration file (OpenCV YAML, JSON or ROS camera_info)."""
     from ..outputs.undistort import undistort_images
+
+    _check_trusted(calibration, force)
 
     written = undistort_images(calibration, images[0] if len(images) == 1 else list(images), out, alpha, quiet,
                                distance)

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..core.safety import check_outputs
 from ..core.errors import InputError
-from ._shared import _distances, _loaded_with_covariance, _pixel, cli
+from ._shared import _check_trusted, _distances, _force_option, _loaded_with_covariance, _pixel, cli
 
 
 @cli.command()
@@ -24,7 +24,8 @@ from ._shared import _distances, _loaded_with_covariance, _pixel, cli
               help="Write the heat map (first distance) as PNG; with --vs-distance-at also PLOT-vs-distance.png.")
 @click.option("--jackknife", is_flag=True, help="Cross-check: delete-one-view jackknife at the first distance "
                                                 "(re-solves once per view; needs the file's corners).")
-def uncertainty(calibration, distances, vs_at, cols, plot, jackknife) -> None:
+@_force_option
+def uncertainty(calibration, distances, vs_at, cols, plot, jackknife, force) -> None:
     """1-sigma projection uncertainty of a calibration over the image (mrcal's method: the
     covariance at the solution, the poses marginalised, the reference-frame shift included)."""
     from ..calib.diagnostics import coverage
@@ -32,6 +33,7 @@ def uncertainty(calibration, distances, vs_at, cols, plot, jackknife) -> None:
 
     vs_plot = None if plot is None or not vs_at else plot.with_name(plot.stem + "-vs-distance.png")
     check_outputs([("--plot", plot, "png"), ("--plot", vs_plot, "png")], [calibration])
+    _check_trusted(calibration, force)
     loaded = _loaded_with_covariance(calibration)
     camera = loaded.camera
     pixel = _pixel(vs_at, camera, "--vs-distance-at") if vs_at else None
@@ -83,13 +85,16 @@ def uncertainty(calibration, distances, vs_at, cols, plot, jackknife) -> None:
               help="Distance(s), the calibrations' length unit, or inf (default: inf); several allowed.")
 @click.option("--cols", default=48, show_default=True, type=click.IntRange(4, 400), help="Grid columns over the image.")
 @click.option("--plot", "plot", type=click.Path(path_type=Path), help="Write the difference maps as PNG.")
-def compare_command(first, second, distances, cols, plot) -> None:
+@_force_option
+def compare_command(first, second, distances, cols, plot, force) -> None:
     """Projection difference of two calibrations of one camera (mrcal's projection_diff: the best-fit
     rotation removed), set against their combined 1-sigma uncertainty when both carry it."""
     from ..outputs.difference import format_difference, projection_difference
     from ..outputs.loading import load_calibration
 
     check_outputs([("--plot", plot, "png")], [first, second])
+    _check_trusted(first, force)
+    _check_trusted(second, force)
     a, b = load_calibration(first), load_calibration(second)
     values = _distances(distances) if distances else [float("inf")]
     result = projection_difference(a.camera, b.camera, values, a.covariance, b.covariance, cols)
@@ -108,13 +113,15 @@ def compare_command(first, second, distances, cols, plot) -> None:
 @click.option("--distance", "distance", help="Where the uncertainty is scored, the calibration's length unit, or inf "
                                             "(default: inf).")
 @click.option("--plot", "plot", type=click.Path(path_type=Path), help="Write the suggestions drawn on the image as PNG.")
-def advise(calibration, top, distance, plot) -> None:
+@_force_option
+def advise(calibration, top, distance, plot, force) -> None:
     """Which board placements (image region, distance, tilt) would lower the worst projection
     uncertainty most, from the calibration's own views."""
     from ..outputs.advise import advise as run_advise, format_advice
     from ..outputs.loading import load_calibration
 
     check_outputs([("--plot", plot, "png")], [calibration])
+    _check_trusted(calibration, force)
     loaded = load_calibration(calibration)
     if loaded.obs is None:
         raise InputError(f"{calibration}: holds no corners and poses (calibrate again with this uwcalib)")

@@ -6,35 +6,19 @@ PNG (whole or not at all) and returns the matplotlib figure.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from .data import ExperimentResults
 from .paths import OutputPaths
-from ...outputs.plotting import _pyplot  # moved; still importable from here
+from ...outputs.plotting import _pyplot, _save  # moved; still importable from here
 
 COLOURS = {
     "pso": "#e6b400", "soa": "#1f77b4", "sma": "#2ca02c", "orsma": "#d62728",
     "sma+onp": "#9467bd", "sma+obl": "#8c564b", "soa-code": "#17becf", "pso-ldw": "#bcbd22",
 }
 LABELS = {"pso": "PSO", "soa": "SOA", "sma": "SMA", "orsma": "ORSMA"}
-
-
-def _save(fig, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120, format="png", metadata={"Software": "uwcalib"})
-        from ...core.files import _umask
-
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _wants_log(values) -> bool:
