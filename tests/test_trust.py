@@ -44,15 +44,20 @@ def few_left(left_dir, tmp_path):
 K = np.array([[800.0, 0, 640], [0, 800, 360], [0, 0, 1]])
 
 
-def synthetic_views(n, tilt, rng, identical=False):
+def synthetic_views(n, tilt, rng, identical=False, spread=(100, 50)):
+    """``spread``: the boards' centres within ±(x, y) mm; a wide one covers the image (views with
+    corners outside it drawn again), as the verdict's coverage and uncertainty checks ask."""
     board = board_points((9, 6), 30.0)
     board = board - board.mean(axis=0)
     obj, img = [], []
-    for i in range(n):
+    while len(img) < n:
+        i = len(img)
         rvec = rng.normal(0, tilt, 3) if not (identical and i) else rvec
-        tvec = np.array([rng.uniform(-100, 100), rng.uniform(-50, 50), rng.uniform(600, 900)]) \
-            if not (identical and i) else tvec
+        tvec = np.array([rng.uniform(-spread[0], spread[0]), rng.uniform(-spread[1], spread[1]),
+                         rng.uniform(600, 900)]) if not (identical and i) else tvec
         pix, _ = cv2.projectPoints(board, rvec, tvec, K, np.zeros(5))
+        if spread != (100, 50) and not ((pix >= 5).all() and (pix[..., 0] < 1275).all() and (pix[..., 1] < 715).all()):
+            continue
         obj.append(board)
         img.append(pix.reshape(-1, 2) + (rng.normal(0, 0.1, (len(board), 2)) if not identical else 0))
     return uwcalib.Observations(obj, img, (1280, 720))
@@ -60,7 +65,7 @@ def synthetic_views(n, tilt, rng, identical=False):
 
 def test_tilted_views_are_ok_fronto_parallel_and_identical_are_not():
     rng = np.random.default_rng(0)
-    good = uwcalib.calibrate(synthetic_views(12, 0.4, rng), optimizer="zhang")
+    good = uwcalib.calibrate(synthetic_views(12, 0.4, rng, spread=(420, 230)), optimizer="zhang")
     assert assess(good).ok, assess(good)
     fronto = uwcalib.calibrate(synthetic_views(12, 0.01, rng), optimizer="zhang")
     verdict = assess(fronto)
