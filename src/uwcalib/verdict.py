@@ -349,7 +349,7 @@ def evidence(result) -> dict:
 def _check_evidence(result, reasons):
     """The unit-free checks: residuals against the detector's σ, coverage, projection uncertainty."""
     e = evidence(result)
-    rms = float(_get(result, "rms"))
+    rms = e["rms_per_sigma"] * e["sigma_px"]  # NaN when either is missing
     if np.isfinite(e["rms_per_sigma"]) and e["rms_per_sigma"] > MAX_RMS_PER_SIGMA and rms > MIN_RMS_FOR_SIGMA_CHECK_PX:
         reasons.append(f"residuals {e['rms_per_sigma']:.3g}x the detector's own corner noise (rms {rms:.3g} px, "
                        f"detector sigma {e['sigma_px']:.3g} px; limit {MAX_RMS_PER_SIGMA:g}x): views of another camera "
