@@ -183,6 +183,10 @@ GROUND_TRUTH_LABELS = {"fx_error_pct": "fx error %", "fy_error_pct": "fy error %
 
 def load_ground_truth(folder) -> dict | None:
     """The ground truth of a folder made by ``synth`` (or ``None``)."""
+    import json
+
+    from ..core.errors import InputError
+
     path = Path(folder) / GROUND_TRUTH
     if not path.is_file():
         return None

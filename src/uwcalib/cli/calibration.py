@@ -18,7 +18,7 @@ from ..models import MODEL_NAMES
 from ..calib.objective import METRICS
 from ..calib.search_space import COORDINATES
 from ._shared import (_check_board_options, _check_working_distance, _ground_truth, _port_options, _progress_callback,
-                      _read_bounds, _render, _staged_folder, _target, _target_options, cli)
+                      _given_options, _read_bounds, _render, _staged_folder, _target, _target_options, cli)
 
 
 @cli.command()

@@ -233,7 +233,7 @@ def _stage(path: Path, data: str | bytes) -> tuple[Path, str, int]:
     """``data`` written and synced to a temporary file beside ``path``: (its path, sha256, size).
     A full disk fails here, before anything is replaced."""
     import hashlib
-
+    import tempfile
 
     raw = data.encode() if isinstance(data, str) else bytes(data)
     try:
@@ -265,6 +265,8 @@ def _swap_in(tmp: Path, path: Path) -> Path | None:
     rename: exactly what is there at that moment) and checked there: not uwcalib's, it is moved
     back and refused. Returns the aside copy of the replaced file (None: there was none), deleted by
     the caller once every output of the command is in place."""
+    import tempfile
+
     aside = None
     if os.path.lexists(path):
         aside = Path(tempfile.mktemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
