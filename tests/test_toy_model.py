@@ -52,7 +52,7 @@ def registered(monkeypatch):
 def _synthetic(model, rng):
     truth = Camera(model, np.array([260.0, 262.0, 405.0, 296.0, 0.0, 0.0, 0.0, 0.0]), SIZE)
     board = board_points((9, 6), 30.0)
-    poses = sample_poses(10, truth, SIZE, (9, 6), 30.0, 0.05, rng, distance=(300.0, 600.0))
+    poses = sample_poses(16, truth, SIZE, (9, 6), 30.0, 0.05, rng, distance=(150.0, 300.0))  # boards over the image: the verdict asks for its coverage
     pixels = [project_points(board @ R.T + t, truth) + rng.normal(0.0, 0.2, (len(board), 2)) for R, t in poses]
     return Observations([board] * len(pixels), pixels, SIZE), truth
 
@@ -65,7 +65,7 @@ def test_a_model_registered_from_a_test_calibrates(registered):
     np.testing.assert_allclose(res.camera.params[:4], truth.params[:4], rtol=5e-3)
     assert np.all(res.camera.params[4:] == 0.0)  # held
     assert res.rms < 0.3  # the corners' noise: 0.2 px per coordinate, rms over both ≈ 0.28
-    assert res.verdict == "ok", res.verdict
+    assert res.verdict.ok, res.verdict
 
 
 def test_register_refuses_a_model_without_its_data_or_map(monkeypatch):
