@@ -369,13 +369,16 @@ SAME_OPTIMUM = 1e-6
 
 def lowest_basin(obs, model, params, rvecs, tvecs, free, rms, refine=None):
     """The joint LM also from the starts in the model's other known basins
-    (:meth:`~uwcalib.models.CameraModel.basin_starts`: the double sphere's two ends of one curve,
-    whose minima a search from no calibration lands in by chance), keeping the lowest rms. The
-    candidates are always the same two or three for a given result, so which minimum a calibration
-    ends in no longer depends on the search's seed or the machine's rounding.
+    (:meth:`~uwcalib.models.CameraModel.basin_starts`: for the double sphere three points of the
+    valley along which its ξ and α trade, whose minima a search from no calibration lands in by
+    chance), keeping the lowest rms. The starts follow from the result's curve, nearly the same
+    whichever basin it is in, so which minimum a calibration ends in no longer depends on the
+    search's seed or the machine's rounding.
     refine: ``(start params, rvecs, tvecs) -> (params, rvecs, tvecs)`` (the joint LM of the
     lens; a housing's caller gives its own). → (params, rvecs, tvecs, rms, a note or "")."""
     lens = model.lens
+    if lens.other_basins is None:  # no known trade-off: nothing else to try
+        return params, rvecs, tvecs, rms, ""
     pixels = np.concatenate(obs.image_points)
     directions, ok = lens.unproject(params[:lens.n_params], pixels)
     if not ok.any():
