@@ -266,6 +266,37 @@ def _lag1(res):  # pragma: no cover - compiled
     return num / den
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _solve(M, b):  # pragma: no cover - compiled
+    """x with M x = b, M (n, n), b (n,): Gaussian elimination with partial pivoting (LAPACK's
+    getrf/getrs, unblocked), on copies. numba's ``np.linalg.solve`` and ``lstsq`` took 40 s to
+    compile in :func:`fit_all` for 9 × 9 systems (measured, issue 21); this, 1 s. A singular M
+    gives inf/NaN, which :func:`_refine` reads as a failed fit (where ``solve`` raised)."""
+    n = b.shape[0]
+    U = M.copy()
+    x = b.copy()
+    for c in range(n):
+        pivot = c
+        for r in range(c + 1, n):
+            if abs(U[r, c]) > abs(U[pivot, c]):
+                pivot = r
+        if pivot != c:
+            for j in range(n):
+                U[c, j], U[pivot, j] = U[pivot, j], U[c, j]
+            x[c], x[pivot] = x[pivot], x[c]
+        for r in range(c + 1, n):
+            f = U[r, c] / U[c, c]
+            for j in range(c + 1, n):
+                U[r, j] -= f * U[c, j]
+            x[r] -= f * x[c]
+    for r in range(n - 1, -1, -1):
+        total = x[r]
+        for j in range(r + 1, n):
+            total -= U[r, j] * x[j]
+        x[r] = total / U[r, r]
+    return x
+
+
 @numba.njit(cache=True)
 def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res, Jt, e):  # pragma: no cover - compiled
     """Levenberg–Marquardt on the model of :func:`_pass` from ``p`` (updated in place) at pixel
@@ -273,34 +304,39 @@ def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res, Jt, e):  # pr
     px (and change the blur by less than 10 %) with the damping no larger than at the start (after
     a rejected step a small step only means a large damping): that step is taken without another
     pass, and ``A``, ``g``, ``res`` and the cost are those of the pass before it."""
-    cost, n = _pass(img, p, cx, cy, R, step, A, g, res, Jt, e)
     lam = 1e-3
-    q = np.empty(_NPARAM)
+    q = p.copy()
     A2 = np.empty((_NPARAM, _NPARAM))
     g2 = np.empty(_NPARAM)
     M = np.empty((_NPARAM, _NPARAM))
-    for _ in range(iters):
+    cost, n = np.inf, 0
+    # one pass per iteration, at the trial point q (the first at p): one call site of _pass, which
+    # the compiler inlines (two took 10 s to compile)
+    for it in range(iters + 1):
+        cq, nq = _pass(img, q, cx, cy, R, step, A2, g2, trial_res, Jt, e)
+        if it == 0 or (cq < cost and nq == n):
+            p[:] = q
+            A[:, :] = A2
+            g[:] = g2
+            res[:, :] = trial_res
+            cost, n = cq, nq
+            if it > 0:
+                lam *= 0.3
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+        if it == iters:
+            break
         M[:, :] = A
         for a in range(_NPARAM):
             M[a, a] += lam * (A[a, a] + 1e-12)
-        delta = np.linalg.solve(M, g)
+        delta = _solve(M, g)
         q[:] = p + delta
         q[4] = min(max(q[4], 0.3), 0.5 * R)
         if lam <= 1e-3 and abs(delta[0]) < tol and abs(delta[1]) < tol and abs(q[4] - p[4]) < 0.1 * p[4]:
             p[:] = q  # small because converged, not because damped after a rejected step
             break
-        cq, nq = _pass(img, q, cx, cy, R, step, A2, g2, trial_res, Jt, e)
-        if cq < cost and nq == n:
-            p[:] = q
-            A[:, :] = A2
-            g[:] = g2
-            res[:, :] = trial_res
-            cost = cq
-            lam *= 0.3
-        else:
-            lam *= 10.0
-            if lam > 1e6:
-                break
     return cost, n
 
 
@@ -313,8 +349,8 @@ def fit_all(img, starts, a1, a2, radii, s0, iters, out):  # pragma: no cover - c
     none = np.empty((0, 0))
     A = np.zeros((_NPARAM, _NPARAM))
     g = np.zeros(_NPARAM)
-    E = np.zeros((_NPARAM, 2))
-    E[0, 0], E[1, 1] = 1.0, 1.0
+    unit_x, unit_y = np.zeros(_NPARAM), np.zeros(_NPARAM)
+    unit_x[0], unit_y[1] = 1.0, 1.0
     for i in range(N):
         cx, cy, R = starts[i, 0], starts[i, 1], radii[i]
         p = np.zeros(_NPARAM)
@@ -326,18 +362,25 @@ def fit_all(img, starts, a1, a2, radii, s0, iters, out):  # pragma: no cover - c
         side = 2 * int(math.ceil(R)) + 1
         Jt, e = np.empty((_NPARAM, side * side)), np.empty(side * side)
         _pass(img, p, cx, cy, R, coarse, A, g, none, Jt, e)
-        p[5:] = np.linalg.solve(A[5:, 5:] + 1e-9 * np.eye(4), g[5:])
-        if coarse > 1:
-            _lm(img, p, cx, cy, R, coarse, iters, COARSE_TOL, A, g, none, none, Jt, e)
+        linear = A[5:, 5:].copy()
+        for a in range(4):
+            linear[a, a] += 1e-9
+        p[5:] = _solve(linear, g[5:].copy())
         res, trial_res = np.empty((side, side)), np.empty((side, side))
-        cost, n = _lm(img, p, cx, cy, R, 1, iters, STEP_TOL, A, g, res, trial_res, Jt, e)
+        cost, n = 0.0, 0
+        # one call site of _lm with one type of step: each call site is inlined and a literal step
+        # is another specialisation (measured: 9 s of compilation each)
+        for fine in (False, True):
+            if fine or coarse > 1:
+                cost, n = _lm(img, p, cx, cy, R, 1 if fine else coarse, iters, STEP_TOL if fine else COARSE_TOL,
+                              A, g, res if fine else none, trial_res if fine else none, Jt, e)
         out[i, :_NPARAM] = p
         out[i, _NPARAM] = cost
         out[i, _NPARAM + 1] = n
         dof = max(n - _NPARAM, 1)
         # the position's variances: the first two columns of A^-1, scaled by the residual variance
-        var = np.linalg.lstsq(A, E)[0]
-        out[i, _NPARAM + 2] = math.sqrt(max(0.5 * (var[0, 0] + var[1, 1]) * cost / dof, 0.0))
+        var_x, var_y = _solve(A, unit_x)[0], _solve(A, unit_y)[1]
+        out[i, _NPARAM + 2] = math.sqrt(max(0.5 * (var_x + var_y) * cost / dof, 0.0))
         out[i, _NPARAM + 3] = _lag1(res)
 
 
