@@ -131,7 +131,7 @@ def test_console_script_exit_status_without_traceback(tmp_path):
     assert proc.stderr.startswith("uwcalib: error: --pattern") and "Traceback" not in proc.stderr
 
 
-_HEAVY = ("numba", "scipy.optimize", "matplotlib")
+_HEAVY = ("numpy", "numba", "scipy.optimize", "matplotlib")
 _LOADED = "import sys; print(' '.join(m for m in {heavy!r} if m in sys.modules))"
 
 
@@ -145,8 +145,30 @@ def _heavy_modules_after(code: str) -> set[str]:
 
 def test_import_uwcalib_loads_no_numba_scipy_optimize_or_matplotlib():
     """``import uwcalib`` stays light (issue 21): the package reads its heavy modules on first use of
-    a public name. (The CLI's own lazy imports, which made ``uwcalib --help`` as light, were written
-    for the single-module cli.py and are not yet ported to the cli package.)"""
+    a public name."""
     assert _heavy_modules_after("import uwcalib") == set()
     # the same probe sees them once a public name that needs them is read (it can fail)
     assert {"numba", "scipy.optimize"} <= _heavy_modules_after("import uwcalib\nuwcalib.calibrate")
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["--version"], []])
+def test_help_and_version_load_no_numpy_numba_scipy_or_matplotlib(argv):
+    """``uwcalib --help`` / ``--version`` import no command (issue 21: --help took 1.4 s): the group
+    lists the commands from its table; a command's module is imported when it runs."""
+    code = ("import contextlib, io\nfrom uwcalib.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n    main({!r})")
+    assert _heavy_modules_after(code.format(argv)) == set()
+    # the same probe sees a command's imports once that command is asked for its own help
+    assert {"numpy", "numba"} <= _heavy_modules_after(code.format(["calibrate", "--help"]))
+
+
+def test_the_command_list_matches_the_commands():
+    """The summaries ``uwcalib --help`` shows without importing the commands are the start of
+    each command's own help, and every command is listed."""
+    from uwcalib.cli import _group, cli
+
+    for name, (_, summary) in _group.COMMANDS.items():
+        command = cli.get_command(None, name)
+        assert command is not None, name
+        assert " ".join(command.help.split()).startswith(summary), (name, summary)
+    assert set(cli.commands) == set(_group.COMMANDS)

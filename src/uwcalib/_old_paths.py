@@ -12,7 +12,6 @@ forwards the old module's names.
 from __future__ import annotations
 
 import importlib
-import importlib.abc
 import importlib.util
 import sys
 
@@ -58,7 +57,10 @@ OLD_PATHS: dict[str, str] = {
 }
 
 
-class _OldPathFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+class _OldPathFinder:
+    """A meta-path finder and its loader (the import protocol's methods; importlib.abc's base
+    classes would import importlib.resources: 0.13 s of every start)."""
+
     def find_spec(self, fullname, path=None, target=None):
         if fullname.startswith("uwcalib.") and fullname[len("uwcalib."):] in OLD_PATHS:
             return importlib.util.spec_from_loader(fullname, self)

@@ -12,16 +12,22 @@ import sys
 import click
 
 from ..core.errors import InputError
-from ..optim import ALGORITHMS
-from ._shared import SHOW_COMPILING, cli
-# the commands, one module per group, registered on the group when imported
-from . import calibration, experiments, files, quality, rigs, synthetic  # noqa: F401
-from .calibration import calibrate
-from .experiments import demo, reproduce
-from .files import convert, report_command, undistort
-from .quality import advise, compare_command, uncertainty
-from .synthetic import board_command, synth
-from .rigs import measure_command, rig_check_command, rig_command
+from ._group import SHOW_COMPILING, cli
+
+# the commands' functions by name (`from uwcalib.cli import calibrate`), imported on first use
+_COMMAND_FUNCTIONS = {"calibrate": "calibration", "demo": "experiments", "reproduce": "experiments",
+                      "convert": "files", "report_command": "files", "undistort": "files", "advise": "quality",
+                      "compare_command": "quality", "uncertainty": "quality", "board_command": "synthetic",
+                      "synth": "synthetic", "measure_command": "rigs", "rig_check_command": "rigs",
+                      "rig_command": "rigs"}
+
+
+def __getattr__(name: str):
+    if name in _COMMAND_FUNCTIONS:
+        import importlib
+
+        return getattr(importlib.import_module(f"{__name__}.{_COMMAND_FUNCTIONS[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 _NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
@@ -35,7 +41,13 @@ def _is_number(text: str) -> bool:
     return True
 
 
-_MULTI_VALUE = {"--iterations": str.isdigit, "--optimizers": lambda t: t in ALGORITHMS, "--distance": _is_number}
+def _is_algorithm(text: str) -> bool:
+    from ..optim import ALGORITHMS  # numpy: only for the commands that take --optimizers
+
+    return text in ALGORITHMS
+
+
+_MULTI_VALUE = {"--iterations": str.isdigit, "--optimizers": _is_algorithm, "--distance": _is_number}
 
 
 #: the commands whose options above take several values

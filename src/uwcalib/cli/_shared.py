@@ -15,6 +15,7 @@ from ..core.version import __version__
 from ..core.targets import check_square
 from ..core.targets import DICTIONARIES, Chessboard, make_target
 from ..core.errors import InputError
+from ._group import SHOW_COMPILING, cli  # noqa: F401 - the group the command modules register on
 from ..calib.scoring import GroundTruth
 from ..calib.search_space import BOUNDS_PRESETS
 
@@ -59,20 +60,6 @@ def _read_bounds(text: str):
 
 
 #: set by :func:`uwcalib.cli.main`: print numba's compilation progress (a terminal, no --quiet)
-SHOW_COMPILING = {"on": False}
-
-
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, prog_name="uwcalib")
-@click.pass_context
-def cli(ctx) -> None:
-    """Underwater camera calibration: Zhang's method refined by metaheuristics (Du et al. 2022)."""
-    if SHOW_COMPILING["on"]:  # here, not at import: only a command that runs imports numba
-        from ..models._common import compile_progress
-
-        ctx.with_resource(compile_progress(lambda line: click.echo(line, err=True)))
-
-
 def _target_options(f):
     """--board, --squares, --marker, --dictionary (with --pattern and --square: the target)."""
     for option in reversed([
