@@ -210,6 +210,14 @@ def test_bad_input_names_the_culprit(sim):
         calibrate_rig(sim.captures, SIZE, model={"middle": "kb4"})
     with pytest.raises(InputError, match=r"at least two cameras"):
         calibrate_rig({"left": sim.captures["left"]}, SIZE)
+    # a housing without the port's lengths: refused, not the housing's millimetre defaults
+    with pytest.raises(InputError, match=r"^camera left: housing flat without the port's port_distance and "
+                                         r"glass_thickness: give them \(--port port_distance=\.\.\. "):
+        calibrate_rig(sim.captures, SIZE, housing="flat")
+    with pytest.raises(InputError, match=r"^camera right: housing dome without the port's r_outer: give it"):
+        calibrate_rig(sim.captures, SIZE, housing={"right": "dome"}, port={"r_inner": 40.0})
+    with pytest.raises(InputError, match=r"^camera right: housing flat without the port's port_distance"):
+        calibrate_rig(sim.captures, SIZE, housing="flat", port={"left": {"port_distance": 20.0, "glass_thickness": 8.0}})
     with pytest.raises(InputError, match=r"triangulate: no camera called 'centre'"):
         _true_rig(sim).triangulate({"left": [[1.0, 2.0]], "centre": [[1.0, 2.0]]})
     with pytest.raises(InputError, match=r"point 0 is seen by 1 camera"):
@@ -270,6 +278,12 @@ def test_cli_rig_on_opencv_pairs(tmp_path, capsys):
     code = main(["rig", f"left={pairs / 'left'}", f"right={pairs / 'right'}", "--square", "25", "--port",
                  "port_distance=20", "--output", str(tmp_path / "other.yaml"), "-q"])
     assert code == 2 and "--port: only with --housing" in capsys.readouterr().err
+    code = main(["rig", f"left={pairs / 'left'}", f"right={pairs / 'right'}", "--square", "25", "--housing",
+                 "right=flat", "--port", "port_distance=20", "--output", str(tmp_path / "other.yaml"), "-q"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert "camera right: housing flat without the port's glass_thickness: give it (--port glass_thickness=..." in err
+    assert not (tmp_path / "other.yaml").exists()
 
 
 def test_measure_lengths_from_a_file_read_back(sim, rig, tmp_path):

@@ -60,6 +60,31 @@ def _per_camera(value, names, what: str, default=None):
     return {n: value.get(n, default) for n in names}
 
 
+#: the port lengths a housing needs given (the unit of the board): the housing's defaults (10 and
+#: 10 for a flat port, 50 and 55 for a dome, :data:`uwcalib.models.housing.DEFAULTS`) are
+#: millimetres, a 10 m port at a board in metres (``uwcalib calibrate`` refuses the same)
+PORT_LENGTHS = {"flat": ("port_distance", "glass_thickness"), "dome": ("r_inner", "r_outer")}
+
+
+def housings_and_ports(names, housing=None, port=None) -> tuple[dict, dict]:
+    """Per camera name: its housing (or None) and its port geometry (or None), refusing a housed
+    camera whose port lacks a length of :data:`PORT_LENGTHS` (InputError naming the camera and
+    what to give)."""
+    housings = _per_camera(housing, names, "housing")
+    ports = _per_camera(port, names, "port")
+    if not (isinstance(port, dict) and port and set(port) <= set(names)):  # one geometry: for the housed cameras
+        ports = {n: (ports[n] if housings[n] is not None else None) for n in names}
+    for n in names:
+        missing = [k for k in PORT_LENGTHS.get(housings[n], ()) if k not in (ports[n] or {})]
+        if missing:
+            options = " ".join(f"--port {k}=..." for k in missing)
+            keys = ", ".join(f"{k!r}: ..." for k in missing)
+            raise InputError(f"camera {n}: housing {housings[n]} without the port's {' and '.join(missing)}: give "
+                             f"{'them' if len(missing) > 1 else 'it'} ({options}; port={{{keys}}}) in the unit of the board's squares; the port's "
+                             "lengths are not guessed")
+    return housings, ports
+
+
 def parse_captures(captures, image_size, model="opencv5", housing=None, port=None) -> list[CameraInput]:
     """Check the input of :func:`calibrate_rig` (every error names the camera and the capture)."""
     if not isinstance(captures, dict) or len(captures) < 2:
@@ -68,10 +93,7 @@ def parse_captures(captures, image_size, model="opencv5", housing=None, port=Non
     names = [str(n) for n in captures]
     sizes = _per_camera(image_size, names, "image_size")
     models = _per_camera(model, names, "model", "opencv5")
-    housings = _per_camera(housing, names, "housing")
-    ports = _per_camera(port, names, "port")
-    if not (isinstance(port, dict) and port and set(port) <= set(names)):  # one geometry: for the housed cameras
-        ports = {n: (ports[n] if housings[n] is not None else None) for n in names}
+    housings, ports = housings_and_ports(names, housing, port)
     cameras, first = [], None
     for name, value in captures.items():
         name = str(name)

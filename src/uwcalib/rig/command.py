@@ -51,7 +51,7 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
     """``uwcalib rig``: → (the rig, the pairing's line). Writes ``output`` / ``json_path`` when given."""
     from ..core.targets import parse_pattern
     from ..core.safety import check_outputs
-    from .calibrate import calibrate_rig
+    from .calibrate import calibrate_rig, housings_and_ports
     from .pairing import captures_from_folders
 
     folders = parse_assignments(folder_args, "camera")
@@ -67,6 +67,7 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
     port_values = parse_port(port)
     if port_values and housing is None:
         raise InputError("--port: only with --housing flat or dome")
+    housings_and_ports(list(folders), housing, port_values or None)  # a missing port length: before the detection
     captures, sizes, labels, pairing = captures_from_folders(
         {n: Path(f) for n, f in folders.items()}, parse_pattern(pattern) if isinstance(pattern, str) else pattern,
         square, detector=detector, quiet=quiet, cache_dir=cache_dir)
