@@ -148,6 +148,49 @@ def test_rig_file_round_trip(rig, tmp_path, suffix):
     assert str(back.verdict) == str(rig.verdict)
 
 
+def test_rig_files_are_written_all_or_none(rig, tmp_path):
+    """``uwcalib rig --output --json`` (:func:`save_rig_files`): one file that cannot be written
+    (a user's file in its place, a missing folder) leaves no other; then both are written."""
+    from uwcalib.rig.files import save_rig_files
+
+    yaml_path, users = tmp_path / "rig.yaml", tmp_path / "rig.json"
+    users.write_text('{"mine": 1}\n')
+    with pytest.raises(InputError, match=r"rig\.json"):
+        save_rig_files(rig, [yaml_path, users])
+    assert not yaml_path.exists() and users.read_text() == '{"mine": 1}\n'
+    with pytest.raises(InputError, match=r"does not exist"):
+        save_rig_files(rig, [yaml_path, tmp_path / "missing" / "rig.json"])
+    assert not yaml_path.exists()
+    save_rig_files(rig, [yaml_path, tmp_path / "both.json"])
+    assert load_rig(yaml_path).rms == load_rig(tmp_path / "both.json").rms == pytest.approx(rig.rms, rel=1e-12)
+
+
+def test_rig_command_writes_all_or_none(sim, rig, tmp_path, monkeypatch):
+    """:func:`rig_from_folders` (``uwcalib rig``): a user's file appearing at the --json path during
+    the run is left alone, and the --output YAML does not appear (detection and calibration stubbed)."""
+    from types import SimpleNamespace
+
+    import uwcalib.rig.calibrate
+    import uwcalib.rig.pairing
+    from uwcalib.rig.command import rig_from_folders
+
+    out, js = tmp_path / "out" / "rig.yaml", tmp_path / "out" / "rig.json"
+    for folder in ("left", "right", "out"):
+        (tmp_path / folder).mkdir()
+
+    def calibrated(*args, **kwargs):
+        js.write_text('{"mine": 1}\n')  # the user's file, after the outputs were checked
+        return rig
+
+    monkeypatch.setattr(uwcalib.rig.pairing, "captures_from_folders",
+                        lambda *a, **k: (sim.captures, {n: SIZE for n in sim.names}, None, SimpleNamespace(how="")))
+    monkeypatch.setattr(uwcalib.rig.calibrate, "calibrate_rig", calibrated)
+    folders = [f"left={tmp_path / 'left'}", f"right={tmp_path / 'right'}"]
+    with pytest.raises(InputError, match=r"rig\.json: exists and is not a file uwcalib wrote"):
+        rig_from_folders(folders, "9x6", 40.0, output=out, json_path=js)
+    assert not out.exists() and js.read_text() == '{"mine": 1}\n'
+
+
 def test_opencv_stereo_nodes_read_by_filestorage(sim, rig, tmp_path):
     path = tmp_path / "rig.yaml"
     rig.save(path)

@@ -52,6 +52,7 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
     from ..core.targets import parse_pattern
     from ..core.safety import check_outputs
     from .calibrate import calibrate_rig, housings_and_ports
+    from .files import save_rig_files
     from .pairing import captures_from_folders
 
     folders = parse_assignments(folder_args, "camera")
@@ -72,7 +73,5 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
         {n: Path(f) for n, f in folders.items()}, parse_pattern(pattern) if isinstance(pattern, str) else pattern,
         square, detector=detector, quiet=quiet, cache_dir=cache_dir)
     rig = calibrate_rig(captures, sizes, model=model, housing=housing, port=port_values or None, capture_names=labels)
-    for path in (output, json_path):
-        if path is not None:
-            rig.save(path)
+    save_rig_files(rig, [path for path in (output, json_path) if path is not None])  # all or none
     return rig, pairing.how

@@ -16,7 +16,8 @@ F = M2⁻ᵀ E M1⁻¹ (Hartley & Zisserman 2004, Eq. 9.18); for two pinhole cam
 also ``R1 R2 P1 P2 Q`` from ``cv2.stereoRectify`` (``alpha`` −1, ``CALIB_ZERO_DISPARITY``).
 A kb4 pair's ``D1``/``D2`` are ``cv2.fisheye``'s 4 coefficients.
 
-Files are written whole or not at all (:func:`uwcalib.calibfile.atomic_write`).
+Files are written whole or not at all, several of one command all or none
+(:func:`uwcalib.core.safety.write_files`).
 """
 
 from __future__ import annotations
@@ -141,16 +142,27 @@ def _jsonable(value):
     return value
 
 
+def render(record: dict, path) -> str:
+    """The text of a :func:`rig_record` for ``path``: JSON if it ends in ``.json``, else OpenCV
+    FileStorage YAML."""
+    if Path(path).suffix.lower() == ".json":
+        return json.dumps(_jsonable(record), indent=2) + "\n"
+    return to_yaml(record)
+
+
 def save_rig(rig, path) -> None:
     """Write ``rig`` to ``path``: JSON if it ends in ``.json``, else OpenCV FileStorage YAML."""
-    from ..core.files import atomic_write, check_output_path
+    save_rig_files(rig, [path])
 
-    path = check_output_path(path)
+
+def save_rig_files(rig, paths) -> None:
+    """Write ``rig`` to every one of ``paths`` (each as :func:`save_rig`), all or none: every text
+    rendered first, then one :func:`uwcalib.core.safety.write_files` (a file that cannot be written
+    leaves none of the others)."""
+    from ..core.safety import write_files
+
     record = rig_record(rig)
-    if path.suffix.lower() == ".json":
-        atomic_write(path, json.dumps(_jsonable(record), indent=2) + "\n")
-    else:
-        atomic_write(path, to_yaml(record))
+    write_files([(path, render(record, path)) for path in paths])
 
 
 # --- reading ------------------------------------------------------------------------------------
