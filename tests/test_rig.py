@@ -226,6 +226,38 @@ def test_too_few_shared_captures_is_in_the_verdict():
     assert any("camera right: only 3 capture(s) shared" in r for r in rig.verdict.reasons), rig.verdict.reasons
 
 
+def test_a_camera_seeing_one_quadrant_is_not_ok():
+    """The single-camera checks that need coverage, the projection covariance and the detector's σ
+    run for every rig camera (from the joint solution): the right camera's corners only in the
+    image's top-left quadrant → not ok, by coverage; the rig's own checks pass."""
+    sim = simulate_rig(np.random.default_rng(11), n_captures=24, both_fraction=0.5)
+    obj, img = sim.captures["right"]
+    quadrant = [None if p is None else (p[:, 0] < SIZE[0] / 2) & (p[:, 1] < SIZE[1] / 2) for p in img]
+    keep = [k is not None and k.sum() >= 12 for k in quadrant]
+    right = ([o[k] if use else None for o, k, use in zip(obj, quadrant, keep)],
+             [p[k] if use else None for p, k, use in zip(img, quadrant, keep)])
+    rig = calibrate_rig({"left": sim.captures["left"], "right": right}, SIZE)
+    assert not rig.verdict.ok
+    assert any(r.startswith("camera right: the board covered only 5 of 24 image cells") for r in rig.verdict.reasons)
+    assert any(r.startswith("camera right: projection uncertainty") for r in rig.verdict.reasons)
+    assert not any(r.startswith("camera left") for r in rig.verdict.reasons), rig.verdict.reasons
+
+
+def test_the_detectors_sigma_reaches_the_verdict(sim, rig):
+    """captures with a third list, the detector's corner σ: the residuals judged against it (the
+    simulated noise is 0.25 px; a claimed σ of 0.01 px makes them 30-odd times the detector's)."""
+    assert rig.verdict.ok
+    claimed = {n: (*sim.captures[n], [None if p is None else np.full(len(p), 0.01) for p in sim.captures[n][1]])
+               for n in sim.names}
+    noisy = calibrate_rig(claimed, SIZE)
+    assert noisy.rms == rig.rms
+    assert [r.split(":")[0] for r in noisy.verdict.reasons] == ["camera left", "camera right"]
+    assert all("x the detector's own corner noise" in r for r in noisy.verdict.reasons), noisy.verdict.reasons
+    with pytest.raises(InputError, match=r"camera right, capture \d+: corner_sigma must be one number per corner"):
+        claimed["right"][2][sim.seen_by().index(("left", "right"))] = np.ones(3)
+        calibrate_rig(claimed, SIZE)
+
+
 def _captures(sim, **changes):
     captures = {n: (list(sim.captures[n][0]), list(sim.captures[n][1])) for n in sim.names}
     captures.update(changes)

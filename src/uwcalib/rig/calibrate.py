@@ -40,6 +40,8 @@ class CameraInput:
     model: str
     housing: str | None
     port: dict | None
+    #: per capture the detector's 1-σ of each corner (N_i,) or None; None: not given
+    corner_sigma: list | None = None
 
     @property
     def seen(self) -> list[int]:
@@ -98,11 +100,16 @@ def parse_captures(captures, image_size, model="opencv5", housing=None, port=Non
     for name, value in captures.items():
         name = str(name)
         try:
-            obj, img = value
+            obj, img, *rest = value
             obj, img = list(obj), list(img)
+            if len(rest) > 1:
+                raise ValueError
+            sigma = list(rest[0]) if rest and rest[0] is not None else None
         except (TypeError, ValueError):
-            raise InputError(f"camera {name}: expected (object_points, image_points), two lists with one entry "
-                             "per capture") from None
+            raise InputError(f"camera {name}: expected (object_points, image_points[, corner_sigma]), lists with one "
+                             "entry per capture") from None
+        if sigma is not None and len(sigma) != len(img):
+            raise InputError(f"camera {name}: {len(sigma)} corner_sigma entries but {len(img)} image-point entries")
         if len(obj) != len(img):
             raise InputError(f"camera {name}: {len(obj)} object-point entries but {len(img)} image-point entries")
         if first is None:
@@ -117,7 +124,7 @@ def parse_captures(captures, image_size, model="opencv5", housing=None, port=Non
             raise InputError(f"camera {name}: image_size must be (width, height), got {size!r}") from None
         if width <= 0 or height <= 0:
             raise InputError(f"camera {name}: image_size must be positive, got {size!r}")
-        checked_obj, checked_img = [], []
+        checked_obj, checked_img, checked_sigma = [], [], []
         for i, (o, p) in enumerate(zip(obj, img)):
             if (o is None) != (p is None):
                 raise InputError(f"camera {name}, capture {i}: object points and image points must both be None "
@@ -142,8 +149,18 @@ def parse_captures(captures, image_size, model="opencv5", housing=None, port=Non
                 continue
             checked_obj.append(o)
             checked_img.append(p)
+            if sigma is not None:
+                try:
+                    s = np.asarray(sigma[i], float).reshape(len(p))
+                except (TypeError, ValueError):
+                    raise InputError(f"camera {name}, capture {i}: corner_sigma must be one number per corner "
+                                     f"({len(p)})") from None
+                checked_sigma.append(s)
         cam = CameraInput(name, checked_obj, checked_img, (width, height), models[name], housings[name],
                           ports[name])
+        if sigma is not None:
+            it = iter(checked_sigma)
+            cam.corner_sigma = [None if p is None else next(it) for p in checked_img]
         if len(cam.seen) < MIN_VIEWS:
             raise InputError(f"camera {name} sees the board in {len(cam.seen) or 'no'} capture(s): a camera needs at "
                              f"least {MIN_VIEWS} views of its own to be calibrated")
@@ -209,7 +226,9 @@ def calibrate_rig(captures, image_size, model="opencv5", housing=None, port=None
 
     captures: ``{name: (object_points, image_points)}``, the first camera the reference; each list
     has one entry per capture: (N_i, 3) board points and (N_i, 2) pixels as that camera saw them,
-    or None where it missed the board (partial views of the board are fine).
+    or None where it missed the board (partial views of the board are fine); optionally a third
+    list, the detector's 1-σ (N_i,) of each corner (:attr:`Observations.corner_sigma`), for the
+    verdict's check of the residuals against it.
     image_size: (w, h), or per camera ``{name: (w, h)}``. model, housing, port: one for every
     camera, or per camera ``{name: ...}`` (model: ``opencv5``, ``opencv8``, ``kb4``, ``ds``,
     ``auto``; housing ``flat``/``dome`` with ``port`` its known geometry, as :func:`uwcalib.calibrate`).

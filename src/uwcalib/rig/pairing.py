@@ -58,8 +58,8 @@ def pair_names(names_by_camera: dict[str, list[str]]) -> Pairing:
 def captures_from_folders(folders: dict, pattern=(9, 6), square: float = 1.0, *, detector: str = "auto",
                           quiet: bool = True, cache_dir=None):
     """Detect the board in each camera's folder and pair the images (:func:`pair_names`) →
-    (captures for :func:`uwcalib.calibrate_rig`, image sizes per camera, capture labels, the
-    :class:`Pairing`)."""
+    (captures for :func:`uwcalib.calibrate_rig` (with the detector's corner σ where it gives one),
+    image sizes per camera, capture labels, the :class:`Pairing`)."""
     from ..detection.observe import detect
 
     if len(folders) < 2:
@@ -74,12 +74,13 @@ def captures_from_folders(folders: dict, pattern=(9, 6), square: float = 1.0, *,
     captures, sizes = {}, {}
     for cam, obs in detected.items():
         index = {name: v for v, name in enumerate(obs.names)}
-        obj, img = [], []
+        obj, img, sigma = [], [], []
         for name in pairing.table[cam]:
             v = index.get(name) if name is not None else None
             obj.append(None if v is None else obs.object_points[v])
             img.append(None if v is None else obs.image_points[v])
-        captures[cam] = (obj, img)
+            sigma.append(None if v is None or not obs.corner_sigma else obs.corner_sigma[v])
+        captures[cam] = (obj, img, sigma) if obs.corner_sigma else (obj, img)
         sizes[cam] = obs.image_size
     labels = ["+".join(str(pairing.table[c][i]) for c in folders if pairing.table[c][i] is not None)
               for i in range(len(pairing.keys))]

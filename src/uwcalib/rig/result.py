@@ -157,11 +157,47 @@ def parameter_covariance(problem, x):
     return s2 * inv / np.outer(d, d), float(np.sqrt(s2)), int((~good).sum())
 
 
+def camera_summary(c, cam, camera, extrinsic, poses, pose_of, corner_index, rig_out, housing=None) -> SimpleNamespace:
+    """What :func:`uwcalib.calib.verdict.assess` reads of camera ``c`` of the rig, from the joint
+    solution (the rig's answer): its lens ``camera``, its views' board poses in its own frame
+    (R_c R_pose, R_c t_pose + t_c), the corners the joint fit kept (``corner_index`` (M_c, 2):
+    capture, corner), the detector's σ of those where given, their coverage of the image, and the
+    projection covariance of :func:`uwcalib.calib.uncertainty.calibration_covariance` over these
+    views at these poses (mrcal's method; the other cameras' views left out, so it errs on the
+    large side)."""
+    from ..calib.diagnostics import coverage
+    from ..calib.uncertainty import calibration_covariance
+    from ..core.geometry import rotations, rvecs_from_rotations
+    from ..core.observations import Observations
+
+    name = cam.name
+    views = sorted(set(int(i) for i in corner_index[:, 0]))
+    kept = [corner_index[corner_index[:, 0] == i, 1] for i in views]
+    object_points = [cam.object_points[i][k] for i, k in zip(views, kept)]
+    image_points = [cam.image_points[i][k] for i, k in zip(views, kept)]
+    sigma = [cam.corner_sigma[i][k] for i, k in zip(views, kept)] if cam.corner_sigma is not None else []
+    obs = Observations(object_points, image_points, camera.image_size, [f"capture{i:03d}" for i in views],
+                       corner_sigma=sigma)
+    Rc, tc = extrinsic
+    pose = poses[[pose_of[(c, i)] for i in views]]  # (V, 6): board → first camera
+    rvecs = rvecs_from_rotations(np.einsum("ij,vjk->vik", Rc, rotations(pose[:, :3])))
+    tvecs = pose[:, 3:] @ Rc.T + tc
+    try:
+        covariance = calibration_covariance(obs, camera, rvecs, tvecs)
+    except (InputError, np.linalg.LinAlgError):
+        covariance = None
+    return SimpleNamespace(
+        theta=camera.params, param_names=camera.param_names, std_theta=rig_out.std_params.get(name),
+        camera_matrix=camera.camera_matrix, rms=rig_out.per_camera_rms[name],
+        per_view_rms=rig_out.per_capture_rms[name][views], rvecs=rvecs, tvecs=tvecs, image_size=camera.image_size,
+        object_points=object_points, image_points=image_points, corner_sigma=sigma, coverage=coverage(obs),
+        covariance=covariance, camera=camera, model=camera.model.name, bounds=None, detection=[], housing=housing)
+
+
 def describe(cameras, starts, fit, capture_names, loss, loss_scale, outlier_threshold: float = 3.0) -> Rig:
     """The :class:`Rig` of a joint adjustment (:func:`uwcalib.rig.calibrate.calibrate_rig`)."""
     import cv2
 
-    from ..core.geometry import rotations
     from ..calib.refine import flag_outliers
     from ..calib.verdict import assess
 
@@ -232,18 +268,10 @@ def describe(cameras, starts, fit, capture_names, loss, loss_scale, outlier_thre
             rig_out.sigma_rotation_deg[n] = float(np.degrees(np.sqrt(max(np.trace(cov_r), 0.0))))
     # verdict: the single-camera checks per camera, then the rig's
     reasons = []
-    R_pose = rotations(poses[:, :3])
     for c, n in enumerate(names):
-        view_list = sorted(seen[c])
-        Rc = extrinsics[n][0]
-        board_in_cam = np.array([cv2.Rodrigues(Rc @ R_pose[pose_of[(c, i)]])[0].ravel() for i in view_list])
-        summary = SimpleNamespace(
-            theta=cams[n].params, param_names=cams[n].param_names, std_theta=rig_out.std_params.get(n),
-            camera_matrix=cams[n].camera_matrix, rms=rig_out.per_camera_rms[n],
-            per_view_rms=rig_out.per_capture_rms[n][view_list], rvecs=board_in_cam, image_size=cams[n].image_size,
-            image_points=[cameras[c].image_points[i] for i in view_list], camera=cams[n], model=cams[n].model.name,
-            bounds=None, detection=[], housing=getattr(starts[c], "housing", None))
-        reasons += [f"camera {n}: {reason}" for reason in assess(summary).reasons]
+        reasons += [f"camera {n}: {reason}" for reason in
+                    assess(camera_summary(c, cameras[c], cams[n], extrinsics[n], poses, pose_of, fit.corner_index[c],
+                                          rig_out, getattr(starts[c], "housing", None))).reasons]
     for c, n in enumerate(names[1:], start=1):
         if rig_out.shared_captures[n] < MIN_SHARED_CAPTURES:
             reasons.append(f"camera {n}: only {rig_out.shared_captures[n]} capture(s) shared with another camera "
