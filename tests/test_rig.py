@@ -148,6 +148,38 @@ def test_rig_file_round_trip(rig, tmp_path, suffix):
     assert str(back.verdict) == str(rig.verdict)
 
 
+def test_rig_files_as_strict_as_calibration_files(rig, tmp_path):
+    """The rig's FileStorage writer and reader keep calibfile's fixes: a camera name that is not
+    UTF-8 written (FileStorage crashed on it), an integer beyond 32 bits kept, and the parameters
+    read strictly (a quoted number, a JSON true, an fx beyond 1e7 px refused, naming the camera)."""
+    import json
+    from dataclasses import replace
+
+    odd = "left\udcff"  # a file name's undecodable byte (surrogateescape)
+    renamed = replace(rig, names=[odd, "right"], cameras={odd: rig.cameras["left"], "right": rig.cameras["right"]},
+                      extrinsics={odd: rig.extrinsics["left"], "right": rig.extrinsics["right"]},
+                      per_camera_rms={odd: rig.per_camera_rms["left"], "right": rig.per_camera_rms["right"]},
+                      views={odd: 2**40, "right": rig.views["right"]}, covariance=None)
+    renamed.save(tmp_path / "odd.yaml")
+    back = load_rig(tmp_path / "odd.yaml")
+    assert back.names == ["left\\xff", "right"] and back.views["left\\xff"] == 2**40
+    np.testing.assert_allclose(back.cameras["left\\xff"].params, rig.cameras["left"].params, rtol=1e-14)
+    rig.save(tmp_path / "rig.yaml")
+    text = (tmp_path / "rig.yaml").read_text()
+    fx = f"fx: {text.split('fx: ', 1)[1].split()[0]}"
+    (tmp_path / "quoted.yaml").write_text(text.replace(fx, 'fx: "533.754"', 1))
+    with pytest.raises(InputError, match=r"quoted\.yaml: camera left: parameters/fx is not a number \('533\.754'\)"):
+        load_rig(tmp_path / "quoted.yaml")
+    rig.save(tmp_path / "rig.json")
+    record = json.loads((tmp_path / "rig.json").read_text())
+    for value, error in ((True, r"camera right: parameters/fy is not a number \(True\)"),
+                         (1e8, r"camera right: parameters/fy = 1e\+08 px is not a plausible value")):
+        record["cameras"][1]["parameters"]["fy"] = value
+        (tmp_path / "bad.json").write_text(json.dumps(record))
+        with pytest.raises(InputError, match=error):
+            load_rig(tmp_path / "bad.json")
+
+
 def test_rig_files_are_written_all_or_none(rig, tmp_path):
     """``uwcalib rig --output --json`` (:func:`save_rig_files`): one file that cannot be written
     (a user's file in its place, a missing folder) leaves no other; then both are written."""

@@ -191,18 +191,21 @@ def to_yaml(record: dict) -> str:
         elif isinstance(value, (bool, np.bool_)):
             fs.write(key, int(value))
         elif isinstance(value, (int, np.integer)):
-            value = int(value)
-            if -2**31 <= value < 2**31:  # FileStorage integers are 32-bit
-                fs.write(key, value)
-            elif abs(value) <= 2**53:  # exact as a double (a bigger int would be written as `true`)
-                fs.write(key, float(value))
-            else:
-                fs.write(key, str(value))
+            fs.write(key, _int_node(value))
         elif isinstance(value, float):
             fs.write(key, float(value))
         else:
             fs.write(key, _utf8(value))
     return fs.releaseAndGetString()
+
+
+def _int_node(value):
+    """An integer as FileStorage can hold it: the int where it fits FileStorage's 32 bits, else a
+    double where that is exact (a bigger int would be written as `true`), else its digits."""
+    value = int(value)
+    if -2**31 <= value < 2**31:
+        return value
+    return float(value) if abs(value) <= 2**53 else str(value)
 
 
 def _utf8(value) -> str:
@@ -440,17 +443,7 @@ def load(path) -> dict:
         raise InputError(f"{path}: camera_model {name!r} is not a model uwcalib knows") from None
     parameters = record.get("parameters")
     if isinstance(parameters, dict) and parameters:
-        for n in model.param_names:
-            value = parameters.get(n)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-                if n not in parameters:
-                    raise InputError(f"{path}: parameters of {model.name} must be {', '.join(model.param_names)}")
-                raise InputError(f"{path}: parameters/{n} is not a number ({value!r})")
-        params = np.array([float(parameters[n]) for n in model.param_names])
-        for n, value in zip(model.param_names[:4], params[:4]):  # fx, fy, cx, cy: pixels
-            if np.isfinite(value) and abs(value) > MAX_PIXEL_PARAMETER:
-                raise InputError(f"{path}: parameters/{n} = {value:.4g} px is not a plausible value (at most "
-                                 f"{MAX_PIXEL_PARAMETER:g})")
+        params = parameter_vector(parameters, model, path)
         _check_copies(record, model, params, path)
     else:
         if record.get("camera_matrix") is None or record.get("distortion_coefficients") is None:
@@ -475,6 +468,25 @@ def load(path) -> dict:
 
 #: a focal length or principal point beyond this (px) is refused (1e300 gave black images)
 MAX_PIXEL_PARAMETER = 1e7
+
+
+def parameter_vector(parameters: dict, model, where) -> np.ndarray:
+    """The model's parameter vector (D,) of a file's ``parameters`` map, read strictly: every
+    parameter present and a number (a quoted ``"533.7"``, which FileStorage reads as text, or a
+    JSON ``true`` is refused), fx, fy, cx, cy within :data:`MAX_PIXEL_PARAMETER` px. ``where``
+    begins every error (the file)."""
+    for n in model.param_names:
+        value = parameters.get(n)
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            if n not in parameters:
+                raise InputError(f"{where}: parameters of {model.name} must be {', '.join(model.param_names)}")
+            raise InputError(f"{where}: parameters/{n} is not a number ({value!r})")
+    params = np.array([float(parameters[n]) for n in model.param_names])
+    for n, value in zip(model.param_names[:4], params[:4]):  # fx, fy, cx, cy: pixels
+        if np.isfinite(value) and abs(value) > MAX_PIXEL_PARAMETER:
+            raise InputError(f"{where}: parameters/{n} = {value:.4g} px is not a plausible value (at most "
+                             f"{MAX_PIXEL_PARAMETER:g})")
+    return params
 
 
 def _camera_matrix(value, path) -> np.ndarray:

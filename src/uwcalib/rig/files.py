@@ -101,7 +101,11 @@ def rig_record(rig) -> dict:
 
 
 def _write_node(fs, key, value) -> None:
+    """One node of a :func:`rig_record`, as :func:`uwcalib.calibfile.to_yaml` writes its kinds:
+    integers within FileStorage's 32 bits, text as valid UTF-8."""
     import cv2
+
+    from ..outputs.calibfile import _int_node, _utf8
 
     if isinstance(value, dict):
         fs.startWriteStruct(key, cv2.FileNode_MAP)
@@ -115,12 +119,14 @@ def _write_node(fs, key, value) -> None:
         fs.endWriteStruct()
     elif isinstance(value, np.ndarray):
         fs.write(key, np.asarray(value, np.float64))
-    elif isinstance(value, (bool, np.bool_, int, np.integer)):
+    elif isinstance(value, (bool, np.bool_)):
         fs.write(key, int(value))
+    elif isinstance(value, (int, np.integer)):
+        fs.write(key, _int_node(value))
     elif isinstance(value, (float, np.floating)):
         fs.write(key, float(value))
     else:
-        fs.write(key, str(value))
+        fs.write(key, _utf8(value))
 
 
 def to_yaml(record: dict) -> str:

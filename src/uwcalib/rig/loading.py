@@ -7,6 +7,7 @@ import numpy as np
 from ..calib.verdict import Verdict
 from ..core.errors import InputError
 from ..models import Camera, get_model
+from ..outputs.calibfile import parameter_vector
 from .files import read_record
 from .result import Rig
 
@@ -23,7 +24,9 @@ def load_rig(path):
         for name in names:
             e = entries[name]
             model = get_model(e["camera_model"])
-            params = np.array([float(e["parameters"][n]) for n in model.param_names])
+            if not isinstance(e.get("parameters"), dict):
+                raise InputError(f"camera {name}: no parameters map")
+            params = parameter_vector(e["parameters"], model, f"camera {name}")  # strictly, as a calibration file
             free_names = e.get("free_parameters") or list(model.param_names)
             free = np.array([n in free_names for n in model.param_names])
             size = (int(e["image_width"]), int(e["image_height"]))
