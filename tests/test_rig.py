@@ -412,6 +412,11 @@ def test_measure_lengths_from_a_file_read_back(sim, rig, tmp_path):
     sigma = np.array([r["sigma"] for r in rows])
     assert np.all(np.abs(lengths - 500.0) < 4 * sigma) and np.all((sigma > 0) & (sigma < 5.0))
     assert [r["label"] for r in rows] == [f"bar{i}" for i in range(6)]
+    from uwcalib.rig.measure import read_pairs  # both ends triangulated once: Rig.lengths' figures
+
+    np.testing.assert_array_equal(np.column_stack([lengths, sigma]),
+                                  np.column_stack(load_rig(tmp_path / "rig.yaml").lengths(
+                                      *read_pairs(tmp_path / "pairs.csv", rig.names)[1:])))
     assert main(["measure", str(tmp_path / "rig.yaml"), "--pairs", str(tmp_path / "pairs.csv")]) == 0
     (tmp_path / "bad.csv").write_text("label,left_x1,left_y1,left_x2,left_y2\nb,1,2,3,4\n")
     assert main(["measure", str(tmp_path / "rig.yaml"), "--pairs", str(tmp_path / "bad.csv")]) == 2
@@ -450,6 +455,20 @@ def test_rig_check_on_captures_not_used_for_calibration(sim, rig, tmp_path):
     for r in rows:
         assert 0.6 < r["rms_pct"] / r["predicted_pct"] < 1.5 and abs(r["mean_pct"]) < r["predicted_pct"], r
     assert "all 6 captures: length error rms" in format_rows(rows)
+    # each corner triangulated once: the figures of triangulating every pair's ends apart (Rig.lengths)
+    from itertools import combinations
+
+    from uwcalib.rig.check import MIN_SHARE, _common_corners
+
+    back = load_rig(tmp_path / "rig.json")
+    board, pixels = _common_corners(fresh.captures, back.names, 0)
+    pairs = np.array([p for p in combinations(range(len(board)), 2)])
+    known = np.linalg.norm(board[pairs[:, 0]] - board[pairs[:, 1]], axis=1)
+    pairs, known = pairs[known >= MIN_SHARE * known.max()], known[known >= MIN_SHARE * known.max()]
+    length, sigma = back.lengths({n: p[pairs[:, 0]] for n, p in pixels.items()}, {n: p[pairs[:, 1]] for n, p in pixels.items()})
+    assert rows[0]["lengths"] == len(pairs)
+    assert rows[0]["rms_pct"] == pytest.approx(np.sqrt(np.mean((100.0 * (length / known - 1.0)) ** 2)), rel=1e-12)
+    assert rows[0]["predicted_pct"] == pytest.approx(100.0 * np.sqrt(np.mean((sigma / known) ** 2)), rel=1e-12)
     from uwcalib.rig.check import plot_rows
 
     fig = plot_rows(rows, tmp_path / "check.png", unit="mm")

@@ -3,10 +3,10 @@ used to calibrate it — the fisheries validation (Harvey & Shortis 1998; Shorti
 known length measured throughout the volume, error in % against distance).
 
 In every capture that two or more cameras saw, the corners both saw are triangulated
-(:meth:`Rig.triangulate`) and every distance between two of them at least half the board's
+(:meth:`Rig.triangulate`, each corner once) and every distance between two of them at least half the board's
 largest is compared with the board's: per capture the rms and mean error (%), the range
 (the first camera's centre to the board's centre) and the predicted 1-σ (%) of those lengths
-(:meth:`Rig.lengths`).
+(:func:`.triangulate.lengths_between`).
 """
 
 from __future__ import annotations
@@ -40,6 +40,8 @@ def _common_corners(captures, names, i):
 def check_captures(rig, captures, labels) -> list[dict]:
     """Rows ``{capture, range, lengths, rms_pct, mean_pct, predicted_pct}`` for every capture with
     corners seen by two of the rig's cameras (captures: as :func:`uwcalib.calibrate_rig` takes them)."""
+    from .triangulate import lengths_between
+
     names = [n for n in rig.names if n in captures]
     rows = []
     for i, label in enumerate(labels):
@@ -51,10 +53,9 @@ def check_captures(rig, captures, labels) -> list[dict]:
         keep = known >= MIN_SHARE * known.max()
         a_idx = np.array([p[0] for p, k in zip(pairs, keep) if k])
         b_idx = np.array([p[1] for p, k in zip(pairs, keep) if k])
-        length, sigma = rig.lengths({n: px[a_idx] for n, px in pixels.items()},
-                                    {n: px[b_idx] for n, px in pixels.items()})
+        X = rig.triangulate(pixels)  # every corner once, for its lengths and the range
+        length, sigma = lengths_between(rig, X, X, a_idx, b_idx)
         error = 100.0 * (length / known[keep] - 1.0)
-        X = rig.triangulate(pixels)
         rows.append({"capture": label, "range": float(np.linalg.norm(np.nanmean(np.asarray(X), axis=0))),
                      "lengths": int(keep.sum()), "rms_pct": float(np.sqrt(np.nanmean(error ** 2))),
                      "mean_pct": float(np.nanmean(error)),

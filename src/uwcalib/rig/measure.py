@@ -57,12 +57,14 @@ def read_pairs(path, camera_names) -> tuple[list[str], dict, dict]:
 def measure_pairs(rig, path):
     """Rows ``{label, length, sigma, range}`` (the board's unit; range: the first camera's centre
     to the pair's midpoint) of the pairs file ``path``."""
+    from .triangulate import lengths_between
+
     labels, a, b = read_pairs(path, rig.names)
     try:
-        length, sigma = rig.lengths(a, b)
+        ends_a, ends_b = rig.triangulate(a), rig.triangulate(b)  # once each, for the lengths and the ranges
     except InputError as exc:
         raise InputError(f"--pairs {path}: {exc}") from None
-    ends_a, ends_b = rig.triangulate(a), rig.triangulate(b)
+    length, sigma = lengths_between(rig, ends_a, ends_b)
     ranges = np.linalg.norm((np.asarray(ends_a) + np.asarray(ends_b)) / 2.0, axis=1)
     return [{"label": l, "length": float(v), "sigma": float(s), "range": float(r)}
             for l, v, s, r in zip(labels, length, sigma, ranges)]

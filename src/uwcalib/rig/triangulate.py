@@ -191,13 +191,21 @@ def lengths(rig, pixels_a: dict, pixels_b: dict, sigma_px: float | None = None):
     σ² = uᵀ(Σ_a + Σ_b)u + (uᵀ(G_a − G_b)) Σ_θ (uᵀ(G_a − G_b))ᵀ with u the unit vector a − b and
     G = dX/dθ (:class:`Points`); adding the ends' full covariances instead would ignore that the
     calibration's error is mostly a common shift and overstate σ several times."""
-    a = triangulate(rig, pixels_a, sigma_px=sigma_px)
-    b = triangulate(rig, pixels_b, sigma_px=sigma_px)
-    d = np.asarray(a) - np.asarray(b)
+    return lengths_between(rig, triangulate(rig, pixels_a, sigma_px=sigma_px),
+                           triangulate(rig, pixels_b, sigma_px=sigma_px))
+
+
+def lengths_between(rig, a: Points, b: Points, index_a=None, index_b=None):
+    """:func:`lengths` of already triangulated points: between ``a[index_a]`` and ``b[index_b]``
+    (index arrays (N,); default: all, pairwise) → (lengths (N,), 1-σ (N,)). A point in several
+    pairs is triangulated once (``a`` and ``b`` may be the same :class:`Points`)."""
+    ia = slice(None) if index_a is None else np.asarray(index_a, int)
+    ib = slice(None) if index_b is None else np.asarray(index_b, int)
+    d = np.asarray(a)[ia] - np.asarray(b)[ib]
     length = np.linalg.norm(d, axis=1)
     u = d / np.maximum(length, 1e-300)[:, None]
-    var = np.einsum("ni,nij,nj->n", u, a.pixel_covariance + b.pixel_covariance, u)
+    var = np.einsum("ni,nij,nj->n", u, a.pixel_covariance[ia] + b.pixel_covariance[ib], u)
     if a.calibration_jacobian is not None:
-        g = np.einsum("ni,nip->np", u, a.calibration_jacobian - b.calibration_jacobian)
+        g = np.einsum("ni,nip->np", u, a.calibration_jacobian[ia] - b.calibration_jacobian[ib])
         var = var + np.einsum("np,pq,nq->n", g, rig.covariance["matrix"], g)
     return length, np.sqrt(var)
