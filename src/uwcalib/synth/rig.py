@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.geometry import rotations
+from ..core.targets import board_points
 from ..models import Camera, get_model
 
 
@@ -32,19 +34,6 @@ class SimulatedRig:
         """Per capture, the cameras that saw the board."""
         n = len(self.board_poses)
         return [tuple(name for name in self.names if self.captures[name][1][i] is not None) for i in range(n)]
-
-
-def board_points(pattern=(9, 6), square=40.0) -> np.ndarray:
-    """(cols·rows, 3) inner corners of a chessboard, OpenCV's order, Z = 0."""
-    cols, rows = pattern
-    grid = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * float(square)
-    return np.column_stack([grid, np.zeros(len(grid))])
-
-
-def _rotation(axis_angle) -> np.ndarray:
-    import cv2
-
-    return cv2.Rodrigues(np.asarray(axis_angle, float).reshape(3, 1))[0]
 
 
 def default_cameras(model="opencv5", housing=None, port=None, image_size=(1280, 960), rng=None):
@@ -86,7 +75,7 @@ def simulate_rig(rng: np.random.Generator, cameras: dict | None = None, extrinsi
     names = list(cameras)
     if extrinsics is None:
         # the right camera's axis turned towards the left one's by converge_deg (about y): Rᵀ e_z = (−sin, 0, cos)
-        R = _rotation([0.0, np.radians(converge_deg), 0.0])
+        R = rotations([0.0, np.radians(converge_deg), 0.0])[0]
         centre = np.array([baseline, 0.0, 0.0])  # the right camera's centre in the left's frame
         extrinsics = {names[0]: (np.eye(3), np.zeros(3)), names[1]: (R, -R @ centre)}
     X = board_points(pattern, square)
@@ -113,7 +102,7 @@ def simulate_rig(rng: np.random.Generator, cameras: dict | None = None, extrinsi
             lateral = rng.uniform(-spread, spread, 2) * depth * np.array([1.0, 0.75])
             centre = origin + depth * axis + np.array([lateral[0], lateral[1], 0.0])
             tilt = np.radians(max_tilt_deg) * rng.uniform(-1, 1, 2)
-            R_board = _rotation([tilt[0], tilt[1], rng.uniform(-0.3, 0.3)])
+            R_board = rotations([tilt[0], tilt[1], rng.uniform(-0.3, 0.3)])[0]
             t_board = centre - R_board @ board_centre
             seen = {}
             for n in names:
