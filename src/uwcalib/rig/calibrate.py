@@ -262,7 +262,10 @@ def calibrate_rig(captures, image_size, model="opencv5", housing=None, port=None
 
 
 def _calibrate_alone(cam: CameraInput, optimizer, seed):
-    """The camera's own calibration over the captures it saw (:func:`uwcalib.calibrate`)."""
+    """The camera's own calibration over the captures it saw (:func:`uwcalib.calibrate`). Its
+    verdict and uncertainty figures go unused (the rig keeps the lens, the poses and the rms):
+    :func:`uwcalib.calibrate` has no option to skip them (measured on the test rig: verdict 5 ms,
+    the covariances ~35 % of a camera's ~110 ms start)."""
     from ..models import get_model
     from ..core.observations import Observations
     from ..calib.pipeline import calibrate
