@@ -324,7 +324,8 @@ def test_bad_input_names_the_culprit(sim):
     with pytest.raises(InputError, match=r"^camera right: housing dome without the port's r_outer: give it"):
         calibrate_rig(sim.captures, SIZE, housing={"right": "dome"}, port={"r_inner": 40.0})
     with pytest.raises(InputError, match=r"^camera right: housing flat without the port's port_distance"):
-        calibrate_rig(sim.captures, SIZE, housing="flat", port={"left": {"port_distance": 20.0, "glass_thickness": 8.0}})
+        calibrate_rig(sim.captures, SIZE, housing="flat",
+                      port={"left": {"port_distance": 20.0, "glass_thickness": 8.0}})
     with pytest.raises(InputError, match=r"triangulate: no camera called 'centre'"):
         _true_rig(sim).triangulate({"left": [[1.0, 2.0]], "centre": [[1.0, 2.0]]})
     with pytest.raises(InputError, match=r"point 0 is seen by 1 camera"):
@@ -465,7 +466,8 @@ def test_rig_check_on_captures_not_used_for_calibration(sim, rig, tmp_path):
     pairs = np.array([p for p in combinations(range(len(board)), 2)])
     known = np.linalg.norm(board[pairs[:, 0]] - board[pairs[:, 1]], axis=1)
     pairs, known = pairs[known >= MIN_SHARE * known.max()], known[known >= MIN_SHARE * known.max()]
-    length, sigma = back.lengths({n: p[pairs[:, 0]] for n, p in pixels.items()}, {n: p[pairs[:, 1]] for n, p in pixels.items()})
+    length, sigma = back.lengths({n: p[pairs[:, 0]] for n, p in pixels.items()},
+                                 {n: p[pairs[:, 1]] for n, p in pixels.items()})
     assert rows[0]["lengths"] == len(pairs)
     assert rows[0]["rms_pct"] == pytest.approx(np.sqrt(np.mean((100.0 * (length / known - 1.0)) ** 2)), rel=1e-12)
     assert rows[0]["predicted_pct"] == pytest.approx(100.0 * np.sqrt(np.mean((sigma / known) ** 2)), rel=1e-12)

@@ -81,8 +81,9 @@ def housings_and_ports(names, housing=None, port=None) -> tuple[dict, dict]:
         if missing:
             options = " ".join(f"--port {k}=..." for k in missing)
             keys = ", ".join(f"{k!r}: ..." for k in missing)
+            them = "them" if len(missing) > 1 else "it"
             raise InputError(f"camera {n}: housing {housings[n]} without the port's {' and '.join(missing)}: give "
-                             f"{'them' if len(missing) > 1 else 'it'} ({options}; port={{{keys}}}) in the unit of the board's squares; the port's "
+                             f"{them} ({options}; port={{{keys}}}) in the unit of the board's squares; the port's "
                              "lengths are not guessed")
     return housings, ports
 
