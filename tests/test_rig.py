@@ -148,6 +148,81 @@ def test_rig_file_round_trip(rig, tmp_path, suffix):
     assert str(back.verdict) == str(rig.verdict)
 
 
+def test_rig_files_as_strict_as_calibration_files(rig, tmp_path):
+    """The rig's FileStorage writer and reader keep calibfile's fixes: a camera name that is not
+    UTF-8 written (FileStorage crashed on it), an integer beyond 32 bits kept, and the parameters
+    read strictly (a quoted number, a JSON true, an fx beyond 1e7 px refused, naming the camera)."""
+    import json
+    from dataclasses import replace
+
+    odd = "left\udcff"  # a file name's undecodable byte (surrogateescape)
+    renamed = replace(rig, names=[odd, "right"], cameras={odd: rig.cameras["left"], "right": rig.cameras["right"]},
+                      extrinsics={odd: rig.extrinsics["left"], "right": rig.extrinsics["right"]},
+                      per_camera_rms={odd: rig.per_camera_rms["left"], "right": rig.per_camera_rms["right"]},
+                      views={odd: 2**40, "right": rig.views["right"]}, covariance=None)
+    renamed.save(tmp_path / "odd.yaml")
+    back = load_rig(tmp_path / "odd.yaml")
+    assert back.names == ["left\\xff", "right"] and back.views["left\\xff"] == 2**40
+    np.testing.assert_allclose(back.cameras["left\\xff"].params, rig.cameras["left"].params, rtol=1e-14)
+    rig.save(tmp_path / "rig.yaml")
+    text = (tmp_path / "rig.yaml").read_text()
+    fx = f"fx: {text.split('fx: ', 1)[1].split()[0]}"
+    (tmp_path / "quoted.yaml").write_text(text.replace(fx, 'fx: "533.754"', 1))
+    with pytest.raises(InputError, match=r"quoted\.yaml: camera left: parameters/fx is not a number \('533\.754'\)"):
+        load_rig(tmp_path / "quoted.yaml")
+    rig.save(tmp_path / "rig.json")
+    record = json.loads((tmp_path / "rig.json").read_text())
+    for value, error in ((True, r"camera right: parameters/fy is not a number \(True\)"),
+                         (1e8, r"camera right: parameters/fy = 1e\+08 px is not a plausible value")):
+        record["cameras"][1]["parameters"]["fy"] = value
+        (tmp_path / "bad.json").write_text(json.dumps(record))
+        with pytest.raises(InputError, match=error):
+            load_rig(tmp_path / "bad.json")
+
+
+def test_rig_files_are_written_all_or_none(rig, tmp_path):
+    """``uwcalib rig --output --json`` (:func:`save_rig_files`): one file that cannot be written
+    (a user's file in its place, a missing folder) leaves no other; then both are written."""
+    from uwcalib.rig.files import save_rig_files
+
+    yaml_path, users = tmp_path / "rig.yaml", tmp_path / "rig.json"
+    users.write_text('{"mine": 1}\n')
+    with pytest.raises(InputError, match=r"rig\.json"):
+        save_rig_files(rig, [yaml_path, users])
+    assert not yaml_path.exists() and users.read_text() == '{"mine": 1}\n'
+    with pytest.raises(InputError, match=r"does not exist"):
+        save_rig_files(rig, [yaml_path, tmp_path / "missing" / "rig.json"])
+    assert not yaml_path.exists()
+    save_rig_files(rig, [yaml_path, tmp_path / "both.json"])
+    assert load_rig(yaml_path).rms == load_rig(tmp_path / "both.json").rms == pytest.approx(rig.rms, rel=1e-12)
+
+
+def test_rig_command_writes_all_or_none(sim, rig, tmp_path, monkeypatch):
+    """:func:`rig_from_folders` (``uwcalib rig``): a user's file appearing at the --json path during
+    the run is left alone, and the --output YAML does not appear (detection and calibration stubbed)."""
+    from types import SimpleNamespace
+
+    import uwcalib.rig.calibrate
+    import uwcalib.rig.pairing
+    from uwcalib.rig.command import rig_from_folders
+
+    out, js = tmp_path / "out" / "rig.yaml", tmp_path / "out" / "rig.json"
+    for folder in ("left", "right", "out"):
+        (tmp_path / folder).mkdir()
+
+    def calibrated(*args, **kwargs):
+        js.write_text('{"mine": 1}\n')  # the user's file, after the outputs were checked
+        return rig
+
+    monkeypatch.setattr(uwcalib.rig.pairing, "captures_from_folders",
+                        lambda *a, **k: (sim.captures, {n: SIZE for n in sim.names}, None, SimpleNamespace(how="")))
+    monkeypatch.setattr(uwcalib.rig.calibrate, "calibrate_rig", calibrated)
+    folders = [f"left={tmp_path / 'left'}", f"right={tmp_path / 'right'}"]
+    with pytest.raises(InputError, match=r"rig\.json: exists and is not a file uwcalib wrote"):
+        rig_from_folders(folders, "9x6", 40.0, output=out, json_path=js)
+    assert not out.exists() and js.read_text() == '{"mine": 1}\n'
+
+
 def test_opencv_stereo_nodes_read_by_filestorage(sim, rig, tmp_path):
     path = tmp_path / "rig.yaml"
     rig.save(path)
@@ -183,6 +258,38 @@ def test_too_few_shared_captures_is_in_the_verdict():
     assert any("camera right: only 3 capture(s) shared" in r for r in rig.verdict.reasons), rig.verdict.reasons
 
 
+def test_a_camera_seeing_one_quadrant_is_not_ok():
+    """The single-camera checks that need coverage, the projection covariance and the detector's σ
+    run for every rig camera (from the joint solution): the right camera's corners only in the
+    image's top-left quadrant → not ok, by coverage; the rig's own checks pass."""
+    sim = simulate_rig(np.random.default_rng(11), n_captures=24, both_fraction=0.5)
+    obj, img = sim.captures["right"]
+    quadrant = [None if p is None else (p[:, 0] < SIZE[0] / 2) & (p[:, 1] < SIZE[1] / 2) for p in img]
+    keep = [k is not None and k.sum() >= 12 for k in quadrant]
+    right = ([o[k] if use else None for o, k, use in zip(obj, quadrant, keep)],
+             [p[k] if use else None for p, k, use in zip(img, quadrant, keep)])
+    rig = calibrate_rig({"left": sim.captures["left"], "right": right}, SIZE)
+    assert not rig.verdict.ok
+    assert any(r.startswith("camera right: the board covered only 5 of 24 image cells") for r in rig.verdict.reasons)
+    assert any(r.startswith("camera right: projection uncertainty") for r in rig.verdict.reasons)
+    assert not any(r.startswith("camera left") for r in rig.verdict.reasons), rig.verdict.reasons
+
+
+def test_the_detectors_sigma_reaches_the_verdict(sim, rig):
+    """captures with a third list, the detector's corner σ: the residuals judged against it (the
+    simulated noise is 0.25 px; a claimed σ of 0.01 px makes them 30-odd times the detector's)."""
+    assert rig.verdict.ok
+    claimed = {n: (*sim.captures[n], [None if p is None else np.full(len(p), 0.01) for p in sim.captures[n][1]])
+               for n in sim.names}
+    noisy = calibrate_rig(claimed, SIZE)
+    assert noisy.rms == rig.rms
+    assert [r.split(":")[0] for r in noisy.verdict.reasons] == ["camera left", "camera right"]
+    assert all("x the detector's own corner noise" in r for r in noisy.verdict.reasons), noisy.verdict.reasons
+    with pytest.raises(InputError, match=r"camera right, capture \d+: corner_sigma must be one number per corner"):
+        claimed["right"][2][sim.seen_by().index(("left", "right"))] = np.ones(3)
+        calibrate_rig(claimed, SIZE)
+
+
 def _captures(sim, **changes):
     captures = {n: (list(sim.captures[n][0]), list(sim.captures[n][1])) for n in sim.names}
     captures.update(changes)
@@ -210,6 +317,15 @@ def test_bad_input_names_the_culprit(sim):
         calibrate_rig(sim.captures, SIZE, model={"middle": "kb4"})
     with pytest.raises(InputError, match=r"at least two cameras"):
         calibrate_rig({"left": sim.captures["left"]}, SIZE)
+    # a housing without the port's lengths: refused, not the housing's millimetre defaults
+    with pytest.raises(InputError, match=r"^camera left: housing flat without the port's port_distance and "
+                                         r"glass_thickness: give them \(--port port_distance=\.\.\. "):
+        calibrate_rig(sim.captures, SIZE, housing="flat")
+    with pytest.raises(InputError, match=r"^camera right: housing dome without the port's r_outer: give it"):
+        calibrate_rig(sim.captures, SIZE, housing={"right": "dome"}, port={"r_inner": 40.0})
+    with pytest.raises(InputError, match=r"^camera right: housing flat without the port's port_distance"):
+        calibrate_rig(sim.captures, SIZE, housing="flat",
+                      port={"left": {"port_distance": 20.0, "glass_thickness": 8.0}})
     with pytest.raises(InputError, match=r"triangulate: no camera called 'centre'"):
         _true_rig(sim).triangulate({"left": [[1.0, 2.0]], "centre": [[1.0, 2.0]]})
     with pytest.raises(InputError, match=r"point 0 is seen by 1 camera"):
@@ -270,6 +386,12 @@ def test_cli_rig_on_opencv_pairs(tmp_path, capsys):
     code = main(["rig", f"left={pairs / 'left'}", f"right={pairs / 'right'}", "--square", "25", "--port",
                  "port_distance=20", "--output", str(tmp_path / "other.yaml"), "-q"])
     assert code == 2 and "--port: only with --housing" in capsys.readouterr().err
+    code = main(["rig", f"left={pairs / 'left'}", f"right={pairs / 'right'}", "--square", "25", "--housing",
+                 "right=flat", "--port", "port_distance=20", "--output", str(tmp_path / "other.yaml"), "-q"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert "camera right: housing flat without the port's glass_thickness: give it (--port glass_thickness=..." in err
+    assert not (tmp_path / "other.yaml").exists()
 
 
 def test_measure_lengths_from_a_file_read_back(sim, rig, tmp_path):
@@ -291,6 +413,11 @@ def test_measure_lengths_from_a_file_read_back(sim, rig, tmp_path):
     sigma = np.array([r["sigma"] for r in rows])
     assert np.all(np.abs(lengths - 500.0) < 4 * sigma) and np.all((sigma > 0) & (sigma < 5.0))
     assert [r["label"] for r in rows] == [f"bar{i}" for i in range(6)]
+    from uwcalib.rig.measure import read_pairs  # both ends triangulated once: Rig.lengths' figures
+
+    np.testing.assert_array_equal(np.column_stack([lengths, sigma]),
+                                  np.column_stack(load_rig(tmp_path / "rig.yaml").lengths(
+                                      *read_pairs(tmp_path / "pairs.csv", rig.names)[1:])))
     assert main(["measure", str(tmp_path / "rig.yaml"), "--pairs", str(tmp_path / "pairs.csv")]) == 0
     (tmp_path / "bad.csv").write_text("label,left_x1,left_y1,left_x2,left_y2\nb,1,2,3,4\n")
     assert main(["measure", str(tmp_path / "rig.yaml"), "--pairs", str(tmp_path / "bad.csv")]) == 2
@@ -329,6 +456,21 @@ def test_rig_check_on_captures_not_used_for_calibration(sim, rig, tmp_path):
     for r in rows:
         assert 0.6 < r["rms_pct"] / r["predicted_pct"] < 1.5 and abs(r["mean_pct"]) < r["predicted_pct"], r
     assert "all 6 captures: length error rms" in format_rows(rows)
+    # each corner triangulated once: the figures of triangulating every pair's ends apart (Rig.lengths)
+    from itertools import combinations
+
+    from uwcalib.rig.check import MIN_SHARE, _common_corners
+
+    back = load_rig(tmp_path / "rig.json")
+    board, pixels = _common_corners(fresh.captures, back.names, 0)
+    pairs = np.array([p for p in combinations(range(len(board)), 2)])
+    known = np.linalg.norm(board[pairs[:, 0]] - board[pairs[:, 1]], axis=1)
+    pairs, known = pairs[known >= MIN_SHARE * known.max()], known[known >= MIN_SHARE * known.max()]
+    length, sigma = back.lengths({n: p[pairs[:, 0]] for n, p in pixels.items()},
+                                 {n: p[pairs[:, 1]] for n, p in pixels.items()})
+    assert rows[0]["lengths"] == len(pairs)
+    assert rows[0]["rms_pct"] == pytest.approx(np.sqrt(np.mean((100.0 * (length / known - 1.0)) ** 2)), rel=1e-12)
+    assert rows[0]["predicted_pct"] == pytest.approx(100.0 * np.sqrt(np.mean((sigma / known) ** 2)), rel=1e-12)
     from uwcalib.rig.check import plot_rows
 
     fig = plot_rows(rows, tmp_path / "check.png", unit="mm")

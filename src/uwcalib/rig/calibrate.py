@@ -40,6 +40,8 @@ class CameraInput:
     model: str
     housing: str | None
     port: dict | None
+    #: per capture the detector's 1-σ of each corner (N_i,) or None; None: not given
+    corner_sigma: list | None = None
 
     @property
     def seen(self) -> list[int]:
@@ -60,6 +62,32 @@ def _per_camera(value, names, what: str, default=None):
     return {n: value.get(n, default) for n in names}
 
 
+#: the port lengths a housing needs given (the unit of the board): the housing's defaults (10 and
+#: 10 for a flat port, 50 and 55 for a dome, :data:`uwcalib.models.housing.DEFAULTS`) are
+#: millimetres, a 10 m port at a board in metres (``uwcalib calibrate`` refuses the same)
+PORT_LENGTHS = {"flat": ("port_distance", "glass_thickness"), "dome": ("r_inner", "r_outer")}
+
+
+def housings_and_ports(names, housing=None, port=None) -> tuple[dict, dict]:
+    """Per camera name: its housing (or None) and its port geometry (or None), refusing a housed
+    camera whose port lacks a length of :data:`PORT_LENGTHS` (InputError naming the camera and
+    what to give)."""
+    housings = _per_camera(housing, names, "housing")
+    ports = _per_camera(port, names, "port")
+    if not (isinstance(port, dict) and port and set(port) <= set(names)):  # one geometry: for the housed cameras
+        ports = {n: (ports[n] if housings[n] is not None else None) for n in names}
+    for n in names:
+        missing = [k for k in PORT_LENGTHS.get(housings[n], ()) if k not in (ports[n] or {})]
+        if missing:
+            options = " ".join(f"--port {k}=..." for k in missing)
+            keys = ", ".join(f"{k!r}: ..." for k in missing)
+            them = "them" if len(missing) > 1 else "it"
+            raise InputError(f"camera {n}: housing {housings[n]} without the port's {' and '.join(missing)}: give "
+                             f"{them} ({options}; port={{{keys}}}) in the unit of the board's squares; the port's "
+                             "lengths are not guessed")
+    return housings, ports
+
+
 def parse_captures(captures, image_size, model="opencv5", housing=None, port=None) -> list[CameraInput]:
     """Check the input of :func:`calibrate_rig` (every error names the camera and the capture)."""
     if not isinstance(captures, dict) or len(captures) < 2:
@@ -68,19 +96,21 @@ def parse_captures(captures, image_size, model="opencv5", housing=None, port=Non
     names = [str(n) for n in captures]
     sizes = _per_camera(image_size, names, "image_size")
     models = _per_camera(model, names, "model", "opencv5")
-    housings = _per_camera(housing, names, "housing")
-    ports = _per_camera(port, names, "port")
-    if not (isinstance(port, dict) and port and set(port) <= set(names)):  # one geometry: for the housed cameras
-        ports = {n: (ports[n] if housings[n] is not None else None) for n in names}
+    housings, ports = housings_and_ports(names, housing, port)
     cameras, first = [], None
     for name, value in captures.items():
         name = str(name)
         try:
-            obj, img = value
+            obj, img, *rest = value
             obj, img = list(obj), list(img)
+            if len(rest) > 1:
+                raise ValueError
+            sigma = list(rest[0]) if rest and rest[0] is not None else None
         except (TypeError, ValueError):
-            raise InputError(f"camera {name}: expected (object_points, image_points), two lists with one entry "
-                             "per capture") from None
+            raise InputError(f"camera {name}: expected (object_points, image_points[, corner_sigma]), lists with one "
+                             "entry per capture") from None
+        if sigma is not None and len(sigma) != len(img):
+            raise InputError(f"camera {name}: {len(sigma)} corner_sigma entries but {len(img)} image-point entries")
         if len(obj) != len(img):
             raise InputError(f"camera {name}: {len(obj)} object-point entries but {len(img)} image-point entries")
         if first is None:
@@ -95,7 +125,7 @@ def parse_captures(captures, image_size, model="opencv5", housing=None, port=Non
             raise InputError(f"camera {name}: image_size must be (width, height), got {size!r}") from None
         if width <= 0 or height <= 0:
             raise InputError(f"camera {name}: image_size must be positive, got {size!r}")
-        checked_obj, checked_img = [], []
+        checked_obj, checked_img, checked_sigma = [], [], []
         for i, (o, p) in enumerate(zip(obj, img)):
             if (o is None) != (p is None):
                 raise InputError(f"camera {name}, capture {i}: object points and image points must both be None "
@@ -120,8 +150,18 @@ def parse_captures(captures, image_size, model="opencv5", housing=None, port=Non
                 continue
             checked_obj.append(o)
             checked_img.append(p)
+            if sigma is not None:
+                try:
+                    s = np.asarray(sigma[i], float).reshape(len(p))
+                except (TypeError, ValueError):
+                    raise InputError(f"camera {name}, capture {i}: corner_sigma must be one number per corner "
+                                     f"({len(p)})") from None
+                checked_sigma.append(s)
         cam = CameraInput(name, checked_obj, checked_img, (width, height), models[name], housings[name],
                           ports[name])
+        if sigma is not None:
+            it = iter(checked_sigma)
+            cam.corner_sigma = [None if p is None else next(it) for p in checked_img]
         if len(cam.seen) < MIN_VIEWS:
             raise InputError(f"camera {name} sees the board in {len(cam.seen) or 'no'} capture(s): a camera needs at "
                              f"least {MIN_VIEWS} views of its own to be calibrated")
@@ -187,7 +227,9 @@ def calibrate_rig(captures, image_size, model="opencv5", housing=None, port=None
 
     captures: ``{name: (object_points, image_points)}``, the first camera the reference; each list
     has one entry per capture: (N_i, 3) board points and (N_i, 2) pixels as that camera saw them,
-    or None where it missed the board (partial views of the board are fine).
+    or None where it missed the board (partial views of the board are fine); optionally a third
+    list, the detector's 1-σ (N_i,) of each corner (:attr:`Observations.corner_sigma`), for the
+    verdict's check of the residuals against it.
     image_size: (w, h), or per camera ``{name: (w, h)}``. model, housing, port: one for every
     camera, or per camera ``{name: ...}`` (model: ``opencv5``, ``opencv8``, ``kb4``, ``ds``,
     ``auto``; housing ``flat``/``dome`` with ``port`` its known geometry, as :func:`uwcalib.calibrate`).
@@ -221,7 +263,10 @@ def calibrate_rig(captures, image_size, model="opencv5", housing=None, port=None
 
 
 def _calibrate_alone(cam: CameraInput, optimizer, seed):
-    """The camera's own calibration over the captures it saw (:func:`uwcalib.calibrate`)."""
+    """The camera's own calibration over the captures it saw (:func:`uwcalib.calibrate`). Its
+    verdict and uncertainty figures go unused (the rig keeps the lens, the poses and the rms):
+    :func:`uwcalib.calibrate` has no option to skip them (measured on the test rig: verdict 5 ms,
+    the covariances ~35 % of a camera's ~110 ms start)."""
     from ..models import get_model
     from ..core.observations import Observations
     from ..calib.pipeline import calibrate
