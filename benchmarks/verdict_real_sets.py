@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 import uwcalib
-from uwcalib.verdict import assess, evidence
+from uwcalib.calib.verdict import assess, evidence
 
 DATA = Path(os.environ.get("UWCALIB_DATA") or Path(__file__).resolve().parents[2] / "shared" / "data")
 

@@ -136,3 +136,21 @@ def synthetic_obs():
         obj.append(board)
         img.append(pix + rng.normal(0, 0.3, pix.shape))
     return uwcalib.Observations(obj, img, (1280, 720)), theta
+
+
+# --- the command line, as the tests run it ----------------------------------------------------------
+
+
+def run(args, capsys):
+    """``uwcalib ARGS`` in-process: (exit status, stdout, stderr)."""
+    from uwcalib.cli import main
+
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_line_exit_2(code, err):
+    """Bad input's contract: exit status 2 and one line on stderr, no traceback."""
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err

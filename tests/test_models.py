@@ -260,10 +260,10 @@ def test_ds_lands_in_the_lowest_basin_from_any_of_them():
     (no search, so no seed or rounding decides), then :func:`uwcalib.calib.refine.lowest_basin`: every
     one ends at the same, lowest minimum."""
     from uwcalib.models import DS
-    from uwcalib.objective import ReprojectionObjective
+    from uwcalib.calib.objective import ReprojectionObjective
     from uwcalib.calib.refine import lowest_basin
-    from uwcalib.pose_refit import RefitObjective
-    from uwcalib.refine import least_squares_refine
+    from uwcalib.calib.pose_refit import RefitObjective
+    from uwcalib.calib.refine import least_squares_refine
 
     obs = _fisheye_obs("fisheye1")
     free = np.ones(6, bool)

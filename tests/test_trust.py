@@ -13,22 +13,14 @@ import pytest
 
 import uwcalib
 from uwcalib.outputs import calibfile
-from uwcalib.cli import main
+from uwcalib.core.safety import RECORD
+from conftest import one_line_exit_2, run
 from uwcalib.detection.images import board_points, read_image
 from uwcalib.detection.observe import detect
 from uwcalib.core.errors import InputError
 from uwcalib.calib.verdict import Verdict, assess
 
 
-def run(args, capsys):
-    code = main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def one_line_exit_2(code, err):
-    assert code == 2, err
-    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
 
 
 @pytest.fixture
@@ -205,7 +197,7 @@ def test_undistort_never_overwrites_inputs_and_names_collisions_apart(left_dir, 
     code, out_text, err = run(["undistort", zhang, imgs / "a" / "left01.jpg", imgs / "b" / "left01.jpg",
                                "--out", out, "-q"], capsys)
     assert code == 0, err
-    assert "wrote 2" in out_text and len([p for p in out.iterdir() if not p.name.startswith(".")]) == 2
+    assert "wrote 2" in out_text and len([p for p in out.iterdir() if p.name != RECORD]) == 2
 
 
 def test_undistort_refuses_a_nan_calibration(left_dir, tmp_path, capsys):
@@ -297,9 +289,11 @@ def test_report_on_a_ros_file_exit_2(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def saved_calibration(tmp_path_factory):
-    """A complete uwcalib calibration (corners, poses, covariance) as YAML and JSON, from exact views."""
+    """A complete uwcalib calibration (corners, poses, covariance) as YAML and JSON, from views that
+    cover the image (a calibration its verdict accepts: the downstream commands refuse the others)."""
     folder = tmp_path_factory.mktemp("saved")
-    res = uwcalib.calibrate(synthetic_views(8, 0.4, np.random.default_rng(4)), optimizer="zhang")
+    res = uwcalib.calibrate(synthetic_views(12, 0.4, np.random.default_rng(4), spread=(420, 230)), optimizer="zhang")
+    assert res.verdict.ok, str(res.verdict)
     res.save(folder / "c.yaml")
     res.save(folder / "c.json")
     return folder

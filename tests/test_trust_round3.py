@@ -16,20 +16,11 @@ import numpy as np
 import pytest
 
 from uwcalib import InputError
-from uwcalib.calibfile import atomic_write
-from uwcalib.cli import main
-import uwcalib.safety as safety
+from uwcalib.core.files import atomic_write
+from conftest import one_line_exit_2, run
+from uwcalib.core import safety
 
 
-def run(args, capsys):
-    code = main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def one_line_exit_2(code, err):
-    assert code == 2, err
-    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
 
 
 @pytest.fixture(scope="module")
@@ -225,7 +216,7 @@ def test_12_undistort_names_apart_a_hash_and_an_underscore(calibrated, tmp_path,
     shutil.copy(folder / "left02.jpg", src / "a_b.jpg")
     code, out_text, err = run(["undistort", cal, src, "--out", tmp_path / "u", "-q"], capsys)
     assert code == 0, err
-    written = sorted(p.name for p in (tmp_path / "u").iterdir() if not p.name.startswith("."))
+    written = sorted(p.name for p in (tmp_path / "u").iterdir() if p.name != safety.RECORD)
     assert "wrote 2" in out_text and written == ["a#b.jpg", "a_b.jpg"]
 
 
@@ -239,7 +230,7 @@ def synthetic_views(cameras, n_views=16, seed=3, region=(0.0, 1.0, 0.0, 1.0), no
     import cv2
 
     import uwcalib
-    from uwcalib.detection import board_points
+    from uwcalib.core.targets import board_points
 
     rng = np.random.default_rng(seed)
     board = board_points((9, 6), square)
@@ -280,7 +271,7 @@ def one_quadrant(noise_px=0.03):
 
 def test_8_two_cameras_mixed_are_refused_against_the_detectors_noise():
     import uwcalib
-    from uwcalib.verdict import assess
+    from uwcalib.calib.verdict import assess
 
     verdict = assess(uwcalib.calibrate(mixed_cameras(), optimizer="zhang"))
     assert not verdict.ok and "detector's own corner noise" in str(verdict)
@@ -290,7 +281,7 @@ def test_8_two_cameras_mixed_are_refused_against_the_detectors_noise():
 
 def test_9_a_board_in_one_quadrant_is_refused():
     import uwcalib
-    from uwcalib.verdict import assess
+    from uwcalib.calib.verdict import assess
 
     verdict = assess(uwcalib.calibrate(one_quadrant(), optimizer="zhang"))
     assert not verdict.ok and "6 of 24 image cells" in str(verdict), str(verdict)
@@ -313,11 +304,10 @@ def test_6_left_at_square_1e6_is_not_accepted(calibrated, tmp_path, capsys):
     folder, _, _ = calibrated
     code, out, err = run(["calibrate", folder, "--pattern", "9x6", "--square", "1e6", "--optimizer", "zhang", "-q",
                           "--output", tmp_path / "c.yaml"], capsys)
-    if code == 0:  # the correct result, or a refusal
-        assert "fx=533" in out.replace(" ", ""), out
-    else:
-        one_line_exit_2(code, err)
-        assert not (tmp_path / "c.yaml").exists()
+    # at this unit OpenCV's solver ends at fx 570 with rms 1.07 px (0.157 at any sane unit): refused,
+    # on the residuals against the detector's own noise (docs/trust.md)
+    one_line_exit_2(code, err)
+    assert "detector's own corner noise" in err and not (tmp_path / "c.yaml").exists(), err
 
 
 # --- 10. a recorded verdict is read downstream; the report shows it first ---------------------------
@@ -349,6 +339,23 @@ def test_10_a_calibration_recorded_as_not_trusted_is_refused_downstream(calibrat
 
 
 # --- 7, 13. strict readers ---------------------------------------------------------------------
+
+
+def test_10_a_calibration_saved_from_python_carries_its_verdict(calibrated, tmp_path, capsys):
+    """``res.save()`` records the verdict as ``uwcalib calibrate`` does, so a calibration the verdict
+    rejects is refused downstream whoever saved it (it was recorded by the CLI alone)."""
+    import uwcalib
+
+    folder, _, good = calibrated
+    bad = uwcalib.calibrate(one_quadrant(), optimizer="zhang")
+    assert not bad.verdict.ok
+    for name, result in (("bad.json", bad), ("bad.yaml", bad), ("good.yaml", good)):
+        result.save(tmp_path / name)
+    assert json.loads((tmp_path / "bad.json").read_text())["verdict_ok"] == 0
+    code, _, err = run(["uncertainty", tmp_path / "bad.yaml"], capsys)
+    one_line_exit_2(code, err)
+    assert "not trusted" in err and str(bad.verdict).split(";")[0] in err
+    assert run(["uncertainty", tmp_path / "good.yaml"], capsys)[0] == 0
 
 
 def _edited_files(result, folder):
@@ -390,7 +397,7 @@ def _edited_files(result, folder):
 
 
 def test_7_13_a_number_is_a_number_and_one_copy_of_the_parameters(calibrated, tmp_path, capsys):
-    from uwcalib.calibfile import load
+    from uwcalib.outputs.calibfile import load
 
     folder, _, result = calibrated
     yaml_file, json_file, cases = _edited_files(result, tmp_path)
@@ -427,7 +434,7 @@ def test_17_a_damaged_cache_entry_is_recomputed(left_dir, tmp_path):
 
 
 def test_19_aliases_in_a_board_file_are_refused(tmp_path):
-    from uwcalib.targets import load_board
+    from uwcalib.core.targets import load_board
 
     bomb = tmp_path / "board.yaml"
     bomb.write_text('type: chessboard\npattern: [9, 6]\nsquare: 30\na: &a ["x","x","x","x","x","x","x","x","x"]\nb: &b [*a,*a,*a,*a,*a,*a,*a,*a,*a]\n'
@@ -444,7 +451,7 @@ def test_16_a_name_that_is_not_utf8_is_written(tmp_path):
     import subprocess
     import sys
 
-    code = ("from uwcalib.calibfile import to_yaml; import os; "
+    code = ("from uwcalib.outputs.calibfile import to_yaml; import os; "
             "name = os.fsdecode(b'left\\xff01.jpg'); "
             "text = to_yaml({'view_names': [name], 'detection': [{'name': name}], 'refine_note': name}); "
             "assert 'xff01.jpg' in text, text; print('ok')")
@@ -488,6 +495,17 @@ def test_messages_zhang_refuses_the_options_it_would_ignore(calibrated, tmp_path
         one_line_exit_2(code, err)
         assert extra[0] in err and "zhang" in err, err
     assert not (tmp_path / "c.yaml").exists()
+
+
+def test_messages_zhang_in_python_refuses_the_search_options_too():
+    """The same rule in the library (a script calling ``uwcalib.calibrate``), not only on the CLI."""
+    import uwcalib
+
+    obs = synthetic_views([(533.8, -0.28)], n_views=6)
+    for option in ({"iterations": 10}, {"population": 8}, {"bounds": "paper"}, {"include_start": False},
+                   {"coordinates": "raw"}):
+        with pytest.raises(InputError, match=f"{next(iter(option))}: not used by optimizer='zhang'"):
+            uwcalib.calibrate(obs, optimizer="zhang", **option)
 
 
 # --- 14. one default per physical constant -------------------------------------------------------

@@ -153,6 +153,14 @@ class CalibrationConfig:
         if self.validate is not None and self.validate != "loo" and not str(self.validate).startswith("kfold:"):
             raise InputError(f"validate {self.validate!r}: give loo or kfold:K")
         self._check_housing()
+        if self.optimizer == "zhang":  # OpenCV's calibration alone: the search's options would be ignored
+            defaults = CalibrationConfig()
+            ignored = [n for n in ("iterations", "population", "max_evaluations", "coordinates", "include_start",
+                                   "optimizer_options") if getattr(self, n) != getattr(defaults, n)]
+            ignored += ["bounds"] if self.bounds not in (None, "tight") else []  # "tight": the default box's name
+            if ignored:
+                raise InputError(f"{ignored[0]}: not used by optimizer='zhang' (OpenCV's calibration alone); leave it "
+                                 "out, or choose a search optimizer")
         if self.model == "auto" and self.fix:
             raise InputError("fix: the parameters differ between models; choose a model (not auto) to fix some")
         if self.model != "auto":

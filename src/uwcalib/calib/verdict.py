@@ -328,7 +328,8 @@ def _projection_sigma(result) -> tuple[float, float]:
 
         distance = typical_distance(result, result.rvecs, result.tvecs)
         sigma = uncertainty_map(camera, covariance["covariance"], distance, cols=16)["sigma"]
-    except Exception:  # a covariance that cannot be evaluated: the conditioning check judges it
+    except (InputError, np.linalg.LinAlgError, ValueError, KeyError):  # a covariance that cannot be
+        # evaluated: the conditioning check judges it (a bug in the map still raises, not a silent ok)
         return float("nan"), float("nan")
     sigma = np.asarray(sigma, float)
     if not np.isfinite(sigma).any():

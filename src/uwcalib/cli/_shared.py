@@ -11,11 +11,10 @@ from pathlib import Path
 
 import click
 
-from ..core.version import __version__
 from ..core.targets import check_square
 from ..core.targets import DICTIONARIES, Chessboard, make_target
 from ..core.errors import InputError
-from ._group import SHOW_COMPILING, cli  # noqa: F401 - the group the command modules register on
+from ._group import cli  # noqa: F401 - the group the command modules register on
 from ..calib.scoring import GroundTruth
 from ..calib.search_space import BOUNDS_PRESETS
 

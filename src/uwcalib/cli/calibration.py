@@ -7,7 +7,6 @@ from pathlib import Path
 import click
 
 from ..calib.pipeline import DEFAULT_COORDINATES, OPTIMIZERS, calibrate as run_calibration
-from ..core.files import atomic_write
 from ..core.safety import check_new_folder, check_outputs
 from ..calib.verdict import verdict_of
 from ..detection.images import DETECTORS
@@ -193,9 +192,7 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
         # every output rendered first, then written: a failure while rendering writes nothing
         from ..outputs.calibfile import result_record, ros_camera_info
 
-        record = result_record(result, working_distance)
-        record["verdict"] = str(verdict)
-        record["verdict_ok"] = int(verdict.ok)
+        record = result_record(result, working_distance)  # the verdict included
         contents = [(output, _render(record, output))]
         if json_path is not None:
             contents.append((json_path, _render(record, json_path, "json")))

@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -141,7 +142,7 @@ def _cached_detection(cache: Path | None, data: bytes, gray, target: Target, det
                 found = bool(z["found"])
                 return ViewDetection(z["corners"] if found else None, z["ids"] if found else None, str(z["method"]),
                                      str(z["detail"]), float(z["sharpness"]), z["sigma"] if found else None)
-        except Exception:  # a damaged entry (empty: EOFError, cut short: BadZipFile, ...) is recomputed
+        except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile):  # a damaged entry: recomputed
             pass
     view = detect_view(gray, target, detector)
     tmp = entry.with_suffix(f".tmp{os.getpid()}-{threading.get_ident()}.npz")  # the same image twice, on two threads

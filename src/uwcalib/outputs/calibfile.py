@@ -19,7 +19,6 @@ Files are written whole or not at all: to a temporary file in the same folder, t
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -142,6 +141,12 @@ def result_record(result, working_distance: float | None = None) -> dict:
         record["image_points"] = [np.asarray(p, float).tolist() for p in result.image_points]
         if getattr(result, "corner_sigma", None):
             record["corner_sigma"] = [np.asarray(s, float).tolist() for s in result.corner_sigma]
+    # the verdict, so that the commands reading the file refuse one it rejects, whoever saved it
+    from ..calib.verdict import verdict_of
+
+    verdict = verdict_of(result)
+    record["verdict"] = str(verdict)
+    record["verdict_ok"] = int(verdict.ok)
     return record
 
 
@@ -345,6 +350,12 @@ def recorded_verdict(path) -> tuple[bool, str] | None:
         record = load_full(path)
     except (InputError, OSError):
         return None  # the command's own reader names what is wrong with the file
+    return verdict_in(record)
+
+
+def verdict_in(record: dict) -> tuple[bool, str] | None:
+    """(ok, text) of the verdict recorded in a calibration record (``verdict_ok`` exactly 1, and
+    ``verdict``), None when it holds none."""
     ok = record.get("verdict_ok")
     if ok is None:
         return None

@@ -249,12 +249,13 @@ def report_from_file(path, out) -> None:
 def _recorded(record):
     """The :class:`~uwcalib.verdict.Verdict` calibrate recorded in a file, None when it holds none."""
     from ..calib.verdict import Verdict
+    from .calibfile import verdict_in
 
-    ok = record.get("verdict_ok")
-    if ok is None:
+    recorded = verdict_in(record)
+    if recorded is None:
         return None
-    ok = isinstance(ok, (int, float)) and not isinstance(ok, bool) and ok == 1
-    return Verdict(ok, [] if ok else [str(record.get("verdict") or "not ok")])
+    ok, text = recorded
+    return Verdict(ok, [] if ok else [text])
 
 
 def _verdict_html(result) -> str:

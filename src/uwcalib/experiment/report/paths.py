@@ -6,6 +6,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 
+def _file(name: str) -> property:
+    """The path of ``name`` in the experiment's folder, as a property."""
+    return property(lambda self: self.out / name, doc=f"``out / {name!r}``")
+
+
 @dataclass(frozen=True)
 class OutputPaths:
     """Paths inside an experiment's ``--out`` folder.
@@ -18,25 +23,11 @@ class OutputPaths:
 
     out: Path
 
-    @property
-    def results_csv(self) -> Path:
-        return self.out / "results.csv"
-
-    @property
-    def histories(self) -> Path:
-        return self.out / "histories.jsonl"
-
-    @property
-    def manifest(self) -> Path:
-        return self.out / "manifest.json"
-
-    @property
-    def stats(self) -> Path:
-        return self.out / "stats.md"
-
-    @property
-    def claims(self) -> Path:
-        return self.out / "claims.md"
+    results_csv = _file("results.csv")
+    histories = _file("histories.jsonl")
+    manifest = _file("manifest.json")
+    stats = _file("stats.md")
+    claims = _file("claims.md")
 
     def table1(self, ext: str) -> Path:
         return self.out / f"table1_zhang.{ext}"
