@@ -80,7 +80,10 @@ def _rotate(R, w):  # pragma: no cover - compiled
     E[0, 0], E[0, 1], E[0, 2] = c + kx * kx * v, kx * ky * v - kz * s, kx * kz * v + ky * s
     E[1, 0], E[1, 1], E[1, 2] = ky * kx * v + kz * s, c + ky * ky * v, ky * kz * v - kx * s
     E[2, 0], E[2, 1], E[2, 2] = kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v
-    out = E @ R
+    out = np.empty((3, 3))  # E @ R by hand: numba's matrix product is a BLAS call, slow to compile
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = E[i, 0] * R[0, j] + E[i, 1] * R[1, j] + E[i, 2] * R[2, j]
     for i in range(3):
         for j in range(3):
             R[i, j] = out[i, j]
@@ -130,10 +133,11 @@ def _pose_from_normalised_homography(M, R, t):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
-def _solve8(A, b, x):  # pragma: no cover - compiled
-    """x = A⁻¹ b for an 8×8 system by Gaussian elimination with partial pivoting (in place on
-    A, b). Returns False when A is singular."""
-    n = 8
+def _solve(A, b, x):  # pragma: no cover - compiled
+    """x = A⁻¹ b for a small n×n system (n = len(b): the 8×8 ray homography, the 6×6 pose step) by
+    Gaussian elimination with partial pivoting (in place on A, b). Returns False when A is
+    singular (where ``np.linalg.solve`` raised inside the kernel)."""
+    n = b.shape[0]
     for c in range(n):
         pivot = c
         for r in range(c + 1, n):
@@ -206,19 +210,28 @@ def _ray_homography_pose(code, k, board, observed, lo, hi, T, R, t):  # pragma: 
     if used < 4:
         return False
     h = np.empty(8)
-    if not _solve8(A, b, h):
+    if not _solve(A, b, h):
         return False
     Hn = np.empty((3, 3))
     Hn[0, 0], Hn[0, 1], Hn[0, 2] = h[0], h[1], h[2]
     Hn[1, 0], Hn[1, 1], Hn[1, 2] = h[3], h[4], h[5]
     Hn[2, 0], Hn[2, 1], Hn[2, 2] = h[6], h[7], 1.0
-    M = Hn @ T  # undo the board normalisation
+    M = np.empty((3, 3))  # Hn @ T: undo the board normalisation
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = Hn[i, 0] * T[0, j] + Hn[i, 1] * T[1, j] + Hn[i, 2] * T[2, j]
     _pose_from_normalised_homography(M, R, t)
     return True
 
 
 def _score_refit(code, params, board, observed, view_start, R0, t0, homographies, board_norm, start_mode,
                  steps, metric, out_R, out_t, keep_poses):  # pragma: no cover - compiled
+    """The refit objective of P candidates params (P, D): every view's pose started (given, from the
+    pixel homography, or from the candidate's ray homography), ``steps`` Gauss-Newton steps, then
+    the metric of the residuals → (P,). Written for the compiler as much as for the reader (issue 21:
+    kb4's serial copy compiled in 30 s, now 16 s): no slice assignments of arrays (each compiles
+    numba's shape-mismatch message), no matrix products (BLAS calls), one call site of the inlined
+    model map."""
     n_candidates = params.shape[0]
     n_views = view_start.shape[0] - 1
     n_points = board.shape[0]
@@ -228,6 +241,7 @@ def _score_refit(code, params, board, observed, view_start, R0, t0, homographies
         J = np.empty((2, 6))
         Jm = np.empty((2, 3))
         r = np.empty(2)
+        delta = np.empty(6)
         total_dist = 0.0
         total_sq = 0.0
         tutorial = 0.0
@@ -242,48 +256,67 @@ def _score_refit(code, params, board, observed, view_start, R0, t0, homographies
                                             board_norm[v], R, t):
                     bad = True
                     break
-            else:
-                R[:, :] = R0[v]
-                t[:] = t0[v]
-            for _ in range(steps):
-                JtJ = np.zeros((6, 6))
-                Jtr = np.zeros(6)
+            else:  # element by element: a slice assignment compiles numba's shape-mismatch message (5 s)
+                for i in range(3):
+                    t[i] = t0[v, i]
+                    for j in range(3):
+                        R[i, j] = R0[v, i, j]
+            # Gauss-Newton steps on the pose, then the residuals at the final pose: one pass over the
+            # view's corners per step and one call site of _point (each is inlined: two took 40 % longer
+            # to compile)
+            view_sq = 0.0
+            JtJ = np.zeros((6, 6))
+            Jtr = np.zeros(6)
+            for step in range(steps + 1):
+                last = step == steps
+                for i in range(6):
+                    Jtr[i] = 0.0
+                    for c in range(6):
+                        JtJ[i, c] = 0.0
                 for m in range(view_start[v], view_start[v + 1]):
-                    if not _point(code, k, board[m, 0], board[m, 1], board[m, 2], R, t, observed[m, 0],
-                                  observed[m, 1], J, r, Jm):
-                        continue
-                    for i in range(6):
-                        Jtr[i] += J[0, i] * r[0] + J[1, i] * r[1]
-                        for c in range(i, 6):
-                            JtJ[i, c] += J[0, i] * J[0, c] + J[1, i] * J[1, c]
+                    ok = _point(code, k, board[m, 0], board[m, 1], board[m, 2], R, t, observed[m, 0], observed[m, 1],
+                                J, r, Jm)
+                    if last:
+                        if not ok:
+                            bad = True
+                            break
+                        sq = r[0] * r[0] + r[1] * r[1]
+                        view_sq += sq
+                        total_sq += sq
+                        total_dist += math.sqrt(sq)
+                    elif ok:
+                        for i in range(6):
+                            Jtr[i] += J[0, i] * r[0] + J[1, i] * r[1]
+                            for c in range(i, 6):
+                                JtJ[i, c] += J[0, i] * J[0, c] + J[1, i] * J[1, c]
+                if last:
+                    break
                 for i in range(6):
                     for c in range(i):
                         JtJ[i, c] = JtJ[c, i]
                     JtJ[i, i] += 1e-12 * (1.0 + JtJ[i, i])
-                if not np.all(np.isfinite(JtJ)) or not np.all(np.isfinite(Jtr)):
+                finite = True
+                for i in range(6):
+                    finite &= math.isfinite(Jtr[i])
+                    for c in range(6):
+                        finite &= math.isfinite(JtJ[i, c])
+                for i in range(6):
+                    Jtr[i] = -Jtr[i]
+                if not finite or not _solve(JtJ, Jtr, delta):
                     bad = True
                     break
-                delta = np.linalg.solve(JtJ, -Jtr)
                 _rotate(R, delta[:3])
                 t[0] += delta[3]
                 t[1] += delta[4]
                 t[2] += delta[5]
-            if bad:
+            if bad and step < steps:  # a step failed: the candidate is out (its final residuals not needed)
                 break
-            view_sq = 0.0
-            for m in range(view_start[v], view_start[v + 1]):
-                if not _point(code, k, board[m, 0], board[m, 1], board[m, 2], R, t, observed[m, 0], observed[m, 1],
-                              J, r, Jm):
-                    bad = True
-                    break
-                sq = r[0] * r[0] + r[1] * r[1]
-                view_sq += sq
-                total_sq += sq
-                total_dist += math.sqrt(sq)
             tutorial += math.sqrt(view_sq) / (view_start[v + 1] - view_start[v])
             if keep_poses:
-                out_R[p, v] = R
-                out_t[p, v] = t
+                for i in range(3):
+                    out_t[p, v, i] = t[i]
+                    for j in range(3):
+                        out_R[p, v, i, j] = R[i, j]
         value = reduce_metric(metric, total_dist, total_sq, tutorial, n_points, n_views)
         out[p] = value if (not bad and np.isfinite(value)) else np.inf
     return out

@@ -266,6 +266,15 @@ def _lag1(res):  # pragma: no cover - compiled
     return num / den
 
 
+@numba.njit(cache=True)
+def _copy(src, dst):  # pragma: no cover - compiled
+    """dst ← src, element by element (1-D or 2-D, the same shape): a slice assignment compiles numba's
+    shape-mismatch message, 2-4 s per call site (measured, issue 21)."""
+    flat_src, flat_dst = src.reshape(-1), dst.reshape(-1)
+    for i in range(flat_src.shape[0]):
+        flat_dst[i] = flat_src[i]
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _solve(M, b):  # pragma: no cover - compiled
     """x with M x = b, M (n, n), b (n,): Gaussian elimination with partial pivoting (LAPACK's
@@ -315,10 +324,10 @@ def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res, Jt, e):  # pr
     for it in range(iters + 1):
         cq, nq = _pass(img, q, cx, cy, R, step, A2, g2, trial_res, Jt, e)
         if it == 0 or (cq < cost and nq == n):
-            p[:] = q
-            A[:, :] = A2
-            g[:] = g2
-            res[:, :] = trial_res
+            _copy(q, p)
+            _copy(A2, A)
+            _copy(g2, g)
+            _copy(trial_res, res)
             cost, n = cq, nq
             if it > 0:
                 lam *= 0.3
@@ -328,14 +337,15 @@ def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res, Jt, e):  # pr
                 break
         if it == iters:
             break
-        M[:, :] = A
+        _copy(A, M)
         for a in range(_NPARAM):
             M[a, a] += lam * (A[a, a] + 1e-12)
         delta = _solve(M, g)
-        q[:] = p + delta
+        for a in range(_NPARAM):
+            q[a] = p[a] + delta[a]
         q[4] = min(max(q[4], 0.3), 0.5 * R)
         if lam <= 1e-3 and abs(delta[0]) < tol and abs(delta[1]) < tol and abs(q[4] - p[4]) < 0.1 * p[4]:
-            p[:] = q  # small because converged, not because damped after a rejected step
+            _copy(q, p)  # small because converged, not because damped after a rejected step
             break
     return cost, n
 
@@ -365,7 +375,9 @@ def fit_all(img, starts, a1, a2, radii, s0, iters, out):  # pragma: no cover - c
         linear = A[5:, 5:].copy()
         for a in range(4):
             linear[a, a] += 1e-9
-        p[5:] = _solve(linear, g[5:].copy())
+        p_linear = _solve(linear, g[5:].copy())
+        for a in range(4):
+            p[5 + a] = p_linear[a]
         res, trial_res = np.empty((side, side)), np.empty((side, side))
         cost, n = 0.0, 0
         # one call site of _lm with one type of step: each call site is inlined and a literal step
@@ -374,7 +386,8 @@ def fit_all(img, starts, a1, a2, radii, s0, iters, out):  # pragma: no cover - c
             if fine or coarse > 1:
                 cost, n = _lm(img, p, cx, cy, R, 1 if fine else coarse, iters, STEP_TOL if fine else COARSE_TOL,
                               A, g, res if fine else none, trial_res if fine else none, Jt, e)
-        out[i, :_NPARAM] = p
+        for a in range(_NPARAM):
+            out[i, a] = p[a]
         out[i, _NPARAM] = cost
         out[i, _NPARAM + 1] = n
         dof = max(n - _NPARAM, 1)
