@@ -1,7 +1,7 @@
 """The lens models: accuracy on the real sets against OpenCV's own models, and kernel speed inside
 an optimiser loop, on an idle machine and with another process keeping one core busy.
 
-    .venv/bin/python benchmarks/bench_models.py [--speed-only | --table-only]
+    .venv/bin/python benchmarks/bench_models.py [--speed-only | --table-only | --seeds-only | --basins]
 
 (a) Per data set and model: uwcalib's rms (default calibration: search + joint LM) beside
     OpenCV's own fit of the same model to the same corners (cv2.calibrateCamera, with
@@ -10,6 +10,9 @@ an optimiser loop, on an idle machine and with another process keeping one core 
 (c) The wide models from no start (init none), 10 seeds, on 12 synthetic views through a 175°
     Kannala-Brandt lens (0.3 px noise; the test set on which cv2.fisheye.calibrate cannot start):
     the rms each seed ends at, and for ds its ξ and how far apart its distinct optima project.
+(d) The same on the real fisheye sets (`--basins`): ds from 20 seeds on fisheye1 and 10 on
+    fisheye2, kb4 from 10 on fisheye1 (50 iterations each): rms and ξ per seed and how many seeds
+    share the lowest optimum (the double sphere's basins, issue 21; docs/models.md).
 (b) The fixed-pose objective of every model inside an ORSMA run (P = 30, 200 iterations, the
     fisheye1 corners): M point-projections/s of the objective calls, for the serial kernel (the
     one calibrate uses at this size) and the parallel one — idle, then with a busy-loop process
@@ -157,12 +160,37 @@ def seeds_from_no_start() -> None:
                   f"from the truth {projection_difference(truth, a.camera):.2f} / {projection_difference(truth, b.camera):.2f} px")
 
 
+def basins_on_real_sets(iterations: int = 50) -> None:
+    import uwcalib
+
+    print(f"(d) init none, {iterations} iterations, on the real fisheye sets: rms (9 decimals) and, for ds, xi per seed")
+    for model, name, seeds in (("ds", "fisheye1", 20), ("ds", "fisheye2", 10), ("kb4", "fisheye1", 10)):
+        _, folder, pattern, square, detector = next(s for s in SETS if s[0] == name)
+        if not (DATA / folder).is_dir():
+            print(f"    {name}: skipped, {DATA / folder} not found (set UWCALIB_DATA)")
+            continue
+        obs = uwcalib.detect(DATA / folder, pattern, square, detector=detector, quiet=True)
+        t0 = time.perf_counter()
+        results = [uwcalib.calibrate(obs, model=model, iterations=iterations, seed=seed) for seed in range(seeds)]
+        seconds = (time.perf_counter() - t0) / seeds
+        rms = np.array([r.rms for r in results])
+        lowest = rms.min()
+        at_lowest = int(np.sum(rms - lowest <= 1e-6 * lowest))
+        xi = f"  xi {' '.join(f'{r.theta[4]:.4f}' for r in results)}" if model == "ds" else ""
+        print(f"    {model:<4s} {name}: {at_lowest} of {seeds} seeds at the lowest optimum (rms {lowest:.9f}; "
+              f"spread {rms.max() / lowest - 1:.1e}){xi}  [{seconds:.1f} s per seed]")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--speed-only", action="store_true")
     parser.add_argument("--table-only", action="store_true")
     parser.add_argument("--seeds-only", action="store_true")
+    parser.add_argument("--basins", action="store_true", help="only (d), the real fisheye sets from 10-20 seeds")
     args = parser.parse_args()
+    if args.basins:
+        basins_on_real_sets()
+        return
     if args.seeds_only:
         seeds_from_no_start()
         return

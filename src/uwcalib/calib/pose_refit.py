@@ -76,17 +76,15 @@ def _rotate(R, w):  # pragma: no cover - compiled
     kx, ky, kz = w[0] / angle, w[1] / angle, w[2] / angle
     c, s = math.cos(angle), math.sin(angle)
     v = 1.0 - c
-    E = np.empty((3, 3))
-    E[0, 0], E[0, 1], E[0, 2] = c + kx * kx * v, kx * ky * v - kz * s, kx * kz * v + ky * s
-    E[1, 0], E[1, 1], E[1, 2] = ky * kx * v + kz * s, c + ky * ky * v, ky * kz * v - kx * s
-    E[2, 0], E[2, 1], E[2, 2] = kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v
-    out = np.empty((3, 3))  # E @ R by hand: numba's matrix product is a BLAS call, slow to compile
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = E[i, 0] * R[0, j] + E[i, 1] * R[1, j] + E[i, 2] * R[2, j]
-    for i in range(3):
-        for j in range(3):
-            R[i, j] = out[i, j]
+    e00, e01, e02 = c + kx * kx * v, kx * ky * v - kz * s, kx * kz * v + ky * s
+    e10, e11, e12 = ky * kx * v + kz * s, c + ky * ky * v, ky * kz * v - kx * s
+    e20, e21, e22 = kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v
+    # E @ R by hand, a column at a time (no temporary array: no allocation, no BLAS call)
+    for j in range(3):
+        r0, r1, r2 = R[0, j], R[1, j], R[2, j]
+        R[0, j] = e00 * r0 + e01 * r1 + e02 * r2
+        R[1, j] = e10 * r0 + e11 * r1 + e12 * r2
+        R[2, j] = e20 * r0 + e21 * r1 + e22 * r2
 
 
 @numba.njit(inline="always")
@@ -242,13 +240,15 @@ def _score_refit(code, params, board, observed, view_start, R0, t0, homographies
         Jm = np.empty((2, 3))
         r = np.empty(2)
         delta = np.empty(6)
+        R = np.empty((3, 3))  # the view's pose, and the Gauss-Newton system: allocated once per
+        t = np.empty(3)  # candidate (an allocation per view cost time on every thread)
+        JtJ = np.zeros((6, 6))
+        Jtr = np.zeros(6)
         total_dist = 0.0
         total_sq = 0.0
         tutorial = 0.0
         bad = False
         for v in range(n_views):
-            R = np.empty((3, 3))
-            t = np.empty(3)
             if start_mode == _PIXEL_HOMOGRAPHY:
                 _homography_pose(k, homographies[v], R, t)
             elif start_mode == _RAY_HOMOGRAPHY:
@@ -265,8 +265,6 @@ def _score_refit(code, params, board, observed, view_start, R0, t0, homographies
             # view's corners per step and one call site of _point (each is inlined: two took 40 % longer
             # to compile)
             view_sq = 0.0
-            JtJ = np.zeros((6, 6))
-            Jtr = np.zeros(6)
             for step in range(steps + 1):
                 last = step == steps
                 for i in range(6):
@@ -438,13 +436,22 @@ class RefitObjective:
         return {m: float(self._run(params, m)[0][0]) for m in METRICS}
 
 
-_point_py = numba.njit(cache=True)(_point.py_func)  # callable from Python (the inline one is not)
+_POINT_PY: dict[int, object] = {}  # model code -> _point of that model alone, callable from Python
+
+
+def _point_of(code: int):
+    """:func:`_point` compiled for model ``code`` only (over every model's dispatch it took 23 s)."""
+    if code not in _POINT_PY:
+        _POINT_PY[code] = numba.njit(cache=True)(
+            _clone(_point.py_func, f"_py_model{code}", {"point": model_functions(code)["point"]}))
+    return _POINT_PY[code]
 
 
 def point_residual_jacobian(params, board_point, R, t, observed, model=OPENCV5):
     """Residual (2,) and pose Jacobian (2, 6) of one point — for tests against finite differences."""
     J, r, Jm = np.zeros((2, 6)), np.zeros(2), np.zeros((2, 3))
-    ok = _point_py(get_model(model).code, np.asarray(params, float), float(board_point[0]), float(board_point[1]),
-                   float(board_point[2]), np.ascontiguousarray(R, dtype=float), np.asarray(t, float),
-                   float(observed[0]), float(observed[1]), J, r, Jm)
+    code = get_model(model).code
+    ok = _point_of(code)(code, np.asarray(params, float), float(board_point[0]), float(board_point[1]),
+                         float(board_point[2]), np.ascontiguousarray(R, dtype=float), np.asarray(t, float),
+                         float(observed[0]), float(observed[1]), J, r, Jm)
     return r, J, ok
