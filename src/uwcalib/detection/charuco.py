@@ -564,23 +564,39 @@ def _soft_bits(gray: np.ndarray, quad: np.ndarray, bits: int) -> np.ndarray:
     return inner / (np.sqrt(np.mean(inner**2)) + 1e-9)
 
 
-def _link(quads: np.ndarray, seed: int, layout: BoardLayout, outline_scale: float = 1.0) -> dict:
+def rolled_quads(quads: np.ndarray) -> np.ndarray:
+    """(N, 4, 4, 2): ``[j, r]`` is ``np.roll(quads[j], -r, axis=0)``, quad j's corners started at
+    its corner r (quads (N, 4, 2)) — every corner order :func:`_link` compares, computed once."""
+    return np.stack([np.roll(quads, -r, axis=1) for r in range(4)], axis=1)
+
+
+def _link(quads: np.ndarray, seed: int, layout: BoardLayout, outline_scale: float = 1.0,
+          rolled: np.ndarray | None = None) -> dict:
     """{lattice cell (u, v) in squares: (candidate index, corner shift)} — the candidates reached
     from ``seed`` by lattice steps, each predicted by the homography of the linked markers within
     4 squares (an outline taken as ``outline_scale`` × the marker's side); a candidate's corners
-    ``np.roll(quads[index], -shift, axis=0)`` are in the seed's corner order."""
-    import cv2
+    ``np.roll(quads[index], -shift, axis=0)`` are in the seed's corner order. rolled: the quads'
+    :func:`rolled_quads` (computed here when not given; :func:`decode_markers` gives it for
+    every seed at once).
 
+    The outlines of all the steps (:data:`_STEPS`) from a cell are predicted in one call, and
+    their nearest candidates found in one array operation; the steps are then taken in order as
+    before (each link marks its candidate used for the next)."""
+    import cv2
+    from collections import deque
+
+    if rolled is None:
+        rolled = rolled_quads(quads)
     canonical = layout.canonical * outline_scale
     centres = quads.mean(axis=1)
     linked = {(0, 0): (seed, 0)}
     used = {seed}
-    queue = [(0, 0)]
+    queue = deque([(0, 0)])
     while queue:
-        cell = queue.pop(0)
+        cell = queue.popleft()
         near = [c for c in linked if max(abs(c[0] - cell[0]), abs(c[1] - cell[1])) <= 4]
         src = np.concatenate([canonical + layout.square * np.array(c, float) for c in near])
-        dst = np.concatenate([np.roll(quads[linked[c][0]], -linked[c][1], axis=0) for c in near])
+        dst = np.concatenate([rolled[linked[c][0], linked[c][1]] for c in near])
         if len(near) < 4:  # an affine map: a homography of one or two noisy outlines extrapolates badly
             A, _ = cv2.estimateAffine2D(src, dst, method=cv2.LMEDS) if len(near) > 1 else \
                 (cv2.estimateAffine2D(src, dst, method=cv2.LMEDS)[0], None)
@@ -589,19 +605,21 @@ def _link(quads: np.ndarray, seed: int, layout: BoardLayout, outline_scale: floa
             H = cv2.findHomography(src, dst, 0)[0]
         if H is None:
             continue
-        for du, dv in _STEPS:
-            new = (cell[0] + du, cell[1] + dv)
-            if new in linked:
+        steps = [(cell[0] + du, cell[1] + dv) for du, dv in _STEPS]
+        steps = [new for new in steps if new not in linked]
+        if not steps:
+            continue
+        outlines = canonical[None] + layout.square * np.array(steps, float)[:, None, :]  # (S, 4, 2)
+        predicted = cv2.perspectiveTransform(outlines.reshape(-1, 1, 2), H).reshape(-1, 4, 2)
+        tolerance = LINK_TOLERANCE * np.linalg.norm(predicted - np.roll(predicted, 1, axis=1), axis=2).mean(axis=1)
+        distance = np.linalg.norm(centres[None] - predicted.mean(axis=1)[:, None], axis=2)  # (S, N)
+        nearest = np.argmin(distance, axis=1)
+        for s, new in enumerate(steps):
+            j = int(nearest[s])
+            if j in used or distance[s, j] > tolerance[s]:
                 continue
-            predicted = cv2.perspectiveTransform((canonical + layout.square * np.array(new, float))
-                                                 .reshape(-1, 1, 2), H).reshape(4, 2)
-            tolerance = LINK_TOLERANCE * float(np.linalg.norm(predicted - np.roll(predicted, 1, axis=0), axis=1).mean())
-            distance = np.linalg.norm(centres - predicted.mean(axis=0), axis=1)
-            j = int(np.argmin(distance))
-            if j in used or distance[j] > tolerance:
-                continue
-            shift = min(range(4), key=lambda r: np.abs(np.roll(quads[j], -r, axis=0) - predicted).max())
-            if np.linalg.norm(np.roll(quads[j], -shift, axis=0) - predicted, axis=1).max() > tolerance:
+            shift = int(np.argmin(np.abs(rolled[j] - predicted[s]).max(axis=(1, 2))))
+            if np.linalg.norm(rolled[j, shift] - predicted[s], axis=1).max() > tolerance[s]:
                 continue
             linked[new] = (j, shift)
             used.add(j)
@@ -685,13 +703,14 @@ def decode_markers(gray: np.ndarray, target: Charuco, layout: BoardLayout | None
     if len(quads) < DECODE_MIN_MARKERS:
         return None, None, f"{len(quads)} marker candidates"
     quads = np.array(quads)
+    rolled = rolled_quads(quads)
     lattices, seen = [], set()
     for scale in OUTLINE_SCALES:
         covered: set = set()
         for seed in range(len(quads)):
             if seed in covered:
                 continue
-            linked = _link(quads, seed, layout, scale)
+            linked = _link(quads, seed, layout, scale, rolled)
             members = frozenset(j for j, _ in linked.values())
             covered |= members
             if len(linked) >= DECODE_MIN_MARKERS and members not in seen:
