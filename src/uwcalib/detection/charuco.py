@@ -27,6 +27,7 @@ import numpy as np
 
 from .corners import FIT_RADIUS, MIN_PARTIAL_CORNERS, local_grid_steps, refine_partial
 from ..core.targets import Charuco
+from ..core.threads import blas_on_one_thread
 
 #: a view needs at least this many ChArUco corners to be used (a pose has 6 unknowns)
 MIN_CORNERS = max(6, MIN_PARTIAL_CORNERS)
@@ -47,6 +48,7 @@ def detector_for(target: Charuco):
     return cv2.aruco.CharucoDetector(target.opencv_board(), params)
 
 
+@blas_on_one_thread
 def find_charuco(gray: np.ndarray, target: Charuco, detector=None):
     """``(corners (M, 2) px or None, ids (M,) int or None, detail)`` of one grayscale image; the
     corners refined (:func:`refine_partial`) — with their 1-σ ``sigma`` (M,) px as a 4th item.
@@ -207,6 +209,7 @@ def _board_texture(target: Charuco) -> np.ndarray:
     return board_image(target, MODEL_TEXTURE_PX, margin_squares=0).astype(np.float32) / 255.0
 
 
+@blas_on_one_thread  # its JᵀJ: 70 ms on OpenBLAS's threads on a busy machine, 0.3 ms on one
 def board_model_fit(gray, corners, grid_index, target: Charuco, which=None, iters: int = 6):
     """``(corners (N, 2), sigma (N,))``: each corner (of those ``which`` selects, (N,) bool;
     default all) refined by fitting the board's own picture (:func:`_board_texture`: its squares

@@ -33,6 +33,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.threads import blas_on_one_thread
 from ..core.observations import ImageRecord
 from ..core.targets import Charuco, Chessboard, Target, board_points
 from ..core.targets import MAX_PATTERN_SIDE, MIN_PATTERN_SIDE, check_pattern, check_square, parse_pattern  # moved; still importable from here
@@ -249,6 +250,7 @@ def _find_sb(gray, pattern):
     return corners.reshape(-1, 2) if ok else None
 
 
+@blas_on_one_thread
 def detect_corners(gray: np.ndarray, pattern: tuple[int, int], detector: str = "auto", *, with_sigma: bool = False):
     """Find the inner corners in one grayscale image.
 

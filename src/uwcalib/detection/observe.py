@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 
 from ..core.errors import InputError
+from ..core.threads import blas_on_one_thread
 from ..core.observations import ImageRecord, Observations
 from ..core.targets import Chessboard
 from .images import (AUTO_PATTERN, DETECTORS, _majority_size, _warn, in_order, list_images, read_image,
@@ -15,6 +16,7 @@ from .images import (AUTO_PATTERN, DETECTORS, _majority_size, _warn, in_order, l
 from .views import BOARD_CHECK_VIEWS, _cached_detection, assemble
 
 
+@blas_on_one_thread  # the per-image fits' small matrices (core/threads.py)
 def detect(
     images,
     pattern: tuple[int, int] | str = (9, 6),
