@@ -109,10 +109,12 @@ def test_zhang_on_the_default_set_recovers_the_camera():
 
 
 def test_turbid_water_needs_contrast_preprocessing(tmp_path):
-    synthesize(tmp_path, SynthSpec(seed=0, water="turbid", holdout_views=0))
+    # the first 3 views of the default 14 (the same poses and pixels: every draw is per view, from
+    # the seed); plain detection fails on view00 (and, in the 14, on view10: found by no detector)
+    synthesize(tmp_path, SynthSpec(seed=0, views=3, water="turbid", holdout_views=0))
     classic = uwcalib.detect(tmp_path, (9, 6), 30.0, detector="classic", quiet=True)
     auto = uwcalib.detect(tmp_path, (9, 6), 30.0, detector="auto", quiet=True)
-    assert classic.n_views < 14  # hard enough that plain detection fails on some images
+    assert classic.n_views < 3  # hard enough that plain detection fails on some images
     assert auto.n_views > classic.n_views
 
 

@@ -24,6 +24,14 @@ def charuco_partial(tmp_path_factory):
     return folder, json.loads((folder / "ground_truth.json").read_text())
 
 
+@pytest.fixture(scope="module")
+def charuco_partial_obs(charuco_partial):
+    """The charuco_partial set detected once (its board file), for the tests that read the same
+    detection (each detected it anew: 8 ChArUco views, the slowest part of both tests)."""
+    folder, _ = charuco_partial
+    return uwcalib.detect(folder, board=folder / "board.yaml", quiet=True)
+
+
 def test_board_file_round_trip(tmp_path):
     for target in (Charuco((10, 7), 30.0, 22.0, "DICT_5X5_100"), Chessboard((9, 6), 25.0)):
         save_board(tmp_path / "b.yaml", target)
@@ -81,9 +89,9 @@ def test_every_board_file_uwcalib_writes_reads_back(tmp_path, capsys):
     assert load_board(tmp_path / "c.yaml") == Chessboard((9, 6), 25.0)
 
 
-def test_charuco_corners_are_found_by_id_in_partial_views(charuco_partial):
+def test_charuco_corners_are_found_by_id_in_partial_views(charuco_partial, charuco_partial_obs):
     folder, truth = charuco_partial
-    obs = uwcalib.detect(folder, board=folder / "board.yaml", quiet=True)
+    obs = charuco_partial_obs
     assert obs.n_views == len(truth["views"])
     views = {v["name"]: v for v in truth["views"]}
     counts = {len(ids) for ids in obs.corner_ids}
@@ -98,9 +106,9 @@ def test_charuco_corners_are_found_by_id_in_partial_views(charuco_partial):
             assert np.all(board[:, 0] * nx + board[:, 1] * ny < c), name
 
 
-def test_partial_views_calibrate_to_the_ground_truth(charuco_partial):
+def test_partial_views_calibrate_to_the_ground_truth(charuco_partial, charuco_partial_obs):
     folder, truth = charuco_partial
-    obs = uwcalib.detect(folder, board=folder / "board.yaml", quiet=True)
+    obs = charuco_partial_obs
     res = uwcalib.calibrate(obs, iterations=50, seed=0)
     theta = np.asarray(truth["camera"]["theta"])
     assert abs(res.theta[0] - theta[0]) / theta[0] < 0.005
