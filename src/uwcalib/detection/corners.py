@@ -402,9 +402,11 @@ def fit_xjunctions(gray: np.ndarray, starts: np.ndarray, normals: tuple[np.ndarr
     starts = np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 2)
     a1, a2 = (np.ascontiguousarray(a, dtype=np.float64) for a in normals)
     out = np.zeros((len(starts), _NPARAM + 4))
-    gray = np.asarray(gray)
-    fit_all(np.ascontiguousarray(gray, dtype=np.uint8 if gray.dtype == np.uint8 else np.float64), starts, a1, a2,
-                  np.ascontiguousarray(radii, dtype=np.float64), 1.5, int(iters), out)
+    # always float64 (an 8-bit image's values exactly): one compiled fit_all, not one per image dtype
+    # (the 8-bit chessboard and the masked float ChArUco image each compiled the whole fit: measured
+    # on a fresh numba cache, loaded machine, 103 s for the first and 29 s more for the second)
+    fit_all(np.ascontiguousarray(gray, dtype=np.float64), starts, a1, a2,
+            np.ascontiguousarray(radii, dtype=np.float64), 1.5, int(iters), out)
     rho = out[:, _NPARAM + 3]
     return {"xy": out[:, :2].copy(), "blur": out[:, 4].copy(), "contrast": out[:, 6].copy(),
             "sigma": out[:, _NPARAM + 2] * _correlation_factor(rho), "cost": out[:, _NPARAM].copy(),
