@@ -162,6 +162,11 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
                              f"(here {square:g} per square): the port's lengths are not guessed")
     frames = FrameOptions(max_frames=max_frames, every=every, start=start, stop=stop) if video else None
     cache_dir = None if no_cache else output.parent / ".uwcalib-cache"
+    # the ground truth beside the images (or the video) read before the detection's work: a broken
+    # file is named at once, not after every image is detected (it is only read here; its held-out
+    # views are detected when scored)
+    truth = (_ground_truth(source, target, detector, cache_dir, video=True) if video else
+             _ground_truth(None if isinstance(source, list) else source, target, detector, cache_dir))
     with _staged_folder(save_frames, "the chosen frames, frames.csv and board.yaml") as staging:
         obs = detect(source, board=target, detector=detector, cache_dir=cache_dir, quiet=quiet,
                      board_check="record" if force else "raise", frames=frames, save_frames=staging)
@@ -171,8 +176,6 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
                          board_check="record" if force else "raise")
         housing_options = {} if housing is None else {
             "housing": housing, "port": port, "air": air, "jackknife": jackknife, "free": free_names}
-        truth = (_ground_truth(source, target, detector, cache_dir, video=True) if video else
-                 _ground_truth(None if isinstance(source, list) else source, target, detector, cache_dir))
         result = run_calibration(
             obs, optimizer=optimizer, iterations=iterations, population=population, seed=seed, metric=metric,
             bounds=bounds, max_evaluations=max_evaluations, coordinates=coordinates,
