@@ -211,7 +211,7 @@ def _pass(img, p, cx, cy, R, step, A, g, res, Jt, e):  # pragma: no cover - comp
     if keep:
         res[:, :] = np.nan
     cost = 0.0
-    n = 0
+    n = np.int64(0)  # typed int64 from the start: a literal 0 compiled _normal_matrix for Literal[int](0) too
     R2 = R * R
     for y in range(max(0, yi - r), min(H, yi + r + 1), step):
         dy = y - p[1]
