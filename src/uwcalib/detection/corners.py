@@ -211,7 +211,7 @@ def _pass(img, p, cx, cy, R, step, A, g, res, Jt, e):  # pragma: no cover - comp
     if keep:
         res[:, :] = np.nan
     cost = 0.0
-    n = 0
+    n = np.int64(0)  # typed int64 from the start: a literal 0 compiled _normal_matrix for Literal[int](0) too
     R2 = R * R
     for y in range(max(0, yi - r), min(H, yi + r + 1), step):
         dy = y - p[1]
@@ -415,9 +415,11 @@ def fit_xjunctions(gray: np.ndarray, starts: np.ndarray, normals: tuple[np.ndarr
     starts = np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 2)
     a1, a2 = (np.ascontiguousarray(a, dtype=np.float64) for a in normals)
     out = np.zeros((len(starts), _NPARAM + 4))
-    gray = np.asarray(gray)
-    fit_all(np.ascontiguousarray(gray, dtype=np.uint8 if gray.dtype == np.uint8 else np.float64), starts, a1, a2,
-                  np.ascontiguousarray(radii, dtype=np.float64), 1.5, int(iters), out)
+    # always float64 (an 8-bit image's values exactly): one compiled fit_all, not one per image dtype
+    # (the 8-bit chessboard and the masked float ChArUco image each compiled the whole fit: measured
+    # on a fresh numba cache, loaded machine, 103 s for the first and 29 s more for the second)
+    fit_all(np.ascontiguousarray(gray, dtype=np.float64), starts, a1, a2,
+            np.ascontiguousarray(radii, dtype=np.float64), 1.5, int(iters), out)
     rho = out[:, _NPARAM + 3]
     return {"xy": out[:, :2].copy(), "blur": out[:, 4].copy(), "contrast": out[:, 6].copy(),
             "sigma": out[:, _NPARAM + 2] * _correlation_factor(rho), "cost": out[:, _NPARAM].copy(),
