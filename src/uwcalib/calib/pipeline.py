@@ -27,6 +27,7 @@ import numpy as np
 from .. import optim
 from .config import CalibrationConfig
 from .diagnostics import coverage, cross_validate, parse_validation
+from ..core.threads import single_threaded_blas  # moved; still importable from here
 from ..core.errors import InputError
 from ..models import Camera, get_model
 from .objective import ReprojectionObjective
@@ -105,16 +106,6 @@ def calibrate(obs: Observations | None = None, object_points=None, image_points=
 
     result.verdict = assess(result)
     return result
-
-
-def single_threaded_blas():
-    """A context in which BLAS/LAPACK run on the calling thread: every matrix uwcalib factorises is
-    small (a few hundred unknowns) and its parallel work is numba's; OpenBLAS's threads on such
-    matrices cost, on a machine whose other core is busy, 500× the work (measured: a 243 × 243
-    Cholesky 0.8 ms on one thread, 460 ms on two with the machine loaded)."""
-    from threadpoolctl import threadpool_limits
-
-    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _calibrate(obs: Observations, config: CalibrationConfig, callback=None, progress=None) -> CalibrationResult:

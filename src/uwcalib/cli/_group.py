@@ -5,9 +5,9 @@ scipy, OpenCV) is imported only when that command runs or shows its own help, so
 from __future__ import annotations
 
 import importlib
+import textwrap
 
 import click
-from click.utils import make_default_short_help
 
 from ..core.version import __version__
 
@@ -51,7 +51,8 @@ class LazyGroup(click.Group):
         """The command list from :data:`COMMANDS`, without importing the commands."""
         names = self.list_commands(ctx)
         limit = formatter.width - 6 - max(len(name) for name in names)
-        rows = [(name, make_default_short_help(COMMANDS[name][1] + ".", limit)) for name in names if name in COMMANDS]
+        rows = [(name, textwrap.shorten(COMMANDS[name][1] + ".", limit, placeholder="...")) for name in names
+                if name in COMMANDS]
         with formatter.section("Commands"):
             formatter.write_dl(rows)
 

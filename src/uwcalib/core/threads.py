@@ -5,7 +5,7 @@ calibration: a few hundred unknowns), and its parallel work is its own (threads 
 numba over points). OpenBLAS's threads on such matrices cost, on a machine whose other core is
 busy, hundreds of times the work (measured on the 2-core machine under load: a 5329 × 19
 JᵀJ of :func:`uwcalib.detection.charuco.board_model_fit` 71 ms on OpenBLAS's threads, 0.34 ms
-on one; :func:`uwcalib.calib.pipeline.single_threaded_blas` measured the same for a Cholesky).
+on one; a calibration's 243 × 243 Cholesky 0.8 ms on one thread, 460 ms on two).
 """
 
 from __future__ import annotations

@@ -241,7 +241,7 @@ def calibrate_rig(captures, image_size, model="opencv5", housing=None, port=None
     capture_names: one label per capture (the image names), for the outliers and the summary.
     → :class:`uwcalib.rig.Rig`.
     """
-    from ..calib.pipeline import single_threaded_blas
+    from ..core.threads import single_threaded_blas
     from ..calib.refine import LOSSES
 
     if loss not in LOSSES:
