@@ -441,11 +441,12 @@ def test_calibrating_a_synthetic_video_prints_its_ground_truth_errors(charuco_pa
     writer.release()
     # the camera record as synth --video writes it beside the video (here: the stills' camera)
     (tmp_path / "dive.json").write_text(json.dumps({"camera": truth["camera"], "frames": []}))
-    assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", "-q"]) == 0
+    outputs = ["--output", str(tmp_path / "calib.yaml")]  # not the default calib.yaml in the working folder
+    assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", "-q", *outputs]) == 0
     out = capsys.readouterr().out
     assert "ground truth: fx error %=" in out and "projection diff px=" in out
     (tmp_path / "dive.json").write_text("{not json")
-    assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", "-q"]) == 2
+    assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", "-q", *outputs]) == 2
     err = capsys.readouterr().err
     assert "dive.json" in err and "Traceback" not in err
 
