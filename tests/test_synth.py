@@ -198,3 +198,16 @@ def test_synth_size_limits_take_valid_sizes():
         check_render_size(SynthSpec(image_size=size), SUPERSAMPLE)
     with pytest.raises(uwcalib.InputError, match="--size 63x480"):
         check_render_size(SynthSpec(image_size=(63, 480)), SUPERSAMPLE)
+
+
+def test_demo_compares_every_optimiser_against_ground_truth(capsys):
+    """``make demo``'s command on a small budget: a row per optimiser, OpenCV's (zhang) included,
+    each with its errors against the ground truth (a library check once refused zhang's row)."""
+    from uwcalib.experiment.demo import OPTIMIZERS as DEFAULT_OPTIMIZERS
+
+    assert main(["demo", "--iterations", "3", "-q"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith("optimizer"))
+    rows = [line.split()[0] for line in lines[header + 1:header + 1 + len(DEFAULT_OPTIMIZERS)]]
+    assert rows == list(DEFAULT_OPTIMIZERS) and "zhang" in rows
+    assert "rms px" in lines[header] and "nan" not in " ".join(lines[header + 1:])

@@ -25,11 +25,12 @@ def compare(obs, optimizers=OPTIMIZERS, *, iterations: int = 500, seed: int = 0,
     options.setdefault("refine", False)  # each optimiser's own answer: the paper's comparison
     rows = []
     for name in optimizers:
+        budget = (lambda n: {}) if name == "zhang" else (lambda n: {"iterations": n})  # zhang: OpenCV's alone
         t0 = time.perf_counter()
-        calibrate(obs, optimizer=name, iterations=min(iterations, WARM_UP_ITERATIONS), seed=seed, ground_truth=ground_truth,
-                  **options)
+        calibrate(obs, optimizer=name, **budget(min(iterations, WARM_UP_ITERATIONS)), seed=seed,
+                  ground_truth=ground_truth, **options)
         t1 = time.perf_counter()
-        res = calibrate(obs, optimizer=name, iterations=iterations, seed=seed, ground_truth=ground_truth, **options)
+        res = calibrate(obs, optimizer=name, **budget(iterations), seed=seed, ground_truth=ground_truth, **options)
         row = {"optimizer": name, **{f"error_{m}": v for m, v in res.metrics.items()},
                "nfev": res.nfev, "seconds": time.perf_counter() - t1, "warmup_seconds": t1 - t0}
         if progress is not None:
