@@ -89,6 +89,35 @@ def test_1_the_record_names_the_hash_of_what_was_written(tmp_path):
     assert path.read_text() == "a: 2\n"
 
 
+
+def test_1_a_run_killed_while_it_updates_the_record_keeps_what_it_owned(tmp_path):
+    """The record is replaced whole: a process killed (SIGKILL) at any moment while it adds
+    entries leaves a record that reads, holding every entry it had finished — a killed
+    ``reproduce`` once could not resume, its record cut short."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    writer = ("import sys\nfrom pathlib import Path\nfrom uwcalib.core import safety\n"
+              "for i in range(10 ** 6):\n"
+              "    safety._record_written(Path(sys.argv[1]), {f'file{i}': ('0' * 64, i, True)})\n")
+    for attempt in range(8):
+        folder = tmp_path / f"run{attempt}"
+        folder.mkdir()
+        proc = subprocess.Popen([sys.executable, "-c", writer, str(folder)])
+        deadline = time.time() + 30
+        while time.time() < deadline and len(safety._read_record(folder)) < 5 + 7 * attempt:
+            time.sleep(0.002)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        record = json.loads((folder / safety.RECORD).read_text())  # whole, never cut short
+        names = set(record["files"])
+        assert len(names) >= 5 + 7 * attempt and names == {f"file{i}" for i in range(len(names))}
+    safety._record_written(folder, {"next": ("0" * 64, 1)})  # the next write clears what a kill left
+    assert sorted(p.name for p in folder.iterdir()) == [safety.RECORD]
+
+
 # --- 2. reproduce --out ----------------------------------------------------------------------
 
 

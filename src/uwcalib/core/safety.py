@@ -150,36 +150,69 @@ def owned(path) -> bool:
 
 
 def _record_written(folder: Path, entries: dict) -> None:
-    """Add ``{name: (sha256, size)}`` to ``folder``'s record (rewritten in place under a lock, so
-    that two runs writing into one folder do not lose each other's entries; a record cut short by
-    a crash only makes uwcalib refuse to replace its old files)."""
+    """Add ``{name: (sha256, size)}`` to ``folder``'s record: under a lock of the folder (two runs
+    writing into one folder do not lose each other's entries), written whole to a temporary file
+    and renamed over the old record — a run killed at any moment leaves the old record or the new
+    one, never a record cut short (which would make uwcalib disown, and so refuse to replace or
+    resume, every file it wrote there)."""
     import json
+    import tempfile
 
-    record_path = Path(folder) / RECORD
+    folder = Path(folder)
     try:
-        fd = os.open(record_path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o666)
+        lock = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     except OSError:
-        return  # a folder we could write a file into but not the record: the files stay unowned (safe)
-    with os.fdopen(fd, "r+b") as fh:
-        try:
-            import fcntl
+        lock = None
+    try:
+        if lock is not None:
+            try:
+                import fcntl
 
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
-        except (ImportError, OSError):
-            pass
-        try:
-            data = json.loads(fh.read() or b"{}")
-        except (ValueError, UnicodeDecodeError, RecursionError):
-            data = {}
-        files = data.get("files") if isinstance(data, dict) and data.get("kind") == _RECORD_KIND else None
-        files = files if isinstance(files, dict) else {}
+                fcntl.flock(lock, fcntl.LOCK_EX)  # released when closed
+            except (ImportError, OSError):
+                pass
+        record_path = folder / RECORD
+        if os.path.islink(record_path):
+            return  # never write through a link: the files stay unowned (safe)
+        _remove_stale_records(folder)
+        files = _read_record(folder)
         for name, (sha, size, *journal) in entries.items():
             files[name] = {"sha256": sha, "size": size, **({"journal": True} if journal and journal[0] else {})}
-        fh.seek(0)
-        fh.truncate()
-        fh.write((json.dumps({"kind": _RECORD_KIND, "files": files}, indent=1, sort_keys=True) + "\n").encode())
-        fh.flush()
-        os.fsync(fh.fileno())
+        text = json.dumps({"kind": _RECORD_KIND, "files": files}, indent=1, sort_keys=True) + "\n"
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=RECORD + ".", dir=folder)
+        except OSError:
+            return  # a folder we could write a file into but not the record: the files stay unowned (safe)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(text.encode())
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, record_path)
+        except OSError:
+            Path(tmp).unlink(missing_ok=True)
+    finally:
+        if lock is not None:
+            os.close(lock)
+
+
+def _remove_stale_records(folder: Path) -> None:
+    """Temporary records (``.uwcalib-written.json.XXXXXXXX``, mkstemp's 8 characters) a killed
+    writer left; called under the folder's lock, when no other writer can be half-way."""
+    import re
+
+    stale = re.compile(re.escape(RECORD) + r"\.[a-z0-9_]{8}")
+    try:
+        names = [entry.name for entry in os.scandir(folder)
+                 if stale.fullmatch(entry.name) and entry.is_file(follow_symlinks=False)]
+    except OSError:
+        return
+    for name in names:
+        try:
+            os.unlink(folder / name)
+        except OSError:
+            pass
 
 
 def _renameat2_noreplace():

@@ -68,8 +68,10 @@ def _check_experiment_folder(out: Path, images) -> None:
 
     if isinstance(images, (str, os.PathLike)):
         check_output_folder(out, input_folders=[Path(images)])
-    ours = (".uwcalib-cache", RECORD)  # a run stopped before its manifest leaves these
-    if out.is_dir() and any(p.name not in ours for p in out.iterdir()) and not owned(OutputPaths(out).manifest):
+    def ours(name: str) -> bool:  # what a run stopped before its manifest leaves: cache, record, temporaries
+        return name in (".uwcalib-cache", RECORD) or name.startswith(f"{RECORD}.")
+
+    if out.is_dir() and not all(ours(p.name) for p in out.iterdir()) and not owned(OutputPaths(out).manifest):
         raise InputError(f"--out {out}: the folder holds files but no experiment uwcalib wrote (its manifest.json) "
                          "to resume; give a new or empty folder")
 

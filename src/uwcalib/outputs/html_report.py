@@ -38,7 +38,7 @@ def _per_view_figure(result):
     ax.bar(range(len(names)), values, color=colours)
     ax.axhline(result.rms, color="black", ls="--", lw=1, label=f"all views: {result.rms:.4g} px")
     ax.set_xticks(range(len(names)), names, rotation=60, ha="right", fontsize=7)
-    ax.set_ylabel("per-view `rms` (px)")
+    ax.set_ylabel("per-view rms error (px)")
     ax.set_title("Per-view error (red: flagged)", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -176,7 +176,7 @@ def _convergence_figure(result):
     if result.zhang_metrics is not None and np.isfinite(result.zhang_metrics.get(result.metric, np.nan)):
         ax.axhline(result.zhang_metrics[result.metric], color="black", ls="--", lw=1, label="OpenCV's calibration")
     ax.set_xlabel("iteration")
-    ax.set_ylabel(f"best fitness, `{result.metric}` (px)")
+    ax.set_ylabel(f"best fitness: {result.metric} error (px)")
     ax.set_title(f"Convergence of {result.optimizer}", fontsize=10)
     if ax.get_legend_handles_labels()[0]:  # no OpenCV line to name (a model OpenCV lacks): no legend
         ax.legend(fontsize=8)

@@ -73,7 +73,7 @@ def convergence_figure(results: ExperimentResults, coordinates: str, budget: int
         by_iter.set_yscale("log")
     by_iter.set_xlabel("iteration")
     by_eval.set_xlabel("function evaluations")
-    by_iter.set_ylabel(f"best-so-far fitness, `{results.metric}` (px)")
+    by_iter.set_ylabel(f"best-so-far fitness: {results.metric} error (px)")
     by_iter.legend(fontsize=8)
     excess.set_yscale("log")
     excess.set_xlabel("iteration")
@@ -118,7 +118,7 @@ def runs_figure(results: ExperimentResults, coordinates: str, budget: int, path:
         if _wants_log(np.concatenate(data)):
             lines.set_yscale("log")
     lines.set_xlabel("run")
-    lines.set_ylabel(f"final error, `{results.metric}` (px)")
+    lines.set_ylabel(f"final error: {results.metric} error (px)")
     lines.set_xticks(np.arange(1, results.config.runs + 1))
     lines.legend(fontsize=8, loc="best")
     excess.set_yscale("log")
