@@ -72,9 +72,16 @@ def _share_kernel_compilation(lock_dir: Path) -> None:
 
 
 def pytest_configure(config) -> None:
-    if os.environ.get("PYTEST_XDIST_WORKER") and os.name == "posix":
-        cache = os.environ.get("NUMBA_CACHE_DIR") or str(REPO / "src" / "uwcalib" / "__pycache__")
-        _share_kernel_compilation(Path(cache) / "uwcalib-compile-locks")
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        import numba
+
+        # ``make test`` runs a worker per core: one numba thread each, so the kernels take their
+        # serial variants (``models._common.pick``) — no threads fighting for the other worker's
+        # core, and the parallel variants compiled only by the test that compares them
+        numba.set_num_threads(1)
+        if os.name == "posix":
+            cache = os.environ.get("NUMBA_CACHE_DIR") or str(REPO / "src" / "uwcalib" / "__pycache__")
+            _share_kernel_compilation(Path(cache) / "uwcalib-compile-locks")
 
 
 LEFT = "opencv-samples-chessboard-9x6/left"

@@ -76,18 +76,31 @@ def test_unknown_metric_is_input_error():
         ReprojectionObjective(obs, rvecs, tvecs, "median")
 
 
-def test_scores_do_not_depend_on_the_number_of_threads(left_obs):
+def test_the_parallel_kernels_give_the_serial_numbers(left_obs, monkeypatch):
+    """Each kernel has a parallel and a serial variant (the test workers, like reproduce's, run
+    one numba thread and so the serial ones): both give the same scores, to the last bit, for the
+    fixed-pose and the pose-refitting objectives (opencv5; the variants are one source compiled
+    twice, with or without ``prange``)."""
     import numba
 
+    from uwcalib.calib.pose_refit import RefitObjective
+    from uwcalib.models import _common
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one core: numba runs one thread and the parallel variants are never picked")
     zhang = zhang_calibrate(left_obs)
     thetas = zhang.theta * (1 + np.random.default_rng(4).normal(0, 1e-3, (31, 9)))
-    f = ReprojectionObjective(left_obs, zhang.rvecs, zhang.tvecs, "tutorial")
+    objectives = [ReprojectionObjective(left_obs, zhang.rvecs, zhang.tvecs, "tutorial"),
+                  RefitObjective(left_obs, zhang.rvecs, zhang.tvecs, "rms")]
     before = numba.get_num_threads()
     try:
         numba.set_num_threads(1)
-        one = f(thetas)
+        serial = [f(thetas) for f in objectives]
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-        many = f(thetas)
+        monkeypatch.setattr(_common, "SERIAL_BELOW", 0)  # every call parallel
+        parallel = [f(thetas) for f in objectives]
     finally:
         numba.set_num_threads(before)
-    np.testing.assert_array_equal(one, many)
+    for one, many in zip(serial, parallel):
+        assert np.all(np.isfinite(one))
+        np.testing.assert_array_equal(one, many)

@@ -49,8 +49,11 @@ def compile_pair(py_func, constants: dict | None = None, suffix: str = "", **opt
 
 
 def pick(pair, work: int):
-    """The variant of ``pair`` for ``work`` point projections."""
-    return pair[1] if work < SERIAL_BELOW else pair[0]
+    """The variant of ``pair`` for ``work`` point projections: the serial one below
+    :data:`SERIAL_BELOW`, and whenever numba runs one thread (``numba.set_num_threads(1)``, as
+    ``reproduce``'s worker processes and the test workers do: a parallel launch on one thread only
+    adds its overhead, and its compilation)."""
+    return pair[1] if work < SERIAL_BELOW or numba.get_num_threads() == 1 else pair[0]
 
 
 @contextlib.contextmanager
