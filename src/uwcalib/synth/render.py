@@ -81,7 +81,9 @@ def _render(origins, has_origins, directions, valid, height, width, s,
                                         rho = rho_white
                     light = illumination[v, u]
                     for c in range(3):
-                        if hit:
+                        if hit and beta[c] == 0.0:  # no water: exp(0) = 1, the same value without the exp
+                            value = rho * light
+                        elif hit:
                             transmit = math.exp(-beta[c] * path * metres_per_unit)
                             value = rho * light * transmit + veil[c] * (1.0 - transmit)
                         elif beta[c] > 0.0:
