@@ -59,8 +59,10 @@ def test_corrupt_image_is_reported_and_skipped(left_dir, tmp_path, capsys):
         shutil.copy(p, tmp_path / p.name)
     (tmp_path / "broken.jpg").write_bytes(b"\xff\xd8 not really a jpeg")
     obs = uwcalib.detect(tmp_path, (9, 6), 1.0)
+    assert capsys.readouterr().err == ""  # the library is quiet: the report holds it
+    assert uwcalib.detect(tmp_path, (9, 6), 1.0, quiet=False).n_views == 4
     err = capsys.readouterr().err
-    assert "broken.jpg" in err and "unreadable" in err
+    assert "broken.jpg" in err and "unreadable" in err  # as the command line shows it
     assert obs.n_views == 4
     statuses = {r.name: r.status for r in obs.report}
     assert statuses["broken.jpg"] == "unreadable" and len(statuses) == 5

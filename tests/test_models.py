@@ -180,7 +180,36 @@ def test_files_round_trip_every_model(tmp_path, synthetic_obs):
     import cv2
 
     fs = cv2.FileStorage(str(tmp_path / "kb4.yaml"), cv2.FILE_STORAGE_READ)  # OpenCV reads the fisheye nodes
-    assert fs.getNode("camera_model").string() == "kb4" and fs.getNode("distortion_coefficients").mat().size == 4
+    assert fs.getNode("camera_model").string() == "kb4" and fs.getNode("distortion_model").string() == "equidistant"
+    assert fs.getNode("fisheye_distortion_coefficients").mat().size == 4
+    # no node a cv2.undistort user would read: cv2.fisheye's k1..k4 are not k1 k2 p1 p2
+    assert fs.getNode("distortion_coefficients").empty()
+    for name, node in (("opencv8", "rational_polynomial"), ("ds", "double_sphere")):
+        fs = cv2.FileStorage(str(tmp_path / f"{name}.yaml"), cv2.FILE_STORAGE_READ)
+        assert fs.getNode("distortion_model").string() == node
+    assert fs.getNode("distortion_coefficients").empty()  # ds: OpenCV has no such model
+
+
+def test_older_files_with_cx_cy_and_a_fisheye_distortion_coefficients_node_still_load(tmp_path, synthetic_obs):
+    """Files of uwcalib before one principal-point name (cx cy for kb4 and ds) and before the
+    fisheye node of its own: read as they were meant."""
+    import json
+
+    from uwcalib.outputs import calibfile
+
+    res = uwcalib.calibrate(synthetic_obs[0], model="kb4", iterations=5, refine=False)
+    path = tmp_path / "kb4.json"
+    res.save(path)
+    record = json.loads(path.read_text())
+    record["parameters"] = {{"u0": "cx", "v0": "cy"}.get(k, k): v for k, v in record["parameters"].items()}
+    record["distortion_coefficients"] = record.pop("fisheye_distortion_coefficients")
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(record))
+    np.testing.assert_array_equal(calibfile.load(old)["params"], res.theta)
+    assert not res.verdict.ok  # 5 iterations, no refinement: recorded as not trusted, so load refuses it ...
+    with pytest.raises(uwcalib.InputError, match="recorded as not trusted"):
+        uwcalib.load(old)
+    assert uwcalib.load(old, force=True).param_names[2:4] == ("u0", "v0")  # ... unless forced
 
 
 def test_model_auto_picks_by_held_out_error(synthetic_obs):

@@ -146,6 +146,9 @@ def test_rig_file_round_trip(rig, tmp_path, suffix):
     px = {"left": np.array([[600.0, 480.0]]), "right": np.array([[540.0, 482.0]])}
     np.testing.assert_allclose(back.triangulate(px).covariance, rig.triangulate(px).covariance, rtol=1e-9)
     assert str(back.verdict) == str(rig.verdict)
+    loaded = uwcalib.load(path)  # the one loader: a rig file gives the rig
+    assert isinstance(loaded, Rig) and loaded.rms == back.rms
+    assert repr(loaded).startswith("Rig(left opencv5, right opencv5; baseline right ") and len(repr(loaded)) < 200
 
 
 def test_rig_files_as_strict_as_calibration_files(rig, tmp_path):

@@ -35,7 +35,7 @@ _LAZY = {
     "InputError": "core.errors",
     "METRICS": "calib.objective", "ReprojectionObjective": "calib.objective",
     "ImageRecord": "core.observations", "Observations": "core.observations",
-    "Rig": "rig", "calibrate_rig": "rig",
+    "Rig": "rig", "calibrate_rig": "rig", "load": "rig.loading",
 }
 
 
@@ -66,6 +66,6 @@ def __dir__() -> list[str]:
 __all__ = [
     "METRICS", "MODELS", "MODEL_NAMES", "OPTIMIZERS", "PARAM_NAMES", "CalibrationConfig", "CalibrationResult",
     "Camera", "CameraModel", "get_model", "ImageRecord", "InputError",
-    "Observations", "ReprojectionObjective", "Rig", "calibrate", "calibrate_rig", "detect", "project", "theta_from_opencv",
+    "Observations", "ReprojectionObjective", "Rig", "calibrate", "calibrate_rig", "detect", "load", "project", "theta_from_opencv",
     "theta_to_opencv", "__version__",
 ]

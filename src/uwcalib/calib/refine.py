@@ -348,19 +348,37 @@ def sqrt_weights(detector_sigma: np.ndarray, floor_px: float) -> np.ndarray:
     return np.sqrt(weight / np.median(weight))
 
 
-def flag_outliers(residuals: np.ndarray, threshold: float = 3.0) -> tuple[np.ndarray, float]:
+#: the residual's σ below which no corner is an outlier, px: a fit closer than this (a clean
+#: synthetic set: 0.004 px) would otherwise flag 0.5 % of its corners for hundredths of a pixel
+OUTLIER_SIGMA_FLOOR = 0.01
+
+
+def flag_outliers(residuals: np.ndarray, threshold: float = 3.0, floor: float = OUTLIER_SIGMA_FLOOR
+                  ) -> tuple[np.ndarray, float]:
     """Corners whose residual is an outlier: mask (M,) and the robust sigma (px).
 
     residuals: (M, 2) px. σ = 1.4826 · MAD of all residual components (a Gaussian's σ, unmoved
     by outliers; ``scipy.stats.median_abs_deviation(scale="normal")``); a corner is flagged when
-    either component exceeds ``threshold`` · σ (for pure Gaussian noise, 0.5 % of corners at the
-    default 3).
+    either component exceeds ``threshold`` · max(σ, ``floor``) (for pure Gaussian noise, 0.5 % of
+    corners at the default 3). floor: the σ no residual is judged against less than — the
+    detector's own per-corner σ where it is known (:func:`outlier_floor`): a residual within the
+    detector's noise is not an outlier however well the rest fits.
     """
     from scipy.stats import median_abs_deviation
 
     residuals = np.asarray(residuals, dtype=float).reshape(-1, 2)
     sigma = float(median_abs_deviation(residuals.ravel(), scale="normal"))
-    return np.abs(residuals).max(axis=1) > threshold * max(sigma, 1e-12), sigma
+    return np.abs(residuals).max(axis=1) > threshold * max(sigma, floor, 1e-12), sigma
+
+
+def outlier_floor(obs) -> float:
+    """The σ floor of :func:`flag_outliers` for ``obs``: the detector's median per-corner σ when the
+    views carry it, at least :data:`OUTLIER_SIGMA_FLOOR`."""
+    if not obs.corner_sigma:
+        return OUTLIER_SIGMA_FLOOR
+    sigma = np.concatenate([np.asarray(s, float).ravel() for s in obs.corner_sigma])
+    sigma = sigma[np.isfinite(sigma)]
+    return max(float(np.median(sigma)) if sigma.size else 0.0, OUTLIER_SIGMA_FLOOR)
 
 
 #: relative RMS difference within which two refined results (ours and OpenCV's, two basins) are the same optimum

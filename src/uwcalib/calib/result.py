@@ -14,7 +14,7 @@ from ..models import Camera
 from .config import CalibrationConfig
 from .diagnostics import coverage, intrinsic_uncertainty, view_diagnostics
 from .objective import METRICS, ReprojectionObjective, report_metrics
-from .refine import flag_outliers
+from .refine import flag_outliers, outlier_floor
 from .uncertainty import calibration_covariance
 from .zhang import ZhangSolution
 
@@ -79,6 +79,8 @@ class CalibrationResult:
     #: the view index (in the calibrated observations) of each outlier
     outlier_views: list = field(default_factory=list)
     robust_sigma: float = float("nan")
+    #: the σ the outlier threshold never goes below (the detector's median corner σ, px)
+    outlier_floor: float = 0.0
     #: with reject_outliers: the corners removed before this (second) calibration
     rejected: list = field(default_factory=list)
     #: per view: every metric, sharpness, robust z-score, flags (:func:`.diagnostics.view_diagnostics`)
@@ -175,6 +177,10 @@ class CalibrationResult:
     def bounds(self):
         return None if self.search.lb is None else (self.search.lb, self.search.ub)
 
+    def __repr__(self) -> str:  # the default would print every field, corners and history included
+        return (f"CalibrationResult(model {self.model}, optimizer {self.optimizer}, rms {self.rms:.6g} px, "
+                f"{len(self.per_view_rms)} views, verdict {'-' if self.verdict is None else str(self.verdict)[:60]})")
+
     def save(self, path) -> None:
         """Write the calibration: OpenCV FileStorage YAML, or JSON for a ``.json`` path."""
         if "save" not in _FILE_WRITER:  # the files' layer not imported yet (``import uwcalib`` is lazy)
@@ -247,7 +253,9 @@ class CalibrationResult:
                          "water, docs/corners.md)")
         if self.validation is not None:
             lines.append(f"  held-out ({self.validation['folds']} folds): rms {self.validation['held_out_rms']:.6g} px")
-        lines.append(f"  outlier corners: {len(self.outliers)} beyond the threshold (robust sigma {self.robust_sigma:.3g} px)"
+        floored = f", floored at {self.outlier_floor:.3g} px" if self.outlier_floor > self.robust_sigma else ""
+        lines.append(f"  outlier corners: {len(self.outliers)} beyond {self.config.outlier_threshold:g} sigma (robust sigma "
+                     f"{self.robust_sigma:.3g} px{floored})"
                      + (f"; {len(self.rejected)} rejected before this fit" if self.rejected else ""))
         if self.ground_truth is not None:
             from .scoring import GROUND_TRUTH_LABELS
@@ -289,7 +297,8 @@ def _describe(obs, config, model, params, rvecs, tvecs, free, reference, referen
     metrics = report_metrics(residuals, errors.points_per_view)
     views = view_diagnostics(obs, residuals)
     uncertainty, covariance = uncertainty or describe_uncertainty(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
-    flagged, sigma = flag_outliers(residuals, config.outlier_threshold)
+    floor = outlier_floor(obs)
+    flagged, sigma = flag_outliers(residuals, config.outlier_threshold, floor)
     view_of = errors.view_of_point
     local = np.arange(errors.n_points) - errors.view_start[view_of]
     norms = np.linalg.norm(residuals, axis=1)
@@ -307,6 +316,7 @@ def _describe(obs, config, model, params, rvecs, tvecs, free, reference, referen
         metrics=metrics, zhang_metrics=zhang_metrics,
         objective=objective, init=init, refined=refined, refine_note=note,
         view_names=list(obs.names), detection=list(obs.report), outliers=outliers, robust_sigma=sigma,
+        outlier_floor=floor,
         views=views, coverage=coverage(obs), std_theta=uncertainty["theta"], std_rvecs=uncertainty["rvecs"],
         std_tvecs=uncertainty["tvecs"], covariance=covariance, object_points=list(obs.object_points), image_points=list(obs.image_points),
         corner_sigma=list(obs.corner_sigma),

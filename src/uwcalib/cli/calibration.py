@@ -80,7 +80,7 @@ from ._shared import (_check_board_options, _check_working_distance, _ground_tru
                    "in the joint LM; helps in turbid water. none: every corner the same (OpenCV).")
 @click.option("--reject-outliers", is_flag=True, help="Drop corners beyond 3 robust sigmas and calibrate once more.")
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
-@click.option("--output", default="calib.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
+@click.option("--output", "--out", "output", default="calib.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
 @click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the calibration as JSON.")
 @click.option("--ros", "ros_path", type=click.Path(path_type=Path), help="Also write a ROS camera_info YAML (ost.yaml layout).")
 @click.option("--validate", help="Held-out error by cross-validation: kfold:K or loo.")

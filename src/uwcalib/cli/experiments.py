@@ -46,7 +46,7 @@ from ._shared import cli
 @click.option("--executor", default="local", show_default=True, type=click.Choice(("local", "dask")))
 @click.option("--scheduler", help="Dask scheduler address tcp://HOST:PORT (with --executor dask).")
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
-@click.option("--out", default="results", show_default=True, type=click.Path(path_type=Path))
+@click.option("--out", "--output", "out", default="results", show_default=True, type=click.Path(path_type=Path))
 @click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
 def reproduce(images, pattern, square, runs, iterations, optimizers, population, metric, bounds, budget,
               coordinates, start, objective_name, validate, model, seed, jobs, executor, scheduler, detector, out,

@@ -14,7 +14,7 @@ from ._shared import _check_trusted, _check_working_distance, _force_option, _re
 
 @cli.command("report")
 @click.argument("calibration", type=click.Path(path_type=Path))
-@click.option("--out", required=True, type=click.Path(path_type=Path), help="The HTML file to write.")
+@click.option("--out", "--output", "out", required=True, type=click.Path(path_type=Path), help="The HTML file to write.")
 @_force_option
 def report_command(calibration, out, force) -> None:
     """Write the self-contained HTML report of a saved calibration (YAML or JSON from calibrate)."""
@@ -28,7 +28,7 @@ def report_command(calibration, out, force) -> None:
 
 @cli.command()
 @click.argument("calibration", type=click.Path(path_type=Path))
-@click.option("--out", required=True, type=click.Path(path_type=Path), help="The calibration file to write (.yaml/.json).")
+@click.option("--out", "--output", "out", required=True, type=click.Path(path_type=Path), help="The calibration file to write (.yaml/.json).")
 @click.option("--n-water", type=float, help="Re-evaluate the housing in water of this index (fresh 1.333, sea 1.34).")
 @click.option("--working-distance", type=click.FloatRange(min=0, min_open=True),
               help="Fit the file's OpenCV pinhole approximation at this depth (unit of the square size).")
@@ -51,7 +51,7 @@ def convert(calibration, out, n_water, working_distance, force) -> None:
 @cli.command()
 @click.argument("calibration", type=click.Path(path_type=Path))
 @click.argument("images", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--out", required=True, type=click.Path(path_type=Path), help="Folder for the undistorted images.")
+@click.option("--out", "--output", "out", required=True, type=click.Path(path_type=Path), help="Folder for the undistorted images.")
 @click.option("--alpha", default=0.0, show_default=True, type=float,
               help="0: crop to valid pixels; 1: keep every source pixel (cv2.getOptimalNewCameraMatrix).")
 @click.option("--distance", type=click.FloatRange(min=0, min_open=True),

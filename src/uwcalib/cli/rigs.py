@@ -23,7 +23,7 @@ from ._shared import _check_square_limit, cli
 @click.option("--port", multiple=True, help="The port's known geometry NAME=VALUE (repeatable; e.g. port_distance=20 "
               "glass_thickness=8 n_glass=1.49 n_water=1.333; lengths in the unit of --square).")
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
-@click.option("--output", default="rig.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
+@click.option("--output", "--out", "output", default="rig.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
 @click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the rig as JSON.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")

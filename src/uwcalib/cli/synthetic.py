@@ -20,7 +20,7 @@ from ._shared import (_check_board_options, _given_options, _numbers, _parse_siz
 
 
 @cli.command()
-@click.option("--out", type=click.Path(path_type=Path), help="Folder to write (created); not with --video.")
+@click.option("--out", "--output", "out", type=click.Path(path_type=Path), help="Folder to write (created); not with --video.")
 @click.option("--video", "video", type=click.Path(path_type=Path),
               help="Render a video instead (.mp4/.avi): a hand-held board, motion blur; VIDEO.json beside it.")
 @click.option("--duration", default=60.0, show_default=True, type=float, help="With --video: seconds.")

@@ -128,6 +128,11 @@ class Observations:
         if len(self.names) != len(self.object_points):
             raise InputError(f"{len(self.names)} names for {len(self.object_points)} views")
 
+    def __repr__(self) -> str:  # the default would print every corner (60 KB for 13 views)
+        sigma = ", with each corner's sigma" if self.corner_sigma else ""
+        return (f"Observations({self.n_views} views, {self.n_points} corners, image {self.image_size[0]}x"
+                f"{self.image_size[1]}{sigma})")
+
     @property
     def n_views(self) -> int:
         return len(self.object_points)

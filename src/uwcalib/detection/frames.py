@@ -468,7 +468,7 @@ def label(index: int) -> str:
 
 
 def detect_video(path, target, *, detector: str = "auto", options: FrameOptions | None = None,
-                 save_frames=None, quiet: bool = False, board_check: str = "raise"):
+                 save_frames=None, quiet: bool = True, board_check: str = "raise"):
     """:class:`~uwcalib.observations.Observations` from the frames of a video (module doc)."""
     from .images import AUTO_PATTERN, in_order
     from .views import assemble, detect_view

@@ -25,7 +25,7 @@ def detect(
     board=None,
     detector: str = "auto",
     cache_dir: str | os.PathLike | None = None,
-    quiet: bool = False,
+    quiet: bool = True,
     board_check: str = "raise",
     frames=None,
     save_frames: str | os.PathLike | None = None,
@@ -39,8 +39,9 @@ def detect(
     (:class:`~uwcalib.targets.Chessboard`, :class:`~uwcalib.targets.Charuco`) or a board file
     (``board.yaml``): ChArUco views may show any part of the board, each corner identified by
     its id. cache_dir: folder for per-image detection results (created if needed); ``None``
-    disables caching. The per-image report is printed on stderr (unless ``quiet``) and kept in
-    ``Observations.report``.
+    disables caching. The per-image report is kept in ``Observations.report`` (every image, with
+    the reason one was skipped); ``quiet=False`` also prints it and the warnings on stderr (as the
+    command line does): the library is quiet by default.
 
     images may be a video file (``.mp4``, ``.avi``, ``.mov``, ``.mkv``, … anything OpenCV's FFmpeg
     backend reads): frames are chosen by :func:`uwcalib.frames.select_frames` (``frames``: a

@@ -269,9 +269,20 @@ class Camera:
     def param_names(self) -> tuple[str, ...]:
         return self.model.param_names
 
-    def project(self, points_cam) -> np.ndarray:
-        """Pixels (N, 2) of camera-frame points (N, 3) (NaN outside the model's domain)."""
-        return self.model.project(self.params, points_cam)
+    def project(self, points, rvec=None, tvec=None) -> np.ndarray:
+        """Pixels (N, 2) of points (N, 3) (NaN outside the model's domain): camera-frame points, or
+        with ``rvec`` and ``tvec`` (a Rodrigues vector and a translation, as
+        ``cv2.projectPoints`` takes them) points in the frame they map to the camera, x_cam = R x + t."""
+        if (rvec is None) != (tvec is None):
+            raise InputError("project: give both rvec and tvec (the pose), or neither (camera-frame points)")
+        if rvec is not None:
+            from ..core.geometry import to_camera_frame
+
+            rvec, tvec = np.asarray(rvec, float), np.asarray(tvec, float)
+            if rvec.size != 3 or tvec.size != 3:
+                raise InputError(f"project: rvec and tvec must hold 3 numbers each, got {rvec.size} and {tvec.size}")
+            points = to_camera_frame(_points(points), rvec, tvec)
+        return self.model.project(self.params, points)
 
     def unproject(self, pixels) -> tuple[np.ndarray, np.ndarray]:
         """``(origins (N, 3), directions (N, 3))`` of the rays of pixels (N, 2) where they meet the

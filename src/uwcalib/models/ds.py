@@ -14,7 +14,7 @@ Why this model for the wide end rather than EUCM (Khomutenko et al. 2016): both 
 parameters, a closed-form inverse and no trigonometry; Usenko et al. measured the double sphere
 with a lower reprojection error than EUCM on every one of their lenses (Table 2, 122°–195°
 fields of view) at almost the same cost, and it reaches the accuracy of the 8-parameter
-Kannala–Brandt model there. Parameters ``(fx, fy, cx, cy, xi, alpha)``.
+Kannala–Brandt model there. Parameters ``(fx, fy, u0, v0, xi, alpha)`` (u0 v0 = cx cy).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import numpy as np
 
 from ._common import FASTMATH, FOV_RANGE_FISHEYE
 
-NAMES = ("fx", "fy", "cx", "cy", "xi", "alpha")
+NAMES = ("fx", "fy", "u0", "v0", "xi", "alpha")  # principal point u0 v0 in every model (the paper's names)
 
 
 @numba.njit(inline="always", fastmath=FASTMATH)

@@ -8,7 +8,7 @@ and fish-eye lenses", IEEE TPAMI 28(8), 2006, Eq. 6 (the radially symmetric part
     θd = θ (1 + k1 θ² + k2 θ⁴ + k3 θ⁶ + k4 θ⁸)
     u = fx · θd · X / r + cx,   v = fy · θd · Y / r + cy
 
-Parameters ``(fx, fy, cx, cy, k1, k2, k3, k4)``; ``cv2.fisheye``'s ``D`` is ``(k1, k2, k3, k4)``
+Parameters ``(fx, fy, u0, v0, k1, k2, k3, k4)`` (u0 v0 = cx cy, the principal point: one name in every model); ``cv2.fisheye``'s ``D`` is ``(k1, k2, k3, k4)``
 and its skew is 0. Using ``atan2`` (OpenCV uses ``atan(r/Z)``) the model holds beyond 90° off
 axis, up to (not including) the point straight behind the camera.
 """
@@ -22,7 +22,7 @@ import numpy as np
 
 from ._common import FASTMATH, FOV_RANGE_FISHEYE
 
-NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
+NAMES = ("fx", "fy", "u0", "v0", "k1", "k2", "k3", "k4")  # principal point u0 v0 in every model (the paper's names)
 _AXIS = 1e-12  # r/|Z| below which the pinhole limit of the map is used
 
 # Cephes' atan (S. L. Moshier, Cephes Math Library, atan.c): a rational approximation on

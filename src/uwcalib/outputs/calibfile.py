@@ -47,9 +47,9 @@ def result_record(result, working_distance: float | None = None) -> dict:
         "image_height": int(result.image_size[1]),
         "camera_matrix": result.camera_matrix.tolist(),
     }
-    if result.dist_coeffs is not None:
-        record["distortion_coefficients"] = result.dist_coeffs.tolist()
-    if result.housing is not None:
+    if result.housing is None:
+        record.update(distortion_nodes(result.camera))
+    else:
         from ..calib.housings import working_distance as median_distance
 
         record.update(approximation_nodes(result.camera, float(working_distance) if working_distance
@@ -163,7 +163,7 @@ def to_yaml(record: dict) -> str:
             for name, v in value.items():
                 fs.write(name, float(v))
             fs.endWriteStruct()
-        elif key == "distortion_coefficients":
+        elif key in ("distortion_coefficients", FISHEYE_NODE):
             fs.write(key, np.asarray(value, dtype=np.float64).reshape(1, -1))
         elif key in ("theta", "zhang_theta", "lower_bounds", "upper_bounds", "per_view_rms", "std_theta",
                      "view_sharpness_px", "view_corner_sigma_px"):
@@ -219,6 +219,35 @@ def _utf8(value) -> str:
     return str(value).encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
 
 
+#: ``distortion_model`` of a file: ROS's names where ROS has one
+DISTORTION_MODELS = {"opencv5": "plumb_bob", "opencv8": "rational_polynomial", "kb4": "equidistant",
+                     "ds": "double_sphere"}
+#: the node holding cv2.fisheye's D (k1 k2 k3 k4) of a kb4 file: not ``distortion_coefficients``,
+#: which cv2.undistort's users read and would take for k1 k2 p1 p2
+FISHEYE_NODE = "fisheye_distortion_coefficients"
+
+
+def distortion_nodes(camera) -> dict:
+    """A bare lens's distortion nodes: ``distortion_model`` and its coefficients under the node the
+    matching OpenCV functions read — ``distortion_coefficients`` for the pinhole models
+    (``cv2.undistort``, ``calibrateCamera``), :data:`FISHEYE_NODE` for kb4 (``cv2.fisheye``), none
+    for the double sphere (OpenCV has no such model)."""
+    nodes = {"distortion_model": DISTORTION_MODELS[camera.model.name]}
+    if camera.model.opencv == "pinhole":
+        nodes["distortion_coefficients"] = np.asarray(camera.to_opencv()[1], float).tolist()
+    elif camera.model.opencv == "fisheye":
+        nodes[FISHEYE_NODE] = np.asarray(camera.to_opencv()[1], float).tolist()
+    return nodes
+
+
+def opencv_distortion(record: dict, model):
+    """The OpenCV distortion vector a file holds for ``model`` (None when it holds none): kb4's
+    under :data:`FISHEYE_NODE` (or, in older files, ``distortion_coefficients``)."""
+    if model.opencv == "fisheye" and record.get(FISHEYE_NODE) is not None:
+        return record[FISHEYE_NODE]
+    return record.get("distortion_coefficients")
+
+
 def approximation_nodes(camera, distance: float) -> dict:
     """The nodes a housing's file carries for OpenCV-only readers: ``camera_matrix`` and
     ``distortion_coefficients`` of the opencv5 pinhole fitted to ``camera`` at depth ``distance``."""
@@ -226,7 +255,8 @@ def approximation_nodes(camera, distance: float) -> dict:
 
     approx, approx_rms = pinhole_approximation(camera, distance)
     K, dist = approx.to_opencv()
-    return {"camera_matrix": K.tolist(), "distortion_coefficients": dist.tolist(), "working_distance": float(distance),
+    return {"camera_matrix": K.tolist(), "distortion_model": "plumb_bob", "distortion_coefficients": dist.tolist(),
+            "working_distance": float(distance),
             "opencv_approximation": (
                 f"camera_matrix and distortion_coefficients are an opencv5 pinhole fitted to this {camera.model.name} "
                 f"camera at depth {distance:.6g} (rms {approx_rms:.3g} px over the image); exact only there. The exact "
@@ -457,11 +487,12 @@ def load(path) -> dict:
         params = parameter_vector(parameters, model, path)
         _check_copies(record, model, params, path)
     else:
-        if record.get("camera_matrix") is None or record.get("distortion_coefficients") is None:
+        dist = opencv_distortion(record, model)
+        if record.get("camera_matrix") is None or dist is None:
             raise InputError(f"{path}: missing camera_matrix or distortion_coefficients")
         try:
             K = np.asarray(record["camera_matrix"], float).reshape(3, 3)
-            dist = np.asarray(record["distortion_coefficients"], float).ravel()
+            dist = np.asarray(dist, float).ravel()
         except (TypeError, ValueError):
             raise InputError(f"{path}: camera_matrix must be 3x3 numbers") from None
         K = _camera_matrix(K, path)
@@ -481,11 +512,20 @@ def load(path) -> dict:
 MAX_PIXEL_PARAMETER = 1e7
 
 
+#: parameter names of older files → today's
+OLD_PARAMETER_NAMES = {"cx": "u0", "cy": "v0"}
+
+
 def parameter_vector(parameters: dict, model, where) -> np.ndarray:
     """The model's parameter vector (D,) of a file's ``parameters`` map, read strictly: every
     parameter present and a number (a quoted ``"533.7"``, which FileStorage reads as text, or a
     JSON ``true`` is refused), fx, fy, cx, cy within :data:`MAX_PIXEL_PARAMETER` px. ``where``
-    begins every error (the file)."""
+    begins every error (the file). ``cx``/``cy`` are read as ``u0``/``v0`` (files of uwcalib
+    before one principal-point name for every model)."""
+    parameters = dict(parameters)
+    for old, new in OLD_PARAMETER_NAMES.items():
+        if old in parameters and new not in parameters and new in model.param_names:
+            parameters[new] = parameters.pop(old)
     for n in model.param_names:
         value = parameters.get(n)
         if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
@@ -523,10 +563,12 @@ def _check_copies(record: dict, model, params, path) -> None:
         raise InputError(f"{path}: camera_matrix must be 3x3 numbers") from None
     mine = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1.0]])
     copies = [("camera_matrix", K, mine)]
-    dist = record.get("distortion_coefficients")
+    dist = opencv_distortion(record, model)
     if model.opencv and dist is not None:
         try:
-            copies.append(("distortion_coefficients", np.asarray(dist, float).ravel(),
+            node = FISHEYE_NODE if model.opencv == "fisheye" and record.get(FISHEYE_NODE) is not None \
+                else "distortion_coefficients"
+            copies.append((node, np.asarray(dist, float).ravel(),
                            np.asarray(model.to_opencv(params)[1], float).ravel()))
         except (TypeError, ValueError):
             raise InputError(f"{path}: distortion_coefficients must be a list of numbers") from None

@@ -194,7 +194,7 @@ def report_from_file(path, out) -> None:
     from ..core.errors import InputError
     from ..calib.objective import ReprojectionObjective
     from ..core.observations import ImageRecord
-    from ..calib.refine import flag_outliers
+    from ..calib.refine import flag_outliers, outlier_floor
     from .loading import load_calibration
 
     # the reader uncertainty / advise use: parameters, focal lengths, image size and model checked,
@@ -220,7 +220,7 @@ def report_from_file(path, out) -> None:
         metric = record.get("metric", "mean")
         errors = ReprojectionObjective(obs, rvecs, tvecs, metric, model)
         residuals = errors.residuals(theta)
-        flagged, sigma = flag_outliers(residuals)
+        flagged, sigma = flag_outliers(residuals, floor=outlier_floor(obs))  # as calibrate judged them
         history = np.asarray(record.get("history") if record.get("history") is not None else [], float).ravel()
         weighting = record_weighting(record)
         folds = record.get("validation_folds")

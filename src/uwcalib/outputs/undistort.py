@@ -102,7 +102,7 @@ def _check_seen(maps, size, camera, distance, record) -> None:
                          "calibration's square size")
 
 
-def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool = False,
+def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool = True,
                      distance: float | None = None) -> list[Path]:
     """Undistort every image into folder ``out`` (same file names); returns the written paths.
 

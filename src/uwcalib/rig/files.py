@@ -3,8 +3,9 @@
 Nodes: ``rig_cameras`` (the names, the first the reference), ``rig_reference``, ``rms`` (OpenCV's
 definition over every corner of every camera), ``rig_sigma_px``, ``uwcalib_version``, ``verdict``;
 ``cameras``: one map per camera with the single-camera file's nodes (``name``, ``camera_model``,
-``parameters``, ``image_width``, ``image_height``, ``camera_matrix``, ``distortion_coefficients``
-where the model is OpenCV's, ``rms``, ``free_parameters``, ``std_parameters``) and the rig's:
+``parameters``, ``image_width``, ``image_height``, ``camera_matrix``, ``distortion_model`` and
+``distortion_coefficients`` (kb4: ``fisheye_distortion_coefficients``) where the model is
+OpenCV's, ``rms``, ``free_parameters``, ``std_parameters``) and the rig's:
 ``R`` (3×3), ``T`` (3×1) with x_camera = R x_first + T (lengths in the board's unit),
 ``baseline``, ``sigma_baseline``, ``sigma_rotation_deg``; ``rig_covariance`` (P×P) with
 ``rig_covariance_names`` (the lens parameters and rig transforms, board poses marginalised: what
@@ -14,7 +15,8 @@ For two cameras of OpenCV models of one family (both pinhole, or both kb4; no ho
 writes them (``intrinsics.yml``, ``extrinsics.yml``): ``M1 D1 M2 D2 R T E F``, E = [T]× R,
 F = M2⁻ᵀ E M1⁻¹ (Hartley & Zisserman 2004, Eq. 9.18); for two pinhole cameras of one image size
 also ``R1 R2 P1 P2 Q`` from ``cv2.stereoRectify`` (``alpha`` −1, ``CALIB_ZERO_DISPARITY``).
-A kb4 pair's ``D1``/``D2`` are ``cv2.fisheye``'s 4 coefficients.
+A kb4 pair's ``D1``/``D2`` are ``cv2.fisheye``'s 4 coefficients, and the file says so
+(``stereo_distortion_model: equidistant``).
 
 Files are written whole or not at all, several of one command all or none
 (:func:`uwcalib.core.safety.write_files`).
@@ -28,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import InputError
+from ..outputs.calibfile import DISTORTION_MODELS, distortion_nodes
 
 #: a rig file larger than this is refused unread
 MAX_RIG_BYTES = 64 * 1024 * 1024
@@ -54,7 +57,9 @@ def stereo_nodes(rig) -> dict:
     R, T = rig.extrinsics[rig.names[1]]
     E = skew(T) @ R
     F = np.linalg.inv(M2).T @ E @ np.linalg.inv(M1)
-    nodes = {"M1": M1, "D1": np.asarray(D1, float).reshape(1, -1), "M2": M2, "D2": np.asarray(D2, float).reshape(1, -1),
+    nodes = {"stereo_distortion_model": DISTORTION_MODELS[first.model.name] if first.model.opencv == "fisheye"
+             else "plumb_bob" if max(len(D1), len(D2)) <= 5 else "rational_polynomial",
+             "M1": M1, "D1": np.asarray(D1, float).reshape(1, -1), "M2": M2, "D2": np.asarray(D2, float).reshape(1, -1),
              "R": R, "T": np.asarray(T, float).reshape(3, 1), "E": E, "F": F / F[2, 2] if abs(F[2, 2]) > 1e-300 else F}
     if first.model.opencv == "pinhole" and second.model.opencv == "pinhole" and first.image_size == second.image_size:
         import cv2
@@ -78,8 +83,9 @@ def rig_record(rig) -> dict:
                  "parameters": {n: float(v) for n, v in zip(cam.param_names, cam.params)},
                  "image_width": int(cam.image_size[0]), "image_height": int(cam.image_size[1]),
                  "camera_matrix": cam.camera_matrix}
-        if cam.model.opencv is not None and cam.model.housing is None:
-            entry["distortion_coefficients"] = np.asarray(cam.to_opencv()[1], float).reshape(1, -1)
+        if cam.model.housing is None:
+            entry.update({k: np.asarray(v, float).reshape(1, -1) if isinstance(v, list) else v
+                          for k, v in distortion_nodes(cam).items()})  # coefficients as 1×n matrices
         entry.update(rms=float(rig.per_camera_rms.get(name, float("nan"))),
                      free_parameters=[n for n, f in zip(cam.param_names, cam.free) if f],
                      std_parameters=np.asarray(rig.std_params.get(name, np.full(cam.model.n_params, np.nan)),

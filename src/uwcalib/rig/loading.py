@@ -1,4 +1,5 @@
-"""Reading a rig file back: :func:`load_rig` (YAML or JSON, as :meth:`Rig.save` writes them)."""
+"""Reading files back: :func:`load_rig` (YAML or JSON, as :meth:`Rig.save` writes them), and
+:func:`load` (``uwcalib.load``): the camera or the rig of any file uwcalib writes or reads."""
 
 from __future__ import annotations
 
@@ -59,3 +60,47 @@ def load_rig(path):
     return Rig(names=names, cameras=cameras, extrinsics=extrinsics, rms=float(record.get("rms", np.nan)),
                per_camera_rms=per_rms, covariance=covariance, sigma_baseline=sigma_b, sigma_rotation_deg=sigma_r,
                std_params=std, verdict=verdict, views=views, shared_captures=shared)
+
+
+def _is_rig_file(path) -> bool:
+    """Whether ``path`` holds a rig (its ``rig_cameras`` node); False for anything else, whose own
+    reader then says what it is."""
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        if path.suffix.lower() == ".json":
+            data = json.loads(path.read_text())
+            return isinstance(data, dict) and "rig_cameras" in data
+        if path.read_bytes()[:5] != b"%YAML":
+            return False  # a ROS camera_info file, or not a calibration at all
+        import cv2
+
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        found = fs.isOpened() and not fs.getNode("rig_cameras").empty()
+        fs.release()
+        return found
+    except Exception:  # unreadable, truncated, not UTF-8, cv2.error: the calibration reader names it
+        return False
+
+
+def load(path, *, force: bool = False):
+    """The camera of a calibration file — a :class:`~uwcalib.models.Camera` — or the
+    :class:`~uwcalib.rig.Rig` of a rig file: any file uwcalib writes, and the OpenCV YAML / ROS
+    camera_info files it reads. A file whose recorded verdict refused the calibration (written
+    with ``--force``) is refused, naming the reason, unless ``force=True`` — as every command that
+    reads a calibration does. Every error is an :class:`InputError` naming the file."""
+    from ..outputs.calibfile import camera_from_record, load as load_record, verdict_in
+
+    if _is_rig_file(path):
+        rig = load_rig(path)
+        if not force and rig.verdict is not None and not rig.verdict.ok and rig.verdict.reasons:
+            raise InputError(f"{path}: the rig was recorded as not trusted ({rig.verdict}); force=True to load it anyway")
+        return rig
+    record = load_record(path)
+    verdict = verdict_in(record)
+    if not force and verdict is not None and not verdict[0]:
+        raise InputError(f"{path}: the calibration was recorded as not trusted ({verdict[1]}); force=True to load "
+                         "it anyway")
+    return camera_from_record(record, path)

@@ -70,6 +70,12 @@ class Rig:
     #: they did not fit the pose the other cameras saw (:func:`uwcalib.rig.calibrate._separate`)
     separated: list = field(default_factory=list)
 
+    def __repr__(self) -> str:  # the default would print the covariance and every capture's rms
+        cameras = ", ".join(f"{n} {self.cameras[n].model.name}" for n in self.names)
+        baselines = ", ".join(f"{n} {self.baseline(n):.6g}" for n in self.names[1:])
+        return (f"Rig({cameras}; baseline {baselines or '-'}; rms {self.rms:.6g} px; "
+                f"verdict {'-' if self.verdict is None else str(self.verdict)[:60]})")
+
     @property
     def reference(self) -> str:
         return self.names[0]
