@@ -85,8 +85,8 @@ def test_every_board_file_uwcalib_writes_reads_back(tmp_path, capsys):
             assert load_board(tmp_path / "t.yaml") == target
     (tmp_path / "w.yaml").write_text("type: chessboard\npattern: [9.0, 6]\nsquare: 30\nunit: Millimetres\n")
     assert load_board(tmp_path / "w.yaml") == Chessboard((9, 6), 30.0)  # valid input is still taken
-    assert main(["board", "--out", str(tmp_path / "c.png"), "--pattern", "9x6", "--square", "25", "--dpi", "72"]) == 0
-    assert load_board(tmp_path / "c.yaml") == Chessboard((9, 6), 25.0)
+    assert main(["board", "--out", str(tmp_path / "c.png"), "--pattern", "9x6", "--square", "20", "--dpi", "72"]) == 0
+    assert load_board(tmp_path / "c.yaml") == Chessboard((9, 6), 20.0)
 
 
 def test_charuco_corners_are_found_by_id_in_partial_views(charuco_partial, charuco_partial_obs):
@@ -144,7 +144,7 @@ def test_board_command_writes_a_printable_board(tmp_path, capsys):
 
     out = tmp_path / "board.png"
     assert main(["board", "--out", str(out), "--board", "charuco", "--squares", "10x7", "--square", "30",
-                 "--marker", "22", "--dpi", "150"]) == 0
+                 "--marker", "22", "--dpi", "150", "--paper", "none"]) == 0  # the page is the board
     image = cv2.imread(str(out), cv2.IMREAD_GRAYSCALE)
     target = load_board(tmp_path / "board.yaml")
     # the printed board is found by OpenCV's own detector, every corner
@@ -237,7 +237,7 @@ def test_synth_video_timing_counts_frames():
 
 
 @pytest.mark.parametrize("args, culprit", [
-    (["--pattern", "200x200", "--square", "1000", "--dpi", "1200"], "--dpi"),  # was 656 TiB, MemoryError
+    (["--pattern", "200x200", "--square", "1000", "--dpi", "1200", "--paper", "none"], "--dpi"),  # was 656 TiB
     (["--margin", "nan"], "--margin nan"),  # was a ValueError
 ])
 def test_board_command_refuses_what_it_cannot_draw(tmp_path, capsys, args, culprit):

@@ -515,10 +515,10 @@ def test_board_files_beside_outputs_are_not_swapped(tmp_path, capsys):
     one_line_exit_2(code, err)
     assert "another board" in err and (tmp_path / "b.yaml").read_text() == side
     pdf = tmp_path / "c.pdf"
-    assert run(["board", "--out", pdf, "--board", "charuco", "--squares", "10x7", "--square", "30", "--marker",
-                "22"], capsys)[0] == 0
-    assert run(["board", "--out", pdf, "--board", "charuco", "--squares", "10x7", "--square", "30", "--marker",
-                "22"], capsys)[0] == 0  # uwcalib's own PDF is recognised (its Creator is UTF-16)
+    assert run(["board", "--out", pdf, "--board", "charuco", "--squares", "10x7", "--square", "20", "--marker",
+                "15"], capsys)[0] == 0
+    assert run(["board", "--out", pdf, "--board", "charuco", "--squares", "10x7", "--square", "20", "--marker",
+                "15"], capsys)[0] == 0  # uwcalib's own PDF is recognised (its Creator is UTF-16)
     for args in (["--margin", "nan"], ["--pattern", "200x200", "--square", "1000", "--dpi", "1200"],
                  ["--board", "charuco", "--squares", "10x7", "--marker", "22", "--pattern", "9x6"]):
         code, _, err = run(["board", "--out", tmp_path / "x.png", *args], capsys)

@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
 import click
 import numpy as np
 
-from ..core.files import atomic_write
 from ..core.safety import check_new_folder, check_outputs
 from ..core.targets import check_square, parse_pattern
-from ..core.targets import DICTIONARIES, board_image
+from ..core.page import PRINTER_MARGIN
+from ..core.targets import DICTIONARIES
 from ..core.errors import InputError
 from ..models import MODEL_NAMES
 from ..models.housing import DEFAULTS as _PORT  # the port's defaults: one for synth and calibrate
@@ -131,14 +132,19 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
 @cli.command("board")
 @click.option("--out", required=True, type=click.Path(path_type=Path), help="The image to write: .png or .pdf.")
 @click.option("--pattern", help="Chessboard inner corners COLSxROWS (default 9x6 without --board).")
-@click.option("--square", type=float, default=30.0, show_default=True, help="Square side, mm (the printed size).")
+@click.option("--square", type=float, default=20.0, show_default=True, help="Square side, mm (the printed size).")
 @_target_options
+@click.option("--paper", default="a4", show_default=True, type=click.Choice(("a4", "letter", "none")),
+              help="The page: the paper's size (portrait or landscape, whichever fits; a scale bar below the board), "
+                   "or none (the page is the board).")
 @click.option("--dpi", default=300, show_default=True, type=click.IntRange(72, 1200), help="Print resolution.")
 @click.option("--margin", default=0.5, show_default=True, type=click.FloatRange(0.0, 5.0),
               help="White quiet zone around the board, in squares.")
-def board_command(out, pattern, square, board, squares, marker, dictionary, dpi, margin) -> None:
+def board_command(out, pattern, square, board, squares, marker, dictionary, paper, dpi, margin) -> None:
     """Draw a chessboard or ChArUco board to print at its true size (and its board file beside it)."""
-    from ..core.targets import save_board
+    from ..core.page import BoardTooLarge, board_page, page_bytes, paper_named, square_pixels
+    from ..core.safety import write_files
+    from ..core.targets import board_file_text
 
     suffix = out.suffix.lower()
     if suffix not in (".png", ".pdf"):
@@ -149,23 +155,32 @@ def board_command(out, pattern, square, board, squares, marker, dictionary, dpi,
                   [Path(board)] if board not in (None, "charuco") else [])
     target = _target(pattern or ("9x6" if board is None else None), square, board, squares, marker, dictionary)
     check_board_file_beside(board_file, target, "--out")
-    px_per_square = int(round(target.square / 25.4 * dpi))
+    px_per_square = square_pixels(target.square, dpi)
     if px_per_square < 8:
         raise InputError(f"--dpi {dpi}: {px_per_square} px per {target.square:g} mm square, too few to print (at least 8)")
-    image = board_image(target, px_per_square, margin)  # its size checked before it is drawn
-    from io import BytesIO
+    try:
+        page = board_page(target, paper_named(paper), dpi, margin)  # its size checked before it is drawn
+    except BoardTooLarge as exc:
+        raise InputError(_too_large(exc, board)) from None
+    write_files([(out, page_bytes(page, suffix[1:])), (board_file, board_file_text(target))], "--out")
+    click.echo(f"wrote {out} ({target.describe()}; {page.describe()}; squares {page.square_mm:.2f} mm = "
+               f"{page.square_px} px at {dpi} dpi: print at 100 %, not fit to page) and {board_file}")
 
-    from PIL import Image, PngImagePlugin
 
-    buffer = BytesIO()
-    if suffix == ".pdf":
-        Image.fromarray(image).save(buffer, format="PDF", resolution=float(dpi), creator="uwcalib")
+def _too_large(exc, board) -> str:
+    """A board too large for its paper, said with the options that made it and those that fix it."""
+    target, from_file = exc.target, board not in (None, "chessboard", "charuco")
+    size = "x".join(map(str, target.squares if board == "charuco" else target.inner_corners))
+    given = (f"--board {board}" if from_file else
+             f"{'--squares' if board == 'charuco' else '--pattern'} {size} --square {target.square:g}")
+    width, height = exc.size_mm
+    if not exc.largest_square:
+        fix = "use fewer squares, or --paper none"
+    elif board == "charuco":
+        marker = math.floor(target.marker * exc.largest_square / target.square)
+        fix = f"use --square {exc.largest_square} --marker {marker} or smaller, or --paper none"
     else:
-        info = PngImagePlugin.PngInfo()
-        info.add_text("Software", "uwcalib")  # safety.replaceable: a re-run may replace it
-        Image.fromarray(image).save(buffer, format="PNG", dpi=(dpi, dpi), pnginfo=info)
-    atomic_write(out, buffer.getvalue())
-    save_board(board_file, target)
-    width_mm, height_mm = (v / dpi * 25.4 for v in image.shape[::-1])
-    click.echo(f"wrote {out} ({target.describe()}; {width_mm:.0f} x {height_mm:.0f} mm at {dpi} dpi: print at 100 %) "
-               f"and {board_file}")
+        fix = (f"use a board file with a square of {exc.largest_square} or smaller, or --paper none" if from_file
+               else f"use --square {exc.largest_square} or smaller, or --paper none")
+    return (f"{given}: the board is {width:.0f} x {height:.0f} mm with its quiet zone, larger than "
+            f"{exc.paper.describe()} less {PRINTER_MARGIN:g} mm margins and the scale bar; {fix}")

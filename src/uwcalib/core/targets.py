@@ -271,6 +271,23 @@ MAX_BOARD_SIDE = 100_000
 MAX_MARGIN_SQUARES = 5.0
 
 
+def check_margin(margin_squares) -> float:
+    """The quiet zone, in squares: a number from 0 to :data:`MAX_MARGIN_SQUARES`."""
+    try:
+        margin = float(margin_squares)
+    except (TypeError, ValueError):
+        raise InputError(f"--margin {margin_squares!r}: a number of squares") from None
+    if not 0.0 <= margin <= MAX_MARGIN_SQUARES:  # NaN too
+        raise InputError(f"--margin {margin_squares}: 0 to {MAX_MARGIN_SQUARES:g} squares")
+    return margin
+
+
+def board_image_size(squares: tuple[int, int], px_per_square: int, margin_squares: float) -> tuple[int, int]:
+    """(width, height) in pixels of :func:`board_image`'s drawing: the squares and the quiet zone."""
+    pad = int(round(margin_squares * px_per_square))
+    return squares[0] * px_per_square + 2 * pad, squares[1] * px_per_square + 2 * pad
+
+
 def board_image(target: Target, px_per_square: int = 100, margin_squares: float = 0.5) -> np.ndarray:
     """The target drawn for printing, uint8 gray (H, W): ``px_per_square`` pixels per square, a
     white quiet zone of ``margin_squares`` squares around it."""
@@ -279,15 +296,10 @@ def board_image(target: Target, px_per_square: int = 100, margin_squares: float 
     px = int(px_per_square)
     if px < 1:
         raise InputError(f"--dpi: {px_per_square} px per square, at least 1")
-    try:
-        margin = float(margin_squares)
-    except (TypeError, ValueError):
-        raise InputError(f"--margin {margin_squares!r}: a number of squares") from None
-    if not 0.0 <= margin <= MAX_MARGIN_SQUARES:  # NaN too
-        raise InputError(f"--margin {margin_squares}: 0 to {MAX_MARGIN_SQUARES:g} squares")
+    margin = check_margin(margin_squares)
     cols, rows = target.squares
     pad = int(round(margin * px))
-    width, height = cols * px + 2 * pad, rows * px + 2 * pad
+    width, height = board_image_size(target.squares, px, margin)
     if width * height > MAX_BOARD_PIXELS or max(width, height) > MAX_BOARD_SIDE:
         raise InputError(f"--dpi: the {target.describe()} board is {width}x{height} px at {px} px per square, above "
                          f"{MAX_BOARD_PIXELS / 1e6:.0f} Mpx (or {MAX_BOARD_SIDE} px a side); lower --dpi or --square")
