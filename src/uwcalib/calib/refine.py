@@ -348,9 +348,11 @@ def sqrt_weights(detector_sigma: np.ndarray, floor_px: float) -> np.ndarray:
     return np.sqrt(weight / np.median(weight))
 
 
-#: the residual's σ below which no corner is an outlier, px: a fit closer than this (a clean
-#: synthetic set: 0.004 px) would otherwise flag 0.5 % of its corners for hundredths of a pixel
-OUTLIER_SIGMA_FLOOR = 0.01
+#: the residual σ an outlier is judged against at least, px — the corner σ detectors reach on
+#: real sets (0.02–0.06 px on the shared ones): a fit closer than that (a clean synthetic set:
+#: 0.004 px) would otherwise flag corners for hundredths of a pixel (20 of a rendered ChArUco
+#: set at 0.01 px, measured)
+OUTLIER_SIGMA_FLOOR = 0.03
 
 
 def flag_outliers(residuals: np.ndarray, threshold: float = 3.0, floor: float = OUTLIER_SIGMA_FLOOR
