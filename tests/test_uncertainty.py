@@ -346,3 +346,82 @@ def test_format_map_never_prints_nan():
     grid["sigma"] = np.full((2, 4), np.nan)
     assert "nan" not in U.format_map(grid) and "no pixel" in U.format_map(grid)
     assert U.worst_direction_stdev(np.array([[-1e-18, 0.0], [0.0, -1e-18]])) == 0.0
+
+
+def _crossings(polygon):
+    """The pairs of non-adjacent edges of a closed polygon (K, 2) that cross each other."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    i, j = np.triu_indices(len(a), 2)
+    keep = (j - i) != len(a) - 1  # the last edge and the first share a point
+    i, j = i[keep], j[keep]
+
+    def side(p, q, r):
+        return np.sign((q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0]))
+
+    cross = (side(a[i], b[i], a[j]) * side(a[i], b[i], b[j]) < 0) & (side(a[j], b[j], a[i]) * side(a[j], b[j], b[i]) < 0)
+    return list(zip(i[cross], j[cross]))
+
+
+def _drawn_outlines(fig):
+    """The suggestions' outlines as drawn (their legend labels start with their number), in order."""
+    ax = fig.axes[0]
+    drawn = [(a.get_label(), a.get_xydata() if hasattr(a, "get_xydata") else a.get_xy())
+             for a in [*ax.lines, *ax.patches] if a.get_label()[:1].isdigit()]
+    return [np.asarray(xy, float) for _, xy in sorted(drawn, key=lambda d: int(d[0].split(":")[0]))]
+
+
+def test_suggested_boards_are_drawn_as_their_curved_border_never_crossing():
+    # a fisheye as strong as the urban-ocamcalib fisheye1 set's (kb4, f 337 px over 1032 px)
+    from uwcalib.outputs.quality_figures import _pyplot, advice_figure
+
+    camera = Camera(get_model("kb4"), [337.0, 336.5, 543.7, 377.8, 0.0018, -0.008, 0.0022, -0.0009], (1032, 778))
+    rng = np.random.default_rng(5)
+    poses = sample_poses(8, camera, camera.image_size, (9, 6), 30.0, 30.0, rng)
+    R, t = np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses])
+    obs = _noisy(camera, R, t, rng)
+    solved, r, tt = _solve(obs, camera, R, t)
+    advice = advise(obs, solved, r, tt, top=6)
+    fig = advice_figure(advice, solved.image_size)
+    drawn = _drawn_outlines(fig)
+    _pyplot().close(fig)
+    assert len(drawn) == len(advice["suggestions"]) == 6
+    (x0, y0), (x1, y1) = BOARD[:, :2].min(axis=0), BOARD[:, :2].max(axis=0)
+    s = np.linspace(0, 1, 4000)
+    border = np.vstack([np.c_[x0 + (x1 - x0) * s, 0 * s + y0], np.c_[0 * s + x1, y0 + (y1 - y0) * s],
+                        np.c_[x0 + (x1 - x0) * s, 0 * s + y1], np.c_[0 * s + x0, y0 + (y1 - y0) * s]])
+    border = np.c_[border, np.zeros(len(border))]
+    corners = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]])
+    for suggestion, line in zip(advice["suggestions"], drawn):
+        polygon = line[:-1] if np.allclose(line[0], line[-1]) else line
+        assert np.isfinite(polygon).all() and len(polygon) >= 40 and _crossings(polygon) == []
+        # every point drawn (vertices and the middles of the straight pieces between them) lies
+        # on the border's projection through the calibrated camera, and the four corners are drawn
+        on_image = solved.project(border @ suggestion["R"].T + suggestion["t"])
+        closed = np.vstack([polygon, polygon[:1]])
+        drawn_points = np.vstack([polygon, (closed[1:] + closed[:-1]) / 2])
+        off = np.linalg.norm(drawn_points[:, None] - on_image[None], axis=2).min(axis=1)
+        assert off.max() < 0.5, off.max()
+        seen = solved.project(corners @ suggestion["R"].T + suggestion["t"])
+        assert np.linalg.norm(seen[:, None] - polygon[None], axis=2).min(axis=1).max() < 1e-6
+
+
+def test_a_board_outline_leaves_out_what_is_behind_the_camera_folded_back_or_off_the_image():
+    from uwcalib.outputs.advise import board_border, board_outline_pixels
+
+    camera = Camera(get_model("opencv5"), THETA["opencv5"], (1280, 720))
+
+    def in_image(pixels):
+        return np.isfinite(pixels).all(axis=1) & (pixels >= 0).all(axis=1) & (pixels < [1280, 720]).all(axis=1)
+
+    # a board across the camera's plane (its border from z = -60 to 165 mm): what is behind is left out
+    R, t = rotations(np.array([[0.0, np.radians(-70), 0.0]]))[0], np.array([-60.0, -75.0, -60.0])
+    outline, points = board_outline_pixels(camera, BOARD, R, t), board_border(BOARD) @ R.T + t
+    shown = np.isfinite(outline).all(axis=1)
+    assert (points[:, 2] <= 0).sum() > 50 and not shown[points[:, 2] <= 0].any()
+    assert shown.sum() > 20 and in_image(outline[shown]).all()
+    assert (shown == in_image(camera.project(points))).all()
+    # a board 55–75° off the axis: k1..k3's polynomial folds some of it back into the image, it is
+    # not on those pixels' rays, and none of it is drawn
+    folded = camera.project(board_border(BOARD) + [145.0, -75.0, 100.0])
+    assert in_image(folded).sum() > 5
+    assert np.isnan(board_outline_pixels(camera, BOARD, np.eye(3), np.array([145.0, -75.0, 100.0]))).all()

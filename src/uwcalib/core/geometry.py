@@ -1,7 +1,8 @@
 """Poses: OpenCV's Rodrigues vectors, the one conversion every stage uses.
 
 A view's pose maps board-frame points into the camera frame: ``p_cam = R_cam_board p_board +
-t_cam_board``, ``R = Rodrigues(rvec)`` (``cv2.Rodrigues``).
+t_cam_board``, ``R = Rodrigues(rvec)`` (``cv2.Rodrigues``). Also a rectangle's border as points
+(a board's outline: drawn, rendered).
 """
 
 from __future__ import annotations
@@ -47,3 +48,14 @@ def views_to_camera_frame(object_points, rvecs, tvecs) -> np.ndarray:
     R = rotations(rvecs)
     tvecs = np.asarray(tvecs, dtype=float).reshape(-1, 3)
     return np.concatenate([np.asarray(p, float) @ R[v].T + tvecs[v] for v, p in enumerate(object_points)])
+
+
+def rectangle_border(x0: float, y0: float, x1: float, y1: float, per_edge: int) -> np.ndarray:
+    """(4·per_edge, 2) points round the rectangle [x0, x1] × [y0, y1] in order, evenly along each
+    edge: from (x0, y0) along y = y0, then x = x1, y = y1 and x = x0 back (no point repeated)."""
+    t = np.linspace(0.0, 1.0, per_edge, endpoint=False)
+    edges = [np.column_stack([x0 + (x1 - x0) * t, np.full_like(t, y0)]),
+             np.column_stack([np.full_like(t, x1), y0 + (y1 - y0) * t]),
+             np.column_stack([x1 - (x1 - x0) * t, np.full_like(t, y1)]),
+             np.column_stack([np.full_like(t, x0), y1 - (y1 - y0) * t])]
+    return np.concatenate(edges)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..calib.diagnostics import coverage
-from ..core.geometry import rotations, rvecs_from_rotations
+from ..core.geometry import rectangle_border, rotations, rvecs_from_rotations
 from ..core.observations import Observations
 from ..calib.uncertainty import (calibration_covariance, combine_blocks, typical_distance, uncertainty_map, undetermined_note,
                           view_blocks)
@@ -34,6 +34,8 @@ TILTS = (("facing the camera", (1.0, 0.0, 0.0), 0.0), ("+35° about x", (1.0, 0.
 SCORE_COLS = 24
 #: px: how far inside the image every corner of a suggested board must be
 BORDER_PX = 10.0
+#: points per edge of a suggested board's drawn outline (its edges are curves under a fisheye lens)
+OUTLINE_PER_EDGE = 48
 
 
 def view_tilts(rvecs) -> np.ndarray:
@@ -68,6 +70,43 @@ def place_board(camera, board, aim_px, distance, R, border_px: float = BORDER_PX
     return None
 
 
+def board_border(board, per_edge: int = OUTLINE_PER_EDGE) -> np.ndarray:
+    """(4·per_edge, 3) points round the border of the board's corners — the rectangle they span in
+    the board's plane (z of the board frame) — in order, corner (x0, y0) first, board frame."""
+    (x0, y0), (x1, y1) = board[:, :2].min(axis=0), board[:, :2].max(axis=0)
+    points = rectangle_border(x0, y0, x1, y1, per_edge)
+    return np.column_stack([points, np.full(len(points), float(np.median(board[:, 2])))])
+
+
+def board_outline_pixels(camera, board, R, t, per_edge: int = OUTLINE_PER_EDGE) -> np.ndarray:
+    """(4·per_edge, 2) a placed board's outline in the image: its border (:func:`board_border`)
+    projected point by point, so the edges curve as the lens bends them; a closed curve in order
+    round the board. Points outside the image or the lens's field of view (behind a pinhole camera,
+    or where a distortion polynomial folds back: the pixel's ray misses the point) are NaN, so a
+    drawing skips them."""
+    points = board_border(board, per_edge) @ np.asarray(R).T + np.asarray(t, float)
+    pixels = camera.project(points)
+    width, height = camera.image_size
+    with np.errstate(invalid="ignore"):
+        inside = (pixels[:, 0] >= 0) & (pixels[:, 0] <= width - 1) & (pixels[:, 1] >= 0) & (pixels[:, 1] <= height - 1)
+    pixels[~(inside & _on_their_rays(camera, pixels, points))] = np.nan
+    return pixels
+
+
+def _on_their_rays(camera, pixels, points, tolerance: float = 1e-6) -> np.ndarray:
+    """(M,) whether each point lies on its pixel's ray, in front (within ``tolerance`` × its distance)."""
+    seen = np.isfinite(pixels).all(axis=1)
+    ok = np.zeros(len(points), bool)
+    if seen.any():
+        origins, directions = camera.unproject(pixels[seen])
+        v = points[seen] - origins
+        along = np.einsum("ij,ij->i", v, directions)
+        off = np.linalg.norm(v - along[:, None] * directions, axis=1)
+        with np.errstate(invalid="ignore"):
+            ok[seen] = (along > 0) & (off <= tolerance * np.linalg.norm(v, axis=1))
+    return ok
+
+
 def worst_uncertainty(obs, camera, rvecs, tvecs, distance, sigma_px=None, views=(), base=None) -> float:
     """The largest worst-direction 1-σ (px) over the image at ``distance`` of the calibration
     with ``views`` [(board, pixels, R, t)] added (σ: ``sigma_px``, by default the calibration's
@@ -92,7 +131,8 @@ def advise(obs, camera, rvecs, tvecs, distance=None, top: int = 3, cells=(6, 4),
     uncertainty rises to beyond the boards, whatever the length unit). Returns
     ``{"distance", "sigma_px", "worst_px" (now), "empty_cells", "tilts" (V, 2) deg,
     "missing_tilts" [text], "suggestions": [{"cell" (col, row), "region", "distance", "tilt",
-    "worst_px" (after), "gain_px", "gain_fraction", "pixels" (N, 2), "R", "t"}]}``. sqrt_weight:
+    "worst_px" (after), "gain_px", "gain_fraction", "pixels" (N, 2), "outline" (K, 2) (the board's
+    border in the image, :func:`board_outline_pixels`), "R", "t"}]}``. sqrt_weight:
     (M,) a weighted calibration's corner weights (:func:`uwcalib.refine.corner_weights`; a
     suggested view's corners count as a corner of weight 1, the median).
     """
@@ -126,7 +166,7 @@ def advise(obs, camera, rvecs, tvecs, distance=None, top: int = 3, cells=(6, 4),
     suggestions, seen = [], set()
     for c in candidates:
         if c["cell"] not in seen:
-            suggestions.append(c)
+            suggestions.append({**c, "outline": board_outline_pixels(camera, board, c["R"], c["t"])})
             seen.add(c["cell"])
         if len(suggestions) == top:
             break

@@ -193,14 +193,11 @@ def advice_figure(advice: dict, image_size, corners=None):
         ax.add_patch(plt.Rectangle((col * cw, row * ch), cw, ch, fill=True, fc="#d62728", alpha=0.12, ec="#d62728"))
     colours = ["#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b"]
     for i, s in enumerate(advice["suggestions"]):
-        p = s["pixels"]
-        hull = p[[np.argmin(p[:, 0] + p[:, 1]), np.argmax(p[:, 0] - p[:, 1]), np.argmax(p[:, 0] + p[:, 1]),
-                  np.argmin(p[:, 0] - p[:, 1])]]
         c = colours[i % len(colours)]
-        ax.add_patch(plt.Polygon(hull, closed=True, fill=False, ec=c, lw=2,
-                                 label=f"{i + 1}: {s['tilt']}, distance {s['distance']:.3g}, "
-                                       f"worst 1-σ → {s['worst_px']:.3g} px"))
-        ax.text(*p.mean(axis=0), str(i + 1), color=c, fontsize=16, ha="center", va="center", weight="bold")
+        closed = np.vstack([s["outline"], s["outline"][:1]])  # NaN where it leaves the image: a gap
+        ax.plot(closed[:, 0], closed[:, 1], "-", color=c, lw=2,
+                label=f"{i + 1}: {s['tilt']}, distance {s['distance']:.3g}, worst 1-σ → {s['worst_px']:.3g} px")
+        ax.text(*s["pixels"].mean(axis=0), str(i + 1), color=c, fontsize=16, ha="center", va="center", weight="bold")
     ax.set_xlim(0, width)
     ax.set_ylim(height, 0)
     ax.set_aspect("equal")

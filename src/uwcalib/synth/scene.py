@@ -4,6 +4,8 @@ exact forward projection (through a flat port when there is one) that ground tru
 from __future__ import annotations
 
 import numpy as np
+
+from ..core.geometry import rectangle_border
 from .rays import FlatPort, housed
 
 
@@ -12,12 +14,7 @@ def board_outline(pattern, square: float, margin: float, per_edge: int = 12) -> 
     cols, rows = pattern
     x0, x1 = -square - margin, cols * square + margin
     y0, y1 = -square - margin, rows * square + margin
-    t = np.linspace(0.0, 1.0, per_edge, endpoint=False)
-    edges = [np.column_stack([x0 + (x1 - x0) * t, np.full_like(t, y0)]),
-             np.column_stack([np.full_like(t, x1), y0 + (y1 - y0) * t]),
-             np.column_stack([x1 - (x1 - x0) * t, np.full_like(t, y1)]),
-             np.column_stack([np.full_like(t, x0), y1 - (y1 - y0) * t])]
-    pts = np.concatenate(edges)
+    pts = rectangle_border(x0, y0, x1, y1, per_edge)
     return np.column_stack([pts, np.zeros(len(pts))])
 
 
