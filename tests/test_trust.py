@@ -14,7 +14,7 @@ import pytest
 import uwcalib
 from uwcalib.outputs import calibfile
 from uwcalib.core.safety import RECORD
-from conftest import one_line_exit_2, run
+from conftest import data_set, one_line_exit_2, run
 from uwcalib.detection.images import board_points, read_image
 from uwcalib.detection.observe import detect
 from uwcalib.core.errors import InputError
@@ -98,6 +98,41 @@ def test_verdict_checks_each_name_the_fix():
         verdict = assess(fake_result(**change))
         assert not verdict.ok and words in str(verdict), (change, str(verdict))
         assert verdict.as_dict() == {"ok": False, "reasons": verdict.reasons}
+
+
+def test_a_model_that_does_not_fit_is_told_which_model_to_try():
+    from uwcalib.calib.verdict import model_fix
+    from uwcalib.models import Camera, get_model
+
+    def misfit(**extra):  # residuals 7.8 px: "far above the detector's noise"
+        return str(assess(fake_result(rms=7.8, **extra)))
+
+    assert "the lens does not fit the model: try --model kb4 or --model ds, or --model auto" in misfit()
+    pinhole = Camera(get_model("opencv5"), [800.0, 800, 640, 360, 0, 0, 0, 0, 0], (1280, 720))
+    assert "try --model kb4 (or opencv8), or --model auto" in misfit(camera=pinhole)
+    fisheye = Camera(get_model("kb4"), [400.0, 400, 640, 360, 0, 0, 0, 0], (1280, 720))
+    assert model_fix(SimpleNamespace(camera=fisheye)) == "try --model ds, or --model auto"
+    chosen = SimpleNamespace(camera=fisheye, model_selection=[{"model": "opencv5"}, {"model": "kb4"}])
+    assert model_fix(chosen) == "--model auto compared opencv5, kb4"  # auto was the option given
+
+
+def test_a_refused_calibration_prints_its_summary_and_the_model_to_try(tmp_path, capsys):
+    """opencv5 on a fisheye (the urban-ocamcalib fisheye2 set): the verdict refuses it (residuals
+    112x the detector's noise); what was refused is printed first, as for an accepted one."""
+    folder = data_set("urban-ocamcalib-fisheye-6x8/fisheye2")
+    code, out, err = run(["calibrate", folder, "--pattern", "6x8", "--square", "117", "--model", "opencv5",
+                          "--optimizer", "zhang", "-q", "--no-cache", "--output", tmp_path / "c.yaml",
+                          "--json", tmp_path / "c.json", "--report", tmp_path / "r.html"], capsys)
+    one_line_exit_2(code, err)
+    assert "calibration not trusted, nothing written" in err and "detector's own corner noise" in err
+    assert "a model that does not fit: try --model kb4 (or opencv8), or --model auto" in err
+    lines = out.splitlines()
+    assert lines[0] == "15/15 images used, 720 corners" and lines[1].startswith("model opencv5, optimizer zhang")
+    assert any(line.startswith("  fx=") and " k1=" in line for line in lines)
+    assert any(line.startswith("  error px: sum=") and " rms=1.81" in line for line in lines)
+    assert any(line.startswith("  flagged view Fisheye2_13.jpg: ") for line in lines)
+    assert "model check: " in out and "verdict: " not in out and "wrote" not in out
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_verdict_tolerates_missing_attributes():

@@ -257,6 +257,14 @@ class CalibrationResult:
         return "\n".join(lines)
 
 
+def calibration_summary(result: CalibrationResult, obs) -> str:
+    """What ``uwcalib calibrate`` prints of a calibration, trusted or refused: the images and
+    corners of ``obs`` (the detection's :class:`~uwcalib.core.observations.Observations`) used,
+    then :meth:`CalibrationResult.summary`."""
+    found = sum(record.status == "found" for record in obs.report)
+    return f"{found}/{len(obs.report)} images used, {obs.n_points} corners\n{result.summary()}"
+
+
 def _weighting_record(obs, residuals, free, weighting, model):
     """``CalibrationResult.weighting``: the weighted fit's (``weighting`` from :func:`_weighted`),
     else, where the detector's σ is known, the floor these residuals (M, 2) leave beyond it — the
@@ -355,7 +363,7 @@ def model_fit_warnings(result: CalibrationResult, residuals: np.ndarray, errors:
     share = float((radial ** 2).sum() / max((residuals ** 2).sum(), 1e-30))
     if share < MODEL_CHECK_RADIAL_SHARE:
         return []
-    wider = result.camera.model.lens.wider
+    from .verdict import model_fix
+
     return [f"rms {result.rms:.3g} px with radially structured residuals ({100 * share:.0f} % of the residual "
-            f"power along the radius): the {result.model} model does not fit this lens; try --model {wider} "
-            f"(or --model auto)"]
+            f"power along the radius): the {result.model} model does not fit this lens; {model_fix(result)}"]

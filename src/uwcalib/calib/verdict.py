@@ -18,7 +18,8 @@ plausible camera               fx, fy ≤ 0; horizontal field of view outside   
                                principal point outside the image
 conditioning                   std(fx)/fx or std(fy)/fy above ``MAX_REL_STD_FOCAL``           add tilted views, closer views
 box edge                       a parameter sits on its search-box bound                     widen --bounds
-residuals                      rms above ``max(MAX_RMS_PX, MAX_RMS_DIAGONAL × diagonal)``    check --pattern, --drop-flagged
+residuals                      rms above ``max(MAX_RMS_PX, MAX_RMS_DIAGONAL × diagonal)``,   check --pattern, --drop-flagged,
+                               or ``MAX_RMS_PER_SIGMA`` × the detector's corner σ            ``--model`` wider or ``auto``
 =============================  ============================================================  ====================================
 """
 
@@ -302,7 +303,20 @@ def _check_residuals(result, size, reasons):
     limit = MAX_RMS_PX if size is None else max(MAX_RMS_PX, MAX_RMS_DIAGONAL * math.hypot(*size))
     if rms > limit:
         reasons.append(f"residuals far above the detector's noise (rms {rms:.3g} px > {limit:.3g}): "
-                       "check --pattern and --square, drop bad views (--drop-flagged), or the lens is not pinhole")
+                       "check --pattern and --square, drop bad views (--drop-flagged), or the lens does not fit the "
+                       f"model: {model_fix(result)}")
+
+
+def model_fix(result) -> str:
+    """What to try when the result's model does not fit the lens: ``--model`` the model's wider
+    one (:attr:`~uwcalib.models.CameraModel.wider`) or ``--model auto``; after ``auto``, the
+    models it compared."""
+    compared = [row["model"] for row in _get(result, "model_selection") or [] if isinstance(row, dict)]
+    if compared:
+        return f"--model auto compared {', '.join(compared)}"
+    camera = _get(result, "camera")
+    wider = getattr(getattr(getattr(camera, "model", None), "lens", None), "wider", None)
+    return f"try --model {wider}, or --model auto" if wider else "try --model kb4 or --model ds, or --model auto"
 
 
 def _detector_sigma(result) -> float:
@@ -364,8 +378,8 @@ def _check_evidence(result, reasons):
     if np.isfinite(e["rms_per_sigma"]) and e["rms_per_sigma"] > MAX_RMS_PER_SIGMA and rms > MIN_RMS_FOR_SIGMA_CHECK_PX:
         reasons.append(f"residuals {e['rms_per_sigma']:.3g}x the detector's own corner noise (rms {rms:.3g} px, "
                        f"detector sigma {e['sigma_px']:.3g} px; limit {MAX_RMS_PER_SIGMA:g}x): views of another camera "
-                       "or another board in the set, a wrong --pattern, or a model that does not fit; check the "
-                       "per-view rms (uwcalib report)")
+                       f"or another board in the set, a wrong --pattern, or a model that does not fit: {model_fix(result)}; "
+                       "check the per-view rms (the flagged views; --report)")
     if e["cells"] and e["covered_cells"] < MIN_COVERED_FRACTION * e["cells"]:
         reasons.append(f"the board covered only {e['covered_cells']} of {e['cells']} image cells: the lens is "
                        "extrapolated elsewhere; add views with the board near every edge and corner of the image")

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from ..calib.pipeline import DEFAULT_COORDINATES, OPTIMIZERS, calibrate as run_calibration
+from ..calib.result import calibration_summary
 from ..core.safety import check_new_folder, check_outputs
 from ..calib.verdict import verdict_of
 from ..detection.images import DETECTORS
@@ -185,12 +186,10 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
             objective=objective_name, init=init, refine=refine, loss=loss, loss_scale=loss_scale, weights=weights,
             reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged, **housing_options,
         )
-        found = sum(r.status == "found" for r in obs.report)
         verdict = verdict_of(result)
+        click.echo(calibration_summary(result, obs))  # a refused calibration's too: what was refused
         if not verdict.ok and not force:
             raise InputError(f"calibration not trusted, nothing written: {verdict} (--force writes it anyway)")
-        click.echo(f"{found}/{len(obs.report)} images used, {obs.n_points} corners")
-        click.echo(result.summary())
         click.echo(f"verdict: {verdict}")
         # every output rendered first, then written: a failure while rendering writes nothing
         from ..outputs.calibfile import result_record, ros_camera_info
