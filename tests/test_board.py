@@ -47,9 +47,10 @@ def test_the_page_is_the_paper_at_the_dpi_png_and_pdf(tmp_path, capsys, paper):
     line = capsys.readouterr().out
     assert f"{PAPERS[paper].name} landscape" in line and "scale bar 100 mm" in line and "20 squares" in line
     image, dpi = _png(tmp_path / "b.png")
-    assert dpi == pytest.approx((DPI, DPI), abs=0.01)
-    page_mm = np.array(image.shape[::-1]) / DPI * MM_PER_INCH
-    pixel = MM_PER_INCH / DPI
+    # the file's resolution: the 79 px of a 20 mm square at about DPI, exactly 20 mm (PNG keeps px per metre)
+    assert dpi == pytest.approx((79 / 20 * MM_PER_INCH,) * 2, abs=0.01) and abs(dpi[0] - DPI) < 1
+    page_mm = np.array(image.shape[::-1]) / dpi[0] * MM_PER_INCH
+    pixel = MM_PER_INCH / dpi[0]
     assert np.all(page_mm <= [width, height]) and np.all(page_mm > np.array([width, height]) - pixel), page_mm
     assert main(["board", "--out", str(tmp_path / "b.pdf"), "--paper", paper, "--dpi", str(DPI)]) == 0
     pdf_mm = np.array(_pdf_page_mm(tmp_path / "b.pdf"))
@@ -111,14 +112,14 @@ def test_the_scale_bar_is_as_long_as_it_says_below_the_quiet_zone(tmp_path, caps
     out = tmp_path / "b.png"
     assert main(["board", "--out", str(out), "--dpi", str(DPI), "--paper", paper]) == 0
     assert "scale bar 100 mm" in capsys.readouterr().out
-    image, _ = _png(out)
+    image, dpi = _png(out)
     bar = _longest_dark_run(image)  # no square is as long
-    assert abs(bar - 100 / MM_PER_INCH * DPI) <= 0.5 and bar == 394
+    assert abs(bar - 100 / MM_PER_INCH * dpi[0]) <= 0.5 and bar == 395  # 100 mm at the file's resolution
     board, ticks = _dark_row_groups(image)[:2]
     quiet_zone = round(0.5 * 79)
     assert ticks[0] - board[1] >= quiet_zone  # the strip begins beyond the quiet zone
     assert _longest_dark_run(image[ticks[0]:ticks[1]]) == bar  # the bar is in that band
-    margin = PRINTER_MARGIN / MM_PER_INCH * DPI
+    margin = PRINTER_MARGIN / MM_PER_INCH * dpi[0]
     rows, cols = np.nonzero(image < 128)
     assert rows.min() >= margin and cols.min() >= margin  # everything inside the printer margins
     assert image.shape[0] - rows.max() > margin and image.shape[1] - cols.max() > margin
@@ -128,7 +129,8 @@ def test_a_shorter_scale_bar_where_the_longer_one_does_not_fit():
     narrow = Paper("narrow", 160.0, 230.0)  # 140 mm inside portrait margins: no room for 100 mm and the label
     page = board_page(Chessboard((3, 8), 10.0), narrow, DPI)
     assert page.orientation == "portrait" and page.scale_bar == 50
-    assert _longest_dark_run(page.image) == round(50 / MM_PER_INCH * DPI)
+    assert _longest_dark_run(page.image) == round(50 / MM_PER_INCH * page.dpi)
+    assert page.square_mm == pytest.approx(10.0, abs=1e-12)  # the printed square is the board's
     wide = board_page(Charuco((5, 3), 10.0, 7.0), narrow, DPI)
     assert wide.orientation == "landscape" and wide.scale_bar == 100
 

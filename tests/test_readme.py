@@ -34,13 +34,13 @@ def commands() -> list[list[str]]:
     found = []
     for block in shell_blocks(README.read_text()):
         variables = {}
-        for line in block:
-            assignment = re.fullmatch(r"([A-Z]+)=(\S+)", line)
+        for part in (p.strip() for line in block for p in line.split("&&")):
+            assignment = re.fullmatch(r"([A-Z]+)=(\S+)", part)
             if assignment:
                 variables[assignment[1]] = assignment[2]
                 continue
-            if line.startswith(UWCALIB):
-                expanded = re.sub(r"\$([A-Z]+)", lambda m: variables[m[1]], line)
+            if part.startswith(UWCALIB):
+                expanded = re.sub(r"\$([A-Z]+)", lambda m: variables[m[1]], part)
                 found.append(shlex.split(expanded)[1:])
     return found
 
@@ -50,7 +50,7 @@ WRITES = {"--output", "--out", "--json", "--ros", "--report", "--plot", "--save-
 
 
 def test_every_readme_command_parses_with_existing_inputs(tmp_path, monkeypatch):
-    from uwcalib.cli import cli
+    from uwcalib.cli import _expand_multi_value, cli
 
     listed = commands()
     assert len(listed) >= 12  # the README's examples, not an empty match
@@ -62,14 +62,17 @@ def test_every_readme_command_parses_with_existing_inputs(tmp_path, monkeypatch)
         for token in args:
             if token.startswith("../shared/"):
                 assert (checkout / token).exists() or re.search(r"[{*]", token), f"{token}: not in the shared data"
-        context = cli.make_context("uwcalib", list(args))
-        name, command, rest = cli.resolve_command(context, context.protected_args + context.args)
+        given = _expand_multi_value(list(args))  # --distance 500 1000 inf, as uwcalib's main reads it
+        context = cli.make_context("uwcalib", list(given))
+        name, command, rest = cli.resolve_command(context, given)
         try:
             command.make_context(name, list(rest), parent=context)  # options, types, existing inputs
         except click.UsageError as exc:
             pytest.fail(f"uwcalib {' '.join(args)}: {exc.format_message()}")
         for option, value in zip(args, args[1:]):  # what it writes exists for the commands after it
-            if option in WRITES and not value.startswith("-"):
+            if args[0] == "synth" and option == "--out":
+                (checkout / value).mkdir(parents=True, exist_ok=True)
+            elif option in WRITES and not value.startswith("-"):
                 path = checkout / value
                 path.parent.mkdir(parents=True, exist_ok=True)
                 if not path.exists() and option != "--save-frames":
@@ -85,7 +88,8 @@ def test_the_quickstart_prints_what_the_readme_shows(tmp_path):
     text = README.read_text()
     quickstart = text[text.index("## Quickstart"):]
     command = shell_blocks(quickstart)[0][0]
-    shown = re.search(r"```\n(.*?)```", quickstart[quickstart.index(command):], flags=re.S)[1].splitlines()
+    after_command = quickstart[quickstart.index("```", quickstart.index("```sh") + 5) + 3:]
+    shown = re.search(r"```\n(.*?)```", after_command, flags=re.S)[1].splitlines()
     args = [a.replace("../shared/data", str(data_set("opencv-samples-chessboard-9x6").parent))
             for a in shlex.split(command)[1:]]
     done = subprocess.run([sys.executable, "-m", "uwcalib.cli", *args], capture_output=True, text=True,

@@ -89,7 +89,9 @@ from ._shared import (_check_board_options, _check_working_distance, _ground_tru
 @click.option("--report", "report_path", type=click.Path(path_type=Path), help="Also write a self-contained HTML report.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--force", is_flag=True, help="Write the calibration even when its verdict is not ok (recorded in the file).")
-@click.option("--quiet", "-q", is_flag=True, help="No report or progress on stderr.")
+@click.option("--quiet", "-q", is_flag=True,
+              help="One line (the files written, the rms, the verdict) instead of the summary; no progress or "
+                   "detection report.")
 def calibrate(images, pattern, square, board, squares, marker, dictionary, max_frames, every, start, stop,
               save_frames, optimizer, iterations, max_evaluations, population, seed, metric,
               housing, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water, free_port,
@@ -187,10 +189,12 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
             reject_outliers=reject_outliers, validate=validate, drop_flagged=drop_flagged, **housing_options,
         )
         verdict = verdict_of(result)
-        click.echo(calibration_summary(result, obs))  # a refused calibration's too: what was refused
+        if not quiet:
+            click.echo(calibration_summary(result, obs))  # a refused calibration's too: what was refused
         if not verdict.ok and not force:
             raise InputError(f"calibration not trusted, nothing written: {verdict} (--force writes it anyway)")
-        click.echo(f"verdict: {verdict}")
+        if not quiet:
+            click.echo(f"verdict: {verdict}")
         # every output rendered first, then written: a failure while rendering writes nothing
         from ..outputs.calibfile import result_record, ros_camera_info
 
@@ -208,5 +212,8 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
         from ..core.safety import write_files
 
         write_files(contents)  # all or none, each replacing only a file uwcalib wrote
-        for path, _ in contents:
+        if quiet:  # one line: what was written, how good, whether to trust it
+            click.echo(f"wrote {', '.join(str(path) for path, _ in contents)} ({result.model}, rms {result.rms:.6g} px, "
+                       f"verdict: {verdict})")
+        for path, _ in [] if quiet else contents:
             click.echo(f"wrote {path}")

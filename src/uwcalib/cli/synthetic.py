@@ -164,7 +164,7 @@ def board_command(out, pattern, square, board, squares, marker, dictionary, pape
         raise InputError(_too_large(exc, board)) from None
     write_files([(out, page_bytes(page, suffix[1:])), (board_file, board_file_text(target))], "--out")
     click.echo(f"wrote {out} ({target.describe()}; {page.describe()}; squares {page.square_mm:.2f} mm = "
-               f"{page.square_px} px at {dpi} dpi: print at 100 %, not fit to page) and {board_file}")
+               f"{page.square_px} px at {page.dpi:.2f} dpi: print at 100 %, not fit to page) and {board_file}")
 
 
 def _too_large(exc, board) -> str:

@@ -109,7 +109,7 @@ class Page:
     bar of ``scale_bar`` mm) or, without one, the board alone."""
 
     image: np.ndarray
-    dpi: int
+    dpi: float
     square_px: int
     paper: Paper | None = None
     orientation: str | None = None
@@ -152,10 +152,17 @@ def largest_square(squares: tuple[int, int], margin: float, paper: Paper, dpi: f
     cols, rows = squares
     room = [(w - 2 * PRINTER_MARGIN, h - 2 * PRINTER_MARGIN - STRIP) for w, h in map(paper.oriented, ORIENTATIONS)]
     square = math.floor(max(min(w / (cols + 2 * margin), h / (rows + 2 * margin)) for w, h in room))
-    while square >= 1 and all(_room(squares, square_pixels(square, dpi), margin, _frame(paper, o, dpi), dpi) < 1
-                              for o in ORIENTATIONS):
+    while square >= 1 and all(_room(squares, square_pixels(square, dpi), margin, _frame(paper, o, exact), exact) < 1
+                              for exact in [exact_resolution(square, dpi)] for o in ORIENTATIONS):
         square -= 1  # the pixels' rounding took the last millimetre
     return max(square, 0)
+
+
+def exact_resolution(square_mm: float, dpi: float) -> float:
+    """The resolution (dots per inch) at which the whole pixels of a square of ``square_mm`` at
+    ``dpi`` print exactly ``square_mm`` wide (236 px per 20 mm: 299.72 dpi, not 300, whose
+    19.98 mm squares would bias every length measured with the board by 0.1 %)."""
+    return square_pixels(square_mm, dpi) * MM_PER_INCH / square_mm
 
 
 def board_page(target: Target, paper: Paper | None, dpi: int, margin_squares: float = 0.5) -> Page:
@@ -164,6 +171,7 @@ def board_page(target: Target, paper: Paper | None, dpi: int, margin_squares: fl
     A board too large for the paper raises :class:`BoardTooLarge` before anything is drawn."""
     margin = check_margin(margin_squares)
     square_px = square_pixels(target.square, dpi)
+    dpi = exact_resolution(target.square, dpi)  # the file's: the printed square is the board file's
     if paper is None:
         return Page(board_image(target, square_px, margin), dpi, square_px)
     rooms = {o: _room(target.squares, square_px, margin, _frame(paper, o, dpi), dpi) for o in ORIENTATIONS}
@@ -174,7 +182,7 @@ def board_page(target: Target, paper: Paper | None, dpi: int, margin_squares: fl
     frame = _frame(paper, orientation, dpi)
     image, bar = _draw_page(board_image(target, square_px, margin), frame, dpi,
                             f"{target.describe()}; square {target.square:g} mm; {paper.name} {orientation}, "
-                            f"{dpi} dpi; uwcalib board")
+                            f"{dpi:.2f} dpi; uwcalib board")
     return Page(image, dpi, square_px, paper, orientation, bar)
 
 
