@@ -1,8 +1,10 @@
+import re
 import json
 import shutil
 import subprocess
 import sys
 
+import click
 import cv2
 import numpy as np
 import pytest
@@ -42,9 +44,9 @@ def test_calibrate_orsma_same_seed_same_file(left_dir, tmp_path, capsys):
         (tmp_path / str(i)).mkdir()
         path = tmp_path / str(i) / "calib.yaml"
         code, out, err = run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1", "--optimizer", "orsma",
-                              "--iterations", "60", "--seed", "0", "--output", path, "-q"], capsys)
+                              "--iterations", "60", "--seed", "0", "--output", path], capsys)
         assert code == 0, err
-        assert "evaluations" in out and "mean=" in out and err == ""
+        assert "evaluations" in out and "mean=" in out and "left01.jpg: found" in err  # the detection report
         paths.append(path)
     assert paths[0].read_bytes() == paths[1].read_bytes()
 
@@ -172,3 +174,17 @@ def test_the_command_list_matches_the_commands():
         assert command is not None, name
         assert " ".join(command.help.split()).startswith(summary), (name, summary)
     assert set(cli.commands) == set(_group.COMMANDS)
+
+
+def test_calibrate_help_lists_the_basic_options_first_and_every_option_once(capsys):
+    from uwcalib.cli import main
+    from uwcalib.cli.calibration import calibrate
+
+    assert main(["calibrate", "--help"]) == 0
+    text = capsys.readouterr().out
+    sections = [line for line in text.splitlines() if line and not line.startswith(" ") and line.endswith(":")]
+    assert sections[0] == "Basic options:" and "Other options:" not in sections  # every option has its section
+    basic = text[text.index("Basic options:"):text.index(sections[1])]
+    assert all(f"--{name}" in basic for name in ("pattern", "square", "output", "model", "quiet"))
+    for option in (o for p in calibrate.params if isinstance(p, click.Option) for o in p.opts if o.startswith("--")):
+        assert len(re.findall(rf"(?<![\w-]){re.escape(option)}(?![\w-])", text.split("Basic options:")[1])) >= 1, option

@@ -152,7 +152,7 @@ def test_synth_cli_and_its_bad_inputs(tmp_path, capsys):
 def test_calibrate_reports_ground_truth_errors(tmp_path, capsys):
     folder = default_dataset()
     code = main(["calibrate", str(folder), "--pattern", "9x6", "--square", "30", "--optimizer", "zhang",
-                 "--output", str(tmp_path / "c.yaml"), "-q"])
+                 "--output", str(tmp_path / "c.yaml")])
     out = capsys.readouterr().out
     assert code == 0 and "ground truth:" in out and "held-out rms px=" in out
     fs = cv2.FileStorage(str(tmp_path / "c.yaml"), cv2.FILE_STORAGE_READ)

@@ -122,7 +122,7 @@ def test_cli_calibrates_from_the_board_file_synth_wrote(charuco_partial, tmp_pat
     folder, _ = charuco_partial
     out = tmp_path / "calib.yaml"
     assert main(["calibrate", str(folder), "--board", str(folder / "board.yaml"), "--iterations", "20",
-                 "--output", str(out), "-q"]) == 0
+                 "--output", str(out)]) == 0
     assert "fx error" in capsys.readouterr().out and out.is_file()
 
 
@@ -442,7 +442,7 @@ def test_calibrating_a_synthetic_video_prints_its_ground_truth_errors(charuco_pa
     # the camera record as synth --video writes it beside the video (here: the stills' camera)
     (tmp_path / "dive.json").write_text(json.dumps({"camera": truth["camera"], "frames": []}))
     outputs = ["--output", str(tmp_path / "calib.yaml")]  # not the default calib.yaml in the working folder
-    assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", "-q", *outputs]) == 0
+    assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", *outputs]) == 0
     out = capsys.readouterr().out
     assert "ground truth: fx error %=" in out and "projection diff px=" in out
     (tmp_path / "dive.json").write_text("{not json")

@@ -1,6 +1,7 @@
 """Issue 12: no silent garbage, no overwritten files, one exit-code contract (small inputs, fast)."""
 
 import json
+import re
 import os
 import shutil
 import struct
@@ -120,12 +121,16 @@ def test_a_refused_calibration_prints_its_summary_and_the_model_to_try(tmp_path,
     """opencv5 on a fisheye (the urban-ocamcalib fisheye2 set): the verdict refuses it (residuals
     112x the detector's noise); what was refused is printed first, as for an accepted one."""
     folder = data_set("urban-ocamcalib-fisheye-6x8/fisheye2")
-    code, out, err = run(["calibrate", folder, "--pattern", "6x8", "--square", "117", "--model", "opencv5",
-                          "--optimizer", "zhang", "-q", "--no-cache", "--output", tmp_path / "c.yaml",
-                          "--json", tmp_path / "c.json", "--report", tmp_path / "r.html"], capsys)
+    command = ["calibrate", folder, "--pattern", "6x8", "--square", "117", "--model", "opencv5", "--optimizer",
+               "zhang", "--no-cache", "--output", tmp_path / "c.yaml", "--json", tmp_path / "c.json", "--report",
+               tmp_path / "r.html"]
+    code, out, err = run([*command, "-q"], capsys)  # quiet: the refusal alone, one line
     one_line_exit_2(code, err)
-    assert "calibration not trusted, nothing written" in err and "detector's own corner noise" in err
+    assert out == "" and "calibration not trusted, nothing written" in err and "detector's own corner noise" in err
     assert "a model that does not fit: try --model kb4 (or opencv8), or --model auto" in err
+    code, out, err = run(command, capsys)
+    assert code == 2 and "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith("uwcalib: error: calibration not trusted, nothing written")
     lines = out.splitlines()
     assert lines[0] == "15/15 images used, 720 corners" and lines[1].startswith("model opencv5, optimizer zhang")
     assert any(line.startswith("  fx=") and " k1=" in line for line in lines)
@@ -477,7 +482,7 @@ def test_mathtext_in_a_name_does_not_break_the_report(tmp_path):
 
 def test_a_list_of_image_files_calibrates(few_left, tmp_path, capsys):
     files = sorted(few_left.glob("*.jpg"))
-    code, out, err = run(["calibrate", *files, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang",
+    code, out, err = run(["calibrate", *files, "--pattern", "9x6", "--square", "1", "--optimizer", "zhang",
                           "--output", tmp_path / "c.yaml"], capsys)
     assert code == 0, err
     assert f"{len(files)}/{len(files)} images used" in out
@@ -487,7 +492,11 @@ def test_a_rerun_replaces_its_own_outputs_and_nothing_else(few_left, tmp_path, c
     base = ["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang"]
     cal, js, html = tmp_path / "c.yaml", tmp_path / "c.json", tmp_path / "r.html"
     assert run([*base, "--output", cal, "--json", js, "--report", html], capsys)[0] == 0
-    assert run([*base, "--output", cal, "--json", js, "--report", html], capsys)[0] == 0  # a re-run
+    code, out, _ = run([*base, "--output", cal, "--json", js, "--report", html], capsys)  # a re-run
+    assert code == 0
+    # ... says what it replaced, when and by what it had been written (-q: on its one line)
+    for path in (cal, js, html):
+        assert re.search(rf"; replaced {re.escape(str(path))}, written \d+ s ago by uwcalib calibrate ", out), out
     assert js.read_text().startswith("{") and html.read_text().lstrip().lower().startswith("<!doctype html")
     # a file of another format, or one uwcalib did not write, is never replaced
     photo = tmp_path / "photo.png"

@@ -77,6 +77,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point: runs the CLI and maps errors to exit statuses (2 bad input, 1 internal)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     SHOW_COMPILING["on"] = sys.stderr.isatty() and not {"-q", "--quiet"} & set(argv)
+    from ..core.safety import WRITER
+    import shlex
+
+    WRITER["command"] = shlex.join(["uwcalib", *argv])  # kept in the record of what it writes
     try:
         cli.main(args=_expand_multi_value(argv), prog_name="uwcalib", standalone_mode=False)
     except _NO_ARGS_IS_HELP as exc:  # `uwcalib` alone: the help, as a successful run

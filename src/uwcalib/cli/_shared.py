@@ -38,11 +38,14 @@ def _progress_callback(total: int | None, quiet: bool):
 
 
 def _read_bounds(text: str):
-    if text in BOUNDS_PRESETS:
+    """``calibrate --bounds``: a box name (the paper's presets and ``fov``, the box from the image
+    size alone) or a JSON file's (lb, ub)."""
+    names = (*BOUNDS_PRESETS, "fov")
+    if text in names:
         return text
     path = Path(text)
     if not path.is_file():
-        raise InputError(f"--bounds {text!r}: not a preset ({', '.join(BOUNDS_PRESETS)}) nor a JSON file")
+        raise InputError(f"--bounds {text!r}: not a box name ({', '.join(names)}) nor a JSON file")
     try:
         data = json.loads(path.read_text())
         lb, ub = data["lb"], data["ub"]
@@ -286,3 +289,33 @@ def _check_trusted(path, force: bool) -> None:
         raise InputError(f"{path}: not trusted when it was written (verdict: {verdict[1]}); give --force to use it "
                          "anyway")
     click.echo(f"uwcalib: WARNING: {path} is not trusted (verdict: {verdict[1]}); used because of --force", err=True)
+
+
+class SectionedCommand(click.Command):
+    """A command whose ``--help`` lists its options in sections, the basic ones first
+    (``sections``: title → option names, without the dashes); the rest under "Other options"."""
+
+    sections: dict[str, tuple[str, ...]] = {}
+
+    def format_options(self, ctx, formatter) -> None:
+        records = {}
+        for param in self.get_params(ctx):
+            record = param.get_help_record(ctx) if isinstance(param, click.Option) else None
+            if record is not None:
+                records["help" if param is self.get_help_option(ctx) else param.name] = record
+        placed: set[str] = set()
+        for title, names in self.sections.items():
+            rows = [records[n] for n in names if n in records]
+            placed.update(names)
+            if rows:
+                with formatter.section(title):
+                    formatter.write_dl(rows)
+        rest = [record for name, record in records.items() if name not in placed]
+        if rest:
+            with formatter.section("Other options"):
+                formatter.write_dl(rest)
+
+
+def sectioned(sections: dict[str, tuple[str, ...]]):
+    """A :class:`SectionedCommand` class with these ``sections`` (for ``cli.command(cls=...)``)."""
+    return type("Sectioned", (SectionedCommand,), {"sections": sections})

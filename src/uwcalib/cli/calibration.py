@@ -18,10 +18,25 @@ from ..models import MODEL_NAMES
 from ..calib.objective import METRICS
 from ..calib.search_space import COORDINATES
 from ._shared import (_check_board_options, _check_working_distance, _ground_truth, _port_options, _progress_callback,
-                      _given_options, _read_bounds, _render, _staged_folder, _target, _target_options, cli)
+                      _given_options, _read_bounds, _render, _staged_folder, _target, _target_options, cli, sectioned)
+
+#: ``calibrate --help``: the options a first calibration needs first
+HELP_SECTIONS = {
+    "Basic options": ("pattern", "square", "output", "json_path", "model", "quiet", "force", "help"),
+    "Targets (ChArUco, board files)": ("board", "squares", "marker", "dictionary", "detector"),
+    "Outputs": ("report_path", "ros_path", "no_cache"),
+    "Search (the metaheuristic)": ("optimizer", "iterations", "max_evaluations", "population", "seed", "metric",
+                                   "bounds", "coordinates", "random_start"),
+    "Refinement and robustness": ("refine", "objective_name", "init", "fix", "loss", "loss_scale", "weights",
+                                  "reject_outliers", "drop_flagged", "validate"),
+    "Housings (flat and dome ports)": ("housing", "port_distance", "glass_thickness", "port_tilt", "dome_radii",
+                                       "dome_centre", "n_glass", "n_water", "free_port", "air_images", "jackknife",
+                                       "working_distance"),
+    "Video": ("max_frames", "every", "start", "stop", "save_frames"),
+}
 
 
-@cli.command()
+@cli.command(cls=sectioned(HELP_SECTIONS))
 @click.argument("images", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--pattern", help="Chessboard inner corners COLSxROWS, e.g. 9x6, or auto (found from the images).")
 @click.option("--square", type=float, help="Square side (the unit of translations).")
@@ -57,7 +72,9 @@ from ._shared import (_check_board_options, _check_working_distance, _ground_tru
 @click.option("--working-distance", type=click.FloatRange(min=0, min_open=True),
               help="Housing: the distance (unit of --square) of the OpenCV pinhole approximation written as "
                    "camera_matrix/distortion_coefficients (default: the boards' median distance).")
-@click.option("--bounds", default="tight", show_default=True, help="tight, paper, or a JSON file {lb: [9], ub: [9]}.")
+@click.option("--bounds", default="tight", show_default=True, help="The search box: tight (around OpenCV's start), fov (from the image size and a field-of-view "
+                   "range: no start needed, the default with --init none), paper (the paper's, opencv5), or a JSON "
+                   "file {lb: [D], ub: [D]} in the model's parameter order.")
 @click.option("--coordinates", default=DEFAULT_COORDINATES, show_default=True, type=click.Choice(COORDINATES))
 @click.option("--random-start", is_flag=True, help="Do not put Zhang's solution in the initial population (the paper's way).")
 @click.option("--model", default="opencv5", show_default=True, type=click.Choice(MODEL_NAMES),
@@ -211,9 +228,9 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
             contents.append((report_path, calibration_report_html(result, used)))
         from ..core.safety import write_files
 
-        write_files(contents)  # all or none, each replacing only a file uwcalib wrote
+        replaced = write_files(contents)  # all or none, each replacing only a file uwcalib wrote
         if quiet:  # one line: what was written, how good, whether to trust it
             click.echo(f"wrote {', '.join(str(path) for path, _ in contents)} ({result.model}, rms {result.rms:.6g} px, "
-                       f"verdict: {verdict})")
-        for path, _ in [] if quiet else contents:
-            click.echo(f"wrote {path}")
+                       f"verdict: {verdict})" + "".join(f"; {note}" for note in replaced))
+        for line in [] if quiet else [f"wrote {path}" for path, _ in contents] + replaced:
+            click.echo(line)

@@ -32,11 +32,12 @@ def rig_command(cameras, pattern, square, models, housings, port, detector, outp
     images paired by the number in their file names (or by order when the counts match)."""
     from ..rig.command import rig_from_folders
 
-    rig, how = rig_from_folders(cameras, pattern, _check_square_limit(check_square(square, "--square")), models,
+    rig, how, replaced = rig_from_folders(cameras, pattern, _check_square_limit(check_square(square, "--square")), models,
                                 detector, output, json_path, quiet=quiet,
                                 cache_dir=None if no_cache else output.parent / ".uwcalib-cache", housings=housings,
                                 port=port)
-    click.echo(f"{how}\n{rig.summary()}\nwrote {output}" + (f" and {json_path}" if json_path else ""))
+    click.echo(f"{how}\n{rig.summary()}\nwrote {output}" + (f" and {json_path}" if json_path else "")
+               + "".join(f"\n{note}" for note in replaced))
 
 
 @cli.command("measure")

@@ -6,7 +6,8 @@ from __future__ import annotations
 from .safety import _umask, check_output_path, ensure_folder, write_files  # noqa: F401  (moved; still importable from here)
 
 
-def atomic_write(path, data: str | bytes) -> None:
+def atomic_write(path, data: str | bytes) -> list[str]:
     """Write ``data`` to ``path`` whole or not at all, replacing only a file uwcalib wrote
-    (:func:`uwcalib.core.safety.write_files`: staged beside it, checked at the replace, recorded)."""
-    write_files([(path, data)])
+    (:func:`uwcalib.core.safety.write_files`: staged beside it, checked at the replace, recorded);
+    returns the note of the earlier output it replaced, if any."""
+    return write_files([(path, data)])

@@ -11,6 +11,7 @@ Folders are written only when new or empty (:func:`check_new_folder`).
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Iterable
 
@@ -176,8 +177,9 @@ def _record_written(folder: Path, entries: dict) -> None:
             return  # never write through a link: the files stay unowned (safe)
         _remove_stale_records(folder)
         files = _read_record(folder)
+        stamp = {"written_at": round(time.time(), 3), "written_by": _command()}
         for name, (sha, size, *journal) in entries.items():
-            files[name] = {"sha256": sha, "size": size, **({"journal": True} if journal and journal[0] else {})}
+            files[name] = {"sha256": sha, "size": size, **({"journal": True} if journal and journal[0] else {}), **stamp}
         text = json.dumps({"kind": _RECORD_KIND, "files": files}, indent=1, sort_keys=True) + "\n"
         try:
             fd, tmp = tempfile.mkstemp(prefix=RECORD + ".", dir=folder)
@@ -195,6 +197,32 @@ def _record_written(folder: Path, entries: dict) -> None:
     finally:
         if lock is not None:
             os.close(lock)
+
+
+#: what is writing, as the record keeps it: the command line ``uwcalib.cli.main`` runs, else the
+#: Python program (its name)
+WRITER = {"command": None}
+
+
+def _command() -> str:
+    """What is writing (:data:`WRITER`), shortened to 160 characters."""
+    import sys
+
+    text = WRITER["command"] or f"the Python program {Path(sys.argv[0]).name if sys.argv and sys.argv[0] else '?'}"
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+def replaced_note(path: Path, entry: dict | None, now: float | None = None) -> str:
+    """``replaced calib.yaml, written 3 min ago by uwcalib calibrate …`` from the record's entry of
+    the file replaced (what uwcalib says whenever it replaces one of its outputs)."""
+    age = ""
+    if isinstance(entry, dict) and isinstance(entry.get("written_at"), (int, float)):
+        seconds = max(0.0, (time.time() if now is None else now) - float(entry["written_at"]))
+        age = (f", written {seconds:.0f} s ago" if seconds < 120 else f", written {seconds / 60:.0f} min ago"
+               if seconds < 7200 else f", written {seconds / 3600:.0f} h ago" if seconds < 172800
+               else f", written {seconds / 86400:.0f} days ago")
+    by = f" by {entry['written_by']}" if isinstance(entry, dict) and isinstance(entry.get("written_by"), str) else ""
+    return f"replaced {path}{age}{by}"
 
 
 def _remove_stale_records(folder: Path) -> None:
@@ -337,11 +365,12 @@ def _restore(aside: Path, path: Path) -> None:
                          f"{aside}") from None
 
 
-def write_files(items, option: str | None = None) -> None:
+def write_files(items, option: str | None = None) -> list[str]:
     """Write every ``(path, data)`` of one command, all or none: each is staged (written and synced
     beside its destination), then each is put in place replacing only a file uwcalib wrote
     (:func:`owned`, checked at the replace itself, :func:`_swap_in`); when one cannot be placed,
-    those already placed are undone. The files are then added to their folders' records."""
+    those already placed are undone. The files are then added to their folders' records. Returns a
+    :func:`replaced_note` for each earlier output it replaced (the commands print them)."""
 
     items = [(check_output_path(path, option), data) for path, data in items]
     staged: list[tuple[Path, Path, str, int]] = []
@@ -353,6 +382,7 @@ def write_files(items, option: str | None = None) -> None:
             tmp.unlink(missing_ok=True)
         raise
     placed: list[tuple[Path, Path | None]] = []
+    previous = {path: _read_record(path.parent).get(path.name) for path, _ in items if os.path.lexists(path)}
     try:
         for path, tmp, _, _ in staged:
             placed.append((path, _swap_in(tmp, path)))
@@ -373,9 +403,12 @@ def write_files(items, option: str | None = None) -> None:
         folders.setdefault(path.parent, {})[path.name] = (sha, size)
     for folder, entries in folders.items():
         _record_written(folder, entries)
-    for _, aside in placed:
+    notes = []
+    for path, aside in placed:
         if aside is not None:
             aside.unlink(missing_ok=True)
+            notes.append(replaced_note(path, previous.get(path)))
+    return notes
 
 
 def append_journal(path, text: str) -> None:

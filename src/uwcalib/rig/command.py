@@ -48,7 +48,8 @@ def parse_port(values) -> dict:
 
 def rig_from_folders(folder_args, pattern, square: float, models=(), detector: str = "auto", output=None,
                      json_path=None, quiet: bool = True, cache_dir=None, housings=(), port=()):
-    """``uwcalib rig``: → (the rig, the pairing's line). Writes ``output`` / ``json_path`` when given."""
+    """``uwcalib rig``: → (the rig, the pairing's line, the notes of earlier outputs replaced). Writes
+    ``output`` / ``json_path`` when given."""
     from ..core.targets import parse_pattern
     from ..core.safety import check_outputs
     from .calibrate import calibrate_rig, housings_and_ports
@@ -73,5 +74,5 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
         {n: Path(f) for n, f in folders.items()}, parse_pattern(pattern) if isinstance(pattern, str) else pattern,
         square, detector=detector, quiet=quiet, cache_dir=cache_dir)
     rig = calibrate_rig(captures, sizes, model=model, housing=housing, port=port_values or None, capture_names=labels)
-    save_rig_files(rig, [path for path in (output, json_path) if path is not None])  # all or none
-    return rig, pairing.how
+    replaced = save_rig_files(rig, [path for path in (output, json_path) if path is not None])  # all or none
+    return rig, pairing.how, replaced
