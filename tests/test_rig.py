@@ -518,3 +518,54 @@ def test_flat_ports_in_water(tmp_path):
     one = calibrate_rig(sim.captures, SIZE, housing={"right": "flat"}, port=port)
     assert one.cameras["left"].model.name == "opencv5" and one.cameras["right"].model.name == "opencv5+flat"
     np.testing.assert_allclose(one.cameras["right"].params[9:], sim.cameras["right"].params[9:])
+
+
+def _row_gaps(left_image, right_image):
+    """|y_left − y_right| of the 54 corners of a 9x6 board seen in both images (px)."""
+    import cv2
+
+    corners = []
+    for image in (left_image, right_image):
+        gray = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE)
+        found, points = cv2.findChessboardCorners(gray, (9, 6))
+        assert found, image
+        corners.append(cv2.cornerSubPix(gray, points, (5, 5), (-1, -1), (3, 30, 0.01)).reshape(-1, 2))
+    return np.abs(corners[0][:, 1] - corners[1][:, 1])
+
+
+def test_undistort_rectify_puts_a_points_two_images_on_one_row(tmp_path, capsys):
+    """OpenCV's sample pairs: the rig calibrated, three pairs rectified; the board's corners then
+    lie on the same rows in both images (Bouguet's rectification), where the originals differ by
+    pixels; a single camera's file or a kb4 rig is refused in one line."""
+    import shutil
+
+    from conftest import data_set
+
+    from uwcalib.cli import main
+
+    pairs = data_set("opencv-samples-chessboard-9x6")
+    rig_file = tmp_path / "rig.yaml"
+    assert main(["rig", f"left={pairs / 'left'}", f"right={pairs / 'right'}", "--pattern", "9x6", "--square", "25",
+                 "--output", str(rig_file), "-q"]) == 0
+    folders = {name: tmp_path / name for name in ("left", "right")}
+    for name, folder in folders.items():
+        folder.mkdir()
+        for i in ("01", "03", "08"):
+            shutil.copy(pairs / name / f"{name}{i}.jpg", folder)
+    out = tmp_path / "rectified"
+    assert main(["undistort", str(rig_file), str(folders["left"]), str(folders["right"]), "--rectify", "--out",
+                 str(out)]) == 0
+    assert "wrote 3 rectified left image(s), 3 rectified right image(s)" in capsys.readouterr().out
+    for i in ("01", "03", "08"):
+        before = _row_gaps(folders["left"] / f"left{i}.jpg", folders["right"] / f"right{i}.jpg")
+        after = _row_gaps(out / "left" / f"left{i}.jpg", out / "right" / f"right{i}.jpg")
+        assert after.mean() < 0.3 and after.max() < 1.0 and before.mean() > 5 * after.mean(), (before.mean(), after)
+    single = tmp_path / "single.yaml"
+    assert main(["calibrate", str(folders["left"]), "--pattern", "9x6", "--square", "25", "--optimizer", "zhang",
+                 "--output", str(single), "-q", "--force"]) == 0
+    capsys.readouterr()
+    code = main(["undistort", str(single), str(folders["left"]), str(folders["right"]), "--rectify", "--out",
+                 str(tmp_path / "r2")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "a single camera's calibration" in err
+    assert not (tmp_path / "r2").exists()

@@ -9,7 +9,7 @@ import click
 from ..core.files import atomic_write
 from ..core.safety import check_outputs
 from ..core.errors import InputError
-from ._shared import _check_trusted, _check_working_distance, _force_option, _render, cli
+from ._shared import _check_trusted, _check_working_distance, _force_option, _given_options, _render, cli
 
 
 @cli.command("report")
@@ -56,12 +56,31 @@ def convert(calibration, out, n_water, working_distance, force) -> None:
               help="0: crop to valid pixels; 1: keep every source pixel (cv2.getOptimalNewCameraMatrix).")
 @click.option("--distance", type=click.FloatRange(min=0, min_open=True),
               help="Behind a port: the scene depth to undistort for (default: the file's working_distance).")
+@click.option("--rectify", is_flag=True,
+              help="CALIBRATION is a rig file of two pinhole cameras; IMAGES one folder per camera, in the rig's "
+                   "order: each rectified (a point's two images on one row) into --out/NAME/.")
 @click.option("--quiet", "-q", is_flag=True)
 @_force_option
-def undistort(calibration, images, out, alpha, distance, quiet, force) -> None:
-    """Undistort images with a calibration file (OpenCV YAML, JSON or ROS camera_info)."""
+def undistort(calibration, images, out, alpha, distance, rectify, quiet, force) -> None:
+    """Undistort images with a calibration file (OpenCV YAML, JSON or ROS camera_info), or rectify
+    a stereo pair's with a rig file (--rectify)."""
     from ..outputs.undistort import undistort_images
 
+    if rectify:
+        from ..rig import Rig
+        from ..rig.loading import load
+        from ..rig.rectify import rectify_images
+
+        if distance is not None:
+            raise InputError("--distance: not with --rectify (rectification is for pinhole cameras without a port)")
+        rig = load(calibration, force=force)
+        if not isinstance(rig, Rig):
+            raise InputError(f"--rectify: {calibration} is a single camera's calibration; give a rig file "
+                             "(uwcalib rig --output rig.yaml)")
+        written = rectify_images(rig, list(images), out, alpha if "--alpha" in _given_options() else -1.0)
+        click.echo("wrote " + ", ".join(f"{len(v)} rectified {name} image(s)" for name, v in written.items())
+                   + f" to {out}")
+        return
     _check_trusted(calibration, force)
 
     written = undistort_images(calibration, images[0] if len(images) == 1 else list(images), out, alpha, quiet,

@@ -62,12 +62,9 @@ def stereo_nodes(rig) -> dict:
              "M1": M1, "D1": np.asarray(D1, float).reshape(1, -1), "M2": M2, "D2": np.asarray(D2, float).reshape(1, -1),
              "R": R, "T": np.asarray(T, float).reshape(3, 1), "E": E, "F": F / F[2, 2] if abs(F[2, 2]) > 1e-300 else F}
     if first.model.opencv == "pinhole" and second.model.opencv == "pinhole" and first.image_size == second.image_size:
-        import cv2
+        from .rectify import rectification
 
-        R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(M1, np.asarray(D1, float), M2, np.asarray(D2, float),
-                                                    first.image_size, R, np.asarray(T, float).reshape(3, 1),
-                                                    flags=cv2.CALIB_ZERO_DISPARITY, alpha=-1)
-        nodes.update(R1=R1, R2=R2, P1=P1, P2=P2, Q=Q)
+        nodes.update(rectification(rig))
     return nodes
 
 
