@@ -569,3 +569,51 @@ def test_undistort_rectify_puts_a_points_two_images_on_one_row(tmp_path, capsys)
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "a single camera's calibration" in err
     assert not (tmp_path / "r2").exists()
+
+
+def _rotation(rvec):
+    import cv2
+
+    return cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0]
+
+
+def test_ros_stereo_pair_and_kalibr_camchain_read_back_to_the_same_rig(rig, tmp_path):
+    """The rig as a ROS stereo pair (rectified camera_info files) and, for three cameras of
+    Kalibr's models, as a camchain (T_cn_cnm1 chained, metres): read back, the same cameras and
+    poses; an opencv5 camera with k3 (Kalibr's radtan has none) is refused."""
+    from uwcalib.models import DS, KB4, Camera
+    from uwcalib.rig.exports import kalibr_camchain, read_kalibr, read_ros_pair, ros_pair
+
+    files = []
+    for name, text in ros_pair(rig).items():
+        files.append(tmp_path / f"{name}.yaml")
+        files[-1].write_text(text)
+    back = read_ros_pair(*files)
+    assert back.names == rig.names
+    for name in rig.names:
+        np.testing.assert_allclose(back.cameras[name].params, rig.cameras[name].params, rtol=1e-12)
+    R, t = rig.extrinsics["right"]
+    np.testing.assert_allclose(back.extrinsics["right"][0], R, atol=1e-9)
+    np.testing.assert_allclose(back.extrinsics["right"][1], t, rtol=1e-9, atol=1e-9)
+
+    cameras = {"left": Camera(KB4, [400.0, 401.0, 640.0, 480.0, 0.02, -0.01, 0.003, -0.001], (1280, 960)),
+               "right": Camera(KB4, [402.0, 400.0, 630.0, 470.0, 0.01, -0.02, 0.004, -0.002], (1280, 960)),
+               "top": Camera(DS, [350.0, 351.0, 640.0, 480.0, -0.1, 0.6], (1280, 960))}
+    extrinsics = {"left": (np.eye(3), np.zeros(3)), "right": (_rotation([0.01, -0.08, 0.02]), np.array([-300.0, 2.0, 5.0])),
+                  "top": (_rotation([0.3, 0.02, -0.01]), np.array([-150.0, 200.0, -20.0]))}
+    three = Rig(names=list(cameras), cameras=cameras, extrinsics=extrinsics, rms=0.2)
+    chain = tmp_path / "camchain.yaml"
+    chain.write_text(kalibr_camchain(three, 0.001))
+    import yaml
+
+    data = yaml.safe_load(chain.read_text())
+    assert data["cam2"]["camera_model"] == "ds" and data["cam1"]["distortion_model"] == "equidistant"
+    assert abs(np.asarray(data["cam1"]["T_cn_cnm1"])[0, 3] + 0.3) < 1e-12  # metres
+    again = read_kalibr(chain, 0.001)
+    assert again.names == three.names
+    for name in three.names:
+        np.testing.assert_allclose(again.cameras[name].params, cameras[name].params, rtol=1e-12)
+        np.testing.assert_allclose(again.extrinsics[name][0], extrinsics[name][0], atol=1e-12)
+        np.testing.assert_allclose(again.extrinsics[name][1], extrinsics[name][1], atol=1e-9)
+    with pytest.raises(uwcalib.InputError, match="radtan has no k3"):
+        kalibr_camchain(rig, 0.001)  # the simulated opencv5 cameras have k3

@@ -25,9 +25,17 @@ from ._shared import _check_square_limit, cli
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
 @click.option("--output", "--out", "output", default="rig.yaml", show_default=True, type=click.Path(path_type=Path), help="OpenCV YAML file.")
 @click.option("--json", "json_path", type=click.Path(path_type=Path), help="Also write the rig as JSON.")
+@click.option("--ros", "ros_dir", type=click.Path(path_type=Path),
+              help="Also a ROS stereo pair: FOLDER/NAME.yaml camera_info files, rectified (two pinhole cameras).")
+@click.option("--kalibr", "kalibr_path", type=click.Path(path_type=Path),
+              help="Also a Kalibr camchain (kb4 and ds cameras, opencv5 ones whose k3 is 0: Kalibr's radtan has "
+                   "none; translations in metres).")
+@click.option("--square-unit", default="mm", show_default=True, type=click.Choice(["mm", "cm", "m"]),
+              help="The unit of --square, for the camchain's metres.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
-def rig_command(cameras, pattern, square, models, housings, port, detector, output, json_path, no_cache, quiet) -> None:
+def rig_command(cameras, pattern, square, models, housings, port, detector, output, json_path, ros_dir,
+                kalibr_path, square_unit, no_cache, quiet) -> None:
     """Calibrate a stereo or multi-camera rig: NAME=FOLDER per camera (the first the reference),
     images paired by the number in their file names (or by order when the counts match)."""
     from ..rig.command import rig_from_folders
@@ -35,8 +43,10 @@ def rig_command(cameras, pattern, square, models, housings, port, detector, outp
     rig, how, replaced = rig_from_folders(cameras, pattern, _check_square_limit(check_square(square, "--square")), models,
                                 detector, output, json_path, quiet=quiet,
                                 cache_dir=None if no_cache else output.parent / ".uwcalib-cache", housings=housings,
-                                port=port)
-    click.echo(f"{how}\n{rig.summary()}\nwrote {output}" + (f" and {json_path}" if json_path else "")
+                                port=port, ros_dir=ros_dir, kalibr_path=kalibr_path, unit=square_unit)
+    others = [str(p) for p in (json_path, kalibr_path) if p] + ([f"{ros_dir}/{{{','.join(rig.names)}}}.yaml"]
+                                                                if ros_dir else [])
+    click.echo(f"{how}\n{rig.summary()}\nwrote {output}" + "".join(f" and {p}" for p in others)
                + "".join(f"\n{note}" for note in replaced))
 
 

@@ -11,3 +11,19 @@ def atomic_write(path, data: str | bytes) -> list[str]:
     (:func:`uwcalib.core.safety.write_files`: staged beside it, checked at the replace, recorded);
     returns the note of the earlier output it replaced, if any."""
     return write_files([(path, data)])
+
+
+def plain_yaml(text: str, where: str):
+    """``yaml.safe_load`` of ``text``, refusing anchors and aliases (a few hundred bytes of them
+    expand without bound; the files uwcalib reads have none): InputError naming ``where``."""
+    import yaml
+
+    from .errors import InputError
+
+    try:
+        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
+                raise InputError(f"{where}: YAML anchors / aliases are not accepted")
+        return yaml.safe_load(text)
+    except (yaml.YAMLError, RecursionError):
+        raise InputError(f"{where}: not a YAML file") from None

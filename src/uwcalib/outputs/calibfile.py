@@ -394,28 +394,35 @@ def verdict_in(record: dict) -> tuple[bool, str] | None:
 
 
 def ros_camera_info(result, camera_name: str = "camera") -> str:
-    """ROS ``camera_info`` YAML (the ``ost.yaml`` layout of camera_calibration): the model's
-    ``distortion_model`` (opencv5 ``plumb_bob``, opencv8 ``rational_polynomial``, kb4
-    ``equidistant``), identity rectification, projection matrix = [K | 0] (a monocular camera)."""
-    from ..models import get_model
+    """ROS ``camera_info`` YAML (the ``ost.yaml`` layout of camera_calibration) of a calibration:
+    :func:`camera_info_text` of its camera, a monocular one."""
+    return camera_info_text(result.camera, camera_name)
 
-    model = get_model(getattr(result, "model", "opencv5"))
+
+def camera_info_text(camera, camera_name: str = "camera", rectification=None, projection=None) -> str:
+    """ROS ``camera_info`` YAML of ``camera``: the model's ``distortion_model`` (opencv5
+    ``plumb_bob``, opencv8 ``rational_polynomial``, kb4 ``equidistant``); ``rectification`` (3, 3)
+    and ``projection`` (3, 4) of one camera of a rectified stereo pair, or identity and [K | 0]
+    (a monocular camera)."""
+    model = camera.model
     if model.ros is None:
         raise InputError(f"--ros: ROS camera_info has no {model.name} distortion model "
                          "(use opencv5, opencv8 or kb4)")
-    K = np.asarray(result.camera_matrix, float)
-    P = np.hstack([K, np.zeros((3, 1))])
+    K, dist = camera.to_opencv()
+    R = np.eye(3) if rectification is None else np.asarray(rectification, float)
+    P = np.hstack([K, np.zeros((3, 1))]) if projection is None else np.asarray(projection, float)
 
     def matrix(name, rows, cols, values):
         data = ", ".join(repr(float(v)) for v in np.asarray(values, float).ravel())
         return f"{name}:\n  rows: {rows}\n  cols: {cols}\n  data: [{data}]\n"
 
+    dist = np.asarray(dist, float).ravel()
     return (f"# ROS camera_info, written by uwcalib {_version()}\n"
-            f"image_width: {int(result.image_size[0])}\nimage_height: {int(result.image_size[1])}\n"
+            f"image_width: {int(camera.image_size[0])}\nimage_height: {int(camera.image_size[1])}\n"
             f"camera_name: {camera_name}\n" + matrix("camera_matrix", 3, 3, K)
             + f"distortion_model: {model.ros}\n"
-            + matrix("distortion_coefficients", 1, len(result.dist_coeffs), result.dist_coeffs)
-            + matrix("rectification_matrix", 3, 3, np.eye(3)) + matrix("projection_matrix", 3, 4, P))
+            + matrix("distortion_coefficients", 1, len(dist), dist)
+            + matrix("rectification_matrix", 3, 3, R) + matrix("projection_matrix", 3, 4, P))
 
 
 def save_ros(result, path, camera_name: str = "camera") -> None:

@@ -46,10 +46,17 @@ def parse_port(values) -> dict:
     return port
 
 
+#: the unit of ``--square`` in metres, for the Kalibr camchain
+UNITS = {"mm": 0.001, "cm": 0.01, "m": 1.0}
+
+
 def rig_from_folders(folder_args, pattern, square: float, models=(), detector: str = "auto", output=None,
-                     json_path=None, quiet: bool = True, cache_dir=None, housings=(), port=()):
+                     json_path=None, quiet: bool = True, cache_dir=None, housings=(), port=(),
+                     ros_dir=None, kalibr_path=None, unit: str = "mm"):
     """``uwcalib rig``: → (the rig, the pairing's line, the notes of earlier outputs replaced). Writes
-    ``output`` / ``json_path`` when given."""
+    ``output`` / ``json_path`` when given, and a ROS stereo pair into ``ros_dir`` (NAME.yaml each)
+    and a Kalibr camchain at ``kalibr_path`` (lengths from ``unit``, the unit of ``square``): all
+    or none."""
     from ..core.targets import parse_pattern
     from ..core.safety import check_outputs
     from .calibrate import calibrate_rig, housings_and_ports
@@ -63,7 +70,13 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
         if not Path(folder).is_dir():
             raise InputError(f"camera {name}: {folder} is not a folder")
     inputs = [Path(f) for f in folders.values()]
-    check_outputs([("--output", output, "yaml"), ("--json", json_path, "json")], inputs)
+    if unit not in UNITS:
+        raise InputError(f"--square-unit {unit!r}: choose {', '.join(UNITS)}")
+    ros_paths = [Path(ros_dir) / f"{name}.yaml" for name in folders] if ros_dir is not None else []
+    if ros_dir is not None and (len(folders) != 2 or (Path(ros_dir).exists() and not Path(ros_dir).is_dir())):
+        raise InputError(f"--ros {ros_dir}: a folder for a stereo pair's camera_info files (two cameras)")
+    check_outputs([("--output", output, "yaml"), ("--json", json_path, "json"), ("--kalibr", kalibr_path, "yaml"),
+                   *[("--ros", p, "yaml") for p in ros_paths if Path(ros_dir).is_dir()]], inputs)
     model = parse_per_camera(models, list(folders), "--model", "opencv5")
     housing = parse_per_camera(housings, list(folders), "--housing")
     port_values = parse_port(port)
@@ -74,5 +87,15 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
         {n: Path(f) for n, f in folders.items()}, parse_pattern(pattern) if isinstance(pattern, str) else pattern,
         square, detector=detector, quiet=quiet, cache_dir=cache_dir)
     rig = calibrate_rig(captures, sizes, model=model, housing=housing, port=port_values or None, capture_names=labels)
-    replaced = save_rig_files(rig, [path for path in (output, json_path) if path is not None])  # all or none
+    extra = []
+    if ros_paths:
+        from .exports import ros_pair
+
+        Path(ros_dir).mkdir(exist_ok=True)
+        extra += [(path, text) for path, text in zip(ros_paths, ros_pair(rig).values())]
+    if kalibr_path is not None:
+        from .exports import kalibr_camchain
+
+        extra.append((kalibr_path, kalibr_camchain(rig, UNITS[unit])))
+    replaced = save_rig_files(rig, [path for path in (output, json_path) if path is not None], extra)  # all or none
     return rig, pairing.how, replaced

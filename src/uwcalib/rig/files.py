@@ -164,14 +164,15 @@ def save_rig(rig, path) -> None:
     save_rig_files(rig, [path])
 
 
-def save_rig_files(rig, paths) -> list[str]:
-    """Write ``rig`` to every one of ``paths`` (each as :func:`save_rig`), all or none: every text
-    rendered first, then one :func:`uwcalib.core.safety.write_files` (a file that cannot be written
-    leaves none of the others). Returns the notes of the earlier outputs replaced."""
+def save_rig_files(rig, paths, extra=()) -> list[str]:
+    """Write ``rig`` to every one of ``paths`` (each as :func:`save_rig`), and the ``(path, text)``
+    of ``extra`` (its other formats), all or none: every text rendered first, then one
+    :func:`uwcalib.core.safety.write_files` (a file that cannot be written leaves none of the
+    others). Returns the notes of the earlier outputs replaced."""
     from ..core.safety import write_files
 
     record = rig_record(rig)
-    return write_files([(path, render(record, path)) for path in paths])
+    return write_files([(path, render(record, path)) for path in paths] + list(extra))
 
 
 # --- reading ------------------------------------------------------------------------------------
