@@ -94,7 +94,9 @@ def test_undistort_straightens_lines(tmp_path, capsys):
     truth = synthesize(tmp_path / "wide", SynthSpec(seed=3, views=3, holdout_views=0, water="none",
                                                    camera_matrix=K, dist_coeffs=dist))
     calib = tmp_path / "true.yaml"  # the true camera, as a ROS camera_info file
-    calibfile.save_ros(SimpleNamespace(camera_matrix=K, dist_coeffs=dist, image_size=(1280, 720)), calib)
+    from uwcalib.models import OPENCV5, Camera
+
+    calib.write_text(calibfile.camera_info_text(Camera(OPENCV5, theta, (1280, 720))))
     code = main(["undistort", str(calib), str(tmp_path / "wide"), "--out", str(tmp_path / "flat"), "--alpha", "1", "-q"])
     assert code == 0
     checked = 0
