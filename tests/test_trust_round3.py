@@ -572,3 +572,19 @@ def test_15_a_ports_lengths_are_required_with_their_unit(calibrated, tmp_path, c
         one_line_exit_2(code, err)
         assert missing in err and "unit of --square" in err and "0.03" in err, err
     assert not (tmp_path / "c.yaml").exists()
+
+
+@pytest.mark.parametrize("args, culprit", [
+    (["synth", "--out", "{tmp}/a", "--marker", "5"], "--marker: not used with a chessboard"),
+    (["synth", "--out", "{tmp}/a", "--port", "flat", "--dome-radii", "40,45"], "--dome-radii: not used with --port flat"),
+    (["synth", "--out", "{tmp}/a", "--port", "dome", "--glass-thickness", "5"], "--glass-thickness: not used with --port dome"),
+    (["synth", "--out", "{tmp}/a", "--n-water", "1.34"], "--n-water: not used with --port none"),
+    (["synth", "--out", "{tmp}/a", "--duration", "5"], "--duration: not used with --out"),
+    (["reproduce", "--scheduler", "tcp://127.0.0.1:1", "--out", "{tmp}/a"], "--scheduler tcp://127.0.0.1:1: only with --executor dask"),
+    (["calibrate", "{left}", "--pattern", "9x6", "--square", "1", "--model", "auto", "--ros", "{tmp}/r.yaml",
+      "--output", "{tmp}/a.yaml"], "--ros: --model auto may choose ds"),
+])
+def test_messages_an_option_the_command_would_ignore_is_refused_before_any_work(args, culprit, left_dir, tmp_path, capsys):
+    code, _, err = run([a.format(tmp=tmp_path, left=left_dir) for a in args], capsys)
+    one_line_exit_2(code, err)
+    assert culprit in err and list(tmp_path.iterdir()) == []

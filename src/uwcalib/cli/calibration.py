@@ -127,6 +127,14 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
         raise InputError(f"--validate {validate!r}: give loo or kfold:K")
     if ros_path is not None and model == "ds":  # before the work, not after it
         raise InputError("--ros: ROS camera_info has no double-sphere model (use --model opencv5, opencv8 or kb4)")
+    if ros_path is not None and model == "auto":
+        from ..calib.config import CalibrationConfig
+        from ..models import get_model
+
+        without = [m for m in CalibrationConfig().auto_models if get_model(m).ros is None]
+        if without:  # the choice might fall on it, after the whole run
+            raise InputError(f"--ros: --model auto may choose {', '.join(without)}, which ROS camera_info has no model "
+                             "for; give --model (opencv5, opencv8 or kb4) with --ros, or drop --ros")
     if ros_path is not None and housing is not None:
         raise InputError("--ros: ROS camera_info has no refractive port model (the YAML's camera_matrix and "
                          "distortion_coefficients hold an OpenCV pinhole approximation)")

@@ -71,8 +71,15 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
     image_size = _parse_size(size)
     params = None
     given = _given_options()
+    port_options = {"flat": ("--port-distance", "--glass-thickness", "--port-tilt"), "dome": ("--dome-radii", "--dome-centre")}
     for names, used, why in ((("--size", "--model", "--fov"), camera_file is not None, "--camera (the file gives the camera)"),
-                             (("--views", "--holdout-views"), video is not None, "--video (it has --duration and --fps)")):
+                             (("--views", "--holdout-views"), video is not None, "--video (it has --duration and --fps)"),
+                             (("--duration", "--fps"), video is None, "--out (still images: --views)"),
+                             (("--marker", "--dictionary"), board != "charuco", "a chessboard (--board charuco has markers)"),
+                             (("--n-glass", "--n-water", *port_options["flat"], *port_options["dome"]), port == "none",
+                              "--port none (no port: the water's index does not refract the image)"),
+                             (port_options["dome"], port == "flat", "--port flat (those are the dome's)"),
+                             (port_options["flat"], port == "dome", "--port dome (those are the flat port's)")):
         ignored = [name for name in names if name in given] if used else []
         if ignored:
             raise InputError(f"{ignored[0]}: not used with {why}")

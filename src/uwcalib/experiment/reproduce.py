@@ -138,6 +138,8 @@ def reproduce(
         raise InputError(f"--executor {executor!r}: choose local or dask")
     if executor == "dask" and scheduler is None:
         raise InputError("--executor dask needs --scheduler tcp://HOST:PORT")
+    if executor != "dask" and scheduler is not None:
+        raise InputError(f"--scheduler {scheduler}: only with --executor dask (the local executor has no scheduler)")
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"--jobs {jobs}: must be at least 1")
