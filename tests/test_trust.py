@@ -415,13 +415,17 @@ def test_optimiser_constructor_errors_are_input_errors():
 
 
 def test_broken_ground_truth_exit_2(few_left, tmp_path, capsys):
-    (few_left / "ground_truth.json").write_text(json.dumps({"nothing": 1}))
-    code, _, err = run(["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang",
-                        "--output", tmp_path / "c.yaml"], capsys)
-    assert code in (0, 2), err  # ignored, or refused with one line naming it
-    if code == 2:
-        one_line_exit_2(code, err)
-        assert "ground_truth.json" in err
+    """A user's own ground_truth.json (not synth's: no uwcalib_version and camera nodes) is no
+    ground truth: the folder calibrates; a damaged synth one is refused, naming it."""
+    base = ["calibrate", few_left, "--pattern", "9x6", "--square", "1", "-q", "--optimizer", "zhang"]
+    for text in (json.dumps({"nothing": 1}), "my notes, not JSON"):
+        (few_left / "ground_truth.json").write_text(text)
+        code, out, err = run([*base, "--output", tmp_path / "c.yaml"], capsys)
+        assert code == 0 and "ground truth" not in out, err
+    (few_left / "ground_truth.json").write_text(json.dumps({"uwcalib_version": "0.1.0", "camera": {"model": 3}}))
+    code, _, err = run([*base, "--output", tmp_path / "d.yaml"], capsys)
+    one_line_exit_2(code, err)
+    assert "ground_truth.json" in err
 
 
 # --- bounded resources ---------------------------------------------------------------------------

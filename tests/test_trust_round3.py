@@ -588,3 +588,15 @@ def test_messages_an_option_the_command_would_ignore_is_refused_before_any_work(
     code, _, err = run([a.format(tmp=tmp_path, left=left_dir) for a in args], capsys)
     one_line_exit_2(code, err)
     assert culprit in err and list(tmp_path.iterdir()) == []
+
+
+def test_messages_model_auto_on_too_few_views_names_what_it_needs(left_dir, tmp_path, capsys):
+    """Three views: --model auto's held-out rule cannot run; the message says so (it named a
+    --validate kfold:4 the user never gave)."""
+    for name in ("left01.jpg", "left02.jpg", "left03.jpg"):
+        shutil.copy(left_dir / name, tmp_path / name)
+    code, _, err = run(["calibrate", tmp_path, "--pattern", "9x6", "--square", "1", "--model", "auto", "--output",
+                        tmp_path / "c.yaml", "-q"], capsys)
+    one_line_exit_2(code, err)
+    assert "needs at least 4 views; 3 here: give --model" in err and "--validate" not in err
+    assert not (tmp_path / "c.yaml").exists()

@@ -352,6 +352,13 @@ def select_model(obs: Observations, config: CalibrationConfig, callback=None, pr
     with the table it was chosen from (``result.model_selection``). ``progress(line)`` is told
     each candidate and fold as it starts."""
     validate = config.validate or config.auto_validate
+    if config.validate is None:  # the default held-out rule: say what it needs, not an option never given
+        k = obs.n_views if validate == "loo" else int(validate.split(":", 1)[1])
+        needed = next(n for n in range(3, 10 ** 6) if n - -(-n // max(min(k, n), 1)) >= 3)
+        if obs.n_views < needed:
+            raise InputError(f"--model auto chooses the model by its held-out error ({validate}: each fold calibrated "
+                             f"without its views), which needs at least {needed} views; {obs.n_views} here: give "
+                             f"--model ({', '.join(config.auto_models)})")
     folds = parse_validation(validate, obs.n_views)
     rows, results = [], {}
     say = progress if progress is not None else (lambda line: None)

@@ -182,7 +182,9 @@ GROUND_TRUTH_LABELS = {"fx_error_pct": "fx error %", "fy_error_pct": "fy error %
 
 
 def load_ground_truth(folder) -> dict | None:
-    """The ground truth of a folder made by ``synth`` (or ``None``)."""
+    """The ground truth of a folder made by ``synth`` (or ``None``). A ``ground_truth.json`` that
+    is not one — a JSON without synth's ``uwcalib_version`` and ``camera`` nodes, a user's own
+    file of that name — is no ground truth: ignored, the folder calibrated as any other."""
     import json
 
     from ..core.errors import InputError
@@ -191,6 +193,9 @@ def load_ground_truth(folder) -> dict | None:
     if not path.is_file():
         return None
     try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise InputError(f"{path}: not a valid ground-truth file") from None
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
+        return None  # not JSON: not synth's
+    if not (isinstance(data, dict) and "uwcalib_version" in data and "camera" in data):
+        return None
+    return data
