@@ -600,3 +600,24 @@ def test_messages_model_auto_on_too_few_views_names_what_it_needs(left_dir, tmp_
     one_line_exit_2(code, err)
     assert "needs at least 4 views; 3 here: give --model" in err and "--validate" not in err
     assert not (tmp_path / "c.yaml").exists()
+
+
+def test_messages_pattern_auto_on_two_boards_names_both(left_dir, tmp_path, capsys):
+    """Seven views of OpenCV's 9x6 board and four of a flat 7x5 one: --pattern auto refused, both
+    boards named (it took the larger and calibrated a mixed set)."""
+    import cv2
+
+    from uwcalib.core.targets import Chessboard, board_image
+
+    for name in sorted(p.name for p in left_dir.glob("left0*.jpg"))[:7]:
+        shutil.copy(left_dir / name, tmp_path / name)
+    for k, px in enumerate((36, 40, 44, 48)):
+        board = board_image(Chessboard((7, 5), 20.0), px, 1.0)
+        page = np.full((480, 640), 255, np.uint8)
+        top, left = (480 - board.shape[0]) // 2, (640 - board.shape[1]) // 2
+        page[top:top + board.shape[0], left:left + board.shape[1]] = board
+        cv2.imwrite(str(tmp_path / f"small{k}.png"), page)
+    code, _, err = run(["calibrate", tmp_path, "--pattern", "auto", "--square", "1", "--output", tmp_path / "c.yaml",
+                        "-q"], capsys)
+    one_line_exit_2(code, err)
+    assert "two boards, 9x6 in" in err and "7x5 in" in err and not (tmp_path / "c.yaml").exists()

@@ -96,9 +96,8 @@ def marker_family(grays: Sequence[np.ndarray]) -> str | None:
 def find_pattern(grays: Sequence[np.ndarray]) -> tuple[tuple[int, int] | None, dict]:
     """``(pattern or None, evidence)`` from grayscale images (a few are enough; see the module
     doc). evidence: ``sb_sizes`` the grid SB grew per image, ``confirmed`` {candidate: images where the
-    classic detector found it}, ``images`` how many were looked at."""
-    from ..core.targets import MAX_PATTERN_SIDE, MIN_PATTERN_SIDE
-
+    classic detector found it}, ``images`` how many were looked at. Two boards (a smaller one found
+    whole where the larger is not) are an InputError naming both."""
     grays = [_shrink(g) for g in grays]
     family = marker_family(grays)
     if family is not None:
@@ -110,20 +109,46 @@ def find_pattern(grays: Sequence[np.ndarray]) -> tuple[tuple[int, int] | None, d
     evidence = {"images": len(grays), "sb_sizes": sb_sizes, "confirmed": {}}
     if not seen:
         return None, evidence
+    needed = max(2, math.ceil(MIN_CONFIRMED_FRACTION * len(seen))) if len(seen) > 1 else 1
+    found = _confirmed(grays, sb_sizes, range(len(grays)), needed, evidence)
+    if found is not None:  # a board too small for ``found`` found whole in enough other images: two boards
+        others = [i for i, s in enumerate(sb_sizes) if s is not None and not _holds(s, found)]
+        second = _confirmed(grays, sb_sizes, others, needed, evidence) if len(others) >= needed else None
+        if second is not None:
+            raise InputError(f"--pattern auto: the images show two boards, {found[0]}x{found[1]} in "
+                             f"{len(evidence['confirmed'][found])} and {second[0]}x{second[1]} in "
+                             f"{len(evidence['confirmed'][second])} of {len(grays)} sampled images: give --pattern, "
+                             "and calibrate each board's images apart")
+    return found, evidence
+
+
+def _holds(size: tuple[int, int], pattern: tuple[int, int]) -> bool:
+    """Whether a grid SB grew of ``size`` can hold ``pattern`` (either way round)."""
+    return max(size) >= pattern[0] and min(size) >= pattern[1]
+
+
+def _confirmed(grays, sb_sizes, images, needed: int, evidence: dict):
+    """The largest candidate pattern (SB's grid, or one corner fewer per side) of ``images`` that
+    the classic detector finds in at least ``needed`` of them, or None; each tried candidate's hits
+    go into ``evidence["confirmed"]``."""
+    from ..core.targets import MAX_PATTERN_SIDE, MIN_PATTERN_SIDE
+
     candidates = set()
-    for cols, rows in seen:
+    for i in images:
+        if sb_sizes[i] is None:
+            continue
+        cols, rows = sb_sizes[i]
         for dc in (0, 1):
             for dr in (0, 1):
                 c, r = cols - dc, rows - dr
                 if MIN_PATTERN_SIDE <= min(c, r) and max(c, r) <= MAX_PATTERN_SIDE:
                     candidates.add((max(c, r), min(c, r)))
-    needed = max(2, math.ceil(MIN_CONFIRMED_FRACTION * len(seen))) if len(seen) > 1 else 1
     for pattern in sorted(candidates, key=lambda p: (p[0] * p[1], p), reverse=True):
-        hits = [i for i, g in enumerate(grays) if sb_sizes[i] is not None and _classic(g, pattern)]
+        hits = [i for i in images if sb_sizes[i] is not None and _classic(grays[i], pattern)]
         evidence["confirmed"][pattern] = hits
         if len(hits) >= needed:
-            return pattern, evidence
-    return None, evidence
+            return pattern
+    return None
 
 
 def sample_evenly(items: Sequence, k: int = SAMPLE_IMAGES) -> list:
