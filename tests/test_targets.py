@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -445,6 +446,7 @@ def test_calibrating_a_synthetic_video_prints_its_ground_truth_errors(charuco_pa
     assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", *outputs]) == 0
     out = capsys.readouterr().out
     assert "ground truth: fx error %=" in out and "projection diff px=" in out
+    assert re.match(r"\d+ of \d+ video frames used \(the others: \d+ [a-z]", out)  # what became of the frames
     (tmp_path / "dive.json").write_text("{not json")
     assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", "-q", *outputs]) == 2
     err = capsys.readouterr().err

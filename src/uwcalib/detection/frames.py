@@ -525,10 +525,7 @@ def detect_video(path, target, *, detector: str = "auto", options: FrameOptions 
             views.append((label(s.index), None, ImageRecord(label(s.index), "skipped", detail=why[s.index]), None))
     obs = assemble(views, target, video.size, str(path), quiet=True, board_check="off")
     if not quiet:
-        counts: dict[str, int] = {}
-        for rec in obs.report:
-            key = rec.status if rec.status != "skipped" else rec.detail.split(" (")[0].split(" of ")[0]
-            counts[key] = counts.get(key, 0) + 1
+        counts = frame_counts(obs.report)
         print(f"uwcalib: {path}: {len(screened)} frames screened: " + ", ".join(f"{v} {k}" for k, v in counts.items()),
               file=sys.stderr)
     if obs.n_views < 3:  # named here: the video, what became of its frames
@@ -559,3 +556,13 @@ def write_frames(folder, frames: dict[int, np.ndarray], report, target) -> None:
         writer.writerow([rec.name, rec.status, rec.method, rec.detail])
     atomic_write(folder / "frames.csv", text.getvalue())
     atomic_write(folder / "board.yaml", board_file_text(target))
+
+
+def frame_counts(report) -> dict[str, int]:
+    """How many frames of a video's report each outcome had: ``found`` (used), ``not found``, or the
+    selection's reason for skipping one (``no board``, ``blurred``, ``moving``, …), in first-seen order."""
+    counts: dict[str, int] = {}
+    for rec in report:
+        key = rec.status if rec.status != "skipped" else rec.detail.split(" (")[0].split(" of ")[0]
+        counts[key] = counts.get(key, 0) + 1
+    return counts
