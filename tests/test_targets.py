@@ -446,7 +446,7 @@ def test_calibrating_a_synthetic_video_prints_its_ground_truth_errors(charuco_pa
     assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", *outputs]) == 0
     out = capsys.readouterr().out
     assert "ground truth: fx error %=" in out and "projection diff px=" in out
-    assert re.match(r"\d+ of \d+ video frames used \(the others: \d+ [a-z]", out)  # what became of the frames
+    assert re.match(r"\d+ of \d+ video frames used", out)  # frames, not images (and what became of the others)
     (tmp_path / "dive.json").write_text("{not json")
     assert main(["calibrate", str(video), "--board", str(folder / "board.yaml"), "--iterations", "20", "-q", *outputs]) == 2
     err = capsys.readouterr().err
@@ -475,3 +475,14 @@ def test_pattern_auto_on_a_charuco_board_says_to_give_the_board():
     assert "DICT_5X5" in str(caught.value)
     chessboard = board_image(Chessboard((9, 6), 30.0), 60)
     assert find_pattern([chessboard, chessboard])[0] == (9, 6)  # a chessboard shows no markers
+
+
+def test_a_videos_report_counts_what_became_of_its_frames():
+    from uwcalib.core.observations import ImageRecord
+    from uwcalib.detection.frames import frame_counts, is_video_report, label
+
+    report = [ImageRecord(label(0), "found"), ImageRecord(label(5), "skipped", detail="near-duplicate (of frame 0)"),
+              ImageRecord(label(9), "skipped", detail="moving (9.1 px/frame > 4.0)"),
+              ImageRecord(label(12), "skipped", detail="near-duplicate (of frame 0)")]
+    assert is_video_report(report) and not is_video_report([ImageRecord("frame000001.png", "found")])
+    assert frame_counts(report) == {"found": 1, "near-duplicate": 2, "moving": 1}

@@ -270,11 +270,12 @@ def calibration_summary(result: CalibrationResult, obs) -> str:
     corners of ``obs`` (the detection's :class:`~uwcalib.core.observations.Observations`) used,
     then :meth:`CalibrationResult.summary`."""
     found = sum(record.status == "found" for record in obs.report)
-    if any(record.status == "skipped" for record in obs.report):  # a video: frames chosen by the selection
-        from ..detection.frames import frame_counts
+    from ..detection.frames import frame_counts, is_video_report
 
+    if is_video_report(obs.report):  # frames chosen by the selection: say what became of the others
         others = ", ".join(f"{n} {why}" for why, n in frame_counts(obs.report).items() if why != "found")
-        head = f"{found} of {len(obs.report)} video frames used (the others: {others}), {obs.n_points} corners"
+        head = (f"{found} of {len(obs.report)} video frames used" + (f" (the others: {others})" if others else "")
+                + f", {obs.n_points} corners")
     else:
         head = f"{found}/{len(obs.report)} images used, {obs.n_points} corners"
     return f"{head}\n{result.summary()}"

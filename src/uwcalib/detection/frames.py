@@ -467,6 +467,13 @@ def label(index: int) -> str:
     return f"frame{index:06d}"
 
 
+def is_video_report(report) -> bool:
+    """Whether a detection report is a video's (its records named by :func:`label`)."""
+    import re
+
+    return bool(report) and all(re.fullmatch(r"frame\d{6}", rec.name) for rec in report)
+
+
 def detect_video(path, target, *, detector: str = "auto", options: FrameOptions | None = None,
                  save_frames=None, quiet: bool = True, board_check: str = "raise"):
     """:class:`~uwcalib.observations.Observations` from the frames of a video (module doc)."""
