@@ -621,3 +621,12 @@ def test_messages_pattern_auto_on_two_boards_names_both(left_dir, tmp_path, caps
                         "-q"], capsys)
     one_line_exit_2(code, err)
     assert "two boards, 9x6 in" in err and "7x5 in" in err and not (tmp_path / "c.yaml").exists()
+
+
+def test_messages_sb_on_the_underwater_set_names_the_detector_not_the_pattern_given(underwater_dir, tmp_path, capsys):
+    """SB finds the board in 2 of the 25 turbid views: said so, with the detector to try (it
+    suggested the --pattern 8x6 already given, from a transposed sub-grid taken for a larger board)."""
+    code, _, err = run(["calibrate", underwater_dir, "--pattern", "8x6", "--square", "30", "--detector", "sb",
+                        "--output", tmp_path / "c.yaml", "-q"], capsys)
+    one_line_exit_2(code, err)
+    assert "the sb detector found the board in 2 of 25" in err and "--detector auto" in err and "--pattern" not in err

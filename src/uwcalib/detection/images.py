@@ -504,8 +504,8 @@ def larger_pattern(gray: np.ndarray, corners: np.ndarray, pattern: tuple[int, in
     if grid.shape[:2] == trimmed:  # nothing beyond the grid that was found (or kept)
         return None
     size = (grid.shape[1], grid.shape[0])
-    if size[0] <= cols and size[1] <= rows:
-        return None
+    if (size[0] <= cols and size[1] <= rows) or (max(size) <= max(pattern) and min(size) <= min(pattern)):
+        return None  # no larger, either way round (SB may give the grid transposed: 6x8 for an 8x6)
     if (size[0] > size[1]) != (cols > rows) and size[0] != size[1] and cols != rows:
         size = (size[1], size[0])  # name it in the orientation the pattern was given in
     return size
