@@ -630,3 +630,19 @@ def test_messages_sb_on_the_underwater_set_names_the_detector_not_the_pattern_gi
                         "--output", tmp_path / "c.yaml", "-q"], capsys)
     one_line_exit_2(code, err)
     assert "the sb detector found the board in 2 of 25" in err and "--detector auto" in err and "--pattern" not in err
+
+
+def test_messages_degenerate_input_is_named_not_sent_to_init_none(left_dir, tmp_path, capsys):
+    """A square of 1e-300 and a board of collinear points: named as what they are (both were
+    advised 'use --init none', which cannot help)."""
+    code, _, err = run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1e-300", "--output",
+                        tmp_path / "c.yaml", "-q"], capsys)
+    one_line_exit_2(code, err)
+    assert "--square 1e-300: at least" in err and "init" not in err
+    line = [np.column_stack([np.arange(10.0), np.zeros(10), np.zeros(10)])] * 3
+    pixels = [np.column_stack([100 + 20 * np.arange(10.0), 200 + (1 + i) * np.arange(10.0)]) for i in range(3)]
+    import uwcalib
+
+    with pytest.raises(InputError, match="collinear") as caught:
+        uwcalib.calibrate(line, pixels, (640, 480))
+    assert "init" not in str(caught.value)

@@ -166,6 +166,10 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
                                  else (None, f"none (OpenCV has no {model.name} model)"))
     if init == "zhang":
         if reference is None:
+            flat = _degenerate_views(obs)
+            if flat:  # init none cannot help: the board itself is degenerate
+                raise InputError(f"OpenCV's calibration failed ({reference_note}): the board points of {flat} are "
+                                 "collinear (or all one point); a board needs corners in two directions")
             raise InputError(f"model {model.name}: OpenCV's calibration is not available ({reference_note}); "
                              f"use init='none' (--init none)")
         start, start_poses = reference.theta, (reference.rvecs, reference.tvecs)
@@ -344,6 +348,17 @@ def _without_outliers(result: CalibrationResult, obs: Observations) -> Observati
 
 #: relative held-out difference within which two models tie (the one with fewer parameters wins)
 AUTO_TIE = 0.01
+
+
+def _degenerate_views(obs: Observations) -> str:
+    """The views whose board points span less than a plane's two directions ("view03, view07"), or ""."""
+    names = []
+    for name, points in zip(obs.names, obs.object_points):
+        centred = np.asarray(points, float) - np.mean(points, axis=0)
+        singular = np.linalg.svd(centred, compute_uv=False) if len(centred) > 1 else np.zeros(1)
+        if len(singular) < 2 or singular[1] <= 1e-9 * max(singular[0], 1e-300):
+            names.append(name)
+    return ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
 
 
 def select_model(obs: Observations, config: CalibrationConfig, callback=None, progress=None) -> CalibrationResult:

@@ -342,4 +342,10 @@ def check_square(square: float, name: str = "square size") -> float:
         raise InputError(f"{name} {square!r} is not a number") from None
     if not np.isfinite(value) or value <= 0:
         raise InputError(f"{name} {square:g}: must be a positive number")
+    if value < MIN_SQUARE:  # 1e-300: OpenCV's homographies underflow and its calibration fails
+        raise InputError(f"{name} {square:g}: at least {MIN_SQUARE:g} (the unit of translations: use mm or m)")
     return value
+
+
+#: the smallest square side accepted (in any unit: 1e-6 m is a micrometre)
+MIN_SQUARE = 1e-6
