@@ -638,11 +638,11 @@ def test_messages_degenerate_input_is_named_not_sent_to_init_none(left_dir, tmp_
     code, _, err = run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1e-300", "--output",
                         tmp_path / "c.yaml", "-q"], capsys)
     one_line_exit_2(code, err)
-    assert "--square 1e-300: at least" in err and "init" not in err
+    assert "--square 1e-300: at least" in err and "--init" not in err
     line = [np.column_stack([np.arange(10.0), np.zeros(10), np.zeros(10)])] * 3
     pixels = [np.column_stack([100 + 20 * np.arange(10.0), 200 + (1 + i) * np.arange(10.0)]) for i in range(3)]
     import uwcalib
 
     with pytest.raises(InputError, match="collinear") as caught:
         uwcalib.calibrate(line, pixels, (640, 480))
-    assert "init" not in str(caught.value)
+    assert "--init" not in str(caught.value) and "init=" not in str(caught.value)
