@@ -198,6 +198,10 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
     with _staged_folder(save_frames, "the chosen frames, frames.csv and board.yaml") as staging:
         obs = detect(source, board=target, detector=detector, cache_dir=cache_dir, quiet=quiet,
                      board_check="record" if force else "raise", frames=frames, save_frames=staging)
+        if obs.n_views < 3 and detector != "auto":  # name the detector chosen, and the one that tries both
+            raise InputError(f"{source}: the {detector} detector found the board in {obs.n_views} of {len(obs.report)} "
+                             "image(s); calibration needs at least 3 (--detector auto tries the classic and the SB "
+                             "detectors)")
         air = None
         if air_images is not None:
             air = detect(air_images, board=target, detector=detector, cache_dir=cache_dir, quiet=quiet,

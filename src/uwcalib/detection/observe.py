@@ -120,8 +120,4 @@ def detect(
         views.append((label, gray if keep else None, None, found))
     if image_size is None:
         raise InputError(f"{where}: none of the {len(files)} image(s) could be read")
-    obs = assemble(views, target, image_size, where, quiet=quiet, board_check=board_check)
-    if obs.n_views < 3 and detector != "auto":  # name the detector the user chose, and the one that tries both
-        raise InputError(f"{where}: the {detector} detector found the board in {obs.n_views} of {len(files)} image(s); "
-                         "calibration needs at least 3 (--detector auto tries the classic and the SB detectors)")
-    return obs
+    return assemble(views, target, image_size, where, quiet=quiet, board_check=board_check)
