@@ -1,0 +1,335 @@
+"""A live calibration session (:class:`LiveSession`): frames read, screened and kept on worker
+threads, a quick calibration after each kept frame, the state a page shows, and the full
+calibration on request.
+
+Three threads: the *reader* decodes frames (a video file at its own rate, times ``speed``; a
+camera or stream as they come) into a one-frame slot — a frame still in the slot when the next
+arrives is *skipped* (counted), so detection never falls behind the stream; the *detector* screens
+the frame in the slot (:func:`uwcalib.detection.frames._screen`), judges it
+(:class:`~uwcalib.live.selection.FrameJudge`) and detects a kept one at full resolution
+(:func:`uwcalib.detection.views.detect_view`); the *calibrator* recomputes the quick calibration,
+the uncertainty map and the suggestion (:func:`~uwcalib.live.guidance.quick_look`) from the
+latest kept frames whenever they change.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter, deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..core.errors import InputError
+from ..core.observations import ImageRecord
+from ..detection.frames import _screen, _thread_detector, label
+from ..detection.views import assemble, detect_view
+from . import guidance
+from .picture import live_picture, thumbnail
+from .selection import FrameJudge
+from .source import open_source
+
+#: the frames kept at most (the issue's target: ≤ 30 for a 60 s dive)
+DEFAULT_MAX_FRAMES = 30
+#: the worst-cell 1-σ projection uncertainty (px, at infinity) the progress meter aims at
+DEFAULT_TARGET_PX = 1.0
+#: the handling rate is measured over this many recent frames
+RATE_WINDOW = 30
+#: dropped frames listed in the state (the latest)
+RECENT = 12
+
+
+@dataclass
+class KeptFrame:
+    index: int
+    gray: np.ndarray
+    detection: object  # ViewDetection at full resolution
+    reason: str
+    thumb: bytes
+
+
+class LiveSession:
+    """Frames from ``source`` (:func:`~uwcalib.live.source.open_source`: a camera index, a video
+    file, a stream URL) of ``target`` (a chessboard, ChArUco or board-file target).
+
+    options: :func:`uwcalib.calibrate`'s keywords for :meth:`calibrate_now` (the quick
+    calibration uses OpenCV's, of the same model where OpenCV has it). speed: a video file's
+    playback rate (1: its own; None: every frame, as fast as they are handled, none skipped —
+    for tests and replays). :meth:`start`, then :meth:`state`, :meth:`picture`,
+    :meth:`calibrate_now`; :meth:`stop`.
+    """
+
+    def __init__(self, source, target, *, options: dict | None = None, max_frames: int = DEFAULT_MAX_FRAMES,
+                 target_px: float = DEFAULT_TARGET_PX, speed: float | None = 1.0, detector: str = "auto") -> None:
+        if max_frames < guidance.MIN_VIEWS:
+            raise InputError(f"max_frames {max_frames}: calibration needs at least {guidance.MIN_VIEWS}")
+        if not target_px > 0:
+            raise InputError(f"target_px {target_px}: a positive uncertainty in px")
+        self.source = open_source(source)
+        self.target = target
+        self.options = dict(options or {})
+        self.target_px = float(target_px)
+        self.speed = speed
+        self.detector = detector
+        self.judge = FrameJudge(self.source.size, target.object_points(), max_frames)
+        self._charuco = _thread_detector(target)
+        self._lock = threading.Condition()
+        self._stop = threading.Event()
+        self._pending = None  # (index, gray) waiting for the detector
+        self._latest = (None, None, None)  # (index, gray, corners) of the last handled frame
+        self._kept: list[KeptFrame] = []
+        self._dropped: dict[int, str] = {}
+        self._recent: deque = deque(maxlen=RECENT)
+        self._reasons: Counter = Counter()
+        self._times: deque = deque(maxlen=RATE_WINDOW)
+        self._counts = Counter()  # read, handled, skipped
+        self._look = None
+        self._history: list[dict] = []
+        self._flags = {"read_done": False, "detect_done": False, "calib_done": False}
+        self._errors: list[str] = []
+        self._started = None
+        self._threads: list[threading.Thread] = []
+
+    # --- threads -------------------------------------------------------------------------------
+    def start(self) -> "LiveSession":
+        self._started = time.monotonic()
+        for work in (self._read_loop, self._detect_loop, self._calibrate_loop):
+            thread = threading.Thread(target=self._guarded(work), name=f"uwcalib-live-{work.__name__}", daemon=True)
+            thread.start()
+            self._threads.append(thread)
+        return self
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        with self._lock:
+            self._lock.notify_all()
+        for thread in self._threads:
+            thread.join(timeout)
+        self.source.release()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait until a video file has been played to the end and every kept frame is in the quick
+        calibration; True when it has."""
+        with self._lock:
+            return self._lock.wait_for(lambda: self._flags["calib_done"], timeout)
+
+    def _guarded(self, work):
+        """``work`` with its failure recorded in the state (a worker must not die silently)."""
+        def run():
+            try:
+                work()
+            except Exception as exc:  # noqa: BLE001 - shown on the page and in state()["errors"]
+                with self._lock:
+                    self._errors.append(f"{work.__name__}: {type(exc).__name__}: {exc}")
+            finally:
+                self._finish(work.__name__)
+        return run
+
+    def _finish(self, name: str) -> None:
+        flag = {"_read_loop": "read_done", "_detect_loop": "detect_done", "_calibrate_loop": "calib_done"}[name]
+        with self._lock:
+            self._flags[flag] = True
+            self._lock.notify_all()
+
+    def _read_loop(self) -> None:
+        import cv2
+
+        paced = self.source.kind == "file" and self.speed is not None
+        period = 1.0 / (self.source.fps * self.speed) if paced else 0.0
+        every_frame = self.source.kind == "file" and self.speed is None
+        start, index, failures = time.monotonic(), 0, 0
+        while not self._stop.is_set():
+            if paced and (delay := start + index * period - time.monotonic()) > 0:
+                self._stop.wait(delay)
+            ok, frame = self.source.capture.read()
+            if not ok or frame is None:
+                failures += 1
+                if self.source.kind == "file" or failures > 50:
+                    break
+                continue
+            failures = 0
+            gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+            self._offer(index, gray, every_frame)
+            index += 1
+
+    def _offer(self, index: int, gray: np.ndarray, wait: bool) -> None:
+        """Put a frame in the detector's slot; the one still there is skipped (or, ``wait``, waited for)."""
+        with self._lock:
+            if wait:
+                self._lock.wait_for(lambda: self._pending is None or self._stop.is_set())
+            if self._pending is not None:
+                self._counts["skipped"] += 1
+            self._pending = (index, gray)
+            self._counts["read"] += 1
+            self._lock.notify_all()
+
+    def _detect_loop(self) -> None:
+        while True:
+            with self._lock:
+                self._lock.wait_for(lambda: self._pending is not None or self._flags["read_done"] or self._stop.is_set())
+                if self._stop.is_set() or self._pending is None:
+                    return
+                (index, gray), self._pending = self._pending, None
+                self._lock.notify_all()
+            self._handle(index, gray)
+
+    def _handle(self, index: int, gray: np.ndarray) -> None:
+        screened = _screen(gray, self.target, index, self._charuco())
+        with self._lock:
+            rough = None if self._look is None else self._look["rough"]
+        decision = self.judge.judge(screened, rough)
+        kept = None
+        if decision.keep:
+            found = detect_view(gray, self.target, self.detector, self._charuco())
+            if found.corners is None:
+                self.judge.forget(screened)
+                decision = type(decision)(False, f"not found at full resolution ({found.detail})")
+            else:
+                kept = KeptFrame(index, gray, found, decision.reason, thumbnail(gray, found.corners))
+        with self._lock:
+            self._counts["handled"] += 1
+            self._times.append(time.monotonic())
+            self._latest = (index, gray, screened.corners)
+            if kept is not None:
+                self._kept.append(kept)
+            else:
+                self._dropped[index] = decision.reason
+                self._recent.append((index, decision.reason))
+                self._reasons[decision.reason.split(" (")[0].split(" of ")[0]] += 1
+            self._lock.notify_all()
+
+    def _calibrate_loop(self) -> None:
+        done = 0
+        while True:
+            with self._lock:
+                self._lock.wait_for(lambda: len(self._kept) != done or self._flags["detect_done"] or self._stop.is_set())
+                if self._stop.is_set() or len(self._kept) == done:
+                    return
+                kept = list(self._kept)
+            done = len(kept)
+            if done < guidance.MIN_VIEWS:
+                continue
+            look = self._quick(kept)
+            with self._lock:
+                self._look = look
+                self._history.append({"kept": done, "worst_cell_px": look["worst_cell_px"],
+                                      "median_px": look["median_px"], "seconds": self._elapsed()})
+
+    def _quick(self, kept: list[KeptFrame]) -> dict:
+        obs = self._observations(kept)
+        return guidance.quick_look(obs, self.options.get("model", "opencv5"), self.target_px)
+
+    def _observations(self, kept: list[KeptFrame]):
+        views = [(label(k.index), k.gray, None, k.detection) for k in kept]
+        return assemble(views, self.target, self.source.size, self.source.name, quiet=True, board_check="off")
+
+    def _elapsed(self) -> float:
+        return 0.0 if self._started is None else time.monotonic() - self._started
+
+    # --- what the page shows -------------------------------------------------------------------
+    def state(self) -> dict:
+        """The session as plain JSON-ready values (module doc; uncertainties in px, worst-direction
+        1-σ projection uncertainty at infinity)."""
+        with self._lock:
+            look, counts = self._look, dict(self._counts)
+            state = {
+                "source": {"name": self.source.name, "kind": self.source.kind, "fps": self.source.fps,
+                           "image_size": list(self.source.size)},
+                "running": not self._flags["calib_done"], "finished": self._flags["read_done"],
+                "frames": {"read": counts.get("read", 0), "handled": counts.get("handled", 0),
+                           "skipped": counts.get("skipped", 0), "kept": len(self._kept),
+                           "dropped": len(self._dropped)},
+                "rate_fps": self._rate(), "seconds": self._elapsed(),
+                "kept": [{"index": k.index, "name": label(k.index), "reason": k.reason,
+                          "thumb": f"/thumb/{k.index}.jpg"} for k in self._kept],
+                "dropped_reasons": dict(self._reasons),
+                "recent_dropped": [{"index": i, "name": label(i), "reason": r} for i, r in self._recent],
+                "history": list(self._history), "errors": list(self._errors),
+                "target_px": self.target_px,
+            }
+            last_drop = self._recent[-1][1] if self._recent else None
+        state.update(_look_state(look))
+        state["cue"] = guidance.cue(look, len(state["kept"]), last_drop)
+        return state
+
+    def _rate(self) -> float:
+        """Frames handled per second over the last :data:`RATE_WINDOW` (0 before two)."""
+        times = self._times
+        if len(times) < 2 or times[-1] <= times[0]:
+            return 0.0
+        return (len(times) - 1) / (times[-1] - times[0])
+
+    def picture(self) -> bytes:
+        """JPEG of the latest handled frame, corners and the suggested next outline drawn."""
+        with self._lock:
+            index, gray, corners = self._latest
+            look = self._look
+        outline = None
+        if look is not None and look["advice"]["suggestions"]:
+            outline = look["advice"]["suggestions"][0]["outline"]
+        return live_picture(gray, corners, outline, "" if index is None else label(index))
+
+    def thumb(self, index: int) -> bytes | None:
+        with self._lock:
+            return next((k.thumb for k in self._kept if k.index == index), None)
+
+    # --- the full calibration ------------------------------------------------------------------
+    def kept_observations(self):
+        """Observations of the kept frames (full-resolution corners), in frame order."""
+        with self._lock:
+            kept = sorted(self._kept, key=lambda k: k.index)
+        if len(kept) < guidance.MIN_VIEWS:
+            raise InputError(f"{len(kept)} frame(s) kept so far; calibration needs at least {guidance.MIN_VIEWS}")
+        return self._observations(kept), kept
+
+    def calibrate_now(self, out_folder, force: bool = False) -> dict:
+        """The full :func:`uwcalib.calibrate` of the kept frames (``options``), written into
+        ``out_folder`` (new or empty; nothing replaced): ``calibration.yaml``, ``report.html`` and
+        ``frames/`` (the kept frames as PNG, ``frames.csv``, ``board.yaml``). An untrusted verdict
+        writes nothing unless ``force``. Returns what was written, the rms and the verdict."""
+        from .writing import calibrate_and_write
+
+        obs, kept = self.kept_observations()
+        with self._lock:
+            report = self._report(kept)
+        return calibrate_and_write(obs, {k.index: k.gray for k in kept}, report, self.target, self.options,
+                                   Path(out_folder), force)
+
+    def _report(self, kept: list[KeptFrame]) -> list[ImageRecord]:
+        """Every handled frame's line for ``frames.csv``: kept (why) or skipped (why), in order."""
+        lines = {k.index: ImageRecord(label(k.index), "found", detail=k.reason) for k in kept}
+        lines.update({i: ImageRecord(label(i), "skipped", detail=r) for i, r in self._dropped.items()})
+        return [lines[i] for i in sorted(lines)]
+
+
+def _look_state(look: dict | None) -> dict:
+    """The quick calibration's part of :meth:`LiveSession.state`."""
+    if look is None:
+        return {"calibration": None, "coverage": None, "uncertainty": None, "suggestion": None, "progress": 0.0}
+    result, advice = look["result"], look["advice"]
+    suggestion = None
+    if advice["suggestions"]:
+        s = advice["suggestions"][0]
+        suggestion = {"cell": list(s["cell"]), "region": s["region"], "distance": float(s["distance"]),
+                      "tilt": s["tilt"], "worst_px_after": _number(s["worst_px"]),
+                      "outline": np.round(np.asarray(s["outline"], float), 1).tolist()}
+    cells = [[_number(v) for v in row] for row in look["cells_px"]]
+    return {
+        "calibration": {"views": len(result.per_view_rms), "model": result.model, "rms_px": float(result.rms),
+                        "parameters": dict(zip(result.param_names, map(float, result.camera.params)))},
+        "coverage": {"covered_fraction": look["coverage"]["covered_fraction"],
+                     "empty_cells": [list(c) for c in look["coverage"]["empty_cells"]],
+                     "cells": look["coverage"]["cells"]},
+        "uncertainty": {"worst_cell_px": _number(look["worst_cell_px"]), "median_px": _number(look["median_px"]),
+                        "distance": "infinity", "cells_px": cells,
+                        "metric": "worst-direction 1-sigma projection uncertainty (px)"},
+        "suggestion": suggestion, "missing_tilts": list(advice["missing_tilts"]),
+        "progress": float(look["progress"]),
+    }
+
+
+def _number(value) -> float | None:
+    value = float(value)
+    return value if np.isfinite(value) else None
