@@ -29,7 +29,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("detection",),
     ("calib",),
     ("outputs",),
-    ("rig",),
+    ("rig", "live"),
     ("synth",),
     ("experiment",),
     ("cli",),

@@ -22,6 +22,7 @@ COMMANDS = {
     "convert": ("files", "A housing calibration in other water, or with its OpenCV pinhole approximation at "
                          "another depth"),
     "demo": ("experiments", "Calibrate the embedded synthetic data set with every optimiser"),
+    "live": ("live", "Calibrate from a live camera stream, a video file or a stream URL, on a local web page"),
     "measure": ("rigs", "Lengths between point pairs seen by a rig's cameras, with their 1-sigma"),
     "report": ("files", "Write the self-contained HTML report of a saved calibration"),
     "reproduce": ("experiments", "The paper's experiment: Zhang, then each optimiser per budget, repeated"),

@@ -214,8 +214,8 @@ class LiveSession:
             look = self._quick(kept)
             with self._lock:
                 self._look = look
-                self._history.append({"kept": done, "worst_cell_px": look["worst_cell_px"],
-                                      "median_px": look["median_px"], "seconds": self._elapsed()})
+                self._history.append({"kept": done, "worst_cell_px": _number(look["worst_cell_px"]),
+                                      "median_px": _number(look["median_px"]), "seconds": self._elapsed()})
 
     def _quick(self, kept: list[KeptFrame]) -> dict:
         obs = self._observations(kept)
@@ -284,18 +284,18 @@ class LiveSession:
             raise InputError(f"{len(kept)} frame(s) kept so far; calibration needs at least {guidance.MIN_VIEWS}")
         return self._observations(kept), kept
 
-    def calibrate_now(self, out_folder, force: bool = False) -> dict:
+    def calibrate_now(self, out_folder, force: bool = False, report: bool = True) -> dict:
         """The full :func:`uwcalib.calibrate` of the kept frames (``options``), written into
         ``out_folder`` (new or empty; nothing replaced): ``calibration.yaml``, ``report.html`` and
-        ``frames/`` (the kept frames as PNG, ``frames.csv``, ``board.yaml``). An untrusted verdict
-        writes nothing unless ``force``. Returns what was written, the rms and the verdict."""
+        ``frames/`` (the kept frames as PNG, ``frames.csv``, ``board.yaml``); ``report=False``: no
+        HTML report. An untrusted verdict writes nothing unless ``force``. Returns what was written, the rms and the verdict."""
         from .writing import calibrate_and_write
 
         obs, kept = self.kept_observations()
         with self._lock:
-            report = self._report(kept)
-        return calibrate_and_write(obs, {k.index: k.gray for k in kept}, report, self.target, self.options,
-                                   Path(out_folder), force)
+            lines = self._report(kept)
+        return calibrate_and_write(obs, {k.index: k.gray for k in kept}, lines, self.target, self.options,
+                                   Path(out_folder), force, report)
 
     def _report(self, kept: list[KeptFrame]) -> list[ImageRecord]:
         """Every handled frame's line for ``frames.csv``: kept (why) or skipped (why), in order."""

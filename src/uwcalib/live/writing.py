@@ -30,8 +30,10 @@ def next_folder(parent, stem: str = "calibration") -> Path:
     raise InputError(f"{parent}: {stem}-001 to {stem}-9999 all exist; choose another folder")
 
 
-def calibrate_and_write(obs, frames: dict, report, target, options: dict, folder: Path, force: bool = False) -> dict:
-    """Calibrate ``obs`` with ``options`` and write the folder (:meth:`LiveSession.calibrate_now`)."""
+def calibrate_and_write(obs, frames: dict, report, target, options: dict, folder: Path, force: bool = False,
+                        html: bool = True) -> dict:
+    """Calibrate ``obs`` with ``options`` and write the folder (:meth:`LiveSession.calibrate_now`;
+    html: with the HTML report, some seconds on two cores)."""
     folder = check_new_folder(folder, "calibrate now: folder")
     if not folder.absolute().parent.is_dir():
         raise InputError(f"calibrate now: folder {folder}: {folder.absolute().parent} does not exist")
@@ -42,8 +44,9 @@ def calibrate_and_write(obs, frames: dict, report, target, options: dict, folder
                "parameters": dict(zip(result.param_names, map(float, result.camera.params)))}
     if not verdict.ok and not force:
         return {**summary, "note": "calibration not trusted, nothing written"}
-    contents = [(folder / CALIBRATION_FILE, to_yaml(result_record(result))),
-                (folder / REPORT_FILE, calibration_report_html(result, obs))]
+    contents = [(folder / CALIBRATION_FILE, to_yaml(result_record(result)))]
+    if html:
+        contents.append((folder / REPORT_FILE, calibration_report_html(result, obs)))
     ensure_folder(folder, "calibrate now: folder")
     write_files(contents)
     write_frames(folder / FRAMES_FOLDER, frames, report, target)

@@ -1,0 +1,145 @@
+"""``uwcalib live``: a video of the OpenCV left images (each held 4 frames) played through a
+:class:`LiveSession`; the Starlette app in-process; bad sources refused before the server starts."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+pytest.importorskip("starlette")
+pytest.importorskip("httpx")  # starlette's TestClient
+
+from uwcalib.cli import main  # noqa: E402
+from uwcalib.core.targets import Chessboard  # noqa: E402
+
+HOLD, FPS = 4, 20.0
+OPTIONS = {"optimizer": "zhang"}
+
+
+@pytest.fixture(scope="module")
+def video(left_dir, tmp_path_factory):
+    """The 13 left images, each held HOLD frames, as an mp4 (52 frames at FPS)."""
+    path = tmp_path_factory.mktemp("live") / "left.mp4"
+    files = sorted(left_dir.glob("*.jpg"))
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), FPS, (640, 480))
+    for file in files:
+        image = cv2.imread(str(file))
+        for _ in range(HOLD):
+            writer.write(image)
+    writer.release()
+    return path, len(files) * HOLD
+
+
+@pytest.fixture(scope="module")
+def played(video):
+    """A session over the whole video, every frame handled (speed None), run to its end."""
+    from uwcalib.live.session import LiveSession
+
+    session = LiveSession(video[0], Chessboard((9, 6), 1.0), options=OPTIONS, speed=None).start()
+    assert session.wait(120), "the session did not finish the video"
+    yield session
+    session.stop()
+
+
+def test_the_session_keeps_frames_and_the_uncertainty_falls(played, video):
+    state = played.state()
+    frames = state["frames"]
+    assert state["errors"] == [] and state["finished"] and not state["running"]
+    assert frames["read"] == video[1] and frames["skipped"] == 0  # speed None: every frame handled
+    assert frames["handled"] == frames["kept"] + frames["dropped"] == frames["read"]
+    assert sum(state["dropped_reasons"].values()) == frames["dropped"]
+    # held frames are near-duplicates of the kept one; the first frame of a hold jumped from the last
+    assert state["dropped_reasons"].get("near-duplicate", 0) >= video[1] // 2
+    assert state["dropped_reasons"].get("moving", 0) >= 5
+    assert 8 <= frames["kept"] <= 13 and all(k["reason"].startswith("kept: sharp") for k in state["kept"])
+    history = state["history"]
+    assert history[0]["kept"] >= 3 and history[-1]["kept"] == frames["kept"]
+    assert history[-1]["median_px"] < 0.7 * history[0]["median_px"]
+    assert history[-1]["worst_cell_px"] < history[0]["worst_cell_px"]
+    uncertainty = state["uncertainty"]
+    assert uncertainty["worst_cell_px"] == history[-1]["worst_cell_px"]
+    assert uncertainty["worst_cell_px"] == max(max(v for v in row if v is not None) for row in uncertainty["cells_px"])
+    assert state["progress"] == pytest.approx(min(1.0, state["target_px"] / uncertainty["worst_cell_px"]))
+    assert state["calibration"]["views"] == frames["kept"] and state["calibration"]["rms_px"] < 0.5
+    empty = {tuple(c) for c in state["coverage"]["empty_cells"]}
+    assert state["suggestion"]["region"] in state["cue"]
+    assert ("is empty" in state["cue"]) == (tuple(state["suggestion"]["cell"]) in empty)
+
+
+def test_a_fast_playback_skips_frames_rather_than_stall(video):
+    from uwcalib.live.session import LiveSession
+
+    session = LiveSession(video[0], Chessboard((9, 6), 1.0), options=OPTIONS, speed=50.0).start()
+    try:
+        with session._lock:  # the reader at 1000 frames/s: done long before the detector could handle them all
+            assert session._lock.wait_for(lambda: session._flags["detect_done"], 60)
+        frames = session.state()["frames"]
+    finally:
+        session.stop()
+    assert frames["read"] == video[1] and frames["skipped"] > 0
+    assert frames["handled"] + frames["skipped"] == frames["read"]
+
+
+def test_the_page_state_frame_and_calibrate_now(played, tmp_path, left_dir):
+    from starlette.testclient import TestClient
+
+    import uwcalib
+    from uwcalib.live.server import make_app
+
+    client = TestClient(make_app(played, tmp_path))
+    page = client.get("/")
+    assert page.status_code == 200 and "calibrate now" in page.text and "state.json" in page.text
+    state = client.get("/state.json").json()
+    assert state["frames"] == played.state()["frames"]
+    frame = client.get("/frame.jpg")
+    assert frame.headers["content-type"] == "image/jpeg"
+    picture = cv2.imdecode(np.frombuffer(frame.content, np.uint8), cv2.IMREAD_COLOR)
+    assert picture.shape == (480, 640, 3)
+    first = state["kept"][0]
+    assert client.get(first["thumb"]).content[:2] == b"\xff\xd8" and client.get("/thumb/99999.jpg").status_code == 404
+
+    written = client.post("/calibrate")
+    assert written.status_code == 200, written.text
+    answer = written.json()
+    folder = tmp_path / "calibration-001"
+    assert answer["folder"] == str(folder) and answer["ok"] and answer["verdict"] == "ok"
+    assert {p.name for p in folder.iterdir()} >= {"calibration.yaml", "report.html", "frames"}
+    pngs = sorted(p.stem for p in (folder / "frames").glob("*.png"))
+    assert pngs == sorted(k["name"] for k in state["kept"])
+    csv_lines = (folder / "frames" / "frames.csv").read_text().splitlines()
+    assert len(csv_lines) == 1 + state["frames"]["handled"]
+    # the written calibration is the offline one of the same frames with the same options
+    offline = uwcalib.calibrate(uwcalib.detect(folder / "frames", (9, 6), 1.0, quiet=True), **OPTIONS)
+    loaded = uwcalib.load(folder / "calibration.yaml")
+    np.testing.assert_allclose(loaded.params, offline.camera.params, rtol=1e-9)
+    assert answer["parameters"] == dict(zip(offline.param_names, map(float, offline.camera.params)))
+    # a second click: the next folder, the first untouched
+    before = (folder / "calibration.yaml").read_bytes()
+    again = client.post("/calibrate", json={"report": False}).json()
+    assert again["folder"] == str(tmp_path / "calibration-002") and not (tmp_path / "calibration-002" / "report.html").exists()
+    assert (folder / "calibration.yaml").read_bytes() == before
+
+
+def test_calibrate_now_refuses_a_folder_with_files(played, tmp_path):
+    from uwcalib.core.errors import InputError
+
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="not empty"):
+        played.calibrate_now(tmp_path)
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
+
+
+@pytest.mark.parametrize("source, expected", [
+    ("missing.mp4", "missing.mp4: no such file"),
+    ("notes.txt", "notes.txt: not a readable video"),
+    ("9", "camera 9: cannot be opened"),
+    ("rtsp://127.0.0.1:9/none", "rtsp://127.0.0.1:9/none: OpenCV's FFmpeg backend cannot open the stream"),
+])
+def test_a_bad_source_is_one_line_and_exit_2(source, expected, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notes.txt").write_text("not a video\n")
+    code = main(["live", source, "--pattern", "9x6", "--square", "25"])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == ""
+    assert err.strip().splitlines() == [f"uwcalib: error: {expected}" + err.strip().split(expected, 1)[1]]
