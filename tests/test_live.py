@@ -143,3 +143,74 @@ def test_a_bad_source_is_one_line_and_exit_2(source, expected, tmp_path, monkeyp
     out, err = capsys.readouterr()
     assert code == 2 and out == ""
     assert err.strip().splitlines() == [f"uwcalib: error: {expected}" + err.strip().split(expected, 1)[1]]
+
+
+@pytest.fixture
+def served(played, tmp_path):
+    """The app of the played session served by uvicorn on a free port of 127.0.0.1, in a thread."""
+    import socket
+    import threading
+    import time
+
+    import uvicorn
+
+    from uwcalib.live.server import make_app
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(make_app(played, tmp_path, report=False), host="127.0.0.1", port=port,
+                                           log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 10
+    while not server.started and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert server.started
+    yield f"http://127.0.0.1:{port}/", tmp_path
+    server.should_exit = True
+    thread.join(10)
+
+
+def _browser():
+    """Headless Chromium driven by Selenium (Debian's chromium and chromium-driver), or a skip
+    saying what is missing."""
+    import shutil
+
+    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (the test extra has it)")
+    chromium, driver = shutil.which("chromium") or shutil.which("chromium-browser"), shutil.which("chromedriver")
+    if chromium is None or driver is None:
+        pytest.skip("no chromium and chromedriver on PATH (Debian: apt-get install chromium chromium-driver)")
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = chromium
+    for argument in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"):
+        options.add_argument(argument)
+    return webdriver.Chrome(options=options, service=Service(driver))
+
+
+def test_the_page_in_a_real_browser(served, played):
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    url, out = served
+    browser = _browser()
+    try:
+        browser.get(url)
+        wait = WebDriverWait(browser, 20)
+        state = played.state()
+        # the stream shown (a decoded JPEG), the kept frames' thumbnails, the numbers and the cue
+        wait.until(lambda b: b.execute_script("const i = document.getElementById('live'); "
+                                              "return i.complete && i.naturalWidth") == 640)
+        wait.until(lambda b: len(b.find_elements(By.CSS_SELECTOR, "#kept img")) == state["frames"]["kept"])
+        assert browser.find_element(By.ID, "kept-count").text == str(state["frames"]["kept"])
+        assert browser.find_element(By.ID, "cue").text == state["cue"]
+        worst = float(browser.find_element(By.ID, "worst").text.split(" ")[0])
+        assert worst == pytest.approx(state["uncertainty"]["worst_cell_px"], rel=1e-2)
+        browser.find_element(By.ID, "calibrate").click()
+        wait.until(lambda b: "verdict" in b.find_element(By.ID, "result").text)
+        assert "wrote" in browser.find_element(By.ID, "result").text
+    finally:
+        browser.quit()
+    assert (out / "calibration-001" / "calibration.yaml").is_file()

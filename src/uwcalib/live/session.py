@@ -2,14 +2,16 @@
 threads, a quick calibration after each kept frame, the state a page shows, and the full
 calibration on request.
 
-Three threads: the *reader* decodes frames (a video file at its own rate, times ``speed``; a
+Four threads: the *reader* decodes frames (a video file at its own rate, times ``speed``; a
 camera or stream as they come) into a one-frame slot — a frame still in the slot when the next
 arrives is *skipped* (counted), so detection never falls behind the stream; the *detector* screens
 the frame in the slot (:func:`uwcalib.detection.frames._screen`), judges it
 (:class:`~uwcalib.live.selection.FrameJudge`) and detects a kept one at full resolution
 (:func:`uwcalib.detection.views.detect_view`); the *calibrator* recomputes the quick calibration,
-the uncertainty map and the suggestion (:func:`~uwcalib.live.guidance.quick_look`) from the
-latest kept frames whenever they change.
+the uncertainty map (:func:`~uwcalib.live.guidance.quick_look`) from the latest kept frames
+whenever they change; the *advisor* the suggestion at the latest quick calibration
+(:func:`~uwcalib.live.guidance.next_view`, seconds: on its own thread so that the quick
+calibrations keep up).
 """
 
 from __future__ import annotations
@@ -86,8 +88,9 @@ class LiveSession:
         self._times: deque = deque(maxlen=RATE_WINDOW)
         self._counts = Counter()  # read, handled, skipped
         self._look = None
+        self._advice = None
         self._history: list[dict] = []
-        self._flags = {"read_done": False, "detect_done": False, "calib_done": False}
+        self._flags = {"read_done": False, "detect_done": False, "calib_done": False, "advise_done": False}
         self._errors: list[str] = []
         self._started = None
         self._threads: list[threading.Thread] = []
@@ -95,7 +98,7 @@ class LiveSession:
     # --- threads -------------------------------------------------------------------------------
     def start(self) -> "LiveSession":
         self._started = time.monotonic()
-        for work in (self._read_loop, self._detect_loop, self._calibrate_loop):
+        for work in (self._read_loop, self._detect_loop, self._calibrate_loop, self._advise_loop):
             thread = threading.Thread(target=self._guarded(work), name=f"uwcalib-live-{work.__name__}", daemon=True)
             thread.start()
             self._threads.append(thread)
@@ -110,10 +113,10 @@ class LiveSession:
         self.source.release()
 
     def wait(self, timeout: float | None = None) -> bool:
-        """Wait until a video file has been played to the end and every kept frame is in the quick
-        calibration; True when it has."""
+        """Wait until a video file has been played to the end, every kept frame is in the quick
+        calibration and its advice is given; True when it has."""
         with self._lock:
-            return self._lock.wait_for(lambda: self._flags["calib_done"], timeout)
+            return self._lock.wait_for(lambda: self._flags["advise_done"], timeout)
 
     def _guarded(self, work):
         """``work`` with its failure recorded in the state (a worker must not die silently)."""
@@ -128,7 +131,8 @@ class LiveSession:
         return run
 
     def _finish(self, name: str) -> None:
-        flag = {"_read_loop": "read_done", "_detect_loop": "detect_done", "_calibrate_loop": "calib_done"}[name]
+        flag = {"_read_loop": "read_done", "_detect_loop": "detect_done", "_calibrate_loop": "calib_done",
+                "_advise_loop": "advise_done"}[name]
         with self._lock:
             self._flags[flag] = True
             self._lock.notify_all()
@@ -211,15 +215,24 @@ class LiveSession:
             done = len(kept)
             if done < guidance.MIN_VIEWS:
                 continue
-            look = self._quick(kept)
+            look = guidance.quick_look(self._observations(kept), self.options.get("model", "opencv5"), self.target_px)
             with self._lock:
                 self._look = look
                 self._history.append({"kept": done, "worst_cell_px": _number(look["worst_cell_px"]),
                                       "median_px": _number(look["median_px"]), "seconds": self._elapsed()})
+                self._lock.notify_all()
 
-    def _quick(self, kept: list[KeptFrame]) -> dict:
-        obs = self._observations(kept)
-        return guidance.quick_look(obs, self.options.get("model", "opencv5"), self.target_px)
+    def _advise_loop(self) -> None:
+        advised = None
+        while True:
+            with self._lock:
+                self._lock.wait_for(lambda: self._look is not advised or self._flags["calib_done"] or self._stop.is_set())
+                if self._stop.is_set() or self._look is advised:
+                    return
+                advised = self._look
+            advice = guidance.next_view(advised)
+            with self._lock:
+                self._advice = advice
 
     def _observations(self, kept: list[KeptFrame]):
         views = [(label(k.index), k.gray, None, k.detection) for k in kept]
@@ -233,11 +246,11 @@ class LiveSession:
         """The session as plain JSON-ready values (module doc; uncertainties in px, worst-direction
         1-σ projection uncertainty at infinity)."""
         with self._lock:
-            look, counts = self._look, dict(self._counts)
+            look, advice, counts = self._look, self._advice, dict(self._counts)
             state = {
                 "source": {"name": self.source.name, "kind": self.source.kind, "fps": self.source.fps,
                            "image_size": list(self.source.size)},
-                "running": not self._flags["calib_done"], "finished": self._flags["read_done"],
+                "running": not self._flags["advise_done"], "finished": self._flags["read_done"],
                 "frames": {"read": counts.get("read", 0), "handled": counts.get("handled", 0),
                            "skipped": counts.get("skipped", 0), "kept": len(self._kept),
                            "dropped": len(self._dropped)},
@@ -250,8 +263,8 @@ class LiveSession:
                 "target_px": self.target_px,
             }
             last_drop = self._recent[-1][1] if self._recent else None
-        state.update(_look_state(look))
-        state["cue"] = guidance.cue(look, len(state["kept"]), last_drop)
+        state.update(_look_state(look, advice))
+        state["cue"] = guidance.cue(advice, len(state["kept"]), last_drop)
         return state
 
     def _rate(self) -> float:
@@ -265,10 +278,10 @@ class LiveSession:
         """JPEG of the latest handled frame, corners and the suggested next outline drawn."""
         with self._lock:
             index, gray, corners = self._latest
-            look = self._look
+            advice = self._advice
         outline = None
-        if look is not None and look["advice"]["suggestions"]:
-            outline = look["advice"]["suggestions"][0]["outline"]
+        if advice is not None and advice["suggestions"]:
+            outline = advice["suggestions"][0]["outline"]
         return live_picture(gray, corners, outline, "" if index is None else label(index))
 
     def thumb(self, index: int) -> bytes | None:
@@ -304,13 +317,14 @@ class LiveSession:
         return [lines[i] for i in sorted(lines)]
 
 
-def _look_state(look: dict | None) -> dict:
-    """The quick calibration's part of :meth:`LiveSession.state`."""
+def _look_state(look: dict | None, advice: dict | None) -> dict:
+    """The quick calibration's and the advice's part of :meth:`LiveSession.state`."""
     if look is None:
-        return {"calibration": None, "coverage": None, "uncertainty": None, "suggestion": None, "progress": 0.0}
-    result, advice = look["result"], look["advice"]
+        return {"calibration": None, "coverage": None, "uncertainty": None, "suggestion": None, "progress": 0.0,
+                "missing_tilts": []}
+    result = look["result"]
     suggestion = None
-    if advice["suggestions"]:
+    if advice is not None and advice["suggestions"]:
         s = advice["suggestions"][0]
         suggestion = {"cell": list(s["cell"]), "region": s["region"], "distance": float(s["distance"]),
                       "tilt": s["tilt"], "worst_px_after": _number(s["worst_px"]),
@@ -325,7 +339,7 @@ def _look_state(look: dict | None) -> dict:
         "uncertainty": {"worst_cell_px": _number(look["worst_cell_px"]), "median_px": _number(look["median_px"]),
                         "distance": "infinity", "cells_px": cells,
                         "metric": "worst-direction 1-sigma projection uncertainty (px)"},
-        "suggestion": suggestion, "missing_tilts": list(advice["missing_tilts"]),
+        "suggestion": suggestion, "missing_tilts": [] if advice is None else list(advice["missing_tilts"]),
         "progress": float(look["progress"]),
     }
 
