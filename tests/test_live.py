@@ -145,6 +145,19 @@ def test_a_bad_source_is_one_line_and_exit_2(source, expected, tmp_path, monkeyp
     assert err.strip().splitlines() == [f"uwcalib: error: {expected}" + err.strip().split(expected, 1)[1]]
 
 
+def test_an_address_in_use_is_one_line_and_exit_2(video, capsys):
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        code = main(["live", str(video[0]), "--pattern", "9x6", "--square", "25", "--port", str(port)])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == ""
+    assert err.startswith(f"uwcalib: error: --port {port}: cannot listen on 127.0.0.1:{port}") and err.count("\n") == 1
+
+
 @pytest.fixture
 def served(played, tmp_path):
     """The app of the played session served by uvicorn on a free port of 127.0.0.1, in a thread."""

@@ -48,7 +48,11 @@ def live(source, pattern, square, board, squares, marker, dictionary, model, opt
         raise InputError(f"--out {out}: not an existing folder")
     options = {"model": model, **({"optimizer": optimizer} if optimizer else {})}
     session = LiveSession(source, target, options=options, max_frames=max_frames, target_px=target_px, speed=speed)
-    check_address(host, port)  # the source first: it is the likelier mistake
+    try:
+        check_address(host, port)  # the source first: it is the likelier mistake
+    except InputError:
+        session.source.release()
+        raise
     app = make_app(session, out, report=not no_report)
     session.start()
     shown = f"[{host}]" if ":" in host else host

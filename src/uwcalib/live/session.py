@@ -110,7 +110,8 @@ class LiveSession:
             self._lock.notify_all()
         for thread in self._threads:
             thread.join(timeout)
-        self.source.release()
+        if not any(t.is_alive() and "read" in t.name for t in self._threads):  # never under a read in progress
+            self.source.release()
 
     def wait(self, timeout: float | None = None) -> bool:
         """Wait until a video file has been played to the end, every kept frame is in the quick
