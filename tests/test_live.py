@@ -45,7 +45,7 @@ def played(video):
 def test_the_session_keeps_frames_and_the_uncertainty_falls(played, video):
     state = played.state()
     frames = state["frames"]
-    assert state["errors"] == [] and state["finished"] and not state["running"]
+    assert state["errors"] == [] and state["notes"] == [] and state["finished"] and not state["running"]
     assert frames["read"] == video[1] and frames["skipped"] == 0  # speed None: every frame handled
     assert frames["handled"] == frames["kept"] + frames["dropped"] == frames["read"]
     assert sum(state["dropped_reasons"].values()) == frames["dropped"]
@@ -119,6 +119,17 @@ def test_the_page_state_frame_and_calibrate_now(played, tmp_path, left_dir):
     again = client.post("/calibrate", json={"report": False}).json()
     assert again["folder"] == str(tmp_path / "calibration-002") and not (tmp_path / "calibration-002" / "report.html").exists()
     assert (folder / "calibration.yaml").read_bytes() == before
+
+
+def test_a_failed_quick_step_is_a_note_until_it_works_again(played):
+    from uwcalib.core.errors import InputError
+
+    def fails():
+        raise InputError("3 views all parallel")
+
+    assert played._attempt("quick calibration", fails) is None
+    assert played.state()["notes"] == ["quick calibration failed: 3 views all parallel"]
+    assert played._attempt("quick calibration", lambda: 1) == 1 and played.state()["notes"] == []
 
 
 def test_calibrate_now_refuses_a_folder_with_files(played, tmp_path):

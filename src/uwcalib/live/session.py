@@ -39,6 +39,9 @@ DEFAULT_MAX_FRAMES = 30
 DEFAULT_TARGET_PX = 1.0
 #: the handling rate is measured over this many recent frames
 RATE_WINDOW = 30
+#: a camera or stream that gives no frame this many times in a row, RETRY_SECONDS apart, has stopped
+STREAM_RETRIES = 100
+RETRY_SECONDS = 0.05
 #: dropped frames listed in the state (the latest)
 RECENT = 12
 
@@ -92,6 +95,7 @@ class LiveSession:
         self._history: list[dict] = []
         self._flags = {"read_done": False, "detect_done": False, "calib_done": False, "advise_done": False}
         self._errors: list[str] = []
+        self._notes: dict[str, str] = {}  # what failed last, by step, until it works again
         self._started = None
         self._threads: list[threading.Thread] = []
 
@@ -151,8 +155,14 @@ class LiveSession:
             ok, frame = self.source.capture.read()
             if not ok or frame is None:
                 failures += 1
-                if self.source.kind == "file" or failures > 50:
+                if self.source.kind == "file":
                     break
+                if failures > STREAM_RETRIES:
+                    with self._lock:
+                        self._errors.append(f"{self.source.name}: no frame for {STREAM_RETRIES * RETRY_SECONDS:g} s; "
+                                            "the stream has stopped")
+                    break
+                self._stop.wait(RETRY_SECONDS)
                 continue
             failures = 0
             gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
@@ -216,7 +226,10 @@ class LiveSession:
             done = len(kept)
             if done < guidance.MIN_VIEWS:
                 continue
-            look = guidance.quick_look(self._observations(kept), self.options.get("model", "opencv5"), self.target_px)
+            look = self._attempt("quick calibration", lambda: guidance.quick_look(
+                self._observations(kept), self.options.get("model", "opencv5"), self.target_px))
+            if look is None:
+                continue
             with self._lock:
                 self._look = look
                 self._history.append({"kept": done, "worst_cell_px": _number(look["worst_cell_px"]),
@@ -231,9 +244,23 @@ class LiveSession:
                 if self._stop.is_set() or self._look is advised:
                     return
                 advised = self._look
-            advice = guidance.next_view(advised)
+            advice = self._attempt("next view", lambda: guidance.next_view(advised))
             with self._lock:
-                self._advice = advice
+                self._advice = advice if advice is not None else self._advice
+
+    def _attempt(self, what: str, work):
+        """``work()``, or None with its failure noted in the state (a degenerate set of views must
+        not end the session: the next kept frame tries again)."""
+        try:
+            value = work()
+        except Exception as exc:  # noqa: BLE001 - the note says what failed
+            with self._lock:
+                self._notes[what] = f"{what} failed: {exc}" if isinstance(exc, InputError) else \
+                    f"{what} failed: {type(exc).__name__}: {exc}"
+            return None
+        with self._lock:
+            self._notes.pop(what, None)
+        return value
 
     def _observations(self, kept: list[KeptFrame]):
         views = [(label(k.index), k.gray, None, k.detection) for k in kept]
@@ -261,6 +288,7 @@ class LiveSession:
                 "dropped_reasons": dict(self._reasons),
                 "recent_dropped": [{"index": i, "name": label(i), "reason": r} for i, r in self._recent],
                 "history": list(self._history), "errors": list(self._errors),
+                "notes": list(self._notes.values()),
                 "target_px": self.target_px,
             }
             last_drop = self._recent[-1][1] if self._recent else None
