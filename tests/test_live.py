@@ -229,6 +229,8 @@ def test_the_page_in_a_real_browser(served, played):
                                               "return i.complete && i.naturalWidth") == 640)
         wait.until(lambda b: len(b.find_elements(By.CSS_SELECTOR, "#kept img")) == state["frames"]["kept"])
         assert browser.find_element(By.ID, "kept-count").text == str(state["frames"]["kept"])
+        cells = browser.execute_script("return [...document.querySelectorAll('#cells td')].map(t => t.textContent)")
+        assert len(cells) == 24 and sum(text.endswith("*") for text in cells) == len(state["coverage"]["empty_cells"])
         assert browser.find_element(By.ID, "cue").text == state["cue"]
         worst = float(browser.find_element(By.ID, "worst").text.split(" ")[0])
         assert worst == pytest.approx(state["uncertainty"]["worst_cell_px"], rel=1e-2)
@@ -238,3 +240,30 @@ def test_the_page_in_a_real_browser(served, played):
     finally:
         browser.quit()
     assert (out / "calibration-001" / "calibration.yaml").is_file()
+
+
+def test_the_cue_says_where_how_far_and_which_tilt():
+    from uwcalib.live.guidance import cue
+
+    def advice(cell, region, distance, tilt, empty):
+        return {"suggestions": [{"cell": cell, "region": region, "distance": distance, "tilt": tilt}],
+                "empty_cells": empty, "typical": 100.0}
+
+    assert cue(advice((0, 3), "bottom-left", 70.0, "+35° about y", [(0, 3)]), 5, None) == \
+        "the bottom-left of the image is empty: move the board there, closer, tilt the board about the vertical axis (+35°)"
+    assert cue(advice((5, 0), "top-right", 150.0, "facing the camera", []), 5, None) == \
+        "move the board towards the top-right, farther"
+    assert cue(advice((2, 1), "centre", 100.0, "-35° about x", []), 5, None) == \
+        "move the board towards the centre, tilt the board about the horizontal axis (-35°)"
+    assert cue(None, 1, "moving (5.0 px/frame > 2.0)") == "hold the board still (2 more frame(s) before the first calibration)"
+    assert cue(None, 0, None).startswith("show the whole board")
+
+
+def test_without_starlette_the_command_says_what_to_install(monkeypatch, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "uvicorn" else real(name, *a))
+    code = main(["live", "0", "--pattern", "9x6", "--square", "25"])
+    assert code == 2
+    assert capsys.readouterr().err == "uwcalib: error: uwcalib live needs uvicorn: pip install 'uwcalib[live]'\n"

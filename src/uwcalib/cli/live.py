@@ -37,9 +37,10 @@ def live(source, pattern, square, board, squares, marker, dictionary, model, opt
     """Calibrate from a live camera stream, a video file or a stream URL, on a local web page: the
     frames kept, the coverage and uncertainty, where to put the board next, and "calibrate now"
     (SOURCE: a camera index such as 0, a video file, or a URL such as rtsp://...)."""
-    from ..live.server import check_address, make_app, serve
+    from ..live.server import check_address, make_app, require_server, serve
     from ..live.session import LiveSession
 
+    require_server()
     _check_board_options(board, pattern, square, squares, marker)
     target = _target(pattern, square, board, squares, marker, dictionary)
     if target.kind == "chessboard" and "auto" in str(pattern).lower():

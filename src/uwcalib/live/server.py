@@ -23,6 +23,15 @@ DEFAULT_PORT = 8750
 NO_CACHE = {"Cache-Control": "no-store"}
 
 
+def require_server() -> None:
+    """Starlette and uvicorn importable, else InputError saying how to install them."""
+    import importlib.util
+
+    missing = [name for name in ("starlette", "uvicorn") if importlib.util.find_spec(name) is None]
+    if missing:
+        raise InputError(f"uwcalib live needs {' and '.join(missing)}: pip install 'uwcalib[live]'")
+
+
 def page_html() -> str:
     return resources.files(__package__).joinpath("page.html").read_text(encoding="utf-8")
 
