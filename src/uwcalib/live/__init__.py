@@ -9,3 +9,16 @@ calibration. :mod:`.server` serves a local page over a session (Starlette, uvico
 
 Layer: above ``outputs`` (and ``calib``), beside ``rig``; only the command line imports it.
 """
+
+
+def __getattr__(name: str):
+    """``from uwcalib.live import LiveSession`` (and ``make_app``), imported on first use."""
+    if name == "LiveSession":
+        from .session import LiveSession
+
+        return LiveSession
+    if name == "make_app":
+        from .server import make_app
+
+        return make_app
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
