@@ -42,6 +42,10 @@ RATE_WINDOW = 30
 #: a camera or stream that gives no frame this many times in a row, RETRY_SECONDS apart, has stopped
 STREAM_RETRIES = 100
 RETRY_SECONDS = 0.05
+#: after each advice (seconds of work in the interpreter the detector shares), the advisor rests this
+#: many times as long: at 1280x720 on 2 cores, advising without a rest cost the detector 40 % of
+#: its frames (16.5 against 28 handled per second, the machine loaded)
+ADVICE_REST = 1.0
 #: dropped frames listed in the state (the latest)
 RECENT = 12
 
@@ -244,9 +248,12 @@ class LiveSession:
                 if self._stop.is_set() or self._look is advised:
                     return
                 advised = self._look
+            began = time.monotonic()
             advice = self._attempt("next view", lambda: guidance.next_view(advised))
             with self._lock:
                 self._advice = advice if advice is not None else self._advice
+            if not self._flags["detect_done"]:  # a rest as long as the work times ADVICE_REST: the detector's share
+                self._stop.wait(ADVICE_REST * (time.monotonic() - began))
 
     def _attempt(self, what: str, work):
         """``work()``, or None with its failure noted in the state (a degenerate set of views must
