@@ -188,3 +188,16 @@ def test_calibrate_help_lists_the_basic_options_first_and_every_option_once(caps
     assert all(f"--{name}" in basic for name in ("pattern", "square", "output", "model", "quiet"))
     for option in (o for p in calibrate.params if isinstance(p, click.Option) for o in p.opts if o.startswith("--")):
         assert len(re.findall(rf"(?<![\w-]){re.escape(option)}(?![\w-])", text.split("Basic options:")[1])) >= 1, option
+
+
+def test_every_command_takes_out_and_output_alike():
+    """One rule (issue 25): the file or folder a command writes is --out or --output, everywhere."""
+    from uwcalib.cli import cli
+    from uwcalib.cli._group import COMMANDS
+
+    ctx = click.Context(cli)
+    for name in COMMANDS:
+        command = cli.get_command(ctx, name)
+        opts = {o for p in command.params for o in getattr(p, "opts", [])}
+        if opts & {"--out", "--output"}:
+            assert {"--out", "--output"} <= opts, name

@@ -27,7 +27,7 @@ from ._shared import _check_board_options, _target, _target_options, cli
               help="The worst-cell 1-sigma projection uncertainty (px, at infinity) the progress meter aims at.")
 @click.option("--speed", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
               help="A video file's playback speed (1: its own frame rate).")
-@click.option("--out", "out", type=click.Path(path_type=Path), default=Path("."), show_default=True,
+@click.option("--out", "--output", "out", type=click.Path(path_type=Path), default=Path("."), show_default=True,
               help="\"calibrate now\" writes into the next new OUT/calibration-NNN folder.")
 @click.option("--no-report", is_flag=True, help="\"calibrate now\" without the HTML report (it takes seconds on 2 cores).")
 @click.option("--host", default="127.0.0.1", show_default=True, help="Address to serve on (localhost unless told).")

@@ -137,7 +137,7 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
 
 
 @cli.command("board")
-@click.option("--out", required=True, type=click.Path(path_type=Path), help="The image to write: .png or .pdf.")
+@click.option("--out", "--output", "out", required=True, type=click.Path(path_type=Path), help="The image to write: .png or .pdf.")
 @click.option("--pattern", help="Chessboard inner corners COLSxROWS (default 9x6 without --board).")
 @click.option("--square", type=float, default=20.0, show_default=True, help="Square side, mm (the printed size).")
 @_target_options
