@@ -63,6 +63,10 @@ def test_corrupt_image_is_reported_and_skipped(left_dir, tmp_path, capsys):
     assert uwcalib.detect(tmp_path, (9, 6), 1.0, quiet=False).n_views == 4
     err = capsys.readouterr().err
     assert "broken.jpg" in err and "unreadable" in err  # as the command line shows it
+    lines = []
+    uwcalib.detect(tmp_path, (9, 6), 1.0, progress=lines.append)  # or to a callback, stderr untouched
+    assert capsys.readouterr().err == "" and any("broken.jpg" in line and "unreadable" in line for line in lines)
+    assert sum(line.startswith("  left") and line.endswith("found (classic)") for line in lines) == 4
     assert obs.n_views == 4
     statuses = {r.name: r.status for r in obs.report}
     assert statuses["broken.jpg"] == "unreadable" and len(statuses) == 5

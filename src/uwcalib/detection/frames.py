@@ -475,15 +475,20 @@ def is_video_report(report) -> bool:
 
 
 def detect_video(path, target, *, detector: str = "auto", options: FrameOptions | None = None,
-                 save_frames=None, quiet: bool = True, board_check: str = "raise"):
-    """:class:`~uwcalib.observations.Observations` from the frames of a video (module doc)."""
+                 save_frames=None, quiet: bool = True, board_check: str = "raise", progress=None):
+    """:class:`~uwcalib.observations.Observations` from the frames of a video (module doc); its
+    report's lines to ``progress`` (a callable) or, unless ``quiet``, stderr (with a frame counter
+    on a terminal)."""
     from .images import AUTO_PATTERN, in_order
     from .views import assemble, detect_view
     from ..core.targets import Chessboard
 
     options = options or FrameOptions()
     video = Video(path)
-    show = _progress(quiet)
+    from .images import reporter
+
+    say = reporter(quiet, progress)
+    show = _progress(quiet or progress is not None)  # the \r counter: for a terminal only
     span = None if video.n_frames <= 0 else int(min(video.n_frames, (options.stop or math.inf) * video.fps)
                                                  - math.ceil(options.start * video.fps))
     if target.kind == "chessboard" and target.pattern == AUTO_PATTERN:
@@ -497,8 +502,8 @@ def detect_video(path, target, *, detector: str = "auto", options: FrameOptions 
         if pattern is None:
             raise InputError(f"{path}: --pattern auto found no chessboard in {len(grays)} sampled frame(s)")
         target = Chessboard(pattern, target.square)
-        if not quiet:
-            print(f"uwcalib: --pattern auto: {pattern[0]}x{pattern[1]} inner corners", file=sys.stderr)
+        if say is not None:
+            say(f"uwcalib: --pattern auto: {pattern[0]}x{pattern[1]} inner corners")
     screened = screen_frames(video, target, options, lambda n: show(n, span, "screening"))
     if not screened:
         raise InputError(f"{path}: no frames between --start {options.start:g} s and --stop "
@@ -530,11 +535,10 @@ def detect_video(path, target, *, detector: str = "auto", options: FrameOptions 
             views.append((label(s.index), None, None, detected[s.index]))
         else:
             views.append((label(s.index), None, ImageRecord(label(s.index), "skipped", detail=why[s.index]), None))
-    obs = assemble(views, target, video.size, str(path), quiet=True, board_check="off")
-    if not quiet:
+    obs = assemble(views, target, video.size, str(path), board_check="off")
+    if say is not None:
         counts = frame_counts(obs.report)
-        print(f"uwcalib: {path}: {len(screened)} frames screened: " + ", ".join(f"{v} {k}" for k, v in counts.items()),
-              file=sys.stderr)
+        say(f"uwcalib: {path}: {len(screened)} frames screened: " + ", ".join(f"{v} {k}" for k, v in counts.items()))
     if obs.n_views < 3:  # named here: the video, what became of its frames
         raise InputError(f"{path}: only {obs.n_views} usable view(s) among {len(screened)} frames screened "
                          f"({len(detected)} detected); calibration needs at least 3")

@@ -339,9 +339,18 @@ def _cache_key(data: bytes, target: Target, detector: str) -> str:
     return h.hexdigest()[:32]
 
 
-def _warn(message: str, quiet: bool) -> None:
-    if not quiet:
-        print(f"uwcalib: {message}", file=sys.stderr)
+def _warn(message: str, say) -> None:
+    """A warning of the detection to ``say`` (a callable taking a line, or None: silent)."""
+    if say is not None:
+        say(f"uwcalib: {message}")
+
+
+def reporter(quiet: bool = True, progress=None):
+    """Where the detection's report and warnings go: ``progress`` (a callable taking each line)
+    when given, else stderr unless ``quiet``; None is silent."""
+    if progress is not None:
+        return progress
+    return None if quiet else (lambda line: print(line, file=sys.stderr))
 
 
 def resolve_target(pattern, square, board) -> Target:

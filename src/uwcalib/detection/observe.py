@@ -11,7 +11,7 @@ from ..core.errors import InputError
 from ..core.threads import blas_on_one_thread
 from ..core.observations import ImageRecord, Observations
 from ..core.targets import Chessboard
-from .images import (AUTO_PATTERN, DETECTORS, _majority_size, _warn, in_order, list_images, read_image,
+from .images import (AUTO_PATTERN, DETECTORS, _majority_size, _warn, in_order, list_images, read_image, reporter,
                      resolve_target, view_names)
 from .views import BOARD_CHECK_VIEWS, _cached_detection, assemble
 
@@ -26,6 +26,7 @@ def detect(
     detector: str = "auto",
     cache_dir: str | os.PathLike | None = None,
     quiet: bool = True,
+    progress=None,
     board_check: str = "raise",
     frames=None,
     save_frames: str | os.PathLike | None = None,
@@ -40,8 +41,9 @@ def detect(
     (``board.yaml``): ChArUco views may show any part of the board, each corner identified by
     its id. cache_dir: folder for per-image detection results (created if needed); ``None``
     disables caching. The per-image report is kept in ``Observations.report`` (every image, with
-    the reason one was skipped); ``quiet=False`` also prints it and the warnings on stderr (as the
-    command line does): the library is quiet by default.
+    the reason one was skipped); ``progress`` (a callable) is told each of its lines and the
+    warnings, or ``quiet=False`` prints them on stderr (as the command line does): the library is
+    quiet by default.
 
     images may be a video file (``.mp4``, ``.avi``, ``.mov``, ``.mkv``, … anything OpenCV's FFmpeg
     backend reads): frames are chosen by :func:`uwcalib.frames.select_frames` (``frames``: a
@@ -70,14 +72,15 @@ def detect(
         from .frames import detect_video
 
         return detect_video(images, target, detector=detector, options=frames, save_frames=save_frames,
-                            quiet=quiet, board_check=board_check)
+                            quiet=quiet, board_check=board_check, progress=progress)
+    say = reporter(quiet, progress)
     files = list_images(images)
     where = str(images) if isinstance(images, (str, os.PathLike)) else f"{files[0].parent}/*"
     if target.kind == "chessboard" and target.pattern == AUTO_PATTERN:
         from .board_size import pattern_of_images
 
         target = Chessboard(pattern_of_images(files, where), target.square)
-        _warn(f"--pattern auto: {target.pattern[0]}x{target.pattern[1]} inner corners", quiet)
+        _warn(f"--pattern auto: {target.pattern[0]}x{target.pattern[1]} inner corners", say)
     cache = Path(cache_dir) if cache_dir is not None else None
     labels = view_names(files)
     image_size = _majority_size(files)  # of the headers: the first file's size must not win
@@ -103,7 +106,7 @@ def detect(
         if gray is None:
             views.append((label, None, ImageRecord(label, "unreadable", detail=why), None))
             _warn(f"{path}: unreadable or corrupt image, skipped ({why})" if why != "not a readable image"
-                  else f"{path}: unreadable or corrupt image, skipped", quiet)
+                  else f"{path}: unreadable or corrupt image, skipped", say)
             continue
         size = (gray.shape[1], gray.shape[0])
         if image_size is None:  # no header understood: the first readable image's size
@@ -111,7 +114,7 @@ def detect(
         if size != image_size:
             views.append((label, None, ImageRecord(label, "wrong size", detail=f"{size[0]}x{size[1]}"), None))
             _warn(f"{path}: {size[0]}x{size[1]} differs from {image_size[0]}x{image_size[1]}"
-                  " (the most common size), skipped", quiet)
+                  " (the most common size), skipped", say)
             continue
         if found is None:  # read before the size was known (no header understood)
             found = _cached_detection(cache, data, gray, target, detector)
@@ -120,4 +123,4 @@ def detect(
         views.append((label, gray if keep else None, None, found))
     if image_size is None:
         raise InputError(f"{where}: none of the {len(files)} image(s) could be read")
-    return assemble(views, target, image_size, where, quiet=quiet, board_check=board_check)
+    return assemble(views, target, image_size, where, say=say, board_check=board_check)

@@ -46,10 +46,11 @@ def detect_view(gray: np.ndarray, target: Target, detector: str = "auto", charuc
     return ViewDetection(corners, ids, method, detail, sharpness, sigma)
 
 
-def assemble(views, target: Target, image_size, where: str, *, quiet: bool = False,
+def assemble(views, target: Target, image_size, where: str, *, say=None,
              board_check: str = "raise") -> Observations:
     """Observations from per-image results: ``views`` a list of (label, gray or None, ImageRecord
-    when the image was not usable else None, ViewDetection or None); the report printed unless quiet."""
+    when the image was not usable else None, ViewDetection or None); each image's line of the report
+    told to ``say`` (a callable, or None: silent)."""
     records: list[ImageRecord] = []
     object_points, image_points, names, corner_sigma, corner_ids = [], [], [], [], []
     template = target.object_points()
@@ -71,11 +72,11 @@ def assemble(views, target: Target, image_size, where: str, *, quiet: bool = Fal
         if target.kind == "chessboard" and board_check != "off" and len(checked) < BOARD_CHECK_VIEWS:
             checked.append((len(records) - 1, label, gray, found.corners))
     if checked:
-        _check_board_size(checked, records, target.pattern, board_check, quiet)
-    if not quiet:
+        _check_board_size(checked, records, target.pattern, board_check, say)
+    if say is not None:
         for rec in records:
             extra = f" ({rec.method})" if rec.method else ""
-            print(f"  {rec.name}: {rec.status}{extra}", file=sys.stderr)
+            say(f"  {rec.name}: {rec.status}{extra}")
     if not image_points:
         raise InputError(_nothing_found(views, target, where))
     return Observations(object_points, image_points, image_size, names, records, corner_sigma=corner_sigma,
@@ -97,7 +98,7 @@ def _nothing_found(views, target: Target, where: str) -> str:
     return f"{where}: no {target.pattern[0]}x{target.pattern[1]} chessboard found in any of {n} image(s){hint}"
 
 
-def _check_board_size(checked, records, pattern, board_check: str, quiet: bool) -> None:
+def _check_board_size(checked, records, pattern, board_check: str, say) -> None:
     """:func:`larger_pattern` on the ``checked`` views: raise or record a board larger than ``pattern``."""
     larger = {}
     for index, label, gray, corners in checked:
@@ -124,7 +125,7 @@ def _check_board_size(checked, records, pattern, board_check: str, quiet: bool) 
     note = f"{LARGER_BOARD_MARKER}{found} found"
     records[index] = ImageRecord(rec.name, rec.status, rec.method, f"{rec.detail}; {note}" if rec.detail else note,
                                  rec.sharpness, larger_board=(int(best[0]), int(best[1])))
-    _warn(f"{label}: the board has more inner corners than --pattern ({found} found)", quiet)
+    _warn(f"{label}: the board has more inner corners than --pattern ({found} found)", say)
 
 
 #: how many found views :func:`detect` checks for a board larger than the pattern

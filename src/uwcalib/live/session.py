@@ -271,7 +271,7 @@ class LiveSession:
 
     def _observations(self, kept: list[KeptFrame]):
         views = [(label(k.index), k.gray, None, k.detection) for k in kept]
-        return assemble(views, self.target, self.source.size, self.source.name, quiet=True, board_check="off")
+        return assemble(views, self.target, self.source.size, self.source.name, board_check="off")
 
     def _elapsed(self) -> float:
         return 0.0 if self._started is None else time.monotonic() - self._started
