@@ -33,6 +33,19 @@ WEIGHTS = ("none", "detector")
 MAX_POPULATION = 100_000
 
 
+def _is_number(value) -> bool:
+    """A real number: not a string ``"1"``, not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def _names(option: str, value) -> tuple[str, ...]:
+    """``fix`` / ``free``: one parameter name or several (a list, a tuple, a set), as a tuple."""
+    names = (value,) if isinstance(value, str) else () if value is None else value
+    if not isinstance(names, (list, tuple, set, frozenset)) or not all(isinstance(n, str) for n in names):
+        raise InputError(f"{option} {value!r}: give a parameter name or a list of names")
+    return tuple(names)
+
+
 @dataclass(frozen=True)
 class CalibrationConfig:
     """What to do (see :func:`uwcalib.calibrate` for each option's meaning).
@@ -92,11 +105,13 @@ class CalibrationConfig:
         if unknown:
             raise InputError(f"calibrate: unknown option {unknown[0]!r} (options: {', '.join(sorted(names))})")
         if "optimizer_options" in options:
-            options["optimizer_options"] = tuple(sorted(dict(options["optimizer_options"] or {}).items()))
+            value = options["optimizer_options"]
+            if value is not None and not isinstance(value, Mapping):
+                raise InputError(f"optimizer_options {value!r}: give a mapping of option names to values (a dict)")
+            options["optimizer_options"] = tuple(sorted(dict(value or {}).items()))
         for name in ("fix", "free"):
             if name in options:
-                value = options[name]
-                options[name] = tuple([value] if isinstance(value, str) else (value or ()))
+                options[name] = _names(name, options[name])
         if "port" in options:
             if options["port"] is not None and not isinstance(options["port"], (Mapping, tuple, list)):
                 raise InputError(f"port {options['port']!r}: expected a mapping of port parameter names to values")
@@ -146,10 +161,10 @@ class CalibrationConfig:
             raise InputError(f"population {self.population!r}: an integer from 2 to {MAX_POPULATION:,}")
         if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise InputError(f"seed {self.seed!r}: a non-negative integer")
-        if not (np.isfinite(self.loss_scale) and self.loss_scale > 0):
-            raise InputError(f"loss_scale {self.loss_scale!r}: a positive number of px")
-        if not (np.isfinite(self.outlier_threshold) and self.outlier_threshold > 0):
-            raise InputError(f"outlier_threshold {self.outlier_threshold!r}: a positive number of robust sigmas")
+        for name, unit in (("loss_scale", "px"), ("outlier_threshold", "robust sigmas")):
+            value = getattr(self, name)
+            if not (_is_number(value) and np.isfinite(value) and value > 0):
+                raise InputError(f"{name} {value!r}: a positive number of {unit}")
         if self.validate is not None and self.validate != "loo" and not str(self.validate).startswith("kfold:"):
             raise InputError(f"validate {self.validate!r}: give loo or kfold:K")
         self._check_housing()

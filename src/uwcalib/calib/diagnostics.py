@@ -82,6 +82,22 @@ def coverage(obs: Observations, cells: tuple[int, int] = (6, 4)) -> dict:
             "covered_fraction": float((counts > 0).mean())}
 
 
+#: the largest dense Jacobian (bytes) built for the parameters' standard deviations: ~600 views of
+#: a 9x6 board (3003 views asked a report for 43.6 GiB)
+MAX_JACOBIAN_BYTES = 2 * 1024**3
+
+
+def check_problem_size(n_views: int, n_corners: int, n_params: int, where: str = "the views") -> None:
+    """InputError (``where`` first) when the dense Jacobian of ``n_views`` views holding
+    ``n_corners`` corners, ``n_params`` lens parameters, exceeds :data:`MAX_JACOBIAN_BYTES`
+    — checked before anything of that size is allocated."""
+    need = 8 * 2 * n_corners * (n_params + 6 * n_views)
+    if need > MAX_JACOBIAN_BYTES:
+        raise InputError(f"{where}: {n_views} views, {n_corners} corners: more than uwcalib computes with (the "
+                         f"parameters' standard deviations need a {need / 2**30:.1f} GiB Jacobian, at most "
+                         f"{MAX_JACOBIAN_BYTES / 2**30:g} GiB)")
+
+
 def jacobian(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None, air=None,
              sqrt_weight=None) -> tuple[np.ndarray, np.ndarray]:
     """Residuals (2M,) and their dense Jacobian (2M, D_free + 6V): columns the free lens
@@ -89,6 +105,8 @@ def jacobian(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None, a
     derivatives (:class:`uwcalib.refine.JointProblem`; rows weighted by ``sqrt_weight`` (M,))."""
     from .refine import JointProblem
 
+    sets = [obs] if air is None else [obs, air]
+    check_problem_size(sum(s.n_views for s in sets), sum(s.n_points for s in sets), get_model(model).n_params)
     problem = JointProblem(obs, model, theta, free, air, sqrt_weight)
     x = problem.pack(theta, rvecs, tvecs)
     return problem.residuals(x), problem.jacobian(x).toarray()

@@ -153,6 +153,8 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
     if config.weights == "detector" and not obs.corner_sigma:
         raise InputError("weights detector: these observations carry no per-corner σ from uwcalib's detector "
                          "(corners given directly, or read from an old cache); use weights none")
+    if config.weights == "detector":
+        obs.check_corner_sigma()  # again: a list can be edited after the Observations were made
     free = config.free_mask(model)
     init = config.init_for(model)
     if init == "none" and config.objective == "fixed":

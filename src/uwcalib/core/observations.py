@@ -127,6 +127,15 @@ class Observations:
             self.names = [f"view{i:03d}" for i in range(len(self.object_points))]
         if len(self.names) != len(self.object_points):
             raise InputError(f"{len(self.names)} names for {len(self.object_points)} views")
+        self.check_corner_sigma()
+
+    def check_corner_sigma(self) -> None:
+        """Every corner's σ a finite number ≥ 0 px (a NaN one made the weighted fit's residuals NaN)."""
+        for name, sigma in zip(self.names, self.corner_sigma):
+            bad = np.flatnonzero(~(np.isfinite(sigma) & (np.asarray(sigma) >= 0)))
+            if bad.size:
+                raise InputError(f"corner_sigma of view {name}: corner {bad[0]} is {float(sigma[bad[0]])}, not a finite "
+                                 "number of px ≥ 0")
 
     def __repr__(self) -> str:  # the default would print every corner (60 KB for 13 views)
         sigma = ", with each corner's sigma" if self.corner_sigma else ""

@@ -89,12 +89,38 @@ def _limit(name: str, default: int) -> int:
 
 def image_header_size(data: bytes) -> tuple[int, int] | None:
     """(width, height) from an image file's header, without decoding its pixels (EXIF rotations
-    applied, as ``cv2.imdecode`` applies them); ``None`` when the header is not understood."""
+    applied, as ``cv2.imdecode`` applies them); ``None`` when the header is not understood.
+    Pillow reads the headers of the formats it knows; the three others OpenCV decodes (Radiance
+    HDR, PFM, PAM: text headers) are read here."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24 and data[12:16] == b"IHDR":
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    return _text_header_size(data) or _pillow_header_size(data)
+
+
+def _text_header_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from the text header of the formats OpenCV decodes and Pillow does not
+    read: Radiance HDR (``-Y 480 +X 640`` after the header lines), PFM (``PF`` / ``Pf``, then
+    ``640 480``), PAM (``P7``, then ``WIDTH 640`` and ``HEIGHT 480`` lines); None otherwise."""
+    import re
+
+    head = data[:4096]
+    if head[:2] == b"#?":
+        match = re.search(rb"\n\s*\n[-+]([XY]) +(\d+) +[-+]([XY]) +(\d+)", head)
+        sizes = {match.group(1): int(match.group(2)), match.group(3): int(match.group(4))} if match else {}
+        return (sizes[b"X"], sizes[b"Y"]) if set(sizes) == {b"X", b"Y"} else None
+    if head[:2] in (b"PF", b"Pf"):
+        match = re.match(rb"P[Ff]\s+(\d+)\s+(\d+)\s", head)
+        return (int(match.group(1)), int(match.group(2))) if match else None
+    if head[:3].rstrip() == b"P7":
+        width, height = (re.search(rb"\n\s*" + key + rb"\s+(\d+)", head) for key in (b"WIDTH", b"HEIGHT"))
+        return (int(width.group(1)), int(height.group(1))) if width and height else None
+    return None
+
+
+def _pillow_header_size(data: bytes) -> tuple[int, int] | None:
     import io
     import warnings
 
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24 and data[12:16] == b"IHDR":
-        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
     try:
         from PIL import Image
     except ImportError:  # pragma: no cover - matplotlib requires Pillow
@@ -135,7 +161,9 @@ def read_image(path: Path, flags: int | None = None):
     if not data:
         return None, data, "empty file"
     header = image_header_size(data)
-    if header is not None and header[0] * header[1] > max_pixels:
+    if header is None:  # never decoded blind: a 25 MB file can declare gigabytes of pixels
+        return None, data, "not a readable image (no image header uwcalib knows: its size cannot be checked)"
+    if header[0] * header[1] > max_pixels:
         return None, data, (f"{header[0]}x{header[1]} is above the limit of {max_pixels} pixels "
                             "(UWCALIB_MAX_IMAGE_PIXELS)")
     try:

@@ -17,6 +17,7 @@ import json
 import os
 from pathlib import Path
 
+from ..core.errors import InputError
 from ..core.files import atomic_write
 from ..models.paper import PARAM_NAMES
 from ..calib.objective import METRICS
@@ -59,21 +60,31 @@ class ResultStore:
         self.columns = columns(param_names)
 
     def rows(self) -> dict[str, dict]:
-        """Completed runs by key (complete, well-formed lines only)."""
+        """Completed runs by key: each a well-formed line whose history is recorded too. Every line
+        is read on its own: one cut short by an interruption (or a truncation), even inside a
+        quoted field, is skipped and swallows none of the lines after it."""
         if not self.results_csv.is_file():
             return {}
+        histories = self.histories()
         rows = {}
-        with self.results_csv.open(newline="") as fh:
-            reader = csv.DictReader(fh)
-            if reader.fieldnames != self.columns:
-                return {}
-            for record in reader:
-                try:
-                    row = _parse(record, self.columns)
-                except (TypeError, ValueError, KeyError):
-                    continue  # a line cut short by an interruption
+        for line in self.results_csv.read_text(errors="replace").splitlines():
+            cells = next(csv.reader([line]), [])
+            if cells[:1] == ["key"] and cells != self.columns and not self._cut_header(cells):
+                return {}  # another table's header (another model's parameters)
+            if len(cells) != len(self.columns) or cells == self.columns:
+                continue
+            try:
+                row = _parse(dict(zip(self.columns, cells)), self.columns)
+            except (TypeError, ValueError):
+                continue
+            if row["key"] in histories:
                 rows[row["key"]] = row
         return rows
+
+    def _cut_header(self, cells: list[str]) -> bool:
+        """``cells`` are this table's header cut short (the first write interrupted)."""
+        n = len(cells)
+        return n <= len(self.columns) and cells[:-1] == self.columns[:n - 1] and self.columns[n - 1].startswith(cells[-1])
 
     def histories(self) -> dict[str, dict]:
         if not self.histories_jsonl.is_file():
@@ -99,6 +110,9 @@ class ResultStore:
     def finalise(self, order: list[str]) -> None:
         """Rewrite both files with exactly the runs of ``order``, in that order."""
         rows, histories = self.rows(), self.histories()
+        missing = [k for k in order if k not in rows]
+        if missing:  # never after run_grid, which runs what rows() lacks
+            raise InputError(f"{self.results_csv}: no complete row of run {missing[0]} ({len(missing)} runs missing)")
         header = io.StringIO()
         csv.writer(header, lineterminator="\n").writerow(self.columns)
         atomic_write(self.results_csv, header.getvalue() + "".join(_line(rows[k], self.columns) for k in order))

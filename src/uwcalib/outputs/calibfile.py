@@ -279,7 +279,7 @@ def load_full(path) -> dict:
     if path.suffix.lower() == ".json":
         try:
             data = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
+        except (ValueError, RecursionError):  # JSONDecodeError, UnicodeDecodeError, an int of 5000 digits
             raise InputError(f"{path}: not a JSON calibration file") from None
         if not isinstance(data, dict):
             raise InputError(f"{path}: a JSON calibration file is an object, got {type(data).__name__}")
@@ -357,6 +357,8 @@ def _read_filestorage(path: Path) -> dict:
                 out[key] = [{k: item.getNode(k).string() for k in item.keys()} for item in items]
             elif items and items[0].isString():
                 out[key] = [item.string() for item in items]
+            elif items and all(item.isInt() or item.isReal() for item in items):  # numbers: each node names its check
+                out[key] = [item.real() for item in items]
             else:
                 out[key] = [item.mat() for item in items]
         elif node.isString():
@@ -602,11 +604,11 @@ def _check_loaded(record: dict, path) -> None:
         if value is None:
             continue
         try:
-            number = float(value)
-        except (TypeError, ValueError):
-            raise InputError(f"{path}: {key} {value!r} is not a number") from None
+            number = float(value) if not isinstance(value, bool) else float("nan")  # JSON true is not 1 px
+        except (TypeError, ValueError, OverflowError):  # 10**400 has no float
+            raise InputError(f"{path}: {key} {shown(value)} is not a number of pixels") from None
         if not (np.isfinite(number) and number == int(number) and 0 < number <= 1_000_000):
-            raise InputError(f"{path}: {key} {value!r} must be a positive whole number of pixels")
+            raise InputError(f"{path}: {key} {shown(value)} must be a positive whole number of pixels")
         record[key] = int(number)
 
 
@@ -618,16 +620,28 @@ def camera_from_record(record: dict, path=None):
         raise InputError(f"{path or 'calibration'}: no image_width / image_height")
     model = get_model(record["camera_model"])
     return Camera(model, record["params"], (int(record["image_width"]), int(record["image_height"])),
-                  free_mask(record, model))
+                  free_mask(record, model, path or "calibration"))
 
 
-def free_mask(record: dict, model):
-    """(D,) bool: the parameters the calibration estimated (its ``free_parameters`` node), or None
-    (all) for a file without it."""
+def free_mask(record: dict, model, where="calibration"):
+    """(D,) bool: the parameters the calibration estimated (its ``free_parameters`` node: names of
+    the model's parameters), or None (all) for a file without it."""
     names = record.get("free_parameters")
-    if not isinstance(names, list) or not names:
+    if names is None or (isinstance(names, list) and not names):
         return None
+    known = set(model.param_names) | {old for old, new in OLD_PARAMETER_NAMES.items() if new in model.param_names}
+    if not isinstance(names, list) or not all(isinstance(n, str) and n in known for n in names):
+        raise InputError(f"{where}: free_parameters {shown(names)} must name parameters of {model.name} "
+                         f"({', '.join(model.param_names)})")
+    names = [OLD_PARAMETER_NAMES.get(n, n) for n in names]
     return [name in names for name in model.param_names]
+
+
+def shown(value) -> str:
+    """``repr(value)`` cut to a line's worth (an image_width of 10**400 has 401 digits)."""
+    import reprlib
+
+    return reprlib.repr(value)
 
 
 def _install_writer() -> None:

@@ -195,7 +195,7 @@ def report_from_file(path, out) -> None:
     from ..calib.objective import ReprojectionObjective
     from ..core.observations import ImageRecord
     from ..calib.refine import flag_outliers, outlier_floor
-    from .loading import load_calibration
+    from .loading import in_file, load_calibration, text_list, text_node
 
     # the reader uncertainty / advise use: parameters, focal lengths, image size and model checked,
     # the file named in every error
@@ -210,14 +210,14 @@ def report_from_file(path, out) -> None:
     camera = loaded.camera
     try:
         size = camera.image_size
-        names = list(record.get("view_names") or [])
+        names = text_list(record, "view_names", path, loaded.obs.n_views)
         report = [ImageRecord(d["name"], d["status"], d.get("method", ""), d.get("detail", ""),
                               float(d.get("sharpness", "nan") or "nan")) for d in record.get("detection", [])]
         obs = record_observations(record, size, names, report)
         theta = np.asarray(camera.params, float)  # the validated parameters (not a second copy, "theta")
         model = camera.model
         rvecs, tvecs = loaded.rvecs, loaded.tvecs
-        metric = record.get("metric", "mean")
+        metric = text_node(record, "metric", path, "mean")
         errors = ReprojectionObjective(obs, rvecs, tvecs, metric, model)
         residuals = errors.residuals(theta)
         flagged, sigma = flag_outliers(residuals, floor=outlier_floor(obs))  # as calibrate judged them
@@ -228,7 +228,8 @@ def report_from_file(path, out) -> None:
             theta=theta, camera=camera, model=model.name, param_names=model.param_names,
             rvecs=rvecs, tvecs=tvecs, object_points=obs.object_points, image_size=size, metric=metric,
             metrics=errors.metrics(theta),
-            rms=float(record["rms"]), optimizer=record.get("optimizer", "?"), refine_note=record.get("refine_note", ""),
+            rms=float(record["rms"]), optimizer=text_node(record, "optimizer", path, "?"),
+            refine_note=text_node(record, "refine_note", path),
             views=view_diagnostics(obs, residuals), coverage=coverage(obs),
             std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs, model, camera.free,
                                             sqrt_weight=weights_of(weighting, obs))["theta"],
@@ -239,8 +240,8 @@ def report_from_file(path, out) -> None:
                                                             "held_out_rms": float(record["validation_held_out_rms"])},
             verdict=_recorded(record),
         )
-    except InputError:
-        raise
+    except InputError as exc:
+        raise in_file(path, exc) from None
     except (KeyError, TypeError, ValueError, IndexError, AttributeError):
         raise InputError(f"{path}: not a complete uwcalib calibration file (a node is missing or of the wrong type)") from None
     write_calibration_report(result, obs, out)

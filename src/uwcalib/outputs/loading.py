@@ -20,27 +20,72 @@ def load_calibration(path):
     ``.undetermined``: the parameters the corners do not determine (when the file holds them);
     ``.record``: every node of a uwcalib file (None for a ROS camera_info file). Every
     :class:`InputError` names the file."""
-    from types import SimpleNamespace
-
-    from .calibfile import camera_from_record, load, record_observations, record_weighting
+    from .calibfile import camera_from_record, load
 
     try:
         record = load(path)
         camera = camera_from_record(record, path)
-    except InputError as exc:  # every message names the file (a model's own check does not)
-        raise InputError(str(exc) if str(exc).startswith(str(path)) else f"{path}: {exc}") from None
+    except InputError as exc:
+        raise in_file(path, exc) from None
     full = None if record.get("format") == "ros" else record  # load() keeps every node of a uwcalib file
     obs = rvecs = tvecs = None
+    if full is not None and full.get("image_points") and full.get("rvecs") is not None:
+        obs, rvecs, tvecs = recorded_views(full, camera, path)
     try:
-        if full is not None and full.get("image_points") and full.get("rvecs") is not None:
-            obs = record_observations(full, camera.image_size)
-            rvecs = np.asarray(full["rvecs"], float).reshape(-1, 3)
-            tvecs = np.asarray(full["tvecs"], float).reshape(-1, 3)
-            if len(rvecs) != obs.n_views or len(tvecs) != obs.n_views:
-                raise InputError(f"{path}: {len(rvecs)} poses for {obs.n_views} views")
-    except (KeyError, TypeError, ValueError):
+        return _with_covariance(path, full, camera, obs, rvecs, tvecs)
+    except np.linalg.LinAlgError:  # poses finite, yet degenerate (a board a hair from the camera)
+        raise InputError(f"{path}: rvecs / tvecs: the poses make the uncertainty problem singular") from None
+
+
+def in_file(path, exc: InputError) -> InputError:
+    """``exc`` with its message naming the file ``path`` (a model's or an Observations' own check does not)."""
+    return InputError(str(exc) if str(exc).startswith(str(path)) else f"{path}: {exc}")
+
+
+def recorded_views(record: dict, camera, path):
+    """(Observations, rvecs (V, 3), tvecs (V, 3)) a calibration file holds, checked before use: no
+    more corners than uwcalib computes with (counted before any array is built), one finite pose
+    per view, every corner in front of the camera where the model projects it."""
+    from ..calib.diagnostics import check_problem_size
+    from .calibfile import record_observations
+
+    try:
+        points = record["image_points"]
+        check_problem_size(len(points), sum(len(p) for p in points), camera.model.n_params, f"{path}: image_points")
+        obs = record_observations(record, camera.image_size)
+        poses = {name: np.asarray(record[name], float).reshape(-1, 3) for name in ("rvecs", "tvecs")}
+    except InputError as exc:
+        raise in_file(path, exc) from None
+    except (KeyError, TypeError, ValueError, OverflowError):
         raise InputError(f"{path}: its corners or poses are malformed") from None
+    _check_poses(poses, obs, camera, path)
+    return obs, poses["rvecs"], poses["tvecs"]
+
+
+def _check_poses(poses: dict, obs, camera, path) -> None:
+    from ..calib.objective import ReprojectionObjective
+
+    for name, values in poses.items():
+        if len(values) != obs.n_views:
+            raise InputError(f"{path}: {name}: {len(values)} poses for {obs.n_views} views")
+        bad = np.flatnonzero(~np.isfinite(values).all(axis=1))
+        if bad.size:
+            raise InputError(f"{path}: {name} of view {bad[0]} is not finite ({values[bad[0]].tolist()})")
+    at_centre = np.flatnonzero(~np.any(poses["tvecs"], axis=1))
+    if at_centre.size:
+        raise InputError(f"{path}: tvecs of view {at_centre[0]} is (0, 0, 0): the board at the camera's centre")
+    residuals = ReprojectionObjective(obs, poses["rvecs"], poses["tvecs"], model=camera.model).residuals(camera.params)
+    unseen = np.flatnonzero(~np.isfinite(residuals).all(axis=1))
+    if unseen.size:
+        raise InputError(f"{path}: rvecs / tvecs put {unseen.size} corners where the {camera.model.name} model "
+                         "projects nothing (behind the camera?)")
+
+
+def _with_covariance(path, full, camera, obs, rvecs, tvecs):
+    from types import SimpleNamespace
+
     from ..calib.refine import weights_of
+    from .calibfile import record_weighting
 
     sqrt_weight = None if obs is None else weights_of(record_weighting(full), obs)
     covariance, sigma, source = None, None, "none"
@@ -66,3 +111,28 @@ def load_calibration(path):
         undetermined = undetermined_parameters(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
     return SimpleNamespace(camera=camera, covariance=covariance, sigma_px=sigma, obs=obs, rvecs=rvecs, tvecs=tvecs,
                            source=source, path=path, sqrt_weight=sqrt_weight, undetermined=undetermined, record=full)
+
+
+def text_node(record: dict, key: str, path, default: str = "") -> str:
+    """A node that holds text (``optimizer``, ``refine_note``, ...): its text, ``default`` where
+    the file has none; an InputError naming the node when it holds anything else (a number)."""
+    from .calibfile import shown
+
+    value = record.get(key)
+    if value is None:
+        return default
+    if not isinstance(value, str):
+        raise InputError(f"{path}: {key} {shown(value)} is not text")
+    return value
+
+
+def text_list(record: dict, key: str, path, length: int) -> list[str]:
+    """A node listing one text per view (``view_names``): empty where the file has none."""
+    from .calibfile import shown
+
+    value = record.get(key)
+    if value is None:
+        return []
+    if not (isinstance(value, list) and len(value) in (0, length) and all(isinstance(v, str) for v in value)):
+        raise InputError(f"{path}: {key} {shown(value)} must be {length} names, one per view")
+    return value

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..core.version import __version__
 from ..core.files import atomic_write, ensure_folder
+from ..core.safety import check_writable_folder
 from ..models.paper import theta_to_opencv
 from ..models import Camera, get_model
 from ..detection.images import board_points
@@ -406,7 +407,8 @@ def default_dataset(quiet: bool = True) -> Path:
     folder = cache_root() / f"default-synth-{__version__}-{_renderer_digest()}-seed{DEFAULT_SPEC.seed}"
     if (folder / GROUND_TRUTH).is_file():
         return folder
-    folder.parent.mkdir(parents=True, exist_ok=True)
+    where = "UWCALIB_CACHE" if os.environ.get("UWCALIB_CACHE") else "the user cache folder"
+    check_writable_folder(ensure_folder(folder.parent, where), where)  # a file, or read-only: said now
     tmp = Path(tempfile.mkdtemp(prefix=".default-synth.", dir=folder.parent))
     try:
         if not quiet:
