@@ -211,7 +211,7 @@ def check_covariance(covariance, camera, where: str = "covariance") -> np.ndarra
     """The (D+6, D+6) covariance array for ``camera``, or :class:`InputError` naming ``where``."""
     try:
         cov = np.asarray(covariance, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"{where}: not a matrix of numbers") from None
     size = camera.model.n_params + 6
     if cov.shape != (size, size) or not np.isfinite(cov).all():
@@ -359,7 +359,7 @@ def is_covariance_shaped(covariance, camera) -> bool:
     """Whether ``covariance`` is a finite (D+6)² matrix of numbers for ``camera`` (PSD or not)."""
     try:
         cov = np.asarray(covariance, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return False
     size = camera.model.n_params + 6
     return cov.shape == (size, size) and bool(np.isfinite(cov).all())

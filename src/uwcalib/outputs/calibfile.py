@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import InputError
+from .nodes import number_node, shown
 from ..calib.objective import METRICS
 from ..core.files import _umask, atomic_write, check_output_path, ensure_folder  # moved; still importable from here
 
@@ -308,11 +309,12 @@ def record_observations(record: dict, image_size, names=(), report=()):
                         list(names), list(report), corner_sigma=[np.asarray(v, float).reshape(-1) for v in sigma])
 
 
-def record_weighting(record: dict) -> dict | None:
+def record_weighting(record: dict, where="calibration") -> dict | None:
     """A record's corner weighting (``{"weights", "floor_px"}``, as ``CalibrationResult.weighting``), or None."""
     if not record.get("corner_weights"):
         return None
-    return {"weights": str(record["corner_weights"]), "floor_px": float(record.get("corner_weights_floor_px", 0.0))}
+    return {"weights": str(record["corner_weights"]),
+            "floor_px": number_node(record, "corner_weights_floor_px", where, 0.0)}
 
 
 def _check_calibration_file(path) -> Path:
@@ -448,7 +450,7 @@ def _load_ros(text: str, path: Path) -> dict | None:
     try:
         K = np.asarray(data["camera_matrix"]["data"], float).reshape(3, 3)
         dist = np.asarray(data["distortion_coefficients"]["data"], float).ravel()
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, OverflowError):
         raise InputError(f"{path}: a camera_info file without a valid camera_matrix / distortion_coefficients") from None
     ros_model = data.get("distortion_model", "plumb_bob")
     if ros_model not in ("plumb_bob", "rational_polynomial", "equidistant"):
@@ -482,7 +484,7 @@ def load(path) -> dict:
         dist = record.get("distortion_coefficients")
         try:
             flat = np.asarray(dist, float).ravel() if dist is not None else np.zeros(0)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise InputError(f"{path}: distortion_coefficients must be a list of numbers") from None
         name = "opencv8" if flat.size > 5 and np.any(flat[5:] != 0) else "opencv5"
     try:
@@ -502,12 +504,12 @@ def load(path) -> dict:
         try:
             K = np.asarray(record["camera_matrix"], float).reshape(3, 3)
             dist = np.asarray(dist, float).ravel()
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise InputError(f"{path}: camera_matrix must be 3x3 numbers") from None
         K = _camera_matrix(K, path)
         try:
             params = model.from_opencv(K, dist)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise InputError(f"{path}: distortion_coefficients do not fit the {model.name} model") from None
     record["camera_model"] = model.name
     record["params"] = params
@@ -541,6 +543,8 @@ def parameter_vector(parameters: dict, model, where) -> np.ndarray:
             if n not in parameters:
                 raise InputError(f"{where}: parameters of {model.name} must be {', '.join(model.param_names)}")
             raise InputError(f"{where}: parameters/{n} is not a number ({value!r})")
+        if isinstance(value, (int, np.integer)) and not -2**1023 < value < 2**1023:  # no float holds 10**400
+            raise InputError(f"{where}: parameters/{n} = {shown(value)} is beyond a float's range")
     params = np.array([float(parameters[n]) for n in model.param_names])
     for n, value in zip(model.param_names[:4], params[:4]):  # fx, fy, cx, cy: pixels
         if np.isfinite(value) and abs(value) > MAX_PIXEL_PARAMETER:
@@ -568,7 +572,7 @@ def _check_copies(record: dict, model, params, path) -> None:
         return
     try:
         K = _camera_matrix(record["camera_matrix"], path)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"{path}: camera_matrix must be 3x3 numbers") from None
     mine = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1.0]])
     copies = [("camera_matrix", K, mine)]
@@ -579,7 +583,7 @@ def _check_copies(record: dict, model, params, path) -> None:
                 else "distortion_coefficients"
             copies.append((node, np.asarray(dist, float).ravel(),
                            np.asarray(model.to_opencv(params)[1], float).ravel()))
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise InputError(f"{path}: distortion_coefficients must be a list of numbers") from None
     for name, theirs, ours in copies:
         if theirs.shape != ours.shape or not np.allclose(theirs, ours, rtol=1e-9, atol=1e-12, equal_nan=False):
@@ -635,13 +639,6 @@ def free_mask(record: dict, model, where="calibration"):
                          f"({', '.join(model.param_names)})")
     names = [OLD_PARAMETER_NAMES.get(n, n) for n in names]
     return [name in names for name in model.param_names]
-
-
-def shown(value) -> str:
-    """``repr(value)`` cut to a line's worth (an image_width of 10**400 has 401 digits)."""
-    import reprlib
-
-    return reprlib.repr(value)
 
 
 def _install_writer() -> None:

@@ -195,7 +195,8 @@ def report_from_file(path, out) -> None:
     from ..calib.objective import ReprojectionObjective
     from ..core.observations import ImageRecord
     from ..calib.refine import flag_outliers, outlier_floor
-    from .loading import in_file, load_calibration, text_list, text_node
+    from .loading import in_file, load_calibration
+    from .nodes import text_list, text_node
 
     # the reader uncertainty / advise use: parameters, focal lengths, image size and model checked,
     # the file named in every error
@@ -222,7 +223,7 @@ def report_from_file(path, out) -> None:
         residuals = errors.residuals(theta)
         flagged, sigma = flag_outliers(residuals, floor=outlier_floor(obs))  # as calibrate judged them
         history = np.asarray(record.get("history") if record.get("history") is not None else [], float).ravel()
-        weighting = record_weighting(record)
+        weighting = record_weighting(record, path)
         folds = record.get("validation_folds")
         result = SimpleNamespace(
             theta=theta, camera=camera, model=model.name, param_names=model.param_names,

@@ -8,6 +8,7 @@ import numpy as np
 from ..calib.uncertainty import (calibration_covariance, check_covariance, is_covariance_shaped,
                                  undetermined_parameters)
 from ..core.errors import InputError
+from .nodes import number_node
 
 
 def load_calibration(path):
@@ -87,14 +88,15 @@ def _with_covariance(path, full, camera, obs, rvecs, tvecs):
     from ..calib.refine import weights_of
     from .calibfile import record_weighting
 
-    sqrt_weight = None if obs is None else weights_of(record_weighting(full), obs)
+    sqrt_weight = None if obs is None else weights_of(record_weighting(full, path), obs)
     covariance, sigma, source = None, None, "none"
     stored = None if full is None else full.get("uncertainty_covariance")
     undetermined = []
     if stored is not None:
+        stored_sigma = number_node(full, "uncertainty_sigma_px", path)
         try:
             covariance = check_covariance(stored, camera, f"{path}: uncertainty_covariance")
-            sigma = float(full.get("uncertainty_sigma_px", float("nan")))
+            sigma = stored_sigma
             source = "the file's uncertainty_covariance"
         except InputError:
             if obs is None or not is_covariance_shaped(stored, camera):
@@ -112,27 +114,3 @@ def _with_covariance(path, full, camera, obs, rvecs, tvecs):
     return SimpleNamespace(camera=camera, covariance=covariance, sigma_px=sigma, obs=obs, rvecs=rvecs, tvecs=tvecs,
                            source=source, path=path, sqrt_weight=sqrt_weight, undetermined=undetermined, record=full)
 
-
-def text_node(record: dict, key: str, path, default: str = "") -> str:
-    """A node that holds text (``optimizer``, ``refine_note``, ...): its text, ``default`` where
-    the file has none; an InputError naming the node when it holds anything else (a number)."""
-    from .calibfile import shown
-
-    value = record.get(key)
-    if value is None:
-        return default
-    if not isinstance(value, str):
-        raise InputError(f"{path}: {key} {shown(value)} is not text")
-    return value
-
-
-def text_list(record: dict, key: str, path, length: int) -> list[str]:
-    """A node listing one text per view (``view_names``): empty where the file has none."""
-    from .calibfile import shown
-
-    value = record.get(key)
-    if value is None:
-        return []
-    if not (isinstance(value, list) and len(value) in (0, length) and all(isinstance(v, str) for v in value)):
-        raise InputError(f"{path}: {key} {shown(value)} must be {length} names, one per view")
-    return value

@@ -1,0 +1,51 @@
+"""A calibration file's nodes read strictly: a node of the wrong type is an InputError naming the
+file and the node (an integer ``optimizer``, a text ``uncertainty_sigma_px``, an ``image_width``
+of 10**400 were internal errors)."""
+
+from __future__ import annotations
+
+import reprlib
+
+import numpy as np
+
+from ..core.errors import InputError
+
+
+def shown(value) -> str:
+    """``repr(value)`` cut to a line's worth (an image_width of 10**400 has 401 digits)."""
+    return reprlib.repr(value)
+
+
+def text_node(record: dict, key: str, where, default: str = "") -> str:
+    """A node that holds text (``optimizer``, ``refine_note``, ...): its text, ``default`` where
+    the file has none."""
+    value = record.get(key)
+    if value is None:
+        return default
+    if not isinstance(value, str):
+        raise InputError(f"{where}: {key} {shown(value)} is not text")
+    return value
+
+
+def text_list(record: dict, key: str, where, length: int) -> list[str]:
+    """A node listing one text per view (``view_names``): empty where the file has none."""
+    value = record.get(key)
+    if value is None:
+        return []
+    if not (isinstance(value, list) and len(value) in (0, length) and all(isinstance(v, str) for v in value)):
+        raise InputError(f"{where}: {key} {shown(value)} must be {length} names, one per view")
+    return value
+
+
+def number_node(record: dict, key: str, where, default: float = float("nan")) -> float:
+    """A node that holds one number (``uncertainty_sigma_px``, ``corner_weights_floor_px``):
+    ``default`` where the file has none; NaN is a number, a bool or a text is not."""
+    value = record.get(key)
+    if value is None:
+        return default
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InputError(f"{where}: {key} {shown(value)} is not a number")
+    try:
+        return float(value)
+    except OverflowError:
+        raise InputError(f"{where}: {key} {shown(value)} is not a number a float holds") from None
