@@ -76,6 +76,7 @@ MALFORMED = [
     ("floor_text", {"corner_weights_floor_px": [1, 2]}, "corner_weights_floor_px", WITH_POSES),
     ("nan_rvec", {"rvecs": _nan_rvec}, "rvecs", WITH_POSES),
     ("zero_tvecs", {"tvecs": _zero_tvecs}, "tvecs", WITH_POSES),
+    ("rms_10_400", {"rms": 10**400}, "rms", ("report",)),
     ("optimizer_int", {"optimizer": 3}, "optimizer", ("report",)),
     ("refine_note_int", {"refine_note": 3}, "refine_note", ("report",)),
     ("view_names_int", {"view_names": 3}, "view_names", ("report",)),
@@ -97,6 +98,16 @@ def test_18_a_malformed_node_is_named_by_every_reader(calibration, tmp_path, cap
     if others:
         code, _, err = run(_command(others[0], path, image, tmp_path), capsys)
         assert code == 0, (others[0], err)
+
+
+def test_18_corners_outside_the_declared_image_are_refused(calibration, tmp_path, capsys):
+    """image_width 3 for corners up to x = 600: the report drew them for 48 s, uncertainty answered."""
+    record, image = calibration
+    path = _edited(record, tmp_path, image_width=3)
+    for command in ("report", "uncertainty"):
+        code, _, err = run(_command(command, path, image, tmp_path), capsys)
+        one_line_exit_2(code, err)
+        assert str(path) in err and "image_points" in err and "outside the 3x480 image" in err, err
 
 
 def test_18_the_same_nodes_in_a_yaml_file(calibration, tmp_path, capsys):

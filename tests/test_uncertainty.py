@@ -265,7 +265,7 @@ def test_cli_bad_input_is_one_line_exit_2(calibrated, capsys, args, culprit):
     before = (folder / "c.yaml").read_bytes()
     record = calibfile.load(folder / "c.yaml")
     other = calibfile.result_record(res)
-    other["image_width"] = 640
+    other["image_width"] = 2000  # wider: its corners still inside the image (narrower is refused for that)
     (folder / "other-size.yaml").write_text(calibfile.to_yaml(other))
     calibfile.save_ros(res, folder / "ros.yaml")
     assert record["camera_model"] == "opencv5"

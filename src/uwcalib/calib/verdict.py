@@ -157,15 +157,20 @@ def _check_inside(result, size, reasons):
     if not pts.size:
         return
     width, height = size
-    lo = -0.5 - OUTSIDE_PX
-    outside = ((pts[:, 0] < lo) | (pts[:, 1] < lo) | (pts[:, 0] > width - 0.5 + OUTSIDE_PX)
-               | (pts[:, 1] > height - 0.5 + OUTSIDE_PX))
+    outside = outside_image(pts, size)
     if outside.mean() > MAX_OUTSIDE_FRACTION:
         hint = ""
         if pts[:, 0].max() <= height and pts[:, 1].max() <= width:
             hint = " (swapped? image_size is (width, height))"
         reasons.append(f"{int(outside.sum())} of {len(pts)} corners lie outside the {width:.0f}x{height:.0f} image: "
                        f"the image_size is wrong{hint}")
+
+
+def outside_image(points: np.ndarray, size) -> np.ndarray:
+    """(M,) bool: the pixels (M, 2) further than ``OUTSIDE_PX`` outside an image of ``size`` (width, height)."""
+    lo, (width, height) = -0.5 - OUTSIDE_PX, size
+    return ((points[:, 0] < lo) | (points[:, 1] < lo) | (points[:, 0] > width - 0.5 + OUTSIDE_PX)
+            | (points[:, 1] > height - 0.5 + OUTSIDE_PX))
 
 
 def _distinct_views(points) -> int:

@@ -196,7 +196,7 @@ def report_from_file(path, out) -> None:
     from ..core.observations import ImageRecord
     from ..calib.refine import flag_outliers, outlier_floor
     from .loading import in_file, load_calibration
-    from .nodes import text_list, text_node
+    from .nodes import number_node, text_list, text_node
 
     # the reader uncertainty / advise use: parameters, focal lengths, image size and model checked,
     # the file named in every error
@@ -229,16 +229,16 @@ def report_from_file(path, out) -> None:
             theta=theta, camera=camera, model=model.name, param_names=model.param_names,
             rvecs=rvecs, tvecs=tvecs, object_points=obs.object_points, image_size=size, metric=metric,
             metrics=errors.metrics(theta),
-            rms=float(record["rms"]), optimizer=text_node(record, "optimizer", path, "?"),
+            rms=number_node(record, "rms", path), optimizer=text_node(record, "optimizer", path, "?"),
             refine_note=text_node(record, "refine_note", path),
             views=view_diagnostics(obs, residuals), coverage=coverage(obs),
             std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs, model, camera.free,
                                             sqrt_weight=weights_of(weighting, obs))["theta"],
             outliers=list(np.flatnonzero(flagged)), robust_sigma=sigma, history=history,
             weighting=weighting,
-            zhang_metrics={m: float(record.get(f"zhang_error_{m}", float("nan"))) for m in METRICS},
+            zhang_metrics={m: number_node(record, f"zhang_error_{m}", path) for m in METRICS},
             validation=None if not folds or folds < 0 else {"folds": int(folds),
-                                                            "held_out_rms": float(record["validation_held_out_rms"])},
+                                                            "held_out_rms": number_node(record, "validation_held_out_rms", path)},
             verdict=_recorded(record),
         )
     except InputError as exc:

@@ -59,8 +59,18 @@ def recorded_views(record: dict, camera, path):
         raise in_file(path, exc) from None
     except (KeyError, TypeError, ValueError, OverflowError):
         raise InputError(f"{path}: its corners or poses are malformed") from None
+    _check_corners(obs, path)
     _check_poses(poses, obs, camera, path)
     return obs, poses["rvecs"], poses["tvecs"]
+
+
+def _check_corners(obs, path) -> None:
+    from ..calib.verdict import MAX_OUTSIDE_FRACTION, outside_image
+
+    outside = outside_image(np.concatenate(obs.image_points), obs.image_size)
+    if outside.mean() > MAX_OUTSIDE_FRACTION:  # as the verdict judges; a report drew them for 48 s
+        raise InputError(f"{path}: image_points: {outside.sum()} of {outside.size} corners lie outside the "
+                         f"{obs.image_size[0]}x{obs.image_size[1]} image of image_width / image_height")
 
 
 def _check_poses(poses: dict, obs, camera, path) -> None:
