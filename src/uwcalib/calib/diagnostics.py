@@ -105,8 +105,7 @@ def jacobian(obs: Observations, theta, rvecs, tvecs, model=OPENCV5, free=None, a
     derivatives (:class:`uwcalib.refine.JointProblem`; rows weighted by ``sqrt_weight`` (M,))."""
     from .refine import JointProblem
 
-    sets = [obs] if air is None else [obs, air]
-    check_problem_size(sum(s.n_views for s in sets), sum(s.n_points for s in sets), get_model(model).n_params)
+    check_problem_size(obs.n_views, obs.n_points, get_model(model).n_params)  # air: a mask of obs's views
     problem = JointProblem(obs, model, theta, free, air, sqrt_weight)
     x = problem.pack(theta, rvecs, tvecs)
     return problem.residuals(x), problem.jacobian(x).toarray()
