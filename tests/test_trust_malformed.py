@@ -77,6 +77,7 @@ MALFORMED = [
     ("nan_rvec", {"rvecs": _nan_rvec}, "rvecs", WITH_POSES),
     ("zero_tvecs", {"tvecs": _zero_tvecs}, "tvecs", WITH_POSES),
     ("rms_10_400", {"rms": 10**400}, "rms", ("report",)),
+    ("history_10_400", {"history": [1.0, 10**400]}, "history", ("report",)),
     ("optimizer_int", {"optimizer": 3}, "optimizer", ("report",)),
     ("refine_note_int", {"refine_note": 3}, "refine_note", ("report",)),
     ("view_names_int", {"view_names": 3}, "view_names", ("report",)),

@@ -196,7 +196,7 @@ def report_from_file(path, out) -> None:
     from ..core.observations import ImageRecord
     from ..calib.refine import flag_outliers, outlier_floor
     from .loading import in_file, load_calibration
-    from .nodes import number_node, text_list, text_node
+    from .nodes import number_node, numbers_node, text_list, text_node
 
     # the reader uncertainty / advise use: parameters, focal lengths, image size and model checked,
     # the file named in every error
@@ -222,7 +222,7 @@ def report_from_file(path, out) -> None:
         errors = ReprojectionObjective(obs, rvecs, tvecs, metric, model)
         residuals = errors.residuals(theta)
         flagged, sigma = flag_outliers(residuals, floor=outlier_floor(obs))  # as calibrate judged them
-        history = np.asarray(record.get("history") if record.get("history") is not None else [], float).ravel()
+        history = numbers_node(record, "history", path)
         weighting = record_weighting(record, path)
         folds = record.get("validation_folds")
         result = SimpleNamespace(
@@ -243,7 +243,7 @@ def report_from_file(path, out) -> None:
         )
     except InputError as exc:
         raise in_file(path, exc) from None
-    except (KeyError, TypeError, ValueError, IndexError, AttributeError):
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError):
         raise InputError(f"{path}: not a complete uwcalib calibration file (a node is missing or of the wrong type)") from None
     write_calibration_report(result, obs, out)
 

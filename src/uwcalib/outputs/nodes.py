@@ -49,3 +49,14 @@ def number_node(record: dict, key: str, where, default: float = float("nan")) ->
         return float(value)
     except OverflowError:
         raise InputError(f"{where}: {key} {shown(value)} is not a number a float holds") from None
+
+
+def numbers_node(record: dict, key: str, where) -> np.ndarray:
+    """A node that holds a list of numbers (``history``), flattened: empty where the file has none."""
+    value = record.get(key)
+    if value is None:
+        return np.zeros(0)
+    try:
+        return np.asarray(value, float).ravel()
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{where}: {key} {shown(value)} must be a list of numbers") from None
