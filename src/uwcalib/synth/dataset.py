@@ -193,9 +193,10 @@ def board_texture(target) -> np.ndarray | None:
     return board_image(target, TEXTURE_PX_PER_SQUARE, margin_squares=0).astype(np.float64) / 255.0
 
 
-def render_views(poses, rays, spec: SynthSpec, water: Water, rngs, occluders=None) -> list[np.ndarray]:
+def render_views(poses, rays, spec: SynthSpec, water: Water, rngs, occluders=None, done=None) -> list[np.ndarray]:
     """uint8 RGB images, one per pose; rngs: one generator per view (lighting, noise);
-    occluders: per view (nx, ny, c) or None (see :func:`.render.render_radiance`)."""
+    occluders: per view (nx, ny, c) or None (see :func:`.render.render_radiance`); done(i): told
+    as each view is rendered (progress)."""
     images = []
     margin = spec.board_margin
     texture = board_texture(spec.target)
@@ -207,6 +208,8 @@ def render_views(poses, rays, spec: SynthSpec, water: Water, rngs, occluders=Non
                                    occluder=occluder)
         centre = R @ np.array([(spec.pattern[0] - 1) / 2 * spec.square, (spec.pattern[1] - 1) / 2 * spec.square, 0]) + t
         images.append(finish(radiance, water, float(np.linalg.norm(centre)) * 1e-3, rng))
+        if done is not None:
+            done(len(images) - 1)
     return images
 
 
@@ -267,15 +270,22 @@ def _synthesize_into(out: Path, spec: SynthSpec, target, quiet: bool, written: l
                          margin, np.random.default_rng(pose_seq), port=spec.port)
     poses, occluders = partial_views(poses, camera, spec, np.random.default_rng(partial_seq))
     rngs = [np.random.default_rng(s) for s in view_seq.spawn(len(poses))]
-    rays = camera_rays(camera, spec.image_size, SUPERSAMPLE, spec.port)
-    images = render_views(poses, rays, spec, water, rngs, occluders)
+    say = (lambda line: None) if quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    rays = camera_rays(camera, spec.image_size, SUPERSAMPLE, spec.port,
+                       done=lambda f: say(f"  rays of {spec.image_size[0]}x{spec.image_size[1]} pixels x "
+                                          f"{SUPERSAMPLE * SUPERSAMPLE} samples (the lens's exact inverse): {f:.0%}"))
+
+    def name_of(i: int) -> str:
+        return f"{HOLDOUT_DIR}/holdout{i - spec.views:02d}.png" if i >= spec.views else f"view{i:02d}.png"
+
+    images = render_views(poses, rays, spec, water, rngs, occluders,
+                          done=lambda i: say(f"  rendered {name_of(i)} ({i + 1}/{len(poses)})"))
 
     board = board_points(spec.pattern, spec.square)
     records = []
     for i, ((R, t), image, occluder) in enumerate(zip(poses, images, occluders)):
         holdout = i >= spec.views
-        name = f"holdout{i - spec.views:02d}.png" if holdout else f"view{i:02d}.png"
-        relative = f"{HOLDOUT_DIR}/{name}" if holdout else name
+        relative = name_of(i)
         atomic_write(out / relative, _encode_png(image))
         written.append(out / relative)
         rvec = cv2.Rodrigues(R)[0].ravel()
@@ -284,8 +294,6 @@ def _synthesize_into(out: Path, spec: SynthSpec, target, quiet: bool, written: l
         records.append({"name": relative, "holdout": holdout, "rvec": rvec.tolist(), "tvec": t.tolist(),
                         "corners": corners.tolist(), "visible": np.flatnonzero(visible).tolist(),
                         "occluder": None if occluder is None else list(occluder)})
-        if not quiet:
-            print(f"  rendered {relative}", file=sys.stderr, flush=True)
     camera_record = {"model": camera.model.name, "theta_names": list(camera.param_names),
                      "theta": camera.params.tolist(), "camera_matrix": camera.camera_matrix.tolist(),
                      "image_width": spec.image_size[0], "image_height": spec.image_size[1]}

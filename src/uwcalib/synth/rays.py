@@ -22,10 +22,11 @@ from ..models.housing import DEFAULTS as PORT_DEFAULTS  # one default per physic
 from ..models.kernels import unproject_point, unproject_ray
 
 
-def _pixel_rays(code, k, width, height, s, directions, valid):  # pragma: no cover
-    """Ray directions of every sub-pixel sample, row-major, in place (the model's inverse map)."""
+def _pixel_rays(code, k, width, first, stop, s, directions, valid):  # pragma: no cover
+    """Ray directions of the sub-pixel samples of sample rows ``first`` to ``stop`` (of H·s),
+    row-major, in place (the model's inverse map)."""
     row = width * s
-    for sv in numba.prange(height * s):
+    for sv in numba.prange(first, stop):
         v = (sv // s) + ((sv % s) + 0.5) / s - 0.5
         for su in range(row):
             u = (su // s) + ((su % s) + 0.5) / s - 0.5
@@ -123,10 +124,11 @@ def pixel_samples(image_size: tuple[int, int], supersample: int) -> np.ndarray:
     return np.stack([uu, vv], axis=-1)
 
 
-def _pixel_port_rays(code, k, width, height, s, origins, directions, valid):  # pragma: no cover
-    """Rays (origin, direction) of every sub-pixel sample through a housing, row-major, in place."""
+def _pixel_port_rays(code, k, width, first, stop, s, origins, directions, valid):  # pragma: no cover
+    """Rays (origin, direction) of the sub-pixel samples of sample rows ``first`` to ``stop``
+    through a housing, row-major, in place."""
     row = width * s
-    for sv in numba.prange(height * s):
+    for sv in numba.prange(first, stop):
         v = (sv // s) + ((sv % s) + 0.5) / s - 0.5
         for su in range(row):
             u = (su // s) + ((su % s) + 0.5) / s - 0.5
@@ -137,23 +139,34 @@ def _pixel_port_rays(code, k, width, height, s, origins, directions, valid):  # 
             directions[i, 0], directions[i, 1], directions[i, 2] = (dx, dy, dz) if ok else (0.0, 0.0, 1.0)
 
 
-def camera_rays(camera, image_size: tuple[int, int], supersample: int, port=None):
+#: the rays are computed in this many bands of rows, each reported (a 1280x720 image: ~1 s each)
+RAY_BANDS = 8
+
+
+def camera_rays(camera, image_size: tuple[int, int], supersample: int, port=None, done=None):
     """Rays of every sub-pixel sample, camera frame: (origins (N, 3) float32 or None, directions
     (N, 3) float32, valid (N,)), N = H·s · W·s in row-major sample order (the samples of
     :func:`pixel_samples`). camera: a :class:`uwcalib.models.Camera`; port: seen through it (the
-    housing model's own inverse, :func:`uwcalib.models.kernels.unproject_ray`)."""
+    housing model's own inverse, :func:`uwcalib.models.kernels.unproject_ray`). done(fraction):
+    told after each of :data:`RAY_BANDS` bands of rows (progress; each sample's ray is its own)."""
     width, height = image_size
     n = width * height * supersample * supersample
     camera = housed(camera, port)
     directions = np.empty((n, 3), dtype=np.float32)
     valid = np.empty(n, dtype=np.bool_)
+    origins = None if camera.model.central else np.empty_like(directions)
     k = np.ascontiguousarray(camera.params, dtype=np.float64)
     code = camera.model.code
-    if camera.model.central:
-        _model_kernel(_pixel_rays, code)(code, k, width, height, supersample, directions, valid)
-        return None, directions, valid
-    origins = np.empty_like(directions)
-    _model_kernel(_pixel_port_rays, code)(code, k, width, height, supersample, origins, directions, valid)
+    kernel = _model_kernel(_pixel_rays if origins is None else _pixel_port_rays, code)
+    rows = height * supersample
+    edges = np.linspace(0, rows, RAY_BANDS + 1).round().astype(int)
+    for band, (first, stop) in enumerate(zip(edges[:-1], edges[1:])):
+        if origins is None:
+            kernel(code, k, width, int(first), int(stop), supersample, directions, valid)
+        else:
+            kernel(code, k, width, int(first), int(stop), supersample, origins, directions, valid)
+        if done is not None:
+            done((band + 1) / RAY_BANDS)
     return origins, directions, valid
 
 
