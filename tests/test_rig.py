@@ -397,7 +397,7 @@ def test_cli_rig_on_opencv_pairs(tmp_path, capsys):
     assert not (tmp_path / "other.yaml").exists()
 
 
-def test_measure_lengths_from_a_file_read_back(sim, rig, tmp_path):
+def test_measure_lengths_from_a_file_read_back(sim, rig, tmp_path, capsys):
     from uwcalib.cli import main
     from uwcalib.rig.measure import measure_pairs
 
@@ -424,6 +424,20 @@ def test_measure_lengths_from_a_file_read_back(sim, rig, tmp_path):
     assert main(["measure", str(tmp_path / "rig.yaml"), "--pairs", str(tmp_path / "pairs.csv")]) == 0
     (tmp_path / "bad.csv").write_text("label,left_x1,left_y1,left_x2,left_y2\nb,1,2,3,4\n")
     assert main(["measure", str(tmp_path / "rig.yaml"), "--pairs", str(tmp_path / "bad.csv")]) == 2
+    # a rig recorded as not trusted is refused, as a calibration is, unless --force (then said)
+    import json
+
+    rig.save(tmp_path / "rig.json")
+    record = json.loads((tmp_path / "rig.json").read_text())
+    record["verdict"] = "too few captures seen by both cameras"
+    (tmp_path / "untrusted.json").write_text(json.dumps(record))
+    measure = ["measure", str(tmp_path / "untrusted.json"), "--pairs", str(tmp_path / "pairs.csv")]
+    capsys.readouterr()
+    assert main(measure) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "recorded as not trusted (too few captures" in err and "force" in err
+    assert main([*measure, "--force"]) == 0
+    assert "WARNING" in capsys.readouterr().err
 
 
 def test_robust_loss_and_outlier_flags(sim, rig):

@@ -6,10 +6,11 @@ from pathlib import Path
 
 import click
 
+from ..core.errors import InputError
 from ..core.safety import check_outputs
 from ..core.targets import check_square, parse_pattern
 from ..detection.images import DETECTORS
-from ._shared import _check_square_limit, cli
+from ._shared import _check_square_limit, _force_option, cli
 
 
 @cli.command("rig")
@@ -54,13 +55,28 @@ def rig_command(cameras, pattern, square, models, housings, port, detector, outp
 @click.argument("rig_file", type=click.Path(path_type=Path))
 @click.option("--pairs", required=True, type=click.Path(path_type=Path),
               help="CSV: NAME_x1,NAME_y1,NAME_x2,NAME_y2 per camera (the ends' pixels), optional label.")
-def measure_command(rig_file, pairs) -> None:
+@_force_option
+def measure_command(rig_file, pairs, force) -> None:
     """Lengths between point pairs seen by a rig's cameras, with their 1-sigma (the rig's
     calibration covariance and pixel noise), in the unit of the rig's --square."""
-    from ..rig import load_rig
     from ..rig.measure import format_rows, measure_pairs
 
-    click.echo(format_rows(measure_pairs(load_rig(rig_file), pairs)))
+    click.echo(format_rows(measure_pairs(_trusted_rig(rig_file, force), pairs)))
+
+
+def _trusted_rig(rig_file, force: bool):
+    """The rig of ``rig_file``, refused when its recorded verdict is not ok unless ``force`` (then
+    said on stderr), as the commands reading a calibration do."""
+    from ..rig import Rig
+    from ..rig.loading import load
+
+    rig = load(rig_file, force=force)
+    if not isinstance(rig, Rig):
+        raise InputError(f"{rig_file}: a single camera's calibration, not a rig file (uwcalib rig --output rig.yaml)")
+    if force and rig.verdict is not None and not rig.verdict.ok and rig.verdict.reasons:
+        click.echo(f"uwcalib: WARNING: {rig_file} is not trusted (verdict: {rig.verdict}); used because of --force",
+                   err=True)
+    return rig
 
 
 @cli.command("rig-check")
@@ -71,15 +87,15 @@ def measure_command(rig_file, pairs) -> None:
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
 @click.option("--plot", "plot_path", type=click.Path(path_type=Path), help="Also draw error against range (PNG).")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
-def rig_check_command(rig_file, cameras, pattern, square, detector, plot_path, quiet) -> None:
+@_force_option
+def rig_check_command(rig_file, cameras, pattern, square, detector, plot_path, quiet, force) -> None:
     """The board's known lengths re-measured by a rig in captures not used to calibrate it
     (NAME=FOLDER per camera, or two folders for the rig's two cameras): error in % against distance."""
-    from ..rig import load_rig
     from ..rig.check import format_rows, plot_rows, rig_check
     from ..rig.command import parse_assignments
 
     check_outputs([("--plot", plot_path, "png")], [rig_file])
-    rig = load_rig(rig_file)
+    rig = _trusted_rig(rig_file, force)
     if all("=" not in c for c in cameras) and len(cameras) == len(rig.names):
         cameras = [f"{n}={c}" for n, c in zip(rig.names, cameras)]
     rows, how = rig_check(rig, parse_assignments(cameras, "camera"), parse_pattern(pattern),

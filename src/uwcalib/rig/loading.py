@@ -96,11 +96,12 @@ def load(path, *, force: bool = False):
     if _is_rig_file(path):
         rig = load_rig(path)
         if not force and rig.verdict is not None and not rig.verdict.ok and rig.verdict.reasons:
-            raise InputError(f"{path}: the rig was recorded as not trusted ({rig.verdict}); force=True to load it anyway")
+            raise InputError(f"{path}: the rig was recorded as not trusted ({rig.verdict}); --force (Python: "
+                             "force=True) uses it anyway")
         return rig
     record = load_record(path)
     verdict = verdict_in(record)
     if not force and verdict is not None and not verdict[0]:
-        raise InputError(f"{path}: the calibration was recorded as not trusted ({verdict[1]}); force=True to load "
-                         "it anyway")
+        raise InputError(f"{path}: the calibration was recorded as not trusted ({verdict[1]}); --force (Python: "
+                         "force=True) uses it anyway")
     return camera_from_record(record, path)
