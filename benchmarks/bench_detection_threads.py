@@ -23,22 +23,12 @@ from _common import best_time
 
 def far_blurred_board(px: int = 24, seed: int = 0):
     """(8-bit image, exact inner corners (54, 2), the target): a 10x7 ChArUco board drawn by
-    OpenCV, tilted, at low contrast, blurred (σ 2 px) and noisy (8 grey levels)."""
-    import cv2
-
+    OpenCV, tilted, at low contrast, blurred and noisy (:func:`uwcalib.synth.flat.blurred_charuco_view`)."""
     from uwcalib.core.targets import Charuco
+    from uwcalib.synth.flat import blurred_charuco_view
 
     target = Charuco((10, 7), 30.0, 22.0)
-    w, h = target.squares[0] * px + 2 * px, target.squares[1] * px + 2 * px
-    flat = target.opencv_board().generateImage((w, h), marginSize=px).astype(float)
-    H = cv2.getPerspectiveTransform(np.float32([[0, 0], [w, 0], [w, h], [0, h]]),
-                                    np.float32([[60, 40], [w + 20, 70], [w - 10, h + 30], [40, h + 60]]))
-    image = 50 + cv2.warpPerspective(flat, H, (w + 80, h + 120), borderValue=255) / 255 * 70
-    image = cv2.GaussianBlur(image, (0, 0), 2.0) + np.random.default_rng(seed).normal(0, 8, (h + 120, w + 80))
-    cols, rows = target.inner_corners
-    grid = np.array([[(i + 2) * px - 0.5, (j + 2) * px - 0.5] for j in range(rows) for i in range(cols)])
-    truth = cv2.perspectiveTransform(grid.reshape(-1, 1, 2), H).reshape(-1, 2)
-    return np.clip(np.round(image), 0, 255).astype(np.uint8), truth, target
+    return (*blurred_charuco_view(target, px, seed), target)
 
 
 def main() -> None:

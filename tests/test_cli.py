@@ -196,8 +196,11 @@ def test_every_command_takes_out_and_output_alike():
     from uwcalib.cli._group import COMMANDS
 
     ctx = click.Context(cli)
+    writing = 0
     for name in COMMANDS:
         command = cli.get_command(ctx, name)
         opts = {o for p in command.params for o in getattr(p, "opts", [])}
         if opts & {"--out", "--output"}:
             assert {"--out", "--output"} <= opts, name
+            writing += 1
+    assert writing == 9  # calibrate, rig, undistort, convert, report, synth, board, reproduce, live

@@ -583,18 +583,17 @@ def test_undistort_rectify_puts_a_points_two_images_on_one_row(tmp_path, capsys)
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "a single camera's calibration" in err
     assert not (tmp_path / "r2").exists()
-
-
-def _rotation(rvec):
-    import cv2
-
-    return cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0]
+    code = main(["undistort", str(rig_file), str(folders["left"]), str(folders["right"]), "--rectify", "--out",
+                 str(tmp_path / "nowhere" / "r3")])  # a folder whose parent is missing: named (it was exit 1)
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "does not exist" in err
 
 
 def test_ros_stereo_pair_and_kalibr_camchain_read_back_to_the_same_rig(rig, tmp_path):
     """The rig as a ROS stereo pair (rectified camera_info files) and, for three cameras of
     Kalibr's models, as a camchain (T_cn_cnm1 chained, metres): read back, the same cameras and
     poses; an opencv5 camera with k3 (Kalibr's radtan has none) is refused."""
+    from uwcalib.core.geometry import rotations
     from uwcalib.models import DS, KB4, Camera
     from uwcalib.rig.exports import kalibr_camchain, read_kalibr, read_ros_pair, ros_pair
 
@@ -613,8 +612,8 @@ def test_ros_stereo_pair_and_kalibr_camchain_read_back_to_the_same_rig(rig, tmp_
     cameras = {"left": Camera(KB4, [400.0, 401.0, 640.0, 480.0, 0.02, -0.01, 0.003, -0.001], (1280, 960)),
                "right": Camera(KB4, [402.0, 400.0, 630.0, 470.0, 0.01, -0.02, 0.004, -0.002], (1280, 960)),
                "top": Camera(DS, [350.0, 351.0, 640.0, 480.0, -0.1, 0.6], (1280, 960))}
-    extrinsics = {"left": (np.eye(3), np.zeros(3)), "right": (_rotation([0.01, -0.08, 0.02]), np.array([-300.0, 2.0, 5.0])),
-                  "top": (_rotation([0.3, 0.02, -0.01]), np.array([-150.0, 200.0, -20.0]))}
+    extrinsics = {"left": (np.eye(3), np.zeros(3)), "right": (rotations([0.01, -0.08, 0.02])[0], np.array([-300.0, 2.0, 5.0])),
+                  "top": (rotations([0.3, 0.02, -0.01])[0], np.array([-150.0, 200.0, -20.0]))}
     three = Rig(names=list(cameras), cameras=cameras, extrinsics=extrinsics, rms=0.2)
     chain = tmp_path / "camchain.yaml"
     chain.write_text(kalibr_camchain(three, 0.001))

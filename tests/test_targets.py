@@ -10,6 +10,7 @@ import pytest
 
 import uwcalib
 from uwcalib.cli import main
+from uwcalib.synth.flat import blurred_charuco_view
 from uwcalib.core.errors import InputError
 from uwcalib.core.targets import Charuco, Chessboard, board_image, load_board, save_board
 
@@ -300,30 +301,11 @@ def test_choose_skips_frames_where_the_board_moves():
     assert len(chosen) == 2 and chosen[0] < 10 <= 30 <= chosen[1]
 
 
-def _blurred_board(target, px: int, seed: int, ids=None):
-    """A ChArUco board drawn by OpenCV (``ids`` on it: the board's own by default), tilted, at low
-    contrast, blurred (σ 2 px) and noisy (8 grey levels) as in turbid water; and the exact pixel of
-    every inner corner."""
-    import cv2
-
-    board = target.opencv_board() if ids is None else cv2.aruco.CharucoBoard(
-        target.squares, target.square, target.marker, target.aruco_dictionary(), np.asarray(ids))
-    w, h = target.squares[0] * px + 2 * px, target.squares[1] * px + 2 * px
-    flat = board.generateImage((w, h), marginSize=px).astype(float)
-    H = cv2.getPerspectiveTransform(np.float32([[0, 0], [w, 0], [w, h], [0, h]]),
-                                    np.float32([[60, 40], [w + 20, 70], [w - 10, h + 30], [40, h + 60]]))
-    image = 50 + cv2.warpPerspective(flat, H, (w + 80, h + 120), borderValue=255) / 255 * 70
-    image = cv2.GaussianBlur(image, (0, 0), 2.0) + np.random.default_rng(seed).normal(0, 8, (h + 120, w + 80))
-    cols, rows = target.inner_corners
-    grid = np.array([[(i + 2) * px - 0.5, (j + 2) * px - 0.5] for j in range(rows) for i in range(cols)])
-    return np.clip(np.round(image), 0, 255).astype(np.uint8), cv2.perspectiveTransform(grid.reshape(-1, 1, 2), H).reshape(-1, 2)
-
-
 def test_turbid_charuco_markers_are_decoded_on_the_board_lattice():
     from uwcalib.detection.charuco import detector_for, find_charuco
 
     target = Charuco((10, 7), 30.0, 22.0)
-    gray, truth = _blurred_board(target, 36, seed=0)
+    gray, truth = blurred_charuco_view(target, 36, seed=0)
     assert detector_for(target).detectBoard(gray)[1] is None  # OpenCV decodes no marker here
     corners, ids, detail, sigma = find_charuco(gray, target)
     assert "board decoding" in detail and len(ids) >= 20
@@ -336,7 +318,7 @@ def test_another_board_of_the_same_dictionary_is_not_taken_for_ours(px):
     from uwcalib.detection.charuco import find_charuco
 
     target = Charuco((10, 7), 30.0, 22.0)
-    gray, _ = _blurred_board(target, px, seed=0, ids=np.arange(35, 70))  # markers 35–69: valid codes, not ours
+    gray, _ = blurred_charuco_view(target, px, seed=0, ids=np.arange(35, 70))  # markers 35–69: valid codes, not ours
     corners, ids, detail, _ = find_charuco(gray, target)
     assert corners is None and "no sure placement" in detail
     if px == 48:  # its squares are found as a chessboard, and their markers read there fit no placement either
@@ -377,7 +359,7 @@ def test_the_board_model_fit_finds_far_blurred_corners():
     from uwcalib.detection.charuco import board_model_fit
 
     target = Charuco((10, 7), 30.0, 22.0)
-    gray, truth = _blurred_board(target, 24, seed=0)
+    gray, truth = blurred_charuco_view(target, 24, seed=0)
     ids = np.arange(54)
     start = truth + np.random.default_rng(1).normal(0, 0.5, truth.shape)
     fitted, sigma = board_model_fit(gray, start, np.c_[ids % 9, ids // 9], target)

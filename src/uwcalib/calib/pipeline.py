@@ -19,6 +19,7 @@ dropping flagged views, cross-validation folds, ``model="auto"``) replay the sam
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -352,6 +353,16 @@ def _without_outliers(result: CalibrationResult, obs: Observations) -> Observati
 AUTO_TIE = 0.01
 
 
+def _views_needed(validate: str) -> int:
+    """The fewest views with which every fold of the held-out rule ``validate`` (``loo``,
+    ``kfold:K``) still trains on 3: each fold leaves out ⌈n / K⌉ views (one for ``loo``)."""
+    k = None if validate == "loo" else int(validate.split(":", 1)[1])
+    n = 3
+    while n - (1 if k is None else math.ceil(n / min(k, n))) < 3:
+        n += 1
+    return n
+
+
 def _degenerate_views(obs: Observations) -> str:
     """The views whose board points span less than a plane's two directions ("view03, view07"), or ""."""
     names = []
@@ -370,8 +381,7 @@ def select_model(obs: Observations, config: CalibrationConfig, callback=None, pr
     each candidate and fold as it starts."""
     validate = config.validate or config.auto_validate
     if config.validate is None:  # the default held-out rule: say what it needs, not an option never given
-        k = obs.n_views if validate == "loo" else int(validate.split(":", 1)[1])
-        needed = next(n for n in range(3, 10 ** 6) if n - -(-n // max(min(k, n), 1)) >= 3)
+        needed = _views_needed(validate)
         if obs.n_views < needed:
             raise InputError(f"--model auto chooses the model by its held-out error ({validate}: each fold calibrated "
                              f"without its views), which needs at least {needed} views; {obs.n_views} here: give "

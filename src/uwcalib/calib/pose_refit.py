@@ -29,7 +29,7 @@ import numpy as np
 
 from ..core.geometry import rotations, rvecs_from_rotations
 from ..models import OPENCV5, get_model
-from ..models._common import _clone, compile_pair, pick
+from ..models._common import _clone, compile_pair, pick, solve_small
 from ..models.kernels import model_functions, point, reduce_metric, unproject_point
 from .objective import METRICS, check_metric, metric_code
 from ..core.observations import Observations
@@ -130,36 +130,6 @@ def _pose_from_normalised_homography(M, R, t):  # pragma: no cover - compiled
             R[i, j] = Q[i, j]
 
 
-@numba.njit(inline="always")
-def _solve(A, b, x):  # pragma: no cover - compiled
-    """x = A⁻¹ b for a small n×n system (n = len(b): the 8×8 ray homography, the 6×6 pose step) by
-    Gaussian elimination with partial pivoting (in place on A, b). Returns False when A is
-    singular (where ``np.linalg.solve`` raised inside the kernel)."""
-    n = b.shape[0]
-    for c in range(n):
-        pivot = c
-        for r in range(c + 1, n):
-            if abs(A[r, c]) > abs(A[pivot, c]):
-                pivot = r
-        if A[pivot, c] == 0.0 or not math.isfinite(A[pivot, c]):
-            return False
-        if pivot != c:
-            for j in range(n):
-                A[c, j], A[pivot, j] = A[pivot, j], A[c, j]
-            b[c], b[pivot] = b[pivot], b[c]
-        for r in range(c + 1, n):
-            f = A[r, c] / A[c, c]
-            for j in range(c, n):
-                A[r, j] -= f * A[c, j]
-            b[r] -= f * b[c]
-    for c in range(n - 1, -1, -1):
-        acc = b[c]
-        for j in range(c + 1, n):
-            acc -= A[c, j] * x[j]
-        x[c] = acc / A[c, c]
-    return True
-
-
 @numba.njit(cache=True)
 def _homography_pose(k, H, R, t):  # pragma: no cover - compiled
     """Pose from a board→pixel homography H (3, 3) and k's camera matrix (distortion ignored)."""
@@ -208,7 +178,7 @@ def _ray_homography_pose(code, k, board, observed, lo, hi, T, R, t):  # pragma: 
     if used < 4:
         return False
     h = np.empty(8)
-    if not _solve(A, b, h):
+    if not solve_small(A, b, h):
         return False
     Hn = np.empty((3, 3))
     Hn[0, 0], Hn[0, 1], Hn[0, 2] = h[0], h[1], h[2]
@@ -300,7 +270,7 @@ def _score_refit(code, params, board, observed, view_start, R0, t0, homographies
                         finite &= math.isfinite(JtJ[i, c])
                 for i in range(6):
                     Jtr[i] = -Jtr[i]
-                if not finite or not _solve(JtJ, Jtr, delta):
+                if not finite or not solve_small(JtJ, Jtr, delta):
                     bad = True
                     break
                 _rotate(R, delta[:3])

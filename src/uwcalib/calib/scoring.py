@@ -187,8 +187,6 @@ def load_ground_truth(folder) -> dict | None:
     file of that name — is no ground truth: ignored, the folder calibrated as any other."""
     import json
 
-    from ..core.errors import InputError
-
     path = Path(folder) / GROUND_TRUTH
     if not path.is_file():
         return None

@@ -291,6 +291,21 @@ def _check_trusted(path, force: bool) -> None:
     click.echo(f"uwcalib: WARNING: {path} is not trusted (verdict: {verdict[1]}); used because of --force", err=True)
 
 
+def trusted_rig(rig_file, force: bool):
+    """The rig of ``rig_file``, refused when its recorded verdict is not ok unless ``force`` (then
+    said on stderr), as the commands reading a calibration do."""
+    from ..rig import Rig
+    from ..rig.loading import load
+
+    rig = load(rig_file, force=force)
+    if not isinstance(rig, Rig):
+        raise InputError(f"{rig_file}: a single camera's calibration, not a rig file (uwcalib rig --output rig.yaml)")
+    if force and rig.verdict is not None and not rig.verdict.ok and rig.verdict.reasons:
+        click.echo(f"uwcalib: WARNING: {rig_file} is not trusted (verdict: {rig.verdict}); used because of --force",
+                   err=True)
+    return rig
+
+
 class SectionedCommand(click.Command):
     """A command whose ``--help`` lists its options in sections, the basic ones first
     (``sections``: title → option names, without the dashes); the rest under "Other options"."""

@@ -169,8 +169,6 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
                   inputs)
     if save_frames is not None:  # the frames, frames.csv and board.yaml: into a new or empty folder
         check_new_folder(save_frames, "--save-frames")
-        if not save_frames.absolute().parent.is_dir():
-            raise InputError(f"--save-frames {save_frames}: folder {save_frames.absolute().parent} does not exist")
     port = _port_options(housing, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass,
                          n_water)
     _check_working_distance(working_distance)
@@ -244,5 +242,5 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
         if quiet:  # one line: what was written, how good, whether to trust it
             click.echo(f"wrote {', '.join(str(path) for path, _ in contents)} ({result.model}, rms {result.rms:.6g} px, "
                        f"verdict: {verdict})" + "".join(f"; {note}" for note in replaced))
-        for line in [] if quiet else [f"wrote {path}" for path, _ in contents] + replaced:
-            click.echo(line)
+        else:
+            click.echo("\n".join([f"wrote {path}" for path, _ in contents] + replaced))

@@ -9,7 +9,7 @@ import click
 from ..core.files import atomic_write
 from ..core.safety import check_outputs
 from ..core.errors import InputError
-from ._shared import _check_trusted, _check_working_distance, _force_option, _given_options, _render, cli
+from ._shared import _check_trusted, _check_working_distance, _force_option, _given_options, _render, cli, trusted_rig
 
 
 @cli.command("report")
@@ -67,16 +67,11 @@ def undistort(calibration, images, out, alpha, distance, rectify, quiet, force) 
     from ..outputs.undistort import undistort_images
 
     if rectify:
-        from ..rig import Rig
-        from ..rig.loading import load
         from ..rig.rectify import rectify_images
 
         if distance is not None:
             raise InputError("--distance: not with --rectify (rectification is for pinhole cameras without a port)")
-        rig = load(calibration, force=force)
-        if not isinstance(rig, Rig):
-            raise InputError(f"--rectify: {calibration} is a single camera's calibration; give a rig file "
-                             "(uwcalib rig --output rig.yaml)")
+        rig = trusted_rig(calibration, force)
         written = rectify_images(rig, list(images), out, alpha if "--alpha" in _given_options() else -1.0)
         click.echo("wrote " + ", ".join(f"{len(v)} rectified {name} image(s)" for name, v in written.items())
                    + f" to {out}")

@@ -6,11 +6,10 @@ from pathlib import Path
 
 import click
 
-from ..core.errors import InputError
 from ..core.safety import check_outputs
 from ..core.targets import check_square, parse_pattern
 from ..detection.images import DETECTORS
-from ._shared import _check_square_limit, _force_option, cli
+from ._shared import _check_square_limit, _force_option, cli, trusted_rig
 
 
 @cli.command("rig")
@@ -61,22 +60,7 @@ def measure_command(rig_file, pairs, force) -> None:
     calibration covariance and pixel noise), in the unit of the rig's --square."""
     from ..rig.measure import format_rows, measure_pairs
 
-    click.echo(format_rows(measure_pairs(_trusted_rig(rig_file, force), pairs)))
-
-
-def _trusted_rig(rig_file, force: bool):
-    """The rig of ``rig_file``, refused when its recorded verdict is not ok unless ``force`` (then
-    said on stderr), as the commands reading a calibration do."""
-    from ..rig import Rig
-    from ..rig.loading import load
-
-    rig = load(rig_file, force=force)
-    if not isinstance(rig, Rig):
-        raise InputError(f"{rig_file}: a single camera's calibration, not a rig file (uwcalib rig --output rig.yaml)")
-    if force and rig.verdict is not None and not rig.verdict.ok and rig.verdict.reasons:
-        click.echo(f"uwcalib: WARNING: {rig_file} is not trusted (verdict: {rig.verdict}); used because of --force",
-                   err=True)
-    return rig
+    click.echo(format_rows(measure_pairs(trusted_rig(rig_file, force), pairs)))
 
 
 @cli.command("rig-check")
@@ -95,7 +79,7 @@ def rig_check_command(rig_file, cameras, pattern, square, detector, plot_path, q
     from ..rig.command import parse_assignments
 
     check_outputs([("--plot", plot_path, "png")], [rig_file])
-    rig = _trusted_rig(rig_file, force)
+    rig = trusted_rig(rig_file, force)
     if all("=" not in c for c in cameras) and len(cameras) == len(rig.names):
         cameras = [f"{n}={c}" for n, c in zip(rig.names, cameras)]
     rows, how = rig_check(rig, parse_assignments(cameras, "camera"), parse_pattern(pattern),

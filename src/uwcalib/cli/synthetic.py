@@ -130,7 +130,7 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
         click.echo(f"wrote {video} ({len(truth['frames'])} frames, {spec.image_size[0]}x{spec.image_size[1]}, "
                    f"{spec.target.describe()}), {video.with_suffix('.json')} and {video.parent / 'board.yaml'}")
         return
-    check_new_folder(out, "--out")  # old views would mix with the new ones
+    check_new_folder(out, "--out", create_parents=True)  # old views would mix with the new ones
     synthesize(out, spec, quiet=quiet or not sys.stderr.isatty())  # per-view progress on a terminal only
     click.echo(f"wrote {views} views, {holdout_views} held-out views, ground_truth.json and board.yaml "
                f"({spec.target.describe()}) to {out}")

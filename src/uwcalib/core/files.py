@@ -13,9 +13,10 @@ def atomic_write(path, data: str | bytes) -> list[str]:
     return write_files([(path, data)])
 
 
-def plain_yaml(text: str, where: str):
+def plain_yaml(text: str, where: str, what: str = "a YAML file"):
     """``yaml.safe_load`` of ``text``, refusing anchors and aliases (a few hundred bytes of them
-    expand without bound; the files uwcalib reads have none): InputError naming ``where``."""
+    expand without bound; the files uwcalib reads have none): InputError naming ``where`` and
+    ``what`` the file should be."""
     import yaml
 
     from .errors import InputError
@@ -23,7 +24,7 @@ def plain_yaml(text: str, where: str):
     try:
         for event in yaml.parse(text, Loader=yaml.SafeLoader):
             if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
-                raise InputError(f"{where}: YAML anchors / aliases are not accepted")
+                raise InputError(f"{where}: YAML anchors / aliases are not accepted in {what}")
         return yaml.safe_load(text)
     except (yaml.YAMLError, RecursionError):
-        raise InputError(f"{where}: not a YAML file") from None
+        raise InputError(f"{where}: not {what}") from None

@@ -472,14 +472,16 @@ def check_output_file(path, option: str = "--output", fmt: str | None = None) ->
     return path
 
 
-def check_new_folder(folder, option: str) -> Path:
-    """A folder to fill: absent (its parent existing) or empty — never a folder with files in it,
-    whose old files would mix with the new ones."""
+def check_new_folder(folder, option: str, create_parents: bool = False) -> Path:
+    """A folder to fill: absent (its parent existing, unless ``create_parents``: the caller makes
+    them) or empty — never a folder with files in it, whose old files would mix with the new ones."""
     folder = Path(folder)
     if folder.is_dir() and any(folder.iterdir()):
         raise InputError(f"{option} {folder}: the folder exists and is not empty; give a new or empty folder")
     if os.path.lexists(folder) and not folder.is_dir():
         raise InputError(f"{option} {folder}: exists and is not a folder")
+    if not create_parents and not folder.absolute().parent.is_dir():
+        raise InputError(f"{option} {folder}: folder {folder.absolute().parent} does not exist")
     return folder
 
 

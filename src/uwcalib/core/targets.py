@@ -211,7 +211,7 @@ def target_from_dict(data: dict, where: str = "board") -> Target:
 
 def load_board(path) -> Target:
     """The target described by a board file (YAML or JSON)."""
-    import yaml
+    from .files import plain_yaml
 
     path = Path(path)
     if not path.is_file():
@@ -220,14 +220,9 @@ def load_board(path) -> Target:
         raise InputError(f"--board {path}: larger than {MAX_BOARD_FILE_BYTES} bytes, not a board file")
     try:
         text = path.read_text()
-        for event in yaml.parse(text, Loader=yaml.SafeLoader):
-            if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
-                # a few hundred bytes of aliases expand without bound: board files have none
-                raise InputError(f"--board {path}: YAML anchors / aliases are not accepted in a board file")
-        data = yaml.safe_load(text)
-    except (yaml.YAMLError, UnicodeDecodeError, RecursionError):
+    except UnicodeDecodeError:
         raise InputError(f"--board {path}: not a YAML board file") from None
-    return target_from_dict(data, f"--board {path}")
+    return target_from_dict(plain_yaml(text, f"--board {path}", "a YAML board file"), f"--board {path}")
 
 
 def board_file_text(target: Target, unit: str = "mm") -> str:

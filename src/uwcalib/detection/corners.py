@@ -56,6 +56,8 @@ import math
 import numba
 import numpy as np
 
+from ..models._common import solve_small
+
 #: model-fit disc radius, × the corner's grid spacing
 FIT_RADIUS = 0.5
 #: cornerSubPix half-windows tried for the start, × the corner's grid spacing
@@ -277,32 +279,15 @@ def _copy(src, dst):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, error_model="numpy")
 def _solve(M, b):  # pragma: no cover - compiled
-    """x with M x = b, M (n, n), b (n,): Gaussian elimination with partial pivoting (LAPACK's
-    getrf/getrs, unblocked), on copies. numba's ``np.linalg.solve`` and ``lstsq`` took 40 s to
-    compile in :func:`fit_all` for 9 × 9 systems (measured, issue 21); this, 1 s. A singular M
-    gives inf/NaN, which :func:`_refine` reads as a failed fit (where ``solve`` raised)."""
+    """x with M x = b, M (n, n), b (n,), on copies (:func:`uwcalib.models._common.solve_small`:
+    numba's ``np.linalg.solve`` and ``lstsq`` took 40 s to compile in :func:`fit_all` for 9 × 9
+    systems, measured in issue 21). A singular M gives NaN, which :func:`_refine` reads as a
+    failed fit (where ``solve`` raised)."""
     n = b.shape[0]
-    U = M.copy()
-    x = b.copy()
-    for c in range(n):
-        pivot = c
-        for r in range(c + 1, n):
-            if abs(U[r, c]) > abs(U[pivot, c]):
-                pivot = r
-        if pivot != c:
-            for j in range(n):
-                U[c, j], U[pivot, j] = U[pivot, j], U[c, j]
-            x[c], x[pivot] = x[pivot], x[c]
-        for r in range(c + 1, n):
-            f = U[r, c] / U[c, c]
-            for j in range(c + 1, n):
-                U[r, j] -= f * U[c, j]
-            x[r] -= f * x[c]
-    for r in range(n - 1, -1, -1):
-        total = x[r]
-        for j in range(r + 1, n):
-            total -= U[r, j] * x[j]
-        x[r] = total / U[r, r]
+    x = np.empty(n)
+    if not solve_small(M.copy(), b.copy(), x):
+        for i in range(n):
+            x[i] = np.nan
     return x
 
 

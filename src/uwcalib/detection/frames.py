@@ -556,7 +556,7 @@ def write_frames(folder, frames: dict[int, np.ndarray], report, target) -> None:
     from ..core.safety import check_new_folder
     from ..core.targets import board_file_text
 
-    folder = ensure_folder(check_new_folder(folder, "--save-frames"), "--save-frames")
+    folder = ensure_folder(check_new_folder(folder, "--save-frames", create_parents=True), "--save-frames")
     for index, gray in frames.items():
         ok, data = cv2.imencode(".png", gray)
         atomic_write(folder / f"{label(index)}.png", data.tobytes())
@@ -574,6 +574,12 @@ def frame_counts(report) -> dict[str, int]:
     selection's reason for skipping one (``no board``, ``blurred``, ``moving``, …), in first-seen order."""
     counts: dict[str, int] = {}
     for rec in report:
-        key = rec.status if rec.status != "skipped" else rec.detail.split(" (")[0].split(" of ")[0]
+        key = rec.status if rec.status != "skipped" else reason_kind(rec.detail)
         counts[key] = counts.get(key, 0) + 1
     return counts
+
+
+def reason_kind(reason: str) -> str:
+    """The kind of a skipped frame's reason, its figures dropped: ``blurred (edge width …)`` →
+    ``blurred``, ``near-duplicate of frame000012`` → ``near-duplicate``."""
+    return reason.split(" (")[0].split(" of ")[0]

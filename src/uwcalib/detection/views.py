@@ -5,7 +5,6 @@ per-image report and the check for a board larger than the pattern."""
 from __future__ import annotations
 
 import os
-import sys
 import threading
 import zipfile
 from dataclasses import dataclass

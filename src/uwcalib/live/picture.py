@@ -38,8 +38,11 @@ def live_picture(gray: np.ndarray | None, corners=None, outline=None, note: str 
     else:
         image, scale = _scaled(gray, PICTURE_WIDTH)
     if outline is not None and len(outline):
-        points = np.round((np.asarray(outline, float) + 0.5) * scale - 0.5).astype(np.int32)
-        cv2.polylines(image, [points.reshape(-1, 1, 2)], True, (0, 220, 255), 2, cv2.LINE_AA)
+        points = (np.asarray(outline, float) + 0.5) * scale - 0.5
+        seen = np.isfinite(points).all(axis=1)  # NaN: outside the image or the lens's view (advise)
+        runs = np.split(np.arange(len(points)), np.flatnonzero(np.diff(seen.astype(int))) + 1)
+        parts = [np.round(points[r]).astype(np.int32).reshape(-1, 1, 2) for r in runs if seen[r[0]]]
+        cv2.polylines(image, parts, bool(seen.all()), (0, 220, 255), 2, cv2.LINE_AA)
     _dots(image, corners, scale, 3)
     if note:
         cv2.putText(image, note, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2, cv2.LINE_AA)

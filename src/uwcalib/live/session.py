@@ -26,7 +26,7 @@ import numpy as np
 
 from ..core.errors import InputError
 from ..core.observations import ImageRecord
-from ..detection.frames import _screen, _thread_detector, label
+from ..detection.frames import _screen, _thread_detector, label, reason_kind
 from ..detection.views import assemble, detect_view
 from . import guidance
 from .picture import live_picture, thumbnail
@@ -216,7 +216,7 @@ class LiveSession:
             else:
                 self._dropped[index] = decision.reason
                 self._recent.append((index, decision.reason))
-                self._reasons[decision.reason.split(" (")[0].split(" of ")[0]] += 1
+                self._reasons[reason_kind(decision.reason)] += 1
             self._lock.notify_all()
 
     def _calibrate_loop(self) -> None:
@@ -364,7 +364,7 @@ def _look_state(look: dict | None, advice: dict | None) -> dict:
         s = advice["suggestions"][0]
         suggestion = {"cell": list(s["cell"]), "region": s["region"], "distance": float(s["distance"]),
                       "tilt": s["tilt"], "worst_px_after": _number(s["worst_px"]),
-                      "outline": np.round(np.asarray(s["outline"], float), 1).tolist()}
+                      "outline": [[_number(round(float(u), 1)), _number(round(float(v), 1))] for u, v in s["outline"]]}
     cells = [[_number(v) for v in row] for row in look["cells_px"]]
     return {
         "calibration": {"views": len(result.per_view_rms), "model": result.model, "rms_px": float(result.rms),

@@ -35,8 +35,6 @@ def calibrate_and_write(obs, frames: dict, report, target, options: dict, folder
     """Calibrate ``obs`` with ``options`` and write the folder (:meth:`LiveSession.calibrate_now`;
     html: with the HTML report, some seconds on two cores)."""
     folder = check_new_folder(folder, "calibrate now: folder")
-    if not folder.absolute().parent.is_dir():
-        raise InputError(f"calibrate now: folder {folder}: {folder.absolute().parent} does not exist")
     result = calibrate(obs, **options)
     verdict = verdict_of(result)
     summary = {"folder": str(folder), "files": [], "model": result.model, "views": len(result.per_view_rms),

@@ -4,6 +4,7 @@ lines a first run prints while numba compiles."""
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 import time
 import types
@@ -22,6 +23,38 @@ SERIAL_BELOW = 1 << 19
 #: horizontal field-of-view range of the no-calibration boxes (``fov_box``), degrees
 FOV_RANGE_PINHOLE = (30.0, 150.0)
 FOV_RANGE_FISHEYE = (90.0, 240.0)
+
+
+@numba.njit(inline="always")
+def solve_small(A, b, x):  # pragma: no cover - compiled
+    """x = A⁻¹ b for a small n×n system (n = len(b)) by Gaussian elimination with partial
+    pivoting (LAPACK's getrf/getrs, unblocked), in place on A and b. Returns False when A is
+    singular (a zero or non-finite pivot). numba's ``np.linalg.solve`` took tens of seconds to
+    compile inside the kernels (measured, issue 21); this compiles in about one. Used by the
+    corner fit (9 × 9) and the pose refit (the 8 × 8 ray homography, the 6 × 6 pose step)."""
+    n = b.shape[0]
+    for c in range(n):
+        pivot = c
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > abs(A[pivot, c]):
+                pivot = r
+        if A[pivot, c] == 0.0 or not math.isfinite(A[pivot, c]):
+            return False
+        if pivot != c:
+            for j in range(n):
+                A[c, j], A[pivot, j] = A[pivot, j], A[c, j]
+            b[c], b[pivot] = b[pivot], b[c]
+        for r in range(c + 1, n):
+            f = A[r, c] / A[c, c]
+            for j in range(c, n):
+                A[r, j] -= f * A[c, j]
+            b[r] -= f * b[c]
+    for c in range(n - 1, -1, -1):
+        acc = b[c]
+        for j in range(c + 1, n):
+            acc -= A[c, j] * x[j]
+        x[c] = acc / A[c, c]
+    return True
 
 
 def _clone(py_func, suffix: str, constants: dict | None = None):

@@ -241,12 +241,12 @@ def distortion_nodes(camera) -> dict:
     return nodes
 
 
-def opencv_distortion(record: dict, model):
-    """The OpenCV distortion vector a file holds for ``model`` (None when it holds none): kb4's
-    under :data:`FISHEYE_NODE` (or, in older files, ``distortion_coefficients``)."""
-    if model.opencv == "fisheye" and record.get(FISHEYE_NODE) is not None:
-        return record[FISHEYE_NODE]
-    return record.get("distortion_coefficients")
+def opencv_distortion(record: dict, model) -> tuple[str, object]:
+    """(the node, the OpenCV distortion vector or None) a file holds for ``model``: kb4's under
+    :data:`FISHEYE_NODE` (or, in older files, ``distortion_coefficients``)."""
+    node = FISHEYE_NODE if model.opencv == "fisheye" and record.get(FISHEYE_NODE) is not None \
+        else "distortion_coefficients"
+    return node, record.get(node)
 
 
 def approximation_nodes(camera, distance: float) -> dict:
@@ -498,7 +498,7 @@ def load(path) -> dict:
         params = parameter_vector(parameters, model, path)
         _check_copies(record, model, params, path)
     else:
-        dist = opencv_distortion(record, model)
+        _, dist = opencv_distortion(record, model)
         if record.get("camera_matrix") is None or dist is None:
             raise InputError(f"{path}: missing camera_matrix or distortion_coefficients")
         try:
@@ -576,11 +576,9 @@ def _check_copies(record: dict, model, params, path) -> None:
         raise InputError(f"{path}: camera_matrix must be 3x3 numbers") from None
     mine = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1.0]])
     copies = [("camera_matrix", K, mine)]
-    dist = opencv_distortion(record, model)
+    node, dist = opencv_distortion(record, model)
     if model.opencv and dist is not None:
         try:
-            node = FISHEYE_NODE if model.opencv == "fisheye" and record.get(FISHEYE_NODE) is not None \
-                else "distortion_coefficients"
             copies.append((node, np.asarray(dist, float).ravel(),
                            np.asarray(model.to_opencv(params)[1], float).ravel()))
         except (TypeError, ValueError, OverflowError):

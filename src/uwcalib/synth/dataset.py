@@ -24,7 +24,7 @@ from ..core.files import atomic_write, ensure_folder
 from ..core.safety import check_writable_folder
 from ..models.paper import theta_to_opencv
 from ..models import Camera, get_model
-from ..detection.images import board_points
+from ..detection.images import board_points, reporter
 from ..core.errors import InputError
 from ..core.targets import save_board
 from .rays import FlatPort, camera_rays, housed
@@ -270,7 +270,7 @@ def _synthesize_into(out: Path, spec: SynthSpec, target, quiet: bool, written: l
                          margin, np.random.default_rng(pose_seq), port=spec.port)
     poses, occluders = partial_views(poses, camera, spec, np.random.default_rng(partial_seq))
     rngs = [np.random.default_rng(s) for s in view_seq.spawn(len(poses))]
-    say = (lambda line: None) if quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    say = reporter(quiet) or (lambda line: None)
     rays = camera_rays(camera, spec.image_size, SUPERSAMPLE, spec.port,
                        done=lambda f: say(f"  rays of {spec.image_size[0]}x{spec.image_size[1]} pixels x "
                                           f"{SUPERSAMPLE * SUPERSAMPLE} samples (the lens's exact inverse): {f:.0%}"))
