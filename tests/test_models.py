@@ -147,13 +147,20 @@ def _kb4_set_cv2_fisheye_cannot_start(seed=3):
     return corner_observations(truth, 12, np.random.default_rng(seed), max_tilt_deg=60), truth
 
 
+#: the seeds of the from-no-start tests: 4 of the 10 they used to run (seed 7 is the one that once
+#: ended in the double sphere's higher basin); the 20-seed figures are benchmarks/bench_models.py
+#: --basins' (docs/models.md), and test_ds_lands_in_the_lowest_basin_from_any_of_them checks the
+#: mechanism without a seed
+SEEDS = (0, 3, 7, 9)
+
+
 @pytest.mark.slow
 def test_kb4_from_no_start_reaches_one_optimum_where_cv2_fisheye_fails():
     obs, truth = _kb4_set_cv2_fisheye_cannot_start()
     assert fisheye_calibrate(obs)[0] is None  # OpenCV's fisheye calibration cannot start here
-    results = [uwcalib.calibrate(obs, model="kb4", iterations=60, seed=seed) for seed in range(10)]
+    results = [uwcalib.calibrate(obs, model="kb4", iterations=60, seed=seed) for seed in SEEDS]
     rms = np.array([r.rms for r in results])
-    assert rms.max() - rms.min() <= 1e-6 * rms.min()  # 10 of 10 seeds: the same optimum
+    assert rms.max() - rms.min() <= 1e-6 * rms.min()  # every seed: the same optimum
     best = results[int(np.argmin(rms))]
     assert abs(best.theta[0] / truth.params[0] - 1) < 0.002 and np.hypot(*(best.theta[2:4] - truth.params[2:4])) < 1.0
     assert best.reference is None and "cv2.fisheye" in best.reference_note
@@ -272,12 +279,12 @@ def test_rendered_kb4_fisheye_calibrates_to_its_ground_truth(tmp_path):
 
 @pytest.mark.slow
 def test_ds_from_no_start_reaches_one_optimum_on_fisheye1():
-    """The wide model from the image size alone, 10 seeds: one optimum on the real fisheye1 set.
+    """The wide model from the image size alone, several seeds: one optimum on the real fisheye1 set.
     The double sphere has three minima there (ξ ≈ 1.97, 0.027, −0.028, within 4e-5 in rms: one
     valley of the unified model's curve, :func:`uwcalib.models.ds.other_basins`); the refinement
     tries them all, so neither the seed nor the machine's rounding chooses."""
     obs = _fisheye_obs("fisheye1")
-    results = [uwcalib.calibrate(obs, model="ds", iterations=50, seed=seed) for seed in range(10)]
+    results = [uwcalib.calibrate(obs, model="ds", iterations=50, seed=seed) for seed in SEEDS]
     rms = np.array([r.rms for r in results])
     assert rms.max() - rms.min() <= 1e-6 * rms.min(), rms
     xi = np.array([r.camera.params[4] for r in results])
