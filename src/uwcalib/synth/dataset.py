@@ -259,33 +259,42 @@ def _first_missing(path: Path) -> Path | None:
 
 def _synthesize_into(out: Path, spec: SynthSpec, target, quiet: bool, written: list) -> dict:
     """The body of :func:`synthesize` (folders made; every file written is appended to ``written``)."""
-    import cv2
-
-    water = WATER[spec.water]
     camera = _camera(spec)
-    margin = spec.board_margin
     root = np.random.SeedSequence(int(spec.seed))
     pose_seq, view_seq, partial_seq = root.spawn(3)
     poses = sample_poses(spec.views + spec.holdout_views, camera, spec.image_size, spec.pattern, spec.square,
-                         margin, np.random.default_rng(pose_seq), port=spec.port)
+                         spec.board_margin, np.random.default_rng(pose_seq), port=spec.port)
     poses, occluders = partial_views(poses, camera, spec, np.random.default_rng(partial_seq))
+    names = [f"{HOLDOUT_DIR}/holdout{i - spec.views:02d}.png" if i >= spec.views else f"view{i:02d}.png"
+             for i in range(len(poses))]
+    return write_views(out, spec, target, camera, poses, occluders, names, view_seq, quiet, written)
+
+
+def write_views(out: Path, spec: SynthSpec, target, camera, poses, occluders, names, view_seq, quiet: bool,
+                written: list, holdout_views: int | None = None, label: str = "") -> dict:
+    """Render ``poses`` (board → ``camera``, ``occluders`` per view) as ``out/names[i]`` with
+    ``view_seq`` (a SeedSequence: one generator per view, lighting and noise), write board.yaml
+    and ground_truth.json; returns the ground-truth record. The last ``holdout_views`` (default
+    ``spec.holdout_views``) are the held-out views; ``label`` prefixes the names in the progress
+    lines. Every file written is appended to ``written``."""
+    import cv2
+
+    water = WATER[spec.water]
+    margin = spec.board_margin
+    holdout_from = len(poses) - (spec.holdout_views if holdout_views is None else holdout_views)
     rngs = [np.random.default_rng(s) for s in view_seq.spawn(len(poses))]
     say = reporter(quiet) or (lambda line: None)
     rays = camera_rays(camera, spec.image_size, SUPERSAMPLE, spec.port,
                        done=lambda f: say(f"  rays of {spec.image_size[0]}x{spec.image_size[1]} pixels x "
                                           f"{SUPERSAMPLE * SUPERSAMPLE} samples (the lens's exact inverse): {f:.0%}"))
-
-    def name_of(i: int) -> str:
-        return f"{HOLDOUT_DIR}/holdout{i - spec.views:02d}.png" if i >= spec.views else f"view{i:02d}.png"
-
     images = render_views(poses, rays, spec, water, rngs, occluders,
-                          done=lambda i: say(f"  rendered {name_of(i)} ({i + 1}/{len(poses)})"))
+                          done=lambda i: say(f"  rendered {label}{names[i]} ({i + 1}/{len(poses)})"))
 
     board = board_points(spec.pattern, spec.square)
     records = []
     for i, ((R, t), image, occluder) in enumerate(zip(poses, images, occluders)):
-        holdout = i >= spec.views
-        relative = name_of(i)
+        holdout = i >= holdout_from
+        relative = names[i]
         atomic_write(out / relative, _encode_png(image))
         written.append(out / relative)
         rvec = cv2.Rodrigues(R)[0].ravel()
@@ -351,10 +360,7 @@ def partial_views(poses, camera, spec: SynthSpec, rng: np.random.Generator):
         direction = np.array([np.cos(angle), np.sin(angle)])
         R, t = poses[i]
         if turn % 2 == 0:
-            along = board[:, :2] @ direction
-            # the boundary half a square beyond the last hidden corner's neighbours
-            c = float(np.quantile(along, 1.0 - hidden)) - 0.5 * spec.square
-            occluders[i] = (float(direction[0]), float(direction[1]), c)
+            occluders[i] = board_occluder(board, spec.square, hidden, direction)
             continue
         pixels = project_points(board @ R.T + t, camera, spec.port)
         # how far each corner can move along `direction` before it leaves the image
@@ -374,6 +380,15 @@ def partial_views(poses, camera, spec: SynthSpec, rng: np.random.Generator):
             shift_px *= 1.1
         poses[i] = (R, t + shift)
     return poses, occluders
+
+
+def board_occluder(board: np.ndarray, square: float, hidden: float, direction) -> tuple[float, float, float]:
+    """(nx, ny, c): a half-plane of the board frame along ``direction`` covering the share
+    ``hidden`` of the corners ``board``, its boundary half a square beyond the last hidden
+    corner's neighbours."""
+    along = board[:, :2] @ direction
+    c = float(np.quantile(along, 1.0 - hidden)) - 0.5 * square
+    return float(direction[0]), float(direction[1]), c
 
 
 def visible_corners(corners: np.ndarray, board: np.ndarray, occluder, spec: SynthSpec) -> np.ndarray:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.errors import InputError
 from ..core.geometry import rotations
 from ..core.targets import board_points
 from ..models import Camera, get_model
@@ -74,20 +75,50 @@ def simulate_rig(rng: np.random.Generator, cameras: dict | None = None, extrinsi
         cameras = default_cameras(rng=rng)
     names = list(cameras)
     if extrinsics is None:
-        # the right camera's axis turned towards the left one's by converge_deg (about y): Rᵀ e_z = (−sin, 0, cos)
-        R = rotations([0.0, np.radians(converge_deg), 0.0])[0]
-        centre = np.array([baseline, 0.0, 0.0])  # the right camera's centre in the left's frame
-        extrinsics = {names[0]: (np.eye(3), np.zeros(3)), names[1]: (R, -R @ centre)}
+        extrinsics = row_of_cameras(names, baseline, converge_deg)
     X = board_points(pattern, square)
-    board_centre = X.mean(axis=0)
-    # where each camera looks, in the first camera's frame
-    axes = {n: extrinsics[n][0].T @ np.array([0.0, 0.0, 1.0]) for n in names}
-    centres = {n: -extrinsics[n][0].T @ extrinsics[n][1] for n in names}
     n_both = int(round(both_fraction * n_captures))
     wanted = [tuple(names)] * n_both + [(names[(k % len(names))],) for k in range(n_captures - n_both)]
     captures = {n: ([], []) for n in names}
     clean = {n: ([], []) for n in names}
     poses = []
+    for R_board, t_board, seen in board_captures(rng, cameras, extrinsics, wanted, X, X.mean(axis=0), distance,
+                                                 max_tilt_deg, margin_px):
+        poses.append((R_board, t_board))
+        for n in names:
+            uv = seen[n]
+            captures[n][0].append(None if uv is None else X.copy())
+            clean[n][0].append(None if uv is None else X.copy())
+            clean[n][1].append(uv)
+            captures[n][1].append(None if uv is None else uv + noise_px * rng.standard_normal(uv.shape))
+    return SimulatedRig(names, dict(cameras), dict(extrinsics), captures, clean, poses)
+
+
+def row_of_cameras(names, baseline: float, converge_deg: float) -> dict:
+    """Extrinsics (R, t), x_name = R x_first + t, of cameras in a row along x, ``baseline`` apart,
+    camera k turned by k · ``converge_deg`` about y towards the first (Rᵀ e_z = (−sin, 0, cos)):
+    the axes of neighbours converge by ``converge_deg``."""
+    out = {}
+    for k, name in enumerate(names):
+        R = rotations([0.0, np.radians(k * converge_deg), 0.0])[0]
+        centre = np.array([k * baseline, 0.0, 0.0])  # the camera's centre in the first's frame
+        out[name] = (R, -R @ centre)
+    return out
+
+
+def board_captures(rng: np.random.Generator, cameras: dict, extrinsics: dict, wanted, points, board_centre,
+                   distance, max_tilt_deg: float, margin_px: float, corners=None, corners_margin_px: float = 0.0):
+    """Per capture of ``wanted`` (the cameras meant to see it: all, or one), a board pose drawn
+    until those cameras have every one of ``points`` (board frame) in the image by ``margin_px``
+    and (one camera meant) not every camera has all of ``corners`` (default ``points``) inside
+    (by ``corners_margin_px``; negative: a corner counts as out only that far beyond the border):
+    yields (R_board (3, 3), t_board (3,)) board → first camera and seen[name], the pixels of
+    ``points`` or None. All cameras: in front of the rig, between the cameras; one: in front of
+    it, off to its outer side. :class:`InputError` when no pose is found (a rig whose cameras
+    share no view of the board)."""
+    names = list(cameras)
+    axes = {n: extrinsics[n][0].T @ np.array([0.0, 0.0, 1.0]) for n in names}  # where each looks, first's frame
+    centres = {n: -extrinsics[n][0].T @ extrinsics[n][1] for n in names}
     for target in wanted:
         for _ in range(10_000):
             depth = rng.uniform(*distance)
@@ -104,29 +135,40 @@ def simulate_rig(rng: np.random.Generator, cameras: dict | None = None, extrinsi
             tilt = np.radians(max_tilt_deg) * rng.uniform(-1, 1, 2)
             R_board = rotations([tilt[0], tilt[1], rng.uniform(-0.3, 0.3)])[0]
             t_board = centre - R_board @ board_centre
-            seen = {}
-            for n in names:
-                R, t = extrinsics[n]
-                p = (X @ R_board.T + t_board) @ R.T + t
-                uv = cameras[n].project(p)
-                w, h = cameras[n].image_size
-                inside = (np.isfinite(uv).all() and (p[:, 2] > 0).all() and uv[:, 0].min() > margin_px
-                          and uv[:, 1].min() > margin_px and uv[:, 0].max() < w - 1 - margin_px
-                          and uv[:, 1].max() < h - 1 - margin_px)
-                seen[n] = uv if inside else None
+            seen = {n: _pixels_inside(cameras[n], extrinsics[n], points @ R_board.T + t_board, margin_px)
+                    for n in names}
             seen_by = tuple(n for n in names if seen[n] is not None)
-            if seen_by == target or (len(target) == 1 and target[0] in seen_by and len(seen_by) < len(names)):
+            if len(target) == len(names) and seen_by == target:
                 break
-        else:  # pragma: no cover - the default geometry always finds one
-            raise RuntimeError(f"no board pose seen by {target}")
-        poses.append((R_board, t_board))
-        for n in names:
-            uv = seen[n]
-            captures[n][0].append(None if uv is None else X.copy())
-            clean[n][0].append(None if uv is None else X.copy())
-            clean[n][1].append(uv)
-            captures[n][1].append(None if uv is None else uv + noise_px * rng.standard_normal(uv.shape))
-    return SimulatedRig(names, dict(cameras), dict(extrinsics), captures, clean, poses)
+            if len(target) == 1 and target[0] in seen_by and len(_whole_in(
+                    cameras, extrinsics, corners, R_board, t_board, corners_margin_px, seen_by)) < len(names):
+                break
+        else:
+            raise InputError(f"no board pose found that {' and '.join(target)} see{'s' if len(target) == 1 else ''}"
+                             + ("" if len(target) > 1 else " and the others do not") + " in 10000 draws: the rig's "
+                             "baseline, convergence or distances leave no room for it")
+        yield R_board, t_board, seen
+
+
+def _whole_in(cameras, extrinsics, corners, R_board, t_board, margin_px: float, seen_by) -> tuple:
+    """The cameras with every one of ``corners`` (board frame; None: those ``seen_by`` saw) inside the image."""
+    if corners is None:
+        return seen_by
+    return tuple(n for n in cameras if _pixels_inside(cameras[n], extrinsics[n], corners @ R_board.T + t_board,
+                                                      margin_px) is not None)
+
+
+def _pixels_inside(camera, extrinsic, points_first, margin_px: float):
+    """The pixels of points (first camera's frame) in ``camera`` (pose ``extrinsic``), or None
+    unless every one is in front and inside the image by ``margin_px``."""
+    R, t = extrinsic
+    p = points_first @ R.T + t
+    uv = camera.project(p)
+    w, h = camera.image_size
+    inside = (np.isfinite(uv).all() and (p[:, 2] > 0).all() and uv[:, 0].min() > margin_px
+              and uv[:, 1].min() > margin_px and uv[:, 0].max() < w - 1 - margin_px
+              and uv[:, 1].max() < h - 1 - margin_px)
+    return uv if inside else None
 
 
 def scale_bars(rng: np.random.Generator, n: int = 40, length: float = 1000.0, distance=(1000.0, 4000.0),
