@@ -6,16 +6,19 @@ from pathlib import Path
 
 import click
 
+from ..core.errors import InputError
 from ..core.safety import check_outputs
 from ..core.targets import check_square, parse_pattern
 from ..detection.images import DETECTORS
-from ._shared import _check_square_limit, _force_option, cli, trusted_rig
+from ._shared import (_check_board_options, _check_square_limit, _force_option, _target, _target_options, cli,
+                      trusted_rig)
 
 
 @cli.command("rig")
 @click.argument("cameras", nargs=-1, required=True)
-@click.option("--pattern", default="9x6", show_default=True, help="Chessboard inner corners COLSxROWS.")
-@click.option("--square", required=True, type=float, help="Square side (the unit of the rig's translations).")
+@click.option("--pattern", help="Chessboard inner corners COLSxROWS (default 9x6).")
+@click.option("--square", type=float, help="Square side (the unit of the rig's translations); a board file gives its own.")
+@_target_options
 @click.option("--model", "models", multiple=True,
               help="Lens model of every camera (opencv5, opencv8, kb4, ds, auto), or per camera NAME=MODEL (repeatable).")
 @click.option("--housing", "housings", multiple=True,
@@ -32,22 +35,35 @@ from ._shared import _check_square_limit, _force_option, cli, trusted_rig
                    "none; translations in metres).")
 @click.option("--square-unit", default="mm", show_default=True, type=click.Choice(["mm", "cm", "m"]),
               help="The unit of --square, for the camchain's metres.")
+@click.option("--report", "report_path", type=click.Path(path_type=Path),
+              help="Also write a self-contained HTML report of the rig.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
-def rig_command(cameras, pattern, square, models, housings, port, detector, output, json_path, ros_dir,
-                kalibr_path, square_unit, no_cache, quiet) -> None:
+def rig_command(cameras, pattern, square, board, squares, marker, dictionary, models, housings, port, detector, output,
+                json_path, ros_dir, kalibr_path, square_unit, report_path, no_cache, quiet) -> None:
     """Calibrate a stereo or multi-camera rig: NAME=FOLDER per camera (the first the reference),
-    images paired by the number in their file names (or by order when the counts match)."""
+    images paired by the number in their file names (or by order when the counts match). A
+    rig_ground_truth.json beside the camera folders (synth --rig) scores the rig against it."""
     from ..rig.command import rig_from_folders
 
-    rig, how, replaced = rig_from_folders(cameras, pattern, _check_square_limit(check_square(square, "--square")), models,
-                                detector, output, json_path, quiet=quiet,
-                                cache_dir=None if no_cache else output.parent / ".uwcalib-cache", housings=housings,
-                                port=port, ros_dir=ros_dir, kalibr_path=kalibr_path, unit=square_unit)
-    others = [str(p) for p in (json_path, kalibr_path) if p] + ([f"{ros_dir}/{{{','.join(rig.names)}}}.yaml"]
-                                                                if ros_dir else [])
-    click.echo(f"{how}\n{rig.summary()}\nwrote {output}" + "".join(f" and {p}" for p in others)
-               + "".join(f"\n{note}" for note in replaced))
+    target = None
+    if board is not None:  # ChArUco or a board file: partial views kept
+        _check_board_options(board, pattern, square, squares, marker)
+        target = _target(None, square, board, squares, marker, dictionary)
+        if board != "charuco":
+            check_outputs([("--output", output), ("--json", json_path), ("--report", report_path)], [Path(board)])
+    elif square is None:
+        raise InputError("--square is needed (the side of a square, the unit of the rig's translations)")
+    else:
+        square = _check_square_limit(check_square(square, "--square"))
+    rig, how, replaced, scored = rig_from_folders(
+        cameras, pattern or "9x6", square, models, detector, output, json_path, quiet=quiet,
+        cache_dir=None if no_cache else output.parent / ".uwcalib-cache", housings=housings, port=port, ros_dir=ros_dir,
+        kalibr_path=kalibr_path, unit=square_unit, board=target, report_path=report_path)
+    others = [str(p) for p in (json_path, kalibr_path, report_path) if p] + (
+        [f"{ros_dir}/{{{','.join(rig.names)}}}.yaml"] if ros_dir else [])
+    click.echo(f"{how}\n{rig.summary()}" + (f"\n{scored}" if scored else "") + f"\nwrote {output}"
+               + "".join(f" and {p}" for p in others) + "".join(f"\n{note}" for note in replaced))
 
 
 @cli.command("measure")

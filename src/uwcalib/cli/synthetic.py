@@ -20,6 +20,47 @@ from ._shared import (_check_board_options, _given_options, _numbers, _parse_siz
                       check_board_file_beside, cli)
 
 
+#: the models synth renders (auto chooses among calibrations, it is no lens)
+_RENDERED_MODELS = tuple(m for m in MODEL_NAMES if m != "auto")
+
+
+def _names(cameras: int) -> list[str]:
+    from ..synth.rendered_rig import camera_names
+
+    return camera_names(cameras)
+
+
+def _model_option(models, rig: bool, cameras: int):
+    """--model: one model (a single camera), or with --rig one for all or {name: model}."""
+    from ..rig.command import parse_per_camera
+
+    if rig:
+        return parse_per_camera(models, _names(cameras), "--model", "opencv5")
+    if len(models) > 1 or any("=" in m for m in models):
+        raise InputError(f"--model {models[-1]}: one model for a single camera (NAME=MODEL is for --rig)")
+    model = models[0] if models else "opencv5"
+    if model not in _RENDERED_MODELS:
+        raise InputError(f"--model {model!r}: choose one of {', '.join(_RENDERED_MODELS)}")
+    return model
+
+
+def _models_of(model, cameras: int) -> list[str]:
+    """The model of every camera rendered (--model's value: one model, or {name: model} of a rig)."""
+    return [model] if isinstance(model, str) else [model.get(n, "opencv5") for n in _names(cameras)]
+
+
+def _synth_rig(out, spec, cameras: int, baseline: float, converge: float, model, quiet: bool) -> None:
+    """synth --rig: the rig rendered into OUT (checked new or empty)."""
+    from ..synth.rendered_rig import RigSpec, synthesize_rig
+
+    rig = RigSpec(cameras=cameras, baseline=baseline, converge=converge, model=model)
+    truth = synthesize_rig(out, spec, rig, quiet=quiet or not sys.stderr.isatty())
+    whole = sum(len(c["seen_by"]) == cameras for c in truth["captures"])
+    click.echo(f"wrote a rig of {cameras} cameras to {out}: {', '.join(f'{n}/' for n in truth['names'])} "
+               f"({spec.views} captures each, {whole} whole in every camera's image; {spec.target.describe()}), "
+               "ground_truth.json in each, board.yaml and rig_ground_truth.json")
+
+
 @cli.command()
 @click.option("--out", "--output", "out", type=click.Path(path_type=Path), help="Folder to write (created); not with --video.")
 @click.option("--video", "video", type=click.Path(path_type=Path),
@@ -34,8 +75,9 @@ from ._shared import (_check_board_options, _given_options, _numbers, _parse_siz
 @click.option("--pattern", default="9x6", show_default=True, help="Inner corners COLSxROWS.")
 @click.option("--square", default=30.0, show_default=True, type=float, help="Square side, mm.")
 @click.option("--camera", "camera_file", type=click.Path(path_type=Path), help="Calibration file (YAML/JSON) to use as the camera.")
-@click.option("--model", default="opencv5", show_default=True, type=click.Choice(tuple(m for m in MODEL_NAMES if m != "auto")),
-              help="Lens model of the rendered camera (ignored with --camera, whose model is used).")
+@click.option("--model", "models", multiple=True,
+              help=f"Lens model of the rendered camera: {', '.join(_RENDERED_MODELS)} (default opencv5; not with --camera, "
+                   "whose model is used); with --rig one for every camera or NAME=MODEL per camera (repeatable).")
 @click.option("--fov", type=click.FloatRange(min=10, max=240), help="Horizontal field of view, degrees (default: 65 "
               "for the pinhole models, 170 for kb4 and ds).")
 @click.option("--water", default="clear", show_default=True, type=click.Choice(("none", "clear", "coastal", "turbid")))
@@ -60,11 +102,20 @@ from ._shared import (_check_board_options, _given_options, _numbers, _parse_siz
 @click.option("--occlusion", default=0.0, show_default=True, type=click.FloatRange(0.0, 1.0),
               help="Fraction of the views (with --video: of the holds) with 20-50 % of the board hidden (an occluder, "
                    "or partly out of frame).")
+@click.option("--rig", "rig", is_flag=True,
+              help="Render a rig instead: OUT/left, OUT/right, OUT/cam2 ... (one folder per camera, --views captures "
+                   "numbered alike, about half whole in every camera) and OUT/rig_ground_truth.json.")
+@click.option("--cameras", default=2, show_default=True, type=click.IntRange(2, 8), help="With --rig: how many cameras.")
+@click.option("--baseline", default=300.0, show_default=True, type=float,
+              help="With --rig: the distance between neighbouring cameras, mm (in a row along x).")
+@click.option("--converge", default=4.6, show_default=True, type=float,
+              help="With --rig: the angle between neighbouring cameras' axes, degrees (each turned towards the first).")
 @click.option("--quiet", "-q", is_flag=True)
-def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, square, camera_file, model, fov, water,
+def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, square, camera_file, models, fov, water,
           port, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water, board, marker,
-          dictionary, occlusion, quiet) -> None:
-    """Render calibration images of a known camera, with ground_truth.json and board.yaml."""
+          dictionary, occlusion, rig, cameras, baseline, converge, quiet) -> None:
+    """Render calibration images of a known camera (or with --rig a rig of cameras), with
+    ground_truth.json and board.yaml."""
     from ..outputs.calibfile import load
     from ..synth import DomePort, FlatPort, SynthSpec, synthesize
 
@@ -75,6 +126,9 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
     for names, used, why in ((("--size", "--model", "--fov"), camera_file is not None, "--camera (the file gives the camera)"),
                              (("--views", "--holdout-views"), video is not None, "--video (it has --duration and --fps)"),
                              (("--duration", "--fps"), video is None, "--out (still images: --views)"),
+                             (("--cameras", "--baseline", "--converge"), not rig, "a single camera (they describe --rig)"),
+                             (("--video", "--camera", "--holdout-views"), rig,
+                              "--rig (captures of every camera in OUT/NAME; each camera its model's default)"),
                              (("--marker", "--dictionary"), board != "charuco", "a chessboard (--board charuco has markers)"),
                              (("--n-glass", "--n-water", *port_options["flat"], *port_options["dome"]), port == "none",
                               "--port none (no port: the water's index does not refract the image)"),
@@ -83,6 +137,7 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
         ignored = [name for name in names if name in given] if used else []
         if ignored:
             raise InputError(f"{ignored[0]}: not used with {why}")
+    model = _model_option(models, rig, cameras)
     if camera_file is not None:
         record = load(camera_file)
         model, params = record["camera_model"], tuple(record["params"])
@@ -90,7 +145,7 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
             image_size = (int(record["image_width"]), int(record["image_height"]))
         if "+" in model and port != "none":
             raise InputError(f"--port: {camera_file} is already a camera behind a port ({model})")
-    elif fov is not None and model in ("opencv5", "opencv8") and fov >= 170:
+    elif fov is not None and fov >= 170 and {"opencv5", "opencv8"} & set(_models_of(model, cameras)):
         raise InputError(f"--fov {fov:g}: a pinhole model cannot see 170 degrees or more; use --model kb4 or ds")
     flat = None
     if port != "none":
@@ -115,7 +170,8 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
         flat = DomePort(radii[0], radii[1], n_glass, n_water, tuple(centre))
     spec = SynthSpec(seed=seed, views=views, holdout_views=holdout_views, image_size=image_size,
                      pattern=parse_pattern(pattern), square=check_square(square, "--square"), water=water, port=flat,
-                     model=model, fov=fov, params=params, board=board, marker=marker, dictionary=dictionary,
+                     model=model if isinstance(model, str) else "opencv5", fov=fov, params=params, board=board,
+                     marker=marker, dictionary=dictionary,
                      occlusion=occlusion)
     spec.target  # a bad board fails before any rendering
     if (out is None) == (video is None):
@@ -131,6 +187,9 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
                    f"{spec.target.describe()}), {video.with_suffix('.json')} and {video.parent / 'board.yaml'}")
         return
     check_new_folder(out, "--out", create_parents=True)  # old views would mix with the new ones
+    if rig:
+        _synth_rig(out, spec, cameras, baseline, converge, model, quiet)
+        return
     synthesize(out, spec, quiet=quiet or not sys.stderr.isatty())  # per-view progress on a terminal only
     click.echo(f"wrote {views} views, {holdout_views} held-out views, ground_truth.json and board.yaml "
                f"({spec.target.describe()}) to {out}")

@@ -304,12 +304,7 @@ def calibration_report_html(result, obs) -> str:
                                                getattr(result, "covariance", None),
                                                weights_of(getattr(result, "weighting", None), obs))
     quality += "".join(f'<figure><img alt="figure" src="{src}"></figure>' for src in quality_figures)
-    page = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>uwcalib calibration report</title>
-<style>body{{font-family:sans-serif;max-width:980px;margin:2em auto;color:#222}}table{{border-collapse:collapse}}
-td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}figure{{margin:1em 0}}img{{max-width:100%}}</style>
-</head><body>
-<h1>Calibration report</h1>
+    body = f"""<h1>Calibration report</h1>
 {_verdict_html(result)}
 <p>Model <b>{html.escape(camera.model.name)}</b> ({html.escape(camera.model.description)}),
 optimizer <b>{html.escape(result.optimizer)}</b>, fitness <code>{html.escape(result.metric)}</code>,
@@ -325,6 +320,16 @@ optimizer <b>{html.escape(result.optimizer)}</b>, fitness <code>{html.escape(res
 <h2>Figures</h2>{images}
 {corner_sigma}
 {quality}
-</body></html>
 """
-    return page
+    return html_page("uwcalib calibration report", body)
+
+
+def html_page(title: str, body: str) -> str:
+    """A whole self-contained page (the reports' style) around ``body``."""
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>body{{font-family:sans-serif;max-width:980px;margin:2em auto;color:#222}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}figure{{margin:1em 0}}img{{max-width:100%}}</style>
+</head><body>
+{body}</body></html>
+"""

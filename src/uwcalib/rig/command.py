@@ -52,11 +52,14 @@ UNITS = {"mm": 0.001, "cm": 0.01, "m": 1.0}
 
 def rig_from_folders(folder_args, pattern, square: float, models=(), detector: str = "auto", output=None,
                      json_path=None, quiet: bool = True, cache_dir=None, housings=(), port=(),
-                     ros_dir=None, kalibr_path=None, unit: str = "mm"):
-    """``uwcalib rig``: → (the rig, the pairing's line, the notes of earlier outputs replaced). Writes
-    ``output`` / ``json_path`` when given, and a ROS stereo pair into ``ros_dir`` (NAME.yaml each)
-    and a Kalibr camchain at ``kalibr_path`` (lengths from ``unit``, the unit of ``square``): all
-    or none."""
+                     ros_dir=None, kalibr_path=None, unit: str = "mm", board=None, report_path=None):
+    """``uwcalib rig``: → (the rig, the pairing's line, the notes of earlier outputs replaced, the
+    lines scoring it against the ground truth or ""). ``board``: a target (ChArUco or a board
+    file's: partial views kept) instead of the chessboard of ``pattern`` and ``square``. Writes
+    ``output`` / ``json_path`` when given, a ROS stereo pair into ``ros_dir`` (NAME.yaml each),
+    a Kalibr camchain at ``kalibr_path`` (lengths from ``unit``, the unit of ``square``) and the
+    HTML report at ``report_path``: all or none. A ``rig_ground_truth.json`` in the folder
+    holding the camera folders (``synth --rig``) scores the rig (:mod:`.truth`)."""
     from ..core.targets import parse_pattern
     from ..core.safety import check_outputs
     from .calibrate import calibrate_rig, housings_and_ports
@@ -76,6 +79,7 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
     if ros_dir is not None and (len(folders) != 2 or (Path(ros_dir).exists() and not Path(ros_dir).is_dir())):
         raise InputError(f"--ros {ros_dir}: a folder for a stereo pair's camera_info files (two cameras)")
     check_outputs([("--output", output, "yaml"), ("--json", json_path, "json"), ("--kalibr", kalibr_path, "yaml"),
+                   ("--report", report_path, "html"),
                    *[("--ros", p, "yaml") for p in ros_paths if Path(ros_dir).is_dir()]], inputs)
     model = parse_per_camera(models, list(folders), "--model", "opencv5")
     housing = parse_per_camera(housings, list(folders), "--housing")
@@ -83,10 +87,14 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
     if port_values and housing is None:
         raise InputError("--port: only with --housing flat or dome")
     housings_and_ports(list(folders), housing, port_values or None)  # a missing port length: before the detection
+    truth = _ground_truth(folders)  # a broken one said before the detection
+    if board is None:
+        pattern = parse_pattern(pattern) if isinstance(pattern, str) else pattern
     captures, sizes, labels, pairing = captures_from_folders(
-        {n: Path(f) for n, f in folders.items()}, parse_pattern(pattern) if isinstance(pattern, str) else pattern,
-        square, detector=detector, quiet=quiet, cache_dir=cache_dir)
+        {n: Path(f) for n, f in folders.items()}, pattern, square, detector=detector, quiet=quiet,
+        cache_dir=cache_dir, board=board)
     rig = calibrate_rig(captures, sizes, model=model, housing=housing, port=port_values or None, capture_names=labels)
+    scores, scored, unit_of_scores = _scores(rig, folders, truth, square if board is None else board.square)
     extra = []
     if ros_paths:
         from .exports import ros_pair
@@ -97,5 +105,37 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
         from .exports import kalibr_camchain
 
         extra.append((kalibr_path, kalibr_camchain(rig, UNITS[unit])))
+    if report_path is not None:
+        from .report import rig_report_html
+
+        extra.append((report_path, rig_report_html(rig, pairing.how, scores, scored.partition("\n")[0],
+                                                          unit_of_scores)))
     replaced = save_rig_files(rig, [path for path in (output, json_path) if path is not None], extra)  # all or none
-    return rig, pairing.how, replaced
+    return rig, pairing.how, replaced, scored
+
+
+def _ground_truth(folders: dict):
+    """(path, the truth) of the rig ground truth beside the camera folders, checked to name every
+    camera's folder; None when there is none."""
+    from .truth import find_rig_truth, load_rig_truth
+
+    path = find_rig_truth(folders.values())
+    if path is None:
+        return None
+    truth = load_rig_truth(path)
+    for name, folder in folders.items():
+        if Path(folder).resolve().name not in truth["poses"]:
+            raise InputError(f"camera {name}: its folder {Path(folder).resolve().name!r} is not in {path} "
+                             f"(cameras {', '.join(truth['poses'])}); move the folders or the file")
+    return path, truth
+
+
+def _scores(rig, folders: dict, truth, square: float):
+    """(scores, their lines, their unit) of ``rig`` against ``truth`` ((path, record) or None: no scores)."""
+    from .truth import format_scores, score_rig, unit_of
+
+    if truth is None:
+        return [], "", ""
+    path, record = truth
+    scores, unit = score_rig(rig, folders, record, square), unit_of(record, square)
+    return scores, format_scores(scores, path, unit), unit

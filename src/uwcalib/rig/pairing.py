@@ -56,8 +56,10 @@ def pair_names(names_by_camera: dict[str, list[str]]) -> Pairing:
 
 
 def captures_from_folders(folders: dict, pattern=(9, 6), square: float = 1.0, *, detector: str = "auto",
-                          quiet: bool = True, cache_dir=None):
-    """Detect the board in each camera's folder and pair the images (:func:`pair_names`) →
+                          quiet: bool = True, cache_dir=None, board=None):
+    """Detect the board (``board``: a target or board file instead of the chessboard of
+    ``pattern`` and ``square``; ChArUco views may be partial) in each camera's folder and pair the
+    images (:func:`pair_names`) →
     (captures for :func:`uwcalib.calibrate_rig` (with the detector's corner σ where it gives one),
     image sizes per camera, capture labels, the :class:`Pairing`)."""
     from ..detection.observe import detect
@@ -67,7 +69,8 @@ def captures_from_folders(folders: dict, pattern=(9, 6), square: float = 1.0, *,
     detected = {}
     for cam, folder in folders.items():
         try:
-            detected[cam] = detect(folder, pattern, square, detector=detector, quiet=quiet, cache_dir=cache_dir)
+            detected[cam] = detect(folder, pattern, square, board=board, detector=detector, quiet=quiet,
+                                   cache_dir=cache_dir)
         except InputError as exc:
             raise InputError(f"camera {cam}: {exc}") from None
     pairing = pair_names({cam: [r.name for r in obs.report] or list(obs.names) for cam, obs in detected.items()})
@@ -82,6 +85,6 @@ def captures_from_folders(folders: dict, pattern=(9, 6), square: float = 1.0, *,
             sigma.append(None if v is None or not obs.corner_sigma else obs.corner_sigma[v])
         captures[cam] = (obj, img, sigma) if obs.corner_sigma else (obj, img)
         sizes[cam] = obs.image_size
-    labels = ["+".join(str(pairing.table[c][i]) for c in folders if pairing.table[c][i] is not None)
-              for i in range(len(pairing.keys))]
+    labels = ["+".join(dict.fromkeys(str(pairing.table[c][i]) for c in folders if pairing.table[c][i] is not None))
+              for i in range(len(pairing.keys))]  # one name when every camera's image is called alike
     return captures, sizes, labels, pairing

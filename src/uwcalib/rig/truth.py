@@ -93,21 +93,23 @@ def score_rig(rig, folders: dict, truth: dict, square: float) -> list[RigScore]:
 
 def unit_of(truth: dict, square: float) -> str:
     """The unit the scores are in: the truth's when ``square`` is its square, else --square's."""
-    return truth["unit"] if square == truth["square"] else "the unit of --square"
+    return truth["unit"] if square == truth["square"] else "--square units"
 
 
 def format_scores(scores: list[RigScore], path, unit: str) -> str:
     """The lines ``uwcalib rig`` prints: per camera the baseline's error and the rotation's, each
     with its metric, unit and its size in the rig's 1-σ."""
-    lines = [f"against the ground truth {path} (lengths in {unit}):"]
+    lines = [f"against the ground truth {path}:"]
     for s in scores:
-        lines.append(f"  {s.name}: baseline error {s.baseline_error:+.4g} (estimated − true ‖t‖: {s.baseline:.6g} against "
-                     f"{s.true_baseline:.6g}; {_in_sigma(s.baseline_error, s.sigma_baseline)}), rotation error "
+        lines.append(f"  {s.name}: baseline error {s.baseline_error:+.4g} {unit} (estimated − true ‖t‖: "
+                     f"{s.baseline:.6g} against {s.true_baseline:.6g}; "
+                     f"{_in_sigma(s.baseline_error, s.sigma_baseline, unit)}), rotation error "
                      f"{s.rotation_error_deg:.3g}° (the angle of R·R_trueᵀ; "
-                     f"{_in_sigma(s.rotation_error_deg, s.sigma_rotation_deg)}), camera centre error "
-                     f"{s.centre_error:.4g} (‖c − c_true‖)")
+                     f"{_in_sigma(s.rotation_error_deg, s.sigma_rotation_deg, '°')}), camera centre error "
+                     f"{s.centre_error:.4g} {unit} (‖c − c_true‖)")
     return "\n".join(lines)
 
 
-def _in_sigma(error: float, sigma: float) -> str:
-    return f"{abs(error) / sigma:.2g}σ of the rig's 1-σ {sigma:.3g}" if sigma > 0 else "no σ"
+def _in_sigma(error: float, sigma: float, unit: str) -> str:
+    return f"{abs(error) / sigma:.2g}σ, the rig's 1-σ {sigma:.3g}{'' if unit == '°' else ' '}{unit}" if sigma > 0 \
+        else "no σ"
