@@ -121,8 +121,9 @@ def test_charuco_rig_recovers_the_true_baseline_and_rotation(calibrated, rendere
     """The rendered ChArUco rig, partial views included, calibrated from the command line: the
     baseline and the relative rotation within 4 of the rig's own 1-σ of the truth. 4σ: the σ is
     the covariance's (the residuals' spread, ~0.02 px here), and rendered corners carry a small
-    systematic error the spread does not see; the error found is 0.2σ (baseline) and 0.8σ
-    (rotation) on this rig. The σ themselves are small (below 0.1 % and 0.2°), so the test is tight."""
+    systematic error the spread does not see; the error found is 1.2σ (baseline, 0.09 mm) and
+    1.1σ (rotation, 0.05°) on this rig. The σ themselves are small (below 0.1 % and 0.2°), so
+    the test is tight."""
     text, out = calibrated
     rig = load_rig(out / "rig.yaml")
     truth = json.loads((rendered / "rig_ground_truth.json").read_text())

@@ -75,7 +75,7 @@ def _synth_rig(out, spec, cameras: int, baseline: float, converge: float, model,
 @click.option("--pattern", default="9x6", show_default=True, help="Inner corners COLSxROWS.")
 @click.option("--square", default=30.0, show_default=True, type=float, help="Square side, mm.")
 @click.option("--camera", "camera_file", type=click.Path(path_type=Path), help="Calibration file (YAML/JSON) to use as the camera.")
-@click.option("--model", "models", multiple=True,
+@click.option("--model", "model", multiple=True,
               help=f"Lens model of the rendered camera: {', '.join(_RENDERED_MODELS)} (default opencv5; not with --camera, "
                    "whose model is used); with --rig one for every camera or NAME=MODEL per camera (repeatable).")
 @click.option("--fov", type=click.FloatRange(min=10, max=240), help="Horizontal field of view, degrees (default: 65 "
@@ -111,7 +111,7 @@ def _synth_rig(out, spec, cameras: int, baseline: float, converge: float, model,
 @click.option("--converge", default=4.6, show_default=True, type=float,
               help="With --rig: the angle between neighbouring cameras' axes, degrees (each turned towards the first).")
 @click.option("--quiet", "-q", is_flag=True)
-def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, square, camera_file, models, fov, water,
+def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, square, camera_file, model, fov, water,
           port, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water, board, marker,
           dictionary, occlusion, rig, cameras, baseline, converge, quiet) -> None:
     """Render calibration images of a known camera (or with --rig a rig of cameras), with
@@ -127,7 +127,7 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
                              (("--views", "--holdout-views"), video is not None, "--video (it has --duration and --fps)"),
                              (("--duration", "--fps"), video is None, "--out (still images: --views)"),
                              (("--cameras", "--baseline", "--converge"), not rig, "a single camera (they describe --rig)"),
-                             (("--video", "--camera", "--holdout-views"), rig,
+                             (("--video", "--holdout-views"), rig,
                               "--rig (captures of every camera in OUT/NAME; each camera its model's default)"),
                              (("--marker", "--dictionary"), board != "charuco", "a chessboard (--board charuco has markers)"),
                              (("--n-glass", "--n-water", *port_options["flat"], *port_options["dome"]), port == "none",
@@ -137,7 +137,9 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
         ignored = [name for name in names if name in given] if used else []
         if ignored:
             raise InputError(f"{ignored[0]}: not used with {why}")
-    model = _model_option(models, rig, cameras)
+    if rig and camera_file is not None:
+        raise InputError("--camera: not used with --rig (each camera of a rig is its model's default)")
+    model = _model_option(model, rig, cameras)
     if camera_file is not None:
         record = load(camera_file)
         model, params = record["camera_model"], tuple(record["params"])
