@@ -510,6 +510,21 @@ def test_a_view_numbered_from_the_other_end_is_separated(sim, rig):
     assert rig.separated == []
 
 
+def test_a_renumbered_view_among_few_shared_captures_is_separated():
+    """With 4 captures shared, one view's corners listed from the other end dragged the shared
+    fit so that every view's rms was high (the rms test alone separated nothing: baseline 2786 ±
+    650 for 300 on this rig); its board pose turned by ~180° from the other camera's says it."""
+    sim = simulate_rig(np.random.default_rng(6), n_captures=8, both_fraction=0.5)
+    joint = [i for i, seen in enumerate(sim.seen_by()) if len(seen) == 2]
+    obj, img = sim.captures["left"]
+    turned = list(img)
+    turned[joint[1]] = img[joint[1]][::-1].copy()
+    rig = calibrate_rig(_captures(sim, left=(obj, turned)), SIZE)
+    assert [name for _, name, _ in rig.separated] == [f"capture{joint[1]:03d}"]
+    assert rig.rms == pytest.approx(np.sqrt(2) * 0.25, rel=0.15)
+    assert abs(rig.baseline("right") - 300.0) < 4 * rig.sigma_baseline["right"] < 0.01 * 300.0
+
+
 def test_flat_ports_in_water(tmp_path):
     """Both cameras behind flat ports of known geometry (8 mm acrylic at 20 mm), only the right one
     housed in the model of a second fit: the housed rig recovers the truth within its σ and its file

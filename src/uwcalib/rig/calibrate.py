@@ -417,12 +417,15 @@ def _view_rms(problem, index, x) -> dict:
     return out
 
 
-def _separate(cameras, problem, index, x, pose_of, separated):
+def _separate(cameras, problem, index, x, pose_of, separated, turned=frozenset()):
     """The views to give a board pose of their own: in each capture seen by several cameras whose
     worst view's rms exceeds :data:`SEPARATE_MIN_PX` and :data:`SEPARATE_MEDIANS` × the median
     view's, that worst view (a wrong pairing, or a chessboard's corners numbered from the other end
     in one camera: the shared pose cannot fit both). A far board's noisy single-camera pose does not
-    trip it, unlike a test on the starts' relative poses (measured: 2.3° / 107 mm off at 3 m)."""
+    trip it, unlike a test on the starts' relative poses (measured: 2.3° / 107 mm off at 3 m).
+    Also the ``turned`` views (:func:`_turned_views`) still sharing a pose: with few views the
+    shared pose drags every view, the median with them, and the rms test alone missed a
+    renumbered view (3 captures shared, every view's rms ~5 px)."""
     rms = _view_rms(problem, index, x)
     median = float(np.median(list(rms.values())))
     found = []
@@ -432,9 +435,34 @@ def _separate(cameras, problem, index, x, pose_of, separated):
         if len(sharing) < 2:
             continue
         worst = max(sharing, key=lambda c: rms[(c, i)])
+        flagged = {c for c in sharing if (c, i) in turned}
         if rms[(worst, i)] > max(SEPARATE_MIN_PX, SEPARATE_MEDIANS * median):
-            found.append((worst, i, rms[(worst, i)]))
+            flagged.add(worst)
+        found += [(c, i, rms[(c, i)]) for c in sorted(flagged)]
     return found
+
+
+#: a view whose own board pose (its camera's calibration, through the rig's start) is turned by
+#: more than this from its capture's pose in the other cameras is not the same board pose (a
+#: chessboard's corners numbered from the other end: 180°); a far board's noise is a few degrees
+TURNED_DEG = 30.0
+
+
+def _turned_views(cameras, starts, rig_R) -> set:
+    """{(camera, capture)}: in each capture seen by several cameras, the views whose board
+    rotation in the first camera's frame is more than :data:`TURNED_DEG` from the medoid view's
+    (two views: the second)."""
+    turned = set()
+    for i in range(len(cameras[0].image_points)):
+        group = [c for c, cam in enumerate(cameras) if cam.image_points[i] is not None]
+        if len(group) < 2:
+            continue
+        Rs = [rig_R[c].T @ _view_pose(starts[c], cameras[c], i)[0] for c in group]  # board → first camera
+        angle = np.array([[np.degrees(np.arccos(np.clip((np.trace(a @ b.T) - 1) / 2, -1, 1))) for b in Rs]
+                          for a in Rs])
+        medoid = int(np.argmin(angle.sum(axis=1)))
+        turned |= {(c, i) for c, a in zip(group, angle[medoid]) if a > TURNED_DEG}
+    return turned
 
 
 def _adjust(cameras, starts, rig_R, rig_t, loss, loss_scale, outlier_threshold, reject_outliers) -> Fit:
@@ -445,13 +473,14 @@ def _adjust(cameras, starts, rig_R, rig_t, loss, loss_scale, outlier_threshold, 
     params = [s.camera.params for s in starts]
     free = [s.camera.free for s in starts]
     separated = []  # (camera, capture, rms)
+    turned = _turned_views(cameras, starts, rig_R)
     for round_ in range(SEPARATE_ROUNDS):  # separating a view changes the others' fit a little: look again
         pose_of, poses = _start_poses(cameras, starts, rig_R, rig_t, [(c, i) for c, i, _ in separated])
         problem, index = build_problem(cameras, models, params, free, pose_of)
         x0 = problem.pack(params, rvecs_from_rotations(np.array(rig_R[1:])), np.array(rig_t[1:]),
                           rvecs_from_rotations(poses[0]), poses[1])
         x = _solve(problem, x0, "linear", loss_scale)
-        more = _separate(cameras, problem, index, x, pose_of, {(c, i) for c, i, _ in separated})
+        more = _separate(cameras, problem, index, x, pose_of, {(c, i) for c, i, _ in separated}, turned)
         if not more or round_ == SEPARATE_ROUNDS - 1:  # the last round's finds would need one more fit
             break
         separated += more
