@@ -69,10 +69,9 @@ class RigSpec:
     model: str | dict = "opencv5"
     both: float = 0.5
     distance: tuple[float, float] | None = None
-    names: tuple | None = None
 
     def camera_names(self) -> list[str]:
-        return list(self.names) if self.names else camera_names(self.cameras)
+        return camera_names(self.cameras)
 
     def model_of(self, name: str) -> str:
         return self.model.get(name, "opencv5") if isinstance(self.model, dict) else self.model
