@@ -224,3 +224,38 @@ def test_the_checker_fails_a_bad_import(tmp_path, name, text, expected):
     files = dict(GOOD, **{name: text})
     problems = layer_violations(_tree(tmp_path, files), TOY_LAYERS, {"pkg"}, old_paths=("old",))
     assert any(expected in p for p in problems), problems
+
+
+#: the modules allowed above :data:`MAX_MODULE_LINES`, each with why it stays whole (docs/architecture.md)
+LONG_MODULES = {
+    "outputs/calibfile.py": "the calibration file's one format: its writer, reader and every node's strict check",
+    "detection/frames.py": "video frame selection: the screening and the choice rules share their constants",
+    "core/safety.py": "one guarantee (nothing a user owns is replaced): record, lock and no-replace swap agree",
+    "detection/corners.py": "the X-junction fit's compiled kernels and their driver (numba inlines within a module)",
+}
+MAX_MODULE_LINES = 500
+MAX_PARAMETERS = 12
+
+
+def _parameters(node) -> int:
+    args = node.args
+    names = [a.arg for a in (*args.posonlyargs, *args.args, *args.kwonlyargs)]
+    count = len(names) + (args.vararg is not None) + (args.kwarg is not None)
+    return count - (names[:1] in (["self"], ["cls"]))
+
+
+def test_no_module_is_long_without_a_reason():
+    long = {str(p.relative_to(SRC)): len(p.read_text().splitlines()) for p in SRC.rglob("*.py")
+            if len(p.read_text().splitlines()) > MAX_MODULE_LINES}
+    assert set(long) <= set(LONG_MODULES), {m: n for m, n in long.items() if m not in LONG_MODULES}
+    assert set(LONG_MODULES) <= set(long), "a module in LONG_MODULES is short now: take it out"
+
+
+def test_no_function_takes_more_than_twelve_parameters_outside_the_cli():
+    """The CLI's command functions take one parameter per option (click's declarations); every
+    other function groups its inputs (dataclasses, tuples of a kernel's arrays)."""
+    many = [f"{p.relative_to(SRC)}:{node.lineno} {node.name} ({_parameters(node)})"
+            for p in SRC.rglob("*.py") if p.relative_to(SRC).parts[0] != "cli"
+            for node in ast.walk(ast.parse(p.read_text()))
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and _parameters(node) > MAX_PARAMETERS]
+    assert not many, many

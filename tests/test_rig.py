@@ -207,7 +207,7 @@ def test_rig_command_writes_all_or_none(sim, rig, tmp_path, monkeypatch):
 
     import uwcalib.rig.calibrate
     import uwcalib.rig.pairing
-    from uwcalib.rig.command import rig_from_folders
+    from uwcalib.rig.command import RigOutputs, rig_from_folders
 
     out, js = tmp_path / "out" / "rig.yaml", tmp_path / "out" / "rig.json"
     for folder in ("left", "right", "out"):
@@ -222,7 +222,7 @@ def test_rig_command_writes_all_or_none(sim, rig, tmp_path, monkeypatch):
     monkeypatch.setattr(uwcalib.rig.calibrate, "calibrate_rig", calibrated)
     folders = [f"left={tmp_path / 'left'}", f"right={tmp_path / 'right'}"]
     with pytest.raises(InputError, match=r"rig\.json: exists and is not a file uwcalib wrote"):
-        rig_from_folders(folders, "9x6", 40.0, output=out, json_path=js)
+        rig_from_folders(folders, "9x6", 40.0, outputs=RigOutputs(output=out, json_path=js))
     assert not out.exists() and js.read_text() == '{"mine": 1}\n'
 
 

@@ -19,7 +19,7 @@ _os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 from . import _old_paths
 
 _old_paths.install()  # uwcalib.pipeline, uwcalib.uncertainty ... answered by the modules at their new paths
-from .core.safety import drop_stale_kernel_caches, ensure_numba_cache
+from .core.kernel_cache import drop_stale_kernel_caches, ensure_numba_cache
 
 ensure_numba_cache()  # before any numba kernel is compiled (a read-only install)
 drop_stale_kernel_caches()  # kernels compiled from sources that have changed since

@@ -138,7 +138,7 @@ def jackknife(obs, air_mask, model, params, rvecs, tvecs, free) -> np.ndarray:
 def calibrate_housing(obs: Observations, config, callback=None):
     """The pipeline for a housing model (module docstring) → :class:`uwcalib.pipeline.CalibrationResult`."""
     from .search import run_search
-    from .result import Search, _describe, describe_uncertainty
+    from .result import FinalFit, Search, _describe, describe_uncertainty
 
     model = config.camera_model()
     obs.require_views(3)
@@ -191,8 +191,8 @@ def calibrate_housing(obs: Observations, config, callback=None):
     water_unc = dict(unc)
     if unc["rvecs"] is not None:
         water_unc["rvecs"], water_unc["tvecs"] = unc["rvecs"][water], unc["tvecs"][water]
-    result = _describe(obs, config, model, params, rvecs, tvecs, free, None, "", start, search,
-                       "refit", "zhang", True, note, uncertainty=(water_unc, covariance))
+    fit = FinalFit(model, params, rvecs, tvecs, free, start, search, "refit", "zhang", True, note)
+    result = _describe(obs, config, fit, uncertainty=(water_unc, covariance))
     # 4. the port: identifiability
     details = {"kind": model.housing, "free": [n for n, f in zip(model.param_names, free) if f],
                "pinhole_rms": float(pinhole.rms), "air_views": 0 if air is None else air.n_views,

@@ -37,8 +37,8 @@ from .pose_refit import RefitObjective
 from .refine import SAME_OPTIMUM, least_squares_refine, lowest_basin, opencv_refine
 from .search_space import BOUNDS_PRESETS, check_bounds
 from .zhang import opencv_calibration
-from .result import (MODEL_CHECK_RADIAL_SHARE, MODEL_CHECK_RMS_PX, CalibrationResult, Search, _describe, _weighting_record,
-                     describe_uncertainty, model_fit_warnings)  # moved; still importable from here
+from .result import (MODEL_CHECK_RADIAL_SHARE, MODEL_CHECK_RMS_PX, CalibrationResult, FinalFit, Search, _describe,
+                     _weighting_record, describe_uncertainty, model_fit_warnings)  # moved; still importable from here
 from .search import run_search  # moved; still importable from here
 
 #: names accepted by ``calibrate(optimizer=...)`` (and ``"none"``: no search, the start refined)
@@ -215,8 +215,9 @@ def _single(obs: Observations, config: CalibrationConfig, callback=None) -> Cali
             params, rvecs, tvecs, note, opencv_figures, weighting = _refine(obs, model, params, rvecs, tvecs, free,
                                                                             reference, config)
             refined = True
-    return _describe(obs, config, model, params, rvecs, tvecs, free, reference, reference_note, start, search,
-                     objective, init, refined, note, opencv_figures, weighting=weighting)
+    fit = FinalFit(model, params, rvecs, tvecs, free, start, search, objective, init, refined, note, opencv_figures,
+                   weighting)
+    return _describe(obs, config, fit, reference, reference_note)
 
 
 def _robust(obs, model, params, rvecs, tvecs, free, config, weighting):

@@ -192,14 +192,17 @@ def _ray_homography_pose(code, k, board, observed, lo, hi, T, R, t):  # pragma: 
     return True
 
 
-def _score_refit(code, params, board, observed, view_start, R0, t0, homographies, board_norm, start_mode,
-                 steps, metric, out_R, out_t, keep_poses):  # pragma: no cover - compiled
-    """The refit objective of P candidates params (P, D): every view's pose started (given, from the
-    pixel homography, or from the candidate's ray homography), ``steps`` Gauss-Newton steps, then
-    the metric of the residuals → (P,). Written for the compiler as much as for the reader (issue 21:
+def _score_refit(code, params, board, observed, view_start, starts, steps, metric, kept):  # pragma: no cover - compiled
+    """The refit objective of P candidates params (P, D): every view's pose started (``starts``:
+    (R0 (V, 3, 3), t0 (V, 3), homographies (V, 3, 3), board normalisations (V, 3, 3), start mode):
+    given, from the pixel homography, or from the candidate's ray homography), ``steps``
+    Gauss-Newton steps, then the metric of the residuals → (P,); ``kept``: (out_R (P, V, 3, 3),
+    out_t (P, V, 3), keep_poses), the final poses written there when keep_poses. Written for the compiler as much as for the reader (issue 21:
     kb4's serial copy compiled in 30 s, now 16 s): no slice assignments of arrays (each compiles
     numba's shape-mismatch message), no matrix products (BLAS calls), one call site of the inlined
     model map."""
+    R0, t0, homographies, board_norm, start_mode = starts
+    out_R, out_t, keep_poses = kept
     n_candidates = params.shape[0]
     n_views = view_start.shape[0] - 1
     n_points = board.shape[0]
@@ -382,9 +385,9 @@ class RefitObjective:
         # a Gauss–Newton step costs about 18 point projections per corner (measured, opencv5)
         work = batch.shape[0] * self.n_points * (self.steps + 1) * 18
         values = pick(refit_kernels(self.model.code), work)(
-            self.model.code, batch, self.board, self.observed, self.view_start, self.R0, self.t0,
-            self.homographies, self.board_norm, self.start_mode, self.steps, metric_code(metric), out_R, out_t,
-            keep_poses)
+            self.model.code, batch, self.board, self.observed, self.view_start,
+            (self.R0, self.t0, self.homographies, self.board_norm, self.start_mode), self.steps, metric_code(metric),
+            (out_R, out_t, bool(keep_poses)))
         return values, out_R, out_t
 
     def __call__(self, params: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ import numpy as np
 
 from .. import optim
 from ..core.errors import InputError
-from ..models import Camera
+from ..models import Camera, CameraModel
 from .config import CalibrationConfig
 from .diagnostics import coverage, intrinsic_uncertainty, view_diagnostics
 from .objective import METRICS, ReprojectionObjective, report_metrics
@@ -298,11 +298,37 @@ def _weighting_record(obs, residuals, free, weighting, model):
     return {"weights": "none", "floor_px": floor}
 
 
-def _describe(obs, config, model, params, rvecs, tvecs, free, reference, reference_note, start, search, objective,
-              init, refined, note, opencv_figures=None, uncertainty=None, weighting=None) -> CalibrationResult:
-    """Stage 4: every figure of the final fit. uncertainty: ``(intrinsic_uncertainty record,
-    calibration_covariance record or None)`` computed by the caller over more views than ``obs``
-    (a housing's views in air), instead of over ``obs``. weighting: a weighted fit's (:func:`_weighted`)."""
+@dataclass
+class FinalFit:
+    """What stages 1–3 hand to stage 4 (:func:`_describe`): the final lens parameters ``params``
+    (D,) of ``model`` with its ``free`` mask (D,), the views' poses ``rvecs``, ``tvecs`` (V, 3)
+    (board → camera), and how they were reached."""
+
+    model: CameraModel
+    params: np.ndarray
+    rvecs: np.ndarray
+    tvecs: np.ndarray
+    free: np.ndarray
+    start: np.ndarray
+    search: Search
+    objective: str
+    init: str
+    refined: bool
+    note: str = ""
+    #: OpenCV's (rms, per-view rms) where OpenCV's LM made the result (figures equal to ours to ~1e-15)
+    opencv_figures: tuple | None = None
+    #: a weighted fit's record (:func:`uwcalib.calib.pipeline._weighted`), else None
+    weighting: dict | None = None
+
+
+def _describe(obs, config, fit: FinalFit, reference: ZhangSolution | None = None, reference_note: str = "",
+              uncertainty=None) -> CalibrationResult:
+    """Stage 4: every figure of the final fit. reference: OpenCV's calibration of the same corners
+    (None where it has none: ``reference_note`` says why). uncertainty: ``(intrinsic_uncertainty
+    record, calibration_covariance record or None)`` computed by the caller over more views than
+    ``obs`` (a housing's views in air), instead of over ``obs``."""
+    model, params, rvecs, tvecs, free = fit.model, fit.params, fit.rvecs, fit.tvecs, fit.free
+    opencv_figures, weighting = fit.opencv_figures, fit.weighting
     sqrt_weight = None if weighting is None else weighting["sqrt_weight"]
     camera = Camera(model, params, obs.image_size, free)
     errors = ReprojectionObjective(obs, rvecs, tvecs, config.metric, model)
@@ -323,14 +349,14 @@ def _describe(obs, config, model, params, rvecs, tvecs, free, reference, referen
     if reference is not None:
         zhang_metrics = ReprojectionObjective(obs, reference.rvecs, reference.tvecs, config.metric, model).metrics(reference.theta)
     result = CalibrationResult(
-        camera=camera, config=config, reference=reference, reference_note=reference_note, start=np.asarray(start),
-        search=search, rvecs=np.asarray(rvecs, float), tvecs=np.asarray(tvecs, float),
+        camera=camera, config=config, reference=reference, reference_note=reference_note, start=np.asarray(fit.start),
+        search=fit.search, rvecs=np.asarray(rvecs, float), tvecs=np.asarray(tvecs, float),
         # rms: OpenCV's own figure where OpenCV's LM made the result (equal to ours to ~1e-15)
         rms=float(metrics["rms"] if opencv_figures is None else opencv_figures[0]),
         per_view_rms=(np.array([v["error_rms"] for v in views]) if opencv_figures is None
                       else np.asarray(opencv_figures[1], float)),
         metrics=metrics, zhang_metrics=zhang_metrics,
-        objective=objective, init=init, refined=refined, refine_note=note,
+        objective=fit.objective, init=fit.init, refined=fit.refined, refine_note=fit.note,
         view_names=list(obs.names), detection=list(obs.report), outliers=outliers, robust_sigma=sigma,
         outlier_floor=floor,
         views=views, coverage=coverage(obs), std_theta=uncertainty["theta"], std_rvecs=uncertainty["rvecs"],

@@ -44,7 +44,7 @@ def rig_command(cameras, pattern, square, board, squares, marker, dictionary, mo
     """Calibrate a stereo or multi-camera rig: NAME=FOLDER per camera (the first the reference),
     images paired by the number in their file names (or by order when the counts match). A
     rig_ground_truth.json beside the camera folders (synth --rig) scores the rig against it."""
-    from ..rig.command import rig_from_folders
+    from ..rig.command import RigOutputs, rig_from_folders
 
     target = None
     if board is not None:  # ChArUco or a board file: partial views kept
@@ -56,10 +56,10 @@ def rig_command(cameras, pattern, square, board, squares, marker, dictionary, mo
         raise InputError("--square is needed (the side of a square, the unit of the rig's translations)")
     else:
         square = _check_square_limit(check_square(square, "--square"))
+    outputs = RigOutputs(output, json_path, ros_dir, kalibr_path, report_path, square_unit)
     rig, how, replaced, scored = rig_from_folders(
-        cameras, pattern or "9x6", square, models, detector, output, json_path, quiet=quiet,
-        cache_dir=None if no_cache else output.parent / ".uwcalib-cache", housings=housings, port=port, ros_dir=ros_dir,
-        kalibr_path=kalibr_path, unit=square_unit, board=target, report_path=report_path)
+        cameras, pattern or "9x6", square, models, detector, outputs, quiet=quiet,
+        cache_dir=None if no_cache else output.parent / ".uwcalib-cache", housings=housings, port=port, board=target)
     others = [str(p) for p in (json_path, kalibr_path, report_path) if p] + (
         [f"{ros_dir}/{{{','.join(rig.names)}}}.yaml"] if ros_dir else [])
     click.echo(f"{how}\n{rig.summary()}" + (f"\n{scored}" if scored else "") + f"\nwrote {output}"

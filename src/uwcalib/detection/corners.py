@@ -292,12 +292,14 @@ def _solve(M, b):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _lm(img, p, cx, cy, R, step, iters, tol, A, g, res, trial_res, Jt, e):  # pragma: no cover - compiled
+def _lm(img, p, cx, cy, R, step, iters, tol, work):  # pragma: no cover - compiled
     """Levenberg–Marquardt on the model of :func:`_pass` from ``p`` (updated in place) at pixel
     step ``step``; returns (cost, n). It stops when a step would move the corner less than ``tol``
     px (and change the blur by less than 10 %) with the damping no larger than at the start (after
     a rejected step a small step only means a large damping): that step is taken without another
-    pass, and ``A``, ``g``, ``res`` and the cost are those of the pass before it."""
+    pass, and ``A``, ``g``, ``res`` and the cost are those of the pass before it. work: the
+    caller's arrays (A, g, res, trial_res, Jt, e), A and g written for it."""
+    A, g, res, trial_res, Jt, e = work
     lam = 1e-3
     q = p.copy()
     A2 = np.empty((_NPARAM, _NPARAM))
@@ -370,7 +372,7 @@ def fit_all(img, starts, a1, a2, radii, s0, iters, out):  # pragma: no cover - c
         for fine in (False, True):
             if fine or coarse > 1:
                 cost, n = _lm(img, p, cx, cy, R, 1 if fine else coarse, iters, STEP_TOL if fine else COARSE_TOL,
-                              A, g, res if fine else none, trial_res if fine else none, Jt, e)
+                              (A, g, res if fine else none, trial_res if fine else none, Jt, e))
         for a in range(_NPARAM):
             out[i, a] = p[a]
         out[i, _NPARAM] = cost

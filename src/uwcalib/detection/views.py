@@ -15,7 +15,8 @@ import numpy as np
 from ..core.errors import InputError
 from ..core.observations import LARGER_BOARD_MARKER, ImageRecord, Observations
 from ..core.targets import Charuco, Target
-from .images import _cache_key, _classic_finds, _detect_and_measure, _warn, image_sharpness, larger_pattern
+from .images import _cache_key, _detect_and_measure, _warn, image_sharpness
+from .larger_board import _classic_finds, larger_pattern
 
 
 @dataclass(frozen=True)

@@ -76,73 +76,87 @@ def _check_experiment_folder(out: Path, images) -> None:
                          "to resume; give a new or empty folder")
 
 
-def reproduce(
-    images=None,
-    *,
-    pattern=None,
-    square=None,
-    obs: Observations | None = None,
-    out="results",
-    optimizers=("pso", "soa", "sma", "orsma"),
-    iterations=(500, 1000),
-    runs: int = 10,
-    population: int = 30,
-    metric: str = "mean",
-    bounds: str = "paper",
-    budget: str = "both",
-    coordinates="raw",
-    seed: int = 0,
-    start: str = "random",
-    objective: str = "fixed",
-    validate: str | None = None,
-    model: str = "opencv5",
-    jobs: int | None = None,
-    executor: str = "local",
-    scheduler=None,
-    detector: str = "auto",
-    quiet: bool = True,
-    progress=None,
-    command: str | None = None,
-    dataset_label: str | None = None,
-) -> ExperimentResults:
-    """Run (or resume) the experiment and write every output into ``out``.
+#: the keywords of :func:`reproduce` that define the experiment's numbers (:class:`ExperimentConfig`,
+#: ``start`` and ``validate`` as the command line names them) and how it runs (:class:`Execution`)
+EXPERIMENT_KEYWORDS = ("optimizers", "iterations", "runs", "population", "metric", "bounds", "budget",
+                       "coordinates", "seed", "start", "objective", "validate", "model")
+EXECUTION_KEYWORDS = ("jobs", "executor", "scheduler", "quiet", "progress")
 
-    images + pattern + square, or obs: the data. coordinates: ``"raw"`` (the paper's), ``"unit"``,
-    ``"centred"``, ``"all"`` or a sequence of them. budget: ``"iterations"`` (the paper's equal
-    iterations), ``"evaluations"`` (equal evaluations: ORSMA's (2N + 1)·T for everyone) or
-    ``"both"``. jobs: local worker processes (default: the cores). executor: ``"local"`` or
-    ``"dask"`` (``scheduler``: an address or a ``dask.distributed.Client``). objective: ``"fixed"``
-    (poses at Zhang's, the paper's implementation), ``"refit"`` (poses re-solved per candidate) or
-    ``"both"`` (``out/fixed`` and ``out/refit``; returns a dict of the two). validate:
-    ``"kfold:K"`` or ``"loo"`` — every run is also repeated without each fold and scored on it by
-    PnP (the ``held_out_rms`` column; K times the work). start: ``"random"``
-    (the initial population drawn in the box, as the paper's SOA results imply) or ``"zhang"``
-    (Zhang's solution is one of the initial individuals).
-    """
+
+@dataclasses.dataclass(frozen=True)
+class Execution:
+    """How an experiment runs, not what it computes (the numbers never depend on it): local worker
+    processes (default: the cores) or a dask ``scheduler`` (an address or a
+    ``dask.distributed.Client``), the detection report on stderr unless ``quiet``, and a
+    ``progress(line)`` callback."""
+
+    jobs: int | None = None
+    executor: str = "local"
+    scheduler: object = None
+    quiet: bool = True
+    progress: object = None
+
+    def checked(self) -> "Execution":
+        if self.executor not in ("local", "dask"):
+            raise InputError(f"--executor {self.executor!r}: choose local or dask")
+        if self.executor == "dask" and self.scheduler is None:
+            raise InputError("--executor dask needs --scheduler tcp://HOST:PORT")
+        if self.executor != "dask" and self.scheduler is not None:
+            raise InputError(f"--scheduler {self.scheduler}: only with --executor dask (the local executor has no "
+                             "scheduler)")
+        jobs = default_jobs() if self.jobs is None else int(self.jobs)
+        if jobs < 1:
+            raise InputError(f"--jobs {jobs}: must be at least 1")
+        return dataclasses.replace(self, jobs=jobs)
+
+
+def experiment_config(optimizers=("pso", "soa", "sma", "orsma"), iterations=(500, 1000), runs: int = 10,
+                      population: int = 30, metric: str = "mean", bounds: str = "paper", budget: str = "both",
+                      coordinates="raw", seed: int = 0, start: str = "random", objective: str = "fixed",
+                      model: str = "opencv5") -> ExperimentConfig:
+    """The :class:`ExperimentConfig` of :func:`reproduce`'s keywords (checked there)."""
     if start not in ("random", "zhang"):
         raise InputError(f"--start {start!r}: choose random or zhang")
-    if objective == "both":  # each objective in its own folder: out/fixed, out/refit
-        arguments = dict(locals())
-        for name in ("objective", "out"):
-            arguments.pop(name)
-        images_arg = arguments.pop("images")
-        return {name: reproduce(images_arg, out=Path(out) / name, objective=name, **arguments)
-                for name in ("fixed", "refit")}
     coords = COORDINATES if coordinates == "all" else (coordinates,) if isinstance(coordinates, str) else tuple(coordinates)
-    config = ExperimentConfig(
+    return ExperimentConfig(
         optimizers=tuple(optimizers), iterations=tuple(int(t) for t in iterations), runs=int(runs),
         population=int(population), metric=metric, bounds=bounds, budget=budget, coordinates=tuple(coords),
         seed=int(seed), include_start=(start == "zhang"), objective=objective, model=model,
     )
-    if executor not in ("local", "dask"):
-        raise InputError(f"--executor {executor!r}: choose local or dask")
-    if executor == "dask" and scheduler is None:
-        raise InputError("--executor dask needs --scheduler tcp://HOST:PORT")
-    if executor != "dask" and scheduler is not None:
-        raise InputError(f"--scheduler {scheduler}: only with --executor dask (the local executor has no scheduler)")
-    jobs = default_jobs() if jobs is None else int(jobs)
-    if jobs < 1:
-        raise InputError(f"--jobs {jobs}: must be at least 1")
+
+
+def reproduce(images=None, *, pattern=None, square=None, obs: Observations | None = None, out="results",
+              detector: str = "auto", command: str | None = None, dataset_label: str | None = None,
+              **settings) -> ExperimentResults:
+    """Run (or resume) the experiment and write every output into ``out``.
+
+    images + pattern + square, or obs: the data. ``settings``, the experiment (each optional, the
+    paper's protocol by default): optimizers (pso, soa, sma, orsma), iterations ((500, 1000)), runs
+    (10), population (30), metric ("mean"), bounds ("paper"), seed (0), model ("opencv5");
+    coordinates: ``"raw"`` (the paper's), ``"unit"``, ``"centred"``, ``"all"`` or a sequence of
+    them. budget: ``"iterations"`` (the paper's equal iterations), ``"evaluations"`` (equal
+    evaluations: ORSMA's (2N + 1)·T for everyone) or ``"both"``. objective: ``"fixed"`` (poses at
+    Zhang's, the paper's implementation), ``"refit"`` (poses re-solved per candidate) or ``"both"``
+    (``out/fixed`` and ``out/refit``; returns a dict of the two). validate: ``"kfold:K"`` or
+    ``"loo"`` — every run is also repeated without each fold and scored on it by PnP (the
+    ``held_out_rms`` column; K times the work). start: ``"random"`` (the initial population drawn
+    in the box, as the paper's SOA results imply) or ``"zhang"`` (Zhang's solution is one of the
+    initial individuals). And how it runs (:class:`Execution`): jobs (local worker processes,
+    default: the cores), executor (``"local"`` or ``"dask"``), scheduler (an address or a
+    ``dask.distributed.Client``), quiet (True), progress (a callable taking a line).
+    """
+    unknown = sorted(set(settings) - set(EXPERIMENT_KEYWORDS) - set(EXECUTION_KEYWORDS))
+    if unknown:
+        raise TypeError(f"reproduce() got an unexpected keyword argument {unknown[0]!r}")
+    if settings.get("objective") == "both":  # each objective in its own folder: out/fixed, out/refit
+        common = dict(pattern=pattern, square=square, obs=obs, detector=detector, command=command,
+                      dataset_label=dataset_label)
+        return {name: reproduce(images, out=Path(out) / name, **common, **{**settings, "objective": name})
+                for name in ("fixed", "refit")}
+    validate = settings.pop("validate", None)
+    config = experiment_config(**{k: v for k, v in settings.items() if k in EXPERIMENT_KEYWORDS})
+    run = Execution(**{k: v for k, v in settings.items() if k in EXECUTION_KEYWORDS}).checked()
+    quiet, metric = run.quiet, config.metric
     _check_experiment_folder(Path(out), images)
     out = ensure_folder(out)
     paths = OutputPaths(out)
@@ -170,12 +184,12 @@ def reproduce(
             raise InputError(f"--validate {validate}: leaves fewer than 3 training views")
         config = dataclasses.replace(config, validate_folds=folds)
 
-    lens = get_model(model)
+    lens = get_model(config.model)
     zhang, why = opencv_calibration(obs, lens)
     if zhang is None:
         raise InputError(f"--model {lens.name}: the experiment starts from OpenCV's calibration, which failed "
                          f"here ({why})")
-    lb, ub = preset_bounds(bounds, zhang.theta, obs.image_size) if bounds == "paper" else \
+    lb, ub = preset_bounds(config.bounds, zhang.theta, obs.image_size) if config.bounds == "paper" else \
         lens.tight_box(zhang.theta, obs.image_size)
     reference_objective = ReprojectionObjective(obs, zhang.rvecs, zhang.tvecs, metric, lens)
     reference_theta = fixed_pose_optimum(reference_objective, zhang.theta, metric, lb, ub)
@@ -214,8 +228,8 @@ def reproduce(
     specs = run_specs(config)
     store = ResultStore(paths.results_csv, paths.histories, lens.param_names)
     t0 = time.perf_counter()
-    rows = run_grid(config, problem, specs, store, jobs=jobs, executor=executor, scheduler=scheduler,
-                    progress=progress)
+    rows = run_grid(config, problem, specs, store, jobs=run.jobs, executor=run.executor, scheduler=run.scheduler,
+                    progress=run.progress)
     store.finalise([s.key for s in specs])
 
     results = ExperimentResults(

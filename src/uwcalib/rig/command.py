@@ -3,6 +3,7 @@ calibration, its files (the CLI only parses the options)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..core.errors import InputError
@@ -50,19 +51,34 @@ def parse_port(values) -> dict:
 UNITS = {"mm": 0.001, "cm": 0.01, "m": 1.0}
 
 
-def rig_from_folders(folder_args, pattern, square: float, models=(), detector: str = "auto", output=None,
-                     json_path=None, quiet: bool = True, cache_dir=None, housings=(), port=(),
-                     ros_dir=None, kalibr_path=None, unit: str = "mm", board=None, report_path=None):
+@dataclass(frozen=True)
+class RigOutputs:
+    """The files ``uwcalib rig`` writes (each optional): the rig as OpenCV YAML (``output``) and
+    JSON, a ROS stereo pair into ``ros_dir`` (NAME.yaml each), a Kalibr camchain (lengths in metres
+    from ``unit``, the unit of the square) and the HTML report."""
+
+    output: Path | None = None
+    json_path: Path | None = None
+    ros_dir: Path | None = None
+    kalibr_path: Path | None = None
+    report_path: Path | None = None
+    unit: str = "mm"
+
+
+def rig_from_folders(folder_args, pattern, square: float, models=(), detector: str = "auto",
+                     outputs: RigOutputs = RigOutputs(), quiet: bool = True, cache_dir=None, housings=(), port=(),
+                     board=None):
     """``uwcalib rig``: → (the rig, the pairing's line, the notes of earlier outputs replaced, the
     lines scoring it against the ground truth or ""). ``board``: a target (ChArUco or a board
     file's: partial views kept) instead of the chessboard of ``pattern`` and ``square``. Writes
-    ``output`` / ``json_path`` when given, a ROS stereo pair into ``ros_dir`` (NAME.yaml each),
-    a Kalibr camchain at ``kalibr_path`` (lengths from ``unit``, the unit of ``square``) and the
-    HTML report at ``report_path``: all or none. A ``rig_ground_truth.json`` in the folder
-    holding the camera folders (``synth --rig``) scores the rig (:mod:`.truth`)."""
+    the ``outputs`` given, all or none. A ``rig_ground_truth.json`` in the folder holding the
+    camera folders (``synth --rig``) scores the rig (:mod:`.truth`)."""
+    output, json_path, ros_dir = outputs.output, outputs.json_path, outputs.ros_dir
+    kalibr_path, report_path, unit = outputs.kalibr_path, outputs.report_path, outputs.unit
     from ..core.targets import parse_pattern
     from ..core.safety import check_outputs
-    from .calibrate import calibrate_rig, housings_and_ports
+    from .calibrate import calibrate_rig
+    from .inputs import housings_and_ports
     from .files import save_rig_files
     from .pairing import captures_from_folders
 

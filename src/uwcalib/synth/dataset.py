@@ -203,9 +203,8 @@ def render_views(poses, rays, spec: SynthSpec, water: Water, rngs, occluders=Non
     occluders = occluders or [None] * len(poses)
     for (R, t), rng, occluder in zip(poses, rngs, occluders):
         illumination = illumination_field(spec.image_size, water, rng)
-        radiance = render_radiance(rays, spec.image_size, SUPERSAMPLE, R, t, spec.pattern, spec.square, margin,
-                                   illumination, water.beta, water.veil, metres_per_unit=1e-3, texture=texture,
-                                   occluder=occluder)
+        radiance = render_radiance(rays, spec.image_size, SUPERSAMPLE, (R, t), (spec.pattern, spec.square, margin),
+                                   illumination, (water.beta, water.veil, 1e-3), texture=texture, occluder=occluder)
         centre = R @ np.array([(spec.pattern[0] - 1) / 2 * spec.square, (spec.pattern[1] - 1) / 2 * spec.square, 0]) + t
         images.append(finish(radiance, water, float(np.linalg.norm(centre)) * 1e-3, rng))
         if done is not None:

@@ -16,19 +16,25 @@ parallel; each pixel is computed independently, so the image does not depend on 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba
 import numpy as np
 
 
 @numba.njit(parallel=True, cache=True, fastmath=False)
-def _render(origins, has_origins, directions, valid, height, width, s,
-            rotation, translation, square, cols, rows, margin,
-            rho_black, rho_white, rho_background, illumination, beta, veil, metres_per_unit,
-            texture, use_texture, occluder, rho_occluder):  # pragma: no cover
-    """→ (height, width, 3) radiance. directions (H·s·W·s, 3) row-major samples; texture (Ht, Wt)
-    in [0, 1] over the squares' area when use_texture; occluder (nx, ny, c): the board points with
-    nx·x + ny·y > c are covered (reflectance rho_occluder)."""
+def _render(rays, shape, rotation, translation, board, reflectance, illumination, water, texture, use_texture,
+            occluder):  # pragma: no cover
+    """→ (height, width, 3) radiance. rays: (origins, has_origins, directions (H·s·W·s, 3) row-major
+    samples, valid); shape: (height, width, s); board: (square, margin, cols, rows); reflectance:
+    (black, white, background, occluder); water: (β (3,) per metre, veil (3,), metres per board
+    unit) as one (7,) array; texture (Ht, Wt) in [0, 1] over the squares' area when use_texture;
+    occluder (nx, ny, c): the board points with nx·x + ny·y > c are covered."""
+    origins, has_origins, directions, valid = rays
+    height, width, s = shape
+    square, margin, cols, rows = board[0], board[1], int(board[2]), int(board[3])
+    rho_black, rho_white, rho_background, rho_occluder = reflectance[0], reflectance[1], reflectance[2], reflectance[3]
+    beta, veil, metres_per_unit = water[0:3], water[3:6], water[6]
     out = np.zeros((height, width, 3))
     normal0, normal1, normal2 = rotation[0, 2], rotation[1, 2], rotation[2, 2]
     n_dot_t = normal0 * translation[0] + normal1 * translation[1] + normal2 * translation[2]
@@ -102,29 +108,44 @@ def _render(origins, has_origins, directions, valid, height, width, s,
     return out
 
 
-def render_radiance(rays, image_size, supersample, rotation, translation, pattern, square, margin,
-                    illumination, beta, veil, metres_per_unit,
-                    rho_black=0.04, rho_white=0.85, rho_background=0.25, texture=None, occluder=None,
-                    rho_occluder=0.3) -> np.ndarray:
+@dataclass(frozen=True)
+class Reflectance:
+    """Reflectances of the scene (0–1, the same in every channel): the board's black and white
+    squares (its margin is white), the background beyond the board, and an occluder."""
+
+    black: float = 0.04
+    white: float = 0.85
+    background: float = 0.25
+    occluder: float = 0.3
+
+
+def render_radiance(rays, image_size, supersample, pose, board, illumination, water,
+                    reflectance: Reflectance = Reflectance(), texture=None, occluder=None) -> np.ndarray:
     """Radiance image (H, W, 3), RGB, for one board pose.
 
-    rays: (origins or None, directions, valid) from :func:`.rays.camera_rays`; rotation (3, 3),
-    translation (3,): board → camera; pattern (cols, rows) inner corners; square, margin: board
-    units; illumination (H, W); beta (3,) attenuation per metre, veil (3,) veiling light.
-    texture: (Ht, Wt) in [0, 1] (0 black, 1 white) over the squares' area (a ChArUco board's
-    image), instead of the checker; occluder: (nx, ny, c), board points with nx·x + ny·y > c are
-    covered by something of reflectance rho_occluder (a hand, a rope: a partial view).
+    rays: (origins or None, directions, valid) from :func:`.rays.camera_rays`; pose: (rotation
+    (3, 3), translation (3,)), board → camera; board: (pattern (cols, rows) inner corners, square,
+    margin), lengths in board units; illumination (H, W); water: (beta (3,) attenuation per metre,
+    veil (3,) veiling light, metres per board unit). texture: (Ht, Wt) in [0, 1] (0 black, 1 white)
+    over the squares' area (a ChArUco board's image), instead of the checker; occluder: (nx, ny,
+    c), board points with nx·x + ny·y > c are covered by something of reflectance
+    ``reflectance.occluder`` (a hand, a rope: a partial view).
     """
     origins, directions, valid = rays
+    rotation, translation = pose
+    pattern, square, margin = board
+    beta, veil, metres_per_unit = water
     width, height = image_size
     has_origins = origins is not None
-    return _render(origins if has_origins else np.zeros((1, 3), np.float32), has_origins, directions, valid,
-                   height, width, supersample, np.ascontiguousarray(rotation, dtype=np.float64),
-                   np.ascontiguousarray(translation, dtype=np.float64).ravel(), float(square),
-                   int(pattern[0]), int(pattern[1]), float(margin), rho_black, rho_white, rho_background,
-                   np.ascontiguousarray(illumination, dtype=np.float64), np.asarray(beta, dtype=np.float64),
-                   np.asarray(veil, dtype=np.float64), float(metres_per_unit),
+    rays_in = (origins if has_origins else np.zeros((1, 3), np.float32), has_origins, directions, valid)
+    water_in = np.concatenate([np.asarray(beta, dtype=np.float64).ravel(), np.asarray(veil, dtype=np.float64).ravel(),
+                               [float(metres_per_unit)]])
+    return _render(rays_in, (height, width, supersample), np.ascontiguousarray(rotation, dtype=np.float64),
+                   np.ascontiguousarray(translation, dtype=np.float64).ravel(),
+                   np.array([float(square), float(margin), int(pattern[0]), int(pattern[1])], dtype=np.float64),
+                   np.array([reflectance.black, reflectance.white, reflectance.background, reflectance.occluder],
+                            dtype=np.float64),
+                   np.ascontiguousarray(illumination, dtype=np.float64), water_in,
                    np.zeros((1, 1)) if texture is None else np.ascontiguousarray(texture, dtype=np.float64),
                    texture is not None,
-                   np.array([0.0, 0.0, 1.0]) if occluder is None else np.asarray(occluder, dtype=np.float64),
-                   float(rho_occluder))
+                   np.array([0.0, 0.0, 1.0]) if occluder is None else np.asarray(occluder, dtype=np.float64))

@@ -63,19 +63,24 @@ def default_cameras(model="opencv5", housing=None, port=None, image_size=(1280, 
     return out
 
 
+#: the simulated rig's default: two cameras 300 mm apart, their axes converging by 4.6° (issue 24's rigs)
+BASELINE, CONVERGE_DEG = 300.0, 4.6
+
+
 def simulate_rig(rng: np.random.Generator, cameras: dict | None = None, extrinsics: dict | None = None,
                  n_captures: int = 26, both_fraction: float = 0.5, noise_px: float = 0.25, pattern=(9, 6),
-                 square: float = 40.0, distance=(800.0, 3000.0), max_tilt_deg: float = 40.0, baseline: float = 300.0,
-                 converge_deg: float = 4.6, margin_px: float = 10.0) -> SimulatedRig:
+                 square: float = 40.0, distance=(800.0, 3000.0), max_tilt_deg: float = 40.0,
+                 margin_px: float = 10.0) -> SimulatedRig:
     """A rig and ``n_captures`` captures of the board, ``both_fraction`` of them seen by every
     camera and the rest by one camera (drawn in turn) and not by all (two cameras: by that one only), each with the whole board inside the
     image by ``margin_px``. cameras / extrinsics: the truth (default: :func:`default_cameras` and
-    a two-camera rig ``baseline`` apart along x converging by ``converge_deg``)."""
+    a two-camera rig :data:`BASELINE` apart along x converging by :data:`CONVERGE_DEG`:
+    :func:`row_of_cameras`)."""
     if cameras is None:
         cameras = default_cameras(rng=rng)
     names = list(cameras)
     if extrinsics is None:
-        extrinsics = row_of_cameras(names, baseline, converge_deg)
+        extrinsics = row_of_cameras(names, BASELINE, CONVERGE_DEG)
     X = board_points(pattern, square)
     n_both = int(round(both_fraction * n_captures))
     wanted = [tuple(names)] * n_both + [(names[(k % len(names))],) for k in range(n_captures - n_both)]

@@ -39,9 +39,14 @@ def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     return cv2.Rodrigues((axis / np.linalg.norm(axis) * angle).reshape(3, 1))[0]
 
 
+#: px: the board's outer edge at least this far inside the image
+BORDER_PX = 4.0
+#: poses drawn before :func:`sample_poses` gives up (the camera, port and distances leave no room)
+MAX_ATTEMPTS = 20000
+
+
 def sample_poses(n_views: int, camera, image_size, pattern, square: float, margin: float,
                  rng: np.random.Generator, port=None, max_tilt_deg: float = 45.0,
-                 border_px: float = 4.0, max_attempts: int = 20000,
                  distance: tuple[float, float] | None = None,
                  cells: tuple[int, ...] = tuple(range(9))) -> list[tuple[np.ndarray, np.ndarray]]:
     """``n_views`` poses (R (3, 3), t (3,)) board → camera with the whole board in the image.
@@ -49,7 +54,7 @@ def sample_poses(n_views: int, camera, image_size, pattern, square: float, margi
     The board centre aims at a cell of a 3×3 grid over the image (cycling, jittered), so views
     cover the whole frame; the board spans 35–75 % of the image width; it is tilted up to
     ``max_tilt_deg`` about a random in-plane axis and turned up to ±25° in its plane. A pose is
-    rejected unless every point of the board's outer edge projects at least ``border_px`` inside.
+    rejected unless every point of the board's outer edge projects at least :data:`BORDER_PX` inside.
     distance: (near, far) — the board centre's depth drawn uniformly from it instead (board units).
     cells: the grid cells (0–8, row by row) aimed at, in turn.
     """
@@ -63,7 +68,7 @@ def sample_poses(n_views: int, camera, image_size, pattern, square: float, margi
     attempts = 0
     while len(poses) < n_views:
         attempts += 1
-        if attempts > max_attempts:
+        if attempts > MAX_ATTEMPTS:
             raise RuntimeError("could not place the board: the camera's field of view is too small for it")
         cell = cells[len(poses) % len(cells)]
         gx, gy = cell % 3, cell // 3
@@ -97,8 +102,8 @@ def sample_poses(n_views: int, camera, image_size, pattern, square: float, margi
         pixels = project_points(points, camera, port)  # NaN where a point is not beyond the port
         if not np.isfinite(pixels).all():
             continue
-        inside = ((pixels[:, 0] >= border_px) & (pixels[:, 0] <= width - 1 - border_px)
-                  & (pixels[:, 1] >= border_px) & (pixels[:, 1] <= height - 1 - border_px))
+        inside = ((pixels[:, 0] >= BORDER_PX) & (pixels[:, 0] <= width - 1 - BORDER_PX)
+                  & (pixels[:, 1] >= BORDER_PX) & (pixels[:, 1] <= height - 1 - BORDER_PX))
         if not np.all(inside):
             continue
         # the lens model must be single-valued over the board (no fold of strong distortion)

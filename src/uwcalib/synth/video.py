@@ -168,9 +168,9 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
             occluder = occluder_at(time)
             for dt in offsets * exposure:
                 R, t = pose_at(time + dt)
-                radiance += render_radiance(rays, spec.image_size, VIDEO_SUPERSAMPLE, R, t, spec.pattern, spec.square,
-                                            spec.board_margin, illumination, water.beta, water.veil,
-                                            metres_per_unit=1e-3, texture=texture, occluder=occluder)
+                radiance += render_radiance(rays, spec.image_size, VIDEO_SUPERSAMPLE, (R, t),
+                                            (spec.pattern, spec.square, spec.board_margin), illumination,
+                                            (water.beta, water.veil, 1e-3), texture=texture, occluder=occluder)
                 corner_paths.append(project_points(board @ R.T + t, camera, spec.port))
             R, t = pose_at(time)
             centre = R @ board.mean(axis=0) + t
