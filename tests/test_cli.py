@@ -204,3 +204,24 @@ def test_every_command_takes_out_and_output_alike():
             assert {"--out", "--output"} <= opts, name
             writing += 1
     assert writing == 9  # calibrate, rig, undistort, convert, report, synth, board, reproduce, live
+
+
+def test_the_library_names_its_parameters_and_the_command_line_its_options(tmp_path, capsys):
+    """An InputError of the library begins with the parameter (``pattern 9by6: ...``); the CLI says
+    the same with the option (``--pattern 9by6: ...``), also through a wrapping message."""
+    from uwcalib.core.errors import InputError
+    from uwcalib.core.targets import parse_pattern
+
+    with pytest.raises(InputError) as caught:
+        parse_pattern("9by6")
+    assert str(caught.value).startswith("pattern '9by6'") and "--pattern" not in str(caught.value)
+    assert caught.value.for_command_line().startswith("--pattern '9by6'")
+    wrapped = InputError.within("camera left: ", caught.value)
+    assert str(wrapped).startswith("camera left: pattern '9by6'")
+    assert wrapped.for_command_line().startswith("camera left: --pattern '9by6'")
+    (tmp_path / "a.png").write_bytes(b"")
+    assert main(["calibrate", str(tmp_path), "--pattern", "9by6", "--square", "1"]) == 2
+    assert capsys.readouterr().err.startswith("uwcalib: error: --pattern '9by6'")
+    assert main(["synth", "--out", str(tmp_path / "s"), "--occlusion", "0.5", "--views", "3",
+                 "--board", "chessboard", "--size", "7x7"]) == 2
+    assert "--size" in capsys.readouterr().err

@@ -93,7 +93,7 @@ def test_pattern_found_in_no_image(tmp_path):
 
 @pytest.mark.parametrize("text", ["9by6", "0x6", "1x1", "9x", "x6", "9x6x2"])
 def test_malformed_pattern(text):
-    with pytest.raises(InputError, match="--pattern"):
+    with pytest.raises(InputError, match="^pattern"):
         detection.parse_pattern(text)
 
 

@@ -222,7 +222,7 @@ def test_other_water_and_the_opencv_approximation(tmp_path):
     assert np.nanmax(shift) > 1.0  # a flat port's image grows with n_water
     approx, rms = pinhole_approximation(camera, 1500.0)
     assert approx.model.name == "opencv5" and rms < 1.0
-    with pytest.raises(uwcalib.InputError, match="n-water"):
+    with pytest.raises(uwcalib.InputError, match="n_water"):
         with_water(Camera(get_model("opencv5"), LENSES["opencv5"], SIZE), 1.345)
 
 

@@ -152,7 +152,7 @@ def parse_validation(text: str, n_views: int) -> int:
             k = 0
         if 2 <= k <= n_views:
             return k
-    raise InputError(f"--validate {text!r}: give loo or kfold:K with 2 ≤ K ≤ {n_views} views")
+    raise InputError(f"validate {text!r}: give loo or kfold:K with 2 ≤ K ≤ {n_views} views", param="validate")
 
 
 def cross_validate(obs: Observations, folds: int, calibrate_fn) -> dict:
@@ -165,7 +165,7 @@ def cross_validate(obs: Observations, folds: int, calibrate_fn) -> dict:
     from .scoring import holdout_rms
 
     if obs.n_views - int(np.ceil(obs.n_views / folds)) < 3:
-        raise InputError(f"--validate: {folds} folds leave fewer than 3 training views")
+        raise InputError(f"validate: {folds} folds leave fewer than 3 training views", param="validate")
     assignment = np.arange(obs.n_views) % folds
     per_fold, thetas, squares, count = [], [], 0.0, 0
     for k in range(folds):

@@ -130,8 +130,8 @@ def jackknife(obs, air_mask, model, params, rvecs, tvecs, free) -> np.ndarray:
     estimates = np.array(estimates)
     n = len(estimates)
     if n < 2:
-        raise InputError(f"--jackknife: {obs.n_views} views leave fewer than 2 refits with 3 views in water each; "
-                         "add views or drop --jackknife")
+        raise InputError(f"jackknife: {obs.n_views} views leave fewer than 2 refits with 3 views in water each; "
+                         "add views or drop --jackknife", param="jackknife")
     return np.where(free, np.sqrt((n - 1) / n * ((estimates - estimates.mean(axis=0)) ** 2).sum(axis=0)), 0.0)
 
 
@@ -214,11 +214,13 @@ def with_water(camera: Camera, n_water: float) -> Camera:
     unchanged — valid because the water's index is a property of the water, not of the camera."""
     model = camera.model
     if model.housing is None:
-        raise InputError(f"--n-water: the camera ({model.name}) has no port model; calibrate with --housing")
+        raise InputError(f"n_water: the camera ({model.name}) has no port model; calibrate with --housing",
+                         param="n_water")
     from ..models.housing import MAX_REFRACTIVE_INDEX
 
     if not (np.isfinite(n_water) and 1.0 <= n_water <= MAX_REFRACTIVE_INDEX):
-        raise InputError(f"--n-water {n_water!r}: a refractive index is between 1 and {MAX_REFRACTIVE_INDEX:g}")
+        raise InputError(f"n_water {n_water!r}: a refractive index is between 1 and {MAX_REFRACTIVE_INDEX:g}",
+                         param="n_water")
     params = camera.params.copy()
     params[model.param_names.index("n_water")] = n_water
     return Camera(model, params, camera.image_size, camera.free)

@@ -384,9 +384,9 @@ def select_model(obs: Observations, config: CalibrationConfig, callback=None, pr
     if config.validate is None:  # the default held-out rule: say what it needs, not an option never given
         needed = _views_needed(validate)
         if obs.n_views < needed:
-            raise InputError(f"--model auto chooses the model by its held-out error ({validate}: each fold calibrated "
+            raise InputError(f"model auto chooses the model by its held-out error ({validate}: each fold calibrated "
                              f"without its views), which needs at least {needed} views; {obs.n_views} here: give "
-                             f"--model ({', '.join(config.auto_models)})")
+                             f"--model ({', '.join(config.auto_models)})", param="model")
     folds = parse_validation(validate, obs.n_views)
     rows, results = [], {}
     say = progress if progress is not None else (lambda line: None)

@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         click.echo(f"uwcalib: error: {exc.format_message()}", err=True)
         return 2
     except InputError as exc:
-        click.echo(f"uwcalib: error: {exc}", err=True)
+        click.echo(f"uwcalib: error: {exc.for_command_line()}", err=True)
         return 2
     except click.exceptions.Abort:
         click.echo("uwcalib: interrupted", err=True)

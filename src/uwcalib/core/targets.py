@@ -100,15 +100,17 @@ class Charuco:
     def __post_init__(self) -> None:
         cols, rows = self.squares
         if cols < 3 or rows < 3 or cols > 100 or rows > 100:
-            raise InputError(f"--squares {cols}x{rows}: a ChArUco board needs 3 to 100 squares per side")
+            raise InputError(f"squares {cols}x{rows}: a ChArUco board needs 3 to 100 squares per side", param="squares")
         if self.dictionary not in DICTIONARIES:
-            raise InputError(f"--dictionary {self.dictionary!r}: choose one of {', '.join(DICTIONARIES)}")
+            raise InputError(f"dictionary {self.dictionary!r}: choose one of {', '.join(DICTIONARIES)}",
+                             param="dictionary")
         if not self.marker < self.square:
-            raise InputError(f"--marker {self.marker:g}: must be smaller than the square ({self.square:g})")
+            raise InputError(f"marker {self.marker:g}: must be smaller than the square ({self.square:g})",
+                             param="marker")
         capacity = int(self.aruco_dictionary().bytesList.shape[0])
         if self.n_markers > capacity:
-            raise InputError(f"--dictionary {self.dictionary}: {capacity} markers, the {cols}x{rows} board needs "
-                             f"{self.n_markers}")
+            raise InputError(f"dictionary {self.dictionary}: {capacity} markers, the {cols}x{rows} board needs "
+                             f"{self.n_markers}", param="dictionary")
 
     def aruco_dictionary(self):
         import cv2
@@ -204,7 +206,7 @@ def target_from_dict(data: dict, where: str = "board") -> Target:
         return Charuco(_whole_pair(data["squares"], "squares"), _positive(data["square"], "square"),
                        _positive(data["marker"], "marker"), dictionary)
     except InputError as exc:
-        raise InputError(f"{where}: {exc}") from None
+        raise InputError.within(f"{where}: ", exc) from None
     except (TypeError, ValueError):
         raise InputError(f"{where}: malformed {kind} board description") from None
 
@@ -215,13 +217,14 @@ def load_board(path) -> Target:
 
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"--board {path}: no such file" if not path.exists() else f"--board {path}: not a regular file")
+        raise InputError(f"board {path}: no such file" if not path.exists() else f"board {path}: not a regular file",
+                         param="board")
     if path.stat().st_size > MAX_BOARD_FILE_BYTES:
-        raise InputError(f"--board {path}: larger than {MAX_BOARD_FILE_BYTES} bytes, not a board file")
+        raise InputError(f"board {path}: larger than {MAX_BOARD_FILE_BYTES} bytes, not a board file", param="board")
     try:
         text = path.read_text()
     except UnicodeDecodeError:
-        raise InputError(f"--board {path}: not a YAML board file") from None
+        raise InputError(f"board {path}: not a YAML board file", param="board") from None
     return target_from_dict(plain_yaml(text, f"--board {path}", "a YAML board file"), f"--board {path}")
 
 
@@ -245,14 +248,16 @@ def make_target(board: str | None, *, pattern=None, square=None, squares=None, m
     ``square``), ``"charuco"`` (``squares``, ``square``, ``marker``, ``dictionary``) or a board file."""
     if board in (None, "chessboard"):
         if pattern is None:
-            raise InputError("--pattern is needed for a chessboard (e.g. --pattern 9x6, or --pattern auto)")
+            raise InputError("pattern is needed for a chessboard (e.g. --pattern 9x6, or --pattern auto)",
+                             param="pattern")
         return Chessboard(parse_pattern(pattern) if isinstance(pattern, str) else tuple(pattern),
                           _positive(1.0 if square is None else square, "--square"))
     if board == "charuco":
         missing = [name for name, value in (("--squares", squares), ("--square", square), ("--marker", marker))
                    if value is None]
         if missing:
-            raise InputError(f"--board charuco needs {', '.join(missing)} (e.g. --squares 10x7 --square 30 --marker 22)")
+            raise InputError(f"board charuco needs {', '.join(missing)} (e.g. --squares 10x7 --square 30 --marker 22)",
+                             param="board")
         return Charuco(parse_size(squares, "--squares") if isinstance(squares, str) else tuple(squares),
                        _positive(square, "--square"), _positive(marker, "--marker"), dictionary or "DICT_5X5_100")
     return load_board(board)
@@ -271,9 +276,9 @@ def check_margin(margin_squares) -> float:
     try:
         margin = float(margin_squares)
     except (TypeError, ValueError):
-        raise InputError(f"--margin {margin_squares!r}: a number of squares") from None
+        raise InputError(f"margin {margin_squares!r}: a number of squares", param="margin") from None
     if not 0.0 <= margin <= MAX_MARGIN_SQUARES:  # NaN too
-        raise InputError(f"--margin {margin_squares}: 0 to {MAX_MARGIN_SQUARES:g} squares")
+        raise InputError(f"margin {margin_squares}: 0 to {MAX_MARGIN_SQUARES:g} squares", param="margin")
     return margin
 
 
@@ -290,14 +295,15 @@ def board_image(target: Target, px_per_square: int = 100, margin_squares: float 
 
     px = int(px_per_square)
     if px < 1:
-        raise InputError(f"--dpi: {px_per_square} px per square, at least 1")
+        raise InputError(f"dpi: {px_per_square} px per square, at least 1", param="dpi")
     margin = check_margin(margin_squares)
     cols, rows = target.squares
     pad = int(round(margin * px))
     width, height = board_image_size(target.squares, px, margin)
     if width * height > MAX_BOARD_PIXELS or max(width, height) > MAX_BOARD_SIDE:
-        raise InputError(f"--dpi: the {target.describe()} board is {width}x{height} px at {px} px per square, above "
-                         f"{MAX_BOARD_PIXELS / 1e6:.0f} Mpx (or {MAX_BOARD_SIDE} px a side); lower --dpi or --square")
+        raise InputError(f"dpi: the {target.describe()} board is {width}x{height} px at {px} px per square, above "
+                         f"{MAX_BOARD_PIXELS / 1e6:.0f} Mpx (or {MAX_BOARD_SIDE} px a side); lower --dpi or --square",
+                         param="dpi")
     if isinstance(target, Charuco):
         inner = target.opencv_board().generateImage((cols * px, rows * px), marginSize=0, borderBits=1)
     else:  # the checker of the squares, enlarged: no pixel-sized index arrays
@@ -312,11 +318,12 @@ def parse_pattern(text: str) -> tuple[int, int]:
     try:
         cols, rows = (int(p) for p in parts)
     except ValueError:
-        raise InputError(f"--pattern {text!r}: expected COLSxROWS inner corners, e.g. 9x6") from None
+        raise InputError(f"pattern {text!r}: expected COLSxROWS inner corners, e.g. 9x6", param="pattern") from None
     if cols < MIN_PATTERN_SIDE or rows < MIN_PATTERN_SIDE:
-        raise InputError(f"--pattern {text!r}: OpenCV needs at least {MIN_PATTERN_SIDE}x{MIN_PATTERN_SIDE} inner corners")
+        raise InputError(f"pattern {text!r}: OpenCV needs at least {MIN_PATTERN_SIDE}x{MIN_PATTERN_SIDE} inner corners",
+                         param="pattern")
     if cols > MAX_PATTERN_SIDE or rows > MAX_PATTERN_SIDE:
-        raise InputError(f"--pattern {text!r}: at most {MAX_PATTERN_SIDE} inner corners per side")
+        raise InputError(f"pattern {text!r}: at most {MAX_PATTERN_SIDE} inner corners per side", param="pattern")
     return cols, rows
 
 

@@ -101,9 +101,9 @@ def find_pattern(grays: Sequence[np.ndarray]) -> tuple[tuple[int, int] | None, d
     grays = [_shrink(g) for g in grays]
     family = marker_family(grays)
     if family is not None:
-        raise InputError(f"--pattern auto: the images show ArUco markers ({family.rsplit('_', 1)[0]} family), a ChArUco "
+        raise InputError(f"pattern auto: the images show ArUco markers ({family.rsplit('_', 1)[0]} family), a ChArUco "
                          "board: give --board charuco --squares COLSxROWS --square S --marker M --dictionary D, "
-                         "or --board board.yaml")
+                         "or --board board.yaml", param="pattern")
     sb_sizes = [sb_grid_size(g) for g in grays]
     seen = [s for s in sb_sizes if s is not None]
     evidence = {"images": len(grays), "sb_sizes": sb_sizes, "confirmed": {}}
@@ -115,10 +115,10 @@ def find_pattern(grays: Sequence[np.ndarray]) -> tuple[tuple[int, int] | None, d
         others = [i for i, s in enumerate(sb_sizes) if s is not None and not _holds(s, found)]
         second = _confirmed(grays, sb_sizes, others, needed, evidence) if len(others) >= needed else None
         if second is not None:
-            raise InputError(f"--pattern auto: the images show two boards, {found[0]}x{found[1]} in "
+            raise InputError(f"pattern auto: the images show two boards, {found[0]}x{found[1]} in "
                              f"{len(evidence['confirmed'][found])} and {second[0]}x{second[1]} in "
                              f"{len(evidence['confirmed'][second])} of {len(grays)} sampled images: give --pattern, "
-                             "and calibrate each board's images apart")
+                             "and calibrate each board's images apart", param="pattern")
     return found, evidence
 
 

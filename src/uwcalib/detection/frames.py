@@ -87,13 +87,13 @@ class FrameOptions:
         if self.selection not in SELECTIONS:
             raise InputError(f"selection {self.selection!r}: choose one of {', '.join(SELECTIONS)}")
         if self.max_frames < 3:
-            raise InputError(f"--max-frames {self.max_frames}: calibration needs at least 3")
+            raise InputError(f"max_frames {self.max_frames}: calibration needs at least 3", param="max_frames")
         if self.every is not None and self.every < 1:
-            raise InputError(f"--every {self.every}: at least 1")
+            raise InputError(f"every {self.every}: at least 1", param="every")
         if not self.start >= 0:
-            raise InputError(f"--start {self.start:g}: seconds from the beginning, at least 0")
+            raise InputError(f"start {self.start:g}: seconds from the beginning, at least 0", param="start")
         if self.stop is not None and not self.stop > self.start:
-            raise InputError(f"--stop {self.stop:g}: must be after --start ({self.start:g} s)")
+            raise InputError(f"stop {self.stop:g}: must be after --start ({self.start:g} s)", param="stop")
 
 
 def _capture(path: Path):

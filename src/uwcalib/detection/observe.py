@@ -65,7 +65,7 @@ def detect(
 
     target = resolve_target(pattern, square, board)
     if detector not in DETECTORS:
-        raise InputError(f"--detector {detector!r}: choose one of {', '.join(DETECTORS)}")
+        raise InputError(f"detector {detector!r}: choose one of {', '.join(DETECTORS)}", param="detector")
     if board_check not in ("raise", "record", "off"):
         raise InputError(f"board_check {board_check!r}: choose raise, record or off")
     if isinstance(images, (str, os.PathLike)) and is_video(images):

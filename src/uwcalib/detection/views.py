@@ -119,8 +119,9 @@ def _check_board_size(checked, records, pattern, board_check: str, say) -> None:
     found = f"{best[0]}x{best[1]}"
     if board_check == "raise":
         raise InputError(
-            f"--pattern {pattern[0]}x{pattern[1]}: the board in {label} has more inner corners "
-            f"({found} found); --pattern {found}? (--force calibrates the {pattern[0]}x{pattern[1]} sub-grid)")
+            f"pattern {pattern[0]}x{pattern[1]}: the board in {label} has more inner corners "
+            f"({found} found); --pattern {found}? (--force calibrates the {pattern[0]}x{pattern[1]} sub-grid)",
+                         param="pattern")
     rec = records[index]
     note = f"{LARGER_BOARD_MARKER}{found} found"
     records[index] = ImageRecord(rec.name, rec.status, rec.method, f"{rec.detail}; {note}" if rec.detail else note,

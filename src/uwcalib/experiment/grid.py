@@ -74,33 +74,35 @@ class ExperimentConfig:
         from ..models import MODELS
 
         if self.model not in MODELS:
-            raise InputError(f"--model {self.model!r}: choose one of {', '.join(MODELS)}")
+            raise InputError(f"model {self.model!r}: choose one of {', '.join(MODELS)}", param="model")
         if self.bounds == "paper" and self.model != "opencv5":
-            raise InputError(f"--bounds paper: the paper's box is for opencv5 (--model {self.model}: --bounds tight)")
+            raise InputError(f"bounds paper: the paper's box is for opencv5 (--model {self.model}: --bounds tight)",
+                             param="bounds")
         for name in self.optimizers:
             if name not in ALGORITHMS:
-                raise InputError(f"--optimizers {name!r}: choose from {', '.join(ALGORITHMS)}")
+                raise InputError(f"optimizers {name!r}: choose from {', '.join(ALGORITHMS)}", param="optimizers")
         if not self.optimizers or len(set(self.optimizers)) != len(self.optimizers):
-            raise InputError("--optimizers: give one or more distinct optimisers")
+            raise InputError("optimizers: give one or more distinct optimisers", param="optimizers")
         if not self.iterations or any(int(t) < 1 for t in self.iterations) or len(set(self.iterations)) != len(self.iterations):
-            raise InputError("--iterations: give one or more distinct positive iteration counts")
+            raise InputError("iterations: give one or more distinct positive iteration counts", param="iterations")
         if int(self.runs) < 1:
-            raise InputError(f"--runs {self.runs}: must be at least 1")
+            raise InputError(f"runs {self.runs}: must be at least 1", param="runs")
         if int(self.population) < 2:
-            raise InputError(f"--population {self.population}: must be at least 2")
+            raise InputError(f"population {self.population}: must be at least 2", param="population")
         if self.metric not in METRICS:
-            raise InputError(f"--metric {self.metric!r}: choose one of {', '.join(METRICS)}")
+            raise InputError(f"metric {self.metric!r}: choose one of {', '.join(METRICS)}", param="metric")
         if self.bounds not in BOUNDS_PRESETS:
-            raise InputError(f"--bounds {self.bounds!r}: choose one of {', '.join(BOUNDS_PRESETS)}")
+            raise InputError(f"bounds {self.bounds!r}: choose one of {', '.join(BOUNDS_PRESETS)}", param="bounds")
         if self.budget not in BUDGETS:
-            raise InputError(f"--budget {self.budget!r}: choose one of {', '.join(BUDGETS)}")
+            raise InputError(f"budget {self.budget!r}: choose one of {', '.join(BUDGETS)}", param="budget")
         for c in self.coordinates:
             if c not in COORDINATES:
-                raise InputError(f"--coordinates {c!r}: choose one of {', '.join(COORDINATES)} or all")
+                raise InputError(f"coordinates {c!r}: choose one of {', '.join(COORDINATES)} or all",
+                                 param="coordinates")
         if self.objective not in ("fixed", "refit"):
-            raise InputError(f"--objective {self.objective!r}: choose fixed, refit or both")
+            raise InputError(f"objective {self.objective!r}: choose fixed, refit or both", param="objective")
         if int(self.seed) < 0:
-            raise InputError(f"--seed {self.seed}: must be a non-negative integer")
+            raise InputError(f"seed {self.seed}: must be a non-negative integer", param="seed")
 
     @property
     def arms(self) -> tuple[str, ...]:

@@ -72,8 +72,8 @@ def _check_experiment_folder(out: Path, images) -> None:
         return name in (".uwcalib-cache", RECORD) or name.startswith(f"{RECORD}.")
 
     if out.is_dir() and not all(ours(p.name) for p in out.iterdir()) and not owned(OutputPaths(out).manifest):
-        raise InputError(f"--out {out}: the folder holds files but no experiment uwcalib wrote (its manifest.json) "
-                         "to resume; give a new or empty folder")
+        raise InputError(f"out {out}: the folder holds files but no experiment uwcalib wrote (its manifest.json) "
+                         "to resume; give a new or empty folder", param="out")
 
 
 #: the keywords of :func:`reproduce` that define the experiment's numbers (:class:`ExperimentConfig`,
@@ -98,15 +98,15 @@ class Execution:
 
     def checked(self) -> "Execution":
         if self.executor not in ("local", "dask"):
-            raise InputError(f"--executor {self.executor!r}: choose local or dask")
+            raise InputError(f"executor {self.executor!r}: choose local or dask", param="executor")
         if self.executor == "dask" and self.scheduler is None:
-            raise InputError("--executor dask needs --scheduler tcp://HOST:PORT")
+            raise InputError("executor dask needs --scheduler tcp://HOST:PORT", param="executor")
         if self.executor != "dask" and self.scheduler is not None:
-            raise InputError(f"--scheduler {self.scheduler}: only with --executor dask (the local executor has no "
-                             "scheduler)")
+            raise InputError(f"scheduler {self.scheduler}: only with --executor dask (the local executor has no "
+                             "scheduler)", param="scheduler")
         jobs = default_jobs() if self.jobs is None else int(self.jobs)
         if jobs < 1:
-            raise InputError(f"--jobs {jobs}: must be at least 1")
+            raise InputError(f"jobs {jobs}: must be at least 1", param="jobs")
         return dataclasses.replace(self, jobs=jobs)
 
 
@@ -116,7 +116,7 @@ def experiment_config(optimizers=("pso", "soa", "sma", "orsma"), iterations=(500
                       model: str = "opencv5") -> ExperimentConfig:
     """The :class:`ExperimentConfig` of :func:`reproduce`'s keywords (checked there)."""
     if start not in ("random", "zhang"):
-        raise InputError(f"--start {start!r}: choose random or zhang")
+        raise InputError(f"start {start!r}: choose random or zhang", param="start")
     coords = COORDINATES if coordinates == "all" else (coordinates,) if isinstance(coordinates, str) else tuple(coordinates)
     return ExperimentConfig(
         optimizers=tuple(optimizers), iterations=tuple(int(t) for t in iterations), runs=int(runs),
@@ -181,14 +181,14 @@ def reproduce(images=None, *, pattern=None, square=None, obs: Observations | Non
 
         folds = parse_validation(validate, obs.n_views)
         if obs.n_views - int(np.ceil(obs.n_views / folds)) < 3:
-            raise InputError(f"--validate {validate}: leaves fewer than 3 training views")
+            raise InputError(f"validate {validate}: leaves fewer than 3 training views", param="validate")
         config = dataclasses.replace(config, validate_folds=folds)
 
     lens = get_model(config.model)
     zhang, why = opencv_calibration(obs, lens)
     if zhang is None:
-        raise InputError(f"--model {lens.name}: the experiment starts from OpenCV's calibration, which failed "
-                         f"here ({why})")
+        raise InputError(f"model {lens.name}: the experiment starts from OpenCV's calibration, which failed "
+                         f"here ({why})", param="model")
     lb, ub = preset_bounds(config.bounds, zhang.theta, obs.image_size) if config.bounds == "paper" else \
         lens.tight_box(zhang.theta, obs.image_size)
     reference_objective = ReprojectionObjective(obs, zhang.rvecs, zhang.tvecs, metric, lens)
@@ -217,8 +217,8 @@ def reproduce(images=None, *, pattern=None, square=None, obs: Observations | Non
             raise InputError(f"{paths.manifest}: a corrupt manifest (not a JSON object); delete it or choose "
                              "another --out")
         if previous.get("config") != manifest["config"] or previous.get("dataset", {}).get("corners_sha256") != fingerprint:
-            raise InputError(f"--out {out}: holds results of a different experiment (other settings or data); "
-                             "choose another --out or delete it")
+            raise InputError(f"out {out}: holds results of a different experiment (other settings or data); "
+                             "choose another --out or delete it", param="out")
     manifest["status"] = "running"
     atomic_write(paths.manifest, json.dumps(manifest, indent=2) + "\n")
 

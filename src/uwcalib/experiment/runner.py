@@ -101,7 +101,7 @@ def held_out_rms(problem: CalibrationProblem, spec: RunSpec) -> float:
     def calibrate_fold(train):
         zhang, why = opencv_calibration(train, model)
         if zhang is None:
-            raise InputError(f"--validate: OpenCV's {model.name} calibration of a fold failed ({why})")
+            raise InputError(f"validate: OpenCV's {model.name} calibration of a fold failed ({why})", param="validate")
         if problem.objective_name == "refit":
             objective = RefitObjective(train, zhang.rvecs, zhang.tvecs, problem.metric, model=model)
         else:
@@ -221,7 +221,8 @@ def _run_dask(problem, todo, scheduler, record) -> None:
     except ImportError:  # pragma: no cover - depends on the environment
         from ..core.errors import InputError
 
-        raise InputError("--executor dask needs dask.distributed: pip install 'uwcalib[dask]'") from None
+        raise InputError("executor dask needs dask.distributed: pip install 'uwcalib[dask]'",
+                         param="executor") from None
     own = not isinstance(scheduler, Client)
     client = Client(scheduler) if own else scheduler
     try:

@@ -91,14 +91,14 @@ def check_address(host: str, port: int) -> None:
     try:
         infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
     except socket.gaierror as exc:
-        raise InputError(f"--host {host}: not an address of this machine ({exc.strerror})") from None
+        raise InputError(f"host {host}: not an address of this machine ({exc.strerror})", param="host") from None
     family, _, _, _, address = infos[0]
     with socket.socket(family, socket.SOCK_STREAM) as probe:
         probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             probe.bind(address)
         except OSError as exc:
-            raise InputError(f"--port {port}: cannot listen on {host}:{port} ({exc.strerror})") from None
+            raise InputError(f"port {port}: cannot listen on {host}:{port} ({exc.strerror})", param="port") from None
 
 
 def serve(app, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> None:

@@ -410,8 +410,8 @@ def camera_info_text(camera, camera_name: str = "camera", rectification=None, pr
     (a monocular camera)."""
     model = camera.model
     if model.ros is None:
-        raise InputError(f"--ros: ROS camera_info has no {model.name} distortion model "
-                         "(use opencv5, opencv8 or kb4)")
+        raise InputError(f"ros: ROS camera_info has no {model.name} distortion model "
+                         "(use opencv5, opencv8 or kb4)", param="ros")
     K, dist = camera.to_opencv()
     R = np.eye(3) if rectification is None else np.asarray(rectification, float)
     P = np.hstack([K, np.zeros((3, 1))]) if projection is None else np.asarray(projection, float)
@@ -490,7 +490,7 @@ def load(path) -> dict:
     try:
         model = get_model(name)
     except InputError as exc:
-        raise InputError(f"{path}: {exc}") from None
+        raise InputError.within(f"{path}: ", exc) from None
     except (KeyError, TypeError, ValueError, AttributeError):
         raise InputError(f"{path}: camera_model {name!r} is not a model uwcalib knows") from None
     parameters = record.get("parameters")

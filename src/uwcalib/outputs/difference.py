@@ -54,7 +54,7 @@ def projection_difference(camera_a, camera_b, distances=(np.inf,), cov_a=None, c
                          f"{camera_b.image_size}: not the same camera")
     distances = np.asarray(distances, dtype=float).ravel()
     if distances.size == 0 or np.any(~(distances > 0)):
-        raise InputError("--distance: give positive distances (or inf)")
+        raise InputError("distance: give positive distances (or inf)", param="distance")
     u, v = image_grid(camera_a.image_size, cols)
     uu, vv = np.meshgrid(u, v)
     pixels = np.column_stack([uu.ravel(), vv.ravel()])  # (P, 2)

@@ -40,7 +40,7 @@ def load_calibration(path):
 
 def in_file(path, exc: InputError) -> InputError:
     """``exc`` with its message naming the file ``path`` (a model's or an Observations' own check does not)."""
-    return InputError(str(exc) if str(exc).startswith(str(path)) else f"{path}: {exc}")
+    return exc if str(exc).startswith(str(path)) else InputError.within(f"{path}: ", exc)
 
 
 def recorded_views(record: dict, camera, path):

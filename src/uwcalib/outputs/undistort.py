@@ -97,9 +97,9 @@ def _check_seen(maps, size, camera, distance, record) -> None:
     if seen < MIN_SEEN_FRACTION:
         recorded = record.get("working_distance")
         hint = f" (the calibration's working_distance is {float(recorded):.6g})" if recorded else ""
-        raise InputError(f"--distance {distance:g}: at that depth only {seen:.0%} of the undistorted image sees the "
+        raise InputError(f"distance {distance:g}: at that depth only {seen:.0%} of the undistorted image sees the "
                          f"scene (behind the port, or nearer than it){hint}; give the scene depth in the unit of the "
-                         "calibration's square size")
+                         "calibration's square size", param="distance")
 
 
 def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool = True,
@@ -111,7 +111,7 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
     camera behind a port is undistorted for (default: the file's ``working_distance``).
     """
     if not 0.0 <= float(alpha) <= 1.0:
-        raise InputError(f"--alpha {alpha}: must be between 0 and 1")
+        raise InputError(f"alpha {alpha}: must be between 0 and 1", param="alpha")
     record = load(calibration)  # refuses NaN / infinite parameters (all-black images otherwise)
     K, dist = record["camera_matrix"], record["distortion_coefficients"]
     camera = None
@@ -122,10 +122,10 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
     elif record["camera_model"] not in ("opencv5", "opencv8"):
         raise InputError(f"{calibration}: a {record['camera_model']} calibration needs image_width / image_height")
     if distance is not None and not (np.isfinite(distance) and distance > 0):
-        raise InputError(f"--distance {distance}: give the scene depth, a positive number")
+        raise InputError(f"distance {distance}: give the scene depth, a positive number", param="distance")
     if distance is not None and (camera is None or camera.model.central):
-        raise InputError(f"--distance: {calibration} is a central camera, undistorted for every depth at once "
-                         "(the option is for a camera behind a port)")
+        raise InputError(f"distance: {calibration} is a central camera, undistorted for every depth at once "
+                         "(the option is for a camera behind a port)", param="distance")
     if distance is None and record.get("working_distance") is not None:
         distance = float(record["working_distance"])
     if camera is not None and not camera.model.central and not (distance and distance > 0):
@@ -137,7 +137,8 @@ def undistort_images(calibration, images, out, alpha: float = 0.0, quiet: bool =
     targets = _output_names(files)
     for name in targets:  # undistorted images carry no mark of uwcalib: none is replaced
         if os.path.lexists(Path(out) / name):
-            raise InputError(f"--out {out}: {name} exists there; refusing to replace it (give a new or empty folder)")
+            raise InputError(f"out {out}: {name} exists there; refusing to replace it (give a new or empty folder)",
+                             param="out")
     created = not Path(out).exists()
     out = ensure_folder(out)
     written: list[Path] = []

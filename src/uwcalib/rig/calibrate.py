@@ -143,7 +143,7 @@ def _calibrate_alone(cam: CameraInput, optimizer, seed):
     try:
         return calibrate(obs, **options)
     except InputError as exc:
-        raise InputError(f"camera {cam.name}: {exc}") from None
+        raise InputError.within(f"camera {cam.name}: ", exc) from None
 
 
 def _view_pose(start, cam, capture):

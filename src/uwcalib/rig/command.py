@@ -43,7 +43,7 @@ def parse_port(values) -> dict:
         try:
             port[name] = float(text)
         except ValueError:
-            raise InputError(f"--port {name}={text}: not a number") from None
+            raise InputError(f"port {name}={text}: not a number", param="port") from None
     return port
 
 
@@ -90,10 +90,10 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
             raise InputError(f"camera {name}: {folder} is not a folder")
     inputs = [Path(f) for f in folders.values()]
     if unit not in UNITS:
-        raise InputError(f"--square-unit {unit!r}: choose {', '.join(UNITS)}")
+        raise InputError(f"square_unit {unit!r}: choose {', '.join(UNITS)}", param="square_unit")
     ros_paths = [Path(ros_dir) / f"{name}.yaml" for name in folders] if ros_dir is not None else []
     if ros_dir is not None and (len(folders) != 2 or (Path(ros_dir).exists() and not Path(ros_dir).is_dir())):
-        raise InputError(f"--ros {ros_dir}: a folder for a stereo pair's camera_info files (two cameras)")
+        raise InputError(f"ros {ros_dir}: a folder for a stereo pair's camera_info files (two cameras)", param="ros")
     check_outputs([("--output", output, "yaml"), ("--json", json_path, "json"), ("--kalibr", kalibr_path, "yaml"),
                    ("--report", report_path, "html"),
                    *[("--ros", p, "yaml") for p in ros_paths if Path(ros_dir).is_dir()]], inputs)
@@ -101,7 +101,7 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
     housing = parse_per_camera(housings, list(folders), "--housing")
     port_values = parse_port(port)
     if port_values and housing is None:
-        raise InputError("--port: only with --housing flat or dome")
+        raise InputError("port: only with --housing flat or dome", param="port")
     housings_and_ports(list(folders), housing, port_values or None)  # a missing port length: before the detection
     truth = _ground_truth(folders)  # a broken one said before the detection
     if board is None:

@@ -76,15 +76,15 @@ def _ros_matrices(path: Path) -> tuple[np.ndarray, np.ndarray]:
 def _kalibr_camera(camera, name: str) -> dict:
     model = camera.model
     if model.housing is not None or model.name not in KALIBR_MODELS:
-        raise InputError(f"--kalibr: camera {name} is {model.name}; Kalibr's camchain takes opencv5 (radtan), kb4 "
-                         "(equidistant) or ds")
+        raise InputError(f"kalibr: camera {name} is {model.name}; Kalibr's camchain takes opencv5 (radtan), kb4 "
+                         "(equidistant) or ds", param="kalibr")
     fx, fy, u0, v0 = (float(v) for v in camera.params[:4])
     camera_model, distortion_model = KALIBR_MODELS[model.name]
     if model.name == "opencv5":
         k1, k2, k3, p1, p2 = (float(v) for v in camera.params[4:9])
         if k3 != 0.0:
-            raise InputError(f"--kalibr: camera {name} has k3 = {k3:.3g}; Kalibr's radtan has no k3, so a camchain "
-                             "would project otherwise (use the rig file, the ROS pair, or --model kb4)")
+            raise InputError(f"kalibr: camera {name} has k3 = {k3:.3g}; Kalibr's radtan has no k3, so a camchain "
+                             "would project otherwise (use the rig file, the ROS pair, or --model kb4)", param="kalibr")
         intrinsics, coefficients = [fx, fy, u0, v0], [k1, k2, p1, p2]
     elif model.name == "kb4":
         intrinsics, coefficients = [fx, fy, u0, v0], [float(v) for v in camera.params[4:8]]
@@ -102,7 +102,8 @@ def kalibr_camchain(rig, metres_per_unit: float) -> str:
     import yaml
 
     if not (np.isfinite(metres_per_unit) and metres_per_unit > 0):
-        raise InputError(f"--kalibr-unit: {metres_per_unit!r} metres per unit of --square must be positive")
+        raise InputError(f"kalibr_unit: {metres_per_unit!r} metres per unit of --square must be positive",
+                         param="kalibr_unit")
     chain, previous = {}, np.eye(4)
     for k, name in enumerate(rig.names):
         entry = _kalibr_camera(rig.cameras[name], name)

@@ -41,7 +41,7 @@ def load_rig(path):
                 sigma_b[name] = float(e.get("sigma_baseline", np.nan))
                 sigma_r[name] = float(e.get("sigma_rotation_deg", np.nan))
     except InputError as exc:
-        raise InputError(f"{path}: {exc}") from None
+        raise InputError.within(f"{path}: ", exc) from None
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise InputError(f"{path}: a rig file with a missing or malformed node ({type(exc).__name__}: {exc})") from None
     for name, cam in cameras.items():

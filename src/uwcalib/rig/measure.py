@@ -22,23 +22,24 @@ def read_pairs(path, camera_names) -> tuple[list[str], dict, dict]:
     """→ (labels, pixels of the first ends {camera: (N, 2)}, of the second ends)."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"--pairs {path}: no such file")
+        raise InputError(f"pairs {path}: no such file", param="pairs")
     try:
         with path.open(newline="") as fh:
             rows = list(csv.DictReader(fh))
     except (UnicodeDecodeError, csv.Error) as exc:
-        raise InputError(f"--pairs {path}: not a CSV file ({exc})") from None
+        raise InputError(f"pairs {path}: not a CSV file ({exc})", param="pairs") from None
     if not rows:
-        raise InputError(f"--pairs {path}: no rows (a header and one row per pair)")
+        raise InputError(f"pairs {path}: no rows (a header and one row per pair)", param="pairs")
     header = set(rows[0])
     cameras = [n for n in camera_names if any(f"{n}_{e}" in header for e in _ENDS)]
     for name in cameras:
         missing = [f"{name}_{e}" for e in _ENDS if f"{name}_{e}" not in header]
         if missing:
-            raise InputError(f"--pairs {path}: column {missing[0]} missing (each camera needs {', '.join(_ENDS)})")
+            raise InputError(f"pairs {path}: column {missing[0]} missing (each camera needs {', '.join(_ENDS)})",
+                             param="pairs")
     if len(cameras) < 2:
-        raise InputError(f"--pairs {path}: columns of at least two of the rig's cameras needed "
-                         f"(NAME_x1, NAME_y1, NAME_x2, NAME_y2 for NAME in {', '.join(camera_names)})")
+        raise InputError(f"pairs {path}: columns of at least two of the rig's cameras needed "
+                         f"(NAME_x1, NAME_y1, NAME_x2, NAME_y2 for NAME in {', '.join(camera_names)})", param="pairs")
     values = {n: np.full((len(rows), 4), np.nan) for n in cameras}
     for i, row in enumerate(rows, start=2):
         for name in cameras:
@@ -49,7 +50,8 @@ def read_pairs(path, camera_names) -> tuple[list[str], dict, dict]:
                 try:
                     values[name][i - 2, j] = float(text)
                 except ValueError:
-                    raise InputError(f"--pairs {path}, line {i}: {name}_{end} {text!r} is not a number") from None
+                    raise InputError(f"pairs {path}, line {i}: {name}_{end} {text!r} is not a number",
+                                     param="pairs") from None
     labels = [(row.get("label") or f"pair{i + 1}") for i, row in enumerate(rows)]
     return labels, {n: v[:, :2] for n, v in values.items()}, {n: v[:, 2:] for n, v in values.items()}
 
@@ -63,7 +65,7 @@ def measure_pairs(rig, path):
     try:
         ends_a, ends_b = rig.triangulate(a), rig.triangulate(b)  # once each, for the lengths and the ranges
     except InputError as exc:
-        raise InputError(f"--pairs {path}: {exc}") from None
+        raise InputError(f"pairs {path}: {exc}", param="pairs") from None
     length, sigma = lengths_between(rig, ends_a, ends_b)
     ranges = np.linalg.norm((np.asarray(ends_a) + np.asarray(ends_b)) / 2.0, axis=1)
     return [{"label": l, "length": float(v), "sigma": float(s), "range": float(r)}

@@ -72,7 +72,7 @@ def captures_from_folders(folders: dict, pattern=(9, 6), square: float = 1.0, *,
             detected[cam] = detect(folder, pattern, square, board=board, detector=detector, quiet=quiet,
                                    cache_dir=cache_dir)
         except InputError as exc:
-            raise InputError(f"camera {cam}: {exc}") from None
+            raise InputError.within(f"camera {cam}: ", exc) from None
     pairing = pair_names({cam: [r.name for r in obs.report] or list(obs.names) for cam, obs in detected.items()})
     captures, sizes = {}, {}
     for cam, obs in detected.items():

@@ -26,7 +26,7 @@ def rectification(rig, alpha: float = -1.0) -> dict:
     if first.image_size != second.image_size:
         raise InputError(f"rectification needs one image size ({first.image_size} and {second.image_size})")
     if not (alpha == -1.0 or 0.0 <= alpha <= 1.0):
-        raise InputError(f"--alpha {alpha:g}: between 0 and 1 (or -1, OpenCV's default scaling)")
+        raise InputError(f"alpha {alpha:g}: between 0 and 1 (or -1, OpenCV's default scaling)", param="alpha")
     (M1, D1), (M2, D2) = first.to_opencv(), second.to_opencv()
     R, T = rig.extrinsics[rig.names[1]]
     R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(M1, np.asarray(D1, float), M2, np.asarray(D2, float), first.image_size,
@@ -49,7 +49,8 @@ def rectify_images(rig, folders, out, alpha: float = -1.0) -> dict[str, list[Pat
 
     nodes = rectification(rig, alpha)
     if len(folders) != len(rig.names):
-        raise InputError(f"--rectify: one folder of images per camera ({', '.join(rig.names)}), got {len(folders)}")
+        raise InputError(f"rectify: one folder of images per camera ({', '.join(rig.names)}), got {len(folders)}",
+                         param="rectify")
     out = check_new_folder(out, "--out")
     inputs = {name: list_images(folder) for name, folder in zip(rig.names, folders)}
     written: dict[str, list[Path]] = {}

@@ -82,7 +82,7 @@ class SynthSpec:
             marker = self.square * 22.0 / 30.0 if self.marker is None else self.marker
             return Charuco((self.pattern[0] + 1, self.pattern[1] + 1), self.square, marker, self.dictionary)
         if self.board != "chessboard":
-            raise InputError(f"--board {self.board!r}: choose chessboard or charuco")
+            raise InputError(f"board {self.board!r}: choose chessboard or charuco", param="board")
         return Chessboard(self.pattern, self.square)
 
 
@@ -128,9 +128,9 @@ def check_fov(fov) -> float | None:
     try:
         value = float(fov)
     except (TypeError, ValueError):
-        raise InputError(f"--fov {fov!r}: a number of degrees") from None
+        raise InputError(f"fov {fov!r}: a number of degrees", param="fov") from None
     if not 10.0 <= value <= 240.0:  # also NaN and inf
-        raise InputError(f"--fov {fov}: a horizontal field of view of 10 to 240 degrees")
+        raise InputError(f"fov {fov}: a horizontal field of view of 10 to 240 degrees", param="fov")
     return value
 
 
@@ -216,15 +216,15 @@ def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
     """Render the data set into folder ``out`` (created); returns the ground-truth record. On
     failure nothing is left behind (a folder it created is removed, so are the files it wrote)."""
     if spec.water not in WATER:
-        raise InputError(f"--water {spec.water!r}: choose one of {', '.join(WATER)}")
+        raise InputError(f"water {spec.water!r}: choose one of {', '.join(WATER)}", param="water")
     if spec.views < 3:
-        raise InputError(f"--views {spec.views}: calibration needs at least 3")
+        raise InputError(f"views {spec.views}: calibration needs at least 3", param="views")
     if spec.holdout_views < 0:
-        raise InputError(f"--holdout-views {spec.holdout_views}: must be ≥ 0")
+        raise InputError(f"holdout_views {spec.holdout_views}: must be ≥ 0", param="holdout_views")
     check_render_size(spec, SUPERSAMPLE)
     check_fov(spec.fov)
     if not 0.0 <= spec.occlusion <= 1.0:
-        raise InputError(f"--occlusion {spec.occlusion:g}: a fraction of the views, 0 to 1")
+        raise InputError(f"occlusion {spec.occlusion:g}: a fraction of the views, 0 to 1", param="occlusion")
     target = spec.target
     out = Path(out)
     created = _first_missing(out)

@@ -80,20 +80,22 @@ class RigSpec:
 def check_rig_spec(rig: RigSpec) -> None:
     """:class:`InputError` naming the option unless the rig can be rendered."""
     if not 2 <= rig.cameras <= MAX_CAMERAS:
-        raise InputError(f"--cameras {rig.cameras}: a rig of 2 to {MAX_CAMERAS} cameras")
+        raise InputError(f"cameras {rig.cameras}: a rig of 2 to {MAX_CAMERAS} cameras", param="cameras")
     if not (math.isfinite(rig.baseline) and rig.baseline > 0):
-        raise InputError(f"--baseline {rig.baseline:g}: a positive distance between neighbouring cameras, mm")
+        raise InputError(f"baseline {rig.baseline:g}: a positive distance between neighbouring cameras, mm",
+                         param="baseline")
     if not (math.isfinite(rig.converge) and abs(rig.converge) * (rig.cameras - 1) < 90):
-        raise InputError(f"--converge {rig.converge:g}: the angle between neighbours' axes, degrees, with the last "
-                         "camera turned less than 90 degrees")
+        raise InputError(f"converge {rig.converge:g}: the angle between neighbours' axes, degrees, with the last "
+                         "camera turned less than 90 degrees", param="converge")
     names = rig.camera_names()
     for name in (rig.model if isinstance(rig.model, dict) else {}):
         if name not in names:
-            raise InputError(f"--model {name}=...: no camera called {name!r} (cameras: {', '.join(names)})")
+            raise InputError(f"model {name}=...: no camera called {name!r} (cameras: {', '.join(names)})",
+                             param="model")
     for name in names:
         if rig.model_of(name) not in MODEL_NAMES or rig.model_of(name) == "auto":
             choices = ", ".join(m for m in MODEL_NAMES if m != "auto")
-            raise InputError(f"--model {rig.model_of(name)!r} (camera {name}): choose one of {choices}")
+            raise InputError(f"model {rig.model_of(name)!r} (camera {name}): choose one of {choices}", param="model")
     if not 0.0 <= rig.both <= 1.0:
         raise InputError(f"both {rig.both:g}: a share of the captures, 0 to 1")
 
@@ -103,16 +105,16 @@ def synthesize_rig(out, spec: SynthSpec = SynthSpec(), rig: RigSpec = RigSpec(),
     the number of captures (``spec.holdout_views`` is not used); returns the rig ground truth.
     On failure nothing is left behind (as :func:`.dataset.synthesize`)."""
     if spec.water not in WATER:
-        raise InputError(f"--water {spec.water!r}: choose one of {', '.join(WATER)}")
+        raise InputError(f"water {spec.water!r}: choose one of {', '.join(WATER)}", param="water")
     if spec.views < 3:
-        raise InputError(f"--views {spec.views}: a rig needs at least 3 captures")
+        raise InputError(f"views {spec.views}: a rig needs at least 3 captures", param="views")
     if spec.params is not None or spec.camera_matrix is not None:
-        raise InputError("--camera: not used with --rig (each camera is its model's default)")
+        raise InputError("camera: not used with --rig (each camera is its model's default)", param="camera")
     check_render_size(spec, SUPERSAMPLE)
     check_fov(spec.fov)
     check_rig_spec(rig)
     if not 0.0 <= spec.occlusion <= 1.0:
-        raise InputError(f"--occlusion {spec.occlusion:g}: a fraction of the captures, 0 to 1")
+        raise InputError(f"occlusion {spec.occlusion:g}: a fraction of the captures, 0 to 1", param="occlusion")
     target = spec.target
     out = Path(out)
     created = _first_missing(out)

@@ -116,8 +116,8 @@ def check_video_timing(duration, fps) -> int:
             raise InputError(f"{name} {value:g}: {what}" if isinstance(value, (int, float)) else f"{name} {value!r}: {what}")
     n_frames = int(round(float(duration) * float(fps)))
     if n_frames < MIN_FRAMES:
-        raise InputError(f"--duration {duration:g} x --fps {fps:g} gives no frame (at least {MIN_FRAMES}): "
-                         "a longer --duration or a higher --fps")
+        raise InputError(f"duration {duration:g} x --fps {fps:g} gives no frame (at least {MIN_FRAMES}): "
+                         "a longer --duration or a higher --fps", param="duration")
     return n_frames
 
 
@@ -129,12 +129,12 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
 
     path = Path(path)
     if path.suffix.lower() not in (".mp4", ".avi", ".mov", ".mkv"):
-        raise InputError(f"--video {path}: give a .mp4, .avi, .mov or .mkv file")
+        raise InputError(f"video {path}: give a .mp4, .avi, .mov or .mkv file", param="video")
     n_frames = check_video_timing(duration, fps)
     check_render_size(spec, VIDEO_SUPERSAMPLE)
     check_fov(spec.fov)
     if spec.water not in WATER:
-        raise InputError(f"--water {spec.water!r}: choose one of {', '.join(WATER)}")
+        raise InputError(f"water {spec.water!r}: choose one of {', '.join(WATER)}", param="water")
     target = spec.target
     water = WATER[spec.water]
     camera = _camera(spec)
@@ -143,7 +143,7 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
     rng = np.random.default_rng(path_seq)
     n_holds = max(2, int(np.ceil(duration / MEAN_CYCLE_SECONDS)) + 1)
     if not 0.0 <= spec.occlusion <= 1.0:
-        raise InputError(f"--occlusion {spec.occlusion:g}: a fraction of the holds, 0 to 1")
+        raise InputError(f"occlusion {spec.occlusion:g}: a fraction of the holds, 0 to 1", param="occlusion")
     pose_at, _, occluder_at = trajectory(n_holds, camera, spec, rng, np.random.default_rng(partial_seq))
     rays = camera_rays(camera, spec.image_size, VIDEO_SUPERSAMPLE, spec.port)
     texture = board_texture(target)
@@ -154,7 +154,7 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
     path.parent.mkdir(parents=True, exist_ok=True)
     writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
     if not writer.isOpened():
-        raise InputError(f"--video {path}: OpenCV cannot write this container")
+        raise InputError(f"video {path}: OpenCV cannot write this container", param="video")
     frames = []
     frame_rngs = frame_seq.spawn(n_frames)
     try:
