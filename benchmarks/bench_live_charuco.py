@@ -2,16 +2,17 @@
 and a scripted replay of "follow the suggestions" against "take frames evenly" (docs/live.md).
 
     PYTHONPATH=src taskset -c 0 .venv/bin/python benchmarks/bench_live_charuco.py [--part live|replay|both]
-        [--cache DIR] [--seeds 0 1 2] [--pool 240] [--frames 30] [--figure docs/images/live-suggestions.png]
+        [--cache DIR] [--seeds 0 1 2 3 4] [--pool 240] [--frames 30] [--noise 0.1]
+        [--figure docs/images/live-suggestions.png]
 
-live: ``uwcalib synth --video charuco.mp4 --board charuco --duration 60 --seed 0`` rendered once
+live: ``uwcalib synth --video charuco-60s-seed0.mp4 --board charuco --duration 60 --seed 0`` rendered once
 into ``--cache`` (default ``$UWCALIB_CACHE`` or the user cache folder, ``live-charuco-60s-seed0/``;
 the render's wall time is kept beside it in ``render.txt`` and printed on every run), played through
 a :class:`uwcalib.live.LiveSession` at its own rate (``speed=1``), then "calibrate now" (the
 session's :func:`uwcalib.calibrate` of the kept frames). Beside it the offline video calibration
-as ``uwcalib calibrate charuco.mp4 --board board.yaml`` does it (``uwcalib.detect(video,
+as ``uwcalib calibrate charuco-60s-seed0.mp4 --board board.yaml`` does it (``uwcalib.detect(video,
 board=..., frames=FrameOptions(max_frames=30))`` + ``uwcalib.calibrate``). Both with calibrate's
-defaults (opencv5, optimizer orsma) and scored against ``charuco.json`` (fx error %, principal
+defaults (opencv5, optimizer orsma) and scored against ``charuco-60s-seed0.json`` (fx error %, principal
 point error px).
 
 replay: per seed a pool of ``--pool`` board holds drawn as ``synth --video`` draws them (60 %
