@@ -35,7 +35,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("cli",),
 ]
 #: modules outside every layer: the facade (may import anything, nothing imports it)
-FACADE = {"uwcalib", "uwcalib._old_paths"}
+FACADE = {"uwcalib", "uwcalib._old_paths", "uwcalib.__main__"}
 
 
 def module_table(root: Path) -> dict[str, tuple[Path, bool]]:

@@ -196,7 +196,7 @@ def test_synth_size_limits_take_valid_sizes():
 
     for size in ((64, 64), (1920, 1080), (3840, 2160)):
         check_render_size(SynthSpec(image_size=size), SUPERSAMPLE)
-    with pytest.raises(uwcalib.InputError, match="--size 63x480"):
+    with pytest.raises(uwcalib.InputError, match="^size 63x480"):
         check_render_size(SynthSpec(image_size=(63, 480)), SUPERSAMPLE)
 
 

@@ -141,18 +141,20 @@ def intrinsic_uncertainty(obs: Observations, theta, rvecs, tvecs, model=OPENCV5,
             "sigma_px": float(np.sqrt(sigma2)), "names": list(model.param_names), "covariance": cov}
 
 
-def parse_validation(text: str, n_views: int) -> int:
-    """``"loo"`` → n_views folds; ``"kfold:K"`` → K (2 ≤ K ≤ n_views)."""
+def parse_validation(text: str, n_views: int | None) -> int | None:
+    """``"loo"`` → n_views folds; ``"kfold:K"`` → K (2 ≤ K ≤ n_views). ``n_views`` None: the form
+    alone is checked (before the views are known), and None returned for ``"loo"``."""
     if text == "loo":
         return n_views
-    if text.startswith("kfold:"):
+    if isinstance(text, str) and text.startswith("kfold:"):
         try:
             k = int(text.split(":", 1)[1])
         except ValueError:
             k = 0
-        if 2 <= k <= n_views:
+        if 2 <= k <= (k if n_views is None else n_views):
             return k
-    raise InputError(f"validate {text!r}: give loo or kfold:K with 2 ≤ K ≤ {n_views} views", param="validate")
+    limit = "K ≥ 2" if n_views is None else f"2 ≤ K ≤ {n_views} views"
+    raise InputError(f"validate {text!r}: give loo or kfold:K with {limit}", param="validate")
 
 
 def cross_validate(obs: Observations, folds: int, calibrate_fn) -> dict:

@@ -98,6 +98,9 @@ def calibrate(obs: Observations | None = None, object_points=None, image_points=
     elif not isinstance(obs, Observations):
         raise InputError(f"expected uwcalib.Observations (or object_points, image_points, image_size), "
                          f"got {type(obs).__name__}")
+    elif object_points is not None or image_points is not None or image_size is not None:
+        raise InputError("give Observations, or object_points, image_points and image_size, not both")
+    _check_arguments(config, callback, progress, ground_truth)
     config = CalibrationConfig.build(config, **options)
     with single_threaded_blas():
         result = _calibrate(obs, config, callback, progress)
@@ -107,6 +110,19 @@ def calibrate(obs: Observations | None = None, object_points=None, image_points=
 
     result.verdict = assess(result)
     return result
+
+
+def _check_arguments(config, callback, progress, ground_truth) -> None:
+    """The arguments beside the options, checked before any work (a wrong ground truth was found
+    only after the whole calibration)."""
+    if config is not None and not isinstance(config, CalibrationConfig):
+        raise InputError(f"config {config!r}: a uwcalib CalibrationConfig, or None", param="config")
+    for name, value in (("callback", callback), ("progress", progress)):
+        if value is not None and not callable(value):
+            raise InputError(f"{name} {value!r}: a function, or None", param=name)
+    if ground_truth is not None and not callable(getattr(ground_truth, "score", None)):
+        raise InputError(f"ground_truth {ground_truth!r}: a uwcalib GroundTruth (uwcalib.calib.scoring), or None",
+                         param="ground_truth")
 
 
 def _calibrate(obs: Observations, config: CalibrationConfig, callback=None, progress=None) -> CalibrationResult:

@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 
 from ..core.targets import check_square
-from ..core.targets import DICTIONARIES, Chessboard, make_target
+from ..core.targets import DICTIONARIES, MIN_SQUARE, Chessboard, make_target
 from ..core.errors import InputError
 from ._group import cli  # noqa: F401 - the group the command modules register on
 from ..calib.scoring import GroundTruth
@@ -247,6 +247,8 @@ def _distances(values, option: str = "--distance") -> list[float]:
             value = float("nan")
         if not value > 0:
             raise InputError(f"{option} {text!r}: give a positive distance (the calibration's length unit) or inf")
+        if value < MIN_SQUARE:  # 1e-300: the projections' derivatives overflow; far below any board's square
+            raise InputError(f"{option} {text!r}: at least {MIN_SQUARE:g} (the calibration's length unit), or inf")
         out.append(value)
     return out
 

@@ -140,9 +140,10 @@ def calibrate(images, pattern, square, board, squares, marker, dictionary, max_f
                          "distortion_coefficients hold an OpenCV pinhole approximation)")
     if optimizer == "zhang":  # OpenCV's calibration alone: the search's options would be ignored silently
         ignored = sorted(_given_options() & {"--iterations", "--population", "--seed", "--bounds", "--random-start",
-                                             "--refine", "--max-evaluations", "--coordinates"})
+                                             "--refine", "--max-evaluations", "--coordinates", "--metric",
+                                             "--objective-name"})
         if ignored:
-            shown = "--refine/--no-refine" if ignored[0] == "--refine" else ignored[0]
+            shown = {"--refine": "--refine/--no-refine", "--objective-name": "--objective"}.get(ignored[0], ignored[0])
             raise InputError(f"{shown}: not used by --optimizer zhang (OpenCV's calibration alone); drop it, or "
                              "choose a search optimizer")
     bounds_text, bounds = bounds, _read_bounds(bounds)

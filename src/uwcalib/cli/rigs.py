@@ -38,13 +38,14 @@ from ._shared import (_check_board_options, _check_square_limit, _force_option, 
 @click.option("--report", "report_path", type=click.Path(path_type=Path),
               help="Also write a self-contained HTML report of the rig.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
+@click.option("--force", is_flag=True, help="Write a rig whose verdict is not ok (recorded as not trusted).")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
 def rig_command(cameras, pattern, square, board, squares, marker, dictionary, models, housings, port, detector, output,
-                json_path, ros_dir, kalibr_path, square_unit, report_path, no_cache, quiet) -> None:
+                json_path, ros_dir, kalibr_path, square_unit, report_path, no_cache, force, quiet) -> None:
     """Calibrate a stereo or multi-camera rig: NAME=FOLDER per camera (the first the reference),
     images paired by the number in their file names (or by order when the counts match). A
     rig_ground_truth.json beside the camera folders (synth --rig) scores the rig against it."""
-    from ..rig.command import RigOutputs, rig_from_folders
+    from ..rig.command import RigNotTrusted, RigOutputs, rig_from_folders
 
     target = None
     if board is not None:  # ChArUco or a board file: partial views kept
@@ -57,9 +58,17 @@ def rig_command(cameras, pattern, square, board, squares, marker, dictionary, mo
     else:
         square = _check_square_limit(check_square(square, "--square"))
     outputs = RigOutputs(output, json_path, ros_dir, kalibr_path, report_path, square_unit)
-    rig, how, replaced, scored = rig_from_folders(
-        cameras, pattern or "9x6", square, models, detector, outputs, quiet=quiet,
-        cache_dir=None if no_cache else output.parent / ".uwcalib-cache", housings=housings, port=port, board=target)
+    try:
+        rig, how, replaced, scored = rig_from_folders(
+            cameras, pattern or "9x6", square, models, detector, outputs, quiet=quiet,
+            cache_dir=None if no_cache else output.parent / ".uwcalib-cache", housings=housings, port=port,
+            board=target, force=force)
+    except RigNotTrusted as refused:  # what was refused, then why
+        click.echo(f"{refused.how}\n{refused.rig.summary()}" + (f"\n{refused.scored}" if refused.scored else ""))
+        raise
+    if not rig.verdict.ok:
+        click.echo("uwcalib: warning: the rig is not trusted (--force): written with its verdict; measure and "
+                   "rig-check refuse it without --force", err=True)
     others = [str(p) for p in (json_path, kalibr_path, report_path) if p] + (
         [f"{ros_dir}/{{{','.join(rig.names)}}}.yaml"] if ros_dir else [])
     click.echo(f"{how}\n{rig.summary()}" + (f"\n{scored}" if scored else "") + f"\nwrote {output}"

@@ -16,7 +16,7 @@ from ..core.targets import DICTIONARIES
 from ..core.errors import InputError
 from ..models import MODEL_NAMES
 from ..models.housing import DEFAULTS as _PORT  # the port's defaults: one for synth and calibrate
-from ._shared import (_check_board_options, _given_options, _numbers, _parse_size, _target, _target_options,
+from ._shared import (_check_board_options, _check_trusted, _given_options, _numbers, _parse_size, _target, _target_options,
                       check_board_file_beside, cli)
 
 
@@ -110,10 +110,11 @@ def _synth_rig(out, spec, cameras: int, baseline: float, converge: float, model,
               help="With --rig: the distance between neighbouring cameras, mm (in a row along x).")
 @click.option("--converge", default=4.6, show_default=True, type=float,
               help="With --rig: the angle between neighbouring cameras' axes, degrees (each turned towards the first).")
+@click.option("--force", is_flag=True, help="With --camera: a calibration recorded as not trusted (calibrate --force).")
 @click.option("--quiet", "-q", is_flag=True)
 def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, square, camera_file, model, fov, water,
           port, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water, board, marker,
-          dictionary, occlusion, rig, cameras, baseline, converge, quiet) -> None:
+          dictionary, occlusion, rig, cameras, baseline, converge, force, quiet) -> None:
     """Render calibration images of a known camera (or with --rig a rig of cameras), with
     ground_truth.json and board.yaml."""
     from ..outputs.calibfile import load
@@ -141,6 +142,7 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
         raise InputError("--camera: not used with --rig (each camera of a rig is its model's default)")
     model = _model_option(model, rig, cameras)
     if camera_file is not None:
+        _check_trusted(camera_file, force)  # a camera calibrate refused is not the truth of a data set either
         record = load(camera_file)
         model, params = record["camera_model"], tuple(record["params"])
         if record.get("image_width") and record.get("image_height"):

@@ -58,6 +58,20 @@ class ImageRecord:
                    detail, sharpness, size)
 
 
+def image_size_of(value, name: str = "image_size") -> tuple[int, int]:
+    """``(width, height)`` in whole pixels, each 1 to 10**6, or :class:`InputError` naming ``name``
+    (a string, a fraction of a pixel or a boolean is refused, not converted)."""
+    try:
+        width, height = value
+    except (TypeError, ValueError):
+        raise InputError(f"{name} {value!r}: give (width, height) in pixels", param=name) from None
+    for v in (width, height):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer, float, np.floating)) or \
+                not np.isfinite(v) or v != int(v) or not 1 <= v <= 10**6:
+            raise InputError(f"{name} {value!r}: give (width, height) in whole pixels, 1 to 10**6 each", param=name)
+    return int(width), int(height)
+
+
 @dataclass
 class Observations:
     """Board corners seen in several views.
@@ -103,13 +117,7 @@ class Observations:
                 raise InputError(f"view {i}: board or image points that are not finite numbers (NaN or inf)")
             if obj.shape[0] != img.shape[0]:
                 raise InputError(f"view {i}: {obj.shape[0]} object points but {img.shape[0]} image points")
-        try:
-            width, height = (int(v) for v in self.image_size)
-        except (TypeError, ValueError, OverflowError):
-            raise InputError(f"image_size must be (width, height) in pixels, got {self.image_size!r}") from None
-        if width <= 0 or height <= 0:
-            raise InputError(f"image_size must be positive (width, height), got {self.image_size}")
-        self.image_size = (width, height)
+        self.image_size = image_size_of(self.image_size)
         if self.corner_sigma and any(s is None for s in self.corner_sigma):
             self.corner_sigma = []  # unknown for some view (e.g. an old cache entry): unknown for all
         self.corner_sigma = [np.ascontiguousarray(s, dtype=np.float64).reshape(-1) for s in self.corner_sigma]

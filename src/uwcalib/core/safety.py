@@ -518,12 +518,23 @@ def check_output_folder(folder, inputs: Iterable[Path] = (), input_folders: Iter
             raise InputError(f"{option} {folder}: holds the input {source}; the output would replace it")
 
 
+def path_text(value, name: str = "path") -> str:
+    """A file path given as ``str`` or ``os.PathLike`` (never bytes, a number or None), as text;
+    else :class:`InputError` naming ``name``."""
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    if not isinstance(value, str) or not value:
+        raise InputError(f"{name} {value!r}: a file path (str or pathlib.Path)", param=name)
+    return value
+
+
 def check_output_path(path, option: str | None = None) -> Path:
     """An output file: absent or a regular file, not a folder, in a folder that exists (else
     :class:`InputError`, naming ``option`` when given)."""
-    path = Path(path)
+    text = path_text(path, option or "path")
+    path = Path(text)
     name = f"{option} {path}" if option else f"{path}"
-    if path.is_dir():
+    if text.endswith(("/", os.sep)) or path.is_dir():
         raise InputError(f"{name}: is a folder, expected a file name")
     if os.path.lexists(path) and not path.is_file():
         raise InputError(f"{name}: exists and is not a regular file (a device, FIFO or broken link); "

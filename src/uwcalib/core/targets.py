@@ -329,9 +329,12 @@ def parse_pattern(text: str) -> tuple[int, int]:
 
 def check_pattern(pattern: Sequence[int]) -> tuple[int, int]:
     try:
-        cols, rows = (int(v) for v in pattern)
-    except (TypeError, ValueError):
-        raise InputError(f"pattern {pattern!r}: expected (cols, rows) inner corners") from None
+        cols, rows = pattern
+        if any(isinstance(v, (bool, np.bool_, str)) or v != int(v) for v in (cols, rows)):
+            raise ValueError  # 9.5 or "9": not a count of corners (int() would truncate or parse it)
+        cols, rows = int(cols), int(rows)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"pattern {pattern!r}: expected (cols, rows) whole numbers of inner corners") from None
     if not (MIN_PATTERN_SIDE <= cols <= MAX_PATTERN_SIDE and MIN_PATTERN_SIDE <= rows <= MAX_PATTERN_SIDE):
         raise InputError(f"pattern {cols}x{rows}: between {MIN_PATTERN_SIDE} and {MAX_PATTERN_SIDE} inner corners per side")
     return cols, rows
@@ -339,6 +342,8 @@ def check_pattern(pattern: Sequence[int]) -> tuple[int, int]:
 
 def check_square(square: float, name: str = "square size") -> float:
     try:
+        if isinstance(square, (str, bytes, bool, np.bool_)):
+            raise TypeError  # a number, not its text (the command line parses its own)
         value = float(square)
     except (TypeError, ValueError):
         raise InputError(f"{name} {square!r} is not a number") from None

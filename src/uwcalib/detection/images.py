@@ -81,10 +81,18 @@ MAX_IMAGE_BYTES = 256 * 1024 * 1024
 
 
 def _limit(name: str, default: int) -> int:
-    try:
-        return max(1, int(os.environ.get(name, default)))
-    except ValueError:
+    """The limit the environment variable ``name`` sets (a whole number ≥ 1), else ``default``; a
+    value that is not one is refused (a typo must not leave the default in place silently)."""
+    text = os.environ.get(name)
+    if text is None or not text.strip():
         return default
+    try:
+        value = int(text)
+    except ValueError:
+        raise InputError(f"{name}={text!r}: a whole number (the limit), or unset for {default}") from None
+    if value < 1:
+        raise InputError(f"{name}={text!r}: at least 1 (or unset for {default})")
+    return value
 
 
 def image_header_size(data: bytes) -> tuple[int, int] | None:

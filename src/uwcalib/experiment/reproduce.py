@@ -154,6 +154,10 @@ def reproduce(images=None, *, pattern=None, square=None, obs: Observations | Non
         return {name: reproduce(images, out=Path(out) / name, **common, **{**settings, "objective": name})
                 for name in ("fixed", "refit")}
     validate = settings.pop("validate", None)
+    if validate:  # its form before any work (the number of views is known after the detection)
+        from ..calib.diagnostics import parse_validation
+
+        parse_validation(validate, None)
     config = experiment_config(**{k: v for k, v in settings.items() if k in EXPERIMENT_KEYWORDS})
     run = Execution(**{k: v for k, v in settings.items() if k in EXECUTION_KEYWORDS}).checked()
     quiet, metric = run.quiet, config.metric

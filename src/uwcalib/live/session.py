@@ -73,9 +73,13 @@ class LiveSession:
     def __init__(self, source, target, *, options: dict | None = None, max_frames: int = DEFAULT_MAX_FRAMES,
                  target_px: float = DEFAULT_TARGET_PX, speed: float | None = 1.0, detector: str = "auto") -> None:
         if max_frames < guidance.MIN_VIEWS:
-            raise InputError(f"max_frames {max_frames}: calibration needs at least {guidance.MIN_VIEWS}")
-        if not target_px > 0:
-            raise InputError(f"target_px {target_px}: a positive uncertainty in px")
+            raise InputError(f"max_frames {max_frames}: calibration needs at least {guidance.MIN_VIEWS}",
+                             param="max_frames")
+        if not 0 < target_px < float("inf"):
+            raise InputError(f"target_px {target_px}: a positive uncertainty in px", param="target_px")
+        if speed is not None and not 0 < speed <= 1000:  # also NaN
+            raise InputError(f"speed {speed}: a playback speed above 0 and at most 1000 (1: the video's own rate)",
+                             param="speed")
         self.source = open_source(source)
         self.target = target
         self.options = dict(options or {})

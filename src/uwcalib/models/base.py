@@ -13,6 +13,7 @@ from typing import Callable
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.observations import image_size_of
 from . import kernels
 
 
@@ -238,7 +239,10 @@ def port_box(kind: str, port: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _points(points_cam) -> np.ndarray:
-    points_cam = np.ascontiguousarray(points_cam, dtype=np.float64)
+    try:
+        points_cam = np.ascontiguousarray(points_cam, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError("points must be numbers, shape (M, 3)") from None
     if points_cam.ndim != 2 or points_cam.shape[1] != 3:
         raise InputError(f"points must have shape (M, 3), got {points_cam.shape}")
     return points_cam
@@ -258,12 +262,22 @@ class Camera:
     free: np.ndarray | None = field(default=None)
 
     def __post_init__(self):
-        params = np.asarray(self.params, dtype=float).ravel()
+        try:
+            params = np.asarray(self.params, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise InputError(f"params {self.params!r}: numbers in the order {', '.join(self.model.param_names)}",
+                             param="params") from None
         self.model.check_params(params)
+        if not np.all(np.isfinite(params)):
+            bad = ", ".join(n for n, v in zip(self.model.param_names, params) if not np.isfinite(v))
+            raise InputError(f"params: {bad} not finite", param="params")
+        if self.model.param_names[:2] == ("fx", "fy") and not (params[0] > 0 and params[1] > 0):
+            raise InputError(f"params: fx {params[0]:g}, fy {params[1]:g}; the focal lengths are positive",
+                             param="params")
         object.__setattr__(self, "params", params)
         free = np.ones(self.model.n_params, bool) if self.free is None else np.asarray(self.free, bool).ravel()
         object.__setattr__(self, "free", free)
-        object.__setattr__(self, "image_size", (int(self.image_size[0]), int(self.image_size[1])))
+        object.__setattr__(self, "image_size", image_size_of(self.image_size))
 
     @property
     def param_names(self) -> tuple[str, ...]:

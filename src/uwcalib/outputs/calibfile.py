@@ -318,7 +318,9 @@ def record_weighting(record: dict, where="calibration") -> dict | None:
 
 
 def _check_calibration_file(path) -> Path:
-    path = Path(path)
+    from ..core.safety import path_text
+
+    path = Path(path_text(path))
     if not path.is_file():
         raise InputError(f"{path}: no such calibration file" if not path.exists() else
                          f"{path}: not a regular file")
@@ -378,6 +380,8 @@ def recorded_verdict(path) -> tuple[bool, str] | None:
     """(ok, text) of the verdict ``uwcalib calibrate`` recorded in a calibration file (its
     ``verdict_ok`` and ``verdict`` nodes), None for a file without one (ROS, other tools)."""
     path = Path(path)
+    if not path.is_file():  # a FIFO or a device would block the read: the command's own reader refuses it
+        return None
     try:
         if path.suffix.lower() != ".json" and not path.read_bytes()[:5] == b"%YAML":
             return None

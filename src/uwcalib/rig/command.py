@@ -47,6 +47,15 @@ def parse_port(values) -> dict:
     return port
 
 
+class RigNotTrusted(InputError):
+    """The rig's verdict is not ok: nothing was written (``force`` writes it, recorded as not
+    trusted). ``rig``, ``how`` (the pairing) and ``scored`` (against the ground truth) for the summary."""
+
+    def __init__(self, rig, how: str, scored: str = ""):
+        super().__init__(f"rig not trusted, nothing written: {rig.verdict} (--force writes it anyway)")
+        self.rig, self.how, self.scored = rig, how, scored
+
+
 #: the unit of ``--square`` in metres, for the Kalibr camchain
 UNITS = {"mm": 0.001, "cm": 0.01, "m": 1.0}
 
@@ -67,11 +76,12 @@ class RigOutputs:
 
 def rig_from_folders(folder_args, pattern, square: float, models=(), detector: str = "auto",
                      outputs: RigOutputs = RigOutputs(), quiet: bool = True, cache_dir=None, housings=(), port=(),
-                     board=None):
+                     board=None, force: bool = False):
     """``uwcalib rig``: → (the rig, the pairing's line, the notes of earlier outputs replaced, the
     lines scoring it against the ground truth or ""). ``board``: a target (ChArUco or a board
     file's: partial views kept) instead of the chessboard of ``pattern`` and ``square``. Writes
-    the ``outputs`` given, all or none. A ``rig_ground_truth.json`` in the folder holding the
+    the ``outputs`` given, all or none, and only when the rig's verdict is ok (else
+    :class:`RigNotTrusted`, nothing written) unless ``force``. A ``rig_ground_truth.json`` in the folder holding the
     camera folders (``synth --rig``) scores the rig (:mod:`.truth`)."""
     output, json_path, ros_dir = outputs.output, outputs.json_path, outputs.ros_dir
     kalibr_path, report_path, unit = outputs.kalibr_path, outputs.report_path, outputs.unit
@@ -111,6 +121,8 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
         cache_dir=cache_dir, board=board)
     rig = calibrate_rig(captures, sizes, model=model, housing=housing, port=port_values or None, capture_names=labels)
     scores, scored, unit_of_scores = _scores(rig, folders, truth, square if board is None else board.square)
+    if not rig.verdict.ok and not force:
+        raise RigNotTrusted(rig, pairing.how, scored)
     extra = []
     if ros_paths:
         from .exports import ros_pair

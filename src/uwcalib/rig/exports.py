@@ -57,10 +57,17 @@ def read_ros_pair(left, right) -> Rig:
                rms=float("nan"))
 
 
+def _regular_file(path: Path) -> Path:
+    """``path`` when it is a regular file (a FIFO would block the read), else :class:`InputError`."""
+    if not path.is_file():
+        raise InputError(f"{path}: no such file" if not path.exists() else f"{path}: not a regular file")
+    return path
+
+
 def _ros_matrices(path: Path) -> tuple[np.ndarray, np.ndarray]:
     from ..core.files import plain_yaml
 
-    data = plain_yaml(path.read_text(), str(path))
+    data = plain_yaml(_regular_file(path).read_text(), str(path))
     try:
         R = np.asarray(data["rectification_matrix"]["data"], float).reshape(3, 3)
         P = np.asarray(data["projection_matrix"]["data"], float).reshape(3, 4)
@@ -124,7 +131,7 @@ def read_kalibr(path, metres_per_unit: float = 0.001) -> Rig:
     from ..outputs.calibfile import parameter_vector
 
     path = Path(path)
-    data = plain_yaml(path.read_text(), str(path))
+    data = plain_yaml(_regular_file(path).read_text(), str(path))
     if not isinstance(data, dict) or "cam0" not in data:
         raise InputError(f"{path}: not a Kalibr camchain (no cam0)")
     names, cameras, extrinsics, pose = [], {}, {}, np.eye(4)

@@ -69,6 +69,8 @@ def _is_rig_file(path) -> bool:
     from pathlib import Path
 
     path = Path(path)
+    if not path.is_file():  # a FIFO or a device would block the read: the calibration reader refuses it
+        return False
     try:
         if path.suffix.lower() == ".json":
             data = json.loads(path.read_text())
@@ -91,8 +93,10 @@ def load(path, *, force: bool = False):
     camera_info files it reads. A file whose recorded verdict refused the calibration (written
     with ``--force``) is refused, naming the reason, unless ``force=True`` — as every command that
     reads a calibration does. Every error is an :class:`InputError` naming the file."""
+    from ..core.safety import path_text
     from ..outputs.calibfile import camera_from_record, load as load_record, verdict_in
 
+    path = path_text(path)
     if _is_rig_file(path):
         rig = load_rig(path)
         if not force and rig.verdict is not None and not rig.verdict.ok and rig.verdict.reasons:

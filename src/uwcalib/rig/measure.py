@@ -22,7 +22,8 @@ def read_pairs(path, camera_names) -> tuple[list[str], dict, dict]:
     """→ (labels, pixels of the first ends {camera: (N, 2)}, of the second ends)."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"pairs {path}: no such file", param="pairs")
+        raise InputError(f"pairs {path}: no such file" if not path.exists() else f"pairs {path}: not a regular file",
+                         param="pairs")
     try:
         with path.open(newline="") as fh:
             rows = list(csv.DictReader(fh))
@@ -66,10 +67,29 @@ def measure_pairs(rig, path):
         ends_a, ends_b = rig.triangulate(a), rig.triangulate(b)  # once each, for the lengths and the ranges
     except InputError as exc:
         raise InputError(f"pairs {path}: {exc}", param="pairs") from None
+    _check_measured(rig, path, labels, (a, b), (ends_a, ends_b))
     length, sigma = lengths_between(rig, ends_a, ends_b)
     ranges = np.linalg.norm((np.asarray(ends_a) + np.asarray(ends_b)) / 2.0, axis=1)
     return [{"label": l, "length": float(v), "sigma": float(s), "range": float(r)}
             for l, v, s, r in zip(labels, length, sigma, ranges)]
+
+
+def _check_measured(rig, path, labels, pixels, ends) -> None:
+    """:class:`InputError` naming the first pair an end of which was not triangulated, and why: a
+    pixel outside a camera's image, or rays that do not meet in front of the cameras."""
+    for which, (px, X) in enumerate(zip(pixels, ends), start=1):
+        bad = np.flatnonzero(~np.isfinite(np.asarray(X)).all(axis=1))
+        if not len(bad):
+            continue
+        i = int(bad[0])
+        outside = [n for n, p in px.items() if np.isfinite(p[i]).all() and not (
+            0 <= p[i, 0] <= rig.cameras[n].image_size[0] - 1 and 0 <= p[i, 1] <= rig.cameras[n].image_size[1] - 1)]
+        why = (f"{outside[0]}_x{which}, {outside[0]}_y{which} ({px[outside[0]][i, 0]:g}, {px[outside[0]][i, 1]:g}) "
+               f"outside camera {outside[0]}'s {rig.cameras[outside[0]].image_size[0]}x"
+               f"{rig.cameras[outside[0]].image_size[1]} image" if outside else
+               f"the rays of end {which} do not meet in front of the cameras (not the same point in each image?)")
+        more = f" ({len(bad) - 1} more pairs alike)" if len(bad) > 1 else ""
+        raise InputError(f"pairs {path}: pair {labels[i]!r} not measured: {why}{more}", param="pairs")
 
 
 def format_rows(rows) -> str:

@@ -99,16 +99,25 @@ MAX_PIXELS = 7680 * 4320
 MAX_RAY_BYTES = 8 * 1024**3
 
 
+#: mm: the squares a rendered board may have (a 1 m square is a board of metres; beyond it, and
+#: below 0.1 mm, the scene's distances leave the water model and the renderer's range)
+MIN_SQUARE_MM, MAX_SQUARE_MM = 0.1, 1000.0
+
+
 def check_render_size(spec: SynthSpec, supersample: int) -> None:
-    """:class:`InputError` naming ``--size`` unless the image can be rendered: 64 to
+    """:class:`InputError` naming ``size`` (or ``square``) unless the image can be rendered: 64 to
     :data:`MAX_SIDE` px a side, at most :data:`MAX_PIXELS`, and its ray buffers (``supersample``²
     rays a pixel: directions, validity, origins behind a port) within memory."""
     width, height = spec.image_size
-    text = f"--size {width}x{height}"
+    text = f"size {width}x{height}"
     if min(width, height) < 64:
-        raise InputError(f"{text}: at least 64x64")
+        raise InputError(f"{text}: at least 64x64", param="size")
     if max(width, height) > MAX_SIDE or width * height > MAX_PIXELS:
-        raise InputError(f"{text}: at most {MAX_SIDE} px a side and {MAX_PIXELS / 1e6:.1f} Mpx in all (8K is 7680x4320)")
+        raise InputError(f"{text}: at most {MAX_SIDE} px a side and {MAX_PIXELS / 1e6:.1f} Mpx in all (8K is 7680x4320)",
+                         param="size")
+    if not MIN_SQUARE_MM <= spec.square <= MAX_SQUARE_MM:  # also NaN
+        raise InputError(f"square {spec.square:g}: a rendered board's square is {MIN_SQUARE_MM:g} to "
+                         f"{MAX_SQUARE_MM:g} mm (the scene, its water and its distances are in mm)", param="square")
     per_ray = 13 + (12 if spec.port is not None else 0)
     needed = width * height * supersample * supersample * per_ray + width * height * 24 * 2
     limit = MAX_RAY_BYTES
@@ -118,7 +127,7 @@ def check_render_size(spec: SynthSpec, supersample: int) -> None:
         pass
     if needed > limit:
         raise InputError(f"{text}: rendering it needs ~{needed / 1024**3:.1f} GiB, above the {limit / 1024**3:.1f} GiB "
-                         "allowed here; give a smaller size")
+                         "allowed here; give a smaller size", param="size")
 
 
 def check_fov(fov) -> float | None:
