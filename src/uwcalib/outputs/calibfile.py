@@ -109,7 +109,7 @@ def result_record(result, working_distance: float | None = None) -> dict:
             record[f"ground_truth_{key}"] = float("nan") if value is None else float(value)
     if result.std_theta is not None:
         record["std_theta"] = np.asarray(result.std_theta).tolist()
-    covariance = getattr(result, "covariance", None)
+    covariance = result.covariance
     if covariance is not None:  # the projection uncertainty's inputs (uwcalib.uncertainty)
         record["uncertainty_covariance"] = np.asarray(covariance["covariance"], float).tolist()
         record["uncertainty_names"] = list(covariance["names"])
@@ -127,7 +127,7 @@ def result_record(result, working_distance: float | None = None) -> dict:
         record["dropped_views"] = [v["name"] for v in result.dropped_views]
         record["rms_before_drop"] = float(result.before_drop["rms"])
     record["refine_note"] = result.refine_note
-    if getattr(result, "weighting", None) is not None:
+    if result.weighting is not None:
         record["corner_weights"] = result.weighting["weights"]
         record["corner_weights_floor_px"] = float(result.weighting["floor_px"])
     record["view_names"] = list(result.view_names)
@@ -137,10 +137,10 @@ def result_record(result, working_distance: float | None = None) -> dict:
     record["history"] = np.asarray(result.history, dtype=float).tolist()
     record["rvecs"] = np.asarray(result.rvecs, dtype=float).tolist()
     record["tvecs"] = np.asarray(result.tvecs, dtype=float).tolist()
-    if getattr(result, "object_points", None) is not None:
+    if result.object_points is not None:
         record["object_points"] = [np.asarray(p, float).tolist() for p in result.object_points]
         record["image_points"] = [np.asarray(p, float).tolist() for p in result.image_points]
-        if getattr(result, "corner_sigma", None):
+        if result.corner_sigma:
             record["corner_sigma"] = [np.asarray(s, float).tolist() for s in result.corner_sigma]
     # the verdict, so that the commands reading the file refuse one it rejects, whoever saved it
     from ..calib.verdict import verdict_of

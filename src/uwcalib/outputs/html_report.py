@@ -16,7 +16,7 @@ import io
 import numpy as np
 
 from ..core.files import atomic_write
-from ..models import Camera, get_model
+from ..models import Camera
 from ..calib.objective import METRICS
 from ..calib.refine import weights_of
 from .plotting import _pyplot
@@ -106,7 +106,7 @@ def _corner_sigma_section(obs, result) -> str:
         f"<tr><td>{html.escape(name)}</td><td>{np.median(s):.3g}</td><td>{np.max(s):.3g}</td>"
         f"<td>{v['error_rms'] / np.sqrt(2):.3g}</td></tr>"
         for name, s, v in zip(obs.names, obs.corner_sigma, result.views))
-    weighting = getattr(result, "weighting", None)
+    weighting = result.weighting
     used = ("The calibration weighted each corner by 1 / (σ² + σ_floor²), σ_floor "
             f"{weighting['floor_px']:.3g} px estimated from the residuals." if weighting and weighting["weights"] == "detector"
             else "The calibration weighted every corner the same (<code>--weights detector</code> uses these σ).")
@@ -135,9 +135,7 @@ def _coverage_figure(result):
 
 
 def _camera_of(result) -> Camera:
-    camera = getattr(result, "camera", None)
-    return camera if camera is not None else Camera(get_model(getattr(result, "model", "opencv5")), result.theta,
-                                                    result.image_size)
+    return result.camera
 
 
 def _distortion_figure(result):
@@ -235,7 +233,7 @@ def report_from_file(path, out) -> None:
             std_theta=intrinsic_uncertainty(obs, theta, rvecs, tvecs, model, camera.free,
                                             sqrt_weight=weights_of(weighting, obs))["theta"],
             outliers=list(np.flatnonzero(flagged)), robust_sigma=sigma, history=history,
-            weighting=weighting,
+            weighting=weighting, covariance=None,  # the report recomputes it from the file's corners
             zhang_metrics={m: number_node(record, f"zhang_error_{m}", path) for m in METRICS},
             validation=None if not folds or folds < 0 else {"folds": int(folds),
                                                             "held_out_rms": number_node(record, "validation_held_out_rms", path)},
@@ -301,8 +299,7 @@ def calibration_report_html(result, obs) -> str:
     from .quality_figures import quality_section
 
     quality, quality_figures = quality_section(obs, camera, result.rvecs, result.tvecs,
-                                               getattr(result, "covariance", None),
-                                               weights_of(getattr(result, "weighting", None), obs))
+                                               result.covariance, weights_of(result.weighting, obs))
     quality += "".join(f'<figure><img alt="figure" src="{src}"></figure>' for src in quality_figures)
     body = f"""<h1>Calibration report</h1>
 {_verdict_html(result)}
