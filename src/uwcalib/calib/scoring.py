@@ -124,8 +124,8 @@ class GroundTruth:
         if not path.is_file():
             return None
         try:
-            record = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError):
+            record = _truth_json(path, lambda d: isinstance(d, dict) and "frames" in d and "camera" in d)
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
             raise InputError(f"{path}: not a valid ground-truth file") from None
         if not (isinstance(record, dict) and "frames" in record and "camera" in record):
             return None  # some other JSON beside the video
@@ -191,9 +191,26 @@ def load_ground_truth(folder) -> dict | None:
     if not path.is_file():
         return None
     try:
-        data = json.loads(path.read_text())
+        data = _truth_json(path, _is_synth_truth)
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
         return None  # not JSON: not synth's
-    if not (isinstance(data, dict) and "uwcalib_version" in data and "camera" in data):
-        return None
+    return data if _is_synth_truth(data) else None
+
+
+def _is_synth_truth(data) -> bool:
+    return isinstance(data, dict) and "uwcalib_version" in data and "camera" in data
+
+
+def _truth_json(path: Path, ours):
+    """The JSON of ``path`` (JSON's errors raised); where ``ours(data)`` (synth wrote it) a key
+    given twice is an InputError naming it — a user's own JSON of the same name is left to be
+    ignored."""
+    import json
+
+    from ..core.files import plain_json
+
+    text = path.read_text()
+    data = json.loads(text)
+    if ours(data):
+        plain_json(text, str(path), "a ground-truth file")
     return data

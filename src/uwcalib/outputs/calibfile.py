@@ -27,6 +27,7 @@ from ..core.errors import InputError
 from .nodes import number_node, shown
 from ..calib.objective import METRICS
 from ..core.files import _umask, atomic_write, check_output_path, ensure_folder  # moved; still importable from here
+from ..core.files import NotInFormat, plain_json, plain_yaml, refuse_duplicated_filestorage_key
 
 
 def _version() -> str:
@@ -279,9 +280,10 @@ def load_full(path) -> dict:
     path = _check_calibration_file(path)
     if path.suffix.lower() == ".json":
         try:
-            data = json.loads(path.read_text())
-        except (ValueError, RecursionError):  # JSONDecodeError, UnicodeDecodeError, an int of 5000 digits
+            text = path.read_text()
+        except UnicodeDecodeError:
             raise InputError(f"{path}: not a JSON calibration file") from None
+        data = plain_json(text, str(path), "a JSON calibration file")
         if not isinstance(data, dict):
             raise InputError(f"{path}: a JSON calibration file is an object, got {type(data).__name__}")
         return data
@@ -338,6 +340,7 @@ def _read_filestorage(path: Path) -> dict:
         raise InputError(f"{path}: not an OpenCV FileStorage file")
     out = {}
     root = fs.root()
+    refuse_duplicated_filestorage_key(root, str(path))
     for key in root.keys():
         node = fs.getNode(key)
         if key == "parameters" and node.isMap():  # the model's named parameters: numbers, nothing else
@@ -435,15 +438,9 @@ def save_ros(result, path, camera_name: str = "camera") -> None:
 
 def _load_ros(text: str, path: Path) -> dict | None:
     """A ROS camera_info YAML → the :func:`load` record, or None when it is not one."""
-    import yaml
-
-    try:
-        for event in yaml.parse(text, Loader=yaml.SafeLoader):
-            if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
-                # an alias bomb of a few hundred bytes expands to gigabytes: camera_info files have none
-                raise InputError(f"{path}: YAML anchors / aliases are not accepted in a calibration file")
-        data = yaml.safe_load(text)
-    except (yaml.YAMLError, RecursionError):
+    try:  # aliases (an alias bomb of a few hundred bytes expands to gigabytes) and duplicated keys refused
+        data = plain_yaml(text, str(path), "a calibration file")
+    except NotInFormat:
         return None
     if not isinstance(data, dict) or "camera_matrix" not in data or not isinstance(data["camera_matrix"], dict):
         return None

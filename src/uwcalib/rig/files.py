@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.files import plain_json, refuse_duplicated_filestorage_key
 from ..outputs.calibfile import DISTORTION_MODELS, distortion_nodes
 
 #: a rig file larger than this is refused unread
@@ -204,9 +205,10 @@ def read_record(path) -> dict:
         raise InputError(f"{path}: {size} bytes, not a rig file")
     if path.suffix.lower() == ".json":
         try:
-            record = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
+            text = path.read_text()
+        except UnicodeDecodeError:
             raise InputError(f"{path}: not a JSON rig file") from None
+        record = plain_json(text, str(path), "a JSON rig file")
     else:
         import cv2
 
@@ -215,6 +217,7 @@ def read_record(path) -> dict:
             if not fs.isOpened():
                 raise InputError(f"{path}: not an OpenCV FileStorage file")
             root = fs.root()
+            refuse_duplicated_filestorage_key(root, str(path))
             record = {k: _read_node(root.getNode(k)) for k in root.keys()}
             fs.release()
         except InputError:

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.files import plain_json
 
 #: the rig's ground truth, in the folder holding the camera folders
 RIG_GROUND_TRUTH = "rig_ground_truth.json"
@@ -48,7 +49,7 @@ def load_rig_truth(path) -> dict:
     """{folder name: (R (3, 3), t (3,))} (x_camera = R x_first + t) and the square it is in:
     → (poses by folder, square, unit); a broken file an :class:`InputError` naming it."""
     try:
-        record = json.loads(Path(path).read_text(encoding="utf-8"))
+        record = plain_json(Path(path).read_text(encoding="utf-8"), str(path), "a valid rig ground truth file")
         poses = {}
         for name in record["names"]:
             entry = record["cameras"][name]
@@ -60,6 +61,8 @@ def load_rig_truth(path) -> dict:
         if not square > 0:
             raise ValueError("square must be positive")
         return {"poses": poses, "square": square, "unit": str(record.get("unit", "mm"))}
+    except InputError:  # a key given twice, named
+        raise
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{path}: not a valid rig ground truth file ({type(exc).__name__}: {exc})") from None
 
