@@ -210,3 +210,49 @@ def test_7_the_readers_name_where_the_key_is():
     assert plain_json('{"a": [{"b": 1}, {"b": 2}]}', "f") == {"a": [{"b": 1}, {"b": 2}]}
     with pytest.raises(NotInFormat, match="^f: not a JSON file"):
         plain_json("{", "f")
+
+
+# --- item 8: a quoted number is text ------------------------------------------------------------
+
+def test_8_a_quoted_image_width_is_refused(calibration, tmp_path, capsys):
+    yaml_path, json_path, image = calibration
+    path = _edit(yaml_path, tmp_path / "quoted.yaml", r"^image_width: .*$", 'image_width: "640"')
+    _refused_by_commands(path, image, "image_width '640' is text", tmp_path, capsys)
+    record = json.loads(json_path.read_text())
+    record["image_height"] = "480"
+    path = tmp_path / "quoted.json"
+    path.write_text(json.dumps(record))
+    _refused_by_commands(path, image, "image_height '480' is text", tmp_path, capsys)
+
+
+@pytest.mark.parametrize("text, node", [
+    ('type: chessboard\npattern: [9, 6]\nsquare: "30"\n', "square '30' is text"),
+    ('type: charuco\nsquares: [10, 7]\nsquare: 30\nmarker: "22"\n', "marker '22' is text"),
+], ids=["square", "marker"])
+def test_8_a_quoted_length_in_a_board_file_is_refused(left_dir, tmp_path, capsys, text, node):
+    from uwcalib.core.targets import load_board
+
+    path = tmp_path / "bd.yaml"
+    path.write_text(text)
+    code, _, err = run(["calibrate", left_dir, "--board", path, "--optimizer", "zhang", "-q",
+                        "--output", tmp_path / "c.yaml"], capsys)
+    one_line_exit_2(code, err)
+    assert str(path) in err and node in err, err
+    path.write_text(text.replace('"', ""))
+    assert load_board(path).square == 30.0
+
+
+def test_8_quoted_numbers_in_rig_and_kalibr_files_are_refused(rig_file, tmp_path):
+    from uwcalib.rig.exports import read_kalibr
+
+    yaml_path, _, rig = rig_file
+    path = _edit(yaml_path, tmp_path / "quoted.yaml", r"^(\s*image_width:) (\d+)", r'\1 "\2"')
+    with pytest.raises(InputError, match=r"quoted\.yaml: camera left: image_width '1280' is text"):
+        uwcalib.load(path)
+    chain = _camchain(rig)
+    for old, new, node in (("- 1280\n", "- '1280'\n", "resolution '1280' is text"),
+                           ("intrinsics:\n  - ", "intrinsics:\n  - !!str ", "parameters/fx is not a number")):
+        assert old in chain
+        (tmp_path / "camchain.yaml").write_text(chain.replace(old, new, 1))
+        with pytest.raises(InputError, match=re.escape(node)):
+            read_kalibr(tmp_path / "camchain.yaml")

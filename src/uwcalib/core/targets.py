@@ -197,6 +197,9 @@ def target_from_dict(data: dict, where: str = "board") -> Target:
         raise InputError(f"{where}: a {kind} board needs {', '.join(repr(k) for k in missing)}")
     if "unit" in data and (not isinstance(data["unit"], str) or data["unit"].strip().lower() not in UNITS):
         raise InputError(f"{where}: unit {data['unit']!r}: a length unit such as mm, cm, m or in")
+    quoted = [k for k in ("square", "marker") if isinstance(data.get(k), str)]
+    if quoted:  # a quoted "30": a length is a number
+        raise InputError(f"{where}: {quoted[0]} {data[quoted[0]]!r} is text, not a number")
     try:
         if kind == "chessboard":
             return Chessboard(check_pattern(_whole_pair(data["pattern"], "pattern")), _positive(data["square"], "square"))

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import InputError
-from .nodes import number_node, shown
+from .nodes import image_side_node, number_node, shown
 from ..calib.objective import METRICS
 from ..core.files import _umask, atomic_write, check_output_path, ensure_folder  # moved; still importable from here
 from ..core.files import NotInFormat, plain_json, plain_yaml, refuse_duplicated_filestorage_key
@@ -599,16 +599,8 @@ def _check_loaded(record: dict, path) -> None:
             raise InputError(f"{path}: {name} = {value:.4g} px is not a plausible value (at most "
                              f"{MAX_PIXEL_PARAMETER:g})")
     for key in ("image_width", "image_height"):
-        value = record.get(key)
-        if value is None:
-            continue
-        try:
-            number = float(value) if not isinstance(value, bool) else float("nan")  # JSON true is not 1 px
-        except (TypeError, ValueError, OverflowError):  # 10**400 has no float
-            raise InputError(f"{path}: {key} {shown(value)} is not a number of pixels") from None
-        if not (np.isfinite(number) and number == int(number) and 0 < number <= 1_000_000):
-            raise InputError(f"{path}: {key} {shown(value)} must be a positive whole number of pixels")
-        record[key] = int(number)
+        if record.get(key) is not None:
+            record[key] = image_side_node(record, key, path)
 
 
 def camera_from_record(record: dict, path=None):

@@ -60,3 +60,29 @@ def numbers_node(record: dict, key: str, where) -> np.ndarray:
         return np.asarray(value, float).ravel()
     except (TypeError, ValueError, OverflowError):
         raise InputError(f"{where}: {key} {shown(value)} must be a list of numbers") from None
+
+
+#: the widest / tallest image a file may describe, px
+MAX_IMAGE_SIDE_PX = 1_000_000
+
+
+def image_side_node(record: dict, key: str, where) -> int | None:
+    """A node holding an image's width or height (``image_width``, ``image_height``): a positive
+    whole number of pixels, at most :data:`MAX_IMAGE_SIDE_PX`; None where the file has none. A
+    quoted ``"640"`` (text in FileStorage and JSON), a ``true``, 640.5 or 0 are refused."""
+    value = record.get(key)
+    return None if value is None else image_side(value, key, where)
+
+
+def image_side(value, key: str, where) -> int:
+    """:func:`image_side_node` of a value read from a file, ``key`` naming it."""
+    if isinstance(value, str):
+        raise InputError(f"{where}: {key} {shown(value)} is text, not a number of pixels")
+    try:
+        number = float(value) if not isinstance(value, (bool, np.bool_)) else float("nan")  # JSON true is not 1 px
+    except (TypeError, ValueError, OverflowError):  # 10**400 has no float
+        raise InputError(f"{where}: {key} {shown(value)} is not a number of pixels") from None
+    if not (np.isfinite(number) and number == int(number) and 0 < number <= MAX_IMAGE_SIDE_PX):
+        raise InputError(f"{where}: {key} {shown(value)} must be a positive whole number of pixels (at most "
+                         f"{MAX_IMAGE_SIDE_PX})")
+    return int(number)

@@ -122,6 +122,7 @@ def read_kalibr(path, metres_per_unit: float = 0.001) -> Rig:
     ``metres_per_unit``, millimetres by default)."""
     from ..core.files import plain_yaml
     from ..outputs.calibfile import parameter_vector
+    from ..outputs.nodes import image_side
 
     path = Path(path)
     data = plain_yaml(path.read_text(), str(path))
@@ -138,7 +139,7 @@ def read_kalibr(path, metres_per_unit: float = 0.001) -> Rig:
             if model is None:
                 raise InputError(f"{path}: cam{k}: {entry['camera_model']} / {entry['distortion_model']} is not a "
                                  "model uwcalib reads (pinhole radtan, pinhole equidistant, ds none)")
-            i, d = [float(v) for v in entry["intrinsics"]], [float(v) for v in entry["distortion_coeffs"]]
+            i, d = list(entry["intrinsics"]), list(entry["distortion_coeffs"])  # numbers: parameter_vector checks
             values = {"opencv5": lambda: [*i, d[0], d[1], 0.0, d[2], d[3]], "kb4": lambda: [*i, *d],
                       "ds": lambda: [i[2], i[3], i[4], i[5], i[0], i[1]]}[model]()
             lens = get_model(model)
@@ -147,8 +148,12 @@ def read_kalibr(path, metres_per_unit: float = 0.001) -> Rig:
             if k:
                 pose = np.asarray(entry["T_cn_cnm1"], float).reshape(4, 4) @ pose
             names.append(name)
-            cameras[name] = Camera(lens, params, tuple(int(v) for v in entry["resolution"]))
+            width, height = entry["resolution"]
+            cameras[name] = Camera(lens, params, (image_side(width, "resolution", f"{path}: cam{k}"),
+                                                  image_side(height, "resolution", f"{path}: cam{k}")))
             extrinsics[name] = (pose[:3, :3].copy(), pose[:3, 3] / metres_per_unit)
+    except InputError:
+        raise
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise InputError(f"{path}: a camchain node is missing or malformed ({type(exc).__name__}: {exc})") from None
     return Rig(names=names, cameras=cameras, extrinsics=extrinsics, rms=float("nan"))

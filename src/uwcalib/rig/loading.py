@@ -9,6 +9,7 @@ from ..calib.verdict import Verdict
 from ..core.errors import InputError
 from ..models import Camera, get_model
 from ..outputs.calibfile import parameter_vector
+from ..outputs.nodes import image_side_node
 from .files import read_record
 from .result import Rig
 
@@ -30,7 +31,7 @@ def load_rig(path):
             params = parameter_vector(e["parameters"], model, f"camera {name}")  # strictly, as a calibration file
             free_names = e.get("free_parameters") or list(model.param_names)
             free = np.array([n in free_names for n in model.param_names])
-            size = (int(e["image_width"]), int(e["image_height"]))
+            size = tuple(_image_side(e, key, f"camera {name}") for key in ("image_width", "image_height"))
             cameras[name] = Camera(model, params, size, free)
             extrinsics[name] = (np.asarray(e["R"], float).reshape(3, 3), np.asarray(e["T"], float).reshape(3))
             std[name] = np.asarray(e.get("std_parameters", np.full(model.n_params, np.nan)), float).reshape(-1)
@@ -60,6 +61,13 @@ def load_rig(path):
     return Rig(names=names, cameras=cameras, extrinsics=extrinsics, rms=float(record.get("rms", np.nan)),
                per_camera_rms=per_rms, covariance=covariance, sigma_baseline=sigma_b, sigma_rotation_deg=sigma_r,
                std_params=std, verdict=verdict, views=views, shared_captures=shared)
+
+
+def _image_side(entry: dict, key: str, where: str) -> int:
+    side = image_side_node(entry, key, where)
+    if side is None:
+        raise InputError(f"{where}: no {key}")
+    return side
 
 
 def _is_rig_file(path) -> bool:

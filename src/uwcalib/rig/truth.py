@@ -57,6 +57,8 @@ def load_rig_truth(path) -> dict:
             if R.shape != (3, 3) or t.shape != (3,) or not (np.isfinite(R).all() and np.isfinite(t).all()):
                 raise ValueError(f"camera {name}: R must be 3x3 and t 3 finite numbers")
             poses[str(entry.get("folder", name))] = (R, t)
+        if isinstance(record["square"], (str, bool)):
+            raise ValueError(f"square {record['square']!r} is not a number")
         square = float(record["square"])
         if not square > 0:
             raise ValueError("square must be positive")
