@@ -256,3 +256,34 @@ def test_8_quoted_numbers_in_rig_and_kalibr_files_are_refused(rig_file, tmp_path
         (tmp_path / "camchain.yaml").write_text(chain.replace(old, new, 1))
         with pytest.raises(InputError, match=re.escape(node)):
             read_kalibr(tmp_path / "camchain.yaml")
+
+
+# --- item 9: a corner noise σ -------------------------------------------------------------------
+
+@pytest.mark.parametrize("value", [".nan", "-1", "0", "1e300", ".inf"])
+def test_9_an_impossible_uncertainty_sigma_is_refused(calibration, tmp_path, capsys, value):
+    """``uncertainty`` printed "corner noise sigma nan px" (its covariance was scaled by it)."""
+    yaml_path, _, _ = calibration
+    path = _edit(yaml_path, tmp_path / "sigma.yaml", r"^uncertainty_sigma_px: .*$", f"uncertainty_sigma_px: {value}")
+    code, out, err = run(["uncertainty", path], capsys)
+    one_line_exit_2(code, err)
+    assert str(path) in err and "uncertainty_sigma_px" in err and "at most 1000" in err, err
+    assert "sigma" not in out
+    path = _edit(yaml_path, tmp_path / "sigma.yaml", r"^uncertainty_sigma_px: .*$", "uncertainty_sigma_px: 999.")
+    assert run(["uncertainty", path], capsys)[0] == 0
+
+
+def test_9_a_covariance_without_its_sigma_is_refused(calibration, tmp_path, capsys):
+    yaml_path, _, _ = calibration
+    path = _edit(yaml_path, tmp_path / "sigma.yaml", r"^uncertainty_sigma_px: .*\n", "")
+    code, _, err = run(["uncertainty", path], capsys)
+    one_line_exit_2(code, err)
+    assert "no uncertainty_sigma_px" in err, err
+
+
+def test_9_an_impossible_rig_sigma_is_refused(rig_file, tmp_path):
+    from uwcalib.rig import load_rig
+
+    path = _edit(rig_file[0], tmp_path / "sigma.yaml", r"^rig_sigma_px: .*$", "rig_sigma_px: .nan")
+    with pytest.raises(InputError, match=r"sigma\.yaml: rig_sigma_px nan: a corner noise σ"):
+        load_rig(path)

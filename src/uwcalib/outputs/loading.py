@@ -8,7 +8,7 @@ import numpy as np
 from ..calib.uncertainty import (calibration_covariance, check_covariance, is_covariance_shaped,
                                  undetermined_parameters)
 from ..core.errors import InputError
-from .nodes import number_node
+from .nodes import sigma_node
 
 
 def load_calibration(path):
@@ -103,7 +103,7 @@ def _with_covariance(path, full, camera, obs, rvecs, tvecs):
     stored = None if full is None else full.get("uncertainty_covariance")
     undetermined = []
     if stored is not None:
-        stored_sigma = number_node(full, "uncertainty_sigma_px", path)
+        stored_sigma = sigma_node(full, "uncertainty_sigma_px", path)
         try:
             covariance = check_covariance(stored, camera, f"{path}: uncertainty_covariance")
             sigma = stored_sigma
@@ -123,4 +123,3 @@ def _with_covariance(path, full, camera, obs, rvecs, tvecs):
         undetermined = undetermined_parameters(obs, camera, rvecs, tvecs, sqrt_weight=sqrt_weight)
     return SimpleNamespace(camera=camera, covariance=covariance, sigma_px=sigma, obs=obs, rvecs=rvecs, tvecs=tvecs,
                            source=source, path=path, sqrt_weight=sqrt_weight, undetermined=undetermined, record=full)
-

@@ -62,6 +62,25 @@ def numbers_node(record: dict, key: str, where) -> np.ndarray:
         raise InputError(f"{where}: {key} {shown(value)} must be a list of numbers") from None
 
 
+#: the largest corner noise σ a file may record, px: a detector whose corners scatter by a thousand
+#: pixels has found no board (the verdict refuses an rms above a few px); beyond it the value is
+#: an edit or a corruption, and every uncertainty computed from it meaningless
+MAX_CORNER_SIGMA_PX = 1e3
+
+
+def sigma_node(record: dict, key: str, where) -> float:
+    """A node recording a corner noise σ in pixels (``uncertainty_sigma_px``, ``rig_sigma_px``):
+    finite, positive and at most :data:`MAX_CORNER_SIGMA_PX`; required (the covariance beside it
+    was scaled by it)."""
+    if record.get(key) is None:
+        raise InputError(f"{where}: no {key} (the corner noise σ of its covariance)")
+    value = number_node(record, key, where)
+    if not 0.0 < value <= MAX_CORNER_SIGMA_PX:  # NaN too
+        raise InputError(f"{where}: {key} {shown(value)}: a corner noise σ is a positive number of pixels, at most "
+                         f"{MAX_CORNER_SIGMA_PX:g}")
+    return value
+
+
 #: the widest / tallest image a file may describe, px
 MAX_IMAGE_SIDE_PX = 1_000_000
 

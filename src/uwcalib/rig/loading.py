@@ -9,7 +9,7 @@ from ..calib.verdict import Verdict
 from ..core.errors import InputError
 from ..models import Camera, get_model
 from ..outputs.calibfile import parameter_vector
-from ..outputs.nodes import image_side_node
+from ..outputs.nodes import image_side_node, sigma_node
 from .files import read_record
 from .result import Rig
 
@@ -55,7 +55,7 @@ def load_rig(path):
         cov_names = [str(n) for n in record.get("rig_covariance_names", [])]
         if matrix.shape != (len(cov_names), len(cov_names)):
             raise InputError(f"{path}: rig_covariance is {matrix.shape}, for {len(cov_names)} names")
-        covariance = {"matrix": matrix, "names": cov_names, "sigma_px": float(record.get("rig_sigma_px", np.nan))}
+        covariance = {"matrix": matrix, "names": cov_names, "sigma_px": sigma_node(record, "rig_sigma_px", path)}
     text = str(record.get("verdict", ""))
     verdict = Verdict(text == "ok", [] if text == "ok" else [r for r in text.split("; ") if r])
     return Rig(names=names, cameras=cameras, extrinsics=extrinsics, rms=float(record.get("rms", np.nan)),
