@@ -287,3 +287,42 @@ def test_9_an_impossible_rig_sigma_is_refused(rig_file, tmp_path):
     path = _edit(rig_file[0], tmp_path / "sigma.yaml", r"^rig_sigma_px: .*$", "rig_sigma_px: .nan")
     with pytest.raises(InputError, match=r"sigma\.yaml: rig_sigma_px nan: a corner noise σ"):
         load_rig(path)
+
+
+# --- item 10: a rig file's cameras --------------------------------------------------------------
+
+@pytest.mark.parametrize("case, pattern, replacement, message", [
+    ("reference nobody", r"^rig_reference: .*$", "rig_reference: nobody",
+     "rig_reference 'nobody' is not the first of rig_cameras"),
+    ("reference the second", r"^rig_reference: .*$", "rig_reference: right",
+     "rig_reference 'right' is not the first of rig_cameras"),
+    ("one name listed", r"^rig_cameras:\n\s+- left\n\s+- right\n", "rig_cameras:\n   - left\n",
+     "rig_cameras ['left'] disagrees with the cameras the file holds"),
+    ("a name not held", r"^rig_cameras:\n\s+- left\n\s+- right\n", "rig_cameras:\n   - left\n   - other\n",
+     "rig_cameras ['left', 'other'] disagrees"),
+    ("image_width 0", r"^(\s*image_width:) \d+", r"\1 0", "camera left: image_width 0 must be a positive"),
+], ids=["reference_nobody", "reference_second", "one_listed", "not_held", "width_0"])
+def test_10_a_rig_file_whose_cameras_disagree_is_refused(rig_file, tmp_path, capsys, case, pattern, replacement,
+                                                          message):
+    """Each was accepted by measure, rig-check, undistort --rectify or uwcalib.load (one listed
+    camera: a one-camera rig, silently)."""
+    path = _edit(rig_file[0], tmp_path / "edited.yaml", pattern, replacement)
+    with pytest.raises(InputError, match=re.escape(message)):
+        uwcalib.load(path)
+    (tmp_path / "pairs.csv").write_text(PAIRS)
+    code, _, err = run(["measure", path, "--pairs", tmp_path / "pairs.csv"], capsys)
+    one_line_exit_2(code, err)
+    assert str(path) in err and message in err, err
+    assert run(["measure", rig_file[0], "--pairs", tmp_path / "pairs.csv"], capsys)[0] == 0
+
+
+def test_10_a_rig_of_one_camera_is_refused(rig_file, tmp_path):
+    record = json.loads(rig_file[1].read_text())
+    record["rig_cameras"] = ["left"]
+    record["cameras"] = record["cameras"][:1]
+    for key in [k for k in record if k.startswith("rig_covariance") or k in ("M1", "M2", "D1", "D2")]:
+        del record[key]
+    path = tmp_path / "one.json"
+    path.write_text(json.dumps(record))
+    with pytest.raises(InputError, match=r"one\.json: rig_cameras \['left'\]: a rig has at least two cameras"):
+        uwcalib.load(path)

@@ -9,7 +9,7 @@ from ..calib.verdict import Verdict
 from ..core.errors import InputError
 from ..models import Camera, get_model
 from ..outputs.calibfile import parameter_vector
-from ..outputs.nodes import image_side_node, sigma_node
+from ..outputs.nodes import image_side_node, shown, sigma_node
 from .files import read_record
 from .result import Rig
 
@@ -19,8 +19,7 @@ def load_rig(path):
     its cameras, extrinsics, rms and covariance (so :meth:`Rig.triangulate` gives covariances)."""
     record = read_record(path)
     try:
-        names = [str(n) for n in record["rig_cameras"]]
-        entries = {str(e["name"]): e for e in record["cameras"]}
+        names, entries = _camera_entries(record)
         cameras, extrinsics, std = {}, {}, {}
         per_rms, sigma_b, sigma_r, views, shared = {}, {}, {}, {}, {}
         for name in names:
@@ -61,6 +60,30 @@ def load_rig(path):
     return Rig(names=names, cameras=cameras, extrinsics=extrinsics, rms=float(record.get("rms", np.nan)),
                per_camera_rms=per_rms, covariance=covariance, sigma_baseline=sigma_b, sigma_rotation_deg=sigma_r,
                std_params=std, verdict=verdict, views=views, shared_captures=shared)
+
+
+def _camera_entries(record: dict) -> tuple[list[str], dict]:
+    """(``rig_cameras``, {name: its ``cameras`` entry}) of a rig record, checked against each
+    other: at least two cameras, each listed once and held once, the same names in both, and
+    ``rig_reference`` (where written) the first of them."""
+    listed, held = record["rig_cameras"], record["cameras"]
+    if not (isinstance(listed, list) and all(isinstance(n, str) for n in listed)):
+        raise InputError(f"rig_cameras {shown(listed)} must be a list of camera names")
+    if not (isinstance(held, list) and all(isinstance(e, dict) and isinstance(e.get("name"), str) for e in held)):
+        raise InputError("cameras must be a list of maps, each with its name")
+    entries = {e["name"]: e for e in held}
+    if len(set(listed)) != len(listed) or len(entries) != len(held):
+        raise InputError(f"rig_cameras {listed} / cameras {[e['name'] for e in held]}: a camera named twice")
+    if set(listed) != set(entries):
+        raise InputError(f"rig_cameras {listed} disagrees with the cameras the file holds "
+                         f"({', '.join(entries)}): make them name the same cameras")
+    if len(listed) < 2:
+        raise InputError(f"rig_cameras {listed}: a rig has at least two cameras")
+    reference = record.get("rig_reference")
+    if reference is not None and reference != listed[0]:
+        raise InputError(f"rig_reference {shown(reference)} is not the first of rig_cameras ({listed[0]}), "
+                         "the camera the rig's transforms start from")
+    return listed, entries
 
 
 def _image_side(entry: dict, key: str, where: str) -> int:
