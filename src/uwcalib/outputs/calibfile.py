@@ -24,9 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import InputError
-from .nodes import number_node, shown
+from .nodes import image_side_node, number_node, shown
 from ..calib.objective import METRICS
 from ..core.files import _umask, atomic_write, check_output_path, ensure_folder  # moved; still importable from here
+from ..core.files import NotInFormat, plain_json, plain_yaml, refuse_duplicated_filestorage_key
 
 
 def _version() -> str:
@@ -279,9 +280,10 @@ def load_full(path) -> dict:
     path = _check_calibration_file(path)
     if path.suffix.lower() == ".json":
         try:
-            data = json.loads(path.read_text())
-        except (ValueError, RecursionError):  # JSONDecodeError, UnicodeDecodeError, an int of 5000 digits
+            text = path.read_text()
+        except UnicodeDecodeError:
             raise InputError(f"{path}: not a JSON calibration file") from None
+        data = plain_json(text, str(path), "a JSON calibration file")
         if not isinstance(data, dict):
             raise InputError(f"{path}: a JSON calibration file is an object, got {type(data).__name__}")
         return data
@@ -340,6 +342,7 @@ def _read_filestorage(path: Path) -> dict:
         raise InputError(f"{path}: not an OpenCV FileStorage file")
     out = {}
     root = fs.root()
+    refuse_duplicated_filestorage_key(root, str(path))
     for key in root.keys():
         node = fs.getNode(key)
         if key == "parameters" and node.isMap():  # the model's named parameters: numbers, nothing else
@@ -439,15 +442,9 @@ def save_ros(result, path, camera_name: str = "camera") -> None:
 
 def _load_ros(text: str, path: Path) -> dict | None:
     """A ROS camera_info YAML → the :func:`load` record, or None when it is not one."""
-    import yaml
-
-    try:
-        for event in yaml.parse(text, Loader=yaml.SafeLoader):
-            if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
-                # an alias bomb of a few hundred bytes expands to gigabytes: camera_info files have none
-                raise InputError(f"{path}: YAML anchors / aliases are not accepted in a calibration file")
-        data = yaml.safe_load(text)
-    except (yaml.YAMLError, RecursionError):
+    try:  # aliases (an alias bomb of a few hundred bytes expands to gigabytes) and duplicated keys refused
+        data = plain_yaml(text, str(path), "a calibration file")
+    except NotInFormat:
         return None
     if not isinstance(data, dict) or "camera_matrix" not in data or not isinstance(data["camera_matrix"], dict):
         return None
@@ -606,16 +603,8 @@ def _check_loaded(record: dict, path) -> None:
             raise InputError(f"{path}: {name} = {value:.4g} px is not a plausible value (at most "
                              f"{MAX_PIXEL_PARAMETER:g})")
     for key in ("image_width", "image_height"):
-        value = record.get(key)
-        if value is None:
-            continue
-        try:
-            number = float(value) if not isinstance(value, bool) else float("nan")  # JSON true is not 1 px
-        except (TypeError, ValueError, OverflowError):  # 10**400 has no float
-            raise InputError(f"{path}: {key} {shown(value)} is not a number of pixels") from None
-        if not (np.isfinite(number) and number == int(number) and 0 < number <= 1_000_000):
-            raise InputError(f"{path}: {key} {shown(value)} must be a positive whole number of pixels")
-        record[key] = int(number)
+        if record.get(key) is not None:
+            record[key] = image_side_node(record, key, path)
 
 
 def camera_from_record(record: dict, path=None):

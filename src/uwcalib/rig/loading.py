@@ -9,6 +9,7 @@ from ..calib.verdict import Verdict
 from ..core.errors import InputError
 from ..models import Camera, get_model
 from ..outputs.calibfile import parameter_vector
+from ..outputs.nodes import image_side_node, shown, sigma_node
 from .files import read_record
 from .result import Rig
 
@@ -18,8 +19,7 @@ def load_rig(path):
     its cameras, extrinsics, rms and covariance (so :meth:`Rig.triangulate` gives covariances)."""
     record = read_record(path)
     try:
-        names = [str(n) for n in record["rig_cameras"]]
-        entries = {str(e["name"]): e for e in record["cameras"]}
+        names, entries = _camera_entries(record)
         cameras, extrinsics, std = {}, {}, {}
         per_rms, sigma_b, sigma_r, views, shared = {}, {}, {}, {}, {}
         for name in names:
@@ -30,7 +30,7 @@ def load_rig(path):
             params = parameter_vector(e["parameters"], model, f"camera {name}")  # strictly, as a calibration file
             free_names = e.get("free_parameters") or list(model.param_names)
             free = np.array([n in free_names for n in model.param_names])
-            size = (int(e["image_width"]), int(e["image_height"]))
+            size = tuple(_image_side(e, key, f"camera {name}") for key in ("image_width", "image_height"))
             cameras[name] = Camera(model, params, size, free)
             extrinsics[name] = (np.asarray(e["R"], float).reshape(3, 3), np.asarray(e["T"], float).reshape(3))
             std[name] = np.asarray(e.get("std_parameters", np.full(model.n_params, np.nan)), float).reshape(-1)
@@ -54,12 +54,43 @@ def load_rig(path):
         cov_names = [str(n) for n in record.get("rig_covariance_names", [])]
         if matrix.shape != (len(cov_names), len(cov_names)):
             raise InputError(f"{path}: rig_covariance is {matrix.shape}, for {len(cov_names)} names")
-        covariance = {"matrix": matrix, "names": cov_names, "sigma_px": float(record.get("rig_sigma_px", np.nan))}
+        covariance = {"matrix": matrix, "names": cov_names, "sigma_px": sigma_node(record, "rig_sigma_px", path)}
     text = str(record.get("verdict", ""))
     verdict = Verdict(text == "ok", [] if text == "ok" else [r for r in text.split("; ") if r])
     return Rig(names=names, cameras=cameras, extrinsics=extrinsics, rms=float(record.get("rms", np.nan)),
                per_camera_rms=per_rms, covariance=covariance, sigma_baseline=sigma_b, sigma_rotation_deg=sigma_r,
                std_params=std, verdict=verdict, views=views, shared_captures=shared)
+
+
+def _camera_entries(record: dict) -> tuple[list[str], dict]:
+    """(``rig_cameras``, {name: its ``cameras`` entry}) of a rig record, checked against each
+    other: at least two cameras, each listed once and held once, the same names in both, and
+    ``rig_reference`` (where written) the first of them."""
+    listed, held = record["rig_cameras"], record["cameras"]
+    if not (isinstance(listed, list) and all(isinstance(n, str) for n in listed)):
+        raise InputError(f"rig_cameras {shown(listed)} must be a list of camera names")
+    if not (isinstance(held, list) and all(isinstance(e, dict) and isinstance(e.get("name"), str) for e in held)):
+        raise InputError("cameras must be a list of maps, each with its name")
+    entries = {e["name"]: e for e in held}
+    if len(set(listed)) != len(listed) or len(entries) != len(held):
+        raise InputError(f"rig_cameras {listed} / cameras {[e['name'] for e in held]}: a camera named twice")
+    if set(listed) != set(entries):
+        raise InputError(f"rig_cameras {listed} disagrees with the cameras the file holds "
+                         f"({', '.join(entries)}): make them name the same cameras")
+    if len(listed) < 2:
+        raise InputError(f"rig_cameras {listed}: a rig has at least two cameras")
+    reference = record.get("rig_reference")
+    if reference is not None and reference != listed[0]:
+        raise InputError(f"rig_reference {shown(reference)} is not the first of rig_cameras ({listed[0]}), "
+                         "the camera the rig's transforms start from")
+    return listed, entries
+
+
+def _image_side(entry: dict, key: str, where: str) -> int:
+    side = image_side_node(entry, key, where)
+    if side is None:
+        raise InputError(f"{where}: no {key}")
+    return side
 
 
 def _is_rig_file(path) -> bool:
