@@ -164,3 +164,17 @@ def test_16_reproduce_checks_validate_before_detecting(left_dir, tmp_path, capsy
                         "--optimizers", "pso", "--validate", "kfold:0", "--out", tmp_path / "r", "-q"], capsys)
     one_line_exit_2(code, err)
     assert "--validate 'kfold:0'" in err and not (tmp_path / "r").exists()
+
+
+def test_7_a_bounds_file_with_a_key_given_twice_is_refused(left_dir, tmp_path, capsys):
+    bounds = tmp_path / "box.json"
+    lb, ub = [400, 400, 300, 200, -1, -1, -1, -1, -1], [700, 700, 400, 300, 1, 1, 1, 1, 1]
+    bounds.write_text('{"lb": %s, "lb": %s, "ub": %s}' % (lb, [500] * 9, ub))
+    code, _, err = run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1", "--bounds", bounds, "-q",
+                        "--output", tmp_path / "c.yaml"], capsys)
+    one_line_exit_2(code, err)
+    assert "lb is given twice" in err and not (tmp_path / "c.yaml").exists()
+    bounds.write_text('{"lb": %s, "ub": %s}' % (lb, ub))  # the same box once: calibrates
+    code, _, err = run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1", "--bounds", bounds, "-q",
+                        "--iterations", "5", "--output", tmp_path / "c.yaml"], capsys)
+    assert code == 0, err

@@ -46,10 +46,16 @@ def _read_bounds(text: str):
     path = Path(text)
     if not path.is_file():
         raise InputError(f"--bounds {text!r}: not a box name ({', '.join(names)}) nor a JSON file")
+    from ..core.files import plain_json
+
     try:
-        data = json.loads(path.read_text())
+        data = plain_json(path.read_text(), f"--bounds {text}")  # a key given twice refused, not one of them kept
         lb, ub = data["lb"], data["ub"]
+        if any(isinstance(v, (str, bool)) for v in (*lb, *ub)):
+            raise TypeError  # "1.5" or true: not a bound
         values = [float(v) for v in (*lb, *ub)]
+    except InputError:
+        raise
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError, OSError):
         raise InputError(f"--bounds {text}: expected a JSON object {{\"lb\": [9 numbers], \"ub\": [9 numbers]}}") from None
     import math
