@@ -177,3 +177,17 @@ def test_pose_uncertainties_agree_with_opencv(left_obs):
     opencv = np.asarray(std_ext).reshape(-1, 6)  # per view: rvec (3), tvec (3)
     np.testing.assert_allclose(res.std_rvecs, opencv[:, :3], rtol=0.01)
     np.testing.assert_allclose(res.std_tvecs, opencv[:, 3:], rtol=0.01)
+
+
+def test_the_robust_spread_is_scipys_to_the_last_bit():
+    """uwcalib.core.robust (numpy alone: scipy.stats costs a second of every command's start)."""
+    from scipy.stats import median_abs_deviation as scipy_mad
+
+    from uwcalib.core.robust import median_abs_deviation
+
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 7, 100, 1001):
+        x = rng.normal(size=n) ** 3
+        assert median_abs_deviation(x, normal=True) == scipy_mad(x, scale="normal")
+        x[::3] = np.nan
+        assert median_abs_deviation(x) == scipy_mad(x, nan_policy="omit")

@@ -30,12 +30,12 @@ SHARPNESS_SENTINEL_PX = 1000.0
 
 def robust_z(values: np.ndarray) -> np.ndarray:
     """Modified z-scores (Iglewicz & Hoaglin): 0.6745 (x − median) / MAD; 0 when MAD is 0."""
-    from scipy.stats import median_abs_deviation
+    from ..core.robust import median_abs_deviation
 
     values = np.asarray(values, dtype=float)
     if not np.isfinite(values).any():
         return np.zeros_like(values)
-    mad = median_abs_deviation(values, nan_policy="omit")
+    mad = median_abs_deviation(values)
     return np.zeros_like(values) if not mad > 0 else 0.6745 * (values - np.nanmedian(values)) / mad
 
 

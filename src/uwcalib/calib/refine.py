@@ -366,10 +366,10 @@ def flag_outliers(residuals: np.ndarray, threshold: float = 3.0, floor: float = 
     detector's own per-corner σ where it is known (:func:`outlier_floor`): a residual within the
     detector's noise is not an outlier however well the rest fits.
     """
-    from scipy.stats import median_abs_deviation
+    from ..core.robust import median_abs_deviation
 
     residuals = np.asarray(residuals, dtype=float).reshape(-1, 2)
-    sigma = float(median_abs_deviation(residuals.ravel(), scale="normal"))
+    sigma = median_abs_deviation(residuals.ravel(), normal=True)
     return np.abs(residuals).max(axis=1) > threshold * max(sigma, floor, 1e-12), sigma
 
 
