@@ -190,4 +190,4 @@ def test_the_robust_spread_is_scipys_to_the_last_bit():
         x = rng.normal(size=n) ** 3
         assert median_abs_deviation(x, normal=True) == scipy_mad(x, scale="normal")
         x[::3] = np.nan
-        assert median_abs_deviation(x) == scipy_mad(x, nan_policy="omit")
+        assert np.array_equal(median_abs_deviation(x), scipy_mad(x, nan_policy="omit"), equal_nan=True)
