@@ -381,6 +381,8 @@ def main():
     ap.add_argument("--fixtures", default=str(Path(tempfile.gettempdir()) / "uwcalib-audit-fixtures"))
     ap.add_argument("--report-dir", default=None)
     ap.add_argument("--only", default=None, help="run the cases whose category or name holds this text")
+    ap.add_argument("--names", default=None, help="a file of case names, one per line: run only those (a rerun of the "
+                    "flagged cases: the names of a results file's cases with defects)")
     ap.add_argument("--keep", action="store_true", help="keep the scratch folders")
     ap.add_argument("--list", action="store_true")
     args = ap.parse_args()
@@ -388,6 +390,9 @@ def main():
     from audit_cases import define  # noqa: the case list, beside this file
     define(sys.modules[__name__], fix)
     cases = [c for c in CASES if not args.only or args.only in c.cat or args.only in c.name]
+    if args.names:
+        wanted = set(Path(args.names).read_text().splitlines())
+        cases = [c for c in cases if c.name in wanted]
     if args.list:
         for i, c in enumerate(cases):
             print(i, c.cat, c.name, c.argv or c.py)

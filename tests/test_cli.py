@@ -219,6 +219,10 @@ def test_the_library_names_its_parameters_and_the_command_line_its_options(tmp_p
     wrapped = InputError.within("camera left: ", caught.value)
     assert str(wrapped).startswith("camera left: pattern '9by6'")
     assert wrapped.for_command_line().startswith("camera left: --pattern '9by6'")
+    import pickle
+
+    for error in (caught.value, wrapped):  # across worker processes: the option still named
+        assert pickle.loads(pickle.dumps(error)).for_command_line() == error.for_command_line()
     (tmp_path / "a.png").write_bytes(b"")
     assert main(["calibrate", str(tmp_path), "--pattern", "9by6", "--square", "1"]) == 2
     assert capsys.readouterr().err.startswith("uwcalib: error: --pattern '9by6'")

@@ -116,13 +116,12 @@ def _check_arguments(config, callback, progress, ground_truth) -> None:
     """The arguments beside the options, checked before any work (a wrong ground truth was found
     only after the whole calibration)."""
     if config is not None and not isinstance(config, CalibrationConfig):
-        raise InputError(f"config {config!r}: a uwcalib CalibrationConfig, or None", param="config")
+        raise InputError(f"config {config!r}: a uwcalib CalibrationConfig, or None")
     for name, value in (("callback", callback), ("progress", progress)):
         if value is not None and not callable(value):
-            raise InputError(f"{name} {value!r}: a function, or None", param=name)
+            raise InputError(f"{name} {value!r}: a function, or None")
     if ground_truth is not None and not callable(getattr(ground_truth, "score", None)):
-        raise InputError(f"ground_truth {ground_truth!r}: a uwcalib GroundTruth (uwcalib.calib.scoring), or None",
-                         param="ground_truth")
+        raise InputError(f"ground_truth {ground_truth!r}: a uwcalib GroundTruth (uwcalib.calib.scoring), or None")
 
 
 def _calibrate(obs: Observations, config: CalibrationConfig, callback=None, progress=None) -> CalibrationResult:

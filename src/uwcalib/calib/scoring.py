@@ -93,6 +93,10 @@ def holdout_rms(camera, holdout: Observations) -> float:
     return errors.metrics(camera.params)["rms"]
 
 
+#: the errors :meth:`GroundTruth.score` gives (None where undefined)
+SCORES = ("fx_error_pct", "fy_error_pct", "pp_error_px", "projection_diff_px", "holdout_rms_px")
+
+
 class GroundTruth:
     """The truth of a synthetic data set folder, and its held-out views (detected lazily)."""
 
@@ -157,8 +161,7 @@ class GroundTruth:
         if not isinstance(estimate, Camera):
             estimate = Camera(OPENCV5, np.asarray(estimate, float), self.image_size)
         est = estimate.params
-        out: dict[str, float | None] = {"fx_error_pct": None, "fy_error_pct": None, "pp_error_px": None,
-                                        "projection_diff_px": None, "holdout_rms_px": None}
+        out: dict[str, float | None] = dict.fromkeys(SCORES)
         truth = self.housed if (self.housed is not None and estimate.model.name == self.housed.model.name) else None
         if truth is not None:  # a housing calibrated on images rendered through the same kind of port
             out["fx_error_pct"] = float(100 * abs(est[0] - truth.params[0]) / truth.params[0])

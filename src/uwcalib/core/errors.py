@@ -29,8 +29,10 @@ class InputError(ValueError):
         error._within = (prefix, inner)
         return error
 
-    def __reduce__(self):  # across worker processes, with its parameter
-        return type(self), (str(self), self.param)
+    def __reduce__(self):  # across worker processes, with its parameter (a subclass arrives as an InputError)
+        if self._within is not None:
+            return InputError.within, self._within
+        return InputError, (str(self), self.param)
 
     def for_command_line(self) -> str:
         """The message with its parameter named as the command line's option."""

@@ -64,11 +64,11 @@ def image_size_of(value, name: str = "image_size") -> tuple[int, int]:
     try:
         width, height = value
     except (TypeError, ValueError):
-        raise InputError(f"{name} {value!r}: give (width, height) in pixels", param=name) from None
+        raise InputError(f"{name} {value!r}: give (width, height) in pixels") from None
     for v in (width, height):
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer, float, np.floating)) or \
                 not np.isfinite(v) or v != int(v) or not 1 <= v <= 10**6:
-            raise InputError(f"{name} {value!r}: give (width, height) in whole pixels, 1 to 10**6 each", param=name)
+            raise InputError(f"{name} {value!r}: give (width, height) in whole pixels, 1 to 10**6 each")
     return int(width), int(height)
 
 

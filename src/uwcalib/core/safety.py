@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Iterable
 
 from .errors import InputError
+from .kernel_cache import drop_stale_kernel_caches, ensure_numba_cache  # noqa: F401  (moved; still importable from here)
 
 
 def _key(path: Path) -> str:

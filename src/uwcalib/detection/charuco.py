@@ -29,6 +29,7 @@ from .corners import FIT_RADIUS, MIN_PARTIAL_CORNERS, local_grid_steps, refine_p
 from ..core.targets import Charuco
 from ..core.threads import blas_on_one_thread
 from .charuco_decode import LINK_TOLERANCE, BoardLayout, _on_one_line, _outlines, decode_markers, decode_on_chessboard
+from .charuco_decode import rolled_quads  # noqa: F401  (moved; still importable from here)
 
 #: a view needs at least this many ChArUco corners to be used (a pose has 6 unknowns)
 MIN_CORNERS = max(6, MIN_PARTIAL_CORNERS)

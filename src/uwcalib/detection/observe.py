@@ -68,7 +68,16 @@ def detect(
         raise InputError(f"detector {detector!r}: choose one of {', '.join(DETECTORS)}", param="detector")
     if board_check not in ("raise", "record", "off"):
         raise InputError(f"board_check {board_check!r}: choose raise, record or off")
-    if isinstance(images, (str, os.PathLike)) and is_video(images):
+    video = isinstance(images, (str, os.PathLike)) and is_video(images)
+    if frames is not None or save_frames is not None:
+        from .frames import FrameOptions
+
+        if not video:
+            raise InputError("frames and save_frames: for a video only (images are each used as they are)",
+                             param="frames" if frames is not None else "save_frames")
+        if frames is not None and not isinstance(frames, FrameOptions):
+            raise InputError(f"frames {frames!r}: a uwcalib.detection.frames.FrameOptions, or None", param="frames")
+    if video:
         from .frames import detect_video
 
         return detect_video(images, target, detector=detector, options=frames, save_frames=save_frames,

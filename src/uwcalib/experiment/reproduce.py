@@ -33,7 +33,7 @@ from .report.claims import write_claims
 from .report.figures import write_figures
 from .report.stats import write_stats
 from .report.tables import write_params_tables, write_table1, write_table4
-from ..calib.scoring import GroundTruth
+from ..calib.scoring import SCORES, GroundTruth
 from ..calib.search_space import COORDINATES, preset_bounds
 from ..models import Camera, get_model
 from ..calib.zhang import opencv_calibration
@@ -123,6 +123,16 @@ def experiment_config(optimizers=("pso", "soa", "sma", "orsma"), iterations=(500
         population=int(population), metric=metric, bounds=bounds, budget=budget, coordinates=tuple(coords),
         seed=int(seed), include_start=(start == "zhang"), objective=objective, model=model,
     )
+
+
+def _scored(truth, lens, theta, image_size) -> dict:
+    """The ground-truth errors of one run's camera; every one None for a run whose parameters are no
+    camera (the paper's box reaches fx ≤ 0 for a camera of fx < 500 px: a run may end there)."""
+    try:
+        camera = Camera(lens, theta, image_size)
+    except InputError:
+        return dict.fromkeys(SCORES)
+    return truth.score(camera)
 
 
 def reproduce(images=None, *, pattern=None, square=None, obs: Observations | None = None, out="results",
@@ -243,8 +253,7 @@ def reproduce(images=None, *, pattern=None, square=None, obs: Observations | Non
         dataset=label,
     )
     if truth is not None:
-        results.truth = {row["key"]: truth.score(Camera(lens, results.theta(row), obs.image_size))
-                         for row in results.rows}
+        results.truth = {row["key"]: _scored(truth, lens, results.theta(row), obs.image_size) for row in results.rows}
         results.truth_zhang = truth.score(Camera(lens, zhang.theta, obs.image_size))
     write_table1(results, paths)
     write_params_tables(results, paths)

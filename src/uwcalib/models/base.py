@@ -265,15 +265,13 @@ class Camera:
         try:
             params = np.asarray(self.params, dtype=float).ravel()
         except (TypeError, ValueError):
-            raise InputError(f"params {self.params!r}: numbers in the order {', '.join(self.model.param_names)}",
-                             param="params") from None
+            raise InputError(f"params {self.params!r}: numbers in the order {', '.join(self.model.param_names)}") from None
         self.model.check_params(params)
         if not np.all(np.isfinite(params)):
             bad = ", ".join(n for n, v in zip(self.model.param_names, params) if not np.isfinite(v))
-            raise InputError(f"params: {bad} not finite", param="params")
+            raise InputError(f"params: {bad} not finite")
         if self.model.param_names[:2] == ("fx", "fy") and not (params[0] > 0 and params[1] > 0):
-            raise InputError(f"params: fx {params[0]:g}, fy {params[1]:g}; the focal lengths are positive",
-                             param="params")
+            raise InputError(f"params: fx {params[0]:g}, fy {params[1]:g}; the focal lengths are positive")
         object.__setattr__(self, "params", params)
         free = np.ones(self.model.n_params, bool) if self.free is None else np.asarray(self.free, bool).ravel()
         object.__setattr__(self, "free", free)

@@ -26,6 +26,7 @@ import numpy as np
 from ..core.errors import InputError
 
 from .inputs import CameraInput, parse_captures
+from .inputs import MIN_VIEWS, PORT_LENGTHS, _per_camera, housings_and_ports  # noqa: F401  (moved; still importable from here)
 
 
 def _connect(cameras) -> list[tuple[int, int, list[int]]]:

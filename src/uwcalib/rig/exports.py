@@ -109,8 +109,7 @@ def kalibr_camchain(rig, metres_per_unit: float) -> str:
     import yaml
 
     if not (np.isfinite(metres_per_unit) and metres_per_unit > 0):
-        raise InputError(f"kalibr_unit: {metres_per_unit!r} metres per unit of --square must be positive",
-                         param="kalibr_unit")
+        raise InputError(f"metres_per_unit {metres_per_unit!r}: the metres of one unit of the square must be positive")
     chain, previous = {}, np.eye(4)
     for k, name in enumerate(rig.names):
         entry = _kalibr_camera(rig.cameras[name], name)

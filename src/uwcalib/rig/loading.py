@@ -31,7 +31,10 @@ def load_rig(path):
             free_names = e.get("free_parameters") or list(model.param_names)
             free = np.array([n in free_names for n in model.param_names])
             size = tuple(_image_side(e, key, f"camera {name}") for key in ("image_width", "image_height"))
-            cameras[name] = Camera(model, params, size, free)
+            try:
+                cameras[name] = Camera(model, params, size, free)
+            except InputError as exc:
+                raise InputError.within(f"camera {name}: ", exc) from None
             extrinsics[name] = (np.asarray(e["R"], float).reshape(3, 3), np.asarray(e["T"], float).reshape(3))
             std[name] = np.asarray(e.get("std_parameters", np.full(model.n_params, np.nan)), float).reshape(-1)
             per_rms[name] = float(e.get("rms", np.nan))

@@ -66,7 +66,7 @@ def measure_pairs(rig, path):
     try:
         ends_a, ends_b = rig.triangulate(a), rig.triangulate(b)  # once each, for the lengths and the ranges
     except InputError as exc:
-        raise InputError(f"pairs {path}: {exc}", param="pairs") from None
+        raise InputError.within(f"pairs {path}: ", exc) from None
     _check_measured(rig, path, labels, (a, b), (ends_a, ends_b))
     length, sigma = lengths_between(rig, ends_a, ends_b)
     ranges = np.linalg.norm((np.asarray(ends_a) + np.asarray(ends_b)) / 2.0, axis=1)
