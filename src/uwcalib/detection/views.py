@@ -73,6 +73,7 @@ def assemble(views, target: Target, image_size, where: str, *, say=None,
             checked.append((len(records) - 1, label, gray, found.corners))
     if checked:
         _check_board_size(checked, records, target.pattern, board_check, say)
+        _check_no_markers(checked, target.pattern, board_check, say)
     if say is not None:
         for rec in records:
             extra = f" ({rec.method})" if rec.method else ""
@@ -127,6 +128,25 @@ def _check_board_size(checked, records, pattern, board_check: str, say) -> None:
     records[index] = ImageRecord(rec.name, rec.status, rec.method, f"{rec.detail}; {note}" if rec.detail else note,
                                  rec.sharpness, larger_board=(int(best[0]), int(best[1])))
     _warn(f"{label}: the board has more inner corners than --pattern ({found} found)", say)
+
+
+def _check_no_markers(checked, pattern, board_check: str, say) -> None:
+    """A chessboard found in the image of a ChArUco board (its squares' corners are a chessboard's)
+    is calibrated on corners the markers pull off the X-junctions (the audit's 10x7 ChArUco set as a
+    9x6 chessboard: principal point 2.9 px off, verdict ok): raise naming the board, or with
+    ``board_check="record"`` (``--force``) warn. One view is looked at (about 0.07 s at 640x480)."""
+    from .board_size import _shrink, marker_family
+
+    family = marker_family([_shrink(checked[0][2])])
+    if family is None:
+        return
+    message = (f"the board in {checked[0][1]} has ArUco markers ({family.rsplit('_', 1)[0]} family) in its squares: "
+               f"a ChArUco board of {pattern[0] + 1}x{pattern[1] + 1} squares")
+    if board_check == "raise":
+        raise InputError(f"pattern {pattern[0]}x{pattern[1]}: {message}; give --board charuco --squares "
+                         f"{pattern[0] + 1}x{pattern[1] + 1} --square S --marker M --dictionary D, or --board board.yaml "
+                         "(--force calibrates its chessboard corners)", param="pattern")
+    _warn(f"{message}, calibrated as a chessboard (--force)", say)
 
 
 #: how many found views :func:`detect` checks for a board larger than the pattern
