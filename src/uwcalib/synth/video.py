@@ -145,22 +145,46 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
     if not 0.0 <= spec.occlusion <= 1.0:
         raise InputError(f"occlusion {spec.occlusion:g}: a fraction of the holds, 0 to 1", param="occlusion")
     pose_at, _, occluder_at = trajectory(n_holds, camera, spec, rng, np.random.default_rng(partial_seq))
+    frames = write_video(path, spec, camera, pose_at, occluder_at, [i / fps for i in range(n_frames)],
+                         frame_seq.spawn(n_frames), fps, quiet)
+    width, height = spec.image_size
+    exposure = EXPOSURE_FRACTION / fps
+    truth = {"uwcalib_version": __version__, "seed": int(spec.seed), "fps": fps, "duration": duration,
+             "camera": {"model": camera.model.name, "theta_names": list(camera.param_names),
+                        "theta": camera.params.tolist(), "image_width": width, "image_height": height},
+             "board": {"target": target.as_dict(), "corner_order": "row by row (= the ChArUco corner ids)"},
+             "water": water.as_dict(), "exposure_s": exposure, "shutter_samples": SHUTTER_SAMPLES,
+             "frames": frames}
+    save_board(path.parent / "board.yaml", target)
+    atomic_write(path.with_suffix(".json"), json.dumps(truth) + "\n")
+    return truth
+
+
+def write_video(path: Path, spec: SynthSpec, camera, pose_at, occluder_at, times, frame_seqs, fps: float,
+                quiet: bool = True) -> list[dict]:
+    """Render ``camera``'s frames at ``times`` (s on the board's clock, one per frame; the board
+    → camera pose from ``pose_at``, the occluder from ``occluder_at``; each frame's noise from its
+    seed sequence in ``frame_seqs``) into the video ``path`` (placed whole or not at all); returns
+    the frames' ground truth (``"time"``: the frame's time in the video, ``i / fps``)."""
+    import cv2
+
+    water = WATER[spec.water]
     rays = camera_rays(camera, spec.image_size, VIDEO_SUPERSAMPLE, spec.port)
-    texture = board_texture(target)
+    texture = board_texture(spec.target)
     board = board_points(spec.pattern, spec.square)
     exposure = EXPOSURE_FRACTION / fps
     width, height = spec.image_size
+    n_frames = len(times)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
     path.parent.mkdir(parents=True, exist_ok=True)
     writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
     if not writer.isOpened():
         raise InputError(f"video {path}: OpenCV cannot write this container", param="video")
     frames = []
-    frame_rngs = frame_seq.spawn(n_frames)
     try:
         for i in range(n_frames):
-            frame_rng = np.random.default_rng(frame_rngs[i])
-            time = i / fps
+            frame_rng = np.random.default_rng(frame_seqs[i])
+            time = times[i]
             illumination = illumination_field(spec.image_size, water, frame_rng)
             offsets = (np.arange(SHUTTER_SAMPLES) + 0.5) / SHUTTER_SAMPLES - 0.5
             radiance = np.zeros((height, width, 3))
@@ -180,7 +204,7 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
             corners = project_points(board @ R.T + t, camera, spec.port)
             motion = float(np.max(np.linalg.norm(corner_paths[-1] - corner_paths[0], axis=1)))
             visible = np.flatnonzero(visible_corners(corners, board, occluder, spec))
-            frames.append({"frame": i, "time": time, "rvec": cv2.Rodrigues(R)[0].ravel().tolist(), "tvec": t.tolist(),
+            frames.append({"frame": i, "time": i / fps, "rvec": cv2.Rodrigues(R)[0].ravel().tolist(), "tvec": t.tolist(),
                            "corners": corners.tolist(), "motion_px": motion, "visible": visible.tolist(),
                            "occluder": None if occluder is None else list(occluder)})
             if not quiet and (i % 25 == 0 or i == n_frames - 1):
@@ -196,12 +220,4 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
         writer.release()
         tmp.unlink(missing_ok=True)
         raise
-    truth = {"uwcalib_version": __version__, "seed": int(spec.seed), "fps": fps, "duration": duration,
-             "camera": {"model": camera.model.name, "theta_names": list(camera.param_names),
-                        "theta": camera.params.tolist(), "image_width": width, "image_height": height},
-             "board": {"target": target.as_dict(), "corner_order": "row by row (= the ChArUco corner ids)"},
-             "water": water.as_dict(), "exposure_s": exposure, "shutter_samples": SHUTTER_SAMPLES,
-             "frames": frames}
-    save_board(path.parent / "board.yaml", target)
-    atomic_write(path.with_suffix(".json"), json.dumps(truth) + "\n")
-    return truth
+    return frames
