@@ -9,6 +9,7 @@ import click
 from ..core.errors import InputError
 from ..core.safety import check_outputs
 from ..core.targets import check_square, parse_pattern
+from ..detection.frames import DEFAULT_MAX_FRAMES
 from ..detection.images import DETECTORS
 from ._shared import (_check_board_options, _check_square_limit, _force_option, _target, _target_options, cli,
                       trusted_rig)
@@ -37,15 +38,26 @@ from ._shared import (_check_board_options, _check_square_limit, _force_option, 
               help="The unit of --square, for the camchain's metres.")
 @click.option("--report", "report_path", type=click.Path(path_type=Path),
               help="Also write a self-contained HTML report of the rig.")
+@click.option("--offset", "offsets", multiple=True,
+              help="Videos: NAME=SECONDS, where camera NAME's video clock stands on the first camera's "
+                   "(t_first = t_NAME + SECONDS: +0.2 if NAME started 0.2 s after the first; repeatable). A camera "
+                   "without one has its offset estimated from the board's motion, reported with its 1-sigma.")
+@click.option("--max-frames", type=int,
+              help=f"Videos: at most this many captures (default {DEFAULT_MAX_FRAMES}), chosen as calibrate chooses "
+                   "a video's frames.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--force", is_flag=True, help="Write a rig whose verdict is not ok (recorded as not trusted).")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
 def rig_command(cameras, pattern, square, board, squares, marker, dictionary, models, housings, port, detector, output,
-                json_path, ros_dir, kalibr_path, square_unit, report_path, no_cache, force, quiet) -> None:
+                json_path, ros_dir, kalibr_path, square_unit, report_path, offsets, max_frames, no_cache, force,
+                quiet) -> None:
     """Calibrate a stereo or multi-camera rig: NAME=FOLDER per camera (the first the reference),
-    images paired by the number in their file names (or by order when the counts match). A
-    rig_ground_truth.json beside the camera folders (synth --rig) scores the rig against it."""
+    images paired by the number in their file names (or by order when the counts match); or
+    NAME=VIDEO per camera, frames paired by time (--offset, or the offsets estimated from the
+    board's motion), captures seen by some cameras only kept as their evidence. A
+    rig_ground_truth.json beside the camera folders or videos (synth --rig) scores the rig against it."""
     from ..rig.command import RigNotTrusted, RigOutputs, rig_from_folders
+    from ..rig.video_pairing import VideoSync
 
     target = None
     if board is not None:  # ChArUco or a board file: partial views kept
@@ -57,12 +69,15 @@ def rig_command(cameras, pattern, square, board, squares, marker, dictionary, mo
         raise InputError("--square is needed (the side of a square, the unit of the rig's translations)")
     else:
         square = _check_square_limit(check_square(square, "--square"))
-    outputs = RigOutputs(output, json_path, ros_dir, kalibr_path, report_path, square_unit)
+    outputs = RigOutputs(output, json_path, ros_dir, kalibr_path, report_path, square_unit, force)
+    videos = None
+    if offsets or max_frames is not None:
+        videos = VideoSync(offsets=list(offsets), max_frames=DEFAULT_MAX_FRAMES if max_frames is None else max_frames)
     try:
         rig, how, replaced, scored = rig_from_folders(
             cameras, pattern or "9x6", square, models, detector, outputs, quiet=quiet,
             cache_dir=None if no_cache else output.parent / ".uwcalib-cache", housings=housings, port=port,
-            board=target, force=force)
+            board=target, videos=videos)
     except RigNotTrusted as refused:  # what was refused, then why
         click.echo(f"{refused.how}\n{refused.rig.summary()}" + (f"\n{refused.scored}" if refused.scored else ""))
         raise

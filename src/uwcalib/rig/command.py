@@ -7,19 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..core.errors import InputError
-
-
-def parse_assignments(tokens, what: str) -> dict[str, str]:
-    """``["left=DIR", "right=DIR"]`` → {"left": "DIR", "right": "DIR"} (``what`` names the argument)."""
-    out = {}
-    for token in tokens:
-        name, sep, value = str(token).partition("=")
-        if not sep or not name or not value:
-            raise InputError(f"{what} {token!r}: expected NAME=VALUE (e.g. left=LEFT_DIR)")
-        if name in out:
-            raise InputError(f"{what}: camera {name!r} given twice")
-        out[name] = value
-    return out
+from .pairing import parse_assignments  # moved; still importable from here
 
 
 def parse_per_camera(values, cameras, option: str = "--model", default=None):
@@ -64,7 +52,8 @@ UNITS = {"mm": 0.001, "cm": 0.01, "m": 1.0}
 class RigOutputs:
     """The files ``uwcalib rig`` writes (each optional): the rig as OpenCV YAML (``output``) and
     JSON, a ROS stereo pair into ``ros_dir`` (NAME.yaml each), a Kalibr camchain (lengths in metres
-    from ``unit``, the unit of the square) and the HTML report."""
+    from ``unit``, the unit of the square) and the HTML report; ``force``: written even when the
+    rig is not trusted."""
 
     output: Path | None = None
     json_path: Path | None = None
@@ -72,17 +61,22 @@ class RigOutputs:
     kalibr_path: Path | None = None
     report_path: Path | None = None
     unit: str = "mm"
+    #: write them even when the rig's verdict is not ok (recorded as not trusted)
+    force: bool = False
 
 
 def rig_from_folders(folder_args, pattern, square: float, models=(), detector: str = "auto",
                      outputs: RigOutputs = RigOutputs(), quiet: bool = True, cache_dir=None, housings=(), port=(),
-                     board=None, force: bool = False):
+                     board=None, videos=None):
     """``uwcalib rig``: → (the rig, the pairing's line, the notes of earlier outputs replaced, the
     lines scoring it against the ground truth or ""). ``board``: a target (ChArUco or a board
-    file's: partial views kept) instead of the chessboard of ``pattern`` and ``square``. Writes
+    file's: partial views kept) instead of the chessboard of ``pattern`` and ``square``. Every
+    camera an image folder, or every camera a video (their clocks, frames and captures by
+    ``videos``, a :class:`.video_pairing.VideoSync`: offsets given or estimated). Writes
     the ``outputs`` given, all or none, and only when the rig's verdict is ok (else
-    :class:`RigNotTrusted`, nothing written) unless ``force``. A ``rig_ground_truth.json`` in the folder holding the
-    camera folders (``synth --rig``) scores the rig (:mod:`.truth`)."""
+    :class:`RigNotTrusted`, nothing written) unless ``outputs.force``. A ``rig_ground_truth.json`` in the folder
+    holding the camera folders or videos (``synth --rig``) scores the rig (:mod:`.truth`)."""
+    force = outputs.force
     output, json_path, ros_dir = outputs.output, outputs.json_path, outputs.ros_dir
     kalibr_path, report_path, unit = outputs.kalibr_path, outputs.report_path, outputs.unit
     from ..core.targets import parse_pattern
@@ -95,9 +89,7 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
     folders = parse_assignments(folder_args, "camera")
     if len(folders) < 2:
         raise InputError("uwcalib rig: give at least two cameras, NAME=FOLDER each (e.g. left=LEFT_DIR right=RIGHT_DIR)")
-    for name, folder in folders.items():
-        if not Path(folder).is_dir():
-            raise InputError(f"camera {name}: {folder} is not a folder")
+    sync = _video_sync(folders, videos)
     inputs = [Path(f) for f in folders.values()]
     if unit not in UNITS:
         raise InputError(f"square_unit {unit!r}: choose {', '.join(UNITS)}", param="square_unit")
@@ -116,11 +108,24 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
     truth = _ground_truth(folders)  # a broken one said before the detection
     if board is None:
         pattern = parse_pattern(pattern) if isinstance(pattern, str) else pattern
-    captures, sizes, labels, pairing = captures_from_folders(
-        {n: Path(f) for n, f in folders.items()}, pattern, square, detector=detector, quiet=quiet,
-        cache_dir=cache_dir, board=board)
+    if sync is not None:
+        from ..core.targets import Chessboard
+        from .video_pairing import captures_from_videos
+
+        target = board if board is not None else Chessboard(tuple(pattern), float(square))
+        captures, sizes, labels, pairing, offsets = captures_from_videos(
+            {n: Path(f) for n, f in folders.items()}, target, detector=detector, sync=sync)
+    else:
+        captures, sizes, labels, pairing = captures_from_folders(
+            {n: Path(f) for n, f in folders.items()}, pattern, square, detector=detector, quiet=quiet,
+            cache_dir=cache_dir, board=board)
+        offsets = None
     rig = calibrate_rig(captures, sizes, model=model, housing=housing, port=port_values or None, capture_names=labels)
     scores, scored, unit_of_scores = _scores(rig, folders, truth, square if board is None else board.square)
+    if offsets is not None and truth is not None:
+        from .truth import format_offset_scores
+
+        scored += format_offset_scores(offsets, folders, truth[1])
     if not rig.verdict.ok and not force:
         raise RigNotTrusted(rig, pairing.how, scored)
     extra = []
@@ -140,6 +145,38 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
                                                           unit_of_scores)))
     replaced = save_rig_files(rig, [path for path in (output, json_path) if path is not None], extra)  # all or none
     return rig, pairing.how, replaced, scored
+
+
+def _video_sync(folders: dict, videos):
+    """The :class:`.video_pairing.VideoSync` when every camera is a video (``videos``, or the
+    default), None when every camera is a folder; a mixture, or ``videos`` for folders, refused."""
+    from ..detection.images import is_video
+    from .video_pairing import VideoSync
+    from .video_sync import parse_offsets
+
+    kinds = {name: is_video(value) for name, value in folders.items()}
+    if any(kinds.values()) and not all(kinds.values()):
+        video, folder = (next(n for n, k in kinds.items() if k is want) for want in (True, False))
+        raise InputError(f"cameras {video} and {folder}: {video} is a video and {folder} is not; give every camera a "
+                         "video or every camera an image folder")
+    if not any(kinds.values()):
+        if videos is not None:
+            raise InputError("video options (offsets, max_frames): only when every camera is a video")
+        for name, folder in folders.items():
+            if not Path(folder).is_dir():
+                raise InputError(f"camera {name}: {folder} is not a folder")
+        return None
+    for name, video in folders.items():
+        if not Path(video).is_file():
+            raise InputError(f"camera {name}: {video}: " + ("no such file" if not Path(video).exists()
+                                                          else "not a regular file"))
+    videos = videos or VideoSync()
+    from dataclasses import replace
+
+    from ..detection.frames import FrameOptions
+
+    FrameOptions(max_frames=videos.max_frames, selection=videos.selection)  # checked before the detection
+    return replace(videos, offsets=parse_offsets(videos.offsets, list(folders)))
 
 
 def _ground_truth(folders: dict):

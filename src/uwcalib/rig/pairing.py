@@ -23,6 +23,19 @@ class Pairing:
     how: str
 
 
+def parse_assignments(tokens, what: str) -> dict[str, str]:
+    """``["left=DIR", "right=DIR"]`` → {"left": "DIR", "right": "DIR"} (``what`` names the argument)."""
+    out = {}
+    for token in tokens:
+        name, sep, value = str(token).partition("=")
+        if not sep or not name or not value:
+            raise InputError(f"{what} {token!r}: expected NAME=VALUE (e.g. left=LEFT_DIR)")
+        if name in out:
+            raise InputError(f"{what}: camera {name!r} given twice")
+        out[name] = value
+    return out
+
+
 def _number(name: str) -> int | None:
     digits = re.findall(r"\d+", PurePath(name).stem)
     return int(digits[-1]) if digits else None

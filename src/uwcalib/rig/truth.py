@@ -59,7 +59,9 @@ def load_rig_truth(path) -> dict:
         square = float(record["square"])
         if not square > 0:
             raise ValueError("square must be positive")
-        return {"poses": poses, "square": square, "unit": str(record.get("unit", "mm"))}
+        offsets = {str(record["cameras"][name].get("folder", name)): float(record["offsets_s"][name])
+                   for name in record["names"] if name in record.get("offsets_s", {})}
+        return {"poses": poses, "square": square, "unit": str(record.get("unit", "mm")), "offsets": offsets}
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{path}: not a valid rig ground truth file ({type(exc).__name__}: {exc})") from None
 
@@ -113,3 +115,19 @@ def format_scores(scores: list[RigScore], path, unit: str) -> str:
 def _in_sigma(error: float, sigma: float, unit: str) -> str:
     return f"{abs(error) / sigma:.2g}σ, the rig's 1-σ {sigma:.3g}{'' if unit == '°' else ' '}{unit}" if sigma > 0 \
         else "no σ"
+
+
+def format_offset_scores(offsets: dict, folders: dict, truth: dict) -> str:
+    """Lines scoring the videos' clock offsets ({camera: :class:`.video_sync.Offset`}) against the
+    truth's (``offsets_s``, matched by the video's file name), "" when it has none."""
+    lines = []
+    for name, offset in list(offsets.items())[1:]:
+        true = truth.get("offsets", {}).get(Path(folders[name]).resolve().name)
+        if true is None:
+            continue
+        error = offset.seconds - true
+        within = f"; {abs(error) / offset.sigma:.2g}σ of the estimate's 1-σ {offset.sigma:.3g} s" if offset.sigma > 0 \
+            else " (given)"
+        lines.append(f"\n  {name}: clock offset error {error:+.4f} s ({error * offset.fps:+.2f} frames; estimated − "
+                     f"true offset: {offset.seconds:+.4f} against {true:+.4f} s{within})")
+    return "".join(lines)

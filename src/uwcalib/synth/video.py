@@ -54,12 +54,13 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
 
 
 def trajectory(n_holds: int, camera, spec: SynthSpec, rng: np.random.Generator,
-               partial_rng: np.random.Generator | None = None):
+               partial_rng: np.random.Generator | None = None, pace: float = 1.0):
     """A function time (s) → (R (3, 3), t (3,)) board → camera, the total duration (s), and a
     function time → the occluder (nx, ny, c) of the hold then (or None). With ``spec.occlusion``,
     that share of the holds is partial as the still images' views are
     (:func:`.dataset.partial_views`, drawn from ``partial_rng``): an occluder on the board during
-    the hold and the move after it, or the held pose pushed partly out of the frame."""
+    the hold and the move after it, or the held pose pushed partly out of the frame. ``pace``: the
+    holds' durations scaled by it (below 1: a board kept moving, as waved before a rig)."""
     from scipy.spatial.transform import Rotation, Slerp
 
     central = rng.random(n_holds) < CENTRAL_SHARE
@@ -70,7 +71,8 @@ def trajectory(n_holds: int, camera, spec: SynthSpec, rng: np.random.Generator,
     occluders = [None] * n_holds
     if spec.occlusion > 0 and partial_rng is not None:
         poses, occluders = partial_views(poses, camera, spec, partial_rng)
-    holds = np.where(central, rng.uniform(*CENTRAL_HOLD_SECONDS, n_holds), rng.uniform(*SWEEP_HOLD_SECONDS, n_holds))
+    holds = pace * np.where(central, rng.uniform(*CENTRAL_HOLD_SECONDS, n_holds),
+                            rng.uniform(*SWEEP_HOLD_SECONDS, n_holds))
     moves = rng.uniform(*MOVE_SECONDS, n_holds)
     starts = np.concatenate([[0.0], np.cumsum(holds + moves)[:-1]])  # each hold's start
     rotations = Rotation.from_matrix(np.array([R for R, _ in poses]))

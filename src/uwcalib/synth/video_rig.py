@@ -37,6 +37,9 @@ from .water import WATER
 
 #: the largest clock offset, s, ``synth --rig --video`` renders (a fraction of a typical take)
 MAX_OFFSET_S = 60.0
+#: the holds of ``synth --video`` scaled by this: a board kept moving before the rig, its motion
+#: telling the clocks apart
+RIG_PACE = 0.3
 
 
 def check_offsets(offsets: dict, names: list[str]) -> dict[str, float]:
@@ -94,9 +97,9 @@ def _render_into(out: Path, spec: SynthSpec, rig: RigSpec, timing, clock: dict, 
     lenses = {name: _lens(spec, rig.model_of(name), k, lens_rng) for k, name in enumerate(names)}
     extrinsics = row_of_cameras(names, rig.baseline, rig.converge)
     span = duration + max(0.0, *clock.values()) - min(0.0, *clock.values())
-    n_holds = max(2, int(np.ceil(span / MEAN_CYCLE_SECONDS)) + 1)
+    n_holds = max(2, int(np.ceil(span / (MEAN_CYCLE_SECONDS * RIG_PACE))) + 1)
     board_at, _, occluder_at = trajectory(n_holds, lenses[names[0]], spec, np.random.default_rng(path_seq),
-                                          np.random.default_rng(partial_seq))
+                                          np.random.default_rng(partial_seq), pace=RIG_PACE)
     start = min(0.0, *clock.values())  # the path begins when the first of the cameras starts
     cameras = {}
     for name, seq in zip(names, frames_seq.spawn(len(names))):

@@ -1,0 +1,198 @@
+"""Captures from a rig's videos, one per camera: every frame screened for the board (the video
+screening of :mod:`uwcalib.detection.frames`), the clocks put together (offsets given, or
+estimated from the board's motion: :mod:`.video_sync`), frames of the cameras paired whose times
+on the first camera's clock are within half of its frame period, and the captures to calibrate
+from chosen by the video frame-selection rules.
+
+Choice: each camera's frames are screened and chosen as ``uwcalib calibrate video.mp4`` chooses
+them (:func:`uwcalib.detection.frames.choose`: blurred and moving frames out, near-duplicates
+out, by the intrinsics' information gain or coverage). A capture holding a frame some camera
+chose is a candidate; in it, every camera's frame that is sharp and still (chosen, or skipped
+only as a near-duplicate or as adding little) is kept. Candidates seen by more cameras come first
+(then by how many cameras chose them), up to ``max_frames``; a capture some cameras miss stays as
+the evidence of the cameras that see the board. The kept frames are then detected at full
+resolution (:func:`uwcalib.detection.views.detect_view`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..core.errors import InputError
+from ..detection.frames import DEFAULT_MAX_FRAMES, FrameOptions, Video, choose, label, screen_frames
+from .pairing import Pairing
+from .video_sync import Offset, board_rotations, estimate_offset, rotation_rates
+
+#: a frame skipped for one of these reasons is still sharp and still, usable in a capture
+USABLE_REASONS = ("near-duplicate", "adds little")
+#: the quick calibration of the rotation signal: this many frames by the coverage rule
+ROUGH_FRAMES = 15
+
+
+@dataclass(frozen=True)
+class VideoSync:
+    """How a rig's videos are put together: ``offsets`` {camera: s} given (``t_first = t_cam +
+    offset``; a camera not named is estimated), at most ``max_frames`` captures, chosen by
+    ``selection`` (``"information"`` or ``"coverage"``, as for one video)."""
+
+    offsets: dict = field(default_factory=dict)
+    max_frames: int = DEFAULT_MAX_FRAMES
+    selection: str = "information"
+
+
+@dataclass
+class _Track:
+    """One camera's video screened: the video, the screening per frame index, the choice."""
+
+    video: Video
+    screened: dict
+    chosen: set
+    why: dict
+
+    def usable(self, index) -> bool:
+        if index is None or index not in self.screened or self.screened[index].corners is None:
+            return False
+        return index in self.chosen or self.why.get(index, "").startswith(USABLE_REASONS)
+
+
+def _screen(path, target, sync: VideoSync, name: str) -> _Track:
+    try:
+        video = Video(path)
+        options = FrameOptions(max_frames=sync.max_frames, selection=sync.selection)
+        screened = screen_frames(video, target, options, lambda n: None)
+    except InputError as exc:
+        raise InputError.within(f"camera {name}: ", exc) from None
+    chosen, why = choose(screened, video.size, sync.max_frames, target.object_points(), sync.selection)
+    return _Track(video, {s.index: s for s in screened}, set(chosen), why)
+
+
+def _duration(track: _Track) -> float:
+    return (max(track.screened, default=0) + 1) / track.video.fps
+
+
+def _rate_signal(track: _Track, target, name: str):
+    from ..detection.frames import coverage_order
+
+    found = [s for s in track.screened.values() if s.corners is not None]
+    rough = [found[k].index for k in coverage_order(found, track.video.size, ROUGH_FRAMES, {}, float("inf"))] \
+        if len(found) >= 3 else []
+    posed = board_rotations({s.index: (s.corners, s.ids) for s in found}, target.object_points(),
+                            track.video.size, rough) if len(rough) >= 3 else None
+    if posed is None:
+        raise InputError(f"camera {name}: cannot estimate its clock offset: no quick calibration from its frames "
+                         f"({len(found)} with the board); give offset {name}=SECONDS", param="offset")
+    return rotation_rates(posed[0], posed[1], track.video.fps, _duration(track))
+
+
+def clock_offsets(tracks: dict, target, given: dict) -> dict[str, Offset]:
+    """Every camera's :class:`Offset` (the first's 0): the given ones, the rest estimated."""
+    names = list(tracks)
+    out = {names[0]: Offset(0.0, fps=tracks[names[0]].video.fps)}
+    reference = None
+    for name in names[1:]:
+        if name in given:
+            out[name] = Offset(float(given[name]), fps=tracks[name].video.fps)
+            continue
+        if reference is None:
+            reference = _rate_signal(tracks[names[0]], target, names[0])
+        out[name] = estimate_offset(reference, _rate_signal(tracks[name], target, name), name)
+    return out
+
+
+def pair_frames(tracks: dict, offsets: dict) -> list[dict]:
+    """Captures as {camera: frame index}: the first camera's every frame, each other camera's frame
+    nearest in time (on the first's clock) when within half the first's frame period (each frame
+    used once, the nearest first); a frame paired with none is a capture of its own."""
+    names = list(tracks)
+    first = tracks[names[0]]
+    period = 1.0 / first.video.fps
+    n_first = max(first.screened, default=-1) + 1
+    captures = [{names[0]: i} for i in range(n_first)]
+    alone = []
+    for name in names[1:]:
+        fps = tracks[name].video.fps
+        frames = np.array(sorted(tracks[name].screened), int)
+        times = frames / fps + offsets[name].seconds  # on the first camera's clock
+        nearest = np.rint(times / period).astype(int)
+        gap = np.abs(times - nearest * period)
+        taken = {}
+        for k in np.argsort(gap, kind="stable"):
+            i = int(nearest[k])
+            if gap[k] < 0.5 * period and 0 <= i < n_first and i not in taken:
+                taken[i] = int(frames[k])
+        for i, j in taken.items():
+            captures[i][name] = j
+        alone += [{name: int(j)} for j in set(frames.tolist()) - set(taken.values())]
+    return captures + sorted(alone, key=lambda c: next(iter(c.values())))
+
+
+def choose_captures(tracks: dict, captures: list[dict], max_frames: int) -> list[dict]:
+    """The captures to calibrate from, each reduced to its cameras' usable frames (module doc)."""
+    names = list(tracks)
+    candidates = []
+    for position, capture in enumerate(captures):
+        chose = sum(capture.get(n) in tracks[n].chosen for n in names)
+        kept = {n: capture[n] for n in names if tracks[n].usable(capture.get(n))}
+        if chose and kept:
+            candidates.append((-len(kept), -chose, position, kept))
+    candidates.sort(key=lambda c: c[:3])
+    picked = sorted(candidates[:max_frames], key=lambda c: c[2])
+    return [kept for *_, kept in picked]
+
+
+def _detect(track: _Track, target, detector: str, wanted: set) -> dict:
+    """{frame index: ViewDetection} of the ``wanted`` frames at full resolution."""
+    from ..detection.images import in_order
+    from ..detection.frames import _thread_detector
+    from ..detection.views import detect_view
+
+    charuco = _thread_detector(target)
+    frames = track.video.frames(0.0, None, wanted)
+    return dict(in_order(lambda item: (item[0], detect_view(item[1], target, detector, charuco())), frames))
+
+
+def captures_from_videos(videos: dict, target, *, detector: str = "auto", sync: VideoSync = VideoSync()):
+    """Detect the board in each camera's video and pair the frames (module doc) → (captures for
+    :func:`uwcalib.calibrate_rig`, image sizes per camera, capture labels, the :class:`Pairing`,
+    the offsets {camera: :class:`Offset`})."""
+    if len(videos) < 2:
+        raise InputError("a rig needs at least two cameras' videos (NAME=VIDEO ...)")
+    tracks = {name: _screen(path, target, sync, name) for name, path in videos.items()}
+    offsets = clock_offsets(tracks, target, sync.offsets)
+    paired = pair_frames(tracks, offsets)
+    chosen = choose_captures(tracks, paired, sync.max_frames)
+    detected = {n: _detect(t, target, detector, {c[n] for c in chosen if n in c}) for n, t in tracks.items()}
+    template = target.object_points()
+    captures, table = {}, {}
+    for name in videos:
+        obj, img, sigma, names = [], [], [], []
+        for capture in chosen:
+            found = detected[name].get(capture.get(name))
+            ok = found is not None and found.corners is not None
+            obj.append(template[found.ids] if ok else None)
+            img.append(found.corners if ok else None)
+            sigma.append(found.sigma if ok else None)
+            names.append(label(capture[name]) if ok else None)
+        captures[name] = (obj, img, sigma) if any(s is not None for s in sigma) else (obj, img)
+        table[name] = names
+    labels = ["+".join(f"{n}@{table[n][i]}" for n in videos if table[n][i] is not None) for i in range(len(chosen))]
+    keep = [i for i, text in enumerate(labels) if text]  # a capture whose every frame lost the board at full size
+    captures = {n: tuple([c[i] for i in keep] for c in parts) for n, parts in captures.items()}
+    table = {n: [names[i] for i in keep] for n, names in table.items()}
+    labels = [labels[i] for i in keep]
+    how = _how(list(videos), offsets, paired, table)
+    sizes = {n: t.video.size for n, t in tracks.items()}
+    return captures, sizes, labels, Pairing(labels, table, how), offsets
+
+
+def _how(names: list[str], offsets: dict, paired: list[dict], table: dict) -> str:
+    """The summary's line: the offsets, the frames paired, the captures kept."""
+    both = sum(len(c) == len(names) for c in paired)
+    n = len(next(iter(table.values())))
+    every = sum(all(table[c][i] is not None for c in names) for i in range(n))
+    clocks = "; ".join(offsets[name].describe(name) for name in names[1:])
+    return (f"videos paired by time (t_{names[0]} = t_cam + offset): {clocks}; {both} frames of {names[0]} paired "
+            f"with a frame of every camera within half a frame period; {n} captures chosen, {every} with the board "
+            f"in every camera" + (f", {n - every} in some cameras only" if every < n else ""))
