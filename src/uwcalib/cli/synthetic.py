@@ -61,10 +61,34 @@ def _synth_rig(out, spec, cameras: int, baseline: float, converge: float, model,
                "ground_truth.json in each, board.yaml and rig_ground_truth.json")
 
 
+def _synth_rig_video(folder, spec, rig_options, timing, offsets, quiet: bool) -> None:
+    """synth --rig --video FOLDER: one video per camera, their clocks offset (checked new or empty)."""
+    from ..rig.command import parse_assignments
+    from ..synth.rendered_rig import RigSpec
+    from ..synth.video_rig import synthesize_video_rig
+
+    cameras, baseline, converge, model = rig_options
+    clock = {}
+    for name, text in parse_assignments(offsets, "--offset").items():
+        try:
+            clock[name] = float(text)
+        except ValueError:
+            raise InputError(f"--offset {name}={text}: not a number of seconds") from None
+    check_new_folder(folder, "--video", create_parents=True)
+    rig = RigSpec(cameras=cameras, baseline=baseline, converge=converge, model=model)
+    truth = synthesize_video_rig(folder, spec, rig, timing[0], timing[1], clock,
+                                 quiet=quiet or not sys.stderr.isatty())
+    clocks = ", ".join(f"{n} {v:+g} s" for n, v in truth["offsets_s"].items())
+    click.echo(f"wrote a rig of {cameras} cameras' videos to {folder}: {', '.join(f'{n}.mp4' for n in truth['names'])} "
+               f"({spec.image_size[0]}x{spec.image_size[1]}, {timing[1]:g} fps, {spec.target.describe()}; clocks "
+               f"t_first = t_cam + offset: {clocks}), NAME.json each, board.yaml and rig_ground_truth.json")
+
+
 @cli.command()
 @click.option("--out", "--output", "out", type=click.Path(path_type=Path), help="Folder to write (created); not with --video.")
 @click.option("--video", "video", type=click.Path(path_type=Path),
-              help="Render a video instead (.mp4/.avi): a hand-held board, motion blur; VIDEO.json beside it.")
+              help="Render a video instead (.mp4/.avi): a hand-held board, motion blur; VIDEO.json beside it. With "
+                   "--rig a folder: VIDEO/NAME.mp4 per camera, the board kept moving, clocks set by --offset.")
 @click.option("--duration", default=60.0, show_default=True, type=float, help="With --video: seconds.")
 @click.option("--fps", default=25.0, show_default=True, type=float, help="With --video: frames per second.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
@@ -110,11 +134,14 @@ def _synth_rig(out, spec, cameras: int, baseline: float, converge: float, model,
               help="With --rig: the distance between neighbouring cameras, mm (in a row along x).")
 @click.option("--converge", default=4.6, show_default=True, type=float,
               help="With --rig: the angle between neighbouring cameras' axes, degrees (each turned towards the first).")
+@click.option("--offset", "offset", multiple=True,
+              help="With --rig --video: NAME=SECONDS, camera NAME's clock on the first's (t_first = t_NAME + SECONDS: "
+                   "it starts recording SECONDS after the first; repeatable; default 0).")
 @click.option("--force", is_flag=True, help="With --camera: a calibration recorded as not trusted (calibrate --force).")
 @click.option("--quiet", "-q", is_flag=True)
 def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, square, camera_file, model, fov, water,
           port, port_distance, glass_thickness, port_tilt, dome_radii, dome_centre, n_glass, n_water, board, marker,
-          dictionary, occlusion, rig, cameras, baseline, converge, force, quiet) -> None:
+          dictionary, occlusion, rig, cameras, baseline, converge, offset, force, quiet) -> None:
     """Render calibration images of a known camera (or with --rig a rig of cameras), with
     ground_truth.json and board.yaml."""
     from ..outputs.calibfile import load
@@ -128,8 +155,10 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
                              (("--views", "--holdout-views"), video is not None, "--video (it has --duration and --fps)"),
                              (("--duration", "--fps"), video is None, "--out (still images: --views)"),
                              (("--cameras", "--baseline", "--converge"), not rig, "a single camera (they describe --rig)"),
-                             (("--video", "--holdout-views"), rig,
+                             (("--holdout-views",), rig,
                               "--rig (captures of every camera in OUT/NAME; each camera its model's default)"),
+                             (("--offset",), not (rig and video is not None),
+                              "anything but --rig --video (it sets the clocks of a rig's videos)"),
                              (("--marker", "--dictionary"), board != "charuco", "a chessboard (--board charuco has markers)"),
                              (("--n-glass", "--n-water", *port_options["flat"], *port_options["dome"]), port == "none",
                               "--port none (no port: the water's index does not refract the image)"),
@@ -180,6 +209,9 @@ def synth(out, video, duration, fps, seed, views, holdout_views, size, pattern, 
     spec.target  # a bad board fails before any rendering
     if (out is None) == (video is None):
         raise InputError("synth: give --out DIR (still images) or --video FILE (a video), one of them")
+    if video is not None and rig:
+        _synth_rig_video(video, spec, (cameras, baseline, converge, model), (duration, fps), offset, quiet)
+        return
     if video is not None:
         from ..synth.video import synthesize_video
 

@@ -18,6 +18,9 @@ parabola through it and its neighbours. Its 1-σ is the spread of that peak over
 bootstrap (:data:`BOOTSTRAP` resamplings of the first camera's samples in blocks of
 :data:`BLOCK_SECONDS`). No estimate (an :class:`InputError`) when the board hardly turns, when
 too few samples overlap, or when the peak is weak, at the edge of the search or not unique.
+That coarse estimate is then refined (:mod:`.video_align`) to the offset, within a frame of it,
+at which the rig's relative rotation between the cameras' board poses is most constant; its
+1-σ, by the same bootstrap, replaces the coarse one.
 """
 
 from __future__ import annotations
@@ -43,8 +46,8 @@ STILL_DEG_S = 5.0
 #: other peak (two frames or more away, a dip of as much between) it must be
 MIN_PEAK = 0.5
 MIN_Z_MARGIN = 2.0
-#: the bootstrap of the peak's 1-σ
-BOOTSTRAP, BLOCK_SECONDS = 200, 1.0
+#: the bootstrap of the peak's 1-σ (the fine stage's: FINE_BOOTSTRAP resamplings)
+BOOTSTRAP, BLOCK_SECONDS, FINE_BOOTSTRAP = 200, 1.0, 100
 #: the most a given offset may be, s, and the largest offset searched for
 MAX_OFFSET_S, MAX_SEARCH_S = 3600.0, 30.0
 #: candidate offsets correlated at a time
@@ -90,24 +93,27 @@ class Offset:
     given: bool = True
     peak: float = float("nan")
     samples: int = 0
+    method: str = ""
 
     def describe(self, name: str) -> str:
         if self.given:
             return f"{name} offset {self.seconds:+.4f} s (given)"
         return (f"{name} offset {self.seconds:+.4f} ± {self.sigma:.4f} s ({self.seconds * self.fps:+.2f} ± "
-                f"{self.sigma * self.fps:.2f} frames at {self.fps:g} fps; estimated from the board's rotation rate: "
+                f"{self.sigma * self.fps:.2f} frames at {self.fps:g} fps; estimated from {self.method}: rate "
                 f"correlation {self.peak:.2f} over {self.samples} samples, 1-σ by block bootstrap)")
 
 
 @dataclass(frozen=True)
 class RateSignal:
     """A camera's board rotation rate: ``times`` (s, its own clock) and ``rates`` (°/s); ``fps``
-    and ``duration`` (s) of its video."""
+    and ``duration`` (s) of its video; ``poses`` the rotations themselves."""
 
     times: np.ndarray
     rates: np.ndarray
     fps: float
     duration: float
+    #: the board rotations the rates came from (:class:`.video_align.Poses`), for the fine stage
+    poses: object = None
 
 
 def rotation_rates(indices, rotations, fps: float, duration: float) -> RateSignal:
@@ -121,7 +127,10 @@ def rotation_rates(indices, rotations, fps: float, duration: float) -> RateSigna
         angle = math.degrees(math.acos(float(np.clip((np.trace(turn) - 1.0) / 2.0, -1.0, 1.0))))
         times.append((indices[k] + indices[k + 1]) / 2 / fps)
         rates.append(angle * fps / gap)
-    return RateSignal(np.asarray(times), np.asarray(rates), fps, duration)
+    from .video_align import Poses
+
+    poses = Poses(np.asarray(indices), np.asarray(rotations).reshape(-1, 3, 3), fps)
+    return RateSignal(np.asarray(times), np.asarray(rates), fps, duration, poses)
 
 
 def board_rotations(corners_by_frame: dict, object_points: np.ndarray, image_size, rough_frames):
@@ -262,7 +271,15 @@ def estimate_offset(reference: RateSignal, signal: RateSignal, name: str, seed: 
     window = slice(max(0, best - 2 * LAG_STEPS_PER_FRAME), best + 2 * LAG_STEPS_PER_FRAME + 1)
     Y = np.array([_at(signal, reference.times - lag) for lag in lags[window]])
     sigma = _bootstrap_sigma(x, Y, lags[window], reference, seed)
-    return Offset(seconds, sigma, signal.fps, False, float(curve[best]), int(counts[best]))
+    method = "the board's rotation rate"
+    if reference.poses is not None and signal.poses is not None:
+        from .video_align import refine
+
+        fine = refine(reference.poses, signal.poses, seconds, MAX_GAP_FRAMES, FINE_BOOTSTRAP, BLOCK_SECONDS, seed)
+        if fine is not None:
+            seconds, sigma = fine
+            method += ", refined where the rig's relative rotation is most constant"
+    return Offset(seconds, sigma, signal.fps, False, float(curve[best]), int(counts[best]), method)
 
 
 def _bootstrap_sigma(x, Y, lags, reference: RateSignal, seed: int) -> float:
