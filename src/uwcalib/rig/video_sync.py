@@ -59,7 +59,10 @@ def parse_offsets(values, cameras: list[str]) -> dict[str, float]:
     offset``); the reference camera's offset, when given, must be 0."""
     from .pairing import parse_assignments
 
-    pairs = dict(values) if isinstance(values, dict) else parse_assignments(values or (), "offset")
+    try:
+        pairs = dict(values) if isinstance(values, dict) else parse_assignments(values or (), "offset")
+    except InputError as exc:  # its message begins with "offset": the command line names its option
+        raise InputError(str(exc).replace("left=LEFT_DIR", "right=0.12"), param="offset") from None
     out = {}
     for name, text in pairs.items():
         if name not in cameras:
