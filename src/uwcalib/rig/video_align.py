@@ -106,9 +106,10 @@ def _minimum(cost: np.ndarray, lags: np.ndarray) -> float | None:
 
 
 def refine(reference: Poses, camera: Poses, coarse: float, max_gap: int, bootstrap: int, block_s: float,
-           seed: int = 0) -> tuple[float, float] | None:
-    """(offset s, its 1-σ s) at which R_cam R_firstᵀ is most constant near ``coarse`` (module
-    doc), or None when too few frames compare or the least cost is at the window's edge."""
+           seed: int = 0) -> tuple[float, float, float] | None:
+    """(offset s, its 1-σ s, the rms angle, degrees, of R_cam R_firstᵀ about its mean there) at
+    which R_cam R_firstᵀ is most constant near ``coarse`` (module doc), or None when too few frames
+    compare or the least cost is at the window's edge."""
     period = 1.0 / reference.fps
     lags = coarse + np.arange(-WINDOW_FRAMES, WINDOW_FRAMES + 1e-9, STEP_FRAMES) * period
     quats, valid = _relative(reference, camera, lags, max_gap)
@@ -127,4 +128,4 @@ def refine(reference: Poses, camera: Poses, coarse: float, max_gap: int, bootstr
         found = _minimum(_costs(quats, valid, counts[np.searchsorted(ids, blocks)].astype(float), clip)[0], lags)
         if found is not None:
             peaks.append(found)
-    return seconds, float(np.std(peaks)) if len(peaks) > 1 else float("nan")
+    return seconds, float(np.std(peaks)) if len(peaks) > 1 else float("nan"), float(np.degrees(np.sqrt(cost[best])))

@@ -17,7 +17,9 @@ sample times), by their correlation over the samples both have; the best is refi
 parabola through it and its neighbours. Its 1-σ is the spread of that peak over a block
 bootstrap (:data:`BOOTSTRAP` resamplings of the first camera's samples in blocks of
 :data:`BLOCK_SECONDS`). No estimate (an :class:`InputError`) when the board hardly turns, when
-too few samples overlap, or when the peak is weak, at the edge of the search or not unique.
+too few samples overlap, or when the peak is weak, at the edge of the search, or not unique
+(another peak about as significant, unless the rig's relative rotation, below, is far steadier
+at one of them).
 That coarse estimate is then refined (:mod:`.video_align`) to the offset, within a frame of it,
 at which the rig's relative rotation between the cameras' board poses is most constant; its
 1-σ, by the same bootstrap, replaces the coarse one.
@@ -42,10 +44,13 @@ MIN_OVERLAP_SHARE = 0.5
 MIN_SAMPLES = 12
 #: the board must turn faster than this somewhere (°/s) for its motion to tell the clocks apart
 STILL_DEG_S = 5.0
-#: the weakest correlation peak taken, and how much more significant (Fisher z √(n − 3)) than any
-#: other peak (two frames or more away, a dip of as much between) it must be
-MIN_PEAK = 0.5
+#: the weakest correlation peak taken, its least significance (Fisher z √(n − 3)), and how much
+#: more significant than any other peak (two frames or more away, a dip of as much between) it must be
+MIN_PEAK, MIN_Z = 0.3, 3.0
 MIN_Z_MARGIN = 2.0
+#: rate peaks that match alike are told apart when the rig's relative rotation is this much steadier
+#: (rms angle) at one than at any other
+SETTLE_RATIO = 0.5
 #: the bootstrap of the peak's 1-σ (the fine stage's: FINE_BOOTSTRAP resamplings)
 BOOTSTRAP, BLOCK_SECONDS, FINE_BOOTSTRAP = 200, 1.0, 100
 #: the most a given offset may be, s, and the largest offset searched for
@@ -260,16 +265,15 @@ def estimate_offset(reference: RateSignal, signal: RateSignal, name: str, seed: 
                          -np.inf)
     best = int(np.argmax(score))
     away = _other_peaks(score, MIN_Z_MARGIN) & (np.abs(lags - lags[best]) >= 2.0 / reference.fps)
-    if curve[best] < MIN_PEAK:
-        raise InputError(refuse.format(f"the best correlation of the rotation rates is {curve[best]:.2f}, "
-                                       f"below {MIN_PEAK:g}"), param="offset")
+    if curve[best] < MIN_PEAK or score[best] < MIN_Z:
+        raise InputError(refuse.format(f"the best correlation of the rotation rates is {curve[best]:.2f} over "
+                                       f"{counts[best]} samples (Fisher z·√(n−3) {score[best]:.2g}; at least "
+                                       f"{MIN_PEAK:g} and {MIN_Z:g})"), param="offset")
     if best in (0, len(lags) - 1):
         raise InputError(refuse.format("the best match is at the edge of the offsets searched"), param="offset")
-    if away.any() and score[away].max() > score[best] - MIN_Z_MARGIN:
-        other = int(np.flatnonzero(away)[np.argmax(score[away])])
-        raise InputError(refuse.format(f"offsets {lags[best]:+.3f} s and {lags[other]:+.3f} s match alike: "
-                                       f"correlation {curve[best]:.2f} over {counts[best]} samples and "
-                                       f"{curve[other]:.2f} over {counts[other]}"), param="offset")
+    rivals = [int(k) for k in np.flatnonzero(away) if score[k] > score[best] - MIN_Z_MARGIN]
+    if rivals:
+        best = _settle(reference, signal, [best, *rivals], (lags, curve, counts), refuse)
     seconds = _peak(curve, lags, best)
     window = slice(max(0, best - 2 * LAG_STEPS_PER_FRAME), best + 2 * LAG_STEPS_PER_FRAME + 1)
     Y = np.array([_at(signal, reference.times - lag) for lag in lags[window]])
@@ -280,9 +284,33 @@ def estimate_offset(reference: RateSignal, signal: RateSignal, name: str, seed: 
 
         fine = refine(reference.poses, signal.poses, seconds, MAX_GAP_FRAMES, FINE_BOOTSTRAP, BLOCK_SECONDS, seed)
         if fine is not None:
-            seconds, sigma = fine
+            seconds, sigma, _ = fine
             method += ", refined where the rig's relative rotation is most constant"
     return Offset(seconds, sigma, signal.fps, False, float(curve[best]), int(counts[best]), method)
+
+
+def _settle(reference: RateSignal, signal: RateSignal, candidates: list[int], curves, refuse: str) -> int:
+    """Of rate peaks that match alike (``candidates``, positions in ``lags``), the one at which the
+    rig's relative rotation is far the most constant (rms angle at most :data:`SETTLE_RATIO` × any
+    other's: :mod:`.video_align`); else the refusal ``refuse`` naming the two best."""
+    lags, curve, counts = curves
+    spread = {}
+    if reference.poses is not None and signal.poses is not None:
+        from .video_align import refine
+
+        for k in candidates:
+            fine = refine(reference.poses, signal.poses, _peak(curve, lags, k), MAX_GAP_FRAMES, 0, BLOCK_SECONDS)
+            spread[k] = fine[2] if fine is not None else math.inf
+    order = sorted(candidates, key=lambda k: spread.get(k, math.inf))
+    first, second = order[0], order[1]
+    if math.isfinite(spread.get(first, math.inf)) and spread[first] <= SETTLE_RATIO * spread.get(second, math.inf):
+        return first
+    a, b = sorted((first, second), key=lambda k: -curve[k])
+    said = (f"; the rig's relative rotation as steady at both: {spread[a]:.2g}° and {spread[b]:.2g}° rms"
+            if a in spread and b in spread else "")
+    raise InputError(refuse.format(f"offsets {lags[a]:+.3f} s and {lags[b]:+.3f} s match alike: correlation "
+                                   f"{curve[a]:.2f} over {counts[a]} samples and {curve[b]:.2f} over {counts[b]}"
+                                   + said), param="offset")
 
 
 def _bootstrap_sigma(x, Y, lags, reference: RateSignal, seed: int) -> float:
