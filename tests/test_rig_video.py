@@ -45,8 +45,10 @@ def test_the_render_holds_its_clocks(videos):
 
 def test_a_given_offset_pairs_the_frames_and_the_rig_finds_its_baseline(videos, tmp_path, capsys):
     """Given the true offset, frames are paired 0.2 frame apart and the baseline is within 3 % of
-    the truth (measured: +1.6 mm of 100: 6 captures a camera of a 240x180 video, corners of a 7x5
-    board; the pairs' 25 ms apart while the board trembles; docs/rigs.md "Videos")."""
+    the truth. Measured here +1.6 mm of 100; over 8 seeds rms 2.5 mm, at most 5.3 (docs/rigs.md
+    "Videos"): 5-13 captures of a 7x5 board in 240x180 frames, paired frames up to half a frame
+    apart while the board moves. 3 % is twice this render's error and above the seeds' rms; a
+    wrong pairing (a frame off: 25 ms → 100 ms) moves it by 20 % (seed 7's 20 mm)."""
     code, out, path = _rig(videos, tmp_path, capsys, "--offset", f"right={TRUE_OFFSET}")
     assert code == 0, out.err
     assert f"right offset +{TRUE_OFFSET:.4f} s (given)" in out.out
