@@ -135,3 +135,12 @@ def test_offsets_parsed_from_the_api():
     assert parse_offsets({"right": 0.5}, ["left", "right"]) == {"right": 0.5}
     with pytest.raises(InputError, match="not a number"):
         parse_offsets({"right": True}, ["left", "right"])
+
+
+def test_an_estimate_near_half_a_frame_is_said_to_risk_the_pairing():
+    from uwcalib.rig.video_pairing import _near_half
+    from uwcalib.rig.video_sync import Offset
+
+    assert "a frame off" in _near_half(Offset(4.55 / FPS, 0.1 / FPS, FPS, given=False), FPS)
+    assert _near_half(Offset(4.2 / FPS, 0.1 / FPS, FPS, given=False), FPS) == ""
+    assert _near_half(Offset(4.5 / FPS, fps=FPS), FPS) == ""  # given: the user's

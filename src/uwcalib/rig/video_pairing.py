@@ -192,7 +192,20 @@ def _how(names: list[str], offsets: dict, paired: list[dict], table: dict) -> st
     both = sum(len(c) == len(names) for c in paired)
     n = len(next(iter(table.values())))
     every = sum(all(table[c][i] is not None for c in names) for i in range(n))
-    clocks = "; ".join(offsets[name].describe(name) for name in names[1:])
+    clocks = "; ".join(offsets[name].describe(name) + _near_half(offsets[name], offsets[names[0]].fps)
+                       for name in names[1:])
     return (f"videos paired by time (t_{names[0]} = t_cam + offset): {clocks}; {both} frames of {names[0]} paired "
             f"with a frame of every camera within half a frame period; {n} captures chosen, {every} with the board "
             f"in every camera" + (f", {n - every} in some cameras only" if every < n else ""))
+
+
+def _near_half(offset: Offset, fps: float) -> str:
+    """A warning when an estimated offset lies within its 1-σ of half a frame of the first camera
+    (at ``fps``): its frames may then be paired a frame off, "" otherwise."""
+    if offset.given or not offset.sigma > 0:
+        return ""
+    frames = offset.seconds * fps
+    if abs(frames - np.floor(frames) - 0.5) >= offset.sigma * fps:
+        return ""
+    return (" [within its 1-σ of half a frame: its frames may be paired a frame off; give the offset, or film at a "
+            "higher frame rate]")
