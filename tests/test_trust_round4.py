@@ -178,3 +178,16 @@ def test_7_a_bounds_file_with_a_key_given_twice_is_refused(left_dir, tmp_path, c
     code, _, err = run(["calibrate", left_dir, "--pattern", "9x6", "--square", "1", "--bounds", bounds, "-q",
                         "--iterations", "5", "--output", tmp_path / "c.yaml"], capsys)
     assert code == 0, err
+
+
+def test_6_a_charuco_board_calibrated_as_a_chessboard_is_named(tmp_path, capsys):
+    """The audit's case: a ChArUco board's images given --pattern 9x6 (its inner corners) calibrated
+    to a principal point 2.9 px off with verdict ok; now refused naming the ChArUco board."""
+    from uwcalib.synth import SynthSpec, synthesize
+
+    synthesize(tmp_path / "ch", SynthSpec(seed=1, views=3, holdout_views=0, board="charuco", image_size=(640, 480)))
+    code, _, err = run(["calibrate", tmp_path / "ch", "--pattern", "9x6", "--square", "30", "--optimizer", "zhang",
+                        "-q", "--output", tmp_path / "c.yaml"], capsys)
+    one_line_exit_2(code, err)
+    assert "ChArUco board of 10x7 squares" in err and "--board charuco --squares 10x7" in err
+    assert not (tmp_path / "c.yaml").exists()
