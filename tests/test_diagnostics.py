@@ -181,6 +181,8 @@ def test_pose_uncertainties_agree_with_opencv(left_obs):
 
 def test_the_robust_spread_is_scipys_to_the_last_bit():
     """uwcalib.core.robust (numpy alone: scipy.stats costs a second of every command's start)."""
+    import warnings
+
     from scipy.stats import median_abs_deviation as scipy_mad
 
     from uwcalib.core.robust import median_abs_deviation
@@ -190,4 +192,7 @@ def test_the_robust_spread_is_scipys_to_the_last_bit():
         x = rng.normal(size=n) ** 3
         assert median_abs_deviation(x, normal=True) == scipy_mad(x, scale="normal")
         x[::3] = np.nan
-        assert np.array_equal(median_abs_deviation(x), scipy_mad(x, nan_policy="omit"), equal_nan=True)
+        with warnings.catch_warnings():  # scipy warns of the sample of one NaN it omits to nothing
+            warnings.simplefilter("ignore")
+            theirs = scipy_mad(x, nan_policy="omit")
+        assert np.array_equal(median_abs_deviation(x), theirs, equal_nan=True)
