@@ -204,3 +204,18 @@ def test_rig_board_and_truth_bad_input(rendered, tmp_path, capsys):
     assert main(["rig", f"a={tmp_path / 'a'}", f"b={tmp_path / 'b'}", "--square", "40", *out]) == 2
     assert "rig_ground_truth.json: not a valid rig ground truth file" in capsys.readouterr().err
     assert not (tmp_path / "rig.yaml").exists()
+
+
+def test_rig_ros_writes_a_new_folder_of_camera_info_files(rendered, tmp_path, capsys):
+    """``--ros FOLDER``: the folder made at the write (not before the calibration), one rectified
+    camera_info file per camera, read back as the pair it is."""
+    from uwcalib.rig.exports import read_ros_pair
+
+    ros = tmp_path / "ros"
+    code = main(["rig", f"left={rendered / 'left'}", f"right={rendered / 'right'}", "--board",
+                 str(rendered / "board.yaml"), "--output", str(tmp_path / "rig.yaml"), "--ros", str(ros), "-q"])
+    assert code == 0, capsys.readouterr()
+    assert sorted(p.name for p in ros.iterdir() if not p.name.startswith(".")) == ["left.yaml", "right.yaml"]
+    pair = read_ros_pair(ros / "left.yaml", ros / "right.yaml")
+    rig = load_rig(tmp_path / "rig.yaml")
+    assert abs(np.linalg.norm(pair.extrinsics["right"][1]) / np.linalg.norm(rig.extrinsics["right"][1]) - 1) < 1e-6

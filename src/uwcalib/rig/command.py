@@ -132,7 +132,6 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
     if ros_paths:
         from .exports import ros_pair
 
-        Path(ros_dir).mkdir(exist_ok=True)
         extra += [(path, text) for path, text in zip(ros_paths, ros_pair(rig).values())]
     if kalibr_path is not None:
         from .exports import kalibr_camchain
@@ -143,7 +142,15 @@ def rig_from_folders(folder_args, pattern, square: float, models=(), detector: s
 
         extra.append((report_path, rig_report_html(rig, pairing.how, scores, scored.partition("\n")[0],
                                                           unit_of_scores)))
-    replaced = save_rig_files(rig, [path for path in (output, json_path) if path is not None], extra)  # all or none
+    made = ros_paths and not Path(ros_dir).exists()  # the folder made here is removed again if the writes fail
+    if made:
+        Path(ros_dir).mkdir()
+    try:
+        replaced = save_rig_files(rig, [path for path in (output, json_path) if path is not None], extra)  # all or none
+    except BaseException:
+        if made and not any(Path(ros_dir).iterdir()):
+            Path(ros_dir).rmdir()
+        raise
     return rig, pairing.how, replaced, scored
 
 
