@@ -191,3 +191,25 @@ def test_6_a_charuco_board_calibrated_as_a_chessboard_is_named(tmp_path, capsys)
     one_line_exit_2(code, err)
     assert "ChArUco board of 10x7 squares" in err and "--board charuco --squares 10x7" in err
     assert not (tmp_path / "c.yaml").exists()
+
+
+def test_ctrl_c_inside_a_compiler_callback_stops_the_command(tmp_path):
+    """The fourth audit's one crash: a SIGINT that landed in numba's C callback (caching a kernel)
+    printed a KeyboardInterrupt traceback and the command ran on to exit 0. A ctypes callback
+    raising KeyboardInterrupt stands in for it here."""
+    script = tmp_path / "boom.py"
+    script.write_text(
+        "import ctypes, sys, time\n"
+        "import click\n"
+        "from uwcalib import cli\n"
+        "@cli.cli.command('boom')\n"
+        "def boom():\n"
+        "    def raiser():\n"
+        "        raise KeyboardInterrupt\n"
+        "    ctypes.CFUNCTYPE(None)(raiser)()\n"
+        "    time.sleep(2)\n"
+        "    click.echo('ran on')\n"
+        "sys.exit(cli.main(['boom']))\n")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 130, (done.stdout, done.stderr)
+    assert "ran on" not in done.stdout and "Traceback" not in done.stderr and "interrupted" in done.stderr

@@ -81,6 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     import shlex
 
     WRITER["command"] = shlex.join(["uwcalib", *argv])  # kept in the record of what it writes
+    sys.unraisablehook = _interrupt_after_callback
     try:
         cli.main(args=_expand_multi_value(argv), prog_name="uwcalib", standalone_mode=False)
     except _NO_ARGS_IS_HELP as exc:  # `uwcalib` alone: the help, as a successful run
@@ -110,6 +111,21 @@ def main(argv: list[str] | None = None) -> int:
         click.echo(f"uwcalib: internal error: {type(exc).__name__}: {exc} (set UWCALIB_DEBUG=1 for the traceback)", err=True)
         return 1
     return 0
+
+
+def _interrupt_after_callback(unraisable) -> None:
+    """Ctrl-C that lands inside a C callback (numba's compiler calls back into Python while it
+    caches a kernel) cannot propagate there: Python printed a traceback of it and the command ran
+    on to the end. Interrupt the main thread again once the callback has returned, so it stops
+    as any Ctrl-C does ("interrupted", exit 130); every other unraisable exception as before."""
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        import _thread
+        import threading
+
+        # from another thread, a moment later: raised here, inside the hook, it would be unraisable again
+        threading.Timer(0.05, _thread.interrupt_main).start()
+        return
+    sys.__unraisablehook__(unraisable)
 
 
 def _entry() -> None:  # console script
