@@ -186,8 +186,10 @@ def test_calibrate_help_lists_the_basic_options_first_and_every_option_once(caps
     assert sections[0] == "Basic options:" and "Other options:" not in sections  # every option has its section
     basic = text[text.index("Basic options:"):text.index(sections[1])]
     assert all(f"--{name}" in basic for name in ("pattern", "square", "output", "model", "quiet"))
+    declared = [line.split("  ")[1] for line in text.split("Basic options:")[1].splitlines() if re.match(r"^  -", line)]
     for option in (o for p in calibrate.params if isinstance(p, click.Option) for o in p.opts if o.startswith("--")):
-        assert len(re.findall(rf"(?<![\w-]){re.escape(option)}(?![\w-])", text.split("Basic options:")[1])) >= 1, option
+        found = sum(bool(re.search(rf"(?<![\w-]){re.escape(option)}(?![\w-])", line)) for line in declared)
+        assert found == 1, option  # declared once, in one section
 
 
 def test_every_command_takes_out_and_output_alike():

@@ -57,7 +57,7 @@ def test_kfold_held_out_error_is_near_the_noise_level(synthetic_obs):
     assert res.validation["folds"] == 7
     assert 0.35 < res.validation["held_out_rms"] < 0.5
     assert res.validation["held_out_rms"] >= res.rms * 0.95  # held out is not better than training
-    with pytest.raises(uwcalib.InputError, match="validate"):
+    with pytest.raises(uwcalib.InputError, match="^validate"):
         uwcalib.calibrate(obs, optimizer="zhang", validate="kfold:1")
 
 

@@ -184,5 +184,5 @@ def test_cross_validated_held_out_column(left_obs, tmp_path):
     assert all(np.isfinite(held)) and min(held) >= 0.5 * min(float(r["error_rms"]) for r in rows)
     cells = [c for c in read_rows(tmp_path / "cv" / "table4_reprojection.csv") if c["metric"] == "held_out_rms"]
     assert len(cells) == 2 and {float(c["best"]) for c in cells} == set(held)
-    with pytest.raises(InputError, match="validate"):
+    with pytest.raises(InputError, match="^validate"):
         reproduce(obs=left_obs, out=tmp_path / "bad", jobs=1, validate="kfold:1", **SMALL)

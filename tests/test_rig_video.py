@@ -6,6 +6,7 @@ shift; bad offsets and a video mixed with a folder refused."""
 
 from __future__ import annotations
 
+import re
 import json
 
 import numpy as np
@@ -56,7 +57,9 @@ def test_a_given_offset_pairs_the_frames_and_the_rig_finds_its_baseline(videos, 
     line = next(s for s in out.out.splitlines() if "baseline error" in s)
     error = float(line.split("baseline error ")[1].split()[0])
     assert abs(error) < 0.03 * BASELINE, line
-    assert "some cameras only" in out.out or "with the board in every camera" in out.out
+    kept = re.search(r"(\d+) captures chosen, (\d+) with the board in every camera", out.out)
+    assert kept and 0 < int(kept[2]) <= int(kept[1]), out.out
+    assert ("in some cameras only" in out.out) == (int(kept[2]) < int(kept[1]))
     assert path.is_file()
 
 

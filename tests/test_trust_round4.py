@@ -18,11 +18,10 @@ from conftest import one_line_exit_2, run
 
 
 @pytest.fixture(scope="module")
-def calibrated(left_dir, tmp_path_factory):
+def calibrated(left_dir, left_obs, tmp_path_factory):
     """The 13 left images calibrated once (zhang): (the images' folder, calib.yaml, the result)."""
     folder = tmp_path_factory.mktemp("r4")
-    obs = uwcalib.detect(left_dir, (9, 6), 1.0, detector="classic", quiet=True)
-    result = uwcalib.calibrate(obs, optimizer="zhang")
+    result = uwcalib.calibrate(left_obs, optimizer="zhang")
     result.save(folder / "calib.yaml")
     return left_dir, folder / "calib.yaml", result
 
@@ -73,8 +72,10 @@ def test_3_17_the_api_refuses_wrong_types_with_an_input_error(left_obs, calibrat
         "focal": lambda: uwcalib.Camera(model, [-500, 500, 320, 240, 0, 0, 0, 0, 0], (640, 480)),
         "image_size  ": lambda: uwcalib.Camera(model, [500, 500, 320, 240, 0, 0, 0, 0, 0], (0, 0)),
     }
+    anchored = {"finite": "^params: .* not finite", "focal": "^params: fx -500.*focal lengths are positive",
+                "not both": "not both", "folder": "is a folder"}
     for name, call in cases.items():
-        with pytest.raises(InputError, match=name.strip().replace("finite", "not finite").replace("focal", "focal")):
+        with pytest.raises(InputError, match=anchored.get(name.strip(), "^" + name.strip())):
             call()
     assert not (tmp_path / "out").exists()
     # the well-formed calls still work

@@ -63,20 +63,13 @@ def _synth_rig(out, spec, cameras: int, baseline: float, converge: float, model,
 
 def _synth_rig_video(folder, spec, rig_options, timing, offsets, quiet: bool) -> None:
     """synth --rig --video FOLDER: one video per camera, their clocks offset (checked new or empty)."""
-    from ..rig.command import parse_assignments
     from ..synth.rendered_rig import RigSpec
     from ..synth.video_rig import synthesize_video_rig
 
     cameras, baseline, converge, model = rig_options
-    clock = {}
-    for name, text in parse_assignments(offsets, "--offset").items():
-        try:
-            clock[name] = float(text)
-        except ValueError:
-            raise InputError(f"--offset {name}={text}: not a number of seconds") from None
     check_new_folder(folder, "--video", create_parents=True)
     rig = RigSpec(cameras=cameras, baseline=baseline, converge=converge, model=model)
-    truth = synthesize_video_rig(folder, spec, rig, timing[0], timing[1], clock,
+    truth = synthesize_video_rig(folder, spec, rig, timing[0], timing[1], list(offsets),
                                  quiet=quiet or not sys.stderr.isatty())
     clocks = ", ".join(f"{n} {v:+g} s" for n, v in truth["offsets_s"].items())
     click.echo(f"wrote a rig of {cameras} cameras' videos to {folder}: {', '.join(f'{n}.mp4' for n in truth['names'])} "

@@ -30,6 +30,12 @@ def rotations_and_jacobians(rvecs) -> tuple[np.ndarray, np.ndarray]:
     return R, dR
 
 
+def rotation_angle_deg(R) -> float:
+    """The angle of rotation R (3, 3), degrees: arccos((trace R − 1) / 2), the argument clipped to
+    [−1, 1] (round-off of an exact rotation)."""
+    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+
+
 def rvecs_from_rotations(R) -> np.ndarray:
     """Rotation matrices (V, 3, 3) → Rodrigues vectors (V, 3)."""
     import cv2

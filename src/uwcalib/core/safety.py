@@ -383,7 +383,8 @@ def write_files(items, option: str | None = None) -> list[str]:
             tmp.unlink(missing_ok=True)
         raise
     placed: list[tuple[Path, Path | None]] = []
-    previous = {path: _read_record(path.parent).get(path.name) for path, _ in items if os.path.lexists(path)}
+    records = {folder: _read_record(folder) for folder in {path.parent for path, _ in items if os.path.lexists(path)}}
+    previous = {path: records[path.parent].get(path.name) for path, _ in items if os.path.lexists(path)}
     try:
         for path, tmp, _, _ in staged:
             placed.append((path, _swap_in(tmp, path)))

@@ -46,8 +46,10 @@ def make_app(session, out_folder=".", report: bool = True):
     out_folder = Path(out_folder)
     one_at_a_time = threading.Lock()  # two clicks: the second waits, then takes the next folder
 
+    html = page_html()  # read once: it is the package's own file
+
     def page(request):
-        return HTMLResponse(page_html(), headers=NO_CACHE)
+        return HTMLResponse(html, headers=NO_CACHE)
 
     def state(request):  # sync endpoints run in Starlette's thread pool
         return JSONResponse(session.state(), headers=NO_CACHE)

@@ -16,7 +16,6 @@ import io
 import numpy as np
 
 from ..core.files import atomic_write
-from ..models import Camera
 from ..calib.objective import METRICS
 from ..calib.refine import weights_of
 from .plotting import _pyplot
@@ -134,15 +133,11 @@ def _coverage_figure(result):
     return _png(fig)
 
 
-def _camera_of(result) -> Camera:
-    return result.camera
-
-
 def _distortion_figure(result):
     """Where each pixel of an ideal pinhole camera with the same fx, fy, centre lands (for the
     double sphere, with its central focal length fx / (1 + ξ)); points the lens cannot see are
     left out."""
-    camera = _camera_of(result)
+    camera = result.camera
     width, height = result.image_size
     (fx, fy), (u0, v0) = camera.model.central_focal(camera.params), camera.params[2:4]
     depth, where = 1.0, ""
@@ -279,7 +274,7 @@ def calibration_report_html(result, obs) -> str:
     """The HTML page for ``result`` (calibrated from ``obs``), as text."""
     from ..calib.objective import ReprojectionObjective
 
-    camera = _camera_of(result)
+    camera = result.camera
     residuals = ReprojectionObjective(obs, result.rvecs, result.tvecs, model=camera.model).residuals(result.theta)
     std = result.std_theta if result.std_theta is not None else np.full(camera.model.n_params, np.nan)
     rows = "".join(f"<tr><td>{n}</td><td>{v:.8g}</td><td>{s:.3g}</td></tr>"

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.geometry import rotation_angle_deg
 from ..core.errors import InputError
 
 from .inputs import CameraInput, parse_captures
@@ -316,7 +317,7 @@ def _turned_views(cameras, starts, rig_R) -> set:
         if len(group) < 2:
             continue
         Rs = [rig_R[c].T @ _view_pose(starts[c], cameras[c], i)[0] for c in group]  # board → first camera
-        angle = np.array([[np.degrees(np.arccos(np.clip((np.trace(a @ b.T) - 1) / 2, -1, 1))) for b in Rs]
+        angle = np.array([[rotation_angle_deg(a @ b.T) for b in Rs]
                           for a in Rs])
         medoid = int(np.argmin(angle.sum(axis=1)))
         turned |= {(c, i) for c, a in zip(group, angle[medoid]) if a > TURNED_DEG}

@@ -17,7 +17,7 @@ def parse_per_camera(values, cameras, option: str = "--model", default=None):
         return default
     if len(values) == 1 and "=" not in values[0]:
         return values[0]
-    per = parse_assignments(values, option)
+    per = parse_assignments(values, option, f"left={default or 'VALUE'}")
     unknown = sorted(set(per) - set(cameras))
     if unknown:
         raise InputError(f"{option} {unknown[0]}=...: no camera called {unknown[0]!r} (cameras: {', '.join(cameras)})")
@@ -27,7 +27,7 @@ def parse_per_camera(values, cameras, option: str = "--model", default=None):
 def parse_port(values) -> dict:
     """``--port port_distance=20 --port glass_thickness=8`` → {name: value} (names checked by the housing)."""
     port = {}
-    for name, text in parse_assignments(values or (), "--port").items():
+    for name, text in parse_assignments(values or (), "--port", "port_distance=20").items():
         try:
             port[name] = float(text)
         except ValueError:

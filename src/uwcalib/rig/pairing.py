@@ -23,13 +23,14 @@ class Pairing:
     how: str
 
 
-def parse_assignments(tokens, what: str) -> dict[str, str]:
-    """``["left=DIR", "right=DIR"]`` → {"left": "DIR", "right": "DIR"} (``what`` names the argument)."""
+def parse_assignments(tokens, what: str, example: str = "left=LEFT_DIR") -> dict[str, str]:
+    """``["left=DIR", "right=DIR"]`` → {"left": "DIR", "right": "DIR"} (``what`` names the argument,
+    ``example`` shows one in the message of a malformed token)."""
     out = {}
     for token in tokens:
         name, sep, value = str(token).partition("=")
         if not sep or not name or not value:
-            raise InputError(f"{what} {token!r}: expected NAME=VALUE (e.g. left=LEFT_DIR)")
+            raise InputError(f"{what} {token!r}: expected NAME=VALUE (e.g. {example})")
         if name in out:
             raise InputError(f"{what}: camera {name!r} given twice")
         out[name] = value

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from ..core.geometry import rotation_angle_deg
 from ..core.errors import InputError
 from ..models import Camera
 from ..calib.verdict import Verdict
@@ -87,7 +88,7 @@ class Rig:
     def rotation_deg(self, name: str) -> float:
         """The angle of ``name``'s rotation relative to the first camera, degrees."""
         R = self.extrinsics[name][0]
-        return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+        return rotation_angle_deg(R)
 
     def triangulate(self, pixels: dict, sigma_px: float | None = None, calibration: bool = True):
         """3-D points (N, 3) in the first camera's frame from their pixels in two or more cameras

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.geometry import rotation_angle_deg
 from ..core.errors import InputError
 from ..core.files import plain_json
 
@@ -90,9 +91,8 @@ def score_rig(rig, folders: dict, truth: dict, square: float) -> list[RigScore]:
         R_true = by_name[name][0] @ R_ref.T
         t_true = (by_name[name][1] - R_true @ t_ref) * scale
         R, t = rig.extrinsics[name]
-        cos = np.clip((np.trace(R @ R_true.T) - 1.0) / 2.0, -1.0, 1.0)
         scores.append(RigScore(name, rig.baseline(name), float(np.linalg.norm(t_true)),
-                               rig.sigma_baseline.get(name, float("nan")), float(np.degrees(np.arccos(cos))),
+                               rig.sigma_baseline.get(name, float("nan")), rotation_angle_deg(R @ R_true.T),
                                rig.sigma_rotation_deg.get(name, float("nan")),
                                float(np.linalg.norm(R.T @ t - R_true.T @ t_true))))
     return scores

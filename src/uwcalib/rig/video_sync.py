@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.geometry import rotation_angle_deg
 from ..core.errors import InputError
 
 #: a rotation rate between frames at most this far apart (a frame without the board bridged)
@@ -65,9 +66,9 @@ def parse_offsets(values, cameras: list[str]) -> dict[str, float]:
     from .pairing import parse_assignments
 
     try:
-        pairs = dict(values) if isinstance(values, dict) else parse_assignments(values or (), "offset")
+        pairs = dict(values) if isinstance(values, dict) else parse_assignments(values or (), "offset", "right=0.12")
     except InputError as exc:  # its message begins with "offset": the command line names its option
-        raise InputError(str(exc).replace("left=LEFT_DIR", "right=0.12"), param="offset") from None
+        raise InputError(str(exc), param="offset") from None
     out = {}
     for name, text in pairs.items():
         if name not in cameras:
@@ -132,7 +133,7 @@ def rotation_rates(indices, rotations, fps: float, duration: float) -> RateSigna
         if gap > MAX_GAP_FRAMES:
             continue
         turn = rotations[k + 1] @ rotations[k].T
-        angle = math.degrees(math.acos(float(np.clip((np.trace(turn) - 1.0) / 2.0, -1.0, 1.0))))
+        angle = rotation_angle_deg(turn)
         times.append((indices[k] + indices[k + 1]) / 2 / fps)
         rates.append(angle * fps / gap)
     from .video_align import Poses

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.geometry import rotation_angle_deg
 from ..core.errors import InputError
 from ..core.files import atomic_write, ensure_folder
 from ..core.targets import save_board
@@ -210,7 +211,7 @@ def rig_truth_record(spec, rig, names, lenses, extrinsics, captures, images, vis
     cameras = {}
     for name in names:
         R, t = extrinsics[name]
-        angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+        angle = rotation_angle_deg(R)
         cameras[name] = {"folder": name, "model": lenses[name].model.name, "R": R.tolist(), "t": t.tolist(),
                          "baseline": float(np.linalg.norm(t)), "rotation_deg": angle}
     rows = [{"image": image, "seen_by": [n for n in names if seen[n] is not None],

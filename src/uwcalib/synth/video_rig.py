@@ -18,12 +18,12 @@ video's file name, and ``offsets_s``).
 from __future__ import annotations
 
 import json
-import math
 import shutil
 from pathlib import Path
 
 import numpy as np
 
+from ..core.geometry import rotation_angle_deg
 from ..core.errors import InputError
 from ..core.files import atomic_write, ensure_folder
 from ..core.targets import save_board
@@ -42,26 +42,22 @@ MAX_OFFSET_S = 60.0
 RIG_PACE = 0.3
 
 
-def check_offsets(offsets: dict, names: list[str]) -> dict[str, float]:
-    """{camera: offset s} for every camera (the first 0; the others 0 unless given), or an
-    :class:`InputError` naming the culprit."""
-    out = {name: 0.0 for name in names}
-    for name, value in offsets.items():
-        if name not in names:
-            raise InputError(f"offset {name}=...: no camera called {name!r} (cameras: {', '.join(names)})",
+def check_offsets(offsets, names: list[str]) -> dict[str, float]:
+    """{camera: offset s} of ``offsets`` ({name: s} or ``["right=0.2"]``) for every camera (the first 0; the others 0 unless given), checked as
+    ``uwcalib rig`` checks them (:func:`uwcalib.rig.video_sync.parse_offsets`), and within the
+    :data:`MAX_OFFSET_S` a render covers; else an :class:`InputError` naming the culprit."""
+    from ..rig.video_sync import parse_offsets
+
+    given = parse_offsets(offsets, names)
+    for name, value in given.items():
+        if abs(value) > MAX_OFFSET_S:
+            raise InputError(f"offset {name}={value:g}: a rendered rig's clocks are at most {MAX_OFFSET_S:g} s apart",
                              param="offset")
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and abs(value) <= MAX_OFFSET_S):
-            raise InputError(f"offset {name}={value!r}: seconds, finite and at most {MAX_OFFSET_S:g} either way",
-                             param="offset")
-        if name == names[0] and value != 0:
-            raise InputError(f"offset {name}={value:g}: the first camera's clock is the reference (0)",
-                             param="offset")
-        out[name] = float(value)
-    return out
+    return {name: given.get(name, 0.0) for name in names}
 
 
 def synthesize_video_rig(out, spec: SynthSpec = SynthSpec(), rig: RigSpec = RigSpec(), duration: float = 8.0,
-                         fps: float = 8.0, offsets: dict | None = None, quiet: bool = True) -> dict:
+                         fps: float = 8.0, offsets=None, quiet: bool = True) -> dict:
     """Render the rig's videos into folder ``out`` (module doc); returns the rig ground truth.
     On failure nothing is left behind."""
     if spec.water not in WATER:
@@ -73,7 +69,7 @@ def synthesize_video_rig(out, spec: SynthSpec = SynthSpec(), rig: RigSpec = RigS
     if not 0.0 <= spec.occlusion <= 1.0:
         raise InputError(f"occlusion {spec.occlusion:g}: a fraction of the holds, 0 to 1", param="occlusion")
     names = rig.camera_names()
-    clock = check_offsets(dict(offsets or {}), names)
+    clock = check_offsets(offsets or {}, names)
     out = Path(out)
     created = _first_missing(out)
     written: list[Path] = []
@@ -137,7 +133,7 @@ def _truth_record(spec, rig, names, lenses, extrinsics, clock) -> dict:
     cameras = {}
     for name in names:
         R, t = extrinsics[name]
-        angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+        angle = rotation_angle_deg(R)
         cameras[name] = {"folder": f"{name}.mp4", "model": lenses[name].model.name, "R": R.tolist(),
                          "t": t.tolist(), "baseline": float(np.linalg.norm(t)), "rotation_deg": angle,
                          "theta": lenses[name].params.tolist()}
