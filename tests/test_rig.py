@@ -422,6 +422,14 @@ def test_measure_lengths_from_a_file_read_back(sim, rig, tmp_path, capsys):
                                   np.column_stack(load_rig(tmp_path / "rig.yaml").lengths(
                                       *read_pairs(tmp_path / "pairs.csv", rig.names)[1:])))
     assert main(["measure", str(tmp_path / "rig.yaml"), "--pairs", str(tmp_path / "pairs.csv")]) == 0
+    from uwcalib.rig.exports import ros_pair  # the rig as a ROS pair (rig --ros's folder): the same lengths
+
+    (tmp_path / "ros").mkdir()
+    for name, text in ros_pair(rig).items():
+        (tmp_path / "ros" / f"{name}.yaml").write_text(text)
+    assert main(["measure", str(tmp_path / "ros"), "--pairs", str(tmp_path / "pairs.csv")]) == 0
+    from_ros = measure_pairs(uwcalib.load(tmp_path / "ros"), tmp_path / "pairs.csv")
+    np.testing.assert_allclose([r["length"] for r in from_ros], lengths, rtol=1e-7)
     (tmp_path / "bad.csv").write_text("label,left_x1,left_y1,left_x2,left_y2\nb,1,2,3,4\n")
     assert main(["measure", str(tmp_path / "rig.yaml"), "--pairs", str(tmp_path / "bad.csv")]) == 2
     # a rig recorded as not trusted is refused, as a calibration is, unless --force (then said)
@@ -613,11 +621,19 @@ def test_ros_stereo_pair_and_kalibr_camchain_read_back_to_the_same_rig(rig, tmp_
     from uwcalib.rig.exports import kalibr_camchain, read_kalibr, read_ros_pair, ros_pair
 
     files = []
+    (tmp_path / "ros").mkdir()
     for name, text in ros_pair(rig).items():
-        files.append(tmp_path / f"{name}.yaml")
+        files.append(tmp_path / "ros" / f"{name}.yaml")
         files[-1].write_text(text)
     back = read_ros_pair(*files)
     assert back.names == rig.names
+    for loaded in (uwcalib.load(*files), uwcalib.load(tmp_path / "ros")):  # the files, or rig --ros's folder
+        assert loaded.names == rig.names and np.array_equal(loaded.extrinsics["right"][1], back.extrinsics["right"][1])
+    with pytest.raises(uwcalib.InputError, match="not a rectified stereo pair"):
+        uwcalib.load(files[1], files[0])  # the reference is the first
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(uwcalib.InputError, match="it holds 0"):
+        uwcalib.load(tmp_path / "empty")
     for name in rig.names:
         np.testing.assert_allclose(back.cameras[name].params, rig.cameras[name].params, rtol=1e-12)
     R, t = rig.extrinsics["right"]
@@ -639,6 +655,8 @@ def test_ros_stereo_pair_and_kalibr_camchain_read_back_to_the_same_rig(rig, tmp_
     assert abs(np.asarray(data["cam1"]["T_cn_cnm1"])[0, 3] + 0.3) < 1e-12  # metres
     again = read_kalibr(chain, 0.001)
     assert again.names == three.names
+    loaded = uwcalib.load(chain)  # lengths in mm, as read_kalibr's default
+    assert loaded.names == three.names and np.array_equal(loaded.extrinsics["top"][1], again.extrinsics["top"][1])
     for name in three.names:
         np.testing.assert_allclose(again.cameras[name].params, cameras[name].params, rtol=1e-12)
         np.testing.assert_allclose(again.extrinsics[name][0], extrinsics[name][0], atol=1e-12)

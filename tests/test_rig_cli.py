@@ -219,3 +219,27 @@ def test_rig_ros_writes_a_new_folder_of_camera_info_files(rendered, tmp_path, ca
     pair = read_ros_pair(ros / "left.yaml", ros / "right.yaml")
     rig = load_rig(tmp_path / "rig.yaml")
     assert abs(np.linalg.norm(pair.extrinsics["right"][1]) / np.linalg.norm(rig.extrinsics["right"][1]) - 1) < 1e-6
+
+
+def test_rig_check_measures_a_charuco_rig_on_the_corners_both_cameras_saw(calibrated, rendered, tmp_path, capsys):
+    """``rig-check --board``: the ChArUco board's lengths re-measured in every capture whose
+    corners two cameras saw — partial views included, matched by corner id — within a few times
+    the predicted 1σ (these are the training captures, so this checks the mechanics, not the rig)."""
+    _, out = calibrated
+    truth = json.loads((rendered / "rig_ground_truth.json").read_text())
+    code = main(["rig-check", str(out / "rig.yaml"), f"left={rendered / 'left'}", f"right={rendered / 'right'}",
+                 "--board", str(rendered / "board.yaml"), "--plot", str(tmp_path / "check.png"), "-q"])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    lines = text.splitlines()
+    table = lines[[k for k, line in enumerate(lines) if line.startswith("capture ")][0] + 1:]
+    rows = [line.split() for line in table if len(line.split()) == 6 and not line.startswith("all ")]
+    both = sum(c["seen_by"] == ["left", "right"] for c in truth["captures"])
+    assert len(rows) > both  # the captures both cameras saw whole, and partial ones whose corners both saw
+    error, predicted = np.array([[float(r[3]), float(r[5])] for r in rows]).T
+    assert np.all(error < 5 * predicted + 0.05)  # %, rms per capture
+    assert (tmp_path / "check.png").stat().st_size > 0
+    code = main(["rig-check", str(out / "rig.yaml"), str(rendered / "left"), str(rendered / "right"), "--board",
+                 str(rendered / "board.yaml"), "--square", "40"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--square: not used with --board" in err and err.count("\n") == 1

@@ -34,20 +34,44 @@ def test_1_synth_refuses_a_square_it_cannot_render(tmp_path, capsys, square):
     assert "--square" in err and "0.1 to 1000 mm" in err and not (tmp_path / "o").exists()
 
 
+#: runs ``uwcalib.cli.main`` on each command line of ``sys.argv[1]`` (JSON), printing one JSON line
+#: (exit status, stderr) per command — one interpreter for all of them
+_EACH_COMMAND = """
+import contextlib, io, json, sys
+from uwcalib.cli import main
+for args in json.loads(sys.argv[1]):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(args)
+    print(json.dumps([code, err.getvalue()]), flush=True)
+"""
+
+
 def test_2_a_fifo_as_the_calibration_file_is_refused_not_waited_on(tmp_path, calibrated):
-    """Each command in a subprocess with a time limit: before the fix every one of them blocked
-    for ever on the FIFO's read."""
+    """The commands in a subprocess with a time limit: before the fix every one of them blocked
+    for ever on the FIFO's read (the limit would end the subprocess, and the commands not
+    answered are named)."""
+    import json
+
     fifo = tmp_path / "x.yaml"
     os.mkfifo(fifo)
     pairs = tmp_path / "p.csv"
     pairs.write_text("left_x1,left_y1,left_x2,left_y2,right_x1,right_y1,right_x2,right_y2\n1,2,3,4,5,6,7,8\n")
-    for args in (["uncertainty", fifo], ["advise", fifo], ["compare", calibrated[1], fifo], ["report", fifo, "--out",
-                 tmp_path / "r.html"], ["measure", fifo, "--pairs", pairs], ["undistort", fifo, calibrated[0], "--out",
-                 tmp_path / "u"]):
-        done = subprocess.run([sys.executable, "-m", "uwcalib", *map(str, args)], capture_output=True, text=True,
-                              timeout=60)
-        one_line_exit_2(done.returncode, done.stderr)
-        assert "not a regular file" in done.stderr, (args, done.stderr)
+    commands = [["uncertainty", fifo], ["advise", fifo], ["compare", calibrated[1], fifo],
+                ["report", fifo, "--out", tmp_path / "r.html"], ["measure", fifo, "--pairs", pairs],
+                ["undistort", fifo, calibrated[0], "--out", tmp_path / "u"]]
+    commands = [[str(a) for a in args] for args in commands]
+    try:
+        done = subprocess.run([sys.executable, "-c", _EACH_COMMAND, json.dumps(commands)], capture_output=True,
+                              text=True, timeout=90)
+        answers = done.stdout.splitlines()
+    except subprocess.TimeoutExpired as stopped:
+        answers = (stopped.stdout or b"").decode().splitlines()
+    assert len(answers) == len(commands), f"blocked at {commands[len(answers)]}"
+    for args, answer in zip(commands, answers):
+        code, err = json.loads(answer)
+        one_line_exit_2(code, err)
+        assert "not a regular file" in err, (args, err)
 
 
 def test_3_17_the_api_refuses_wrong_types_with_an_input_error(left_obs, calibrated, tmp_path):

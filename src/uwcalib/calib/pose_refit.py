@@ -197,100 +197,107 @@ def _score_refit(code, params, board, observed, view_start, starts, steps, metri
     (R0 (V, 3, 3), t0 (V, 3), homographies (V, 3, 3), board normalisations (V, 3, 3), start mode):
     given, from the pixel homography, or from the candidate's ray homography), ``steps``
     Gauss-Newton steps, then the metric of the residuals → (P,); ``kept``: (out_R (P, V, 3, 3),
-    out_t (P, V, 3), keep_poses), the final poses written there when keep_poses. Written for the compiler as much as for the reader (issue 21:
-    kb4's serial copy compiled in 30 s, now 16 s): no slice assignments of arrays (each compiles
-    numba's shape-mismatch message), no matrix products (BLAS calls), one call site of the inlined
-    model map."""
-    R0, t0, homographies, board_norm, start_mode = starts
-    out_R, out_t, keep_poses = kept
+    out_t (P, V, 3), keep_poses), the final poses written there when keep_poses. A loop over the
+    candidates, each scored by :func:`_refit_candidate`, compiled once and called by the parallel
+    and the serial variant alike (the body inlined in each cost a second compilation of it: 19-22 s
+    per model on 2 cores, issue 21)."""
     n_candidates = params.shape[0]
-    n_views = view_start.shape[0] - 1
-    n_points = board.shape[0]
     out = np.empty(n_candidates)
     for p in numba.prange(n_candidates):
-        k = params[p]
-        J = np.empty((2, 6))
-        Jm = np.empty((2, 3))
-        r = np.empty(2)
-        delta = np.empty(6)
-        R = np.empty((3, 3))  # the view's pose, and the Gauss-Newton system: allocated once per
-        t = np.empty(3)  # candidate (an allocation per view cost time on every thread)
-        JtJ = np.zeros((6, 6))
-        Jtr = np.zeros(6)
-        total_dist = 0.0
-        total_sq = 0.0
-        tutorial = 0.0
-        bad = False
-        for v in range(n_views):
-            if start_mode == _PIXEL_HOMOGRAPHY:
-                _homography_pose(k, homographies[v], R, t)
-            elif start_mode == _RAY_HOMOGRAPHY:
-                if not _ray_homography_pose(code, k, board, observed, view_start[v], view_start[v + 1],
-                                            board_norm[v], R, t):
-                    bad = True
-                    break
-            else:  # element by element: a slice assignment compiles numba's shape-mismatch message (5 s)
-                for i in range(3):
-                    t[i] = t0[v, i]
-                    for j in range(3):
-                        R[i, j] = R0[v, i, j]
-            # Gauss-Newton steps on the pose, then the residuals at the final pose: one pass over the
-            # view's corners per step and one call site of _point (each is inlined: two took 40 % longer
-            # to compile)
-            view_sq = 0.0
-            for step in range(steps + 1):
-                last = step == steps
-                for i in range(6):
-                    Jtr[i] = 0.0
-                    for c in range(6):
-                        JtJ[i, c] = 0.0
-                for m in range(view_start[v], view_start[v + 1]):
-                    ok = _point(code, k, board[m, 0], board[m, 1], board[m, 2], R, t, observed[m, 0], observed[m, 1],
-                                J, r, Jm)
-                    if last:
-                        if not ok:
-                            bad = True
-                            break
-                        sq = r[0] * r[0] + r[1] * r[1]
-                        view_sq += sq
-                        total_sq += sq
-                        total_dist += math.sqrt(sq)
-                    elif ok:
-                        for i in range(6):
-                            Jtr[i] += J[0, i] * r[0] + J[1, i] * r[1]
-                            for c in range(i, 6):
-                                JtJ[i, c] += J[0, i] * J[0, c] + J[1, i] * J[1, c]
-                if last:
-                    break
-                for i in range(6):
-                    for c in range(i):
-                        JtJ[i, c] = JtJ[c, i]
-                    JtJ[i, i] += 1e-12 * (1.0 + JtJ[i, i])
-                finite = True
-                for i in range(6):
-                    finite &= math.isfinite(Jtr[i])
-                    for c in range(6):
-                        finite &= math.isfinite(JtJ[i, c])
-                for i in range(6):
-                    Jtr[i] = -Jtr[i]
-                if not finite or not solve_small(JtJ, Jtr, delta):
-                    bad = True
-                    break
-                _rotate(R, delta[:3])
-                t[0] += delta[3]
-                t[1] += delta[4]
-                t[2] += delta[5]
-            if bad and step < steps:  # a step failed: the candidate is out (its final residuals not needed)
-                break
-            tutorial += math.sqrt(view_sq) / (view_start[v + 1] - view_start[v])
-            if keep_poses:
-                for i in range(3):
-                    out_t[p, v, i] = t[i]
-                    for j in range(3):
-                        out_R[p, v, i, j] = R[i, j]
-        value = reduce_metric(metric, total_dist, total_sq, tutorial, n_points, n_views)
-        out[p] = value if (not bad and np.isfinite(value)) else np.inf
+        out[p] = _refit_candidate(code, params[p], board, observed, view_start, starts, steps, metric, kept, p)
     return out
+
+
+def _refit_candidate(code, k, board, observed, view_start, starts, steps, metric, kept, p):  # pragma: no cover - compiled
+    """:func:`_score_refit`'s score of candidate ``p``, params ``k`` (D,). Written for the compiler
+    as much as for the reader (issue 21: kb4's serial copy compiled in 30 s, then 16 s): no slice
+    assignments of arrays (each compiles numba's shape-mismatch message), no matrix products (BLAS
+    calls), one call site of the inlined model map."""
+    R0, t0, homographies, board_norm, start_mode = starts
+    out_R, out_t, keep_poses = kept
+    n_views = view_start.shape[0] - 1
+    n_points = board.shape[0]
+    J = np.empty((2, 6))
+    Jm = np.empty((2, 3))
+    r = np.empty(2)
+    delta = np.empty(6)
+    R = np.empty((3, 3))  # the view's pose, and the Gauss-Newton system: allocated once per
+    t = np.empty(3)  # candidate (an allocation per view cost time on every thread)
+    JtJ = np.zeros((6, 6))
+    Jtr = np.zeros(6)
+    total_dist = 0.0
+    total_sq = 0.0
+    tutorial = 0.0
+    bad = False
+    for v in range(n_views):
+        if start_mode == _PIXEL_HOMOGRAPHY:
+            _homography_pose(k, homographies[v], R, t)
+        elif start_mode == _RAY_HOMOGRAPHY:
+            if not _ray_homography_pose(code, k, board, observed, view_start[v], view_start[v + 1],
+                                        board_norm[v], R, t):
+                bad = True
+                break
+        else:  # element by element: a slice assignment compiles numba's shape-mismatch message (5 s)
+            for i in range(3):
+                t[i] = t0[v, i]
+                for j in range(3):
+                    R[i, j] = R0[v, i, j]
+        # Gauss-Newton steps on the pose, then the residuals at the final pose: one pass over the
+        # view's corners per step and one call site of _point (each is inlined: two took 40 % longer
+        # to compile)
+        view_sq = 0.0
+        for step in range(steps + 1):
+            last = step == steps
+            for i in range(6):
+                Jtr[i] = 0.0
+                for c in range(6):
+                    JtJ[i, c] = 0.0
+            for m in range(view_start[v], view_start[v + 1]):
+                ok = _point(code, k, board[m, 0], board[m, 1], board[m, 2], R, t, observed[m, 0], observed[m, 1],
+                            J, r, Jm)
+                if last:
+                    if not ok:
+                        bad = True
+                        break
+                    sq = r[0] * r[0] + r[1] * r[1]
+                    view_sq += sq
+                    total_sq += sq
+                    total_dist += math.sqrt(sq)
+                elif ok:
+                    for i in range(6):
+                        Jtr[i] += J[0, i] * r[0] + J[1, i] * r[1]
+                        for c in range(i, 6):
+                            JtJ[i, c] += J[0, i] * J[0, c] + J[1, i] * J[1, c]
+            if last:
+                break
+            for i in range(6):
+                for c in range(i):
+                    JtJ[i, c] = JtJ[c, i]
+                JtJ[i, i] += 1e-12 * (1.0 + JtJ[i, i])
+            finite = True
+            for i in range(6):
+                finite &= math.isfinite(Jtr[i])
+                for c in range(6):
+                    finite &= math.isfinite(JtJ[i, c])
+            for i in range(6):
+                Jtr[i] = -Jtr[i]
+            if not finite or not solve_small(JtJ, Jtr, delta):
+                bad = True
+                break
+            _rotate(R, delta[:3])
+            t[0] += delta[3]
+            t[1] += delta[4]
+            t[2] += delta[5]
+        if bad and step < steps:  # a step failed: the candidate is out (its final residuals not needed)
+            break
+        tutorial += math.sqrt(view_sq) / (view_start[v + 1] - view_start[v])
+        if keep_poses:
+            for i in range(3):
+                out_t[p, v, i] = t[i]
+                for j in range(3):
+                    out_R[p, v, i, j] = R[i, j]
+    value = reduce_metric(metric, total_dist, total_sq, tutorial, n_points, n_views)
+    return value if (not bad and np.isfinite(value)) else np.inf
 
 
 _REFIT_KERNELS: dict[int, tuple] = {}
@@ -305,8 +312,9 @@ def refit_kernels(code: int):
         residual = numba.njit(inline="always")(_clone(_point.py_func, suffix, {"point": functions["point"]}))
         ray_pose = numba.njit(cache=True)(
             _clone(_ray_homography_pose.py_func, suffix, {"unproject_point": functions["unproject_point"]}))
-        _REFIT_KERNELS[code] = compile_pair(_score_refit, constants={"_point": residual, "_ray_homography_pose": ray_pose},
-                                            suffix=suffix)
+        candidate = numba.njit(cache=True, error_model="numpy")(_clone(
+            _refit_candidate, suffix, {"_point": residual, "_ray_homography_pose": ray_pose}))
+        _REFIT_KERNELS[code] = compile_pair(_score_refit, constants={"_refit_candidate": candidate}, suffix=suffix)
     return _REFIT_KERNELS[code]
 
 

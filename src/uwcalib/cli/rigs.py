@@ -97,7 +97,8 @@ def rig_command(cameras, pattern, square, board, squares, marker, dictionary, mo
 @_force_option
 def measure_command(rig_file, pairs, force) -> None:
     """Lengths between point pairs seen by a rig's cameras, with their 1-sigma (the rig's
-    calibration covariance and pixel noise), in the unit of the rig's --square."""
+    calibration covariance and pixel noise), in the unit of the rig's --square. RIG_FILE: a rig
+    file, a Kalibr camchain (mm) or a folder of a ROS stereo pair (rig --ros)."""
     from ..rig.measure import format_rows, measure_pairs
 
     click.echo(format_rows(measure_pairs(trusted_rig(rig_file, force), pairs)))
@@ -106,24 +107,36 @@ def measure_command(rig_file, pairs, force) -> None:
 @cli.command("rig-check")
 @click.argument("rig_file", type=click.Path(path_type=Path))
 @click.argument("cameras", nargs=-1, required=True)
-@click.option("--pattern", default="9x6", show_default=True, help="Chessboard inner corners COLSxROWS.")
-@click.option("--square", required=True, type=float, help="Square side (the unit of the rig).")
+@click.option("--pattern", help="Chessboard inner corners COLSxROWS (default 9x6).")
+@click.option("--square", type=float, help="Square side (the unit of the rig); a board file gives its own.")
+@_target_options
 @click.option("--detector", default="auto", show_default=True, type=click.Choice(DETECTORS))
 @click.option("--plot", "plot_path", type=click.Path(path_type=Path), help="Also draw error against range (PNG).")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
 @_force_option
-def rig_check_command(rig_file, cameras, pattern, square, detector, plot_path, quiet, force) -> None:
+def rig_check_command(rig_file, cameras, pattern, square, board, squares, marker, dictionary, detector, plot_path,
+                      quiet, force) -> None:
     """The board's known lengths re-measured by a rig in captures not used to calibrate it
-    (NAME=FOLDER per camera, or two folders for the rig's two cameras): error in % against distance."""
+    (NAME=FOLDER per camera, or two folders for the rig's two cameras): error in % against distance.
+    RIG_FILE: a rig file, a Kalibr camchain (mm) or a folder of a ROS stereo pair (rig --ros). A
+    ChArUco board (--board) is measured on the corners two cameras both saw, partial views too."""
     from ..rig.check import format_rows, plot_rows, rig_check
     from ..rig.command import parse_assignments
 
-    check_outputs([("--plot", plot_path, "png")], [rig_file])
+    target = None
+    if board is not None:
+        _check_board_options(board, pattern, square, squares, marker)
+        target = _target(None, square, board, squares, marker, dictionary)
+    elif square is None:
+        raise InputError("--square is needed (the side of a square, the unit of the rig)")
+    else:
+        square = _check_square_limit(check_square(square, "--square"))
+    check_outputs([("--plot", plot_path, "png")], [rig_file] + ([Path(board)] if board not in (None, "charuco") else []))
     rig = trusted_rig(rig_file, force)
     if all("=" not in c for c in cameras) and len(cameras) == len(rig.names):
         cameras = [f"{n}={c}" for n, c in zip(rig.names, cameras)]
-    rows, how = rig_check(rig, parse_assignments(cameras, "camera"), parse_pattern(pattern),
-                          _check_square_limit(check_square(square, "--square")), detector=detector, quiet=quiet)
+    rows, how = rig_check(rig, parse_assignments(cameras, "camera"), parse_pattern(pattern or "9x6"),
+                          square if target is None else 1.0, detector=detector, quiet=quiet, board=target)
     if plot_path:
         plot_rows(rows, plot_path)
     click.echo(f"{how}\n{format_rows(rows)}" + (f"\nwrote {plot_path}" if plot_path else ""))

@@ -66,16 +66,17 @@ def check_captures(rig, captures, labels) -> list[dict]:
 
 
 def rig_check(rig, folders: dict, pattern, square: float, *, detector: str = "auto", quiet: bool = True,
-              cache_dir=None):
+              cache_dir=None, board=None):
     """Detect and pair the images of ``folders`` ({camera: folder}, the rig's names) and
-    :func:`check_captures` them → (rows, the pairing's line)."""
+    :func:`check_captures` them → (rows, the pairing's line). board: a target or board file
+    instead of the chessboard of ``pattern`` and ``square`` (ChArUco views may be partial)."""
     from .pairing import captures_from_folders
 
     unknown = [n for n in folders if n not in rig.cameras]
     if unknown:
         raise InputError(f"rig-check: no camera called {unknown[0]!r} in the rig ({', '.join(rig.names)})")
     captures, sizes, labels, pairing = captures_from_folders(folders, pattern, square, detector=detector, quiet=quiet,
-                                                             cache_dir=cache_dir)
+                                                             cache_dir=cache_dir, board=board)
     for name, size in sizes.items():
         if tuple(size) != tuple(rig.cameras[name].image_size):
             raise InputError(f"rig-check: camera {name}'s images are {size[0]}x{size[1]}, the rig's "

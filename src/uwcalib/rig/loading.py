@@ -121,25 +121,71 @@ def _is_rig_file(path) -> bool:
         return False
 
 
-def load(path, *, force: bool = False):
+def load(path, *more, force: bool = False):
     """The camera of a calibration file — a :class:`~uwcalib.models.Camera` — or the
-    :class:`~uwcalib.rig.Rig` of a rig file: any file uwcalib writes, and the OpenCV YAML / ROS
-    camera_info files it reads. A file whose recorded verdict refused the calibration (written
-    with ``--force``) is refused, naming the reason, unless ``force=True`` — as every command that
-    reads a calibration does. Every error is an :class:`InputError` naming the file."""
+    :class:`~uwcalib.rig.Rig` of a rig file: any file uwcalib writes, and the files it reads — an
+    OpenCV YAML or ROS camera_info file (a camera); a Kalibr camchain (a rig, its lengths in mm); a
+    ROS stereo pair, as two camera_info files (``load("left.yaml", "right.yaml")``, the first the
+    reference) or the folder ``uwcalib rig --ros`` writes (a rig). A file whose recorded verdict
+    refused the calibration (written with ``--force``) is refused, naming the reason, unless
+    ``force=True`` — as every command that reads a calibration does (camchains and ROS files
+    record no verdict). Every error is an :class:`InputError` naming the file."""
+    from pathlib import Path
+
     from ..core.safety import path_text
     from ..outputs.calibfile import camera_from_record, load as load_record, verdict_in
+    from .exports import read_kalibr, read_ros_pair
 
     path = path_text(path)
+    if more:
+        if len(more) != 1:
+            raise InputError(f"load: {1 + len(more)} files; give one file, or the two camera_info files of a ROS "
+                             "stereo pair", param="path")
+        return read_ros_pair(path, path_text(more[0]))
+    if Path(path).is_dir():
+        return _ros_folder(Path(path))
     if _is_rig_file(path):
         rig = load_rig(path)
         if not force and rig.verdict is not None and not rig.verdict.ok and rig.verdict.reasons:
             raise InputError(f"{path}: the rig was recorded as not trusted ({rig.verdict}); --force (Python: "
                              "force=True) uses it anyway")
         return rig
+    if _is_camchain(path):
+        return read_kalibr(path)
     record = load_record(path)
     verdict = verdict_in(record)
     if not force and verdict is not None and not verdict[0]:
         raise InputError(f"{path}: the calibration was recorded as not trusted ({verdict[1]}); --force (Python: "
                          "force=True) uses it anyway")
     return camera_from_record(record, path)
+
+
+def _is_camchain(path) -> bool:
+    """Whether ``path`` is a Kalibr camchain: plain YAML (no ``%YAML`` header) whose first key is
+    ``cam0``, a map holding ``T_cn_cnm1``-style camera nodes; False for anything else, whose own
+    reader then names what it is."""
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        if not path.is_file() or path.suffix.lower() not in (".yaml", ".yml"):
+            return False
+        head = path.read_bytes()[:4096].decode("utf-8", "replace")
+    except OSError:
+        return False
+    lines = [line for line in head.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+    return bool(lines) and lines[0].rstrip() == "cam0:"
+
+
+def _ros_folder(folder):
+    """The rig of the folder ``uwcalib rig --ros`` writes: the two camera_info files in it (``*.yaml``),
+    the reference the one whose projection has no translation."""
+    from .exports import _ros_matrices, read_ros_pair
+
+    files = sorted(p for p in folder.glob("*.yaml") if p.is_file())
+    if len(files) != 2:
+        raise InputError(f"{folder}: a folder is read as a ROS stereo pair, two camera_info files (NAME.yaml); "
+                         f"it holds {len(files)}", param="path")
+    if abs(_ros_matrices(files[0])[1][0, 3]) > abs(_ros_matrices(files[1])[1][0, 3]):
+        files.reverse()  # the right camera's P carries the baseline
+    return read_ros_pair(files[0], files[1])
