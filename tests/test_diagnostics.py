@@ -89,14 +89,16 @@ def _line_residual(corners, pattern):
 def test_undistort_straightens_lines(tmp_path, capsys):
     from uwcalib.synth import SynthSpec, synthesize
 
-    theta = np.array([560.0, 561.0, 641.0, 362.0, -0.42, 0.22, -0.06, 0.0008, -0.0005])  # wide angle
+    # wide angle, 960x540 (the lines' curvature is the distortion's, in normalised coordinates:
+    # 0.56 of the pixels of 1280x720 renders the same test)
+    theta = np.array([420.0, 420.75, 480.75, 271.5, -0.42, 0.22, -0.06, 0.0008, -0.0005])
     K, dist = uwcalib.theta_to_opencv(theta)
-    truth = synthesize(tmp_path / "wide", SynthSpec(seed=3, views=3, holdout_views=0, water="none",
+    truth = synthesize(tmp_path / "wide", SynthSpec(seed=3, views=3, holdout_views=0, water="none", image_size=(960, 540),
                                                    camera_matrix=K, dist_coeffs=dist))
     calib = tmp_path / "true.yaml"  # the true camera, as a ROS camera_info file
     from uwcalib.models import OPENCV5, Camera
 
-    calib.write_text(calibfile.camera_info_text(Camera(OPENCV5, theta, (1280, 720))))
+    calib.write_text(calibfile.camera_info_text(Camera(OPENCV5, theta, (960, 540))))
     code = main(["undistort", str(calib), str(tmp_path / "wide"), "--out", str(tmp_path / "flat"), "--alpha", "1", "-q"])
     assert code == 0
     checked = 0

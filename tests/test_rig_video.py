@@ -45,11 +45,12 @@ def test_the_render_holds_its_clocks(videos):
 
 
 def test_a_given_offset_pairs_the_frames_and_the_rig_finds_its_baseline(videos, tmp_path, capsys):
-    """Given the true offset, frames are paired 0.2 frame apart and the baseline is within 3 % of
-    the truth. Measured here +1.6 mm of 100; over 8 seeds rms 2.5 mm, at most 5.3 (docs/rigs.md
-    "Videos"): 5-13 captures of a 7x5 board in 240x180 frames, paired frames up to half a frame
-    apart while the board moves. 3 % is twice this render's error and above the seeds' rms; a
-    wrong pairing (a frame off: 25 ms → 100 ms) moves it by 20 % (seed 7's 20 mm)."""
+    """Given the true offset, frames are paired 0.2 frame apart (the right camera's corners then
+    interpolated to the left's frame times) and the baseline is within 3 % of the truth. Measured
+    here +1.1 mm of 100 (+1.6 with whole frames); over 8 seeds rms 1.2 mm, at most 2.4 (whole
+    frames: rms 2.0, at most 4.7; docs/rigs.md "Videos"): 5-13 captures of a 7x5 board in 240x180
+    frames while the board moves. 3 % is above this render's error and the seeds' worst; a wrong
+    pairing (a frame off: 25 ms → 100 ms) moves it by 20 % (seed 7's 20 mm, another offset)."""
     code, out, path = _rig(videos, tmp_path, capsys, "--offset", f"right={TRUE_OFFSET}")
     assert code == 0, out.err
     assert f"right offset +{TRUE_OFFSET:.4f} s (given)" in out.out
@@ -147,3 +148,44 @@ def test_an_estimate_near_half_a_frame_is_said_to_risk_the_pairing():
     assert "a frame off" in _near_half(Offset(4.55 / FPS, 0.1 / FPS, FPS, given=False), FPS)
     assert _near_half(Offset(4.2 / FPS, 0.1 / FPS, FPS, given=False), FPS) == ""
     assert _near_half(Offset(4.5 / FPS, fps=FPS), FPS) == ""  # given: the user's
+
+
+def test_each_frame_is_interpolated_towards_its_neighbour_on_the_first_cameras_clock():
+    """The right camera 0.35 s = 2.8 frames behind at 8 fps: the left's frame i is paired with the
+    right's frame i - 3, 0.2 frame before the left's time, so the right's corners move 0.2 of the
+    way to its frame i - 2; corners found in one frame only are dropped, and a neighbour that lost
+    too many of them, or whose corners jumped by a large part of the board, leaves the paired frame
+    whole."""
+    from types import SimpleNamespace
+
+    from uwcalib.detection.views import ViewDetection
+    from uwcalib.rig.video_pairing import interpolate_corners, neighbour_frames
+    from uwcalib.rig.video_sync import Offset
+
+    tracks = {name: SimpleNamespace(video=SimpleNamespace(fps=FPS)) for name in ("left", "right")}
+    offsets = {"left": Offset(0.0, fps=FPS), "right": Offset(TRUE_OFFSET, fps=FPS)}
+    between = neighbour_frames(tracks, offsets, [{"left": 10, "right": 7}, {"right": 30}, {"left": 12, "right": 10}])
+    assert set(between) == {("right", 0), ("right", 2)}  # a capture without the left's frame has no time to meet
+    assert between[("right", 0)][0] == 8 and between[("right", 0)][1] == pytest.approx(0.2)
+    assert between[("right", 2)][0] == 9 and between[("right", 2)][1] == pytest.approx(0.8)  # the time is at 9.2
+
+    ids = np.arange(10)
+    here = ViewDetection(np.column_stack([ids * 10.0, ids * 0.0]), ids, "classic", "", 1.0, np.full(10, 0.1))
+    there = ViewDetection(here.corners[2:] + [5.0, 2.0], ids[2:], "classic", "", 1.0, np.full(8, 0.3))
+    mixed = interpolate_corners(here, there, 0.2)
+    np.testing.assert_array_equal(mixed.ids, ids[2:])
+    np.testing.assert_allclose(mixed.corners, here.corners[2:] + [1.0, 0.4])
+    np.testing.assert_allclose(mixed.sigma, np.hypot(0.8 * 0.1, 0.2 * 0.3))
+    few = ViewDetection(here.corners[:3], ids[:3], "classic", "", 1.0, None)
+    assert interpolate_corners(here, few, 0.2) is here and interpolate_corners(here, None, 0.2) is here
+    # the neighbour found the board numbered from its other end (a rendered pair, seed 6, had one:
+    # interpolated through it, its baseline came out 240 mm for 100)
+    flipped = ViewDetection(here.corners[::-1].copy(), ids, "classic", "", 1.0, None)
+    assert interpolate_corners(here, flipped, 0.2) is here
+
+
+def test_interpolated_pairs_say_so_and_whole_frames_can_be_asked_for(videos, tmp_path, capsys):
+    code, out, _ = _rig(videos, tmp_path, capsys, "--offset", f"right={TRUE_OFFSET}")
+    assert code == 0 and "corners interpolated to the first camera's frame times" in out.out, out.err
+    code, out, _ = _rig(videos, tmp_path, capsys, "--offset", f"right={TRUE_OFFSET}", "--whole-frames")
+    assert code == 0 and "corners interpolated" not in out.out, out.err

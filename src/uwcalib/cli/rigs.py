@@ -45,12 +45,15 @@ from ._shared import (_check_board_options, _check_square_limit, _force_option, 
 @click.option("--max-frames", type=int,
               help=f"Videos: at most this many captures (default {DEFAULT_MAX_FRAMES}), chosen as calibrate chooses "
                    "a video's frames.")
+@click.option("--whole-frames", is_flag=True,
+              help="Videos: each camera's frame nearest the first camera's, whole (up to half a frame apart), "
+                   "instead of its corners interpolated between its two nearest frames.")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--force", is_flag=True, help="Write a rig whose verdict is not ok (recorded as not trusted).")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
 def rig_command(cameras, pattern, square, board, squares, marker, dictionary, models, housings, port, detector, output,
-                json_path, ros_dir, kalibr_path, square_unit, report_path, offsets, max_frames, no_cache, force,
-                quiet) -> None:
+                json_path, ros_dir, kalibr_path, square_unit, report_path, offsets, max_frames, whole_frames, no_cache,
+                force, quiet) -> None:
     """Calibrate a stereo or multi-camera rig: NAME=FOLDER per camera (the first the reference),
     images paired by the number in their file names (or by order when the counts match); or
     NAME=VIDEO per camera, frames paired by time (--offset, or the offsets estimated from the
@@ -71,8 +74,9 @@ def rig_command(cameras, pattern, square, board, squares, marker, dictionary, mo
         square = _check_square_limit(check_square(square, "--square"))
     outputs = RigOutputs(output, json_path, ros_dir, kalibr_path, report_path, square_unit, force)
     videos = None
-    if offsets or max_frames is not None:
-        videos = VideoSync(offsets=list(offsets), max_frames=DEFAULT_MAX_FRAMES if max_frames is None else max_frames)
+    if offsets or max_frames is not None or whole_frames:
+        videos = VideoSync(offsets=list(offsets), max_frames=DEFAULT_MAX_FRAMES if max_frames is None else max_frames,
+                           interpolate=not whole_frames)
     try:
         rig, how, replaced, scored = rig_from_folders(
             cameras, pattern or "9x6", square, models, detector, outputs, quiet=quiet,

@@ -11,7 +11,10 @@ chose is a candidate; in it, every camera's frame that is sharp and still (chose
 only as a near-duplicate or as adding little) is kept. Candidates seen by more cameras come first
 (then by how many cameras chose them), up to ``max_frames``; a capture some cameras miss stays as
 the evidence of the cameras that see the board. The kept frames are then detected at full
-resolution (:func:`uwcalib.detection.views.detect_view`).
+resolution (:func:`uwcalib.detection.views.detect_view`), with each other camera's frame on the
+other side of the first camera's frame time: its corners are interpolated to that time
+(:func:`interpolate_corners`; ``VideoSync(interpolate=False)``, ``--whole-frames``: the paired
+frame whole, up to half a frame apart).
 """
 
 from __future__ import annotations
@@ -40,6 +43,9 @@ class VideoSync:
     offsets: dict = field(default_factory=dict)
     max_frames: int = DEFAULT_MAX_FRAMES
     selection: str = "information"
+    #: each other camera's corners interpolated to the first camera's frame time, between its two
+    #: frames nearest that time (False: its nearest frame, up to half a frame apart)
+    interpolate: bool = True
 
 
 @dataclass
@@ -128,6 +134,61 @@ def pair_frames(tracks: dict, offsets: dict) -> list[dict]:
     return captures + sorted(alone, key=lambda c: next(iter(c.values())))
 
 
+def neighbour_frames(tracks: dict, offsets: dict, captures: list[dict]) -> dict:
+    """{(camera, capture index): (its other frame nearest the first camera's frame time, weight)}
+    for every camera but the first in every capture holding the first's frame: the frame on the
+    other side of that time, and its weight in a linear interpolation, the time's distance from
+    the paired frame in frame periods (below 0.5)."""
+    names = list(tracks)
+    first_fps = tracks[names[0]].video.fps
+    out = {}
+    for i, capture in enumerate(captures):
+        if names[0] not in capture:
+            continue
+        time = capture[names[0]] / first_fps  # on the first camera's clock
+        for name in names[1:]:
+            if name not in capture:
+                continue
+            frames = (time - offsets[name].seconds) * tracks[name].video.fps  # on this camera's frame count
+            lag = frames - capture[name]
+            if abs(lag) > 1e-6:
+                out[(name, i)] = (capture[name] + (1 if lag > 0 else -1), float(abs(lag)))
+    return out
+
+
+#: an interpolation keeps at least this share of the paired frame's corners (those both frames
+#: found), else the paired frame is used whole
+MIN_SHARED_CORNERS = 0.5
+#: nor is a frame interpolated whose corners' median step to the neighbour's exceeds this share of
+#: the board's extent in the image (a chessboard found numbered from its other end in one frame
+#: moves every corner by about the board's size)
+MAX_STEP = 0.2
+
+
+def interpolate_corners(found, other, weight: float):
+    """The corners of ``found`` (a :class:`~uwcalib.detection.views.ViewDetection`) moved
+    ``weight`` of the way to where ``other`` (the camera's neighbouring frame) saw the same corner
+    ids, σ combined as for a weighted mean of independent positions; ``found`` itself when
+    ``other`` lost the board or too many of its corners."""
+    from dataclasses import replace
+
+    if other is None or other.corners is None:
+        return found
+    rows = {int(c): r for r, c in enumerate(other.ids)}
+    keep = np.array([r for r, c in enumerate(found.ids) if int(c) in rows], int)
+    if len(keep) < max(4, MIN_SHARED_CORNERS * len(found.ids)):
+        return found
+    there = np.array([rows[int(c)] for c in found.ids[keep]], int)
+    span = np.ptp(found.corners[keep], axis=0).max()
+    if np.median(np.linalg.norm(other.corners[there] - found.corners[keep], axis=1)) > MAX_STEP * span:
+        return found  # a board moved that far in a frame, or found numbered from its other end: not interpolated
+    corners = (1.0 - weight) * found.corners[keep] + weight * other.corners[there]
+    sigma = None if found.sigma is None else found.sigma[keep]
+    if sigma is not None and other.sigma is not None:
+        sigma = np.hypot((1.0 - weight) * sigma, weight * other.sigma[there])
+    return replace(found, corners=corners, ids=found.ids[keep], sigma=sigma)
+
+
 def choose_captures(tracks: dict, captures: list[dict], max_frames: int) -> list[dict]:
     """The captures to calibrate from, each reduced to its cameras' usable frames (module doc)."""
     names = list(tracks)
@@ -163,13 +224,21 @@ def captures_from_videos(videos: dict, target, *, detector: str = "auto", sync: 
     offsets = clock_offsets(tracks, target, sync.offsets)
     paired = pair_frames(tracks, offsets)
     chosen = choose_captures(tracks, paired, sync.max_frames)
-    detected = {n: _detect(t, target, detector, {c[n] for c in chosen if n in c}) for n, t in tracks.items()}
+    between = neighbour_frames(tracks, offsets, chosen) if sync.interpolate else {}
+    detected = {n: _detect(t, target, detector, {c[n] for c in chosen if n in c} |
+                           {k for (m, _), (k, _) in between.items() if m == n}) for n, t in tracks.items()}
     template = target.object_points()
     captures, table = {}, {}
+    interpolated = {name: 0 for name in videos}
     for name in videos:
         obj, img, sigma, names = [], [], [], []
-        for capture in chosen:
+        for i, capture in enumerate(chosen):
             found = detected[name].get(capture.get(name))
+            if (name, i) in between and found is not None and found.corners is not None:
+                k, weight = between[(name, i)]
+                mixed = interpolate_corners(found, detected[name].get(k), weight)
+                interpolated[name] += mixed is not found
+                found = mixed
             ok = found is not None and found.corners is not None
             obj.append(template[found.ids] if ok else None)
             img.append(found.corners if ok else None)
@@ -183,6 +252,9 @@ def captures_from_videos(videos: dict, target, *, detector: str = "auto", sync: 
     table = {n: [names[i] for i in keep] for n, names in table.items()}
     labels = [labels[i] for i in keep]
     how = _how(list(videos), offsets, paired, table)
+    if sync.interpolate and any(interpolated.values()):
+        how += "; corners interpolated to the first camera's frame times between the two nearest frames: " + \
+            ", ".join(f"{name} in {count} captures" for name, count in interpolated.items() if count)
     sizes = {n: t.video.size for n, t in tracks.items()}
     return captures, sizes, labels, Pairing(labels, table, how), offsets
 
