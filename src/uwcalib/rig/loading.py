@@ -161,9 +161,9 @@ def load(path, *more, force: bool = False):
 
 
 def _is_camchain(path) -> bool:
-    """Whether ``path`` is a Kalibr camchain: plain YAML (no ``%YAML`` header) whose first key is
-    ``cam0``, a map holding ``T_cn_cnm1``-style camera nodes; False for anything else, whose own
-    reader then names what it is."""
+    """Whether ``path`` looks like a Kalibr camchain: a ``.yaml`` file whose first key (comments
+    aside) is ``cam0``; False for anything else, whose own reader then names what it is (and
+    :func:`.exports.read_kalibr` checks the camchain's nodes)."""
     from pathlib import Path
 
     path = Path(path)
