@@ -19,15 +19,28 @@
    OpenCV's recipes use each camera's views for ``calibrateCamera`` and the joint captures for
    ``stereoCalibrate``; uwcalib every capture in one adjustment (and, to see what the captures of
    one camera bring, the joint captures alone).
+3. With ``--rendered``, rendered rigs (:func:`uwcalib.synth.rendered_rig.synthesize_rig`, as
+   ``uwcalib synth --rig`` makes them: 1280×960 images of the same 9×6 board of 40 mm at synth's
+   distances, 300 mm baseline, converging 4.6°, half the captures whole in both cameras, the rest
+   whole in one only; in air a clean render, in water ``clear`` water behind the same flat port),
+   each in a temporary folder: the corners detected once (:func:`uwcalib.rig.pairing.captures_from_folders`),
+   then scored as the simulated rigs are, the truth read back from ``rig_ground_truth.json`` and
+   each camera's ``ground_truth.json``; also the detected corners' error against the exact projections.
+   ``--corner-noise`` adds Gaussian noise to the detected corners (the renders' corners are far
+   more precise than real images'), the same noisy corners for every method, a table per level
+   (``--noise-draws`` draws of it per rig, each a row of the table).
 
     .venv/bin/python benchmarks/bench_rig.py [--rigs 5] [--water/--no-water] [--seed 0]
+        [--no-simulated] [--rendered [--rendered-rigs 5] [--rendered-seed 1] [--views 26] [--corner-noise 0 0.25] [--noise-draws 4]]
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +50,8 @@ from _common import DATA  # noqa: E402
 
 PAIRS = DATA / "opencv-samples-chessboard-9x6"
 PORT = {"port_distance": 20.0, "glass_thickness": 8.0, "n_glass": 1.49, "n_water": 1.333}
+#: the rendered rigs' images (the simulated rigs')
+RENDER_SIZE = (1280, 960)
 
 
 def _f32(points):
@@ -163,8 +178,45 @@ def visible_bars(sim, bars):
     return bars[inside.reshape(-1, 2).all(axis=1)]
 
 
-def simulated(n_rigs: int, water: bool, seed: int):
+def _subset(captures, indices):
+    """The captures ``indices`` only (every list of each camera: points, pixels and σ where given)."""
+    return {n: tuple([part[i] for i in indices] for part in parts) for n, parts in captures.items()}
+
+
+def _joint_rms(rig, captures, joint):
+    """uwcalib's rms over the joint captures' corners (what ``stereoCalibrate`` fits), px."""
+    squares = corners = 0
+    for n in rig.names:
+        counts = np.array([len(captures[n][1][i]) for i in joint])
+        squares += np.nansum(rig.per_capture_rms[n][joint] ** 2 * counts)
+        corners += counts.sum()
+    return float(np.sqrt(squares / corners))
+
+
+def _score_methods(table, captures, sizes, truth, bars, housing):
+    """OpenCV's two recipes and uwcalib (every capture, and the joint captures alone) on the same
+    ``captures``, each scored against ``truth`` (names, cameras, extrinsics) on ``bars``; a row per
+    method appended to ``table`` → (uwcalib's rig, its seconds, the joint captures)."""
     from uwcalib.rig import calibrate_rig
+
+    recipes, joint = opencv_recipes(captures, sizes)
+    for name, (rms, K1, D1, K2, D2, R, T) in recipes.items():
+        rig = _rig_of(truth.names, K1, D1, K2, D2, R, T, sizes)
+        table.setdefault(name, []).append((rms, *_rig_errors(rig, truth, bars)))
+    t0 = time.perf_counter()
+    rig = calibrate_rig(captures, sizes, **housing)
+    seconds = time.perf_counter() - t0
+    table.setdefault("uwcalib.calibrate_rig", []).append((_joint_rms(rig, captures, joint), *_rig_errors(rig, truth, bars)))
+    rig_joint = calibrate_rig(_subset(captures, joint), sizes, **housing)
+    table.setdefault("uwcalib, joint captures only", []).append((rig_joint.rms, *_rig_errors(rig_joint, truth, bars)))
+    return rig, seconds, joint
+
+
+def _housing(water: bool) -> dict:
+    return {"housing": "flat", "port": PORT} if water else {}
+
+
+def simulated(n_rigs: int, water: bool, seed: int):
     from uwcalib.synth.rig import default_cameras, scale_bars, simulate_rig
 
     where = "behind flat ports (8 mm acrylic at 20 mm), in water" if water else "in air"
@@ -179,42 +231,148 @@ def simulated(n_rigs: int, water: bool, seed: int):
         sim = simulate_rig(rng, cameras, n_captures=n_captures, both_fraction=0.5)
         bars = visible_bars(sim, scale_bars(rng, 200, 1000.0, (1000.0, 4000.0), cameras_centre=[150.0, 0.0, 0.0]))[:40]
         sizes = {n: c.image_size for n, c in sim.cameras.items()}
-        recipes, joint = opencv_recipes(sim.captures, sizes)
-        for name, (rms, K1, D1, K2, D2, R, T) in recipes.items():
-            rig = _rig_of(sim.names, K1, D1, K2, D2, R, T, sizes)
-            table.setdefault(name, []).append((rms, *_rig_errors(rig, sim, bars)))
-        t0 = time.perf_counter()
-        rig = calibrate_rig(sim.captures, sizes, housing="flat" if water else None, port=PORT if water else None)
-        seconds = time.perf_counter() - t0
-        joint_sq = sum(np.nansum(rig.per_capture_rms[n][joint] ** 2) * 54 for n in rig.names)
-        joint_rms = float(np.sqrt(joint_sq / (2 * 54 * len(joint))))
-        table.setdefault("uwcalib.calibrate_rig", []).append((joint_rms, *_rig_errors(rig, sim, bars)))
-        only = {n: ([sim.captures[n][0][i] for i in joint], [sim.captures[n][1][i] for i in joint]) for n in sim.names}
-        rig_joint = calibrate_rig(only, sizes, housing="flat" if water else None, port=PORT if water else None)
-        table.setdefault("uwcalib, joint captures only", []).append((rig_joint.rms, *_rig_errors(rig_joint, sim, bars)))
+        rig, seconds, joint = _score_methods(table, sim.captures, sizes, sim, bars, _housing(water))
         print(f"  rig {k}: {n_captures} captures, {len(joint)} joint; calibrate_rig {seconds:.1f} s, rms over all "
               f"corners {rig.rms:.4f} px; verdict: {rig.verdict}")
+    _print_table(table)
+    return table
+
+
+def _print_table(table, digits: int = 3):
+    """The methods' medians over the rigs, the length errors per rig, uwcalib against OpenCV's
+    better recipe, and uwcalib's predicted 1σ length against the error found."""
     print(f"  {'method':<44s} {'rms(joint) px':>13s} {'|Δbaseline| mm':>15s} {'Δrotation °':>12s} "
           f"{'length err rms %':>17s} {'(per rig)':<40s} {'pred. 1σ %':>10s}")
     medians = {}
     for name, rows in table.items():
         rows = np.array(rows)
         medians[name] = float(np.median(rows[:, 3]))
-        per_rig = " ".join(f"{v:.3f}" for v in rows[:, 3])
-        pred = f"{np.median(rows[:, 4]):10.3f}" if np.isfinite(rows[:, 4]).all() else f"{'-':>10s}"
+        per_rig = " ".join(f"{v:.{digits}f}" for v in rows[:, 3])
+        pred = f"{np.median(rows[:, 4]):10.{digits}f}" if np.isfinite(rows[:, 4]).all() else f"{'-':>10s}"
         print(f"  {name:<44s} {np.median(rows[:, 0]):13.4f} {np.median(np.abs(rows[:, 1])):15.4f} "
-              f"{np.median(rows[:, 2]):12.4f} {medians[name]:8.3f} (med) {per_rig:<40s} {pred}")
+              f"{np.median(rows[:, 2]):12.4f} {medians[name]:8.{digits}f} (med) {per_rig:<40s} {pred}")
     ours = np.array(table["uwcalib.calibrate_rig"])[:, 3]
     opencv = {n: np.array(rows)[:, 3] for n, rows in table.items() if not n.startswith("uwcalib")}
     better_name = min(opencv, key=lambda n: medians[n])
     ratio = ours / opencv[better_name]
     print(f"  length error, uwcalib / OpenCV's better recipe ({better_name}): medians {medians['uwcalib.calibrate_rig'] / medians[better_name]:.3f}; "
           f"per rig {' '.join(f'{r:.2f}' for r in ratio)} (median {np.median(ratio):.3f}, uwcalib lower on "
-          f"{int((ratio < 1).sum())} of {len(ratio)}); worst rig {ours.max():.3f} % vs {opencv[better_name].max():.3f} %")
+          f"{int((ratio < 1).sum())} of {len(ratio)}); worst rig {ours.max():.{digits}f} % vs {opencv[better_name].max():.{digits}f} %")
     predicted = np.array(table["uwcalib.calibrate_rig"])[:, 4]
-    print(f"  uwcalib's predicted 1σ length (rms over rigs) {np.sqrt(np.mean(predicted ** 2)):.3f} % vs the empirical "
-          f"length error (rms over rigs) {np.sqrt(np.mean(ours ** 2)):.3f} %")
-    return table
+    print(f"  uwcalib's predicted 1σ length (rms over rigs) {np.sqrt(np.mean(predicted ** 2)):.{digits}f} % vs the empirical "
+          f"length error (rms over rigs) {np.sqrt(np.mean(ours ** 2)):.{digits}f} %")
+
+
+@dataclass
+class TrueRig:
+    """A rendered rig's truth, as :func:`_rig_errors` and :func:`visible_bars` read a simulated
+    one: names, cameras[name] (the exact camera of its images: behind the port in water) and
+    extrinsics[name] (R, t), x_name = R x_first + t."""
+
+    names: list
+    cameras: dict
+    extrinsics: dict
+
+
+def true_rig(folder: Path) -> TrueRig:
+    """The truth ``synth --rig`` wrote into ``folder``: rig_ground_truth.json's poses, each camera
+    folder's ground_truth.json's camera."""
+    from uwcalib.calib.scoring import load_ground_truth
+    from uwcalib.models import Camera, get_model
+    from uwcalib.rig.truth import RIG_GROUND_TRUTH, load_rig_truth
+
+    poses = load_rig_truth(folder / RIG_GROUND_TRUTH)["poses"]
+    cameras = {}
+    for name in poses:
+        truth = load_ground_truth(folder / name)
+        exact = truth["camera_behind_port"] or truth["camera"]
+        size = (truth["camera"]["image_width"], truth["camera"]["image_height"])
+        cameras[name] = Camera(get_model(exact["model"]), np.asarray(exact["theta"], float), size)
+    return TrueRig(list(poses), cameras, poses)
+
+
+def corner_error(folder: Path, captures) -> float:
+    """rms px of the detected corners against the exact projections in ground_truth.json (a view
+    whose corners are numbered from the other end compared in that order), over every camera."""
+    from uwcalib.calib.scoring import load_ground_truth
+
+    squares = []
+    for name, parts in captures.items():
+        views = load_ground_truth(folder / name)["views"]
+        for found, view in zip(parts[1], views):
+            if found is not None:
+                exact = np.asarray(view["corners"], float)
+                squares.append(min(((found - exact) ** 2).sum(axis=1).mean(),
+                                   ((found - exact[::-1]) ** 2).sum(axis=1).mean()))
+    return float(np.sqrt(np.mean(squares)))
+
+
+def board_depths(record) -> np.ndarray:
+    """The board centre's depth in the first camera, mm, per capture of rig_ground_truth.json."""
+    import cv2
+
+    columns, rows = record["board"]["pattern"]
+    centre = np.array([(columns - 1) / 2, (rows - 1) / 2, 0.0]) * record["square"]
+    return np.array([(cv2.Rodrigues(np.asarray(c["rvec"], float))[0] @ centre + c["tvec"])[2]
+                     for c in record["captures"]])
+
+
+def with_noise(captures, sigma_px: float, rng):
+    """The captures with Gaussian noise of ``sigma_px`` per coordinate added to every corner (and
+    without the detector's σ, which no longer describes them); ``sigma_px`` 0: as they are."""
+    if sigma_px == 0:
+        return captures
+    return {n: (parts[0], [None if p is None else p + sigma_px * rng.standard_normal(p.shape) for p in parts[1]])
+            for n, parts in captures.items()}
+
+
+def rendered(n_rigs: int, water: bool, seed: int, views: int, noises=(0.0,), draws: int = 1):
+    """``synth --rig`` rigs (rendered images, detected corners) scored as :func:`simulated` scores
+    its rigs, once per corner noise of ``noises`` (px, added to the detected corners, ``draws``
+    draws of it per rig, each a row; 0: as detected); each rig rendered into a temporary folder,
+    deleted after."""
+    from uwcalib.rig.pairing import captures_from_folders
+    from uwcalib.synth.dataset import SynthSpec
+    from uwcalib.synth.rays import FlatPort
+    from uwcalib.synth.rendered_rig import RigSpec, synthesize_rig
+    from uwcalib.synth.rig import scale_bars
+
+    where = "behind flat ports (8 mm acrylic at 20 mm), in clear water" if water else "in air (a clean render)"
+    print(f"\nrendered rigs (synth --rig) {where}: {RENDER_SIZE[0]}x{RENDER_SIZE[1]}, 300 mm baseline, converging "
+          f"4.6°, 9x6 board of 40 mm at synth --rig's distances, {views} captures (half whole in both cameras), "
+          f"{n_rigs} rigs (seeds {seed}-{seed + n_rigs - 1})")
+    port = FlatPort(PORT["port_distance"], PORT["glass_thickness"], 1.0, PORT["n_glass"], PORT["n_water"])
+    tables = {noise: {} for noise in noises}
+    for k in range(n_rigs):
+        spec = SynthSpec(seed=seed + k, views=views, image_size=RENDER_SIZE, square=40.0,
+                         water="clear" if water else "none", port=port if water else None)
+        with tempfile.TemporaryDirectory(prefix="bench_rig_") as tmp:
+            folder = Path(tmp) / "rig"
+            t0 = time.perf_counter()
+            record = synthesize_rig(folder, spec, RigSpec())
+            rendering = time.perf_counter() - t0
+            truth = true_rig(folder)
+            captures, sizes, _, _ = captures_from_folders({n: folder / n for n in truth.names}, (9, 6), 40.0)
+            detected = corner_error(folder, captures)
+        rng = np.random.default_rng(seed + k)
+        bars = visible_bars(truth, scale_bars(rng, 200, 1000.0, (1000.0, 4000.0), cameras_centre=[150.0, 0.0, 0.0]))[:40]
+        found = {n: sum(p is not None for p in captures[n][1]) for n in truth.names}
+        depths = board_depths(record)
+        print(f"  rig {k}: rendered in {rendering:.0f} s, board centres at {depths.min():.0f}-{depths.max():.0f} mm; "
+              f"board found in {', '.join(f'{v} {n}' for n, v in found.items())} views; corner error (detected − "
+              f"exact) rms {detected:.4f} px")
+        for noise, table in tables.items():
+            for _ in range(draws if noise else 1):
+                noisy = with_noise(captures, noise, rng)
+                rig, seconds, joint = _score_methods(table, noisy, sizes, truth, bars, _housing(water))
+                print(f"    corners + {noise:g} px noise: {len(joint)} joint; calibrate_rig {seconds:.1f} s, rms over "
+                      f"all corners {rig.rms:.4f} px; verdict: {rig.verdict}")
+    for noise, table in tables.items():
+        print(f"  corners as detected{f' + {noise:g} px Gaussian noise, {draws} draws a rig' if noise else ''}:")
+        _print_table(table, digits=4)
+        print("  length error rms over every row: " + "; ".join(
+            f"{name} {np.sqrt(np.mean(np.array(rows)[:, 3] ** 2)):.4f} %" for name, rows in table.items()))
+    return tables
 
 
 def main(argv=None):
@@ -222,11 +380,26 @@ def main(argv=None):
     parser.add_argument("--rigs", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--water", action=argparse.BooleanOptionalAction, default=True)
+    parser.add_argument("--simulated", action=argparse.BooleanOptionalAction, default=True,
+                        help="the real pairs and the simulated rigs (projected corners)")
+    parser.add_argument("--rendered", action=argparse.BooleanOptionalAction, default=False,
+                        help="rendered rigs too (synth --rig; minutes a rig)")
+    parser.add_argument("--rendered-rigs", type=int, default=5)
+    parser.add_argument("--rendered-seed", type=int, default=1)
+    parser.add_argument("--views", type=int, default=26, help="captures per rendered rig")
+    parser.add_argument("--corner-noise", type=float, nargs="+", default=[0.0],
+                        help="px of Gaussian noise added to the rendered rigs' detected corners, a table each")
+    parser.add_argument("--noise-draws", type=int, default=1, help="draws of each --corner-noise above 0 per rig")
     args = parser.parse_args(argv)
-    real_pairs()
-    simulated(args.rigs, False, args.seed)
-    if args.water:
-        simulated(args.rigs, True, args.seed)
+    if args.simulated:
+        real_pairs()
+        simulated(args.rigs, False, args.seed)
+        if args.water:
+            simulated(args.rigs, True, args.seed)
+    if args.rendered:
+        rendered(args.rendered_rigs, False, args.rendered_seed, args.views, args.corner_noise, args.noise_draws)
+        if args.water:
+            rendered(args.rendered_rigs, True, args.rendered_seed, args.views, args.corner_noise, args.noise_draws)
 
 
 if __name__ == "__main__":
