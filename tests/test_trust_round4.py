@@ -232,7 +232,8 @@ def test_ctrl_c_inside_a_compiler_callback_stops_the_command(tmp_path):
         "    def raiser():\n"
         "        raise KeyboardInterrupt\n"
         "    ctypes.CFUNCTYPE(None)(raiser)()\n"
-        "    time.sleep(2)\n"
+        "    for _ in range(400):  # 20 s for the interrupt to land in (a busy machine delays its timer)\n"
+        "        time.sleep(0.05)\n"
         "    click.echo('ran on')\n"
         "sys.exit(cli.main(['boom']))\n")
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
