@@ -150,7 +150,15 @@ def main() -> None:
                                opencv=opencv_calibrate_seconds(FISHEYE1, (6, 8), fisheye=True)))
         return figures
 
-    row("Quickstart calibrate (compiling, not timed)", quickstart, None)  # fills the kernel cache
+    # "warm" is the same command run again: first each command once, briefly, untimed, so that every
+    # kernel it needs is compiled (the kernels are the same whatever the runs and iterations)
+    row("Quickstart calibrate (compiling, not timed)", quickstart, None)
+    if not args.quick:
+        row("reproduce, 1 run x 2 iterations (compiling, not timed)",
+            [*reproduce[:-1], str(out / "reproduce-compile"), "--runs", "1", "--iterations", "2"], None)
+        row("synth --video 1 s (compiling, not timed)", [*video[:-2], "--duration", "1"], None)
+    if not (args.skip_auto or args.quick) and FISHEYE1.is_dir():
+        row("--model auto, 2 iterations (compiling, not timed)", [*auto, "--iterations", "2"], None)
     idle = warm()
     if args.busy:
         spinner = spin()
