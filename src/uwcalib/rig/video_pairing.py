@@ -169,7 +169,8 @@ def interpolate_corners(found, other, weight: float):
     """The corners of ``found`` (a :class:`~uwcalib.detection.views.ViewDetection`) moved
     ``weight`` of the way to where ``other`` (the camera's neighbouring frame) saw the same corner
     ids, σ combined as for a weighted mean of independent positions; ``found`` itself when
-    ``other`` lost the board or too many of its corners."""
+    ``other`` lost the board or too many of its corners (:data:`MIN_SHARED_CORNERS`), or when its
+    corners stepped by more than :data:`MAX_STEP` of the board's extent."""
     from dataclasses import replace
 
     if other is None or other.corners is None:
