@@ -231,3 +231,28 @@ def test_the_library_names_its_parameters_and_the_command_line_its_options(tmp_p
     assert main(["synth", "--out", str(tmp_path / "s"), "--occlusion", "0.5", "--views", "3",
                  "--board", "chessboard", "--size", "7x7"]) == 2
     assert "--size" in capsys.readouterr().err
+
+
+def test_compile_progress_says_a_later_kernel_within_a_second():
+    """While numba compiles: the first kernel said at once, a later one after about a second (not
+    after the interval between reports: the work before it was silent too), the total at the end."""
+    import time
+
+    from numba.core import event
+
+    from uwcalib.models._common import compile_progress
+
+    said = []
+    t0 = time.perf_counter()
+    with compile_progress(lambda line: said.append((time.perf_counter() - t0, line)), every=2.0):
+        event.start_event("numba:compile")
+        event.end_event("numba:compile")
+        time.sleep(0.5)
+        event.start_event("numba:compile")
+        time.sleep(1.6)
+        event.end_event("numba:compile")
+    assert said[0][1].startswith("compiling kernels, once") and said[0][0] < 0.2
+    ticks = [t for t, line in said if line.startswith("  compiling kernels:")]
+    # the second kernel began at 0.5 s and is said ~1 s into it (before the fix: at 2 s, after its end)
+    assert len(ticks) == 1 and 1.3 <= ticks[0] <= 2.1, said
+    assert said[-1][1].startswith("compiled 2 kernel(s)")

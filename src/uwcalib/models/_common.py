@@ -89,6 +89,10 @@ def pick(pair, work: int):
     return pair[1] if work < SERIAL_BELOW or numba.get_num_threads() == 1 else pair[0]
 
 
+#: s into compiling a kernel after the first (that said at once) before :func:`compile_progress` says so
+LATER_KERNEL_SAID = 1.0
+
+
 @contextlib.contextmanager
 def compile_progress(report, every: float = 3.0):
     """While inside, ``report(line)`` is told when numba compiles a kernel (a cache miss: the first
@@ -107,8 +111,12 @@ def compile_progress(report, every: float = 3.0):
                 state["depth"] += 1
                 if state["depth"] > 1:
                     return
-                state["since"] = state["last"] = time.perf_counter()
+                now = time.perf_counter()
                 first = state["kernels"] == 0
+                # a later kernel is said after LATER_KERNEL_SAID s, not ``every``: the work before it
+                # (writing, a process pool's start) was silent too (the demo's longest silence was
+                # 5.3 s: 2.3 s after its renders, then 3 s of compiling the corner fit)
+                state["since"], state["last"] = now, now if first else now - every + LATER_KERNEL_SAID
                 state["kernels"] += 1
             if first:
                 report("compiling kernels, once (cached for the next runs): ~20-60 s on a fresh install")
