@@ -634,6 +634,11 @@ def test_ros_stereo_pair_and_kalibr_camchain_read_back_to_the_same_rig(rig, tmp_
     (tmp_path / "empty").mkdir()
     with pytest.raises(uwcalib.InputError, match="it holds 0"):
         uwcalib.load(tmp_path / "empty")
+    (tmp_path / "rigs").mkdir()
+    for name in ("a", "b"):
+        rig.save(tmp_path / "rigs" / f"{name}.yaml")
+    with pytest.raises(uwcalib.InputError, match=r"ROS stereo pair .*a.yaml is an OpenCV FileStorage file"):
+        uwcalib.load(tmp_path / "rigs")
     for name in rig.names:
         np.testing.assert_allclose(back.cameras[name].params, rig.cameras[name].params, rtol=1e-12)
     R, t = rig.extrinsics["right"]
@@ -657,6 +662,12 @@ def test_ros_stereo_pair_and_kalibr_camchain_read_back_to_the_same_rig(rig, tmp_
     assert again.names == three.names
     loaded = uwcalib.load(chain)  # lengths in mm, as read_kalibr's default
     assert loaded.names == three.names and np.array_equal(loaded.extrinsics["top"][1], again.extrinsics["top"][1])
+    one = tmp_path / "one-camera.yaml"  # Kalibr calibrates single cameras too: that camera
+    one.write_text(kalibr_camchain(Rig(names=["left", "right"], cameras={n: cameras[n] for n in ("left", "right")},
+                                       extrinsics={n: extrinsics[n] for n in ("left", "right")}, rms=0.2), 0.001)
+                   .split("cam1:")[0])
+    single = uwcalib.load(one)
+    assert isinstance(single, Camera) and np.array_equal(single.params, cameras["left"].params)
     for name in three.names:
         np.testing.assert_allclose(again.cameras[name].params, cameras[name].params, rtol=1e-12)
         np.testing.assert_allclose(again.extrinsics[name][0], extrinsics[name][0], atol=1e-12)

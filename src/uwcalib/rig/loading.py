@@ -124,9 +124,9 @@ def _is_rig_file(path) -> bool:
 def load(path, *more, force: bool = False):
     """The camera of a calibration file — a :class:`~uwcalib.models.Camera` — or the
     :class:`~uwcalib.rig.Rig` of a rig file: any file uwcalib writes, and the files it reads — an
-    OpenCV YAML or ROS camera_info file (a camera); a Kalibr camchain (a rig, its lengths in mm); a
-    ROS stereo pair, as two camera_info files (``load("left.yaml", "right.yaml")``, the first the
-    reference) or the folder ``uwcalib rig --ros`` writes (a rig). A file whose recorded verdict
+    OpenCV YAML or ROS camera_info file (a camera); a Kalibr camchain (a rig, its lengths in mm; of
+    one camera, that camera); a ROS stereo pair, as two camera_info files (``load("left.yaml",
+    "right.yaml")``, the first the reference) or the folder ``uwcalib rig --ros`` writes (a rig). A file whose recorded verdict
     refused the calibration (written with ``--force``) is refused, naming the reason, unless
     ``force=True`` — as every command that reads a calibration does (camchains and ROS files
     record no verdict). Every error is an :class:`InputError` naming the file."""
@@ -151,7 +151,8 @@ def load(path, *more, force: bool = False):
                              "force=True) uses it anyway")
         return rig
     if _is_camchain(path):
-        return read_kalibr(path)
+        chain = read_kalibr(path)
+        return chain if len(chain.names) > 1 else chain.cameras[chain.names[0]]  # one camera: that camera
     record = load_record(path)
     verdict = verdict_in(record)
     if not force and verdict is not None and not verdict[0]:
@@ -186,6 +187,14 @@ def _ros_folder(folder):
     if len(files) != 2:
         raise InputError(f"{folder}: a folder is read as a ROS stereo pair, two camera_info files (NAME.yaml); "
                          f"it holds {len(files)}", param="path")
-    if abs(_ros_matrices(files[0])[1][0, 3]) > abs(_ros_matrices(files[1])[1][0, 3]):
-        files.reverse()  # the right camera's P carries the baseline
-    return read_ros_pair(files[0], files[1])
+    prefix = f"{folder}: read as a ROS stereo pair (the folder rig --ros writes): "
+    for path in files:
+        if path.read_bytes()[:5] == b"%YAML":
+            raise InputError(prefix + f"{path.name} is an OpenCV FileStorage file (a calibration or a rig), not a "
+                             "ROS camera_info file", param="path")
+    try:
+        if abs(_ros_matrices(files[0])[1][0, 3]) > abs(_ros_matrices(files[1])[1][0, 3]):
+            files.reverse()  # the right camera's P carries the baseline
+        return read_ros_pair(files[0], files[1])
+    except InputError as exc:
+        raise InputError.within(prefix, exc) from None
