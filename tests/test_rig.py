@@ -3,6 +3,8 @@ rendering), triangulation, rig files, bad input. Every problem here is small (â‰
 
 from __future__ import annotations
 
+import re
+
 import cv2
 import numpy as np
 import pytest
@@ -631,6 +633,22 @@ def test_ros_stereo_pair_and_kalibr_camchain_read_back_to_the_same_rig(rig, tmp_
         assert loaded.names == rig.names and np.array_equal(loaded.extrinsics["right"][1], back.extrinsics["right"][1])
     with pytest.raises(uwcalib.InputError, match="not a rectified stereo pair"):
         uwcalib.load(files[1], files[0])  # the reference is the first
+    with pytest.raises(uwcalib.InputError, match="the same camera_info file twice"):
+        uwcalib.load(files[0], files[0])
+    for folder in ("a", "b"):  # ROS's habit: head_camera.yaml, camera_name head_camera, in two folders
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "head_camera.yaml").write_text(
+            re.sub(r"camera_name: \S+", "camera_name: head_camera", files[folder == "b"].read_text()))
+    alike = uwcalib.load(tmp_path / "a" / "head_camera.yaml", tmp_path / "b" / "head_camera.yaml")
+    assert alike.names == ["cam0", "cam1"] and np.array_equal(alike.extrinsics["cam1"][1], back.extrinsics["right"][1])
+    mono = tmp_path / "mono.yaml"  # the right camera's P without its baseline: a monocular camera_info
+    mono.write_text(re.sub(r"(projection_matrix:\s*\n(?:.*\n)*?\s*data: \[[^,]+, [^,]+, [^,]+, )[^,]+,",
+                           r"\g<1>0.0,", files[1].read_text()))
+    with pytest.raises(uwcalib.InputError, match="no baseline in its projection matrix"):
+        uwcalib.load(files[0], mono)
+    rig.save(tmp_path / "rig.yaml")
+    with pytest.raises(uwcalib.InputError, match="an OpenCV FileStorage file .*not a ROS camera_info file"):
+        uwcalib.load(tmp_path / "rig.yaml", files[1])
     (tmp_path / "empty").mkdir()
     with pytest.raises(uwcalib.InputError, match="it holds 0"):
         uwcalib.load(tmp_path / "empty")

@@ -45,12 +45,12 @@ def test_the_render_holds_its_clocks(videos):
 
 
 def test_a_given_offset_pairs_the_frames_and_the_rig_finds_its_baseline(videos, tmp_path, capsys):
-    """Given the true offset, frames are paired 0.2 frame apart (the right camera's corners then
-    interpolated to the left's frame times) and the baseline is within 3 % of the truth. Measured
-    here +1.1 mm of 100 (+1.6 with whole frames); over 8 seeds rms 1.2 mm, at most 2.4 (whole
-    frames: rms 2.0, at most 4.7; docs/rigs.md "Videos"): 5-13 captures of a 7x5 board in 240x180
-    frames while the board moves. 3 % is above this render's error and the seeds' worst; a wrong
-    pairing (a frame off: 25 ms → 100 ms) moves it by 20 % (seed 7's 20 mm, another offset)."""
+    """Given the true offset, frames are paired 0.2 frame apart and the baseline is within 3 % of
+    the truth. Measured here +1.6 mm of 100; over 8 seeds at this offset rms 2.0 mm, at most 4.7
+    (docs/rigs.md "Videos"): 5-13 captures of a 7x5 board in 240x180 frames, paired frames up to
+    half a frame apart while the board moves. 3 % is above this render's error and the seeds'
+    worst; a wrong pairing (a frame off: 25 ms → 100 ms) moves it by 20 % (seed 7's 20 mm, at
+    another offset)."""
     code, out, path = _rig(videos, tmp_path, capsys, "--offset", f"right={TRUE_OFFSET}")
     assert code == 0, out.err
     assert f"right offset +{TRUE_OFFSET:.4f} s (given)" in out.out
@@ -184,8 +184,8 @@ def test_each_frame_is_interpolated_towards_its_neighbour_on_the_first_cameras_c
     assert interpolate_corners(here, flipped, 0.2) is here
 
 
-def test_interpolated_pairs_say_so_and_whole_frames_can_be_asked_for(videos, tmp_path, capsys):
-    code, out, _ = _rig(videos, tmp_path, capsys, "--offset", f"right={TRUE_OFFSET}")
+def test_interpolation_is_asked_for_and_said(videos, tmp_path, capsys):
+    code, out, _ = _rig(videos, tmp_path, capsys, "--offset", f"right={TRUE_OFFSET}", "--interpolate")
     assert code == 0 and "corners interpolated to the first camera's frame times" in out.out, out.err
-    code, out, _ = _rig(videos, tmp_path, capsys, "--offset", f"right={TRUE_OFFSET}", "--whole-frames")
+    code, out, _ = _rig(videos, tmp_path, capsys, "--offset", f"right={TRUE_OFFSET}")
     assert code == 0 and "corners interpolated" not in out.out, out.err

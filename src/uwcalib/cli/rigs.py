@@ -45,14 +45,14 @@ from ._shared import (_check_board_options, _check_square_limit, _force_option, 
 @click.option("--max-frames", type=int,
               help=f"Videos: at most this many captures (default {DEFAULT_MAX_FRAMES}), chosen as calibrate chooses "
                    "a video's frames.")
-@click.option("--whole-frames", is_flag=True,
-              help="Videos: each camera's frame nearest the first camera's, whole (up to half a frame apart), "
-                   "instead of its corners interpolated between its two nearest frames.")
+@click.option("--interpolate", is_flag=True,
+              help="Videos: each camera's corners interpolated to the first camera's frame time between its two "
+                   "nearest frames, instead of its nearest frame whole (up to half a frame apart).")
 @click.option("--no-cache", is_flag=True, help="Detect again instead of reading the corner cache.")
 @click.option("--force", is_flag=True, help="Write a rig whose verdict is not ok (recorded as not trusted).")
 @click.option("--quiet", "-q", is_flag=True, help="No detection report on stderr.")
 def rig_command(cameras, pattern, square, board, squares, marker, dictionary, models, housings, port, detector, output,
-                json_path, ros_dir, kalibr_path, square_unit, report_path, offsets, max_frames, whole_frames, no_cache,
+                json_path, ros_dir, kalibr_path, square_unit, report_path, offsets, max_frames, interpolate, no_cache,
                 force, quiet) -> None:
     """Calibrate a stereo or multi-camera rig: NAME=FOLDER per camera (the first the reference),
     images paired by the number in their file names (or by order when the counts match); or
@@ -63,9 +63,9 @@ def rig_command(cameras, pattern, square, board, squares, marker, dictionary, mo
     from ..rig.video_pairing import VideoSync
 
     target = None
+    _check_board_options(board, pattern, square, squares, marker)
     if board is not None:  # ChArUco or a board file: partial views kept
-        _check_board_options(board, pattern, square, squares, marker)
-        target = _target(None, square, board, squares, marker, dictionary)
+        target = _target(pattern, square, board, squares, marker, dictionary)
         if board != "charuco":
             check_outputs([("--output", output), ("--json", json_path), ("--report", report_path)], [Path(board)])
     elif square is None:
@@ -74,9 +74,9 @@ def rig_command(cameras, pattern, square, board, squares, marker, dictionary, mo
         square = _check_square_limit(check_square(square, "--square"))
     outputs = RigOutputs(output, json_path, ros_dir, kalibr_path, report_path, square_unit, force)
     videos = None
-    if offsets or max_frames is not None or whole_frames:
+    if offsets or max_frames is not None or interpolate:
         videos = VideoSync(offsets=list(offsets), max_frames=DEFAULT_MAX_FRAMES if max_frames is None else max_frames,
-                           interpolate=not whole_frames)
+                           interpolate=interpolate)
     try:
         rig, how, replaced, scored = rig_from_folders(
             cameras, pattern or "9x6", square, models, detector, outputs, quiet=quiet,
@@ -128,9 +128,9 @@ def rig_check_command(rig_file, cameras, pattern, square, board, squares, marker
     from ..rig.command import parse_assignments
 
     target = None
+    _check_board_options(board, pattern, square, squares, marker)
     if board is not None:
-        _check_board_options(board, pattern, square, squares, marker)
-        target = _target(None, square, board, squares, marker, dictionary)
+        target = _target(pattern, square, board, squares, marker, dictionary)
     elif square is None:
         raise InputError("--square is needed (the side of a square, the unit of the rig)")
     else:

@@ -59,10 +59,17 @@ def check_captures(rig, captures, labels) -> list[dict]:
         rows.append({"capture": label, "range": float(np.linalg.norm(np.nanmean(np.asarray(X), axis=0))),
                      "lengths": int(keep.sum()), "rms_pct": float(np.sqrt(np.nanmean(error ** 2))),
                      "mean_pct": float(np.nanmean(error)),
-                     "predicted_pct": float(100.0 * np.sqrt(np.nanmean((sigma / known[keep]) ** 2)))})
+                     "predicted_pct": _rms_pct(sigma / known[keep])})
     if not rows:
         raise InputError("rig-check: no capture shows the board in two of the rig's cameras")
     return rows
+
+
+def _rms_pct(relative: np.ndarray) -> float:
+    """100 × the rms of the finite values, NaN when there are none (a rig read from a ROS pair or a
+    camchain records no covariance, so no predicted σ)."""
+    finite = relative[np.isfinite(relative)]
+    return float(100.0 * np.sqrt(np.mean(finite ** 2))) if finite.size else float("nan")
 
 
 def rig_check(rig, folders: dict, pattern, square: float, *, detector: str = "auto", quiet: bool = True,
@@ -92,6 +99,8 @@ def format_rows(rows) -> str:
                      f"{r['mean_pct']:9.4f} {r['predicted_pct']:15.4f}")
     errors = np.array([r["rms_pct"] for r in rows])
     lines.append(f"all {len(rows)} captures: length error rms {np.sqrt(np.mean(errors ** 2)):.4f} %")
+    if not any(np.isfinite(r["predicted_pct"]) for r in rows):
+        lines.append("(no predicted 1σ: the rig's file records no covariance, as a ROS pair or a camchain)")
     return "\n".join(lines)
 
 

@@ -168,7 +168,7 @@ def _video_sync(folders: dict, videos):
                          "video or every camera an image folder")
     if not any(kinds.values()):
         if videos is not None:
-            raise InputError("video options (offsets, max_frames, whole frames): only when every camera is a video")
+            raise InputError("video options (offsets, max_frames, interpolate): only when every camera is a video")
         for name, folder in folders.items():
             if not Path(folder).is_dir():
                 raise InputError(f"camera {name}: {folder} is not a folder")

@@ -36,19 +36,29 @@ def read_ros_pair(left, right) -> Rig:
     (x_right = R2ᵀ (R1 x_left + (P2[0, 3] / P2[0, 0], 0, 0)))."""
     from ..outputs.calibfile import camera_from_record, load
 
-    cameras, rectified = {}, {}
+    if Path(left).resolve() == Path(right).resolve():
+        raise InputError(f"{left}: the same camera_info file twice; give the left and the right camera's")
+    records = []
     for path in (left, right):
+        if _regular_file(Path(path)).read_bytes()[:5] == b"%YAML":
+            raise InputError(f"{path}: an OpenCV FileStorage file (a calibration or a rig), not a ROS camera_info file")
         record = load(path)
         if record.get("format") != "ros":
             raise InputError(f"{path}: not a ROS camera_info file")
-        name = str(record.get("camera_name") or Path(path).stem)
-        if name in cameras:
-            name = Path(path).stem
-        cameras[name] = camera_from_record(record, path)
-        rectified[name] = _ros_matrices(Path(path))
+        records.append(record)
+    # each camera's name, else its file's; two named alike (ROS's head_camera.yaml in two folders):
+    # their files' names, else cam0 and cam1
+    names = [str(r.get("camera_name") or Path(p).stem) for r, p in zip(records, (left, right))]
+    if names[0] == names[1]:
+        names = [Path(left).stem, Path(right).stem] if Path(left).stem != Path(right).stem else ["cam0", "cam1"]
+    cameras = {n: camera_from_record(r, p) for n, r, p in zip(names, records, (left, right))}
+    rectified = {n: _ros_matrices(Path(p)) for n, p in zip(names, (left, right))}
     (R1, P1), (R2, P2) = rectified.values()
     if abs(P1[0, 3]) > 1e-9 * abs(P1[0, 0]) or abs(P2[0, 0]) <= 0:
         raise InputError(f"{left}, {right}: not a rectified stereo pair (P1 has a translation, or P2 no focal length)")
+    if abs(P2[0, 3]) <= 1e-9 * abs(P2[0, 0]) and abs(P2[1, 3]) <= 1e-9 * abs(P2[0, 0]):
+        raise InputError(f"{right}: no baseline in its projection matrix P: two monocular camera_info files, not "
+                         "a stereo pair (ROS's stereo calibration writes the right camera's P with -fx·baseline)")
     shift = np.array([P2[0, 3] / P2[0, 0], P2[1, 3] / P2[0, 0], 0.0])
     R = R2.T @ R1
     t = R2.T @ shift

@@ -11,10 +11,10 @@ chose is a candidate; in it, every camera's frame that is sharp and still (chose
 only as a near-duplicate or as adding little) is kept. Candidates seen by more cameras come first
 (then by how many cameras chose them), up to ``max_frames``; a capture some cameras miss stays as
 the evidence of the cameras that see the board. The kept frames are then detected at full
-resolution (:func:`uwcalib.detection.views.detect_view`), with each other camera's frame on the
-other side of the first camera's frame time: its corners are interpolated to that time
-(:func:`interpolate_corners`; ``VideoSync(interpolate=False)``, ``--whole-frames``: the paired
-frame whole, up to half a frame apart).
+resolution (:func:`uwcalib.detection.views.detect_view`), optionally with each other camera's frame
+on the other side of the first camera's frame time: its corners are then interpolated to that time
+(:func:`interpolate_corners`, when ``VideoSync(interpolate=True)``, ``--interpolate``; by default
+the paired frame whole, up to half a frame apart).
 """
 
 from __future__ import annotations
@@ -44,8 +44,9 @@ class VideoSync:
     max_frames: int = DEFAULT_MAX_FRAMES
     selection: str = "information"
     #: each other camera's corners interpolated to the first camera's frame time, between its two
-    #: frames nearest that time (False: its nearest frame, up to half a frame apart)
-    interpolate: bool = True
+    #: frames nearest that time (default False: its nearest frame whole, up to half a frame apart;
+    #: measured better on one clock offset and worse on another, docs/rigs.md "Videos")
+    interpolate: bool = False
 
 
 @dataclass
