@@ -244,14 +244,20 @@ def synthesize(out, spec: SynthSpec = SynthSpec(), quiet: bool = True) -> dict:
         ensure_folder(out / HOLDOUT_DIR)
         return _synthesize_into(out, spec, target, quiet, written)
     except BaseException:  # a synth that fails leaves nothing behind: its folders, the files it wrote
-        if created is not None:
-            shutil.rmtree(created, ignore_errors=True)
-        else:
-            for path in written:
-                path.unlink(missing_ok=True)
-            if holdout_created:
-                shutil.rmtree(out / HOLDOUT_DIR, ignore_errors=True)
+        roll_back(created, written, [out / HOLDOUT_DIR] if holdout_created else [])
         raise
+
+
+def roll_back(created: Path | None, written: list, made=()) -> None:
+    """Undo a failed render: the outermost folder it created (``created``, :func:`_first_missing`),
+    else each file it wrote and each folder it made."""
+    if created is not None:
+        shutil.rmtree(created, ignore_errors=True)
+        return
+    for path in written:
+        path.unlink(missing_ok=True)
+    for folder in made:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _first_missing(path: Path) -> Path | None:

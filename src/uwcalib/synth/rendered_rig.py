@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -30,7 +29,7 @@ from ..detection.images import board_points
 from ..models import Camera, MODEL_NAMES
 from ..rig.truth import RIG_GROUND_TRUTH
 from .dataset import (BOARD_FILE, HIDDEN_RANGE, SUPERSAMPLE, SynthSpec, _camera, _first_missing, board_occluder,
-                      check_fov, check_render_size, write_views)
+                      check_fov, check_render_size, roll_back, write_views)
 from .rays import housed
 from .rig import board_captures, row_of_cameras
 from .scene import board_outline, effective_focal
@@ -125,13 +124,7 @@ def synthesize_rig(out, spec: SynthSpec = SynthSpec(), rig: RigSpec = RigSpec(),
     try:
         return _synthesize_rig_into(out, spec, rig, target, quiet, written, made)
     except BaseException:  # nothing left behind: the folders it made, the files it wrote
-        if created is not None:
-            shutil.rmtree(created, ignore_errors=True)
-        else:
-            for path in written:
-                path.unlink(missing_ok=True)
-            for folder in made:
-                shutil.rmtree(folder, ignore_errors=True)
+        roll_back(created, written, made)
         raise
 
 
@@ -208,19 +201,30 @@ def rig_truth_record(spec, rig, names, lenses, extrinsics, captures, images, vis
     sees, the board pose in the first camera's frame."""
     import cv2
 
-    cameras = {}
-    for name in names:
-        R, t = extrinsics[name]
-        angle = rotation_angle_deg(R)
-        cameras[name] = {"folder": name, "model": lenses[name].model.name, "R": R.tolist(), "t": t.tolist(),
-                         "baseline": float(np.linalg.norm(t)), "rotation_deg": angle}
+    cameras = {name: camera_truth(name, lenses[name], *extrinsics[name]) for name in names}
     rows = [{"image": image, "seen_by": [n for n in names if seen[n] is not None],
              "visible_corners": {n: visible[n][i] for n in names},
              "rvec": cv2.Rodrigues(Rb)[0].ravel().tolist(), "tvec": tb.tolist()}
             for i, (image, (Rb, tb, seen)) in enumerate(zip(images, captures))]
+    return {**truth_record(spec, rig, names, cameras, target), "captures": rows}
+
+
+def camera_truth(folder: str, lens: Camera, R: np.ndarray, t: np.ndarray) -> dict:
+    """One camera's entry of rig_ground_truth.json: its folder (or video), model, pose, baseline
+    and rotation from the first camera."""
+    return {"folder": folder, "model": lens.model.name, "R": R.tolist(), "t": t.tolist(),
+            "baseline": float(np.linalg.norm(t)), "rotation_deg": rotation_angle_deg(R)}
+
+
+#: what rig_ground_truth.json's poses mean
+TRUTH_CONVENTION = "x_camera = R @ x_first + t; the first camera is the reference (I, 0); lengths in mm"
+
+
+def truth_record(spec, rig, names, cameras: dict, target, convention: str = TRUTH_CONVENTION) -> dict:
+    """The fields of rig_ground_truth.json every rendered rig writes (``cameras``: each camera's
+    :func:`camera_truth`)."""
     return {"uwcalib_version": __version__, "seed": int(spec.seed), "unit": "mm", "square": spec.square,
-            "convention": "x_camera = R @ x_first + t; the first camera is the reference (I, 0); lengths in mm",
-            "names": names, "cameras": cameras, "baseline_between_neighbours": rig.baseline,
-            "converge_deg": rig.converge, "board": target.as_dict(), "water": spec.water,
-            "port": None if spec.port is None else spec.port.as_dict(), "captures": rows}
+            "convention": convention, "names": names, "cameras": cameras,
+            "baseline_between_neighbours": rig.baseline, "converge_deg": rig.converge, "board": target.as_dict(),
+            "water": spec.water, "port": None if spec.port is None else spec.port.as_dict()}
 

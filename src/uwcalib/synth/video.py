@@ -149,17 +149,21 @@ def synthesize_video(path, spec: SynthSpec, duration: float = 60.0, fps: float =
     pose_at, _, occluder_at = trajectory(n_holds, camera, spec, rng, np.random.default_rng(partial_seq))
     frames = write_video(path, spec, camera, pose_at, occluder_at, [i / fps for i in range(n_frames)],
                          frame_seq.spawn(n_frames), fps, quiet)
-    width, height = spec.image_size
     exposure = EXPOSURE_FRACTION / fps
     truth = {"uwcalib_version": __version__, "seed": int(spec.seed), "fps": fps, "duration": duration,
-             "camera": {"model": camera.model.name, "theta_names": list(camera.param_names),
-                        "theta": camera.params.tolist(), "image_width": width, "image_height": height},
+             "camera": camera_record(camera, spec.image_size),
              "board": {"target": target.as_dict(), "corner_order": "row by row (= the ChArUco corner ids)"},
              "water": water.as_dict(), "exposure_s": exposure, "shutter_samples": SHUTTER_SAMPLES,
              "frames": frames}
     save_board(path.parent / "board.yaml", target)
     atomic_write(path.with_suffix(".json"), json.dumps(truth) + "\n")
     return truth
+
+
+def camera_record(camera, image_size) -> dict:
+    """A video's camera in its ground truth: model, parameters by name, image size."""
+    return {"model": camera.model.name, "theta_names": list(camera.param_names), "theta": camera.params.tolist(),
+            "image_width": image_size[0], "image_height": image_size[1]}
 
 
 def write_video(path: Path, spec: SynthSpec, camera, pose_at, occluder_at, times, frame_seqs, fps: float,

@@ -18,21 +18,19 @@ video's file name, and ``offsets_s``).
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 
-from ..core.geometry import rotation_angle_deg
 from ..core.errors import InputError
 from ..core.files import atomic_write, ensure_folder
 from ..core.targets import save_board
 from ..core.version import __version__
 from ..rig.truth import RIG_GROUND_TRUTH
-from .dataset import SynthSpec, _first_missing, check_fov, check_render_size
-from .rendered_rig import RigSpec, _lens, check_rig_spec
+from .dataset import SynthSpec, _first_missing, check_fov, check_render_size, roll_back
+from .rendered_rig import TRUTH_CONVENTION, RigSpec, _lens, camera_truth, check_rig_spec, truth_record
 from .rig import row_of_cameras
-from .video import MEAN_CYCLE_SECONDS, VIDEO_SUPERSAMPLE, check_video_timing, trajectory, write_video
+from .video import MEAN_CYCLE_SECONDS, VIDEO_SUPERSAMPLE, camera_record, check_video_timing, trajectory, write_video
 from .water import WATER
 
 #: the largest clock offset, s, ``synth --rig --video`` renders (a fraction of a typical take)
@@ -77,11 +75,7 @@ def synthesize_video_rig(out, spec: SynthSpec = SynthSpec(), rig: RigSpec = RigS
     try:
         return _render_into(out, spec, rig, (duration, fps, n_frames), clock, quiet, written)
     except BaseException:  # nothing left behind
-        if created is not None:
-            shutil.rmtree(created, ignore_errors=True)
-        else:
-            for path in written:
-                path.unlink(missing_ok=True)
+        roll_back(created, written)
         raise
 
 
@@ -113,10 +107,7 @@ def _render_into(out: Path, spec: SynthSpec, rig: RigSpec, timing, clock: dict, 
         camera = lenses[name]
         record = {"uwcalib_version": __version__, "seed": int(spec.seed), "fps": fps, "duration": duration,
                   "offset_s": clock[name], "convention": "t_first = t_cam + offset_s",
-                  "camera": {"model": camera.model.name, "theta_names": list(camera.param_names),
-                             "theta": camera.params.tolist(), "image_width": spec.image_size[0],
-                             "image_height": spec.image_size[1]},
-                  "frames": frames}
+                  "camera": camera_record(camera, spec.image_size), "frames": frames}
         written.append(out / f"{name}.json")
         atomic_write(out / f"{name}.json", json.dumps(record) + "\n")
         cameras[name] = camera
@@ -130,16 +121,7 @@ def _render_into(out: Path, spec: SynthSpec, rig: RigSpec, timing, clock: dict, 
 
 def _truth_record(spec, rig, names, lenses, extrinsics, clock) -> dict:
     """rig_ground_truth.json: the cameras (``folder``: the video's file name), the offsets."""
-    cameras = {}
-    for name in names:
-        R, t = extrinsics[name]
-        angle = rotation_angle_deg(R)
-        cameras[name] = {"folder": f"{name}.mp4", "model": lenses[name].model.name, "R": R.tolist(),
-                         "t": t.tolist(), "baseline": float(np.linalg.norm(t)), "rotation_deg": angle,
-                         "theta": lenses[name].params.tolist()}
-    return {"uwcalib_version": __version__, "seed": int(spec.seed), "unit": "mm", "square": spec.square,
-            "convention": "x_camera = R @ x_first + t; the first camera is the reference (I, 0); lengths in mm; "
-                          "clocks t_first = t_cam + offsets_s[cam]",
-            "names": names, "cameras": cameras, "baseline_between_neighbours": rig.baseline,
-            "converge_deg": rig.converge, "board": spec.target.as_dict(), "water": spec.water,
-            "port": None if spec.port is None else spec.port.as_dict(), "offsets_s": clock}
+    cameras = {name: {**camera_truth(f"{name}.mp4", lenses[name], *extrinsics[name]),
+                      "theta": lenses[name].params.tolist()} for name in names}
+    return {**truth_record(spec, rig, names, cameras, spec.target,
+                           TRUTH_CONVENTION + "; clocks t_first = t_cam + offsets_s[cam]"), "offsets_s": clock}
